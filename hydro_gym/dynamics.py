@@ -1,0 +1,351 @@
+"""The plant: eqs (26)-(30) of Humaidi & Olewi (2009), pure and batched. The only physics module.
+
+State ``x = [i, w_sw, theta_sw, P_p, w_m]`` (indices in :class:`State`), inputs
+``u = [E, T_L]`` (indices in :class:`Input`), parameters a flat coefficient row built by
+:meth:`hydro_gym.params.PlantParams.to_array` (layout :class:`hydro_gym.params.P`).
+Every function takes a leading batch axis; a parameter row may be shared by the whole batch
+(shape ``(N_PARAMS,)``) or given per element (shape ``(batch, N_PARAMS)``), which is how a
+vector env gives each sub-env its own randomised pump speed and bulk modulus.
+
+Three pieces of the model are not smooth, and each is handled once, here:
+
+* **Coulomb friction (Karnopp stick-slip).** Integrating ``sgn(w)`` explicitly makes the
+  velocity jump across zero every step (the chattering in the paper's Figs 7b and 15). Instead a
+  body whose speed is within ``stick_window`` of zero and whose other torques do not exceed
+  the breakaway torque sticks (zero acceleration), and after every sub-step a body whose speed
+  crossed zero while the other torques are below breakaway is put exactly at rest.
+* **The +-15 deg swashplate stop.** At the stop and pushed outward the stop's reaction cancels
+  the net torque: acceleration and speed are zero, so the back-EMF vanishes and the current
+  settles at exactly E/R. After each sub-step an angle past the stop is put back on it and an
+  outward speed is absorbed (an inelastic stop).
+* **The drive current limit** ``I_MAX``: the drive lowers its terminal voltage so the current
+  cannot grow past the limit (``di/dt = 0`` at the limit when pushed outward).
+
+The kernels are compiled with numba (serial for small batches, threaded with ``prange`` for
+large ones, from the same source): a 5-state RK4 is far too small for NumPy's per-call overhead
+to amortise, and a hand-written loop is what makes 10^6 env-steps per second possible.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from hydro_gym.params import N_PARAMS, P, PlantParams
+
+__all__ = [
+    "State",
+    "Input",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "DEFAULT_SUBSTEP",
+    "derivatives",
+    "integrate",
+    "as_param_array",
+    "drive_torques",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class State:
+    """Indices of the state vector (paper's x1..x5)."""
+
+    CURRENT = 0  # i [A]
+    SWASH_SPEED = 1  # w_sw [rad/s]
+    SWASH_ANGLE = 2  # theta_sw [rad]
+    PRESSURE = 3  # P_p [Pa]
+    MOTOR_SPEED = 4  # w_m [rad/s]
+    SIZE = 5
+
+
+class Input:
+    """Indices of the input vector."""
+
+    VOLTAGE = 0  # E [V]
+    LOAD_TORQUE = 1  # T_L [N m]
+    SIZE = 2
+
+
+STATE_NAMES = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
+STATE_UNITS = ("A", "rad/s", "rad", "Pa", "rad/s")
+
+#: Default integration sub-step [s]. RK4 at 1.25 ms is accurate to about 1e-4 relative
+#: (see docs/MODEL.md, "Integrator accuracy"); the fastest plant mode is |lambda| ~ 330 rad/s,
+#: so |lambda h| ~ 0.4, far inside RK4's stability limit of 2.8.
+DEFAULT_SUBSTEP = 1.25e-3
+
+# Module-level integer constants: numba freezes them into the kernels.
+_B = P.B
+_BETA = P.BETA
+_BM = P.BM
+_CT = P.CT
+_DM = P.DM
+_I_MAX = P.I_MAX
+_J = P.J
+_JM = P.JM
+_KB = P.KB
+_KFLOW = P.KFLOW
+_KP1 = P.KP1
+_KP2 = P.KP2
+_KT = P.KT
+_L = P.L
+_OMEGA_EPS = P.OMEGA_EPS
+_R = P.R
+_S1 = P.S1
+_S2 = P.S2
+_TC_SW = P.TC_SW
+_THETA_MAX = P.THETA_MAX
+_TMC = P.TMC
+_VT = P.VT
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _slip_accel(omega: float, t_drive: float, t_c: float, inertia: float, eps: float) -> float:
+    """Karnopp friction: acceleration of a body with drive torque ``t_drive`` and Coulomb ``t_c``."""
+    if abs(omega) <= eps:
+        if abs(t_drive) <= t_c:
+            return 0.0  # static friction balances the drive: the body sticks
+        return (t_drive - math.copysign(t_c, t_drive)) / inertia
+    return (t_drive - math.copysign(t_c, omega)) / inertia
+
+
+@_jit
+def _torques(x: FloatArray, u: FloatArray, p: FloatArray) -> tuple[float, float]:
+    """Non-Coulomb torques on the swashplate shaft (eq 27) and the motor shaft (eq 30)."""
+    i = x[0]
+    w_sw = x[1]
+    th = x[2]
+    pp = x[3]
+    w_m = x[4]
+    t_sw = p[_KT] * i - p[_B] * w_sw - p[_S1] - p[_S2] * th - p[_KP2] * pp * th + p[_KP1] * pp
+    t_m = p[_DM] * pp - p[_BM] * w_m - u[1]
+    return t_sw, t_m
+
+
+@_jit
+def _rhs(x: FloatArray, u: FloatArray, p: FloatArray, dx: FloatArray) -> None:
+    """Eqs (26)-(30) with stick-slip, the stop and the current limit, for one plant."""
+    i = x[0]
+    w_sw = x[1]
+    th = x[2]
+    pp = x[3]
+    w_m = x[4]
+    # eq (26): armature circuit.
+    di = (u[0] - p[_R] * i - p[_KB] * w_sw) / p[_L]
+    i_max = p[_I_MAX]
+    if (i >= i_max and di > 0.0) or (i <= -i_max and di < 0.0):
+        di = 0.0  # the drive holds the current at its limit
+    t_sw, t_m = _torques(x, u, p)
+    eps = p[_OMEGA_EPS]
+    # eq (27): swashplate torque balance.
+    dw_sw = _slip_accel(w_sw, t_sw, p[_TC_SW], p[_J], eps)
+    # eq (28), with the stop absorbing outward motion.
+    dth = w_sw
+    th_max = p[_THETA_MAX]
+    if th >= th_max:
+        if w_sw >= 0.0 and dw_sw > 0.0:
+            dw_sw = 0.0
+        if w_sw > 0.0:
+            dth = 0.0
+    elif th <= -th_max:
+        if w_sw <= 0.0 and dw_sw < 0.0:
+            dw_sw = 0.0
+        if w_sw < 0.0:
+            dth = 0.0
+    # eq (29): pressure build-up, tan(theta) flow, total leakage Ct over Vt.
+    dp = p[_BETA] / p[_VT] * (p[_KFLOW] * math.tan(th) - p[_DM] * w_m - p[_CT] * pp)
+    # eq (30): motor torque balance.
+    dw_m = _slip_accel(w_m, t_m, p[_TMC], p[_JM], eps)
+    dx[0] = di
+    dx[1] = dw_sw
+    dx[2] = dth
+    dx[3] = dp
+    dx[4] = dw_m
+
+
+@_jit
+def _project(x: FloatArray, w_sw_old: float, w_m_old: float, u: FloatArray, p: FloatArray) -> None:
+    """After a sub-step: current limit, the stop, and sticking of bodies that crossed zero speed."""
+    i_max = p[_I_MAX]
+    if x[0] > i_max:
+        x[0] = i_max
+    elif x[0] < -i_max:
+        x[0] = -i_max
+    th_max = p[_THETA_MAX]
+    if x[2] >= th_max:
+        x[2] = th_max
+        if x[1] > 0.0:
+            x[1] = 0.0  # the stop absorbs the swashplate's momentum
+    elif x[2] <= -th_max:
+        x[2] = -th_max
+        if x[1] < 0.0:
+            x[1] = 0.0
+    eps = p[_OMEGA_EPS]
+    sw_cross = w_sw_old * x[1] < 0.0 or abs(x[1]) <= eps
+    m_cross = w_m_old * x[4] < 0.0 or abs(x[4]) <= eps
+    if sw_cross or m_cross:
+        t_sw, t_m = _torques(x, u, p)
+        if sw_cross and abs(t_sw - p[_B] * (-x[1])) <= p[_TC_SW]:
+            x[1] = 0.0
+        if m_cross and abs(t_m - p[_BM] * (-x[4])) <= p[_TMC]:
+            x[4] = 0.0
+
+
+@_jit
+def _step_one(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> None:
+    """``n`` RK4 sub-steps of length ``h`` in place, each followed by the projection."""
+    k1 = np.empty(5)
+    k2 = np.empty(5)
+    k3 = np.empty(5)
+    k4 = np.empty(5)
+    tmp = np.empty(5)
+    for _ in range(n):
+        _rhs(x, u, p, k1)
+        for j in range(5):
+            tmp[j] = x[j] + 0.5 * h * k1[j]
+        _rhs(tmp, u, p, k2)
+        for j in range(5):
+            tmp[j] = x[j] + 0.5 * h * k2[j]
+        _rhs(tmp, u, p, k3)
+        for j in range(5):
+            tmp[j] = x[j] + h * k3[j]
+        _rhs(tmp, u, p, k4)
+        w_sw_old = x[1]
+        w_m_old = x[4]
+        for j in range(5):
+            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        _project(x, w_sw_old, w_m_old, u, p)
+
+
+def _integrate_kernel(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> None:
+    shared = p.shape[0] == 1
+    for b in numba.prange(x.shape[0]):
+        _step_one(x[b], u[b], p[0] if shared else p[b], h, n)
+
+
+def _derivatives_kernel(x: FloatArray, u: FloatArray, p: FloatArray, out: FloatArray) -> None:
+    shared = p.shape[0] == 1
+    for b in numba.prange(x.shape[0]):
+        _rhs(x[b], u[b], p[0] if shared else p[b], out[b])
+
+
+def _torques_kernel(x: FloatArray, u: FloatArray, p: FloatArray, out: FloatArray) -> None:
+    shared = p.shape[0] == 1
+    for b in range(x.shape[0]):
+        out[b, 0], out[b, 1] = _torques(x[b], u[b], p[0] if shared else p[b])
+
+
+# One source, two compilations: threads only pay off for large batches.
+_integrate_serial = numba.njit(cache=True, nogil=True)(_integrate_kernel)
+_integrate_parallel = numba.njit(cache=True, nogil=True, parallel=True)(_integrate_kernel)
+_derivatives_serial = numba.njit(cache=True, nogil=True)(_derivatives_kernel)
+_torques_serial = numba.njit(cache=True, nogil=True)(_torques_kernel)
+_PARALLEL_MIN_BATCH = 512
+
+
+def as_param_array(params: PlantParams | npt.ArrayLike | None, batch: int | None = None) -> FloatArray:
+    """Coefficient rows of shape ``(1 or batch, N_PARAMS)`` from a ``PlantParams`` or an array."""
+    if params is None:
+        params = PlantParams()
+    if isinstance(params, PlantParams):
+        arr = params.to_array()[None, :]
+    else:
+        arr = np.asarray(params, dtype=np.float64)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != N_PARAMS:
+            raise ValueError(f"parameter array must have shape (N_PARAMS,) or (batch, {N_PARAMS}), got {arr.shape}")
+    if batch is not None and arr.shape[0] not in (1, batch):
+        raise ValueError(f"parameter rows ({arr.shape[0]}) do not match the batch ({batch})")
+    return np.ascontiguousarray(arr)
+
+
+def _prepare(x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None):
+    xa = np.asarray(x, dtype=np.float64)
+    ua = np.asarray(u, dtype=np.float64)
+    scalar = xa.ndim == 1
+    xb = np.array(np.atleast_2d(xa), dtype=np.float64, order="C", copy=True)
+    if xb.ndim != 2 or xb.shape[1] != State.SIZE:
+        raise ValueError(f"state must have shape (5,) or (batch, 5), got {xa.shape}")
+    ub = np.atleast_2d(ua)
+    if ub.ndim != 2 or ub.shape[1] != Input.SIZE:
+        raise ValueError(f"input must have shape (2,) or (batch, 2) as [voltage, load_torque], got {ua.shape}")
+    ub = np.ascontiguousarray(np.broadcast_to(ub, (xb.shape[0], Input.SIZE)), dtype=np.float64)
+    pb = as_param_array(params, xb.shape[0])
+    return xb, ub, pb, scalar
+
+
+def derivatives(
+    x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None
+) -> FloatArray:
+    """dx/dt = f(x, u; p), eqs (26)-(30) with stick-slip friction, the stop and the current limit.
+
+    Args:
+        x: state, shape ``(5,)`` or ``(batch, 5)``, SI units (see :class:`State`).
+        u: input ``[E, T_L]`` in V and N m, shape ``(2,)`` or ``(batch, 2)``.
+        params: a :class:`PlantParams`, one coefficient row, or one row per batch element.
+
+    Returns:
+        The time derivative, the same shape as ``x``.
+    """
+    xb, ub, pb, scalar = _prepare(x, u, params)
+    out = np.empty_like(xb)
+    _derivatives_serial(xb, ub, pb, out)
+    return out[0] if scalar else out
+
+
+def drive_torques(
+    x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None
+) -> FloatArray:
+    """Non-Coulomb torques ``[T_sw, T_m]`` [N m] on the swashplate and motor shafts (eqs 27, 30)."""
+    xb, ub, pb, scalar = _prepare(x, u, params)
+    out = np.empty((xb.shape[0], 2))
+    _torques_serial(xb, ub, pb, out)
+    return out[0] if scalar else out
+
+
+def integrate(
+    x: npt.ArrayLike,
+    u: npt.ArrayLike,
+    params: PlantParams | npt.ArrayLike | None = None,
+    dt: float = 5e-3,
+    substeps: int | None = None,
+) -> FloatArray:
+    """Advance the plant by ``dt`` with the input held, by fixed-step RK4 with projection.
+
+    The hand-written integrator (rather than ``scipy.integrate``) is deliberate: it is the hot
+    path of every env step, it must handle stick-slip and the stop as projections between
+    sub-steps, and it must run thousands of plants at once.
+
+    Args:
+        x: state, shape ``(5,)`` or ``(batch, 5)``.
+        u: input ``[E, T_L]``, held constant over ``dt``; ``(2,)`` or ``(batch, 2)``.
+        params: a :class:`PlantParams`, one coefficient row, or one row per batch element.
+        dt: interval [s].
+        substeps: number of RK4 sub-steps; default ``ceil(dt / DEFAULT_SUBSTEP)``.
+
+    Returns:
+        The state after ``dt``; a new array, the same shape as ``x``.
+    """
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+    if substeps is None:
+        substeps = max(1, math.ceil(dt / DEFAULT_SUBSTEP - 1e-9))
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    xb, ub, pb, scalar = _prepare(x, u, params)
+    kernel = _integrate_parallel if xb.shape[0] >= _PARALLEL_MIN_BATCH else _integrate_serial
+    kernel(xb, ub, pb, dt / int(substeps), int(substeps))
+    return xb[0] if scalar else xb
+
+
+def integrate_inplace(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, substeps: int) -> None:
+    """Fast path for the envs: arrays already C-contiguous float64 of shapes (B,5), (B,2), (1|B,NP)."""
+    kernel = _integrate_parallel if x.shape[0] >= _PARALLEL_MIN_BATCH else _integrate_serial
+    kernel(x, u, p, dt / substeps, substeps)

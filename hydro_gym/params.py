@@ -1,0 +1,295 @@
+"""Plant parameters of the hydraulic speed drive (Humaidi & Olewi, 2009), in SI units.
+
+Every field states its unit and where its default comes from:
+
+* ``Table 1``: the paper's Appendix I parameter table;
+* ``listing``: the paper's Appendix II s-function listing;
+* ``corrected``: Table 1 printed a value inconsistent with the rest of the model, and the
+  listing's value is used instead (see ``docs/MODEL.md``, section "Discrepancies").
+
+Variants are made with :func:`dataclasses.replace`, never by mutation::
+
+    from dataclasses import replace
+    hot_oil = replace(PlantParams(), bulk_modulus=1.0e9)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["PlantParams", "P", "N_PARAMS"]
+
+
+class P:
+    """Column indices of the flat coefficient vector that the dynamics kernel reads.
+
+    The kernel takes plain float arrays (so that each environment of a vector env can carry
+    its own randomised plant); :meth:`PlantParams.to_array` builds one row.
+    """
+
+    R = 0  # armature resistance [ohm]
+    L = 1  # armature inductance [H]
+    KT = 2  # torque constant [N m / A]
+    KB = 3  # back-EMF constant [V s / rad]
+    J = 4  # Jd + Jsw, inertia on the swashplate shaft [kg m^2]
+    B = 5  # Bd + Bsw, viscous damping on the swashplate shaft [N m s / rad]
+    TC_SW = 6  # Tds + Tdc + Tswc, Coulomb friction on the swashplate shaft [N m]
+    KP1 = 7  # pressure torque constant [N m / Pa]
+    KP2 = 8  # pressure torque constant [N m / (Pa rad)]
+    S1 = 9  # barrel torque constant [N m]
+    S2 = 10  # barrel torque constant [N m / rad]
+    KFLOW = 11  # pump flow coefficient Kp = w_rp N Ap Rp / pi [m^3 / s]
+    BETA = 12  # bulk modulus [Pa]
+    VT = 13  # total compressed volume Vp + Vm [m^3]
+    CT = 14  # total leakage Clp + Clm [m^3 / (s Pa)]
+    DM = 15  # motor displacement [m^3 / rad]
+    JM = 16  # motor + load inertia [kg m^2]
+    BM = 17  # motor viscous damping [N m s / rad]
+    TMC = 18  # motor Coulomb friction [N m]
+    THETA_MAX = 19  # swashplate stop [rad]
+    I_MAX = 20  # drive current limit [A] (inf: no limit, as in the paper)
+    OMEGA_EPS = 21  # Karnopp stick window [rad/s]
+
+
+N_PARAMS = 22
+
+
+def _positive(value: float) -> bool:
+    return math.isfinite(value) and value > 0.0
+
+
+def _non_negative(value: float) -> bool:
+    return math.isfinite(value) and value >= 0.0
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Physical parameters of the DC-motor-driven swashplate pump and hydraulic motor.
+
+    Defaults are the paper's Appendix II listing, which is self-consistent; where Table 1
+    disagrees, ``docs/MODEL.md`` explains the choice. Construction validates every field and
+    raises :class:`ValueError` naming the offending field.
+    """
+
+    # --- DC motor (eqs 1-5) ---
+    resistance_ohm: float = 4.83  # R, Table 1 and listing
+    inductance_h: float = 0.0332  # L, Table 1 and listing
+    torque_constant_nm_per_a: float = 2.27  # Kt, Table 1 and listing
+    back_emf_v_s_per_rad: float = 2.27  # Kb, Table 1 and listing
+    motor_rotor_inertia_kg_m2: float = 1.4e-3  # Jd, Table 1 and listing
+    motor_viscous_nm_s_per_rad: float = 1.43e-3  # Bd, listing (Table 1 prints 1.43: corrected)
+    motor_static_friction_nm: float = 0.0  # Tds, listing
+    motor_coulomb_friction_nm: float = 0.0  # Tdc, listing
+    # --- swashplate (eqs 7-13) ---
+    swash_inertia_kg_m2: float = 1.06e-3  # Jsw, Table 1 and listing
+    swash_viscous_nm_s_per_rad: float = 0.28  # Bsw, Table 1 and listing
+    swash_coulomb_friction_nm: float = 0.36  # Tswc, listing (absent from Table 1)
+    pressure_torque_k1_nm_per_pa: float = 7.46e-7  # Kp1, listing (absent from Table 1)
+    pressure_torque_k2_nm_per_pa_rad: float = 8.3e-7  # Kp2, listing (absent from Table 1)
+    barrel_torque_s1_nm: float = 0.096  # S1, listing (absent from Table 1)
+    barrel_torque_s2_nm_per_rad: float = 2.36  # S2, listing (absent from Table 1)
+    swash_stop_deg: float = 15.0  # +-15 deg stop: text, Fig 7 and listing (0.2618 rad)
+    # --- pump flow (eqs 14-18) ---
+    pump_speed_rad_s: float = 183.3  # w_rp, Table 1 and listing
+    n_pistons: int = 9  # N, Table 1 and listing
+    piston_area_m2: float = 83.5e-6  # Ap, listing (Table 1 prints 83.5e-4: corrected)
+    pitch_radius_m: float = 0.0224  # Rp, Table 1 and listing
+    pump_volume_m3: float = 3e-5  # Vp, Table 1 and listing
+    pump_leakage_m3_per_s_pa: float = 4.3e-13  # Clp, Table 1 (C_tp) and listing
+    # --- fluid ---
+    bulk_modulus_pa: float = 1.45e9  # beta_e, Table 1 and listing
+    # --- hydraulic motor (eqs 19-23) ---
+    motor_displacement_m3_per_rad: float = 2.38e-6  # Dm, Table 1 and listing
+    motor_inertia_kg_m2: float = 0.0016  # Jm, Table 1 and listing
+    motor_leakage_m3_per_s_pa: float = 2e-13  # Clm (Table 1's C_tm), Table 1 and listing
+    motor_damping_nm_s_per_rad: float = 0.044  # Bm, Table 1 and listing
+    motor_friction_nm: float = 2.14  # Tmc (Table 1's T_fm), Table 1 and listing
+    motor_volume_m3: float = 2.4e-4  # Vm, Table 1 and listing
+    # --- drive and numerics (not in the paper) ---
+    max_current_a: float = math.inf  # drive current limit; inf = paper's ideal voltage source
+    stick_window_rad_s: float = 1e-6  # Karnopp zero-velocity window, see docs/MODEL.md
+    _cache: dict[str, object] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    _POSITIVE = (
+        "resistance_ohm",
+        "inductance_h",
+        "torque_constant_nm_per_a",
+        "back_emf_v_s_per_rad",
+        "swash_inertia_kg_m2",
+        "pump_speed_rad_s",
+        "piston_area_m2",
+        "pitch_radius_m",
+        "pump_volume_m3",
+        "bulk_modulus_pa",
+        "motor_displacement_m3_per_rad",
+        "motor_inertia_kg_m2",
+        "motor_volume_m3",
+        "stick_window_rad_s",
+    )
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ``ValueError`` naming the first bad one."""
+        for f in dataclasses.fields(self):
+            if f.name.startswith("_"):
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ValueError(f"PlantParams.{f.name} must be a real number, got {value!r}")
+            value = float(value)
+            if math.isnan(value) or (math.isinf(value) and f.name != "max_current_a"):
+                raise ValueError(f"PlantParams.{f.name} must be finite, got {value!r}")
+            if f.name in self._POSITIVE and not _positive(value):
+                raise ValueError(f"PlantParams.{f.name} must be positive, got {value!r}")
+            if f.name not in self._POSITIVE and f.name != "max_current_a" and not _non_negative(value):
+                raise ValueError(f"PlantParams.{f.name} must be non-negative, got {value!r}")
+        if self.motor_rotor_inertia_kg_m2 < 0.0:
+            raise ValueError("PlantParams.motor_rotor_inertia_kg_m2 must be non-negative")
+        if not (self.max_current_a > 0.0):
+            raise ValueError(f"PlantParams.max_current_a must be positive, got {self.max_current_a!r}")
+        if not (0.0 < self.swash_stop_deg < 80.0):
+            raise ValueError(
+                f"PlantParams.swash_stop_deg must lie in (0, 80) deg for tan(theta) flow, got {self.swash_stop_deg!r}"
+            )
+        if int(self.n_pistons) != self.n_pistons or self.n_pistons < 1:
+            raise ValueError(f"PlantParams.n_pistons must be a positive integer, got {self.n_pistons!r}")
+
+    # ---- derived quantities (paper symbols) ----
+    @property
+    def swash_stop_rad(self) -> float:
+        """The swashplate stop theta_max [rad]."""
+        return math.radians(self.swash_stop_deg)
+
+    @property
+    def shaft_inertia(self) -> float:
+        """Jd + Jsw [kg m^2], the inertia in eq (27)."""
+        return self.motor_rotor_inertia_kg_m2 + self.swash_inertia_kg_m2
+
+    @property
+    def shaft_damping(self) -> float:
+        """Bd + Bsw [N m s/rad], the damping in eq (27)."""
+        return self.motor_viscous_nm_s_per_rad + self.swash_viscous_nm_s_per_rad
+
+    @property
+    def shaft_coulomb(self) -> float:
+        """Tds + Tdc + Tswc [N m], the Coulomb friction in eq (27)."""
+        return self.motor_static_friction_nm + self.motor_coulomb_friction_nm + self.swash_coulomb_friction_nm
+
+    @property
+    def flow_coefficient(self) -> float:
+        """Kp = w_rp N Ap Rp / pi [m^3/s], eq (25)."""
+        return self.pump_speed_rad_s * self.n_pistons * self.piston_area_m2 * self.pitch_radius_m / math.pi
+
+    @property
+    def total_volume(self) -> float:
+        """Vt = Vp + Vm [m^3], eq (25)."""
+        return self.pump_volume_m3 + self.motor_volume_m3
+
+    @property
+    def total_leakage(self) -> float:
+        """Ct = Clp + Clm [m^3/(s Pa)], eq (25)."""
+        return self.pump_leakage_m3_per_s_pa + self.motor_leakage_m3_per_s_pa
+
+    @property
+    def max_pump_displacement(self) -> float:
+        """Pump displacement at the stop, N Ap Rp tan(theta_max) / pi [m^3/rad], eq (14)."""
+        return self.n_pistons * self.piston_area_m2 * self.pitch_radius_m * math.tan(self.swash_stop_rad) / math.pi
+
+    @property
+    def breakaway_pressure(self) -> float:
+        """Tmc / Dm [Pa]: the pressure at which the motor breaks away from rest."""
+        return self.motor_friction_nm / self.motor_displacement_m3_per_rad
+
+    @property
+    def hydraulic_natural_frequency(self) -> float:
+        """sqrt(beta Dm^2 / (Vt Jm)) [rad/s]: the pressure/motor-inertia mode."""
+        return math.sqrt(
+            self.bulk_modulus_pa * self.motor_displacement_m3_per_rad**2 / (self.total_volume * self.motor_inertia_kg_m2)
+        )
+
+    @property
+    def electrical_time_constant(self) -> float:
+        """L / R [s]."""
+        return self.inductance_h / self.resistance_ohm
+
+    def steady_state(self, voltage: float, load_torque: float = 0.0) -> npt.NDArray[np.float64]:
+        """Analytic steady state for a constant voltage that holds the swashplate on its stop.
+
+        At the stop the swashplate is still, so the current is E/R (eq 26), the flow is
+        Kp tan(theta_max) and eqs (29)-(30) are linear in (P, w_m) once the motor slips.
+        Raises ``ValueError`` if the motor would not break away (|Dm P| below Tmc + |T_L|),
+        or if the voltage is too small to hold the swashplate on the stop.
+        """
+        from hydro_gym.dynamics import State
+
+        sign = math.copysign(1.0, voltage) if voltage != 0.0 else 0.0
+        if sign == 0.0:
+            raise ValueError("steady_state needs a non-zero voltage")
+        theta = sign * self.swash_stop_rad
+        q = self.flow_coefficient * math.tan(theta)
+        dm, bm, ct = self.motor_displacement_m3_per_rad, self.motor_damping_nm_s_per_rad, self.total_leakage
+        # Motor slips in the direction of the flow: Dm P = Bm w + sign Tmc + T_L, Dm w + Ct P = q.
+        tm = sign * self.motor_friction_nm + load_torque
+        a = np.array([[ct, dm], [dm, -bm]])
+        pressure, omega = np.linalg.solve(a, np.array([q, tm]))
+        if np.sign(omega) != sign:
+            raise ValueError("the load stalls the motor; no slipping steady state")
+        current = voltage / self.resistance_ohm
+        if self.max_current_a < abs(current):
+            current = sign * self.max_current_a
+        # The stop only holds if the net torque pushes the swashplate outward.
+        t_drive = (
+            self.torque_constant_nm_per_a * current
+            - self.barrel_torque_s1_nm
+            - self.barrel_torque_s2_nm_per_rad * theta
+            - self.pressure_torque_k2_nm_per_pa_rad * pressure * theta
+            + self.pressure_torque_k1_nm_per_pa * pressure
+        )
+        if sign * t_drive <= 0.0:
+            raise ValueError("the voltage is too small to hold the swashplate on its stop")
+        x = np.zeros(5)
+        x[State.CURRENT] = current
+        x[State.SWASH_ANGLE] = theta
+        x[State.PRESSURE] = pressure
+        x[State.MOTOR_SPEED] = omega
+        return x
+
+    def to_array(self) -> npt.NDArray[np.float64]:
+        """Flat coefficient vector (layout :class:`P`) read by the dynamics kernel."""
+        cached = self._cache.get("array")
+        if cached is None:
+            a = np.empty(N_PARAMS, dtype=np.float64)
+            a[P.R] = self.resistance_ohm
+            a[P.L] = self.inductance_h
+            a[P.KT] = self.torque_constant_nm_per_a
+            a[P.KB] = self.back_emf_v_s_per_rad
+            a[P.J] = self.shaft_inertia
+            a[P.B] = self.shaft_damping
+            a[P.TC_SW] = self.shaft_coulomb
+            a[P.KP1] = self.pressure_torque_k1_nm_per_pa
+            a[P.KP2] = self.pressure_torque_k2_nm_per_pa_rad
+            a[P.S1] = self.barrel_torque_s1_nm
+            a[P.S2] = self.barrel_torque_s2_nm_per_rad
+            a[P.KFLOW] = self.flow_coefficient
+            a[P.BETA] = self.bulk_modulus_pa
+            a[P.VT] = self.total_volume
+            a[P.CT] = self.total_leakage
+            a[P.DM] = self.motor_displacement_m3_per_rad
+            a[P.JM] = self.motor_inertia_kg_m2
+            a[P.BM] = self.motor_damping_nm_s_per_rad
+            a[P.TMC] = self.motor_friction_nm
+            a[P.THETA_MAX] = self.swash_stop_rad
+            a[P.I_MAX] = self.max_current_a
+            a[P.OMEGA_EPS] = self.stick_window_rad_s
+            a.setflags(write=False)
+            self._cache["array"] = a
+            cached = a
+        return cached  # type: ignore[return-value]
+
+    def to_dict(self) -> dict[str, float]:
+        """The public fields as a JSON-ready dict."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if not f.name.startswith("_")}
