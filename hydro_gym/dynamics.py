@@ -116,32 +116,26 @@ def _slip_accel(omega: float, t_drive: float, t_c: float, inertia: float, eps: f
 
 
 @_jit
-def _torques(x: FloatArray, u: FloatArray, p: FloatArray) -> tuple[float, float]:
+def _torques(
+    i: float, w_sw: float, th: float, pp: float, w_m: float, t_load: float, p: FloatArray
+) -> tuple[float, float]:
     """Non-Coulomb torques on the swashplate shaft (eq 27) and the motor shaft (eq 30)."""
-    i = x[0]
-    w_sw = x[1]
-    th = x[2]
-    pp = x[3]
-    w_m = x[4]
     t_sw = p[_KT] * i - p[_B] * w_sw - p[_S1] - p[_S2] * th - p[_KP2] * pp * th + p[_KP1] * pp
-    t_m = p[_DM] * pp - p[_BM] * w_m - u[1]
+    t_m = p[_DM] * pp - p[_BM] * w_m - t_load
     return t_sw, t_m
 
 
 @_jit
-def _rhs(x: FloatArray, u: FloatArray, p: FloatArray, dx: FloatArray) -> None:
+def _rhs(
+    i: float, w_sw: float, th: float, pp: float, w_m: float, e: float, t_load: float, p: FloatArray
+) -> tuple[float, float, float, float, float]:
     """Eqs (26)-(30) with stick-slip, the stop and the current limit, for one plant."""
-    i = x[0]
-    w_sw = x[1]
-    th = x[2]
-    pp = x[3]
-    w_m = x[4]
     # eq (26): armature circuit.
-    di = (u[0] - p[_R] * i - p[_KB] * w_sw) / p[_L]
+    di = (e - p[_R] * i - p[_KB] * w_sw) / p[_L]
     i_max = p[_I_MAX]
     if (i >= i_max and di > 0.0) or (i <= -i_max and di < 0.0):
         di = 0.0  # the drive holds the current at its limit
-    t_sw, t_m = _torques(x, u, p)
+    t_sw, t_m = _torques(i, w_sw, th, pp, w_m, t_load, p)
     eps = p[_OMEGA_EPS]
     # eq (27): swashplate torque balance.
     dw_sw = _slip_accel(w_sw, t_sw, p[_TC_SW], p[_J], eps)
@@ -162,65 +156,63 @@ def _rhs(x: FloatArray, u: FloatArray, p: FloatArray, dx: FloatArray) -> None:
     dp = p[_BETA] / p[_VT] * (p[_KFLOW] * math.tan(th) - p[_DM] * w_m - p[_CT] * pp)
     # eq (30): motor torque balance.
     dw_m = _slip_accel(w_m, t_m, p[_TMC], p[_JM], eps)
-    dx[0] = di
-    dx[1] = dw_sw
-    dx[2] = dth
-    dx[3] = dp
-    dx[4] = dw_m
-
-
-@_jit
-def _project(x: FloatArray, w_sw_old: float, w_m_old: float, u: FloatArray, p: FloatArray) -> None:
-    """After a sub-step: current limit, the stop, and sticking of bodies that crossed zero speed."""
-    i_max = p[_I_MAX]
-    if x[0] > i_max:
-        x[0] = i_max
-    elif x[0] < -i_max:
-        x[0] = -i_max
-    th_max = p[_THETA_MAX]
-    if x[2] >= th_max:
-        x[2] = th_max
-        if x[1] > 0.0:
-            x[1] = 0.0  # the stop absorbs the swashplate's momentum
-    elif x[2] <= -th_max:
-        x[2] = -th_max
-        if x[1] < 0.0:
-            x[1] = 0.0
-    eps = p[_OMEGA_EPS]
-    sw_cross = w_sw_old * x[1] < 0.0 or abs(x[1]) <= eps
-    m_cross = w_m_old * x[4] < 0.0 or abs(x[4]) <= eps
-    if sw_cross or m_cross:
-        t_sw, t_m = _torques(x, u, p)
-        if sw_cross and abs(t_sw - p[_B] * (-x[1])) <= p[_TC_SW]:
-            x[1] = 0.0
-        if m_cross and abs(t_m - p[_BM] * (-x[4])) <= p[_TMC]:
-            x[4] = 0.0
+    return di, dw_sw, dth, dp, dw_m
 
 
 @_jit
 def _step_one(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> None:
-    """``n`` RK4 sub-steps of length ``h`` in place, each followed by the projection."""
-    k1 = np.empty(5)
-    k2 = np.empty(5)
-    k3 = np.empty(5)
-    k4 = np.empty(5)
-    tmp = np.empty(5)
+    """``n`` RK4 sub-steps of length ``h`` on one plant, in place, each followed by the projection.
+
+    After each sub-step: the current limit, the stop (an angle past it is put back and an outward
+    speed absorbed), and sticking of a body whose speed crossed zero while the torques other than
+    Coulomb friction stay below breakaway.
+    """
+    i, w_sw, th, pp, w_m = x[0], x[1], x[2], x[3], x[4]
+    e, t_load = u[0], u[1]
+    i_max = p[_I_MAX]
+    th_max = p[_THETA_MAX]
+    eps = p[_OMEGA_EPS]
+    hh = 0.5 * h
+    h6 = h / 6.0
     for _ in range(n):
-        _rhs(x, u, p, k1)
-        for j in range(5):
-            tmp[j] = x[j] + 0.5 * h * k1[j]
-        _rhs(tmp, u, p, k2)
-        for j in range(5):
-            tmp[j] = x[j] + 0.5 * h * k2[j]
-        _rhs(tmp, u, p, k3)
-        for j in range(5):
-            tmp[j] = x[j] + h * k3[j]
-        _rhs(tmp, u, p, k4)
-        w_sw_old = x[1]
-        w_m_old = x[4]
-        for j in range(5):
-            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        _project(x, w_sw_old, w_m_old, u, p)
+        a0, a1, a2, a3, a4 = _rhs(i, w_sw, th, pp, w_m, e, t_load, p)
+        b0, b1, b2, b3, b4 = _rhs(i + hh * a0, w_sw + hh * a1, th + hh * a2, pp + hh * a3, w_m + hh * a4, e, t_load, p)
+        c0, c1, c2, c3, c4 = _rhs(i + hh * b0, w_sw + hh * b1, th + hh * b2, pp + hh * b3, w_m + hh * b4, e, t_load, p)
+        d0, d1, d2, d3, d4 = _rhs(i + h * c0, w_sw + h * c1, th + h * c2, pp + h * c3, w_m + h * c4, e, t_load, p)
+        w_sw_old = w_sw
+        w_m_old = w_m
+        i += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        w_sw += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        th += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        pp += h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        w_m += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        # Projection.
+        if i > i_max:
+            i = i_max
+        elif i < -i_max:
+            i = -i_max
+        if th >= th_max:
+            th = th_max
+            if w_sw > 0.0:
+                w_sw = 0.0  # the stop absorbs the swashplate's momentum
+        elif th <= -th_max:
+            th = -th_max
+            if w_sw < 0.0:
+                w_sw = 0.0
+        sw_cross = w_sw_old * w_sw < 0.0 or abs(w_sw) <= eps
+        m_cross = w_m_old * w_m < 0.0 or abs(w_m) <= eps
+        if sw_cross or m_cross:
+            # Torques at rest (viscous terms vanish): below breakaway the body stops and sticks.
+            t_sw, t_m = _torques(i, 0.0, th, pp, 0.0, t_load, p)
+            if sw_cross and abs(t_sw) <= p[_TC_SW]:
+                w_sw = 0.0
+            if m_cross and abs(t_m) <= p[_TMC]:
+                w_m = 0.0
+    x[0] = i
+    x[1] = w_sw
+    x[2] = th
+    x[3] = pp
+    x[4] = w_m
 
 
 def _integrate_kernel(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> None:
@@ -232,13 +224,15 @@ def _integrate_kernel(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: 
 def _derivatives_kernel(x: FloatArray, u: FloatArray, p: FloatArray, out: FloatArray) -> None:
     shared = p.shape[0] == 1
     for b in numba.prange(x.shape[0]):
-        _rhs(x[b], u[b], p[0] if shared else p[b], out[b])
+        r = _rhs(x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], u[b, 0], u[b, 1], p[0] if shared else p[b])
+        for j in range(5):
+            out[b, j] = r[j]
 
 
 def _torques_kernel(x: FloatArray, u: FloatArray, p: FloatArray, out: FloatArray) -> None:
     shared = p.shape[0] == 1
     for b in range(x.shape[0]):
-        out[b, 0], out[b, 1] = _torques(x[b], u[b], p[0] if shared else p[b])
+        out[b, 0], out[b, 1] = _torques(x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], u[b, 1], p[0] if shared else p[b])
 
 
 # One source, two compilations: threads only pay off for large batches.

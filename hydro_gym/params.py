@@ -207,9 +207,8 @@ class PlantParams:
     @property
     def hydraulic_natural_frequency(self) -> float:
         """sqrt(beta Dm^2 / (Vt Jm)) [rad/s]: the pressure/motor-inertia mode."""
-        return math.sqrt(
-            self.bulk_modulus_pa * self.motor_displacement_m3_per_rad**2 / (self.total_volume * self.motor_inertia_kg_m2)
-        )
+        stiffness = self.bulk_modulus_pa * self.motor_displacement_m3_per_rad**2 / self.total_volume
+        return math.sqrt(stiffness / self.motor_inertia_kg_m2)
 
     @property
     def electrical_time_constant(self) -> float:

@@ -65,7 +65,7 @@ def simulate(
     x = np.zeros(State.SIZE) if x0 is None else np.array(x0, dtype=np.float64)
     if x.shape != (State.SIZE,) or not np.all(np.isfinite(x)):
         raise ValueError(f"x0 must be 5 finite numbers, got {x0!r}")
-    t = np.arange(n + 1) * dt
+    t = np.arange(n + 1, dtype=np.float64) * dt
     states = np.empty((n + 1, State.SIZE))
     u_log = np.empty((n + 1, 2))
     states[0] = x
@@ -78,7 +78,7 @@ def simulate(
         x = integrate(x, u, p, dt=dt, substeps=substeps)
         states[k + 1] = x
     u_log[n] = u_log[n - 1] if n > 0 else [volt(0.0), load(0.0)]
-    out = {"time": t}
+    out: dict[str, npt.NDArray[np.float64]] = {"time": t}
     for j, name in enumerate(STATE_NAMES):
         out[name] = states[:, j]
     out["voltage"] = u_log[:, 0]
