@@ -73,7 +73,8 @@ class Input:
 STATE_NAMES = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
 STATE_UNITS = ("A", "rad/s", "rad", "Pa", "rad/s")
 
-#: Default integration sub-step [s]. RK4 at 1.25 ms is accurate to about 1e-4 relative
+#: Default integration sub-step [s]. RK4 at 1.25 ms with the stop impact located is accurate to
+#: 3e-3 of each state's range or better on stop impacts and reversals, 1e-5 on smooth segments
 #: (see docs/MODEL.md, "Integrator accuracy"); the fastest plant mode is |lambda| ~ 330 rad/s,
 #: so |lambda h| ~ 0.4, far inside RK4's stability limit of 2.8.
 DEFAULT_SUBSTEP = 1.25e-3
@@ -94,6 +95,7 @@ _KP2 = P.KP2
 _KT = P.KT
 _L = P.L
 _OMEGA_EPS = P.OMEGA_EPS
+_ODD = P.ODD_REVERSAL
 _R = P.R
 _S1 = P.S1
 _S2 = P.S2
@@ -120,7 +122,16 @@ def _torques(
     i: float, w_sw: float, th: float, pp: float, w_m: float, t_load: float, p: FloatArray
 ) -> tuple[float, float]:
     """Non-Coulomb torques on the swashplate shaft (eq 27) and the motor shaft (eq 30)."""
-    t_sw = p[_KT] * i - p[_B] * w_sw - p[_S1] - p[_S2] * th - p[_KP2] * pp * th + p[_KP1] * pp
+    if p[_ODD] > 0.5:
+        # Odd extension of the paper's one-quadrant eqs (9)-(10) to reversal: the barrel torque S1
+        # acts against the stroke and the Kp2 term scales with the pressure's magnitude, so the
+        # drive under (-x, -u) is exactly the mirror image of (x, u).
+        s1 = p[_S1] * ((th > 0.0) - (th < 0.0))
+        kp2 = p[_KP2] * abs(pp) * th
+    else:
+        s1 = p[_S1]  # eqs (9)-(10) as printed
+        kp2 = p[_KP2] * pp * th
+    t_sw = p[_KT] * i - p[_B] * w_sw - s1 - p[_S2] * th - kp2 + p[_KP1] * pp
     t_m = p[_DM] * pp - p[_BM] * w_m - t_load
     return t_sw, t_m
 
@@ -160,54 +171,101 @@ def _rhs(
 
 
 @_jit
-def _step_one(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> None:
-    """``n`` RK4 sub-steps of length ``h`` on one plant, in place, each followed by the projection.
+def _rk4(
+    i: float, w_sw: float, th: float, pp: float, w_m: float, e: float, t_load: float, p: FloatArray, h: float
+) -> tuple[float, float, float, float, float]:
+    """One classical RK4 step of eqs (26)-(30), without projection."""
+    hh = 0.5 * h
+    a0, a1, a2, a3, a4 = _rhs(i, w_sw, th, pp, w_m, e, t_load, p)
+    b0, b1, b2, b3, b4 = _rhs(i + hh * a0, w_sw + hh * a1, th + hh * a2, pp + hh * a3, w_m + hh * a4, e, t_load, p)
+    c0, c1, c2, c3, c4 = _rhs(i + hh * b0, w_sw + hh * b1, th + hh * b2, pp + hh * b3, w_m + hh * b4, e, t_load, p)
+    d0, d1, d2, d3, d4 = _rhs(i + h * c0, w_sw + h * c1, th + h * c2, pp + h * c3, w_m + h * c4, e, t_load, p)
+    h6 = h / 6.0
+    return (
+        i + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+        w_sw + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+        th + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+        pp + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+        w_m + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4),
+    )
 
-    After each sub-step: the current limit, the stop (an angle past it is put back and an outward
-    speed absorbed), and sticking of a body whose speed crossed zero while the torques other than
-    Coulomb friction stay below breakaway.
-    """
-    i, w_sw, th, pp, w_m = x[0], x[1], x[2], x[3], x[4]
-    e, t_load = u[0], u[1]
+
+@_jit
+def _project(
+    i: float,
+    w_sw: float,
+    th: float,
+    pp: float,
+    w_m: float,
+    w_sw_old: float,
+    w_m_old: float,
+    t_load: float,
+    p: FloatArray,
+) -> tuple[float, float, float, float, float]:
+    """After a sub-step: the current limit, the stop, and sticking of bodies that crossed zero speed."""
     i_max = p[_I_MAX]
     th_max = p[_THETA_MAX]
     eps = p[_OMEGA_EPS]
-    hh = 0.5 * h
-    h6 = h / 6.0
+    if i > i_max:
+        i = i_max
+    elif i < -i_max:
+        i = -i_max
+    if th >= th_max:
+        th = th_max
+        if w_sw > 0.0:
+            w_sw = 0.0  # the stop absorbs the swashplate's momentum
+    elif th <= -th_max:
+        th = -th_max
+        if w_sw < 0.0:
+            w_sw = 0.0
+    sw_cross = w_sw_old * w_sw < 0.0 or abs(w_sw) <= eps
+    m_cross = w_m_old * w_m < 0.0 or abs(w_m) <= eps
+    if sw_cross or m_cross:
+        # Torques at rest (viscous terms vanish): below breakaway the body stops and sticks.
+        t_sw, t_m = _torques(i, 0.0, th, pp, 0.0, t_load, p)
+        if sw_cross and abs(t_sw) <= p[_TC_SW]:
+            w_sw = 0.0
+        if m_cross and abs(t_m) <= p[_TMC]:
+            w_m = 0.0
+    return i, w_sw, th, pp, w_m
+
+
+@_jit
+def _step_one(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> None:
+    """``n`` RK4 sub-steps of length ``h`` on one plant, in place, each followed by the projection.
+
+    A sub-step in which the swashplate reaches its stop is split at the impact time (from the
+    quadratic extrapolation of the angle), so that the back-EMF vanishes when the stop is hit
+    rather than up to one sub-step later: the event is located, not rounded to the grid.
+    """
+    i, w_sw, th, pp, w_m = x[0], x[1], x[2], x[3], x[4]
+    e, t_load = u[0], u[1]
+    th_max = p[_THETA_MAX]
     for _ in range(n):
-        a0, a1, a2, a3, a4 = _rhs(i, w_sw, th, pp, w_m, e, t_load, p)
-        b0, b1, b2, b3, b4 = _rhs(i + hh * a0, w_sw + hh * a1, th + hh * a2, pp + hh * a3, w_m + hh * a4, e, t_load, p)
-        c0, c1, c2, c3, c4 = _rhs(i + hh * b0, w_sw + hh * b1, th + hh * b2, pp + hh * b3, w_m + hh * b4, e, t_load, p)
-        d0, d1, d2, d3, d4 = _rhs(i + h * c0, w_sw + h * c1, th + h * c2, pp + h * c3, w_m + h * c4, e, t_load, p)
-        w_sw_old = w_sw
-        w_m_old = w_m
-        i += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
-        w_sw += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-        th += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-        pp += h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-        w_m += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
-        # Projection.
-        if i > i_max:
-            i = i_max
-        elif i < -i_max:
-            i = -i_max
-        if th >= th_max:
-            th = th_max
-            if w_sw > 0.0:
-                w_sw = 0.0  # the stop absorbs the swashplate's momentum
-        elif th <= -th_max:
-            th = -th_max
-            if w_sw < 0.0:
-                w_sw = 0.0
-        sw_cross = w_sw_old * w_sw < 0.0 or abs(w_sw) <= eps
-        m_cross = w_m_old * w_m < 0.0 or abs(w_m) <= eps
-        if sw_cross or m_cross:
-            # Torques at rest (viscous terms vanish): below breakaway the body stops and sticks.
-            t_sw, t_m = _torques(i, 0.0, th, pp, 0.0, t_load, p)
-            if sw_cross and abs(t_sw) <= p[_TC_SW]:
-                w_sw = 0.0
-            if m_cross and abs(t_m) <= p[_TMC]:
-                w_m = 0.0
+        h_left = h
+        # Impact time from the quadratic th + w t + a t^2 / 2 = +-th_max, where it can fall inside
+        # this sub-step (the swashplate within 0.05 rad of the stop it moves towards).
+        if w_sw != 0.0:
+            s = 1.0 if w_sw > 0.0 else -1.0
+            dist = th_max - s * th
+            if 0.0 < dist < 0.05:
+                acc = s * _rhs(i, w_sw, th, pp, w_m, e, t_load, p)[1]
+                v = abs(w_sw)
+                disc = v * v + 2.0 * acc * dist
+                if disc >= 0.0:
+                    t_hit = 2.0 * dist / (v + math.sqrt(disc))
+                    if t_hit < h:
+                        w_sw_old, w_m_old = w_sw, w_m
+                        i, w_sw, th, pp, w_m = _rk4(i, w_sw, th, pp, w_m, e, t_load, p, t_hit)
+                        # Commit to the located impact: the angle is put on the stop (an error of
+                        # O(jerk t^3), ~1e-6 rad) and the projection absorbs the speed, so the
+                        # rest of the sub-step already sees zero back-EMF.
+                        th = s * th_max
+                        i, w_sw, th, pp, w_m = _project(i, w_sw, th, pp, w_m, w_sw_old, w_m_old, t_load, p)
+                        h_left = h - t_hit
+        w_sw_old, w_m_old = w_sw, w_m
+        i, w_sw, th, pp, w_m = _rk4(i, w_sw, th, pp, w_m, e, t_load, p, h_left)
+        i, w_sw, th, pp, w_m = _project(i, w_sw, th, pp, w_m, w_sw_old, w_m_old, t_load, p)
     x[0] = i
     x[1] = w_sw
     x[2] = th
@@ -237,7 +295,9 @@ def _torques_kernel(x: FloatArray, u: FloatArray, p: FloatArray, out: FloatArray
 
 # One source, two compilations: threads only pay off for large batches.
 _integrate_serial = numba.njit(cache=True, nogil=True)(_integrate_kernel)
-_integrate_parallel = numba.njit(cache=True, nogil=True, parallel=True)(_integrate_kernel)
+# No disk cache for the threaded one: numba's cache cannot tell two compilations of one function
+# apart (numba issue #6845) and would hand the serial code to both.
+_integrate_parallel = numba.njit(cache=False, nogil=True, parallel=True)(_integrate_kernel)
 _derivatives_serial = numba.njit(cache=True, nogil=True)(_derivatives_kernel)
 _torques_serial = numba.njit(cache=True, nogil=True)(_torques_kernel)
 _PARALLEL_MIN_BATCH = 512
@@ -275,9 +335,7 @@ def _prepare(x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.Array
     return xb, ub, pb, scalar
 
 
-def derivatives(
-    x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None
-) -> FloatArray:
+def derivatives(x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None) -> FloatArray:
     """dx/dt = f(x, u; p), eqs (26)-(30) with stick-slip friction, the stop and the current limit.
 
     Args:
@@ -294,9 +352,7 @@ def derivatives(
     return out[0] if scalar else out
 
 
-def drive_torques(
-    x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None
-) -> FloatArray:
+def drive_torques(x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None) -> FloatArray:
     """Non-Coulomb torques ``[T_sw, T_m]`` [N m] on the swashplate and motor shafts (eqs 27, 30)."""
     xb, ub, pb, scalar = _prepare(x, u, params)
     out = np.empty((xb.shape[0], 2))

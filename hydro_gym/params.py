@@ -54,9 +54,10 @@ class P:
     THETA_MAX = 19  # swashplate stop [rad]
     I_MAX = 20  # drive current limit [A] (inf: no limit, as in the paper)
     OMEGA_EPS = 21  # Karnopp stick window [rad/s]
+    ODD_REVERSAL = 22  # 1.0: odd extension of eqs (9)-(10) to reversal; 0.0: as printed
 
 
-N_PARAMS = 22
+N_PARAMS = 23
 
 
 def _positive(value: float) -> bool:
@@ -113,6 +114,9 @@ class PlantParams:
     # --- drive and numerics (not in the paper) ---
     max_current_a: float = math.inf  # drive current limit; inf = paper's ideal voltage source
     stick_window_rad_s: float = 1e-6  # Karnopp zero-velocity window, see docs/MODEL.md
+    # True: S1 sgn(theta) and Kp2 |P| theta, the odd extension of eqs (9)-(10) that makes reversal
+    # exactly antisymmetric (identical to the paper for theta, P >= 0); False: eqs (9)-(10) as printed.
+    odd_reversal: bool = True
     _cache: dict[str, object] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     _POSITIVE = (
@@ -138,6 +142,10 @@ class PlantParams:
             if f.name.startswith("_"):
                 continue
             value = getattr(self, f.name)
+            if f.name == "odd_reversal":
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ValueError(f"PlantParams.odd_reversal must be a bool, got {value!r}")
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
                 raise ValueError(f"PlantParams.{f.name} must be a real number, got {value!r}")
             value = float(value)
@@ -223,7 +231,7 @@ class PlantParams:
         Raises ``ValueError`` if the motor would not break away (|Dm P| below Tmc + |T_L|),
         or if the voltage is too small to hold the swashplate on the stop.
         """
-        from hydro_gym.dynamics import State
+        from hydro_gym.dynamics import State, drive_torques
 
         sign = math.copysign(1.0, voltage) if voltage != 0.0 else 0.0
         if sign == 0.0:
@@ -240,21 +248,15 @@ class PlantParams:
         current = voltage / self.resistance_ohm
         if self.max_current_a < abs(current):
             current = sign * self.max_current_a
-        # The stop only holds if the net torque pushes the swashplate outward.
-        t_drive = (
-            self.torque_constant_nm_per_a * current
-            - self.barrel_torque_s1_nm
-            - self.barrel_torque_s2_nm_per_rad * theta
-            - self.pressure_torque_k2_nm_per_pa_rad * pressure * theta
-            + self.pressure_torque_k1_nm_per_pa * pressure
-        )
-        if sign * t_drive <= 0.0:
-            raise ValueError("the voltage is too small to hold the swashplate on its stop")
         x = np.zeros(5)
         x[State.CURRENT] = current
         x[State.SWASH_ANGLE] = theta
         x[State.PRESSURE] = pressure
         x[State.MOTOR_SPEED] = omega
+        # The stop only holds if the net torque pushes the swashplate outward.
+        t_sw = drive_torques(x, [voltage, load_torque], self)[0]
+        if sign * t_sw <= 0.0:
+            raise ValueError("the voltage is too small to hold the swashplate on its stop")
         return x
 
     def to_array(self) -> npt.NDArray[np.float64]:
@@ -284,6 +286,7 @@ class PlantParams:
             a[P.THETA_MAX] = self.swash_stop_rad
             a[P.I_MAX] = self.max_current_a
             a[P.OMEGA_EPS] = self.stick_window_rad_s
+            a[P.ODD_REVERSAL] = 1.0 if self.odd_reversal else 0.0
             a.setflags(write=False)
             self._cache["array"] = a
             cached = a
