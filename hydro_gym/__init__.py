@@ -14,3 +14,6 @@ __version__ = "0.1.0"
 __all__ = ["PlantParams", "State", "Input", "STATE_NAMES", "derivatives", "integrate", "simulate", "__version__"]
 
 from hydro_gym import _registration  # noqa: E402,F401  (registers the env ids)
+from hydro_gym.envs import make  # noqa: E402  (gymnasium.make with a TimeLimit matching episode_seconds / dt)
+
+__all__ += ["make"]

@@ -11,8 +11,19 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Obs", "OBS_NAMES", "OBS_SIZE", "OBS_BOUND", "SPEED_SCALE", "ANGLE_SCALE", "SWASH_SPEED_SCALE",
-           "PRESSURE_SCALE", "CURRENT_SCALE", "INTEGRAL_SCALE", "decode"]
+__all__ = [
+    "Obs",
+    "OBS_NAMES",
+    "OBS_SIZE",
+    "OBS_BOUND",
+    "SPEED_SCALE",
+    "ANGLE_SCALE",
+    "SWASH_SPEED_SCALE",
+    "PRESSURE_SCALE",
+    "CURRENT_SCALE",
+    "INTEGRAL_SCALE",
+    "decode",
+]
 
 
 class Obs:
@@ -29,8 +40,17 @@ class Obs:
     PREV_ACTION = 8  # previous normalised action in [-1, 1]
 
 
-OBS_NAMES = ("error", "reference", "motor_speed", "swash_angle", "swash_speed", "pressure", "current",
-             "error_integral", "prev_action")
+OBS_NAMES = (
+    "error",
+    "reference",
+    "motor_speed",
+    "swash_angle",
+    "swash_speed",
+    "pressure",
+    "current",
+    "error_integral",
+    "prev_action",
+)
 OBS_SIZE = 9
 #: Every entry is clipped to [-OBS_BOUND, OBS_BOUND], so the space has finite bounds.
 OBS_BOUND = 10.0

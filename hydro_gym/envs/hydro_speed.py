@@ -1,0 +1,278 @@
+"""HydroSpeed-v0: speed control of the Humaidi-Olewi (2009) pump-controlled hydraulic motor."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+
+from hydro_gym.envs.render import EpisodeHistory, HumanWindow, to_rgb_array
+from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE
+from hydro_gym.envs.tasks import TaskBatch, TaskConfig
+from hydro_gym.params import PlantParams
+
+__all__ = ["HydroSpeedEnv"]
+
+
+class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
+    r"""Drive a hydraulic motor to a reference speed by the voltage of the DC motor that sets the pump's swashplate.
+
+    ## Description
+
+    The plant of Humaidi & Olewi (2009), "Speed Control of Hydraulic Motor System with Swashplate
+    DC-Controlled Pump": a DC motor turns the swashplate of a variable-displacement axial-piston pump
+    (driven at a constant pump speed); the pump's flow, proportional to ``tan`` of the swashplate
+    angle, drives a fixed-displacement hydraulic motor. The swashplate swings both ways, so the
+    flow and the motor reverse. The state is the DC-motor current, the swashplate speed and angle,
+    the pump pressure and the hydraulic-motor speed (eqs 26-30), with Karnopp stick-slip friction
+    on both shafts, a +-15 deg swashplate stop and a drive current limit. The physics is in
+    :mod:`hydro_gym.dynamics`; this class only holds spaces, randomness and rendering.
+
+    The task is speed tracking: reach the reference fast with little overshoot (the paper's PID
+    specification), across reversals, load-torque pulses and a randomised plant.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``; out-of-range actions are clipped, NaN or infinite actions and
+    wrong shapes raise ``ValueError``.
+
+    | Num | Action            | Min | Max | Unit                          |
+    |-----|-------------------|-----|-----|-------------------------------|
+    | 0   | DC-motor voltage  | -1  | 1   | ``max_voltage`` V (24 V)      |
+
+    ## Observation Space
+
+    ``Box(-10, 10, (9,), float32)``; each entry is a physical value divided by its scale
+    (:mod:`hydro_gym.envs.spec`, decoded by :func:`hydro_gym.envs.spec.decode`) and clipped
+    to +-10.
+
+    | Num | Observation                          | Scale        | Unit  |
+    |-----|--------------------------------------|--------------|-------|
+    | 0   | speed error, reference - motor speed | 120          | rad/s |
+    | 1   | reference speed                      | 120          | rad/s |
+    | 2   | hydraulic-motor speed                | 120          | rad/s |
+    | 3   | swashplate angle                     | 0.2618 (15 deg) | rad |
+    | 4   | swashplate speed                     | 10           | rad/s |
+    | 5   | pump pressure                        | 5e6          | Pa    |
+    | 6   | DC-motor current                     | 3            | A     |
+    | 7   | time integral of the speed error     | 12           | rad   |
+    | 8   | previous (clipped) action            | 1            | -     |
+
+    The error integral is a rectangle-rule sum ``I += e dt`` of entry 0 after each step, held
+    within +-120 rad (where its observation clips); it and the previous action give a policy what
+    it needs to remove steady-state error under load.
+
+    ## Rewards
+
+    With ``e`` the speed error [rad/s] against the reference held during the step, ``d`` the
+    direction of travel (sign of the last reference change; at the start of an episode the sign of
+    reference minus initial speed), ``a`` the clipped action, ``a'`` the previous one and
+    ``S = 120`` rad/s:
+
+    ``r = -(w_error min(|e|/S, 2) + w_overshoot min(max(0, -d e)/S, 2) + w_action a^2 + w_action_change (a - a')^2)``
+
+    ``max(0, -d e)`` is the overshoot, the speed beyond the reference in the direction of travel;
+    it is penalised on top of the plain error term, so overshooting costs ``w_error + w_overshoot``
+    per unit and falling short costs ``w_error``. Every reward lies in
+    ``[-(2 w_error + 2 w_overshoot + w_action + 4 w_action_change), 0]`` (``[-4.05, 0]`` by default).
+
+    ## Starting State
+
+    Each reset draws, from ``self.np_random``:
+
+    * the plant: pump speed uniform in ``pump_speed_range`` and bulk modulus uniform in
+      ``bulk_modulus_range`` (domain randomisation; the nominal 183.3 rad/s and 1.45 GPa without);
+    * the reference: magnitude uniform in ``reference_range`` (20-80 rad/s: every plant in the
+      default ranges reaches 80 rad/s; the slowest pump, 150 rad/s, holds 89.3 rad/s at full
+      stroke against a 5 N m load, ``tests/test_env.py::test_default_references_are_reachable``),
+      random sign; with probability ``reference_change_prob`` a second, independent reference from a time
+      uniform in [0.3, 0.7] of the episode (half of them reversals);
+    * the load: with probability ``load_prob`` one rectangular load-torque pulse like the paper's
+      Fig 9, random sign, magnitude uniform in [0.2, 1] ``max_load_torque`` (5 N m), start uniform
+      in [0.2, 0.6] and width in [0.1, 0.3] of the episode;
+    * the initial state: at rest, or with probability ``moving_start_prob`` settled (an
+      equilibrium of the plant, held by its holding voltage, which is the previous action) at a
+      speed with random sign and magnitude uniform in ``reference_range``.
+
+    ``reset(options=...)`` fixes any of them for scripted evaluation: ``reference`` (rad/s, a
+    number or a callable of time [s]), ``load_torque`` (N m, a number or a callable of time),
+    ``initial_state`` (``[i, w_sw, theta, P, w_m]`` in SI; the previous action is then 0),
+    ``pump_speed`` (rad/s) and ``bulk_modulus`` (Pa). Unknown keys raise ``ValueError``.
+
+    ## Episode End
+
+    * Truncation: after ``episode_seconds`` of plant time (``ceil(episode_seconds / dt)`` steps,
+      400 by default); the env keeps its own clock, and ``hydro_gym.make`` sets the
+      ``TimeLimit`` to match.
+    * Termination: only on a fault, a non-finite plant state (never observed; the 10^5-step
+      test in ``tests/test_vector_env.py`` checks it), with reward ``-reward_bound``.
+
+    ## Information
+
+    ``info`` carries, in SI units, after each step: the plant state ``current`` [A],
+    ``swash_speed`` [rad/s], ``swash_angle`` [rad], ``pressure`` [Pa], ``motor_speed`` [rad/s]
+    at ``time`` [s]; the ``reference`` [rad/s] and ``load_torque`` [N m] from ``time`` on (held
+    over the next step); the ``voltage`` [V] applied during the step just taken (at reset: the
+    holding voltage of the initial state); and the episode's ``pump_speed`` [rad/s] and
+    ``bulk_modulus`` [Pa].
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import hydro_gym
+
+    env = gym.make("HydroSpeed-v0", domain_randomization=False)
+    env = hydro_gym.make(dt=0.01, episode_seconds=4.0)  # TimeLimit matches episode_seconds / dt
+    envs = gym.make_vec("HydroSpeed-v0", num_envs=4096)  # the native HydroSpeedVectorEnv
+    ```
+
+    Args:
+        max_voltage: DC-motor voltage [V] at action +-1.
+        max_current: drive current limit [A]; the drive lowers its voltage so the armature current
+            never exceeds it (the paper notes the drive circuit bounds the current). ``inf`` gives
+            the paper's ideal voltage source.
+        dt: control period [s]; the plant takes ``ceil(dt / 1.25 ms)`` RK4 sub-steps per period.
+        episode_seconds: episode length [s].
+        domain_randomization: draw the pump speed and bulk modulus per episode.
+        pump_speed_range: ``(low, high)`` pump speed [rad/s]; covers the paper's perturbed 250 rad/s.
+        bulk_modulus_range: ``(low, high)`` bulk modulus [Pa]; covers the paper's perturbed 5 GPa.
+        pump_speed: a fixed pump speed [rad/s] (wins over randomisation).
+        bulk_modulus: a fixed bulk modulus [Pa] (wins over randomisation).
+        params: the base :class:`~hydro_gym.params.PlantParams` (the paper's listing by default);
+            its ``max_current_a`` is replaced by ``max_current``.
+        reference_range: ``(low, high)`` magnitude of the drawn references [rad/s].
+        moving_start_prob: probability of a settled, moving start.
+        reference_change_prob: probability of one mid-episode reference change.
+        load_prob: probability of one load-torque pulse.
+        max_load_torque: largest load-pulse magnitude [N m].
+        w_error: weight of the speed-error term.
+        w_overshoot: extra weight of the overshoot term.
+        w_action: weight of the control-effort term ``a^2``.
+        w_action_change: weight of the action-change term ``(a - a')^2``.
+        render_mode: ``None``, ``"rgb_array"`` (a 640x480 image of the episode so far: speed
+            against reference, swashplate angle, pressure, voltage) or ``"human"`` (a window).
+
+    Every bad value raises ``ValueError`` naming the keyword.
+
+    ## Version History
+
+    * v0: initial release (hydro_gym 0.1.0).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        max_voltage: float = 24.0,
+        max_current: float = 3.0,
+        dt: float = 0.005,
+        episode_seconds: float = 2.0,
+        domain_randomization: bool = True,
+        pump_speed_range: tuple[float, float] = (150.0, 250.0),
+        bulk_modulus_range: tuple[float, float] = (1.0e9, 5.0e9),
+        pump_speed: float | None = None,
+        bulk_modulus: float | None = None,
+        params: PlantParams | None = None,
+        reference_range: tuple[float, float] = (20.0, 80.0),
+        moving_start_prob: float = 0.3,
+        reference_change_prob: float = 0.5,
+        load_prob: float = 0.5,
+        max_load_torque: float = 5.0,
+        w_error: float = 1.0,
+        w_overshoot: float = 1.0,
+        w_action: float = 0.01,
+        w_action_change: float = 0.01,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = TaskConfig(
+            max_voltage=max_voltage,
+            max_current=max_current,
+            dt=dt,
+            episode_seconds=episode_seconds,
+            domain_randomization=domain_randomization,
+            pump_speed_range=pump_speed_range,
+            bulk_modulus_range=bulk_modulus_range,
+            pump_speed=pump_speed,
+            bulk_modulus=bulk_modulus,
+            params=params,
+            reference_range=reference_range,
+            moving_start_prob=moving_start_prob,
+            reference_change_prob=reference_change_prob,
+            load_prob=load_prob,
+            max_load_torque=max_load_torque,
+            w_error=w_error,
+            w_overshoot=w_overshoot,
+            w_action=w_action,
+            w_action_change=w_action_change,
+        )
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_SIZE,), dtype=np.float32)
+        self.reward_range = (-self.config.reward_bound, 0.0)
+        self._task = TaskBatch(self.config, 1)
+        self._history = EpisodeHistory() if render_mode is not None else None
+        self._window = HumanWindow() if render_mode == "human" else None
+        self._human_every = max(1, round(1.0 / (self.metadata["render_fps"] * self.config.dt)))
+        self._needs_reset = True
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self.config.dt
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Steps per episode, ``ceil(episode_seconds / dt)``."""
+        return self.config.n_steps
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+        """Start an episode; see the class docstring for the draws and the ``options`` keys."""
+        super().reset(seed=seed)
+        self._task.reset(self.np_random, options)
+        self._needs_reset = False
+        info = self._task.info_row(0)
+        if self._history is not None:
+            self._history.clear()
+            self._history.append(info)
+            if self._window is not None:
+                self.render()
+        return self._task.obs[0].copy(), info
+
+    def step(self, action: npt.ArrayLike) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Apply ``action * max_voltage`` for one control period ``dt``."""
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        task = self._task
+        r, terminated, truncated = task.step_single(action)
+        info = task.info_row(0)
+        if self._history is not None:
+            self._history.append(info)
+            if self._window is not None and (terminated or truncated or int(task.steps[0]) % self._human_every == 0):
+                self.render()
+        return task.obs[0].copy(), r, terminated, truncated, info
+
+    def render(self) -> npt.NDArray[np.uint8] | None:
+        """Plot the episode so far (``rgb_array``: return the image; ``human``: show it)."""
+        if self.render_mode is None:
+            gym.logger.warn('render() without a render_mode; make the env with render_mode="rgb_array" or "human"')
+            return None
+        assert self._history is not None
+        if self.render_mode == "rgb_array":
+            return to_rgb_array(self._history, self.config.episode_seconds, self.config.max_voltage)
+        assert self._window is not None
+        self._window.show(self._history, self.config.episode_seconds, self.config.max_voltage)
+        return None
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._window is not None:
+            self._window.close()
+        super().close()
