@@ -1,0 +1,482 @@
+"""PID in physical units, written once and vectorised over a batch, and the cascade built from it.
+
+* :class:`PID`: discrete PID with output limits, anti-windup (back-calculation or conditional
+  integration), derivative on the measurement with a first-order filter, and an optional
+  feedforward added before the saturation. Every gain may be a scalar or one value per batch
+  element, so the same code runs one controller inside ``predict`` and a population of
+  candidates inside the tuner (:mod:`baselines.tune`).
+* :class:`PhysicalController`: the boundary between physical units and the env. A subclass
+  computes a voltage from SI signals in :meth:`~PhysicalController.voltage`; ``predict`` decodes
+  the observation with :func:`hydro_gym.envs.spec.decode` (so the PID sees exactly what an agent
+  sees) and maps volts to the normalised action ``volts / max_voltage``.
+* :class:`CascadePID`: speed loop around a swashplate-angle loop, with the static feedforwards
+  a control engineer derives from the steady state (documented on the class).
+* :func:`simulate_closed_loop`: a physical controller on the batched plant
+  (:func:`hydro_gym.dynamics.integrate_inplace`) without the env, for the paper's scenarios (no
+  voltage limit, fine control period) and for the tuner (many candidates at once).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hydro_gym.dynamics import DEFAULT_SUBSTEP, STATE_NAMES, Input, State, as_param_array, integrate_inplace
+from hydro_gym.envs.spec import decode
+from hydro_gym.params import PlantParams
+
+__all__ = [
+    "PID",
+    "PhysicalController",
+    "CascadeGains",
+    "CascadePID",
+    "steady_state_angle",
+    "holding_voltage",
+    "simulate_closed_loop",
+    "signals_from_state",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Signals = Mapping[str, Any]
+
+ANTI_WINDUP = ("back_calculation", "conditional", "none")
+
+
+class PID:
+    """Discrete PID controller, vectorised over a leading batch axis.
+
+    At each sample ``k`` (period ``dt``)::
+
+        D_k = a D_{k-1} + (1 - a) d_k,        a = tf / (tf + dt)      (first-order derivative filter)
+        u_k = ff_k + kp e_k + I_k + kd D_k
+        v_k = clip(u_k, u_min, u_max)                                  (output limits)
+        I_{k+1} = I_k + ki e_k dt + min(dt / tt, 1) (v_k - u_k)         (back-calculation)
+
+    where ``d_k`` is ``-dy/dt`` (derivative on the measurement, so a set-value step does not
+    kick the output) from a measured rate, from a finite difference of the measurement, or, with
+    neither, the finite difference of the error. With ``anti_windup="conditional"`` the
+    integrator is frozen while the output is saturated and the error pushes it further into
+    saturation; with ``"none"`` it integrates freely (the paper's controllers). The integrator
+    ``I`` is kept in output units, so a change of ``ki`` does not bump the output.
+
+    Args:
+        kp: proportional gain [output units / error units].
+        ki: integral gain [output units / (error units s)].
+        kd: derivative gain [output units s / error units].
+        dt: sample period [s].
+        tf: derivative filter time constant [s] (0: no filter).
+        u_min: lower output limit.
+        u_max: upper output limit.
+        anti_windup: ``"back_calculation"``, ``"conditional"`` or ``"none"``.
+        tt: back-calculation tracking time constant [s]; default Astrom-Hagglund's
+            ``sqrt(Ti Td)`` (``Ti = kp/ki``, ``Td = kd/kp``), or ``Ti`` for a PI.
+        batch: batch size of the internal state; default the broadcast size of the gains.
+    """
+
+    def __init__(
+        self,
+        kp: npt.ArrayLike,
+        ki: npt.ArrayLike = 0.0,
+        kd: npt.ArrayLike = 0.0,
+        *,
+        dt: float,
+        tf: npt.ArrayLike = 0.0,
+        u_min: npt.ArrayLike = -math.inf,
+        u_max: npt.ArrayLike = math.inf,
+        anti_windup: str = "back_calculation",
+        tt: npt.ArrayLike | None = None,
+        batch: int | None = None,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be positive and finite, got {dt!r}")
+        if anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
+        arrays = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (kp, ki, kd, tf)))
+        self.kp, self.ki, self.kd, self.tf = (np.array(a) for a in arrays)
+        if np.any(self.tf < 0.0):
+            raise ValueError("tf must be non-negative")
+        self.u_min = np.asarray(u_min, dtype=np.float64)
+        self.u_max = np.asarray(u_max, dtype=np.float64)
+        if np.any(self.u_min > self.u_max):
+            raise ValueError("u_min must not exceed u_max")
+        self.dt = float(dt)
+        self.anti_windup = anti_windup
+        if tt is None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ti = np.where(self.ki > 0.0, self.kp / self.ki, np.inf)
+                td = np.where(self.kp > 0.0, self.kd / self.kp, 0.0)
+                tt_arr = np.where(td > 0.0, np.sqrt(ti * td), ti)
+            tt_arr = np.where(np.isfinite(tt_arr) & (tt_arr > 0.0), tt_arr, self.dt)
+        else:
+            tt_arr = np.broadcast_to(np.asarray(tt, dtype=np.float64), self.kp.shape)
+        self.tracking = np.minimum(self.dt / tt_arr, 1.0)
+        self.filter_pole = self.tf / (self.tf + self.dt)
+        self.batch = int(batch) if batch is not None else int(self.kp.shape[0])
+        self.reset()
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Zero the integrator and the derivative filter (of the batch elements where ``mask`` is true)."""
+        if mask is None:
+            self.integral = np.zeros(self.batch)
+            self.derivative = np.zeros(self.batch)
+            self._previous = np.full(self.batch, np.nan)
+            return
+        m = np.asarray(mask, dtype=bool)
+        for name in ("integral", "derivative"):
+            arr = np.array(np.broadcast_to(getattr(self, name), m.shape), dtype=np.float64)
+            arr[m] = 0.0
+            setattr(self, name, arr)
+        prev = np.array(np.broadcast_to(self._previous, m.shape), dtype=np.float64)
+        prev[m] = np.nan
+        self._previous = prev
+
+    def update(
+        self,
+        error: npt.ArrayLike,
+        measurement: npt.ArrayLike | None = None,
+        rate: npt.ArrayLike | None = None,
+        feedforward: npt.ArrayLike = 0.0,
+    ) -> FloatArray:
+        """One sample: the saturated output for ``error``; advances the integrator and the filter.
+
+        Args:
+            error: set value minus measurement.
+            measurement: the measured output (for the derivative on the measurement).
+            rate: the measured time derivative of ``measurement``, used instead of a finite
+                difference when the sensor provides it (the swashplate speed is the angle's rate).
+            feedforward: added to the output before the saturation.
+
+        Returns:
+            The output, clipped to ``[u_min, u_max]``, with the batch shape.
+        """
+        e = np.asarray(error, dtype=np.float64)
+        if rate is not None:
+            d_raw = -np.asarray(rate, dtype=np.float64)
+            sample = e
+        else:
+            sample = e if measurement is None else np.asarray(measurement, dtype=np.float64)
+            prev = np.where(np.isnan(self._previous), sample, self._previous)
+            diff = (sample - prev) / self.dt
+            d_raw = diff if measurement is None else -diff
+        self._previous = np.array(np.broadcast_to(sample, np.broadcast_shapes(np.shape(sample), (self.batch,))))
+        self.derivative = self.filter_pole * self.derivative + (1.0 - self.filter_pole) * d_raw
+        u = np.asarray(feedforward, dtype=np.float64) + self.kp * e + self.integral + self.kd * self.derivative
+        v = np.clip(u, self.u_min, self.u_max)
+        step = self.ki * e * self.dt
+        if self.anti_windup == "back_calculation":
+            self.integral = self.integral + step + self.tracking * (v - u)
+        elif self.anti_windup == "conditional":
+            pushing = ((u > self.u_max) & (step > 0.0)) | ((u < self.u_min) & (step < 0.0))
+            self.integral = self.integral + np.where(pushing, 0.0, step)
+        else:
+            self.integral = self.integral + step
+        return v
+
+
+class PhysicalController:
+    """Base class of the PID baselines: physical units inside, the env's normalised action outside.
+
+    Subclasses implement :meth:`voltage` on SI signals (keys of :func:`hydro_gym.envs.spec.decode`:
+    ``reference``, ``motor_speed``, ``swash_angle``, ``swash_speed``, ``pressure``, ``current``,
+    ...) and :meth:`reset`. ``predict`` has stable-baselines3's signature, so a benchmark loop
+    cannot tell a PID from a trained agent.
+
+    Attributes:
+        dt: the control period the controller was designed for [s] (the env's ``dt``).
+        max_voltage: the env's voltage scale [V]: ``action = volts / max_voltage``.
+    """
+
+    dt: float = 0.005
+    max_voltage: float = 24.0
+
+    def voltage(self, signals: Signals) -> FloatArray:
+        """The DC-motor voltage [V] for the current signals (one value per batch element)."""
+        raise NotImplementedError
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Forget the controller's memory (of the batch elements where ``mask`` is true)."""
+
+    def predict(
+        self,
+        observation: npt.ArrayLike,
+        state: Any = None,
+        episode_start: npt.ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[npt.NDArray[np.float32], Any]:
+        """Normalised action for an observation of shape ``(OBS_SIZE,)`` or ``(batch, OBS_SIZE)``."""
+        obs = np.asarray(observation)
+        if episode_start is not None and obs.ndim == 2:
+            starts = np.asarray(episode_start, dtype=bool)
+            if starts.any():
+                self.reset(starts)
+        volts = np.asarray(self.voltage(decode(obs)), dtype=np.float64)
+        action = np.clip(volts / self.max_voltage, -1.0, 1.0).astype(np.float32)
+        if obs.ndim == 1:
+            return action.reshape(1), state
+        return action.reshape(obs.shape[0], 1), state
+
+
+@dataclass(frozen=True)
+class CascadeGains:
+    """Gains of :class:`CascadePID`; each a float, or an array with one value per candidate.
+
+    Attributes:
+        speed_kp: speed-loop proportional gain [rad of angle reference per rad/s of speed error].
+        speed_ki: speed-loop integral gain [rad / (rad/s s)].
+        speed_kd: speed-loop derivative gain [rad s / (rad/s)], on the measured motor speed.
+        angle_kp: angle-loop proportional gain [V/rad].
+        angle_ki: angle-loop integral gain [V/(rad s)].
+        angle_kd: angle-loop derivative gain [V s/rad], on the measured swashplate speed.
+        speed_tf: speed-loop derivative filter time constant [s].
+        angle_tf: angle-loop derivative filter time constant [s].
+        reference_tf: time constant [s] of the first-order set-value prefilter (0: none).
+    """
+
+    speed_kp: Any = 0.005
+    speed_ki: Any = 0.05
+    speed_kd: Any = 0.0
+    angle_kp: Any = 200.0
+    angle_ki: Any = 500.0
+    angle_kd: Any = 2.0
+    speed_tf: Any = 0.01
+    angle_tf: Any = 0.005
+    reference_tf: Any = 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain floats, for JSON."""
+        return {f.name: float(np.asarray(getattr(self, f.name)).reshape(-1)[0]) for f in dataclasses.fields(self)}
+
+    def to_arrays(self) -> dict[str, FloatArray]:
+        """Every gain as a 1-D float array (length 1 for a scalar)."""
+        return {
+            f.name: np.atleast_1d(np.asarray(getattr(self, f.name), dtype=np.float64)) for f in dataclasses.fields(self)
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> CascadeGains:
+        """Gains from a dict with (a subset of) the field names; unknown keys are ignored."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def steady_state_angle(speed: npt.ArrayLike, params: PlantParams) -> FloatArray:
+    """Swashplate angle that holds the unloaded motor at ``speed``: tan(theta) = (Dm w + Ct P) / Kp.
+
+    From eqs (29)-(30) at rest with no load: ``Dm P = Bm w + sgn(w) Tmc`` and
+    ``Kp tan(theta) = Dm w + Ct P``.
+    """
+    w = np.asarray(speed, dtype=np.float64)
+    dm = params.motor_displacement_m3_per_rad
+    pressure = (params.motor_damping_nm_s_per_rad * w + np.sign(w) * params.motor_friction_nm) / dm
+    return np.arctan((dm * w + params.total_leakage * pressure) / params.flow_coefficient)
+
+
+def holding_voltage(angle: npt.ArrayLike, pressure: npt.ArrayLike, params: PlantParams) -> FloatArray:
+    """Voltage that holds the swashplate still at ``angle``: E = R (S1 + (S2 + Kp2 P) theta - Kp1 P) / Kt.
+
+    Eq (27) with ``w_sw = 0`` and no Coulomb friction, and eq (26) with no back-EMF; with
+    ``params.odd_reversal`` (the default plant) ``S1`` acts as ``S1 sgn(theta)`` and the ``Kp2`` term as
+    ``Kp2 |P| theta``, as in :mod:`hydro_gym.dynamics`.
+    """
+    th = np.asarray(angle, dtype=np.float64)
+    p = np.asarray(pressure, dtype=np.float64)
+    if params.odd_reversal:
+        s1 = params.barrel_torque_s1_nm * np.sign(th)
+        kp2 = params.pressure_torque_k2_nm_per_pa_rad * np.abs(p)
+    else:
+        s1 = params.barrel_torque_s1_nm
+        kp2 = params.pressure_torque_k2_nm_per_pa_rad * p
+    torque = s1 + (params.barrel_torque_s2_nm_per_rad + kp2) * th - params.pressure_torque_k1_nm_per_pa * p
+    return params.resistance_ohm * torque / params.torque_constant_nm_per_a
+
+
+class CascadePID(PhysicalController):
+    """Speed PID around a swashplate-angle PID, with anti-windup, output limits and feedforwards.
+
+    Set value: ``r_f``, the set value ``r`` through a first-order prefilter of time constant
+    ``reference_tf`` (a two-degree-of-freedom PID: a step of ``r`` then does not slam the plate
+    across and ring the lightly damped hydraulic mode; the filter starts at the measured speed).
+    Outer loop: ``theta_ref = clip(theta_ff(r_f) + PID_w(r_f - w_m), -theta_lim, theta_lim)``, where
+    ``theta_ff`` is :func:`steady_state_angle` of the set value on the nominal plant (the
+    "speed -> angle reference" feedforward: the outer PID only corrects the model's error, and
+    the limit keeps the reference inside the stops, so the inner loop never winds up against
+    them). Inner loop: ``E = clip(E_ff + PID_theta(theta_ref - theta), -E_max, E_max)``, where
+    ``E_ff`` is :func:`holding_voltage` at ``theta_ref`` and the measured pressure (it cancels
+    the pressure torque ``Kp1 P`` that makes the open-loop swashplate statically unstable
+    between the stops) and the derivative acts on the measured swashplate speed. Both PIDs use
+    back-calculation anti-windup against their own output limits.
+
+    Args:
+        gains: the eight gains (floats, or arrays of one value per batch element).
+        dt: control period [s].
+        max_voltage: voltage limit of the inner loop and the action scale [V].
+        angle_limit: limit of the angle reference [rad]; default the nominal stop.
+        speed_feedforward: use ``theta_ff``.
+        voltage_feedforward: use ``E_ff``.
+        params: the nominal plant the feedforwards are computed from.
+        anti_windup: passed to both PIDs.
+    """
+
+    def __init__(
+        self,
+        gains: CascadeGains | None = None,
+        *,
+        dt: float = 0.005,
+        max_voltage: float = 24.0,
+        angle_limit: float | None = None,
+        speed_feedforward: bool = True,
+        voltage_feedforward: bool = True,
+        params: PlantParams | None = None,
+        anti_windup: str = "back_calculation",
+    ) -> None:
+        self.gains = CascadeGains() if gains is None else gains
+        self.params = PlantParams() if params is None else params
+        self.dt = float(dt)
+        self.max_voltage = float(max_voltage)
+        self.angle_limit = self.params.swash_stop_rad if angle_limit is None else float(angle_limit)
+        self.speed_feedforward = speed_feedforward
+        self.voltage_feedforward = voltage_feedforward
+        g = self.gains
+        self.speed_pid = PID(
+            g.speed_kp,
+            g.speed_ki,
+            g.speed_kd,
+            dt=dt,
+            tf=g.speed_tf,
+            u_min=-self.angle_limit,
+            u_max=self.angle_limit,
+            anti_windup=anti_windup,
+        )
+        self.angle_pid = PID(
+            g.angle_kp,
+            g.angle_ki,
+            g.angle_kd,
+            dt=dt,
+            tf=g.angle_tf,
+            u_min=-self.max_voltage,
+            u_max=self.max_voltage,
+            anti_windup=anti_windup,
+        )
+        tau = np.atleast_1d(np.asarray(g.reference_tf, dtype=np.float64))
+        # Exact discretisation of the first-order lag; tau = 0 passes the set value through.
+        self._prefilter_gain = np.where(tau > 0.0, -np.expm1(-self.dt / np.maximum(tau, 1e-300)), 1.0)
+        self._reference = np.full(self.speed_pid.batch, np.nan)
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Zero both PIDs' memories and restart the prefilter."""
+        self.speed_pid.reset(mask)
+        self.angle_pid.reset(mask)
+        if mask is None:
+            self._reference = np.full(self.speed_pid.batch, np.nan)
+        else:
+            m = np.asarray(mask, dtype=bool)
+            ref = np.array(np.broadcast_to(self._reference, m.shape), dtype=np.float64)
+            ref[m] = np.nan
+            self._reference = ref
+
+    def voltage(self, signals: Signals) -> FloatArray:
+        """DC-motor voltage [V] from the set value and the measured speed, angle, swash speed, pressure."""
+        w = np.asarray(signals["motor_speed"], dtype=np.float64)
+        r_raw = np.asarray(signals["reference"], dtype=np.float64)
+        r_prev = np.where(np.isnan(self._reference), w, self._reference)
+        r = r_prev + self._prefilter_gain * (r_raw - r_prev)
+        self._reference = r
+        theta_ff = steady_state_angle(r, self.params) if self.speed_feedforward else 0.0
+        theta_ref = self.speed_pid.update(r - w, measurement=w, feedforward=theta_ff)
+        theta = np.asarray(signals["swash_angle"], dtype=np.float64)
+        e_ff = holding_voltage(theta_ref, signals["pressure"], self.params) if self.voltage_feedforward else 0.0
+        return self.angle_pid.update(theta_ref - theta, rate=signals["swash_speed"], feedforward=e_ff)
+
+
+def signals_from_state(x: FloatArray, reference: npt.ArrayLike) -> dict[str, FloatArray]:
+    """The SI signals a controller sees (the keys of :func:`hydro_gym.envs.spec.decode`) from plant states."""
+    out = {name: x[:, j] for j, name in enumerate(STATE_NAMES)}
+    r = np.broadcast_to(np.asarray(reference, dtype=np.float64), (x.shape[0],))
+    out["reference"] = r
+    out["error"] = r - x[:, State.MOTOR_SPEED]
+    return out
+
+
+def _as_profile(value: float | npt.ArrayLike | Callable[[float], Any], batch: int) -> Callable[[float], FloatArray]:
+    if callable(value):
+        fn = value
+        return lambda t: np.broadcast_to(np.asarray(fn(t), dtype=np.float64), (batch,))
+    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (batch,))
+    return lambda t: arr
+
+
+def simulate_closed_loop(
+    controller: PhysicalController,
+    duration: float,
+    reference: float | npt.ArrayLike | Callable[[float], Any],
+    load_torque: float | npt.ArrayLike | Callable[[float], Any] = 0.0,
+    params: PlantParams | npt.ArrayLike | None = None,
+    *,
+    dt: float | None = None,
+    max_voltage: float = math.inf,
+    batch: int = 1,
+    x0: npt.ArrayLike | None = None,
+    substep: float = DEFAULT_SUBSTEP,
+) -> dict[str, FloatArray]:
+    """Run a physical controller on ``batch`` plants at once, sampled and held every ``dt``.
+
+    The loop mirrors the env's: at ``t_k`` the controller reads the state (and the set value
+    ``r(t_k)``), its voltage is clipped to ``+-max_voltage`` and held with the load ``T_L(t_k)``
+    over ``[t_k, t_k + dt]``. The drive current limit is the plant's ``max_current_a``.
+
+    Args:
+        controller: anything with ``voltage(signals)``; its batch must match ``batch``.
+        duration: simulated time [s].
+        reference: set value [rad/s]: scalar, one per plant, or a callable of time.
+        load_torque: load on the motor [N m]: scalar, one per plant, or a callable of time.
+        params: a PlantParams, one coefficient row, or ``batch`` rows.
+        dt: control period [s]; default ``controller.dt``.
+        max_voltage: voltage limit [V] (inf: the paper's ideal source).
+        batch: number of plants.
+        x0: initial state(s), ``(5,)`` or ``(batch, 5)``; rest by default.
+        substep: RK4 sub-step [s].
+
+    Returns:
+        ``time`` of shape ``(n+1,)``, and the states (names of :data:`hydro_gym.dynamics.STATE_NAMES`),
+        ``reference``, ``voltage`` and ``load_torque`` of shape ``(n+1, batch)``; inputs are
+        zero-order held, ``voltage[k]`` acts over ``[t_k, t_k+1]`` (the last one is repeated).
+    """
+    h = controller.dt if dt is None else float(dt)
+    n = int(round(duration / h))
+    substeps = max(1, math.ceil(h / substep - 1e-9))
+    p = as_param_array(params, batch)
+    x = np.zeros((batch, State.SIZE)) if x0 is None else np.array(np.broadcast_to(x0, (batch, State.SIZE)), float)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    u = np.zeros((batch, Input.SIZE))
+    ref_fn = _as_profile(reference, batch)
+    load_fn = _as_profile(load_torque, batch)
+    t = np.arange(n + 1) * h
+    states = np.empty((n + 1, batch, State.SIZE))
+    volts = np.empty((n + 1, batch))
+    refs = np.empty((n + 1, batch))
+    loads = np.empty((n + 1, batch))
+    for k in range(n + 1):
+        states[k] = x
+        r = ref_fn(t[k])
+        refs[k] = r
+        loads[k] = load_fn(t[k])
+        v = np.clip(controller.voltage(signals_from_state(x, r)), -max_voltage, max_voltage)
+        volts[k] = v
+        if k == n:
+            break
+        u[:, Input.VOLTAGE] = v
+        u[:, Input.LOAD_TORQUE] = loads[k]
+        integrate_inplace(x, u, p, h, substeps)
+    out: dict[str, FloatArray] = {"time": t}
+    for j, name in enumerate(STATE_NAMES):
+        out[name] = states[:, :, j]
+    out["reference"] = refs
+    out["voltage"] = volts
+    out["load_torque"] = loads
+    return out

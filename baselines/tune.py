@@ -1,0 +1,287 @@
+"""Automatic tuning of the cascade PID (:class:`baselines.pid.CascadePID`) on the batched plant.
+
+Run ``python -m baselines.tune`` (options: ``--help``) to reproduce ``baselines/tuned_gains.json``
+(nominal plant), and ``python -m baselines.tune --plants robust --out baselines/tuned_gains_robust.json``
+for the gains tuned over the env's randomisation box.
+
+What is tuned
+    Eight values, searched in log10 space within :data:`BOUNDS`: the six gains ``speed_kp,
+    speed_ki, speed_kd, angle_kp, angle_ki, angle_kd``, the speed-derivative filter ``speed_tf``
+    and the set-value prefilter ``reference_tf`` of :class:`~baselines.pid.CascadePID`; the
+    angle-derivative filter stays at ``angle_tf = 5 ms`` and both feedforwards are on.
+
+The loop it is tuned in
+    The env's loop, without the env's Python overhead: control period ``dt = 5 ms``, voltage
+    clipped to +-24 V, drive current limit 3 A, RK4 at 1.25 ms, through
+    :func:`baselines.pid.simulate_closed_loop` on a batch of ``candidates x plants x scenarios``
+    (``tests/test_pid.py`` checks that this loop and the env agree).
+
+Scenarios (:data:`SCENARIOS`)
+    Each is 3 s: from rest, the set value steps to ``r1`` at 0 s and to ``r2`` at 1.5 s, with a
+    load torque ``T_L`` from 1.5 s: ten set-value steps, up and down, in both directions of
+    rotation and one reversal, (80 -> 20), (30 -> 70), (-80 -> -20), (-30 -> -70), (60 -> -60)
+    rad/s without load; and two load steps of +3 N m at +-50 rad/s (one opposing, one
+    overrunning the motor), so that disturbance rejection counts too.
+
+Plants
+    ``--plants nominal`` (default): the paper's plant. ``--plants robust``: the nominal plant and
+    the four corners of the env's randomisation box (pump speed 150 / 250 rad/s x bulk modulus
+    1 / 5 GPa), so the gains also hold on the plants the RL agents train on.
+
+Cost (:func:`cascade_cost`), minimised, in s^2
+    ``J = mean over plants, scenarios and both steps of [ITAE / |A| + W_OS * overshoot]``, where
+    for each step of size ``A`` at ``t_s`` over its 1.5 s window ``ITAE = int (t - t_s)|r - w_m| dt``
+    (:func:`hydro_gym.metrics.itae`), ``overshoot`` is in % of ``|A|``
+    (:func:`hydro_gym.metrics.step_response_metrics`), for a load step ``A`` is the set value
+    and the overshoot is not counted, and ``W_OS = 2e-4 s^2`` per %: 10 %
+    overshoot costs as much as the ITAE of a first-order lag of time constant 45 ms. A
+    non-finite run costs ``1e3``.
+
+Optimiser and budget
+    :func:`scipy.optimize.differential_evolution`, ``vectorized=True`` (each generation is one
+    batched simulation), Latin-hypercube initialisation, ``popsize`` 15 (120 candidates a
+    generation for 8 values), ``maxiter`` 40 generations, no polishing, ``seed`` 0: a fixed
+    budget of 41 x 120 = 4920 candidates, each run on 7 scenarios (x 5 plants for ``robust``).
+    The wall time is printed and written to the JSON (38 s nominal on two idle cores; 162 s
+    nominal and 237 s robust when the cores were shared with other jobs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import scipy
+import scipy.optimize
+
+from baselines.pid import CascadeGains, CascadePID, simulate_closed_loop
+from hydro_gym.params import PlantParams
+
+__all__ = ["SCENARIOS", "BOUNDS", "W_OS", "cascade_cost", "tune", "load_tuned_gains", "GAINS_PATH", "main"]
+
+GAINS_PATH = Path(__file__).with_name("tuned_gains.json")
+#: (r1 [rad/s], r2 [rad/s], T_L [N m]): set value r1 from 0 s, r2 and the load T_L from SEGMENT s.
+SCENARIOS: tuple[tuple[float, float, float], ...] = (
+    (80.0, 20.0, 0.0),
+    (30.0, 70.0, 0.0),
+    (-80.0, -20.0, 0.0),
+    (-30.0, -70.0, 0.0),
+    (60.0, -60.0, 0.0),
+    (50.0, 50.0, 3.0),
+    (-50.0, -50.0, 3.0),
+)
+SEGMENT = 1.5  # s, length of each step's window
+W_OS = 2e-4  # s^2 per % of overshoot
+FAIL_COST = 1e3
+TUNED = ("speed_kp", "speed_ki", "speed_kd", "angle_kp", "angle_ki", "angle_kd", "speed_tf", "reference_tf")
+#: log10 bounds of the tuned gains (units on CascadeGains).
+BOUNDS: dict[str, tuple[float, float]] = {
+    "speed_kp": (-5.0, -1.0),
+    "speed_ki": (-4.0, 0.0),
+    "speed_kd": (-7.0, -3.0),
+    "angle_kp": (0.0, 3.0),
+    "angle_ki": (-1.0, 4.0),
+    "angle_kd": (-3.0, 1.0),
+    "speed_tf": (-3.0, -1.3),
+    "reference_tf": (-3.0, -1.0),
+}
+FIXED = {"angle_tf": 0.005}
+DT = 0.005
+MAX_VOLTAGE = 24.0
+MAX_CURRENT = 3.0
+
+
+def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[list[str], npt.NDArray[np.float64]]:
+    """Names and coefficient rows of the tuning plants (current limit ``MAX_CURRENT``)."""
+    nominal = replace(base or PlantParams(), max_current_a=MAX_CURRENT)
+    plants = {"nominal": nominal}
+    if which == "robust":
+        for w in (150.0, 250.0):
+            for beta in (1.0e9, 5.0e9):
+                plants[f"pump{w:g}_beta{beta / 1e9:g}GPa"] = replace(nominal, pump_speed_rad_s=w, bulk_modulus_pa=beta)
+    elif which != "nominal":
+        raise ValueError(f"plants must be 'nominal' or 'robust', got {which!r}")
+    return list(plants), np.stack([p.to_array() for p in plants.values()])
+
+
+def _gains_from_log(x: npt.NDArray[np.float64]) -> CascadeGains:
+    """CascadeGains with arrays, from log10 gains of shape (6, S)."""
+    vals = {name: 10.0 ** x[j] for j, name in enumerate(TUNED)}
+    return CascadeGains(**vals, **{k: np.full(x.shape[1], v) for k, v in FIXED.items()})
+
+
+def cascade_cost(
+    gains: CascadeGains,
+    n_candidates: int,
+    plants: npt.NDArray[np.float64],
+    scenarios: tuple[tuple[float, float, float], ...] = SCENARIOS,
+    *,
+    return_parts: bool = False,
+) -> Any:
+    """The tuning cost of ``n_candidates`` gain sets (arrays of length ``n_candidates`` in ``gains``).
+
+    Every candidate runs every scenario on every plant in one batch, ordered
+    ``(candidate, plant, scenario)``. Returns the cost per candidate, shape ``(n_candidates,)``;
+    with ``return_parts`` also ``(itae_over_a, overshoot)`` of shape ``(n_candidates, plants, scenarios, 2)``.
+    """
+    n_p, n_s = plants.shape[0], len(scenarios)
+    per = n_p * n_s
+    batch = n_candidates * per
+    tiled = CascadeGains(**{k: np.repeat(np.asarray(v, float), per) for k, v in gains.to_arrays().items()})
+    controller = CascadePID(tiled, dt=DT, max_voltage=MAX_VOLTAGE)
+    rows = np.tile(np.repeat(plants, n_s, axis=0), (n_candidates, 1))
+    r = np.asarray(scenarios, dtype=np.float64)
+    r1 = np.tile(r[:, 0], n_candidates * n_p)
+    r2 = np.tile(r[:, 1], n_candidates * n_p)
+    load2 = np.tile(r[:, 2], n_candidates * n_p)
+    no_load = np.zeros(batch)
+
+    def reference(t: float) -> npt.NDArray[np.float64]:
+        return r1 if t < SEGMENT - 1e-9 else r2
+
+    def load(t: float) -> npt.NDArray[np.float64]:
+        return no_load if t < SEGMENT - 1e-9 else load2
+
+    run = simulate_closed_loop(controller, 2 * SEGMENT, reference, load, rows, max_voltage=MAX_VOLTAGE, batch=batch)
+    t = run["time"]
+    w = run["motor_speed"]
+    itae = np.empty((batch, 2))
+    over = np.empty((batch, 2))
+    for seg, (t0, start, target) in enumerate(((0.0, np.zeros(batch), r1), (SEGMENT, r1, r2))):
+        mask = (t >= t0 - 1e-9) & (t <= t0 + SEGMENT + 1e-9)
+        tw = t[mask] - t0
+        ww = w[mask]
+        amp = target - start
+        # A load step at a constant set value is scored against the set value itself, without overshoot.
+        regulation = amp == 0.0
+        amp = np.where(regulation, target, amp)
+        err = np.abs(target[None, :] - ww)
+        f = tw[:, None] * err
+        itae[:, seg] = np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(tw)[:, None], axis=0) / np.abs(amp)
+        sgn = np.sign(amp)
+        peak = np.maximum(0.0, np.max(sgn[None, :] * (ww - target[None, :]), axis=0))
+        over[:, seg] = np.where(regulation, 0.0, 100.0 * peak / np.abs(amp))
+    parts = itae + W_OS * over
+    bad = ~np.all(np.isfinite(w), axis=0)
+    parts[bad] = FAIL_COST
+    cost = parts.reshape(n_candidates, per * 2).mean(axis=1)
+    cost = np.where(np.isfinite(cost), cost, FAIL_COST)
+    if return_parts:
+        return cost, itae.reshape(n_candidates, n_p, n_s, 2), over.reshape(n_candidates, n_p, n_s, 2)
+    return cost
+
+
+def tune(
+    *,
+    plants: str = "nominal",
+    popsize: int = 15,
+    maxiter: int = 40,
+    seed: int = 0,
+    verbose: bool = True,
+) -> dict[str, Any]:
+    """Run differential evolution and return the result record (gains, cost, budget, wall time)."""
+    names, rows = plant_rows(plants)
+    bounds = [BOUNDS[k] for k in TUNED]
+    history: list[float] = []
+    n_evals = 0
+
+    def objective(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        nonlocal n_evals
+        x2 = np.atleast_2d(x.T).T if x.ndim == 1 else x
+        n_evals += x2.shape[1]
+        return cascade_cost(_gains_from_log(x2), x2.shape[1], rows)
+
+    def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
+        history.append(float(intermediate_result.fun))
+        if verbose:
+            print(
+                f"  generation {len(history):3d}: best cost {intermediate_result.fun:.6g} s^2  ({n_evals} candidates)"
+            )
+
+    t0 = time.perf_counter()
+    result = scipy.optimize.differential_evolution(
+        objective,
+        bounds,
+        popsize=popsize,
+        maxiter=maxiter,
+        seed=seed,
+        init="latinhypercube",
+        polish=False,
+        vectorized=True,
+        updating="deferred",
+        tol=0.0,
+        callback=callback,
+    )
+    wall = time.perf_counter() - t0
+    best = {k: float(10.0 ** result.x[j]) for j, k in enumerate(TUNED)}
+    best.update(FIXED)
+    return {
+        "gains": best,
+        "cost_s2": float(result.fun),
+        "cost_definition": "mean over plants, scenarios and steps of ITAE/|A| + W_OS * overshoot[%]",
+        "w_os_s2_per_percent": W_OS,
+        "scenarios_r1_r2_rad_s_load_nm": [list(s) for s in SCENARIOS],
+        "segment_s": SEGMENT,
+        "plants": names,
+        "dt_s": DT,
+        "max_voltage_v": MAX_VOLTAGE,
+        "max_current_a": MAX_CURRENT,
+        "optimizer": "scipy.optimize.differential_evolution(vectorized, latin-hypercube init, no polish)",
+        "popsize": popsize,
+        "maxiter": maxiter,
+        "seed": seed,
+        "candidates_evaluated": int(n_evals),
+        "generation_best_cost": history,
+        "wall_time_s": round(wall, 2),
+        "scipy_version": scipy.__version__,
+        "numpy_version": np.__version__,
+    }
+
+
+def write_json_atomic(record: dict[str, Any], path: Path) -> None:
+    """Write ``record`` to ``path`` via a temporary file and :func:`os.replace`."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(record, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def load_tuned_gains(path: Path | str = GAINS_PATH) -> CascadeGains:
+    """The gains saved by :func:`main`."""
+    return CascadeGains.from_dict(json.loads(Path(path).read_text())["gains"])
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Command line: tune and write the gains file."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--plants", choices=("nominal", "robust"), default="nominal")
+    ap.add_argument("--popsize", type=int, default=15, help="DE population multiplier (x 8 tuned values)")
+    ap.add_argument("--maxiter", type=int, default=40, help="DE generations after the initial one")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=GAINS_PATH)
+    args = ap.parse_args(argv)
+    print(
+        f"tuning the cascade PID: plants={args.plants}, popsize={args.popsize}, "
+        f"maxiter={args.maxiter}, seed={args.seed}"
+    )
+    record = tune(plants=args.plants, popsize=args.popsize, maxiter=args.maxiter, seed=args.seed)
+    write_json_atomic(record, args.out)
+    print(
+        f"best cost {record['cost_s2']:.6g} s^2 after {record['candidates_evaluated']} candidates "
+        f"in {record['wall_time_s']:.1f} s"
+    )
+    for k, v in record["gains"].items():
+        print(f"  {k:9s} = {v:.6g}")
+    print(f"wrote {args.out}")
+    return record
+
+
+if __name__ == "__main__":
+    main()
