@@ -1,0 +1,25 @@
+"""Stable-baselines3 agents (PPO, SAC) for HydroSpeed-v0: hyperparameters, factories, controller adapter.
+
+Kept at the repository level (run from the checkout, not installed by the wheel), like ``baselines/``:
+the names are generic enough to shadow other distributions in site-packages.
+"""
+
+from __future__ import annotations
+
+from agents.config import ALGOS, PPOConfig, SACConfig, as_dict, config_for
+from agents.factory import load_model, make_model, make_vec_env, save_agent
+from agents.policy import SB3Controller, load_controller
+
+__all__ = [
+    "ALGOS",
+    "PPOConfig",
+    "SACConfig",
+    "as_dict",
+    "config_for",
+    "load_model",
+    "make_model",
+    "make_vec_env",
+    "save_agent",
+    "SB3Controller",
+    "load_controller",
+]

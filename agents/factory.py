@@ -1,0 +1,234 @@
+"""Factories for the SB3 agents: vectorised envs, models, saving and loading.
+
+File layout of a saved agent (everything a controller needs sits beside the model)::
+
+    <name>.zip                   the SB3 model (policy weights, spaces, hyperparameters)
+    <name>.vecnormalize.pkl      observation-normalisation statistics (only if the agent used them)
+    run.json                     args, plant parameters, versions (written by ``train.py``)
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+
+from agents.config import PPOConfig, SACConfig, config_for
+
+__all__ = [
+    "ALGO_CLASSES",
+    "HYDRO_ENV_ID",
+    "make_env_fn",
+    "make_vec_env",
+    "make_model",
+    "save_agent",
+    "load_model",
+    "load_vecnormalize",
+    "vecnormalize_path",
+    "detect_algo",
+]
+
+HYDRO_ENV_ID = "HydroSpeed-v0"
+ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+
+
+def _make_single(env_id: str, env_kwargs: dict[str, Any]) -> gymnasium.Env:
+    """One env; HydroSpeed goes through ``hydro_gym.envs.make`` so the time limit matches ``episode_seconds``."""
+    if env_id.split(":")[-1] == HYDRO_ENV_ID:
+        from hydro_gym.envs import make
+
+        return make(HYDRO_ENV_ID, **env_kwargs)
+    return gymnasium.make(env_id, **env_kwargs)
+
+
+def make_env_fn(
+    env_id: str,
+    env_kwargs: dict[str, Any] | None = None,
+    monitor: bool = True,
+    residual: dict[str, Any] | None = None,
+    itae_weight: float = 0.0,
+) -> Callable[[], Any]:
+    """A thunk building one monitored env (picklable, so it also works with ``SubprocVecEnv``).
+
+    ``residual`` (``{"base": "tuned_pid", "scale": 0.3}``) wraps the env so the agent's action is a
+    correction on top of that PID (:mod:`agents.residual`); ``itae_weight > 0`` adds the ITAE-like
+    reward term of :class:`agents.shaping.TimeWeightedError`.
+    """
+    kwargs = dict(env_kwargs or {})
+
+    def thunk() -> Any:
+        env = _make_single(env_id, kwargs)
+        if residual:
+            from agents.residual import ResidualActionWrapper
+
+            env = ResidualActionWrapper(env, residual["base"], residual["scale"], residual.get("gains"))
+        if itae_weight > 0.0:
+            from agents.shaping import TimeWeightedError
+
+            env = TimeWeightedError(env, itae_weight, float(kwargs.get("episode_seconds", 2.0)))
+        return Monitor(env) if monitor else env
+
+    return thunk
+
+
+def make_vec_env(
+    env_id: str = HYDRO_ENV_ID,
+    n_envs: int = 1,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    normalize_obs: bool = False,
+    normalize_reward: bool = False,
+    gamma: float = 0.99,
+    training: bool = True,
+    subproc: bool = False,
+    residual: dict[str, Any] | None = None,
+    itae_weight: float = 0.0,
+) -> VecEnv:
+    """An SB3 VecEnv of ``n_envs`` single envs, env ``i`` seeded ``seed + i``, optionally VecNormalize-d.
+
+    Gymnasium's native vector env is not an SB3 ``VecEnv``, so SB3 gets its own wrapper of single envs.
+    """
+    fns = [make_env_fn(env_id, env_kwargs, residual=residual, itae_weight=itae_weight) for _ in range(n_envs)]
+    venv: VecEnv = SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+    venv.seed(seed)
+    venv.action_space.seed(seed)
+    if normalize_obs or normalize_reward:
+        venv = VecNormalize(
+            venv, training=training, norm_obs=normalize_obs, norm_reward=normalize_reward and training, gamma=gamma
+        )
+    return venv
+
+
+def make_model(
+    algo: str,
+    env: VecEnv,
+    seed: int,
+    config: PPOConfig | SACConfig | None = None,
+    tensorboard_log: str | None = None,
+    verbose: int = 0,
+    device: str = "cpu",
+) -> BaseAlgorithm:
+    """A fresh SB3 model of ``algo`` ("ppo" | "sac") on ``env`` with the hyperparameters of ``config``."""
+    algo = algo.lower()
+    cfg = config if config is not None else config_for(algo)
+    cls = ALGO_CLASSES[algo]
+    return cls(
+        "MlpPolicy",
+        env,
+        seed=seed,
+        tensorboard_log=tensorboard_log,
+        verbose=verbose,
+        device=device,
+        **cfg.sb3_kwargs(),
+    )
+
+
+def vecnormalize_path(model_path: str | Path) -> Path:
+    """Where the VecNormalize statistics of the model at ``model_path`` live: ``<stem>.vecnormalize.pkl``."""
+    p = Path(model_path)
+    stem = p.name[:-4] if p.name.endswith(".zip") else p.name
+    return p.with_name(stem + ".vecnormalize.pkl")
+
+
+def _zip_path(path: str | Path) -> Path:
+    p = Path(path)
+    return p if p.suffix == ".zip" else p.with_name(p.name + ".zip")
+
+
+def save_agent(model: BaseAlgorithm, path: str | Path) -> Path:
+    """Save ``model`` to ``path`` (``.zip``) and its VecNormalize stats beside it, if it has any."""
+    zp = _zip_path(path)
+    zp.parent.mkdir(parents=True, exist_ok=True)
+    model.save(zp)
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        vn.save(str(vecnormalize_path(zp)))
+    return zp
+
+
+def detect_algo(path: str | Path) -> str:
+    """The algorithm ("ppo" | "sac") of a saved model, from the policy class recorded in the zip."""
+    zp = _zip_path(path)
+    try:
+        with zipfile.ZipFile(zp) as zf:
+            data = json.loads(zf.read("data"))
+    except (OSError, zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{zp} is not a readable stable-baselines3 model file ({type(exc).__name__}: {exc})") from exc
+    policy = data.get("policy_class", {})
+    module = str(policy.get("__module__", "")) if isinstance(policy, dict) else ""
+    if ".sac." in module:
+        return "sac"
+    if ".common." in module or ".ppo." in module:
+        return "ppo"
+    raise ValueError(f"{zp}: cannot tell the algorithm from policy module {module!r}; pass algo= explicitly")
+
+
+def load_model(
+    path: str | Path,
+    algo: str | None = None,
+    env: VecEnv | None = None,
+    device: str = "cpu",
+    observation_shape: tuple[int, ...] | None = None,
+    action_shape: tuple[int, ...] | None = None,
+) -> BaseAlgorithm:
+    """Load an SB3 model; any failure (missing, corrupt, wrong algorithm or spaces) is a ``ValueError`` naming the file.
+
+    Args:
+        path: the ``.zip`` (the suffix may be omitted).
+        algo: "ppo" or "sac"; detected from the file when omitted.
+        env: optional env to attach (SB3 checks that its spaces match the model's).
+        device: torch device.
+        observation_shape: if given, the model's observation shape must equal it.
+        action_shape: if given, the model's action shape must equal it.
+    """
+    zp = _zip_path(path)
+    if not zp.is_file():
+        raise ValueError(f"model file {zp} does not exist")
+    name = algo.lower() if algo is not None else detect_algo(zp)
+    if name not in ALGO_CLASSES:
+        raise ValueError(f"unknown algorithm {algo!r} for {zp}; choose one of {sorted(ALGO_CLASSES)}")
+    try:
+        model = ALGO_CLASSES[name].load(zp, env=env, device=device)
+    except Exception as exc:  # SB3 raises many types (zip, pickle, torch, space mismatch): one clear error
+        raise ValueError(f"cannot load {name.upper()} model from {zp}: {type(exc).__name__}: {exc}") from exc
+    for what, want, got in (
+        ("observation", observation_shape, model.observation_space.shape),
+        ("action", action_shape, model.action_space.shape),
+    ):
+        if want is not None and tuple(want) != tuple(got or ()):
+            raise ValueError(f"model {zp} has {what} shape {got}, expected {tuple(want)} (trained on another env?)")
+    return model
+
+
+def load_vecnormalize(model_path: str | Path) -> VecNormalize | None:
+    """The VecNormalize statistics saved beside a model (no env attached), or None if there are none."""
+    vp = vecnormalize_path(_zip_path(model_path))
+    if not vp.is_file():
+        return None
+    try:
+        with vp.open("rb") as fh:
+            vn = pickle.load(fh)
+    except Exception as exc:
+        raise ValueError(f"cannot load VecNormalize statistics from {vp}: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(vn, VecNormalize):
+        raise ValueError(f"{vp} does not hold VecNormalize statistics (got {type(vn).__name__})")
+    vn.training = False
+    vn.norm_reward = False
+    return vn
+
+
+def normalize_observation(vn: VecNormalize | None, obs: np.ndarray) -> np.ndarray:
+    """Apply saved VecNormalize statistics to an observation (identity when ``vn`` is None)."""
+    if vn is None or not vn.norm_obs:
+        return obs
+    return np.asarray(vn.normalize_obs(obs), dtype=np.float32)
