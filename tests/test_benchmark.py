@@ -102,4 +102,5 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert set(rep["robustness"]["itae"]) == {"paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac"}
     assert np.array(rep["robustness"]["itae"]["ppo"]).shape == (3, 3)
     md = (tmp_path / "benchmark.md").read_text()
-    assert "## Verdict" in md and "PPO vs tuned PID" in md and "SAC vs tuned PID" in md
+    assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md
+    assert "PPO vs tuned_pid_robust**" in md and "SAC vs tuned_pid_robust**" in md
