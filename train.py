@@ -63,7 +63,7 @@ class Args:
     env_kwargs: str = "{}"
     """JSON dict of env keyword arguments (reward weights, ranges, ...) on top of the config's env_kwargs"""
     residual: str = ""
-    """residual RL: name of a PID base the agent corrects (tuned_pid | default_pid); empty: plain RL"""
+    """residual RL: the PID base the agent corrects (tuned_pid | tuned_pid_robust | default_pid); empty: plain RL"""
     residual_scale: float = 0.3
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1)"""
     hp: list[str] = field(default_factory=list)

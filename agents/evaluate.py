@@ -32,6 +32,8 @@ def factory(name: str) -> Any:
 
     if name == "tuned_pid":
         return B.tuned_pid_factory()
+    if name == "tuned_pid_robust":
+        return B.tuned_pid_factory(robust=True)
     if name == "paper_pid":
         return B.paper_pid_factory()
     from agents.policy import load_controller
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     from baselines import benchmark as B
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("controllers", nargs="+", help="model zips, or tuned_pid / paper_pid")
+    parser.add_argument("controllers", nargs="+", help="model zips, or tuned_pid / tuned_pid_robust / paper_pid")
     parser.add_argument("--episodes", type=int, default=20, help="training-distribution episodes (default 20)")
     parser.add_argument("--plants", type=int, default=40, help="held-out plants (default 40)")
     a = parser.parse_args(argv)

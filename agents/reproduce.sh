@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Re-train the shipped agents in agents/pretrained/ exactly as they were produced, then regenerate the report.
-#   bash agents/reproduce.sh            # all six (about 30 CPU-minutes on the 2-core machine)
+#   bash agents/reproduce.sh            # all nine (about 40 CPU-minutes on the 2-core machine)
+#   bash agents/reproduce.sh ppo_residual 0   # one residual agent
 #   bash agents/reproduce.sh ppo 0      # one agent
 # Each run writes agents/pretrained/<algo>_seed<seed>/{model.zip, model.vecnormalize.pkl (PPO), run.json,
 # evaluations.npz}; the checkpoints and best_model.zip are training by-products and are removed (not shipped).
@@ -8,8 +9,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 train_one() {
   local algo=$1 seed=$2 out=agents/pretrained/${1}_seed${2}
+  local extra=()
+  if [[ $algo == ppo_residual ]]; then
+    # PPO correcting the robust-tuned cascade PID: action = clip(a_pid + 0.3 a_agent, -1, 1)
+    algo=ppo
+    extra=(--residual tuned_pid_robust)
+  fi
   rm -rf "$out"
-  nice -n 10 python train.py --algo "$algo" --seed "$seed" --out "$out" --no-report --no-progress
+  nice -n 10 python train.py --algo "$algo" --seed "$seed" "${extra[@]}" --out "$out" --no-report --no-progress
   rm -rf "$out/checkpoints" "$out/best_model.zip"
 }
 if [[ $# -eq 2 ]]; then
@@ -17,5 +24,6 @@ if [[ $# -eq 2 ]]; then
 else
   for seed in 0 1 2; do train_one ppo $seed; done
   for seed in 0 1 2; do train_one sac $seed; done
+  for seed in 0 1 2; do train_one ppo_residual $seed; done
   nice -n 10 python baselines/benchmark.py
 fi

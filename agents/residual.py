@@ -6,7 +6,8 @@ resonance, the plant spread). The same composition is used for training (:class:
 an env wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
 
 Bases (by name, so a saved agent can rebuild its base): ``tuned_pid`` (``CascadePID`` with
-``baselines/tuned_gains.json``) and ``default_pid`` (``CascadePID`` with its default gains).
+``baselines/tuned_gains.json``), ``tuned_pid_robust`` (``baselines/tuned_gains_robust.json``) and
+``default_pid`` (``CascadePID`` with its default gains).
 """
 
 from __future__ import annotations
@@ -26,6 +27,12 @@ def _tuned() -> dict[str, float]:
     return tune.load_tuned_gains().to_dict()
 
 
+def _tuned_robust() -> dict[str, float]:
+    from baselines import tune
+
+    return tune.load_tuned_gains(tune.GAINS_PATH.with_name("tuned_gains_robust.json")).to_dict()
+
+
 def _default() -> dict[str, float]:
     from baselines import pid
 
@@ -34,7 +41,11 @@ def _default() -> dict[str, float]:
 
 #: Where each base's gains come from when an agent is trained; the gains are then recorded in the
 #: agent's ``run.json``, so a later re-tune of ``tuned_gains.json`` does not change a trained agent.
-BASES: dict[str, Callable[[], dict[str, float]]] = {"tuned_pid": _tuned, "default_pid": _default}
+BASES: dict[str, Callable[[], dict[str, float]]] = {
+    "tuned_pid": _tuned,
+    "tuned_pid_robust": _tuned_robust,
+    "default_pid": _default,
+}
 
 
 def base_gains(name: str) -> dict[str, float]:

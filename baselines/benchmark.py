@@ -356,9 +356,11 @@ COLORS = {
     "tuned_pid": "tab:green",
     "tuned_pid_robust": "tab:olive",
     "ppo": "tab:blue",
+    "ppo_residual": "tab:purple",
     "sac": "tab:red",
 }
 CONTROLLERS = tuple(COLORS)
+RL_NAMES = ("ppo", "sac", "ppo_residual")
 
 
 def plot_traces(traces: dict[str, dict[str, dict[str, np.ndarray]]], path: Path) -> None:
@@ -682,6 +684,7 @@ def run(
     grid: str = "full",
     controllers: list[str] | None = None,
     command: str = "",
+    ppo_residual: list[str] | None = None,
 ) -> dict[str, Any]:
     """Run the whole benchmark and write benchmark.json, benchmark.md and the figures into ``out``."""
     t_start = time.time()
@@ -701,6 +704,8 @@ def run(
         specs.append(rl_spec("ppo", ppo))
     if sac and "sac" in wanted:
         specs.append(rl_spec("sac", sac))
+    if ppo_residual and "ppo_residual" in wanted:
+        specs.append(rl_spec("ppo_residual", ppo_residual))
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
     traces: dict[str, dict[str, dict[str, np.ndarray]]] = {}
@@ -772,7 +777,7 @@ def run(
     plot_robustness(rob, out / "robustness.png")
     if curves:
         plot_learning_curves(curves, out / "learning_curves.png")
-    rl_names = [s.name for s in specs if s.name in ("ppo", "sac")]
+    rl_names = [s.name for s in specs if s.name in RL_NAMES]
     lines, goal = verdict(results, rl_names)
     if any(s.name == "tuned_pid_robust" for s in specs):
         lines_r, goal_r = verdict(results, rl_names, baseline="tuned_pid_robust")
@@ -858,6 +863,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--ppo", nargs="*", default=None, help="PPO model zips (default: agents/pretrained/ppo_seed*)")
     parser.add_argument("--sac", nargs="*", default=None, help="SAC model zips (default: agents/pretrained/sac_seed*)")
+    parser.add_argument(
+        "--ppo-residual",
+        nargs="*",
+        default=None,
+        help="residual PPO model zips (default: agents/pretrained/ppo_residual_seed*)",
+    )
     parser.add_argument("--out", default=str(ROOT / "reports"), help="output directory (default: reports/)")
     parser.add_argument("--n-plants", type=int, default=100, help="held-out plants (default: 100)")
     parser.add_argument("--grid", choices=sorted(GRIDS), default="full", help="robustness grid (default: full 6x6)")
@@ -868,7 +879,17 @@ def main(argv: list[str] | None = None) -> int:
     cmd = "python baselines/benchmark.py" + ("" if argv is None else " " + " ".join(argv))
     if argv is None:
         cmd = "python baselines/benchmark.py " + " ".join(sys.argv[1:])
-    rep = run(ppo, sac, Path(a.out), n_plants=a.n_plants, grid=a.grid, controllers=a.controllers, command=cmd.strip())
+    ppo_res = default_agents("ppo_residual") if a.ppo_residual is None else a.ppo_residual
+    rep = run(
+        ppo,
+        sac,
+        Path(a.out),
+        n_plants=a.n_plants,
+        grid=a.grid,
+        controllers=a.controllers,
+        command=cmd.strip(),
+        ppo_residual=ppo_res,
+    )
     print("\n".join(rep["verdict"]))
     print(f"wrote {Path(a.out) / 'benchmark.md'} in {rep['wall_time_s']['total']:.0f} s", file=sys.stderr)
     return 0
