@@ -19,7 +19,6 @@ import inspect
 import io
 import json
 import os
-import platform
 import shutil
 import sys
 import time
@@ -132,22 +131,10 @@ def _parse_hp(items: list[str]) -> dict[str, Any]:
 
 
 def versions() -> dict[str, str]:
-    """Versions of the packages that determine a result."""
-    import gymnasium
-    import stable_baselines3
-    import torch
+    """Versions of the packages that determine a result (:func:`hydro_gym.provenance.versions`)."""
+    from hydro_gym.provenance import versions as _versions
 
-    import hydro_gym
-
-    return {
-        "python": platform.python_version(),
-        "hydro_gym": hydro_gym.__version__,
-        "gymnasium": gymnasium.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "platform": platform.platform(),
-    }
+    return _versions()
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -32,7 +32,6 @@ import dataclasses
 import glob
 import json
 import math
-import platform
 import sys
 import time
 from collections.abc import Callable
@@ -540,25 +539,10 @@ def verdict(
 
 
 def versions() -> dict[str, str]:
-    import control
-    import gymnasium
-    import matplotlib
-    import stable_baselines3
-    import torch
+    """Versions of the packages that determine a result (:func:`hydro_gym.provenance.versions`)."""
+    from hydro_gym.provenance import versions as _versions
 
-    import hydro_gym
-
-    return {
-        "python": platform.python_version(),
-        "hydro_gym": hydro_gym.__version__,
-        "gymnasium": gymnasium.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "control": control.__version__,
-        "matplotlib": matplotlib.__version__,
-        "platform": platform.platform(),
-    }
+    return _versions()
 
 
 def write_markdown(report: dict[str, Any], out: Path) -> None:
