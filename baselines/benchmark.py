@@ -45,11 +45,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from baselines.paper import fig9_load  # noqa: E402  (the paper's Fig 9 load profile)
+
 ENV_ID = "HydroSpeed-v0"
 NOMINAL_REFERENCE = 60.0  # rad/s, mid-range of the training references (20-80 rad/s)
 OPEN_LOOP_VOLTAGE = 10.0  # V, the paper's open-loop step (Fig 7)
 HELDOUT_SEED = 20_091_000  # seeds of the held-out plants; training never uses seeds this large
-FIG9_LOAD = ((2.0, 3.0, 5.0), (6.0, 7.0, -5.0))  # (on, off, N m): paper Fig 9
 TRAIN_PUMP_RANGE = (150.0, 250.0)
 TRAIN_BULK_RANGE = (1.0e9, 5.0e9)
 GRIDS = {
@@ -83,14 +84,6 @@ class Scenario:
     load_end: float | None = None
     open_loop: bool = False
     seeds: list[int] = field(default_factory=list)
-
-
-def fig9_load(t: float) -> float:
-    """The paper's Fig 9 load torque [N m] at time ``t`` [s]."""
-    for on, off, torque in FIG9_LOAD:
-        if on <= t < off:
-            return torque
-    return 0.0
 
 
 def reversal_reference(t: float) -> float:

@@ -36,6 +36,18 @@ import numpy.typing as npt
 
 from baselines.pid import PID, PhysicalController, Signals
 
+#: The paper's Fig 9 load profile: (on [s], off [s], torque [N m]) pulses.
+FIG9_LOAD = ((2.0, 3.0, 5.0), (6.0, 7.0, -5.0))
+
+
+def fig9_load(t: float) -> float:
+    """The paper's Fig 9 load torque [N m] at time ``t`` [s]: +5 from 2 to 3 s, -5 from 6 to 7 s."""
+    for on, off, torque in FIG9_LOAD:
+        if on <= t < off:
+            return torque
+    return 0.0
+
+
 __all__ = [
     "OpenLoop",
     "PaperInnerLoop",

@@ -41,6 +41,7 @@ from baselines.paper import (
     OpenLoop,
     PaperCascade,
     PaperInnerLoop,
+    fig9_load,
 )  # noqa: E402
 from baselines.pid import PhysicalController, simulate_closed_loop  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
@@ -52,15 +53,6 @@ FIG_DIR = ROOT / "docs" / "figures"
 DOC = ROOT / "docs" / "PAPER_FIGURES.md"
 DURATION = 10.0
 DT = 1e-3
-
-
-def fig9_load(t: float) -> float:
-    """The paper's Fig 9 load profile [N m]: +5 from 2 to 3 s, -5 from 6 to 7 s."""
-    if 2.0 <= t < 3.0:
-        return 5.0
-    if 6.0 <= t < 7.0:
-        return -5.0
-    return 0.0
 
 
 def _run(controller: PhysicalController, params: PlantParams, reference: float = 0.0, load: Any = 0.0) -> dict:
