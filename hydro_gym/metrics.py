@@ -75,12 +75,20 @@ def steady_state_error(t: npt.ArrayLike, error: npt.ArrayLike, fraction: float =
     return float(np.mean(ea[ta >= t_from - 1e-12]))
 
 
-def _window(t: FloatArray, t_from: float, t_to: float | None) -> npt.NDArray[np.bool_]:
-    eps = 1e-9 * max(1.0, abs(float(t[-1])))
-    mask = t >= t_from - eps
+def _window(
+    t: npt.ArrayLike, y: npt.ArrayLike, reference: npt.ArrayLike, t_from: float, t_to: float | None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Time (from ``t_from``), output and reference inside ``[t_from, t_to]``; at least two samples."""
+    ta = np.asarray(t, dtype=np.float64)
+    ya = np.asarray(y, dtype=np.float64)
+    ra = np.broadcast_to(np.asarray(reference, dtype=np.float64), ta.shape)
+    eps = 1e-9 * max(1.0, abs(float(ta[-1])))
+    mask = ta >= t_from - eps
     if t_to is not None:
-        mask &= t <= t_to + eps
-    return mask
+        mask &= ta <= t_to + eps
+    if mask.sum() < 2:
+        raise ValueError("the window holds fewer than two samples")
+    return ta[mask] - t_from, ya[mask], ra[mask]
 
 
 def step_response_metrics(
@@ -126,13 +134,7 @@ def step_response_metrics(
     Returns:
         A dict of floats keyed as above.
     """
-    ta = np.asarray(t, dtype=np.float64)
-    ya = np.asarray(y, dtype=np.float64)
-    ra = np.broadcast_to(np.asarray(reference, dtype=np.float64), ta.shape)
-    mask = _window(ta, t_step, t_end)
-    if mask.sum() < 2:
-        raise ValueError("the window holds fewer than two samples")
-    tw, yw, rw = ta[mask] - t_step, ya[mask], ra[mask]
+    tw, yw, rw = _window(t, y, reference, t_step, t_end)
     start = float(yw[0]) if y0 is None else float(y0)
     r_final = float(rw[0])
     amplitude = r_final - start
@@ -197,14 +199,9 @@ def load_disturbance_metrics(
     Returns:
         A dict of floats keyed as above.
     """
-    ta = np.asarray(t, dtype=np.float64)
-    ya = np.asarray(y, dtype=np.float64)
-    ra = np.broadcast_to(np.asarray(reference, dtype=np.float64), ta.shape)
-    mask = _window(ta, t_on, t_end)
-    if mask.sum() < 2:
-        raise ValueError("the window holds fewer than two samples")
-    tw, e = ta[mask] - t_on, np.abs(ra[mask] - ya[mask])
-    tol = max(band * abs(float(ra[mask][0])), band_abs)
+    tw, yw, rw = _window(t, y, reference, t_on, t_end)
+    e = np.abs(rw - yw)
+    tol = max(band * abs(float(rw[0])), band_abs)
     k = int(np.argmax(e))
     outside = np.nonzero(e > tol)[0]
     if outside.size == 0:
