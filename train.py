@@ -369,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     model_path = train(args)
     if args.report and args.env_id.split(":")[-1] == "HydroSpeed-v0":
-        from baselines import benchmark
+        from report import benchmark
 
         report_dir = Path(args.report_dir or model_path.parent / "report")
         other = "sac" if args.algo == "ppo" else "ppo"

@@ -25,5 +25,5 @@ else
   for seed in 0 1 2; do train_one ppo $seed; done
   for seed in 0 1 2; do train_one sac $seed; done
   for seed in 0 1 2; do train_one ppo_residual $seed; done
-  nice -n 10 python baselines/benchmark.py
+  nice -n 10 python -m report
 fi

@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from baselines import benchmark as B  # noqa: E402
+from report import benchmark as B  # noqa: E402
 
 SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout_random")
 REQUIRED_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")

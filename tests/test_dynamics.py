@@ -88,7 +88,7 @@ def test_steady_state_matches_analytic(voltage: float, load: float) -> None:
 
 
 def test_steady_state_numbers() -> None:
-    # The operating point quoted in docs/MODEL.md (benchmarks/model_numbers.py), 1e-4 relative (5 digits).
+    # The operating point quoted in docs/MODEL.md (perf/model_numbers.py), 1e-4 relative (5 digits).
     ss0 = NOMINAL.steady_state(10.0)
     ss5 = NOMINAL.steady_state(10.0, 5.0)
     assert ss0[State.CURRENT] == pytest.approx(2.0704, rel=1e-4)  # paper Fig 7a: "settles at 2 A"
@@ -528,7 +528,7 @@ def test_startup_transient_accuracy() -> None:
     scale = np.max(np.abs(ref), axis=0)
     err = {h: np.max(np.abs(traj(h) - ref), axis=0) / scale for h in (DEFAULT_SUBSTEP, DEFAULT_SUBSTEP / 4)}
     # Measured at 1.25 ms: current 2.4e-2, swash speed 4.8e-4, angle 1.5e-4, pressure 4.9e-4,
-    # motor speed 2.6e-4 (benchmarks/bench_plant.py). Bounds at ~2x the measurement.
+    # motor speed 2.6e-4 (perf/bench_plant.py). Bounds at ~2x the measurement.
     np.testing.assert_array_less(err[DEFAULT_SUBSTEP], [5e-2, 1e-3, 3e-4, 1e-3, 5e-4])
     # Quartering the sub-step shrinks every error (the stop-impact timing error included; for the
     # current partly by event-alignment luck: the reference itself differs from a 0.039 ms run by 8.6e-3).

@@ -2,8 +2,8 @@
 
 Run from the checkout (under nice on a shared machine)::
 
-    nice -n 10 python benchmarks/bench_plant.py            # full run, ~1 min
-    nice -n 10 python benchmarks/bench_plant.py --quick    # shorter timings
+    nice -n 10 python perf/bench_plant.py            # full run, ~1 min
+    nice -n 10 python perf/bench_plant.py --quick    # shorter timings
 
 Prints:
   * plant RK4 sub-steps per second: one plant through the public ``integrate`` (one env step of

@@ -1,6 +1,6 @@
 """Throughput of HydroSpeed-v0 beside Pendulum-v1, in one process.
 
-Run: ``nice -n 10 python benchmarks/bench_env.py`` (add ``--quick`` for a short run).
+Run: ``nice -n 10 python perf/bench_env.py`` (add ``--quick`` for a short run).
 
 * single env: ``gymnasium.make`` (with its default wrappers) for both Pendulum-v1 and
   HydroSpeed-v0, random actions drawn before the timed loop (so both timings are the env

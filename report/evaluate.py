@@ -1,6 +1,6 @@
 """Score trained agents (or PIDs) quickly: the evidence table of agents/README.md.
 
-    python agents/evaluate.py agents/pretrained/ppo_seed0/model.zip tuned_pid --plants 40
+    python report/evaluate.py agents/pretrained/ppo_seed0/model.zip tuned_pid --plants 40
 
 For each controller: the mean return over ``--episodes`` episodes of the *training* distribution
 (env defaults, env seeds from 50 000, unused by training and by the benchmark), and ITAE /
@@ -28,7 +28,7 @@ SCENARIOS = ("nominal", "pump_250", "bulk_5e9", "heldout_random")
 
 def factory(name: str) -> Any:
     """A zero-argument controller factory from a model path or a baseline name."""
-    from baselines import benchmark as B
+    from report import benchmark as B
 
     if name == "tuned_pid":
         return B.tuned_pid_factory()
@@ -63,7 +63,7 @@ def mean_return(make: Any, episodes: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines import benchmark as B
+    from report import benchmark as B
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("controllers", nargs="+", help="model zips, or tuned_pid / tuned_pid_robust / paper_pid")

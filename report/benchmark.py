@@ -2,8 +2,8 @@
 
 One command regenerates ``reports/benchmark.md``, ``reports/benchmark.json`` and the PNG figures::
 
-    python baselines/benchmark.py                       # the shipped agents in agents/pretrained/
-    python baselines/benchmark.py --n-plants 5 --grid small --out /tmp/report   # a quick look
+    python -m report                       # the shipped agents in agents/pretrained/
+    python -m report --n-plants 5 --grid small --out /tmp/report   # a quick look
 
 Scenarios (all run through the env, 5 ms control period, 24 V and 3 A drive limits):
 
@@ -781,7 +781,7 @@ def run(
                     "residual": run_info.get("residual"),
                 }
     report = {
-        "command": command or "python baselines/benchmark.py",
+        "command": command or "python -m report",
         "generated_utc": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
         "env": {"id": ENV_ID, "task_defaults": task},
         "scenarios": {
@@ -853,9 +853,9 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     ppo = default_agents("ppo") if a.ppo is None else a.ppo
     sac = default_agents("sac") if a.sac is None else a.sac
-    cmd = "python baselines/benchmark.py" + ("" if argv is None else " " + " ".join(argv))
+    cmd = "python -m report" + ("" if argv is None else " " + " ".join(argv))
     if argv is None:
-        cmd = "python baselines/benchmark.py " + " ".join(sys.argv[1:])
+        cmd = "python -m report " + " ".join(sys.argv[1:])
     ppo_res = default_agents("ppo_residual") if a.ppo_residual is None else a.ppo_residual
     rep = run(
         ppo,

@@ -2,7 +2,7 @@
 
 Run from the checkout::
 
-    python benchmarks/model_numbers.py
+    python perf/model_numbers.py
 
 Every number in docs/MODEL.md's "Operating point" and "Discrepancies" sections is printed here.
 """
