@@ -8,6 +8,6 @@ controller protocol and the metrics it relies on are installed with ``hydro_gym`
 
 from __future__ import annotations
 
-from baselines.pid import PID, CascadeGains, CascadePID, simulate_closed_loop
+from baselines.pid import PID, CascadeGains, CascadePID
 
-__all__ = ["PID", "CascadePID", "CascadeGains", "simulate_closed_loop"]
+__all__ = ["PID", "CascadePID", "CascadeGains"]

@@ -8,7 +8,7 @@
 
 They are faithful to the paper, not improved: no output limits inside the controller, no
 anti-windup, no derivative filter (the env still clips the action to ``+-max_voltage``, and
-:func:`baselines.pid.simulate_closed_loop` clips to its ``max_voltage``, infinite for the paper's
+:func:`hydro_gym.simulate.simulate` clips to its ``max_voltage``, infinite for the paper's
 figures). Where the paper is silent we chose, and say so here and in ``docs/PAPER_FIGURES.md``:
 
 * **Units of the angle error: radians.** The listing's state is in radians and the block

@@ -43,8 +43,9 @@ from baselines.paper import (
     PaperInnerLoop,
     fig9_load,
 )  # noqa: E402
-from baselines.pid import PhysicalController, simulate_closed_loop  # noqa: E402
+from baselines.pid import PhysicalController  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
+from hydro_gym.simulate import simulate  # noqa: E402
 
 __all__ = ["fig9_load", "run_figures", "main"]
 
@@ -56,7 +57,7 @@ DT = 1e-3
 
 
 def _run(controller: PhysicalController, params: PlantParams, reference: float = 0.0, load: Any = 0.0) -> dict:
-    out = simulate_closed_loop(controller, DURATION, reference, load, params, dt=DT)
+    out = simulate(controller, load, DURATION, params, reference=reference, dt=DT)
     return {k: (v if v.ndim == 1 else v[:, 0]) for k, v in out.items()}
 
 

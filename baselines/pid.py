@@ -11,24 +11,26 @@
   sees) and maps volts to the normalised action ``volts / max_voltage``.
 * :class:`CascadePID`: speed loop around a swashplate-angle loop, with the static feedforwards
   a control engineer derives from the steady state (documented on the class).
-* :func:`simulate_closed_loop`: a physical controller on the batched plant
-  (:func:`hydro_gym.dynamics.integrate_inplace`) without the env, for the paper's scenarios (no
-  voltage limit, fine control period) and for the tuner (many candidates at once).
+
+A physical controller runs without the env in :func:`hydro_gym.simulate.simulate` (the paper's
+scenarios, the tuner); its feedforwards come from :mod:`hydro_gym.equilibrium`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from hydro_gym.dynamics import DEFAULT_SUBSTEP, STATE_NAMES, Input, State, as_param_array, integrate_inplace
+from hydro_gym.dynamics import coefficients
+from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import decode
+from hydro_gym.equilibrium import angle_feedforward, holding_voltage
 from hydro_gym.params import PlantParams
 
 __all__ = [
@@ -36,11 +38,9 @@ __all__ = [
     "PhysicalController",
     "CascadeGains",
     "CascadePID",
-    "steady_state_angle",
-    "holding_voltage",
-    "simulate_closed_loop",
-    "signals_from_state",
 ]
+
+_ENV = TaskConfig()  # the env's defaults: a controller is built for an env config, never restates them
 
 FloatArray = npt.NDArray[np.float64]
 Signals = Mapping[str, Any]
@@ -192,8 +192,8 @@ class PhysicalController:
         max_voltage: the env's voltage scale [V]: ``action = volts / max_voltage``.
     """
 
-    dt: float = 0.005
-    max_voltage: float = 24.0
+    dt: float = _ENV.dt
+    max_voltage: float = _ENV.max_voltage
 
     def voltage(self, signals: Signals) -> FloatArray:
         """The DC-motor voltage [V] for the current signals (one value per batch element)."""
@@ -265,37 +265,6 @@ class CascadeGains:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
-def steady_state_angle(speed: npt.ArrayLike, params: PlantParams) -> FloatArray:
-    """Swashplate angle that holds the unloaded motor at ``speed``: tan(theta) = (Dm w + Ct P) / Kp.
-
-    From eqs (29)-(30) at rest with no load: ``Dm P = Bm w + sgn(w) Tmc`` and
-    ``Kp tan(theta) = Dm w + Ct P``.
-    """
-    w = np.asarray(speed, dtype=np.float64)
-    dm = params.motor_displacement_m3_per_rad
-    pressure = (params.motor_damping_nm_s_per_rad * w + np.sign(w) * params.motor_friction_nm) / dm
-    return np.arctan((dm * w + params.total_leakage * pressure) / params.flow_coefficient)
-
-
-def holding_voltage(angle: npt.ArrayLike, pressure: npt.ArrayLike, params: PlantParams) -> FloatArray:
-    """Voltage that holds the swashplate still at ``angle``: E = R (S1 + (S2 + Kp2 P) theta - Kp1 P) / Kt.
-
-    Eq (27) with ``w_sw = 0`` and no Coulomb friction, and eq (26) with no back-EMF; with
-    ``params.odd_reversal`` (the default plant) ``S1`` acts as ``S1 sgn(theta)`` and the ``Kp2`` term as
-    ``Kp2 |P| theta``, as in :mod:`hydro_gym.dynamics`.
-    """
-    th = np.asarray(angle, dtype=np.float64)
-    p = np.asarray(pressure, dtype=np.float64)
-    if params.odd_reversal:
-        s1 = params.barrel_torque_s1_nm * np.sign(th)
-        kp2 = params.pressure_torque_k2_nm_per_pa_rad * np.abs(p)
-    else:
-        s1 = params.barrel_torque_s1_nm
-        kp2 = params.pressure_torque_k2_nm_per_pa_rad * p
-    torque = s1 + (params.barrel_torque_s2_nm_per_rad + kp2) * th - params.pressure_torque_k1_nm_per_pa * p
-    return params.resistance_ohm * torque / params.torque_constant_nm_per_a
-
-
 class CascadePID(PhysicalController):
     """Speed PID around a swashplate-angle PID, with anti-windup, output limits and feedforwards.
 
@@ -303,19 +272,19 @@ class CascadePID(PhysicalController):
     ``reference_tf`` (a two-degree-of-freedom PID: a step of ``r`` then does not slam the plate
     across and ring the lightly damped hydraulic mode; the filter starts at the measured speed).
     Outer loop: ``theta_ref = clip(theta_ff(r_f) + PID_w(r_f - w_m), -theta_lim, theta_lim)``, where
-    ``theta_ff`` is :func:`steady_state_angle` of the set value on the nominal plant (the
+    ``theta_ff`` is :func:`hydro_gym.equilibrium.angle_feedforward` of the set value on the nominal plant (the
     "speed -> angle reference" feedforward: the outer PID only corrects the model's error, and
     the limit keeps the reference inside the stops, so the inner loop never winds up against
     them). Inner loop: ``E = clip(E_ff + PID_theta(theta_ref - theta), -E_max, E_max)``, where
-    ``E_ff`` is :func:`holding_voltage` at ``theta_ref`` and the measured pressure (it cancels
+    ``E_ff`` is :func:`hydro_gym.equilibrium.holding_voltage` at ``theta_ref`` and the measured pressure (it cancels
     the pressure torque ``Kp1 P`` that makes the open-loop swashplate statically unstable
     between the stops) and the derivative acts on the measured swashplate speed. Both PIDs use
     back-calculation anti-windup against their own output limits.
 
     Args:
         gains: the eight gains (floats, or arrays of one value per batch element).
-        dt: control period [s].
-        max_voltage: voltage limit of the inner loop and the action scale [V].
+        dt: control period [s]; default the env's (``TaskConfig().dt``). Use :meth:`for_env`.
+        max_voltage: voltage limit of the inner loop and the action scale [V]; default the env's.
         angle_limit: limit of the angle reference [rad]; default the nominal stop.
         speed_feedforward: use ``theta_ff``.
         voltage_feedforward: use ``E_ff``.
@@ -327,8 +296,8 @@ class CascadePID(PhysicalController):
         self,
         gains: CascadeGains | None = None,
         *,
-        dt: float = 0.005,
-        max_voltage: float = 24.0,
+        dt: float | None = None,
+        max_voltage: float | None = None,
         angle_limit: float | None = None,
         speed_feedforward: bool = True,
         voltage_feedforward: bool = True,
@@ -337,8 +306,10 @@ class CascadePID(PhysicalController):
     ) -> None:
         self.gains = CascadeGains() if gains is None else gains
         self.params = PlantParams() if params is None else params
-        self.dt = float(dt)
-        self.max_voltage = float(max_voltage)
+        self._row = coefficients(self.params)
+        self.dt = _ENV.dt if dt is None else float(dt)
+        self.max_voltage = _ENV.max_voltage if max_voltage is None else float(max_voltage)
+        dt = self.dt
         self.angle_limit = self.params.swash_stop_rad if angle_limit is None else float(angle_limit)
         self.speed_feedforward = speed_feedforward
         self.voltage_feedforward = voltage_feedforward
@@ -368,6 +339,11 @@ class CascadePID(PhysicalController):
         self._prefilter_gain = np.where(tau > 0.0, -np.expm1(-self.dt / np.maximum(tau, 1e-300)), 1.0)
         self._reference = np.full(self.speed_pid.batch, np.nan)
 
+    @classmethod
+    def for_env(cls, config: TaskConfig, gains: CascadeGains | None = None, **kwargs: Any) -> CascadePID:
+        """The cascade for an env config: its control period and voltage limit (``env.unwrapped.config``)."""
+        return cls(gains, dt=config.dt, max_voltage=config.max_voltage, **kwargs)
+
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Zero both PIDs' memories and restart the prefilter."""
         self.speed_pid.reset(mask)
@@ -387,96 +363,8 @@ class CascadePID(PhysicalController):
         r_prev = np.where(np.isnan(self._reference), w, self._reference)
         r = r_prev + self._prefilter_gain * (r_raw - r_prev)
         self._reference = r
-        theta_ff = steady_state_angle(r, self.params) if self.speed_feedforward else 0.0
+        theta_ff = angle_feedforward(self._row, r) if self.speed_feedforward else 0.0
         theta_ref = self.speed_pid.update(r - w, measurement=w, feedforward=theta_ff)
         theta = np.asarray(signals["swash_angle"], dtype=np.float64)
-        e_ff = holding_voltage(theta_ref, signals["pressure"], self.params) if self.voltage_feedforward else 0.0
+        e_ff = holding_voltage(self._row, theta_ref, signals["pressure"]) if self.voltage_feedforward else 0.0
         return self.angle_pid.update(theta_ref - theta, rate=signals["swash_speed"], feedforward=e_ff)
-
-
-def signals_from_state(x: FloatArray, reference: npt.ArrayLike) -> dict[str, FloatArray]:
-    """The SI signals a controller sees (the keys of :func:`hydro_gym.envs.spec.decode`) from plant states."""
-    out = {name: x[:, j] for j, name in enumerate(STATE_NAMES)}
-    r = np.broadcast_to(np.asarray(reference, dtype=np.float64), (x.shape[0],))
-    out["reference"] = r
-    out["error"] = r - x[:, State.MOTOR_SPEED]
-    return out
-
-
-def _as_profile(value: float | npt.ArrayLike | Callable[[float], Any], batch: int) -> Callable[[float], FloatArray]:
-    if callable(value):
-        fn = value
-        return lambda t: np.broadcast_to(np.asarray(fn(t), dtype=np.float64), (batch,))
-    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (batch,))
-    return lambda t: arr
-
-
-def simulate_closed_loop(
-    controller: PhysicalController,
-    duration: float,
-    reference: float | npt.ArrayLike | Callable[[float], Any],
-    load_torque: float | npt.ArrayLike | Callable[[float], Any] = 0.0,
-    params: PlantParams | npt.ArrayLike | None = None,
-    *,
-    dt: float | None = None,
-    max_voltage: float = math.inf,
-    batch: int = 1,
-    x0: npt.ArrayLike | None = None,
-    substep: float = DEFAULT_SUBSTEP,
-) -> dict[str, FloatArray]:
-    """Run a physical controller on ``batch`` plants at once, sampled and held every ``dt``.
-
-    The loop mirrors the env's: at ``t_k`` the controller reads the state (and the set value
-    ``r(t_k)``), its voltage is clipped to ``+-max_voltage`` and held with the load ``T_L(t_k)``
-    over ``[t_k, t_k + dt]``. The drive current limit is the plant's ``max_current_a``.
-
-    Args:
-        controller: anything with ``voltage(signals)``; its batch must match ``batch``.
-        duration: simulated time [s].
-        reference: set value [rad/s]: scalar, one per plant, or a callable of time.
-        load_torque: load on the motor [N m]: scalar, one per plant, or a callable of time.
-        params: a PlantParams, one coefficient row, or ``batch`` rows.
-        dt: control period [s]; default ``controller.dt``.
-        max_voltage: voltage limit [V] (inf: the paper's ideal source).
-        batch: number of plants.
-        x0: initial state(s), ``(5,)`` or ``(batch, 5)``; rest by default.
-        substep: RK4 sub-step [s].
-
-    Returns:
-        ``time`` of shape ``(n+1,)``, and the states (names of :data:`hydro_gym.dynamics.STATE_NAMES`),
-        ``reference``, ``voltage`` and ``load_torque`` of shape ``(n+1, batch)``; inputs are
-        zero-order held, ``voltage[k]`` acts over ``[t_k, t_k+1]`` (the last one is repeated).
-    """
-    h = controller.dt if dt is None else float(dt)
-    n = int(round(duration / h))
-    substeps = max(1, math.ceil(h / substep - 1e-9))
-    p = as_param_array(params, batch)
-    x = np.zeros((batch, State.SIZE)) if x0 is None else np.array(np.broadcast_to(x0, (batch, State.SIZE)), float)
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    u = np.zeros((batch, Input.SIZE))
-    ref_fn = _as_profile(reference, batch)
-    load_fn = _as_profile(load_torque, batch)
-    t = np.arange(n + 1) * h
-    states = np.empty((n + 1, batch, State.SIZE))
-    volts = np.empty((n + 1, batch))
-    refs = np.empty((n + 1, batch))
-    loads = np.empty((n + 1, batch))
-    for k in range(n + 1):
-        states[k] = x
-        r = ref_fn(t[k])
-        refs[k] = r
-        loads[k] = load_fn(t[k])
-        v = np.clip(controller.voltage(signals_from_state(x, r)), -max_voltage, max_voltage)
-        volts[k] = v
-        if k == n:
-            break
-        u[:, Input.VOLTAGE] = v
-        u[:, Input.LOAD_TORQUE] = loads[k]
-        integrate_inplace(x, u, p, h, substeps)
-    out: dict[str, FloatArray] = {"time": t}
-    for j, name in enumerate(STATE_NAMES):
-        out[name] = states[:, :, j]
-    out["reference"] = refs
-    out["voltage"] = volts
-    out["load_torque"] = loads
-    return out

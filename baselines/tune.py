@@ -13,7 +13,7 @@ What is tuned
 The loop it is tuned in
     The env's loop, without the env's Python overhead: control period ``dt = 5 ms``, voltage
     clipped to +-24 V, drive current limit 3 A, RK4 at 1.25 ms, through
-    :func:`baselines.pid.simulate_closed_loop` on a batch of ``candidates x plants x scenarios``
+    :func:`hydro_gym.simulate.simulate` on a batch of ``candidates x plants x scenarios``
     (``tests/test_pid.py`` checks that this loop and the env agree).
 
 Scenarios (:data:`SCENARIOS`)
@@ -61,8 +61,11 @@ import numpy.typing as npt
 import scipy
 import scipy.optimize
 
-from baselines.pid import CascadeGains, CascadePID, simulate_closed_loop
+from baselines.pid import CascadeGains, CascadePID
+from hydro_gym.dynamics import coefficients
+from hydro_gym.envs.config import TaskConfig
 from hydro_gym.params import PlantParams
+from hydro_gym.simulate import simulate
 
 __all__ = ["SCENARIOS", "BOUNDS", "W_OS", "cascade_cost", "tune", "load_tuned_gains", "GAINS_PATH", "main"]
 
@@ -93,9 +96,10 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "reference_tf": (-3.0, -1.0),
 }
 FIXED = {"angle_tf": 0.005}
-DT = 0.005
-MAX_VOLTAGE = 24.0
-MAX_CURRENT = 3.0
+_ENV = TaskConfig()  # the env the gains are tuned for: its period and its voltage and current limits
+DT = _ENV.dt
+MAX_VOLTAGE = _ENV.max_voltage
+MAX_CURRENT = _ENV.max_current
 
 
 def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[list[str], npt.NDArray[np.float64]]:
@@ -108,7 +112,7 @@ def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[
                 plants[f"pump{w:g}_beta{beta / 1e9:g}GPa"] = replace(nominal, pump_speed_rad_s=w, bulk_modulus_pa=beta)
     elif which != "nominal":
         raise ValueError(f"plants must be 'nominal' or 'robust', got {which!r}")
-    return list(plants), np.stack([p.to_array() for p in plants.values()])
+    return list(plants), np.stack([coefficients(p) for p in plants.values()])
 
 
 def _gains_from_log(x: npt.NDArray[np.float64]) -> CascadeGains:
@@ -149,7 +153,7 @@ def cascade_cost(
     def load(t: float) -> npt.NDArray[np.float64]:
         return no_load if t < SEGMENT - 1e-9 else load2
 
-    run = simulate_closed_loop(controller, 2 * SEGMENT, reference, load, rows, max_voltage=MAX_VOLTAGE, batch=batch)
+    run = simulate(controller, load, 2 * SEGMENT, rows, reference=reference, max_voltage=MAX_VOLTAGE, batch=batch)
     t = run["time"]
     w = run["motor_speed"]
     itae = np.empty((batch, 2))

@@ -10,5 +10,5 @@ if "HydroSpeed-v0" not in gymnasium.registry:
         id="HydroSpeed-v0",
         entry_point="hydro_gym.envs.hydro_speed:HydroSpeedEnv",
         vector_entry_point="hydro_gym.envs.vector:HydroSpeedVectorEnv",
-        max_episode_steps=400,
+        # no max_episode_steps: the env truncates on its own clock at ceil(episode_seconds / dt)
     )

@@ -2,10 +2,11 @@
 
 State ``x = [i, w_sw, theta_sw, P_p, w_m]`` (indices in :class:`State`), inputs
 ``u = [E, T_L]`` (indices in :class:`Input`), parameters a flat coefficient row built by
-:meth:`hydro_gym.params.PlantParams.to_array` (layout :class:`hydro_gym.params.P`).
-Every function takes a leading batch axis; a parameter row may be shared by the whole batch
-(shape ``(N_PARAMS,)``) or given per element (shape ``(batch, N_PARAMS)``), which is how a
-vector env gives each sub-env its own randomised pump speed and bulk modulus.
+:func:`coefficients` (columns :class:`Coef`). Every function takes a leading batch axis; a
+parameter row may be shared by the whole batch (shape ``(N_COEF,)``) or given per element
+(shape ``(batch, N_COEF)``), which is how a vector env gives each sub-env its own randomised
+pump speed and bulk modulus: :func:`coefficient_rows` is the one route from a
+:class:`~hydro_gym.params.PlantParams` and per-plant pump speeds and bulk moduli to those rows.
 
 Three pieces of the model are not smooth, and each is handled once, here:
 
@@ -29,14 +30,21 @@ to amortise, and a hand-written loop is what makes 10^6 env-steps per second pos
 from __future__ import annotations
 
 import math
+from enum import IntEnum
 
 import numba
 import numpy as np
 import numpy.typing as npt
 
-from hydro_gym.params import N_PARAMS, P, PlantParams
+from hydro_gym.params import PlantParams
 
 __all__ = [
+    "Coef",
+    "N_COEF",
+    "coefficients",
+    "coefficient_rows",
+    "substeps_for",
+    "linearize",
     "State",
     "Input",
     "STATE_NAMES",
@@ -49,6 +57,101 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
+
+
+class Coef(IntEnum):
+    """Columns of a kernel coefficient row (what :func:`coefficients` builds from a ``PlantParams``).
+
+    The kernel takes plain float rows, so that each env of a vector env carries its own
+    randomised plant; numba reads these members as integer constants.
+    """
+
+    R = 0  # armature resistance [ohm]
+    L = 1  # armature inductance [H]
+    KT = 2  # torque constant [N m / A]
+    KB = 3  # back-EMF constant [V s / rad]
+    J = 4  # Jd + Jsw, inertia on the swashplate shaft [kg m^2]
+    B = 5  # Bd + Bsw, viscous damping on the swashplate shaft [N m s / rad]
+    TC_SW = 6  # Tds + Tdc + Tswc, Coulomb friction on the swashplate shaft [N m]
+    KP1 = 7  # pressure torque constant [N m / Pa]
+    KP2 = 8  # pressure torque constant [N m / (Pa rad)]
+    S1 = 9  # barrel torque constant [N m]
+    S2 = 10  # barrel torque constant [N m / rad]
+    KFLOW = 11  # pump flow coefficient Kp = w_rp N Ap Rp / pi [m^3 / s], eq (25)
+    BETA = 12  # bulk modulus [Pa]
+    VT = 13  # total compressed volume Vp + Vm [m^3]
+    CT = 14  # total leakage Clp + Clm [m^3 / (s Pa)]
+    DM = 15  # motor displacement [m^3 / rad]
+    JM = 16  # motor + load inertia [kg m^2]
+    BM = 17  # motor viscous damping [N m s / rad]
+    TMC = 18  # motor Coulomb friction [N m]
+    THETA_MAX = 19  # swashplate stop [rad]
+    I_MAX = 20  # drive current limit [A] (inf: no limit, as in the paper)
+    OMEGA_EPS = 21  # Karnopp stick window [rad/s]
+    ODD_REVERSAL = 22  # 1.0: odd extension of eqs (9)-(10) to reversal; 0.0: as printed
+
+
+N_COEF = len(Coef)
+
+_ROW_CACHE: dict[PlantParams, FloatArray] = {}
+
+
+def coefficients(params: PlantParams) -> FloatArray:
+    """The kernel coefficient row (columns :class:`Coef`) of one plant; read-only, cached per plant."""
+    row = _ROW_CACHE.get(params)
+    if row is None:
+        p = params
+        row = np.empty(N_COEF, dtype=np.float64)
+        row[Coef.R] = p.resistance_ohm
+        row[Coef.L] = p.inductance_h
+        row[Coef.KT] = p.torque_constant_nm_per_a
+        row[Coef.KB] = p.back_emf_v_s_per_rad
+        row[Coef.J] = p.shaft_inertia
+        row[Coef.B] = p.shaft_damping
+        row[Coef.TC_SW] = p.shaft_coulomb
+        row[Coef.KP1] = p.pressure_torque_k1_nm_per_pa
+        row[Coef.KP2] = p.pressure_torque_k2_nm_per_pa_rad
+        row[Coef.S1] = p.barrel_torque_s1_nm
+        row[Coef.S2] = p.barrel_torque_s2_nm_per_rad
+        row[Coef.KFLOW] = p.flow_coefficient
+        row[Coef.BETA] = p.bulk_modulus_pa
+        row[Coef.VT] = p.total_volume
+        row[Coef.CT] = p.total_leakage
+        row[Coef.DM] = p.motor_displacement_m3_per_rad
+        row[Coef.JM] = p.motor_inertia_kg_m2
+        row[Coef.BM] = p.motor_damping_nm_s_per_rad
+        row[Coef.TMC] = p.motor_friction_nm
+        row[Coef.THETA_MAX] = p.swash_stop_rad
+        row[Coef.I_MAX] = p.max_current_a
+        row[Coef.OMEGA_EPS] = p.stick_window_rad_s
+        row[Coef.ODD_REVERSAL] = 1.0 if p.odd_reversal else 0.0
+        row.setflags(write=False)
+        if len(_ROW_CACHE) < 4096:  # plants are few (the base plant and a handful of variants)
+            _ROW_CACHE[params] = row
+    return row
+
+
+def coefficient_rows(
+    base: PlantParams, pump_speed: npt.ArrayLike | None = None, bulk_modulus: npt.ArrayLike | None = None
+) -> FloatArray:
+    """Rows ``(n, N_COEF)`` of ``base`` with per-plant pump speeds [rad/s] and bulk moduli [Pa].
+
+    Equal to ``coefficients(replace(base, pump_speed_rad_s=w, bulk_modulus_pa=b))`` row by row
+    (the flow coefficient Kp of eq (25) is proportional to the pump speed), without building a
+    dataclass per plant. Either argument may be ``None`` (the base value) or a scalar.
+    """
+    w = np.atleast_1d(np.asarray(base.pump_speed_rad_s if pump_speed is None else pump_speed, dtype=np.float64))
+    b = np.atleast_1d(np.asarray(base.bulk_modulus_pa if bulk_modulus is None else bulk_modulus, dtype=np.float64))
+    w, b = np.broadcast_arrays(w, b)
+    if w.ndim != 1:
+        raise ValueError(f"pump_speed and bulk_modulus must be scalars or 1-D, got shape {w.shape}")
+    if not (np.all(np.isfinite(w)) and np.all(w > 0.0) and np.all(np.isfinite(b)) and np.all(b > 0.0)):
+        raise ValueError("pump_speed and bulk_modulus must be positive and finite")
+    rows = np.repeat(coefficients(base)[None, :], w.shape[0], axis=0)
+    rows[:, Coef.KFLOW] = base.flow_coefficient * (w / base.pump_speed_rad_s)
+    rows[:, Coef.BETA] = b
+    return rows
+
 
 
 class State:
@@ -79,30 +182,14 @@ STATE_UNITS = ("A", "rad/s", "rad", "Pa", "rad/s")
 #: so |lambda h| ~ 0.4, far inside RK4's stability limit of 2.8.
 DEFAULT_SUBSTEP = 1.25e-3
 
-# Module-level integer constants: numba freezes them into the kernels.
-_B = P.B
-_BETA = P.BETA
-_BM = P.BM
-_CT = P.CT
-_DM = P.DM
-_I_MAX = P.I_MAX
-_J = P.J
-_JM = P.JM
-_KB = P.KB
-_KFLOW = P.KFLOW
-_KP1 = P.KP1
-_KP2 = P.KP2
-_KT = P.KT
-_L = P.L
-_OMEGA_EPS = P.OMEGA_EPS
-_ODD = P.ODD_REVERSAL
-_R = P.R
-_S1 = P.S1
-_S2 = P.S2
-_TC_SW = P.TC_SW
-_THETA_MAX = P.THETA_MAX
-_TMC = P.TMC
-_VT = P.VT
+
+def substeps_for(dt: float, substep: float = DEFAULT_SUBSTEP) -> int:
+    """RK4 sub-steps per interval ``dt``: ``ceil(dt / substep)``, at least 1 (the one place it is computed)."""
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+    if not (math.isfinite(substep) and substep > 0.0):
+        raise ValueError(f"substep must be positive and finite, got {substep!r}")
+    return max(1, math.ceil(dt / substep - 1e-9))
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -122,17 +209,17 @@ def _torques(
     i: float, w_sw: float, th: float, pp: float, w_m: float, t_load: float, p: FloatArray
 ) -> tuple[float, float]:
     """Non-Coulomb torques on the swashplate shaft (eq 27) and the motor shaft (eq 30)."""
-    if p[_ODD] > 0.5:
+    if p[Coef.ODD_REVERSAL] > 0.5:
         # Odd extension of the paper's one-quadrant eqs (9)-(10) to reversal: the barrel torque S1
         # acts against the stroke and the Kp2 term scales with the pressure's magnitude, so the
         # drive under (-x, -u) is exactly the mirror image of (x, u).
-        s1 = p[_S1] * ((th > 0.0) - (th < 0.0))
-        kp2 = p[_KP2] * abs(pp) * th
+        s1 = p[Coef.S1] * ((th > 0.0) - (th < 0.0))
+        kp2 = p[Coef.KP2] * abs(pp) * th
     else:
-        s1 = p[_S1]  # eqs (9)-(10) as printed
-        kp2 = p[_KP2] * pp * th
-    t_sw = p[_KT] * i - p[_B] * w_sw - s1 - p[_S2] * th - kp2 + p[_KP1] * pp
-    t_m = p[_DM] * pp - p[_BM] * w_m - t_load
+        s1 = p[Coef.S1]  # eqs (9)-(10) as printed
+        kp2 = p[Coef.KP2] * pp * th
+    t_sw = p[Coef.KT] * i - p[Coef.B] * w_sw - s1 - p[Coef.S2] * th - kp2 + p[Coef.KP1] * pp
+    t_m = p[Coef.DM] * pp - p[Coef.BM] * w_m - t_load
     return t_sw, t_m
 
 
@@ -142,17 +229,17 @@ def _rhs(
 ) -> tuple[float, float, float, float, float]:
     """Eqs (26)-(30) with stick-slip, the stop and the current limit, for one plant."""
     # eq (26): armature circuit.
-    di = (e - p[_R] * i - p[_KB] * w_sw) / p[_L]
-    i_max = p[_I_MAX]
+    di = (e - p[Coef.R] * i - p[Coef.KB] * w_sw) / p[Coef.L]
+    i_max = p[Coef.I_MAX]
     if (i >= i_max and di > 0.0) or (i <= -i_max and di < 0.0):
         di = 0.0  # the drive holds the current at its limit
     t_sw, t_m = _torques(i, w_sw, th, pp, w_m, t_load, p)
-    eps = p[_OMEGA_EPS]
+    eps = p[Coef.OMEGA_EPS]
     # eq (27): swashplate torque balance.
-    dw_sw = _slip_accel(w_sw, t_sw, p[_TC_SW], p[_J], eps)
+    dw_sw = _slip_accel(w_sw, t_sw, p[Coef.TC_SW], p[Coef.J], eps)
     # eq (28), with the stop absorbing outward motion.
     dth = w_sw
-    th_max = p[_THETA_MAX]
+    th_max = p[Coef.THETA_MAX]
     if th >= th_max:
         if w_sw >= 0.0 and dw_sw > 0.0:
             dw_sw = 0.0
@@ -164,9 +251,9 @@ def _rhs(
         if w_sw < 0.0:
             dth = 0.0
     # eq (29): pressure build-up, tan(theta) flow, total leakage Ct over Vt.
-    dp = p[_BETA] / p[_VT] * (p[_KFLOW] * math.tan(th) - p[_DM] * w_m - p[_CT] * pp)
+    dp = p[Coef.BETA] / p[Coef.VT] * (p[Coef.KFLOW] * math.tan(th) - p[Coef.DM] * w_m - p[Coef.CT] * pp)
     # eq (30): motor torque balance.
-    dw_m = _slip_accel(w_m, t_m, p[_TMC], p[_JM], eps)
+    dw_m = _slip_accel(w_m, t_m, p[Coef.TMC], p[Coef.JM], eps)
     return di, dw_sw, dth, dp, dw_m
 
 
@@ -203,9 +290,9 @@ def _project(
     p: FloatArray,
 ) -> tuple[float, float, float, float, float]:
     """After a sub-step: the current limit, the stop, and sticking of bodies that crossed zero speed."""
-    i_max = p[_I_MAX]
-    th_max = p[_THETA_MAX]
-    eps = p[_OMEGA_EPS]
+    i_max = p[Coef.I_MAX]
+    th_max = p[Coef.THETA_MAX]
+    eps = p[Coef.OMEGA_EPS]
     if i > i_max:
         i = i_max
     elif i < -i_max:
@@ -223,9 +310,9 @@ def _project(
     if sw_cross or m_cross:
         # Torques at rest (viscous terms vanish): below breakaway the body stops and sticks.
         t_sw, t_m = _torques(i, 0.0, th, pp, 0.0, t_load, p)
-        if sw_cross and abs(t_sw) <= p[_TC_SW]:
+        if sw_cross and abs(t_sw) <= p[Coef.TC_SW]:
             w_sw = 0.0
-        if m_cross and abs(t_m) <= p[_TMC]:
+        if m_cross and abs(t_m) <= p[Coef.TMC]:
             w_m = 0.0
     return i, w_sw, th, pp, w_m
 
@@ -240,7 +327,7 @@ def _step_one(x: FloatArray, u: FloatArray, p: FloatArray, h: float, n: int) -> 
     """
     i, w_sw, th, pp, w_m = x[0], x[1], x[2], x[3], x[4]
     e, t_load = u[0], u[1]
-    th_max = p[_THETA_MAX]
+    th_max = p[Coef.THETA_MAX]
     for _ in range(n):
         h_left = h
         # Impact time from the quadratic th + w t + a t^2 / 2 = +-th_max, where it can fall inside
@@ -304,17 +391,17 @@ _PARALLEL_MIN_BATCH = 512
 
 
 def as_param_array(params: PlantParams | npt.ArrayLike | None, batch: int | None = None) -> FloatArray:
-    """Coefficient rows of shape ``(1 or batch, N_PARAMS)`` from a ``PlantParams`` or an array."""
+    """Coefficient rows of shape ``(1 or batch, N_COEF)`` from a ``PlantParams`` or an array."""
     if params is None:
         params = PlantParams()
     if isinstance(params, PlantParams):
-        arr = params.to_array()[None, :]
+        arr = coefficients(params)[None, :]
     else:
         arr = np.asarray(params, dtype=np.float64)
         if arr.ndim == 1:
             arr = arr[None, :]
-        if arr.ndim != 2 or arr.shape[1] != N_PARAMS:
-            raise ValueError(f"parameter array must have shape (N_PARAMS,) or (batch, {N_PARAMS}), got {arr.shape}")
+        if arr.ndim != 2 or arr.shape[1] != N_COEF:
+            raise ValueError(f"parameter array must have shape (N_COEF,) or (batch, {N_COEF}), got {arr.shape}")
     if batch is not None and arr.shape[0] not in (1, batch):
         raise ValueError(f"parameter rows ({arr.shape[0]}) do not match the batch ({batch})")
     return np.ascontiguousarray(arr)
@@ -383,10 +470,10 @@ def integrate(
     Returns:
         The state after ``dt``; a new array, the same shape as ``x``.
     """
+    if substeps is None:
+        substeps = substeps_for(dt)
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt must be positive and finite, got {dt!r}")
-    if substeps is None:
-        substeps = max(1, math.ceil(dt / DEFAULT_SUBSTEP - 1e-9))
     if int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
     xb, ub, pb, scalar = _prepare(x, u, params)
@@ -399,3 +486,38 @@ def integrate_inplace(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, su
     """Fast path for the envs: arrays already C-contiguous float64 of shapes (B,5), (B,2), (1|B,NP)."""
     kernel = _integrate_parallel if x.shape[0] >= _PARALLEL_MIN_BATCH else _integrate_serial
     kernel(x, u, p, dt / substeps, substeps)
+
+
+def linearize(
+    x: npt.ArrayLike, u: npt.ArrayLike, params: PlantParams | npt.ArrayLike | None = None, rel_step: float = 1e-6
+) -> tuple[FloatArray, FloatArray]:
+    """Jacobians ``A = df/dx`` (5 x 5) and ``B = df/du`` (5 x 2) of :func:`derivatives` at ``(x, u)``.
+
+    Central differences of the kernel's own right-hand side (so the linear model is the plant
+    the envs step, not a restatement of it), with a step of ``rel_step`` times each
+    coordinate's scale. Coulomb friction, the stop and the current limit are not smooth: at a
+    point where a body is stuck (speed inside the Karnopp window) or the swashplate sits on its
+    stop, the derivative is that of the active branch, so linearise at slipping, off-stop
+    operating points (``hydro_gym.equilibrium`` gives them).
+    """
+    x0 = np.asarray(x, dtype=np.float64)
+    u0 = np.asarray(u, dtype=np.float64)
+    if x0.shape != (State.SIZE,) or u0.shape != (Input.SIZE,):
+        raise ValueError(f"linearize takes one state (5,) and one input (2,), got {x0.shape} and {u0.shape}")
+    scale_x = np.maximum(np.abs(x0), np.array([1e-3, 1e-3, 1e-4, 1e3, 1e-3]))
+    scale_u = np.maximum(np.abs(u0), 1e-3)
+    hx = rel_step * scale_x
+    hu = rel_step * scale_u
+    n, m = State.SIZE, Input.SIZE
+    xs = np.repeat(x0[None, :], 2 * (n + m), axis=0)
+    us = np.repeat(u0[None, :], 2 * (n + m), axis=0)
+    for j in range(n):
+        xs[2 * j, j] += hx[j]
+        xs[2 * j + 1, j] -= hx[j]
+    for j in range(m):
+        us[2 * (n + j), j] += hu[j]
+        us[2 * (n + j) + 1, j] -= hu[j]
+    f = derivatives(xs, us, params)
+    a = ((f[0 : 2 * n : 2] - f[1 : 2 * n : 2]) / (2.0 * hx[:, None])).T
+    b = ((f[2 * n :: 2] - f[2 * n + 1 :: 2]) / (2.0 * hu[:, None])).T
+    return a, b

@@ -17,47 +17,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
-__all__ = ["PlantParams", "P", "N_PARAMS"]
-
-
-class P:
-    """Column indices of the flat coefficient vector that the dynamics kernel reads.
-
-    The kernel takes plain float arrays (so that each environment of a vector env can carry
-    its own randomised plant); :meth:`PlantParams.to_array` builds one row.
-    """
-
-    R = 0  # armature resistance [ohm]
-    L = 1  # armature inductance [H]
-    KT = 2  # torque constant [N m / A]
-    KB = 3  # back-EMF constant [V s / rad]
-    J = 4  # Jd + Jsw, inertia on the swashplate shaft [kg m^2]
-    B = 5  # Bd + Bsw, viscous damping on the swashplate shaft [N m s / rad]
-    TC_SW = 6  # Tds + Tdc + Tswc, Coulomb friction on the swashplate shaft [N m]
-    KP1 = 7  # pressure torque constant [N m / Pa]
-    KP2 = 8  # pressure torque constant [N m / (Pa rad)]
-    S1 = 9  # barrel torque constant [N m]
-    S2 = 10  # barrel torque constant [N m / rad]
-    KFLOW = 11  # pump flow coefficient Kp = w_rp N Ap Rp / pi [m^3 / s]
-    BETA = 12  # bulk modulus [Pa]
-    VT = 13  # total compressed volume Vp + Vm [m^3]
-    CT = 14  # total leakage Clp + Clm [m^3 / (s Pa)]
-    DM = 15  # motor displacement [m^3 / rad]
-    JM = 16  # motor + load inertia [kg m^2]
-    BM = 17  # motor viscous damping [N m s / rad]
-    TMC = 18  # motor Coulomb friction [N m]
-    THETA_MAX = 19  # swashplate stop [rad]
-    I_MAX = 20  # drive current limit [A] (inf: no limit, as in the paper)
-    OMEGA_EPS = 21  # Karnopp stick window [rad/s]
-    ODD_REVERSAL = 22  # 1.0: odd extension of eqs (9)-(10) to reversal; 0.0: as printed
-
-
-N_PARAMS = 23
+__all__ = ["PlantParams"]
 
 
 def _positive(value: float) -> bool:
@@ -117,7 +81,6 @@ class PlantParams:
     # True: S1 sgn(theta) and Kp2 |P| theta, the odd extension of eqs (9)-(10) that makes reversal
     # exactly antisymmetric (identical to the paper for theta, P >= 0); False: eqs (9)-(10) as printed.
     odd_reversal: bool = True
-    _cache: dict[str, object] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     _POSITIVE = (
         "resistance_ohm",
@@ -222,75 +185,6 @@ class PlantParams:
     def electrical_time_constant(self) -> float:
         """L / R [s]."""
         return self.inductance_h / self.resistance_ohm
-
-    def steady_state(self, voltage: float, load_torque: float = 0.0) -> npt.NDArray[np.float64]:
-        """Analytic steady state for a constant voltage that holds the swashplate on its stop.
-
-        At the stop the swashplate is still, so the current is E/R (eq 26), the flow is
-        Kp tan(theta_max) and eqs (29)-(30) are linear in (P, w_m) once the motor slips.
-        Raises ``ValueError`` if the motor would not break away (|Dm P| below Tmc + |T_L|),
-        or if the voltage is too small to hold the swashplate on the stop.
-        """
-        from hydro_gym.dynamics import State, drive_torques
-
-        sign = math.copysign(1.0, voltage) if voltage != 0.0 else 0.0
-        if sign == 0.0:
-            raise ValueError("steady_state needs a non-zero voltage")
-        theta = sign * self.swash_stop_rad
-        q = self.flow_coefficient * math.tan(theta)
-        dm, bm, ct = self.motor_displacement_m3_per_rad, self.motor_damping_nm_s_per_rad, self.total_leakage
-        # Motor slips in the direction of the flow: Dm P = Bm w + sign Tmc + T_L, Dm w + Ct P = q.
-        tm = sign * self.motor_friction_nm + load_torque
-        a = np.array([[ct, dm], [dm, -bm]])
-        pressure, omega = np.linalg.solve(a, np.array([q, tm]))
-        if np.sign(omega) != sign:
-            raise ValueError("the load stalls the motor; no slipping steady state")
-        current = voltage / self.resistance_ohm
-        if self.max_current_a < abs(current):
-            current = sign * self.max_current_a
-        x = np.zeros(5)
-        x[State.CURRENT] = current
-        x[State.SWASH_ANGLE] = theta
-        x[State.PRESSURE] = pressure
-        x[State.MOTOR_SPEED] = omega
-        # The stop only holds if the net torque pushes the swashplate outward.
-        t_sw = drive_torques(x, [voltage, load_torque], self)[0]
-        if sign * t_sw <= 0.0:
-            raise ValueError("the voltage is too small to hold the swashplate on its stop")
-        return x
-
-    def to_array(self) -> npt.NDArray[np.float64]:
-        """Flat coefficient vector (layout :class:`P`) read by the dynamics kernel."""
-        cached = self._cache.get("array")
-        if cached is None:
-            a = np.empty(N_PARAMS, dtype=np.float64)
-            a[P.R] = self.resistance_ohm
-            a[P.L] = self.inductance_h
-            a[P.KT] = self.torque_constant_nm_per_a
-            a[P.KB] = self.back_emf_v_s_per_rad
-            a[P.J] = self.shaft_inertia
-            a[P.B] = self.shaft_damping
-            a[P.TC_SW] = self.shaft_coulomb
-            a[P.KP1] = self.pressure_torque_k1_nm_per_pa
-            a[P.KP2] = self.pressure_torque_k2_nm_per_pa_rad
-            a[P.S1] = self.barrel_torque_s1_nm
-            a[P.S2] = self.barrel_torque_s2_nm_per_rad
-            a[P.KFLOW] = self.flow_coefficient
-            a[P.BETA] = self.bulk_modulus_pa
-            a[P.VT] = self.total_volume
-            a[P.CT] = self.total_leakage
-            a[P.DM] = self.motor_displacement_m3_per_rad
-            a[P.JM] = self.motor_inertia_kg_m2
-            a[P.BM] = self.motor_damping_nm_s_per_rad
-            a[P.TMC] = self.motor_friction_nm
-            a[P.THETA_MAX] = self.swash_stop_rad
-            a[P.I_MAX] = self.max_current_a
-            a[P.OMEGA_EPS] = self.stick_window_rad_s
-            a[P.ODD_REVERSAL] = 1.0 if self.odd_reversal else 0.0
-            a.setflags(write=False)
-            self._cache["array"] = a
-            cached = a
-        return cached  # type: ignore[return-value]
 
     def to_dict(self) -> dict[str, float]:
         """The public fields as a JSON-ready dict."""

@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hydro_gym import dynamics  # noqa: E402
 from hydro_gym.dynamics import DEFAULT_SUBSTEP, STATE_NAMES, integrate, integrate_inplace  # noqa: E402
+from hydro_gym.equilibrium import on_stop  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
 from hydro_gym.simulate import simulate  # noqa: E402
 
@@ -131,7 +132,7 @@ def accuracy() -> None:
         return np.column_stack([r[n] for n in STATE_NAMES])
 
     def load_step(h: float, p: PlantParams = p) -> np.ndarray:
-        r = simulate(10.0, 5.0, 0.5, p, dt=ENV_DT, substep=h, x0=p.steady_state(10.0))
+        r = simulate(10.0, 5.0, 0.5, p, dt=ENV_DT, substep=h, x0=on_stop(p, 10.0))
         return np.column_stack([r[n] for n in STATE_NAMES])
 
     def reversal(h: float, p: PlantParams = p) -> np.ndarray:

@@ -19,6 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hydro_gym.dynamics import State, derivatives, integrate  # noqa: E402
+from hydro_gym.equilibrium import on_stop  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
 
 
@@ -67,14 +68,14 @@ def main() -> None:
     ideal = p.flow_coefficient * math.tan(th) / p.motor_displacement_m3_per_rad
     print(f"ideal no-load speed Kp tan/Dm     = {ideal:.3f} rad/s")
     for load in (0.0, 5.0):
-        ss = p.steady_state(10.0, load)
+        ss = on_stop(p, 10.0, load)
         print(
             f"T_L = {load:3.1f} N m: i = {ss[State.CURRENT]:.5f} A (E/R), w_m = {ss[State.MOTOR_SPEED]:.4f} rad/s, "
             f"P = {ss[State.PRESSURE] / 1e6:.5f} MPa"
         )
     for w_rp in (150.0, 250.0):
         q = replace(p, pump_speed_rad_s=w_rp)
-        print(f"w_rp = {w_rp:.0f} rad/s: no-load w_m at 10 V = {q.steady_state(10.0)[State.MOTOR_SPEED]:.3f} rad/s")
+        print(f"w_rp = {w_rp:.0f} rad/s: no-load w_m at 10 V = {on_stop(q, 10.0)[State.MOTOR_SPEED]:.3f} rad/s")
     print(f"breakaway pressure Tmc/Dm         = {p.breakaway_pressure / 1e6:.5f} MPa")
     e_pos = p.resistance_ohm * (p.swash_coulomb_friction_nm + p.barrel_torque_s1_nm) / p.torque_constant_nm_per_a
     e_neg = -p.resistance_ohm * (p.swash_coulomb_friction_nm - p.barrel_torque_s1_nm) / p.torque_constant_nm_per_a
@@ -115,7 +116,7 @@ def main() -> None:
         )
 
     print("\n## Linearisation of the full 5-state model")
-    ss = p.steady_state(10.0)
+    ss = on_stop(p, 10.0)
     print("on the stop at 10 V: swashplate held (w_sw = dtheta = 0 rows), free states (i, P, w_m):")
     jac = jacobian(ss, np.array([10.0, 0.0]), p)
     sub = jac[np.ix_([0, 3, 4], [0, 3, 4])]
@@ -178,10 +179,10 @@ def main() -> None:
     print(f"eq (29) with C_tm = Clm only: {p.motor_leakage_m3_per_s_pa:.1e} vs Ct = {p.total_leakage:.2e} m^3/(s Pa)")
     q_tm = replace(p, pump_leakage_m3_per_s_pa=0.0)
     print(
-        f"  steady P at 10 V with Ct = Clm: {q_tm.steady_state(10.0)[State.PRESSURE] / 1e6:.5f} MPa, "
-        f"w_m = {q_tm.steady_state(10.0)[State.MOTOR_SPEED]:.4f} rad/s"
+        f"  steady P at 10 V with Ct = Clm: {on_stop(q_tm, 10.0)[State.PRESSURE] / 1e6:.5f} MPa, "
+        f"w_m = {on_stop(q_tm, 10.0)[State.MOTOR_SPEED]:.4f} rad/s"
     )
-    ss0 = p.steady_state(10.0)
+    ss0 = on_stop(p, 10.0)
     kp2pt = p.pressure_torque_k2_nm_per_pa_rad * ss0[State.PRESSURE] * th
     print(f"even term Kp2 P theta at the 10 V point = {kp2pt:.4f} N m (S1 = {p.barrel_torque_s1_nm} N m)")
 

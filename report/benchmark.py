@@ -105,10 +105,10 @@ def _nominal_plant() -> dict[str, float]:
 def open_loop_speed(load_torque: float = 0.0) -> float:
     """Steady-state motor speed [rad/s] of the nominal plant under OPEN_LOOP_VOLTAGE (swashplate on its stop)."""
     from hydro_gym.dynamics import State
-    from hydro_gym.params import PlantParams
+    from hydro_gym.envs.config import TaskConfig
+    from hydro_gym.equilibrium import on_stop
 
-    p = dataclasses.replace(PlantParams(), max_current_a=3.0)
-    return float(p.steady_state(OPEN_LOOP_VOLTAGE, load_torque)[State.MOTOR_SPEED])
+    return float(on_stop(TaskConfig().base_params, OPEN_LOOP_VOLTAGE, load_torque)[State.MOTOR_SPEED])
 
 
 def in_training_box(pump_speed: float, bulk_modulus: float) -> bool:
@@ -762,7 +762,7 @@ def run(
         goal = {**goal, **{f"{k}_vs_tuned_pid_robust": v for k, v in goal_r.items()}}
     wall["total"] = round(time.time() - t_start, 1)
 
-    from hydro_gym.envs.tasks import TaskConfig
+    from hydro_gym.envs.config import TaskConfig
 
     task = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "params"}
     agents_info: dict[str, list[str]] = {}

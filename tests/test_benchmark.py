@@ -99,7 +99,8 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert rows[("ppo", "nominal")]["n_seeds"] == len(ppo)
     assert rows[("tuned_pid", "heldout_random")]["n"] == 3
     assert ("open_loop", "nominal") in rows and ("open_loop", "reversal") not in rows
-    assert set(rep["robustness"]["itae"]) == {"paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac", "ppo_residual"}
+    expected = {"paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac", "ppo_residual"}
+    assert set(rep["robustness"]["itae"]) == expected
     assert np.array(rep["robustness"]["itae"]["ppo"]).shape == (3, 3)
     md = (tmp_path / "benchmark.md").read_text()
     assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md

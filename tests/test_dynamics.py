@@ -15,15 +15,18 @@ import pytest
 
 from hydro_gym.dynamics import (
     DEFAULT_SUBSTEP,
+    Coef,
     Input,
     State,
     as_param_array,
+    coefficients,
     derivatives,
     drive_torques,
     integrate,
     integrate_inplace,
 )
-from hydro_gym.params import P, PlantParams
+from hydro_gym.equilibrium import on_stop
+from hydro_gym.params import PlantParams
 from hydro_gym.simulate import simulate
 
 NOMINAL = PlantParams()
@@ -76,7 +79,7 @@ def pm_block(p: PlantParams):
 @pytest.mark.parametrize(("voltage", "load"), [(10.0, 0.0), (10.0, 5.0), (-10.0, 0.0), (-10.0, -5.0), (24.0, 5.0)])
 def test_steady_state_matches_analytic(voltage: float, load: float) -> None:
     x = run(np.zeros(5), [voltage, load], duration=3.0)
-    ss = NOMINAL.steady_state(voltage, load)
+    ss = on_stop(NOMINAL, voltage, load)
     # 3 s is > 400 electrical (L/R = 6.9 ms) and > 40 hydraulic (1/15.4 s) time constants, so the
     # transient has decayed below float64 resolution: 1e-9 relative leaves room for RK4 round-off.
     np.testing.assert_allclose(x, ss, rtol=1e-9, atol=0.0)
@@ -89,8 +92,8 @@ def test_steady_state_matches_analytic(voltage: float, load: float) -> None:
 
 def test_steady_state_numbers() -> None:
     # The operating point quoted in docs/MODEL.md (perf/model_numbers.py), 1e-4 relative (5 digits).
-    ss0 = NOMINAL.steady_state(10.0)
-    ss5 = NOMINAL.steady_state(10.0, 5.0)
+    ss0 = on_stop(NOMINAL, 10.0)
+    ss5 = on_stop(NOMINAL, 10.0, 5.0)
     assert ss0[State.CURRENT] == pytest.approx(2.0704, rel=1e-4)  # paper Fig 7a: "settles at 2 A"
     assert ss0[State.MOTOR_SPEED] == pytest.approx(109.80, rel=1e-4)
     assert ss0[State.PRESSURE] == pytest.approx(2.9291e6, rel=1e-4)
@@ -223,7 +226,7 @@ def test_no_windup_at_the_stop(voltage: float) -> None:
 
 
 def test_stop_absorbs_outward_momentum_and_releases_inward() -> None:
-    ss = NOMINAL.steady_state(10.0)
+    ss = on_stop(NOMINAL, 10.0)
     hit = ss.copy()
     hit[State.SWASH_SPEED] = 5.0  # arriving at the stop at 5 rad/s
     x = integrate(hit, [10.0, 0.0], NOMINAL, dt=1e-3)
@@ -244,7 +247,7 @@ def test_current_limit_holds_exactly() -> None:
         assert abs(x[State.CURRENT]) <= 3.0  # exact bound: the projection clamps
     assert x[State.CURRENT] == 3.0  # 24 V / 4.83 ohm = 4.97 A > 3 A: sits exactly on the limit
     assert derivatives(x, [24.0, 0.0], p)[State.CURRENT] == 0.0
-    np.testing.assert_allclose(x, p.steady_state(24.0), rtol=1e-9)  # steady_state knows the limit
+    np.testing.assert_allclose(x, on_stop(p, 24.0), rtol=1e-9)  # steady_state knows the limit
 
 
 # ---------------------------------------------------------------- batching
@@ -255,7 +258,10 @@ def _random_batch(n: int, seed: int):
     betas = rng.uniform(1.0e9, 5.0e9, n)
     speeds = rng.uniform(150.0, 250.0, n)
     rows = np.stack(
-        [replace(NOMINAL, bulk_modulus_pa=b, pump_speed_rad_s=w).to_array() for b, w in zip(betas, speeds, strict=True)]
+        [
+            coefficients(replace(NOMINAL, bulk_modulus_pa=b, pump_speed_rad_s=w))
+            for b, w in zip(betas, speeds, strict=True)
+        ]
     )
     x = np.column_stack(
         [
@@ -290,9 +296,9 @@ def test_batched_equals_scalar(n: int) -> None:
 def test_shared_row_equals_repeated_rows() -> None:
     x, u, _ = _random_batch(9, seed=3)
     shared = integrate(x, u, NOMINAL, dt=5e-3)
-    repeated = integrate(x, u, np.tile(NOMINAL.to_array(), (9, 1)), dt=5e-3)
+    repeated = integrate(x, u, np.tile(coefficients(NOMINAL), (9, 1)), dt=5e-3)
     np.testing.assert_array_equal(shared, repeated)  # exact
-    np.testing.assert_array_equal(integrate(x, u, NOMINAL.to_array(), dt=5e-3), shared)  # exact
+    np.testing.assert_array_equal(integrate(x, u, coefficients(NOMINAL), dt=5e-3), shared)  # exact
 
 
 def test_input_validation() -> None:
@@ -301,7 +307,7 @@ def test_input_validation() -> None:
     with pytest.raises(ValueError):
         integrate(np.zeros(5), [0.0])
     with pytest.raises(ValueError):
-        integrate(np.zeros((3, 5)), np.zeros((3, 2)), np.zeros((2, NOMINAL.to_array().size)))
+        integrate(np.zeros((3, 5)), np.zeros((3, 2)), np.zeros((2, coefficients(NOMINAL).size)))
     with pytest.raises(ValueError):
         integrate(np.zeros(5), [0.0, 0.0], dt=0.0)
     with pytest.raises(ValueError):
@@ -320,7 +326,7 @@ def test_input_validation() -> None:
 def test_steady_states_antisymmetric(load: float) -> None:
     # On the stop the swashplate torque balance drops out, so even with S1 and Kp2 the steady state
     # is exactly odd: analytic exact, simulated to 1e-9 relative (see test_steady_state_matches_analytic).
-    np.testing.assert_array_equal(NOMINAL.steady_state(-10.0, -load), -NOMINAL.steady_state(10.0, load))
+    np.testing.assert_array_equal(on_stop(NOMINAL, -10.0, -load), -on_stop(NOMINAL, 10.0, load))
     a = run(np.zeros(5), [10.0, load], duration=3.0)
     b = run(np.zeros(5), [-10.0, -load], duration=3.0)
     np.testing.assert_allclose(b, -a, rtol=1e-9, atol=0.0)
@@ -382,7 +388,7 @@ def test_small_signal_frequency(beta: float, pump_speed: float) -> None:
     w0 = math.sqrt(beta * p.motor_displacement_m3_per_rad**2 / (p.total_volume * p.motor_inertia_kg_m2))
     assert p.hydraulic_natural_frequency == pytest.approx(w0, rel=1e-12)
     # Operating point: on the stop at 10 V (swashplate held, motor slipping at ~110-150 rad/s).
-    ss = p.steady_state(10.0)
+    ss = on_stop(p, 10.0)
     # Jacobian of `derivatives` on the (P, w_m) block by central differences: the block is linear
     # while the motor slips, so FD equals the analytic block to FD round-off (1e-7 relative).
     h = np.array([1.0, 1e-6])  # 1 Pa, 1 urad/s: w_m stays far from zero, P far from breakaway
@@ -464,7 +470,7 @@ def test_no_nan_over_random_inputs(max_current: float) -> None:
     speeds = rng.uniform(150.0, 250.0, n)
     rows = np.stack(
         [
-            replace(NOMINAL, bulk_modulus_pa=b, pump_speed_rad_s=w, max_current_a=max_current).to_array()
+            coefficients(replace(NOMINAL, bulk_modulus_pa=b, pump_speed_rad_s=w, max_current_a=max_current))
             for b, w in zip(betas, speeds, strict=True)
         ]
     )
@@ -497,7 +503,7 @@ def _load_step_errors(substep: float, ref: np.ndarray) -> np.ndarray:
 def _load_step_run(substep: float) -> np.ndarray:
     # From the 10 V steady state, a 5 N m load step: a smooth transient (swashplate held, motor
     # slipping), so RK4's 4th order must show.
-    x = NOMINAL.steady_state(10.0)
+    x = on_stop(NOMINAL, 10.0)
     out = []
     n = round(5e-3 / substep)
     for _ in range(100):
@@ -540,4 +546,4 @@ def test_startup_transient_accuracy() -> None:
 
 def test_inputs_are_indices() -> None:
     assert Input.VOLTAGE == 0 and Input.LOAD_TORQUE == 1 and State.SIZE == 5
-    assert P.THETA_MAX < NOMINAL.to_array().size
+    assert Coef.THETA_MAX < coefficients(NOMINAL).size

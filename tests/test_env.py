@@ -15,11 +15,14 @@ import numpy as np
 import pytest
 
 import hydro_gym
-from hydro_gym.dynamics import derivatives
+from hydro_gym.dynamics import Coef, coefficient_rows, coefficients, derivatives
 from hydro_gym.envs import HydroSpeedEnv
+from hydro_gym.envs.config import TaskConfig
+from hydro_gym.envs.core import INFO_KEYS
+from hydro_gym.envs.reward import reward
 from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE, SPEED_SCALE, Obs, decode
-from hydro_gym.envs.tasks import INFO_KEYS, TaskConfig, param_rows, reward, settled_state
-from hydro_gym.params import P, PlantParams
+from hydro_gym.equilibrium import on_stop, operating_point
+from hydro_gym.params import PlantParams
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -69,21 +72,27 @@ def test_registration_without_import():
 
 def test_spec_and_spaces():
     env = gym.make("HydroSpeed-v0")
-    assert env.spec.max_episode_steps == 400 == env.unwrapped.max_episode_steps
+    # no registered TimeLimit: the env truncates on its own clock (400 steps of 5 ms by default)
+    assert env.spec.max_episode_steps is None and env.unwrapped.max_episode_steps == 400
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
     assert env.observation_space == gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_SIZE,), np.float32)
 
 
-def test_hydro_gym_make_time_limit_matches_clock():
-    env = hydro_gym.make(dt=0.01, episode_seconds=0.5, domain_randomization=False)
-    assert env.spec.max_episode_steps == 50
+@pytest.mark.parametrize("kwargs, steps", [({}, 400), ({"episode_seconds": 4.0}, 800), ({"dt": 0.0033}, 607)])
+def test_every_make_path_truncates_on_the_env_clock(kwargs, steps):
+    # gymnasium.make and all three make_vec modes: ceil(episode_seconds / dt) steps, never a stale 400
+    kw = {"domain_randomization": False, **kwargs}
+    env = gym.make("HydroSpeed-v0", **kw)
     env.reset(seed=0)
-    for k in range(1, 51):
-        _, _, terminated, truncated, info = env.step(np.zeros(1, np.float32))
-        assert not terminated
-        assert truncated == (k == 50)
-    assert info["time"] == pytest.approx(0.5, abs=1e-12)
-    assert hydro_gym.make(max_episode_steps=7).spec.max_episode_steps == 7
+    flags = [env.step(np.zeros(1, np.float32))[3] for _ in range(steps)]
+    assert flags[-1] and not any(flags[:-1])
+    for mode in ("sync", "async", "vector_entry_point"):
+        venv = gym.make_vec("HydroSpeed-v0", num_envs=2, vectorization_mode=mode, **kw)
+        venv.reset(seed=0)
+        trunc = [bool(venv.step(np.zeros((2, 1), np.float32))[3][0]) for _ in range(steps)]
+        venv.close()
+        assert trunc[-1] and not any(trunc[:-1]), mode
+    assert hydro_gym.make(**kw).unwrapped.max_episode_steps == steps  # the plain alias
 
 
 def test_truncation_on_own_clock_and_dt_substeps():
@@ -202,7 +211,7 @@ def test_bad_keywords_raise_value_error(kwargs, match):
 
 
 def test_unknown_keyword_raises():
-    with pytest.raises(TypeError, match="no_such_keyword"):
+    with pytest.raises(ValueError, match="no_such_keyword"):
         HydroSpeedEnv(no_such_keyword=1)
     with pytest.raises(ValueError, match="no_such_keyword"):
         TaskConfig.from_kwargs({"no_such_keyword": 1})
@@ -281,16 +290,16 @@ def test_nominal_and_fixed_plants():
     base = replace(nominal, motor_friction_nm=1.0)
     env = HydroSpeedEnv(params=base, domain_randomization=False, max_current=2.0)
     env.reset(seed=0)
-    assert env._task.p[0, P.TMC] == 1.0  # the base's motor friction
-    assert env._task.p[0, P.I_MAX] == 2.0  # max_current
+    assert env._task.p[0, Coef.TMC] == 1.0  # the base's motor friction
+    assert env._task.p[0, Coef.I_MAX] == 2.0  # max_current
 
 
 def test_param_rows_equal_dataclass_replace():
     cfg = TaskConfig()
     ps, beta = np.array([150.0, 200.0, 250.0]), np.array([1e9, 3e9, 5e9])
-    rows = param_rows(cfg, ps, beta)
+    rows = coefficient_rows(cfg.base_params, ps, beta)
     for k in range(3):
-        ref = replace(cfg.base_params, pump_speed_rad_s=ps[k], bulk_modulus_pa=beta[k]).to_array()
+        ref = coefficients(replace(cfg.base_params, pump_speed_rad_s=ps[k], bulk_modulus_pa=beta[k]))
         np.testing.assert_allclose(rows[k], ref, rtol=1e-14, atol=0)
 
 
@@ -299,7 +308,7 @@ def test_default_references_are_reachable():
     cfg = TaskConfig()
     slowest = replace(cfg.base_params, pump_speed_rad_s=cfg.pump_speed_range[0])
     for load in (5.0, 0.0, -5.0):
-        w = slowest.steady_state(cfg.max_voltage, load)[4]
+        w = on_stop(slowest, cfg.max_voltage, load)[4]
         assert w > cfg.reference_range[1] + 9.0  # 89.3 rad/s under 5 N m against 80 rad/s
         assert w == pytest.approx(89.3, abs=1.2)
 
@@ -316,14 +325,14 @@ def test_settled_start_is_an_equilibrium():
     cfg = TaskConfig()
     rng = np.random.default_rng(0)
     n = 200
-    rows = param_rows(cfg, rng.uniform(150, 250, n), rng.uniform(1e9, 5e9, n))
+    rows = coefficient_rows(cfg.base_params, rng.uniform(150, 250, n), rng.uniform(1e9, 5e9, n))
     speed = rng.choice([-1.0, 1.0], n) * rng.uniform(20, 80, n)
     load = rng.uniform(-5, 5, n)
-    x, e = settled_state(rows, speed, load)
+    x, e = operating_point(rows, speed, load)
     dx = derivatives(x, np.stack([e, load], axis=1), rows)
     # residuals relative to each state's scale: A/s, rad/s^2, rad/s, Pa/s, rad/s^2
     assert np.abs(dx).max(axis=0) == pytest.approx(np.zeros(5), abs=1e-6)
-    assert (np.abs(x[:, 2]) < rows[:, P.THETA_MAX]).all()  # inside the stop: a genuine mid-stroke hold
+    assert (np.abs(x[:, 2]) < rows[:, Coef.THETA_MAX]).all()  # inside the stop: a genuine mid-stroke hold
     env = HydroSpeedEnv(moving_start_prob=1.0)
     obs, info = env.reset(seed=11)
     assert 20.0 <= abs(info["motor_speed"]) <= 80.0
@@ -420,7 +429,8 @@ def test_reward_formula_bound_and_overshoot_asymmetry():
 def test_reward_uses_direction_of_the_reference_step():
     env = HydroSpeedEnv(domain_randomization=False, reference_change_prob=0.0, load_prob=0.0)
     # start settled at 60 rad/s, reference 30: travelling down, so speed below 30 is overshoot
-    x0, e0 = settled_state(param_rows(env.config, np.array([183.3]), np.array([1.45e9])), np.array([60.0]), np.zeros(1))
+    rows = coefficient_rows(env.config.base_params, np.array([183.3]), np.array([1.45e9]))
+    x0, e0 = operating_point(rows, np.array([60.0]), np.zeros(1))
     env.reset(seed=0, options={"reference": 30.0, "initial_state": x0[0]})
     assert env._task.direction[0] == -1.0
     r = reward(np.array([-5.0, 5.0]), env._task.direction, np.zeros(2), np.zeros(2), env.config)

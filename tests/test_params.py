@@ -13,7 +13,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hydro_gym.params import N_PARAMS, P, PlantParams
+from hydro_gym.dynamics import N_COEF, Coef, coefficients
+from hydro_gym.params import PlantParams
 
 REL = 1e-12  # relative tolerance for closed-form derived quantities (float64 rounding only)
 
@@ -57,16 +58,16 @@ def test_derived_quantities() -> None:
 
 def test_to_array_layout() -> None:
     p = PlantParams()
-    a = p.to_array()
-    assert a.shape == (N_PARAMS,) and a.dtype == np.float64
+    a = coefficients(p)
+    assert a.shape == (N_COEF,) and a.dtype == np.float64
     assert not a.flags.writeable  # the cached row cannot be mutated behind the dataclass's back
     # exact: to_array copies the derived values
-    assert a[P.KFLOW] == p.flow_coefficient
-    assert a[P.J] == p.shaft_inertia
-    assert a[P.TC_SW] == p.shaft_coulomb
-    assert a[P.THETA_MAX] == p.swash_stop_rad
-    assert a[P.BETA] == p.bulk_modulus_pa
-    assert p.to_array() is a  # cached
+    assert a[Coef.KFLOW] == p.flow_coefficient
+    assert a[Coef.J] == p.shaft_inertia
+    assert a[Coef.TC_SW] == p.shaft_coulomb
+    assert a[Coef.THETA_MAX] == p.swash_stop_rad
+    assert a[Coef.BETA] == p.bulk_modulus_pa
+    assert coefficients(p) is a  # cached
 
 
 def test_frozen() -> None:
@@ -81,8 +82,8 @@ def test_replace_variants() -> None:
     assert q.bulk_modulus_pa == 5.0e9 and q.pump_speed_rad_s == 250.0
     assert p.bulk_modulus_pa == 1.45e9  # the original is untouched
     assert q.flow_coefficient == pytest.approx(p.flow_coefficient * 250.0 / 183.3, rel=REL)  # Kp is linear in w_rp
-    assert q.to_array()[P.BETA] == 5.0e9  # the replaced instance has its own cache
-    assert p.to_array()[P.BETA] == 1.45e9
+    assert coefficients(q)[Coef.BETA] == 5.0e9  # the replaced instance has its own cache
+    assert coefficients(p)[Coef.BETA] == 1.45e9
     assert q != p and replace(q, bulk_modulus_pa=1.45e9, pump_speed_rad_s=183.3) == p
     with pytest.raises(ValueError, match="bulk_modulus_pa"):
         replace(p, bulk_modulus_pa=-1.0)  # replace validates too
@@ -139,7 +140,7 @@ def test_non_numbers_raise(bad: object) -> None:
 def test_numpy_scalars_accepted() -> None:
     # Domain randomisation draws numpy floats; they must be accepted and give the same plant.
     q = PlantParams(bulk_modulus_pa=np.float64(2.0e9), pump_speed_rad_s=np.float32(200.0))
-    assert q.to_array()[P.BETA] == 2.0e9
+    assert coefficients(q)[Coef.BETA] == 2.0e9
 
 
 def test_to_dict_round_trip() -> None:

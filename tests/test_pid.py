@@ -9,13 +9,15 @@ import numpy as np
 import pytest
 
 from baselines.paper import OpenLoop, PaperCascade, PaperInnerLoop, paper_controllers
-from baselines.pid import PID, CascadeGains, CascadePID, simulate_closed_loop, steady_state_angle
+from baselines.pid import PID, CascadeGains, CascadePID
 from baselines.tune import GAINS_PATH, SCENARIOS, cascade_cost, load_tuned_gains, plant_rows, tune, write_json_atomic
 from hydro_gym.controllers import Controller, evaluate, rollout
 from hydro_gym.envs import make
 from hydro_gym.envs.spec import OBS_SIZE
+from hydro_gym.equilibrium import angle_feedforward
 from hydro_gym.metrics import itae, step_response_metrics
 from hydro_gym.params import PlantParams
+from hydro_gym.simulate import simulate
 
 ENV_KW = {"max_voltage": 24.0, "max_current": 3.0, "dt": 0.005, "domain_randomization": False, "episode_seconds": 1.0}
 REST = [0.0] * 5
@@ -125,7 +127,7 @@ def test_batched_plant_loop_matches_the_env():
     series = rollout(env, CascadePID(gains), seed=0, options=STEP80)
     env.close()
     params = PlantParams(max_current_a=3.0)
-    sim = simulate_closed_loop(CascadePID(gains), 1.0, 80.0, 0.0, params, max_voltage=24.0)
+    sim = simulate(CascadePID(gains), 0.0, 1.0, params, reference=80.0, max_voltage=24.0)
     assert np.max(np.abs(sim["motor_speed"][:, 0] - series["motor_speed"])) < 0.5
 
 
@@ -157,7 +159,7 @@ def test_cascade_integrators_stay_bounded_with_the_angle_on_the_stop():
 
 def test_paper_inner_pi_winds_up_in_the_paper_setup():
     # Fig 12's PI with no voltage limit: the current grows by KI (10 - 0.2618)/R = 2.02 A/s.
-    run = simulate_closed_loop(PaperInnerLoop(10.0, 1.0, dt=1e-3), 4.0, 0.0, 0.0, PlantParams(), dt=1e-3)
+    run = simulate(PaperInnerLoop(10.0, 1.0, dt=1e-3), 0.0, 4.0, PlantParams(), dt=1e-3)
     i = run["current"][:, 0]
     t = run["time"]
     slope = np.polyfit(t[t > 2.0], i[t > 2.0], 1)[0]
@@ -179,7 +181,7 @@ def test_tuned_cascade_beats_the_paper_cascade_on_itae_and_overshoot():
 
 def test_feedforward_angle_is_the_steady_state():
     p = PlantParams()
-    theta = float(steady_state_angle(80.0, p))
+    theta = float(angle_feedforward(p, 80.0))
     pressure = (p.motor_damping_nm_s_per_rad * 80.0 + p.motor_friction_nm) / p.motor_displacement_m3_per_rad
     flow = p.motor_displacement_m3_per_rad * 80.0 + p.total_leakage * pressure
     assert math.tan(theta) * p.flow_coefficient == pytest.approx(flow, rel=1e-12)
@@ -191,12 +193,12 @@ def test_tuner_cost_matches_the_metrics_module():
     cost, itae_a, over = cascade_cost(CascadeGains(**gains.to_arrays()), 1, rows, return_parts=True)
     # Re-run the first scenario's first step and score it with hydro_gym.metrics: equal to 1e-9 relative.
     r1, r2, _ = SCENARIOS[0]
-    run = simulate_closed_loop(
+    run = simulate(
         CascadePID(gains),
-        3.0,
-        lambda t: r1 if t < 1.5 - 1e-9 else r2,
         0.0,
+        3.0,
         PlantParams(max_current_a=3.0),
+        reference=lambda t: r1 if t < 1.5 - 1e-9 else r2,
         max_voltage=24.0,
     )
     t, w = run["time"], run["motor_speed"][:, 0]

@@ -10,6 +10,7 @@ import pytest
 
 import hydro_gym
 from hydro_gym.dynamics import STATE_NAMES, integrate
+from hydro_gym.equilibrium import on_stop
 from hydro_gym.params import PlantParams
 
 KEYS = ("time", *STATE_NAMES, "voltage", "load_torque")
@@ -55,26 +56,26 @@ def test_fig8_load_pulses_leave_current_and_swashplate_unchanged() -> None:
     assert np.all(r["swash_speed"][late] == 0.0)
     np.testing.assert_allclose(r["current"][late], 10.0 / 4.83, rtol=1e-12)
     # Pressure during the +5 N m pulse reaches the analytic loaded value (settles within 1 s: 1e-6).
-    ss5 = PlantParams().steady_state(10.0, 5.0)
+    ss5 = on_stop(PlantParams(), 10.0, 5.0)
     k = np.searchsorted(t, 2.99)
     assert r["pressure"][k] == pytest.approx(ss5[3], rel=1e-6)
     assert r["load_torque"][k] == 5.0 and r["load_torque"][np.searchsorted(t, 6.5)] == -5.0
     # The -5 N m pulse overhauls the motor: pressure drops below the no-load value (strict).
-    assert r["pressure"][np.searchsorted(t, 6.99)] < PlantParams().steady_state(10.0)[3]
+    assert r["pressure"][np.searchsorted(t, 6.99)] < on_stop(PlantParams(), 10.0)[3]
 
 
 def test_callable_voltage_reversal() -> None:
     r = hydro_gym.simulate(lambda t: 10.0 if t < 1.0 else -10.0, 0.0, duration=2.5, dt=5e-3)
     p = PlantParams()
     np.testing.assert_allclose(
-        [r[n][-1] for n in STATE_NAMES], p.steady_state(-10.0), rtol=1e-6
+        [r[n][-1] for n in STATE_NAMES], on_stop(p, -10.0), rtol=1e-6
     )  # 1.5 s after the reversal: within 1e-6 of the reversed steady state
     assert r["voltage"][0] == 10.0 and r["voltage"][-1] == -10.0
 
 
 def test_x0_and_params() -> None:
     p = replace(PlantParams(), bulk_modulus_pa=5e9)
-    ss = p.steady_state(10.0)
+    ss = on_stop(p, 10.0)
     r = hydro_gym.simulate(10.0, 0.0, duration=0.1, params=p, x0=ss)
     # Starting at the analytic steady state it stays there (1e-9 relative: RK4 round-off only).
     for j, name in enumerate(STATE_NAMES):

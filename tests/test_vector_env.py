@@ -11,11 +11,10 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import hydro_gym  # noqa: F401  (registers the ids)
-from hydro_gym.dynamics import State
+from hydro_gym.dynamics import Coef, State
 from hydro_gym.envs import HydroSpeedEnv, HydroSpeedVectorEnv
+from hydro_gym.envs.core import INFO_KEYS
 from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE
-from hydro_gym.envs.tasks import INFO_KEYS
-from hydro_gym.params import P
 
 
 def test_make_vec_returns_native_vector_env():
@@ -246,7 +245,8 @@ def test_random_stress_1e5_steps_stays_physical():
         assert (r <= 0.0).all() and (r >= -vec.config.reward_bound).all()
         assert (np.abs(x[:, State.CURRENT]) <= 3.0 + 1e-12).all()
         assert (np.abs(x[:, State.SWASH_ANGLE]) <= math.radians(15.0) + 1e-12).all()
-        full_stroke = task.p[:, P.KFLOW] * math.tan(math.radians(15.0)) / task.p[:, P.DM]  # Kp tan(theta_max) / Dm
+        # Kp tan(theta_max) / Dm
+        full_stroke = task.p[:, Coef.KFLOW] * math.tan(math.radians(15.0)) / task.p[:, Coef.DM]
         assert (np.abs(x[:, State.MOTOR_SPEED]) <= 2.0 * full_stroke).all()
         assert (np.abs(x[:, State.PRESSURE]) <= 40e6).all()
     assert resets == n  # every 50-step episode ended once (then one reset step, 49 more steps)

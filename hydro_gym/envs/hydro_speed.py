@@ -9,10 +9,10 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from hydro_gym.envs.config import TaskConfig
+from hydro_gym.envs.core import TaskBatch
 from hydro_gym.envs.render import EpisodeHistory, HumanWindow, to_rgb_array
 from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE
-from hydro_gym.envs.tasks import TaskBatch, TaskConfig
-from hydro_gym.params import PlantParams
 
 __all__ = ["HydroSpeedEnv"]
 
@@ -105,8 +105,9 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     ## Episode End
 
     * Truncation: after ``episode_seconds`` of plant time (``ceil(episode_seconds / dt)`` steps,
-      400 by default); the env keeps its own clock, and ``hydro_gym.make`` sets the
-      ``TimeLimit`` to match.
+      400 by default), on the env's own clock. The id is registered without a ``TimeLimit``, so
+      ``gymnasium.make``, ``gymnasium.make_vec`` (every vectorization mode) and rl-zoo3's
+      ``--env-kwargs`` give that episode length for any ``episode_seconds`` and ``dt``.
     * Termination: only on a fault, a non-finite plant state (never observed; the 10^5-step
       test in ``tests/test_vector_env.py`` checks it), with reward ``-reward_bound``.
 
@@ -126,7 +127,7 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     import hydro_gym
 
     env = gym.make("HydroSpeed-v0", domain_randomization=False)
-    env = hydro_gym.make(dt=0.01, episode_seconds=4.0)  # TimeLimit matches episode_seconds / dt
+    env = gym.make("HydroSpeed-v0", dt=0.01, episode_seconds=4.0)  # 400 steps of 10 ms
     envs = gym.make_vec("HydroSpeed-v0", num_envs=4096)  # the native HydroSpeedVectorEnv
     ```
 
@@ -160,57 +161,18 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
 
     ## Version History
 
-    * v0: initial release (hydro_gym 0.1.0).
+    * v0: initial release (hydro_gym 0.1.0). Since 0.2.0 the id is registered without Gymnasium's
+      ``TimeLimit`` (the env truncates on its own clock, as it always did): episodes, rewards and
+      observations are unchanged for the default keywords, and non-default ``episode_seconds``
+      or ``dt`` now give ``ceil(episode_seconds / dt)`` steps instead of a silent 400.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
 
-    def __init__(
-        self,
-        max_voltage: float = 24.0,
-        max_current: float = 3.0,
-        dt: float = 0.005,
-        episode_seconds: float = 2.0,
-        domain_randomization: bool = True,
-        pump_speed_range: tuple[float, float] = (150.0, 250.0),
-        bulk_modulus_range: tuple[float, float] = (1.0e9, 5.0e9),
-        pump_speed: float | None = None,
-        bulk_modulus: float | None = None,
-        params: PlantParams | None = None,
-        reference_range: tuple[float, float] = (20.0, 80.0),
-        moving_start_prob: float = 0.3,
-        reference_change_prob: float = 0.5,
-        load_prob: float = 0.5,
-        max_load_torque: float = 5.0,
-        w_error: float = 1.0,
-        w_overshoot: float = 1.0,
-        w_action: float = 0.01,
-        w_action_change: float = 0.01,
-        render_mode: str | None = None,
-    ) -> None:
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.config = TaskConfig(
-            max_voltage=max_voltage,
-            max_current=max_current,
-            dt=dt,
-            episode_seconds=episode_seconds,
-            domain_randomization=domain_randomization,
-            pump_speed_range=pump_speed_range,
-            bulk_modulus_range=bulk_modulus_range,
-            pump_speed=pump_speed,
-            bulk_modulus=bulk_modulus,
-            params=params,
-            reference_range=reference_range,
-            moving_start_prob=moving_start_prob,
-            reference_change_prob=reference_change_prob,
-            load_prob=load_prob,
-            max_load_torque=max_load_torque,
-            w_error=w_error,
-            w_overshoot=w_overshoot,
-            w_action=w_action,
-            w_action_change=w_action_change,
-        )
+        self.config = TaskConfig.from_kwargs(kwargs)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_SIZE,), dtype=np.float32)

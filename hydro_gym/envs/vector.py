@@ -10,8 +10,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hydro_gym.envs.config import TaskConfig
+from hydro_gym.envs.core import INFO_KEYS, TaskBatch
 from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE
-from hydro_gym.envs.tasks import INFO_KEYS, TaskBatch, TaskConfig
 
 __all__ = ["HydroSpeedVectorEnv"]
 
@@ -24,14 +25,14 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
     env's ``np_random`` (sub-env 0 after ``reset(seed=s)`` sees exactly the episode that
     ``HydroSpeedEnv`` sees after ``reset(seed=s)``). Observation, reward, info and episode end
     are those of :class:`~hydro_gym.envs.hydro_speed.HydroSpeedEnv`, computed by the same
-    batched code in :mod:`hydro_gym.envs.tasks`.
+    batched code in :mod:`hydro_gym.envs.core`.
 
     * **Autoreset**: next-step (``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP``): the
       step after a sub-env terminates or truncates resets it, ignores its action, and returns
       its first observation with reward 0 and both flags False. Autoresets draw with no options.
     * **Truncation**: on each sub-env's own clock at ``episode_seconds``, or earlier at
-      ``max_episode_steps`` if given (``make_vec`` passes the registered 400, which is the
-      default episode; ``hydro_gym.make``'s rule is ``ceil(episode_seconds / dt)``).
+      ``max_episode_steps`` if given (the id registers none, so ``make_vec`` gives
+      ``ceil(episode_seconds / dt)`` steps, as the single env does).
     * **reset(seed=int, options=...)**: the single env's options apply to every sub-env being
       reset; ``options["reset_mask"]`` (bool, shape ``(num_envs,)``) resets only some. Callable
       profiles are evaluated per sub-env in Python (scripted evaluation, not training speed).

@@ -1,0 +1,143 @@
+"""The keywords of HydroSpeed-v0 and their defaults: the one list, validated.
+
+Every script, baseline and test reads the env's defaults (24 V, 5 ms, 3 A, the randomisation
+box, the reference range, the reward weights) from :class:`TaskConfig` or from the env it runs on,
+never from a restated constant.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hydro_gym.dynamics import substeps_for
+from hydro_gym.envs.reward import reward_bound
+from hydro_gym.params import PlantParams
+
+__all__ = ["TaskConfig", "check_finite"]
+
+
+def _range(name: str, value: Any, *, allow_zero_low: bool = False) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (low, high) pair of numbers, got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if lo < 0.0 or (lo == 0.0 and not allow_zero_low) or hi < lo:
+        bound = "0 <=" if allow_zero_low else "0 <"
+        raise ValueError(f"{name} must satisfy {bound} low <= high, got {value!r}")
+    return lo, hi
+
+
+def check_finite(
+    name: str, value: Any, *, positive: bool = False, non_negative: bool = False, inf_ok: bool = False
+) -> float:
+    """``value`` as a float; ``ValueError`` naming ``name`` unless it is a real number of the asked kind."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not inf_ok):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not v > 0.0:
+        raise ValueError(f"{name} must be positive, got {value!r}")
+    if non_negative and not v >= 0.0:
+        raise ValueError(f"{name} must be non-negative, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The keywords of HydroSpeed-v0, validated; every bad value raises ``ValueError``.
+
+    See :class:`~hydro_gym.envs.hydro_speed.HydroSpeedEnv` for the meaning of each field.
+    """
+
+    max_voltage: float = 24.0  # V, action +-1 maps to +-max_voltage
+    max_current: float = 3.0  # A, drive current limit (inf: the paper's ideal source)
+    dt: float = 0.005  # s, control period
+    episode_seconds: float = 2.0  # s, truncation time
+    domain_randomization: bool = True
+    pump_speed_range: tuple[float, float] = (150.0, 250.0)  # rad/s
+    bulk_modulus_range: tuple[float, float] = (1.0e9, 5.0e9)  # Pa
+    pump_speed: float | None = None  # rad/s, fixes the pump speed
+    bulk_modulus: float | None = None  # Pa, fixes the bulk modulus
+    params: PlantParams | None = None  # base plant (the paper's listing by default)
+    reference_range: tuple[float, float] = (20.0, 80.0)  # rad/s, |reference|
+    moving_start_prob: float = 0.3  # probability of a settled start at a random speed
+    reference_change_prob: float = 0.5  # probability of one mid-episode reference change
+    load_prob: float = 0.5  # probability of one load-torque pulse
+    max_load_torque: float = 5.0  # N m, largest pulse magnitude
+    w_error: float = 1.0  # weight of |e| / SPEED_SCALE
+    w_overshoot: float = 1.0  # extra weight of the overshoot / SPEED_SCALE
+    w_action: float = 0.01  # weight of a^2
+    w_action_change: float = 0.01  # weight of (a - a_prev)^2
+
+    def __post_init__(self) -> None:
+        """Validate and normalise every field."""
+        s = object.__setattr__
+        s(self, "max_voltage", check_finite("max_voltage", self.max_voltage, positive=True))
+        s(self, "max_current", check_finite("max_current", self.max_current, positive=True, inf_ok=True))
+        s(self, "dt", check_finite("dt", self.dt, positive=True))
+        s(self, "episode_seconds", check_finite("episode_seconds", self.episode_seconds, positive=True))
+        if self.episode_seconds < self.dt * (1.0 - 1e-9):
+            raise ValueError(f"episode_seconds ({self.episode_seconds}) must be at least dt ({self.dt})")
+        if not isinstance(self.domain_randomization, (bool, np.bool_)):
+            raise ValueError(f"domain_randomization must be a bool, got {self.domain_randomization!r}")
+        s(self, "domain_randomization", bool(self.domain_randomization))
+        s(self, "pump_speed_range", _range("pump_speed_range", self.pump_speed_range))
+        s(self, "bulk_modulus_range", _range("bulk_modulus_range", self.bulk_modulus_range))
+        if self.pump_speed is not None:
+            s(self, "pump_speed", check_finite("pump_speed", self.pump_speed, positive=True))
+        if self.bulk_modulus is not None:
+            s(self, "bulk_modulus", check_finite("bulk_modulus", self.bulk_modulus, positive=True))
+        if self.params is not None and not isinstance(self.params, PlantParams):
+            raise ValueError(f"params must be a hydro_gym.PlantParams, got {type(self.params).__name__}")
+        s(self, "reference_range", _range("reference_range", self.reference_range, allow_zero_low=True))
+        for name in ("moving_start_prob", "reference_change_prob", "load_prob"):
+            v = check_finite(name, getattr(self, name))
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {v!r}")
+            s(self, name, v)
+        s(self, "max_load_torque", check_finite("max_load_torque", self.max_load_torque, non_negative=True))
+        for name in ("w_error", "w_overshoot", "w_action", "w_action_change"):
+            s(self, name, check_finite(name, getattr(self, name), non_negative=True))
+
+    @property
+    def base_params(self) -> PlantParams:
+        """The base plant with the drive current limit applied."""
+        cached: PlantParams | None = self.__dict__.get("_base_params")
+        if cached is None:
+            base = PlantParams() if self.params is None else self.params
+            cached = dataclasses.replace(base, max_current_a=self.max_current)
+            object.__setattr__(self, "_base_params", cached)  # a cache, not a field
+        return cached
+
+    @property
+    def substeps(self) -> int:
+        """RK4 sub-steps per control period (:func:`hydro_gym.dynamics.substeps_for`)."""
+        return substeps_for(self.dt)
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps per episode, ``ceil(episode_seconds / dt)``."""
+        return max(1, math.ceil(self.episode_seconds / self.dt - 1e-9))
+
+    @property
+    def reward_bound(self) -> float:
+        """Largest possible per-step penalty; rewards lie in ``[-reward_bound, 0]``."""
+        return reward_bound(self.w_error, self.w_overshoot, self.w_action, self.w_action_change)
+
+    @classmethod
+    def from_kwargs(cls, kwargs: Mapping[str, Any]) -> TaskConfig:
+        """Build from env keywords; an unknown keyword raises ``ValueError`` listing the known ones."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ValueError(f"unknown HydroSpeed-v0 keyword(s) {unknown}; known: {sorted(known)}")
+        return cls(**kwargs)

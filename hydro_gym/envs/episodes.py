@@ -1,0 +1,164 @@
+"""Episode draws of HydroSpeed-v0: plants, references, load pulses, starting states, reset options.
+
+:func:`draw_episodes` turns uniform draws from the env's ``np_random`` into per-episode plants
+(pump speed, bulk modulus), references, load pulses and starting states, and applies the
+``reset(options=...)`` overrides. Every episode consumes the same 16 numbers whatever the
+options, so episode k of a batch sees the same numbers as a batch of one seeded alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hydro_gym.dynamics import State, coefficient_rows
+from hydro_gym.envs.config import TaskConfig, check_finite
+from hydro_gym.equilibrium import operating_point
+
+__all__ = ["Episodes", "RESET_OPTIONS", "draw_episodes", "Profile"]
+
+FloatArray = npt.NDArray[np.float64]
+Profile = Callable[[float], float]
+
+#: Keys accepted by ``reset(options=...)``.
+RESET_OPTIONS = ("reference", "load_torque", "initial_state", "pump_speed", "bulk_modulus")
+
+# Columns of the uniform draw matrix: every episode consumes exactly _N_DRAWS numbers, whatever
+# the options, so episode k of a batch sees the same numbers as a batch of one seeded alike.
+_D_PUMP, _D_BETA, _D_REF, _D_REF_SIGN, _D_MOVING, _D_W0, _D_W0_SIGN = range(7)
+_D_CHANGE, _D_T_CHANGE, _D_REF2, _D_REF2_SIGN = range(7, 11)
+_D_LOAD, _D_LOAD_MAG, _D_LOAD_SIGN, _D_T_ON, _D_WIDTH = range(11, 16)
+_N_DRAWS = 16
+
+# Load pulses are shaped like the paper's Fig 9 (a rectangular +-5 N m pulse lasting a tenth of
+# the run): magnitude, start and width as fractions of max_load_torque and episode_seconds.
+_LOAD_MAG_FRACTION = (0.2, 1.0)
+_LOAD_START_FRACTION = (0.2, 0.6)
+_LOAD_WIDTH_FRACTION = (0.1, 0.3)
+_CHANGE_TIME_FRACTION = (0.3, 0.7)
+
+@dataclass
+class Episodes:
+    """Per-episode draws for a batch of ``n`` episodes (SI units)."""
+
+    pump_speed: FloatArray  # rad/s
+    bulk_modulus: FloatArray  # Pa
+    ref0: FloatArray  # rad/s, reference before the change
+    ref1: FloatArray  # rad/s, reference after the change
+    t_change: FloatArray  # s, inf: no change
+    load_amp: FloatArray  # N m, pulse height (0: no pulse)
+    t_on: FloatArray  # s
+    t_off: FloatArray  # s
+    x0: FloatArray  # (n, 5) initial state
+    prev_action: FloatArray  # normalised action that holds x0 (0 from rest)
+    reference_fn: Profile | None  # a callable reference for all n episodes, overrides ref0/ref1
+    load_fn: Profile | None  # a callable load for all n episodes, overrides the pulse
+
+
+def _as_profile(name: str, value: Any) -> tuple[float | None, Profile | None]:
+    """A constant or callable option; callables are checked at t = 0."""
+    if callable(value):
+        v0 = value(0.0)
+        check_finite(f"options[{name!r}](0.0)", v0)
+        return None, value
+    return check_finite(f"options[{name!r}]", value), None
+
+
+def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Mapping[str, Any] | None) -> Episodes:
+    """Draw ``n`` episodes from ``rng`` and apply the ``reset`` options (which win over draws).
+
+    Draws (each episode consumes the same 16 uniform numbers, whatever is used):
+
+    * pump speed and bulk modulus uniform over their ranges (or fixed, or nominal without
+      domain randomisation);
+    * reference magnitude uniform over ``reference_range`` with a random sign;
+    * with ``moving_start_prob`` a settled start at a random signed speed from the same range;
+    * with ``reference_change_prob`` a new reference (random magnitude and sign) at a time
+      uniform in [0.3, 0.7] of the episode;
+    * with ``load_prob`` a rectangular load pulse (paper Fig 9) of random sign, magnitude
+      uniform in [0.2, 1] ``max_load_torque``, start in [0.2, 0.6] and width in [0.1, 0.3] of
+      the episode.
+    """
+    if options is not None and not isinstance(options, Mapping):
+        raise TypeError(
+            f"reset options must be a mapping (dict) of {list(RESET_OPTIONS)}, got {type(options).__name__}"
+        )
+    opts = dict(options or {})
+    unknown = sorted(set(opts) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
+    u = rng.random((n, _N_DRAWS))
+    base = cfg.base_params
+    T = cfg.episode_seconds
+
+    def span(col: int, lo: float, hi: float) -> FloatArray:
+        return lo + (hi - lo) * u[:, col]
+
+    def sign(col: int) -> FloatArray:
+        return np.where(u[:, col] < 0.5, -1.0, 1.0)
+
+    def fixed_or_drawn(key: str, fixed: float | None, rng_range: tuple[float, float], nominal: float, col: int):
+        if key in opts:
+            return np.full(n, check_finite(f"options[{key!r}]", opts[key], positive=True))
+        if fixed is not None:
+            return np.full(n, fixed)
+        if cfg.domain_randomization:
+            return span(col, *rng_range)
+        return np.full(n, nominal)
+
+    pump = fixed_or_drawn("pump_speed", cfg.pump_speed, cfg.pump_speed_range, base.pump_speed_rad_s, _D_PUMP)
+    beta = fixed_or_drawn("bulk_modulus", cfg.bulk_modulus, cfg.bulk_modulus_range, base.bulk_modulus_pa, _D_BETA)
+
+    r_lo, r_hi = cfg.reference_range
+    ref0 = sign(_D_REF_SIGN) * span(_D_REF, r_lo, r_hi)
+    change = u[:, _D_CHANGE] < cfg.reference_change_prob
+    ref1 = np.where(change, sign(_D_REF2_SIGN) * span(_D_REF2, r_lo, r_hi), ref0)
+    t_change = np.where(change, span(_D_T_CHANGE, *(f * T for f in _CHANGE_TIME_FRACTION)), np.inf)
+    reference_fn: Profile | None = None
+    if "reference" in opts:
+        const, fn = _as_profile("reference", opts["reference"])
+        if fn is None:
+            ref0 = ref1 = np.full(n, const)
+            t_change = np.full(n, np.inf)
+        else:
+            reference_fn = fn
+
+    pulse = u[:, _D_LOAD] < cfg.load_prob
+    load_amp = np.where(
+        pulse, sign(_D_LOAD_SIGN) * span(_D_LOAD_MAG, *(f * cfg.max_load_torque for f in _LOAD_MAG_FRACTION)), 0.0
+    )
+    t_on = np.where(pulse, span(_D_T_ON, *(f * T for f in _LOAD_START_FRACTION)), np.inf)
+    t_off = t_on + span(_D_WIDTH, *(f * T for f in _LOAD_WIDTH_FRACTION))
+    load_fn: Profile | None = None
+    load0 = np.where(t_on <= 0.0, load_amp, 0.0)
+    if "load_torque" in opts:
+        const, fn = _as_profile("load_torque", opts["load_torque"])
+        if fn is None:
+            load_amp = np.full(n, const)
+            t_on = np.full(n, -np.inf)
+            t_off = np.full(n, np.inf)
+            load0 = load_amp
+        else:
+            load_fn = fn
+            load0 = np.full(n, float(fn(0.0)))
+
+    rows = coefficient_rows(base, pump, beta)
+    if "initial_state" in opts:
+        x0 = np.array(opts["initial_state"], dtype=np.float64)
+        if x0.shape != (State.SIZE,) or not np.all(np.isfinite(x0)):
+            raise ValueError(
+                "options['initial_state'] must be 5 finite SI values [i, w_sw, theta, P, w_m], "
+                f"got {opts['initial_state']!r}"
+            )
+        x0 = np.repeat(x0[None, :], n, axis=0)
+        prev_action = np.zeros(n)
+    else:
+        moving = u[:, _D_MOVING] < cfg.moving_start_prob
+        w0 = np.where(moving, sign(_D_W0_SIGN) * span(_D_W0, r_lo, r_hi), 0.0)
+        x0, e0 = operating_point(rows, w0, load0)
+        prev_action = np.clip(e0 / cfg.max_voltage, -1.0, 1.0)
+    return Episodes(pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn)
