@@ -15,15 +15,17 @@ import pytest
 
 from hydro_gym.dynamics import (
     DEFAULT_SUBSTEP,
+    N_COEF,
     Coef,
-    Input,
     State,
     as_param_array,
+    coefficient_rows,
     coefficients,
     derivatives,
     drive_torques,
     integrate,
     integrate_inplace,
+    linearize,
 )
 from hydro_gym.equilibrium import on_stop
 from hydro_gym.params import PlantParams
@@ -533,9 +535,10 @@ def test_startup_transient_accuracy() -> None:
     ref = traj(0.15625e-3)
     scale = np.max(np.abs(ref), axis=0)
     err = {h: np.max(np.abs(traj(h) - ref), axis=0) / scale for h in (DEFAULT_SUBSTEP, DEFAULT_SUBSTEP / 4)}
-    # Measured at 1.25 ms: current 2.4e-2, swash speed 4.8e-4, angle 1.5e-4, pressure 4.9e-4,
-    # motor speed 2.6e-4 (perf/bench_plant.py). Bounds at ~2x the measurement.
-    np.testing.assert_array_less(err[DEFAULT_SUBSTEP], [5e-2, 1e-3, 3e-4, 1e-3, 5e-4])
+    # Measured at 1.25 ms with the stop impact located inside the sub-step (commit 1cfc48b): current
+    # 3.7e-4, swash speed 3.8e-4, angle 8.7e-5, pressure 2.7e-4, motor speed 1.5e-4 (without the
+    # location the current error is 3.4e-2). Bounds at ~2x the measurement.
+    np.testing.assert_array_less(err[DEFAULT_SUBSTEP], [8e-4, 8e-4, 2e-4, 6e-4, 3e-4])
     # Quartering the sub-step shrinks every error (the stop-impact timing error included; for the
     # current partly by event-alignment luck: the reference itself differs from a 0.039 ms run by 8.6e-3).
     assert np.all(err[DEFAULT_SUBSTEP / 4] < err[DEFAULT_SUBSTEP]), err
@@ -544,6 +547,100 @@ def test_startup_transient_accuracy() -> None:
     assert np.all(late < 1e-3), late
 
 
-def test_inputs_are_indices() -> None:
-    assert Input.VOLTAGE == 0 and Input.LOAD_TORQUE == 1 and State.SIZE == 5
-    assert Coef.THETA_MAX < coefficients(NOMINAL).size
+def test_located_impact_has_no_back_emf_after_it() -> None:
+    # One sub-step that contains the stop impact, against 512 sub-steps over the same interval: once
+    # the swashplate is on the stop, w_sw = 0 and the back-EMF Kb w_sw vanishes, so the current follows
+    # di/dt = (E - R i)/L. Measured error 1.3e-5 A; a sub-step that kept the back-EMF until its end
+    # (the impact rounded to the grid) errs by ~Kb w_sw/L x the rest of the sub-step, ~0.1 A here.
+    h, u = DEFAULT_SUBSTEP, np.array([10.0, 0.0])
+    x = np.zeros(5)
+    for _ in range(2000):
+        nxt = integrate(x, u, NOMINAL, dt=h, substeps=1)
+        if nxt[State.SWASH_ANGLE] >= NOMINAL.swash_stop_rad:
+            break
+        x = nxt
+    assert x[State.SWASH_SPEED] > 1.0  # the plate arrives fast: the test would be vacuous otherwise
+    one = integrate(x, u, NOMINAL, dt=h, substeps=1)
+    ref = integrate(x, u, NOMINAL, dt=h, substeps=512)
+    assert one[State.SWASH_SPEED] == 0.0 and one[State.SWASH_ANGLE] == NOMINAL.swash_stop_rad
+    assert abs(one[State.CURRENT] - ref[State.CURRENT]) < 3e-5
+
+
+def test_coefficient_columns_follow_the_dataclass() -> None:
+    # each column holds the named quantity (a swapped pair of columns fails here)
+    row = coefficients(NOMINAL)
+    assert row.shape == (N_COEF,) and [c.value for c in Coef] == list(range(N_COEF))
+    expected = {
+        Coef.R: NOMINAL.resistance_ohm,
+        Coef.L: NOMINAL.inductance_h,
+        Coef.KT: NOMINAL.torque_constant_nm_per_a,
+        Coef.KB: NOMINAL.back_emf_v_s_per_rad,
+        Coef.J: NOMINAL.shaft_inertia,
+        Coef.B: NOMINAL.shaft_damping,
+        Coef.TC_SW: NOMINAL.shaft_coulomb,
+        Coef.KP1: NOMINAL.pressure_torque_k1_nm_per_pa,
+        Coef.KP2: NOMINAL.pressure_torque_k2_nm_per_pa_rad,
+        Coef.S1: NOMINAL.barrel_torque_s1_nm,
+        Coef.S2: NOMINAL.barrel_torque_s2_nm_per_rad,
+        Coef.KFLOW: NOMINAL.flow_coefficient,
+        Coef.BETA: NOMINAL.bulk_modulus_pa,
+        Coef.VT: NOMINAL.total_volume,
+        Coef.CT: NOMINAL.total_leakage,
+        Coef.DM: NOMINAL.motor_displacement_m3_per_rad,
+        Coef.JM: NOMINAL.motor_inertia_kg_m2,
+        Coef.BM: NOMINAL.motor_damping_nm_s_per_rad,
+        Coef.TMC: NOMINAL.motor_friction_nm,
+        Coef.THETA_MAX: NOMINAL.swash_stop_rad,
+        Coef.I_MAX: NOMINAL.max_current_a,
+        Coef.OMEGA_EPS: NOMINAL.stick_window_rad_s,
+        Coef.ODD_REVERSAL: 1.0,
+    }
+    assert set(expected) == set(Coef)
+    for c, v in expected.items():
+        assert row[c] == v, c.name
+
+
+def test_coefficient_rows_equal_dataclass_replace() -> None:
+    w = np.array([150.0, 183.3, 250.0])
+    b = np.array([1e9, 1.45e9, 5e9])
+    rows = coefficient_rows(NOMINAL, w, b)
+    for k in range(3):
+        ref = coefficients(replace(NOMINAL, pump_speed_rad_s=w[k], bulk_modulus_pa=b[k]))
+        np.testing.assert_allclose(rows[k], ref, rtol=1e-15)
+    with pytest.raises(ValueError, match="pump_speed"):
+        coefficient_rows(NOMINAL, np.array([-1.0]), np.array([1e9]))
+
+
+def test_linearize_matches_the_hand_jacobian() -> None:
+    # Off the stop, slipping, off-axis: eqs (26)-(30) are smooth; A by hand from the equations.
+    p = NOMINAL
+    x = np.array([0.5, 0.3, 0.1, 2.0e6, 50.0])
+    u = np.array([5.0, 1.0])
+    a, b = linearize(x, u, p)
+    th, pp = x[2], x[3]
+    kp2 = p.pressure_torque_k2_nm_per_pa_rad
+    j, jm = p.shaft_inertia, p.motor_inertia_kg_m2
+    c = p.bulk_modulus_pa / p.total_volume
+    hand = np.array(
+        [
+            [-p.resistance_ohm / p.inductance_h, -p.back_emf_v_s_per_rad / p.inductance_h, 0, 0, 0],
+            [
+                p.torque_constant_nm_per_a / j,
+                -p.shaft_damping / j,
+                -(p.barrel_torque_s2_nm_per_rad + kp2 * pp) / j,
+                (p.pressure_torque_k1_nm_per_pa - kp2 * th) / j,
+                0,
+            ],
+            [0, 1, 0, 0, 0],
+            [
+                0,
+                0,
+                c * p.flow_coefficient / np.cos(th) ** 2,
+                -c * p.total_leakage,
+                -c * p.motor_displacement_m3_per_rad,
+            ],
+            [0, 0, 0, p.motor_displacement_m3_per_rad / jm, -p.motor_damping_nm_s_per_rad / jm],
+        ]
+    )
+    np.testing.assert_allclose(a, hand, rtol=1e-6, atol=1e-9 * np.abs(hand).max())
+    np.testing.assert_allclose(b, [[1 / p.inductance_h, 0], [0, 0], [0, 0], [0, 0], [0, -1 / jm]], rtol=1e-6, atol=1e-9)
