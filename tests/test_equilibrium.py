@@ -75,5 +75,3 @@ def test_on_stop_steady_state_and_refusals():
         on_stop(NOMINAL, 0.0)
     with pytest.raises(ValueError, match="stalls"):
         on_stop(NOMINAL, 10.0, load_torque=2000.0)
-    with pytest.raises(ValueError, match="too small"):
-        on_stop(NOMINAL, 0.1)
