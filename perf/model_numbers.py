@@ -18,20 +18,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hydro_gym.dynamics import State, derivatives, integrate  # noqa: E402
-from hydro_gym.equilibrium import on_stop  # noqa: E402
+from hydro_gym.dynamics import State, integrate, linearize  # noqa: E402
+from hydro_gym.equilibrium import holding_voltage, on_stop  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
-
-
-def jacobian(x: np.ndarray, u: np.ndarray, p: PlantParams) -> np.ndarray:
-    """Central-difference Jacobian of ``derivatives`` (valid where both bodies slip)."""
-    scale = np.array([1.0, 1.0, 0.01, 1.0e6, 10.0])
-    jac = np.empty((5, 5))
-    for c in range(5):
-        e = np.zeros(5)
-        e[c] = 1e-6 * scale[c]
-        jac[:, c] = (derivatives(x + e, u, p) - derivatives(x - e, u, p)) / (2 * e[c])
-    return jac
 
 
 def pm_block(p: PlantParams) -> np.ndarray:
@@ -118,18 +107,16 @@ def main() -> None:
     print("\n## Linearisation of the full 5-state model")
     ss = on_stop(p, 10.0)
     print("on the stop at 10 V: swashplate held (w_sw = dtheta = 0 rows), free states (i, P, w_m):")
-    jac = jacobian(ss, np.array([10.0, 0.0]), p)
+    jac, _ = linearize(ss, np.array([10.0, 0.0]), p)
     sub = jac[np.ix_([0, 3, 4], [0, 3, 4])]
     print(f"  eigenvalues {fmt_ev(np.linalg.eigvals(sub))} 1/s")
     # Interior point with both bodies slipping: 7.5 deg, the motor at its steady slip for that flow.
     th0 = math.radians(7.5)
     dm, bm, ct = p.motor_displacement_m3_per_rad, p.motor_damping_nm_s_per_rad, p.total_leakage
     pr, wm = np.linalg.solve(np.array([[ct, dm], [dm, -bm]]), [p.flow_coefficient * math.tan(th0), p.motor_friction_nm])
-    t_rest = -p.barrel_torque_s1_nm - (p.barrel_torque_s2_nm_per_rad + p.pressure_torque_k2_nm_per_pa_rad * pr) * th0
-    t_rest += p.pressure_torque_k1_nm_per_pa * pr
-    i0 = -t_rest / p.torque_constant_nm_per_a  # current that balances eq (27) without Coulomb friction
+    i0 = float(holding_voltage(p, th0, pr)) / p.resistance_ohm  # balances eq (27) without Coulomb friction
     x0 = np.array([i0, 1e-3, th0, pr, wm])  # w_sw slightly positive: slipping branch, smooth
-    ev = np.linalg.eigvals(jacobian(x0, np.array([p.resistance_ohm * i0, 0.0]), p))
+    ev = np.linalg.eigvals(linearize(x0, np.array([p.resistance_ohm * i0, 0.0]), p)[0])
     print(
         f"interior, theta = 7.5 deg, i = {i0:.4f} A, P = {pr / 1e6:.4f} "
         f"MPa, w_m = {wm:.3f} rad/s (Coulomb terms constant):"

@@ -441,14 +441,12 @@ def test_linearisation_eigenvalues_nominal() -> None:
 def test_jacobian_matches_finite_differences(x: np.ndarray) -> None:
     # A smooth interior point: both bodies slipping (|w| >> stick window), |theta| < 15 deg,
     # no current limit, so eqs (26)-(30) are differentiable and the Coulomb terms are constants.
+    # hydro_gym.linearize (central differences of the kernel) against the Jacobian by hand.
     u = np.array([10.0, 1.0])
     scale = np.array([1.0, 1.0, 0.01, 1.0e6, 10.0])  # a typical size of each state
-    h = 1e-6 * scale
-    fd = np.empty((5, 5))
-    for c in range(5):
-        e = np.zeros(5)
-        e[c] = h[c]
-        fd[:, c] = (derivatives(x + e, u) - derivatives(x - e, u)) / (2 * h[c])
+    fd, b = linearize(x, u, NOMINAL)
+    b_hand = [[1 / NOMINAL.inductance_h, 0], [0, 0], [0, 0], [0, 0], [0, -1 / NOMINAL.motor_inertia_kg_m2]]
+    np.testing.assert_allclose(b, b_hand, rtol=1e-6, atol=1e-9)
     an = analytic_jacobian(x, NOMINAL)
     # Compare the effect of a typical change of each state (columns scaled by `scale`), so that a
     # coefficient multiplying a state in pascals is weighed like one multiplying amperes.
@@ -609,38 +607,3 @@ def test_coefficient_rows_equal_dataclass_replace() -> None:
         np.testing.assert_allclose(rows[k], ref, rtol=1e-15)
     with pytest.raises(ValueError, match="pump_speed"):
         coefficient_rows(NOMINAL, np.array([-1.0]), np.array([1e9]))
-
-
-def test_linearize_matches_the_hand_jacobian() -> None:
-    # Off the stop, slipping, off-axis: eqs (26)-(30) are smooth; A by hand from the equations.
-    p = NOMINAL
-    x = np.array([0.5, 0.3, 0.1, 2.0e6, 50.0])
-    u = np.array([5.0, 1.0])
-    a, b = linearize(x, u, p)
-    th, pp = x[2], x[3]
-    kp2 = p.pressure_torque_k2_nm_per_pa_rad
-    j, jm = p.shaft_inertia, p.motor_inertia_kg_m2
-    c = p.bulk_modulus_pa / p.total_volume
-    hand = np.array(
-        [
-            [-p.resistance_ohm / p.inductance_h, -p.back_emf_v_s_per_rad / p.inductance_h, 0, 0, 0],
-            [
-                p.torque_constant_nm_per_a / j,
-                -p.shaft_damping / j,
-                -(p.barrel_torque_s2_nm_per_rad + kp2 * pp) / j,
-                (p.pressure_torque_k1_nm_per_pa - kp2 * th) / j,
-                0,
-            ],
-            [0, 1, 0, 0, 0],
-            [
-                0,
-                0,
-                c * p.flow_coefficient / np.cos(th) ** 2,
-                -c * p.total_leakage,
-                -c * p.motor_displacement_m3_per_rad,
-            ],
-            [0, 0, 0, p.motor_displacement_m3_per_rad / jm, -p.motor_damping_nm_s_per_rad / jm],
-        ]
-    )
-    np.testing.assert_allclose(a, hand, rtol=1e-6, atol=1e-9 * np.abs(hand).max())
-    np.testing.assert_allclose(b, [[1 / p.inductance_h, 0], [0, 0], [0, 0], [0, 0], [0, -1 / jm]], rtol=1e-6, atol=1e-9)

@@ -166,12 +166,18 @@ def test_wrong_shape_actions_raise(bad):
         env.step(bad)
 
 
-def test_scalar_and_list_actions_accepted():
-    env = HydroSpeedEnv()
-    env.reset(seed=0)
-    env.step(0.5)
-    env.step([0.5])
-    env.step(np.array([[0.5]]))
+def test_scalar_list_and_array_actions_give_identical_steps():
+    # a float, a list and a (1, 1) array are the same action: the same observation, reward and info bits
+    outs = []
+    for action in (0.5, [0.5], np.array([[0.5]]), np.array([0.5], np.float32)):
+        env = HydroSpeedEnv()
+        env.reset(seed=0)
+        outs.append([env.step(action) for _ in range(5)])
+    for other in outs[1:]:
+        for (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) in zip(outs[0], other, strict=True):
+            np.testing.assert_array_equal(o1, o2)
+            assert r1 == r2 and te1 == te2 and tr1 == tr2 and i1 == i2
+    assert outs[0][-1][4]["voltage"] == 12.0  # 0.5 x 24 V was applied
 
 
 # ---------------------------------------------------------------- keywords and options
