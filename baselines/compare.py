@@ -24,20 +24,15 @@ from baselines.paper import PaperCascade
 from baselines.pid import CascadeGains, CascadePID
 from baselines.tune import GAINS_PATH, load_tuned_gains
 from hydro_gym.controllers import evaluate
-from hydro_gym.envs import make
+from hydro_gym.envs import TaskConfig, make
 
 #: Gains tuned over the env's randomisation box (``python -m baselines.tune --plants robust --out ...``).
 ROBUST_GAINS_PATH = GAINS_PATH.with_name("tuned_gains_robust.json")
 
 __all__ = ["ENV_KWARGS", "controllers", "compare", "main"]
 
-ENV_KWARGS: dict[str, Any] = {
-    "max_voltage": 24.0,
-    "max_current": 3.0,
-    "dt": 0.005,
-    "domain_randomization": False,
-    "episode_seconds": 3.0,
-}
+#: The env's defaults (24 V, 3 A, 5 ms from TaskConfig), the nominal plant, 3 s episodes.
+ENV_KWARGS: dict[str, Any] = {"domain_randomization": False, "episode_seconds": 3.0}
 COLUMNS = (
     "itae",
     "overshoot",
@@ -54,7 +49,8 @@ LOAD_COLUMNS = ("max_dip", "recovery_time")
 
 def controllers(gains_path: Path = GAINS_PATH) -> dict[str, Any]:
     """The contenders, keyed by name."""
-    dt, vmax = ENV_KWARGS["dt"], ENV_KWARGS["max_voltage"]
+    cfg = TaskConfig.from_kwargs(ENV_KWARGS)  # built for the env they run on
+    dt, vmax = cfg.dt, cfg.max_voltage
     out: dict[str, Any] = {
         "paper_cascade (Kp=0.1,KI=1 | inner 5,0)": PaperCascade(dt=dt, max_voltage=vmax),
         "paper_cascade (Kp=0.1,KI=1 | inner 10,1)": PaperCascade(inner_gains=(10.0, 1.0), dt=dt, max_voltage=vmax),

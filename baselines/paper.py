@@ -35,6 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from baselines.pid import PID, PhysicalController, Signals
+from hydro_gym.envs.config import TaskConfig
 
 #: The paper's Fig 9 load profile: (on [s], off [s], torque [N m]) pulses.
 FIG9_LOAD = ((2.0, 3.0, 5.0), (6.0, 7.0, -5.0))
@@ -73,19 +74,24 @@ CASCADE_SPEED_GAINS = (0.1, 1.0, 0.0)
 CASCADE_INNER_GAINS = INNER_GAIN_SETS["fig13"]
 
 
+
+def _env_period_and_limit(dt: float | None, max_voltage: float | None) -> tuple[float, float]:
+    """The control period and voltage scale, defaulting to the env's (``TaskConfig()``)."""
+    cfg = TaskConfig()
+    return (cfg.dt if dt is None else float(dt)), (cfg.max_voltage if max_voltage is None else float(max_voltage))
+
 class OpenLoop(PhysicalController):
     """A constant voltage, ignoring every measurement (Figs 7-8).
 
     Args:
         volts: the applied voltage [V].
-        dt: control period [s].
-        max_voltage: the env's voltage scale [V].
+        dt: control period [s]; default the env's (``TaskConfig().dt``).
+        max_voltage: the env's voltage scale [V]; default ``TaskConfig().max_voltage``.
     """
 
-    def __init__(self, volts: float = PAPER_STEP, *, dt: float = 0.005, max_voltage: float = 24.0) -> None:
+    def __init__(self, volts: float = PAPER_STEP, *, dt: float | None = None, max_voltage: float | None = None) -> None:
         self.volts = float(volts)
-        self.dt = float(dt)
-        self.max_voltage = float(max_voltage)
+        self.dt, self.max_voltage = _env_period_and_limit(dt, max_voltage)
 
     def voltage(self, signals: Signals) -> npt.NDArray[np.float64]:
         """The constant voltage, one per batch element."""
@@ -100,8 +106,8 @@ class PaperInnerLoop(PhysicalController):
         kp: proportional gain [V/rad].
         ki: integral gain [V/(rad s)].
         angle_reference: the inner set value (the paper's step of height 10), in the angle unit.
-        dt: control period [s].
-        max_voltage: the env's voltage scale [V].
+        dt: control period [s]; default the env's (``TaskConfig().dt``).
+        max_voltage: the env's voltage scale [V]; default ``TaskConfig().max_voltage``.
         angle_scale: measured angle units per rad (1: radians, the default; 180/pi: the degree
             reading, kept to show it does not change the conclusions).
     """
@@ -112,13 +118,13 @@ class PaperInnerLoop(PhysicalController):
         ki: float,
         angle_reference: float = PAPER_STEP,
         *,
-        dt: float = 0.005,
-        max_voltage: float = 24.0,
+        dt: float | None = None,
+        max_voltage: float | None = None,
         angle_scale: float = 1.0,
     ) -> None:
         self.angle_scale = float(angle_scale)
-        self.dt = float(dt)
-        self.max_voltage = float(max_voltage)
+        self.dt, self.max_voltage = _env_period_and_limit(dt, max_voltage)
+        dt = self.dt
         self.angle_reference = float(angle_reference)
         self.pi = PID(kp, ki, 0.0, dt=dt, anti_windup="none")
 
@@ -142,8 +148,8 @@ class PaperCascade(PhysicalController):
     Args:
         speed_gains: (Kp, KI, Kd) of the speed PID.
         inner_gains: (Kp, KI) of the angle PI.
-        dt: control period [s].
-        max_voltage: the env's voltage scale [V].
+        dt: control period [s]; default the env's (``TaskConfig().dt``).
+        max_voltage: the env's voltage scale [V]; default ``TaskConfig().max_voltage``.
         angle_scale: angle units per rad of the angle reference and error (1: radians).
     """
 
@@ -152,13 +158,13 @@ class PaperCascade(PhysicalController):
         speed_gains: tuple[float, float, float] = CASCADE_SPEED_GAINS,
         inner_gains: tuple[float, float] = CASCADE_INNER_GAINS,
         *,
-        dt: float = 0.005,
-        max_voltage: float = 24.0,
+        dt: float | None = None,
+        max_voltage: float | None = None,
         angle_scale: float = 1.0,
     ) -> None:
         self.angle_scale = float(angle_scale)
-        self.dt = float(dt)
-        self.max_voltage = float(max_voltage)
+        self.dt, self.max_voltage = _env_period_and_limit(dt, max_voltage)
+        dt = self.dt
         self.speed_gains = tuple(float(g) for g in speed_gains)
         self.inner_gains = tuple(float(g) for g in inner_gains)
         self.speed_pid = PID(*self.speed_gains, dt=dt, anti_windup="none")
@@ -177,7 +183,7 @@ class PaperCascade(PhysicalController):
         return self.angle_pi.update(theta_ref - theta)
 
 
-def paper_controllers(dt: float = 0.005, max_voltage: float = 24.0) -> dict[str, Any]:
+def paper_controllers(dt: float | None = None, max_voltage: float | None = None) -> dict[str, Any]:
     """Fresh instances of every named paper controller, keyed by name."""
     out: dict[str, Any] = {"open_loop_10V": OpenLoop(PAPER_STEP, dt=dt, max_voltage=max_voltage)}
     for fig, (kp, ki) in INNER_GAIN_SETS.items():

@@ -107,8 +107,8 @@ def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[
     nominal = replace(base or PlantParams(), max_current_a=MAX_CURRENT)
     plants = {"nominal": nominal}
     if which == "robust":
-        for w in (150.0, 250.0):
-            for beta in (1.0e9, 5.0e9):
+        for w in _ENV.pump_speed_range:  # the four corners of the env's randomisation box
+            for beta in _ENV.bulk_modulus_range:
                 plants[f"pump{w:g}_beta{beta / 1e9:g}GPa"] = replace(nominal, pump_speed_rad_s=w, bulk_modulus_pa=beta)
     elif which != "nominal":
         raise ValueError(f"plants must be 'nominal' or 'robust', got {which!r}")
