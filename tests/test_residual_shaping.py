@@ -1,0 +1,75 @@
+"""Exact tests of the residual wrapper and controller, and of the ITAE-like shaping term (agents/)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.residual import ResidualActionWrapper, ResidualController, make_base
+from agents.shaping import TimeWeightedError
+from hydro_gym.envs import HydroSpeedEnv
+from hydro_gym.envs.spec import SPEED_SCALE
+
+KW = {"domain_randomization": False, "load_prob": 0.0, "reference_change_prob": 0.0, "moving_start_prob": 0.0}
+
+
+@pytest.mark.parametrize("correction", [0.0, 0.5, -1.0, 1.0])
+def test_residual_wrapper_applies_base_plus_scaled_correction_clipped(correction):
+    # the voltage applied is max_voltage * clip(a_base + scale a, -1, 1), a_base from a twin base PID
+    scale = 0.3
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=scale)
+    twin = make_base("tuned_pid_robust")
+    obs, _ = env.reset(seed=1, options={"reference": 50.0})
+    twin.reset()
+    for _ in range(30):
+        a_base, _ = twin.predict(obs, deterministic=True)
+        expected = float(np.clip(np.float32(a_base[0]) + np.float32(scale) * np.float32(correction), -1.0, 1.0))
+        obs, _, _, _, info = env.step(np.array([correction], np.float32))
+        assert info["voltage"] == pytest.approx(24.0 * expected, abs=1e-5)
+
+
+def test_residual_wrapper_resets_its_base_every_episode():
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
+    runs = []
+    for _ in range(2):
+        env.reset(seed=3, options={"reference": 40.0})
+        runs.append([env.step(np.zeros(1, np.float32))[4]["voltage"] for _ in range(20)])
+    assert runs[0] == runs[1]  # a base PID carrying its integral over would differ
+
+
+class _Const:
+    def __init__(self, value):
+        self.value = value
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.full((np.atleast_2d(obs).shape[0], 1), self.value, np.float32), state
+
+
+def test_residual_controller_equals_base_plus_scaled_policy_clipped():
+    env = HydroSpeedEnv(**KW)
+    obs, _ = env.reset(seed=0, options={"reference": 60.0})
+    batch = np.stack([obs, obs])
+    for value in (0.2, 5.0, -5.0):
+        base = make_base("tuned_pid_robust")
+        ref = make_base("tuned_pid_robust")
+        ctrl = ResidualController(base, _Const(value), scale=0.25)
+        a, _ = ctrl.predict(batch)
+        a_base, _ = ref.predict(batch)
+        np.testing.assert_array_equal(a, np.clip(a_base + np.float32(0.25) * np.float32(value), -1, 1))
+        assert a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
+
+
+def test_time_weighted_error_adds_exactly_the_itae_like_term():
+    w = 2.0
+    plain = HydroSpeedEnv(**KW)
+    shaped = TimeWeightedError(HydroSpeedEnv(**KW), weight=w, episode_seconds=2.0)
+    plain.reset(seed=5, options={"reference": 70.0})
+    shaped.reset(seed=5, options={"reference": 70.0})
+    for k in range(50):
+        a = np.array([0.3 if k < 25 else -0.2], np.float32)
+        _, r0, _, _, info = plain.step(a)
+        _, r1, _, _, _ = shaped.step(a)
+        e = min(abs(info["reference"] - info["motor_speed"]) / SPEED_SCALE, 2.0)
+        assert r1 == pytest.approx(r0 - w * (info["time"] / 2.0) * e, rel=1e-12, abs=1e-15)
+        if k > 0:
+            assert r1 < r0  # the motor is off its reference: the term costs
