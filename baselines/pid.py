@@ -290,6 +290,13 @@ class CascadePID(PhysicalController):
         voltage_feedforward: use ``E_ff``.
         params: the nominal plant the feedforwards are computed from.
         anti_windup: passed to both PIDs.
+        friction_compensation: breakaway feedforward on the swashplate, as a fraction of the
+            voltage ``R Tc_sw / Kt`` that overcomes its Coulomb friction (0: off). The swashplate
+            sticks anywhere inside a band of +-``R Tc_sw / Kt`` (0.77 V on the listing's plant)
+            around its holding voltage, so a small angle error alone cannot move it; this term
+            adds ``fraction R Tc_sw / Kt clip((theta_ref - theta) / friction_band, -1, 1)`` while
+            the plate is stuck (``|w_sw| < 1e-3`` rad/s).
+        friction_band: angle error [rad] over which the compensation ramps to its full value.
     """
 
     def __init__(
@@ -303,10 +310,21 @@ class CascadePID(PhysicalController):
         voltage_feedforward: bool = True,
         params: PlantParams | None = None,
         anti_windup: str = "back_calculation",
+        friction_compensation: float = 0.0,
+        friction_band: float = 1e-3,
     ) -> None:
         self.gains = CascadeGains() if gains is None else gains
         self.params = PlantParams() if params is None else params
         self._row = coefficients(self.params)
+        if not (math.isfinite(friction_compensation) and friction_compensation >= 0.0):
+            raise ValueError(f"friction_compensation must be >= 0, got {friction_compensation!r}")
+        if not (math.isfinite(friction_band) and friction_band > 0.0):
+            raise ValueError(f"friction_band must be positive, got {friction_band!r}")
+        p = self.params
+        self.friction_voltage = (
+            friction_compensation * p.resistance_ohm * p.shaft_coulomb / p.torque_constant_nm_per_a
+        )
+        self.friction_band = float(friction_band)
         self.dt = _ENV.dt if dt is None else float(dt)
         self.max_voltage = _ENV.max_voltage if max_voltage is None else float(max_voltage)
         dt = self.dt
@@ -367,4 +385,10 @@ class CascadePID(PhysicalController):
         theta_ref = self.speed_pid.update(r - w, measurement=w, feedforward=theta_ff)
         theta = np.asarray(signals["swash_angle"], dtype=np.float64)
         e_ff = holding_voltage(self._row, theta_ref, signals["pressure"]) if self.voltage_feedforward else 0.0
-        return self.angle_pid.update(theta_ref - theta, rate=signals["swash_speed"], feedforward=e_ff)
+        e_theta = theta_ref - theta
+        if self.friction_voltage:
+            # only while the plate sticks: a moving plate feels its (smaller) kinetic friction
+            # through the loop already, and a relay term on a moving plate drives a limit cycle
+            stuck = np.abs(np.asarray(signals["swash_speed"], dtype=np.float64)) < 1e-3
+            e_ff = e_ff + stuck * self.friction_voltage * np.clip(e_theta / self.friction_band, -1.0, 1.0)
+        return self.angle_pid.update(e_theta, rate=signals["swash_speed"], feedforward=e_ff)

@@ -26,7 +26,10 @@ Scenarios (:data:`SCENARIOS`)
 Plants
     ``--plants nominal`` (default): the paper's plant. ``--plants robust``: the nominal plant and
     the four corners of the env's randomisation box (pump speed 150 / 250 rad/s x bulk modulus
-    1 / 5 GPa), so the gains also hold on the plants the RL agents train on.
+    1 / 5 GPa), so the gains also hold on the plants the RL agents train on. ``--plants box``: the
+    nominal plant and a 4 x 4 grid over the box, with the scenarios plus four 5 N m load pulses
+    (:data:`LOAD_PULSES`) and a limit-cycle term (:data:`W_LC`): the corner-tuned gains
+    limit-cycle under a load pulse on interior plants, which the corners alone do not show.
 
 Cost (:func:`cascade_cost`), minimised, in s^2
     ``J = mean over plants, scenarios and both steps of [ITAE / |A| + W_OS * overshoot]``, where
@@ -67,7 +70,18 @@ from hydro_gym.envs.config import TaskConfig
 from hydro_gym.params import PlantParams
 from hydro_gym.simulate import simulate
 
-__all__ = ["SCENARIOS", "BOUNDS", "W_OS", "cascade_cost", "tune", "load_tuned_gains", "GAINS_PATH", "main"]
+__all__ = [
+    "SCENARIOS",
+    "LOAD_PULSES",
+    "BOUNDS",
+    "W_OS",
+    "cascade_cost",
+    "tune",
+    "load_tuned_gains",
+    "load_tuned_controller",
+    "GAINS_PATH",
+    "main",
+]
 
 GAINS_PATH = Path(__file__).with_name("tuned_gains.json")
 #: (r1 [rad/s], r2 [rad/s], T_L [N m]): set value r1 from 0 s, r2 and the load T_L from SEGMENT s.
@@ -80,7 +94,17 @@ SCENARIOS: tuple[tuple[float, float, float], ...] = (
     (50.0, 50.0, 3.0),
     (-50.0, -50.0, 3.0),
 )
+#: Load pulses of the box tuning: (r [rad/s], r, T_L [N m] opposing the motion, pulse length [s]).
+#: A pulse of the paper's 5 N m for 0.5 s at four speeds: the PID must ride it out and come back.
+LOAD_PULSES: tuple[tuple[float, float, float, float], ...] = (
+    (50.0, 50.0, 5.0, 0.5),
+    (-50.0, -50.0, -5.0, 0.5),
+    (30.0, 30.0, 5.0, 0.5),
+    (-70.0, -70.0, -5.0, 0.5),
+)
 SEGMENT = 1.5  # s, length of each step's window
+W_LC = 1.0  # s^2 per unit of the speed's peak-to-peak / |r| over a window's last 0.5 s (limit cycles)
+LC_WINDOW = 0.5  # s
 W_OS = 2e-4  # s^2 per % of overshoot
 FAIL_COST = 1e3
 TUNED = ("speed_kp", "speed_ki", "speed_kd", "angle_kp", "angle_ki", "angle_kd", "speed_tf", "reference_tf")
@@ -110,8 +134,15 @@ def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[
         for w in _ENV.pump_speed_range:  # the four corners of the env's randomisation box
             for beta in _ENV.bulk_modulus_range:
                 plants[f"pump{w:g}_beta{beta / 1e9:g}GPa"] = replace(nominal, pump_speed_rad_s=w, bulk_modulus_pa=beta)
+    elif which == "box":
+        # a 4 x 4 grid spanning the box (its corners included): the interior is where the
+        # corner-tuned gains limit-cycle under a load pulse
+        for w in np.linspace(*_ENV.pump_speed_range, 4):
+            for beta in np.linspace(*_ENV.bulk_modulus_range, 4):
+                name = f"pump{w:.4g}_beta{beta / 1e9:.3g}GPa"
+                plants[name] = replace(nominal, pump_speed_rad_s=float(w), bulk_modulus_pa=float(beta))
     elif which != "nominal":
-        raise ValueError(f"plants must be 'nominal' or 'robust', got {which!r}")
+        raise ValueError(f"plants must be 'nominal', 'robust' or 'box', got {which!r}")
     return list(plants), np.stack([coefficients(p) for p in plants.values()])
 
 
@@ -125,39 +156,47 @@ def cascade_cost(
     gains: CascadeGains,
     n_candidates: int,
     plants: npt.NDArray[np.float64],
-    scenarios: tuple[tuple[float, float, float], ...] = SCENARIOS,
+    scenarios: tuple[tuple[float, ...], ...] = SCENARIOS,
     *,
     return_parts: bool = False,
+    limit_cycle_weight: float = 0.0,
+    friction_compensation: float = 0.0,
 ) -> Any:
     """The tuning cost of ``n_candidates`` gain sets (arrays of length ``n_candidates`` in ``gains``).
 
     Every candidate runs every scenario on every plant in one batch, ordered
-    ``(candidate, plant, scenario)``. Returns the cost per candidate, shape ``(n_candidates,)``;
+    ``(candidate, plant, scenario)``. A scenario ``(r1, r2, T_L)`` holds the load from ``SEGMENT``
+    to the end; ``(r1, r2, T_L, width)`` applies it as a pulse of ``width`` seconds. With
+    ``limit_cycle_weight`` each window also costs that weight times the speed's peak-to-peak over
+    its last ``LC_WINDOW`` seconds relative to its set value (a sustained oscillation).
+    Returns the cost per candidate, shape ``(n_candidates,)``;
     with ``return_parts`` also ``(itae_over_a, overshoot)`` of shape ``(n_candidates, plants, scenarios, 2)``.
     """
     n_p, n_s = plants.shape[0], len(scenarios)
     per = n_p * n_s
     batch = n_candidates * per
     tiled = CascadeGains(**{k: np.repeat(np.asarray(v, float), per) for k, v in gains.to_arrays().items()})
-    controller = CascadePID(tiled, dt=DT, max_voltage=MAX_VOLTAGE)
+    controller = CascadePID(tiled, dt=DT, max_voltage=MAX_VOLTAGE, friction_compensation=friction_compensation)
     rows = np.tile(np.repeat(plants, n_s, axis=0), (n_candidates, 1))
-    r = np.asarray(scenarios, dtype=np.float64)
+    r = np.array([(*sc[:3], sc[3] if len(sc) > 3 else np.inf) for sc in scenarios], dtype=np.float64)
     r1 = np.tile(r[:, 0], n_candidates * n_p)
     r2 = np.tile(r[:, 1], n_candidates * n_p)
     load2 = np.tile(r[:, 2], n_candidates * n_p)
+    load_off = SEGMENT + np.tile(r[:, 3], n_candidates * n_p)
     no_load = np.zeros(batch)
 
     def reference(t: float) -> npt.NDArray[np.float64]:
         return r1 if t < SEGMENT - 1e-9 else r2
 
     def load(t: float) -> npt.NDArray[np.float64]:
-        return no_load if t < SEGMENT - 1e-9 else load2
+        return no_load if t < SEGMENT - 1e-9 else np.where(t < load_off - 1e-9, load2, 0.0)
 
     run = simulate(controller, load, 2 * SEGMENT, rows, reference=reference, max_voltage=MAX_VOLTAGE, batch=batch)
     t = run["time"]
     w = run["motor_speed"]
     itae = np.empty((batch, 2))
     over = np.empty((batch, 2))
+    lc = np.zeros((batch, 2))
     for seg, (t0, start, target) in enumerate(((0.0, np.zeros(batch), r1), (SEGMENT, r1, r2))):
         mask = (t >= t0 - 1e-9) & (t <= t0 + SEGMENT + 1e-9)
         tw = t[mask] - t0
@@ -172,7 +211,11 @@ def cascade_cost(
         sgn = np.sign(amp)
         peak = np.maximum(0.0, np.max(sgn[None, :] * (ww - target[None, :]), axis=0))
         over[:, seg] = np.where(regulation, 0.0, 100.0 * peak / np.abs(amp))
-    parts = itae + W_OS * over
+        if limit_cycle_weight:
+            late = tw >= SEGMENT - LC_WINDOW - 1e-9
+            p2p = np.max(ww[late], axis=0) - np.min(ww[late], axis=0)
+            lc[:, seg] = limit_cycle_weight * p2p / np.maximum(np.abs(target), 1.0)
+    parts = itae + W_OS * over + lc
     bad = ~np.all(np.isfinite(w), axis=0)
     parts[bad] = FAIL_COST
     cost = parts.reshape(n_candidates, per * 2).mean(axis=1)
@@ -189,9 +232,13 @@ def tune(
     maxiter: int = 40,
     seed: int = 0,
     verbose: bool = True,
+    friction_compensation: float = 0.0,
 ) -> dict[str, Any]:
     """Run differential evolution and return the result record (gains, cost, budget, wall time)."""
     names, rows = plant_rows(plants)
+    box = plants == "box"
+    scenarios = SCENARIOS + LOAD_PULSES if box else SCENARIOS
+    lc_weight = W_LC if box else 0.0
     bounds = [BOUNDS[k] for k in TUNED]
     history: list[float] = []
     n_evals = 0
@@ -200,7 +247,14 @@ def tune(
         nonlocal n_evals
         x2 = np.atleast_2d(x.T).T if x.ndim == 1 else x
         n_evals += x2.shape[1]
-        return cascade_cost(_gains_from_log(x2), x2.shape[1], rows)
+        return cascade_cost(
+            _gains_from_log(x2),
+            x2.shape[1],
+            rows,
+            scenarios,
+            limit_cycle_weight=lc_weight,
+            friction_compensation=friction_compensation,
+        )
 
     def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
         history.append(float(intermediate_result.fun))
@@ -229,10 +283,13 @@ def tune(
     return {
         "gains": best,
         "cost_s2": float(result.fun),
-        "cost_definition": "mean over plants, scenarios and steps of ITAE/|A| + W_OS * overshoot[%]",
+        "cost_definition": "mean over plants, scenarios and steps of ITAE/|A| + W_OS * overshoot[%]"
+        + (" + W_LC * peak-to-peak/|r| over each window's last 0.5 s" if box else ""),
         "w_os_s2_per_percent": W_OS,
-        "scenarios_r1_r2_rad_s_load_nm": [list(s) for s in SCENARIOS],
+        "w_lc_s2": lc_weight,
+        "scenarios_r1_r2_rad_s_load_nm": [list(s) for s in scenarios],
         "segment_s": SEGMENT,
+        "friction_compensation": friction_compensation,
         "plants": names,
         "dt_s": DT,
         "max_voltage_v": MAX_VOLTAGE,
@@ -262,20 +319,44 @@ def load_tuned_gains(path: Path | str = GAINS_PATH) -> CascadeGains:
     return CascadeGains.from_dict(json.loads(Path(path).read_text())["gains"])
 
 
+def load_tuned_controller(path: Path | str = GAINS_PATH, **kwargs: Any) -> CascadePID:
+    """A :class:`CascadePID` with the gains *and* the options (friction compensation) they were tuned with."""
+    record = json.loads(Path(path).read_text())
+    fc = float(record.get("friction_compensation", 0.0))
+    return CascadePID(CascadeGains.from_dict(record["gains"]), friction_compensation=fc, **kwargs)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Command line: tune and write the gains file."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--plants", choices=("nominal", "robust"), default="nominal")
+    ap.add_argument(
+        "--plants",
+        choices=("nominal", "robust", "box"),
+        default="nominal",
+        help="nominal plant; + the box's 4 corners; or a 4x4 grid over the box with load pulses (box)",
+    )
     ap.add_argument("--popsize", type=int, default=15, help="DE population multiplier (x 8 tuned values)")
     ap.add_argument("--maxiter", type=int, default=40, help="DE generations after the initial one")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--friction-compensation",
+        type=float,
+        default=0.0,
+        help="tune with the swashplate breakaway feedforward on (fraction of R Tc_sw / Kt; 0: off)",
+    )
     ap.add_argument("--out", type=Path, default=GAINS_PATH)
     args = ap.parse_args(argv)
     print(
         f"tuning the cascade PID: plants={args.plants}, popsize={args.popsize}, "
         f"maxiter={args.maxiter}, seed={args.seed}"
     )
-    record = tune(plants=args.plants, popsize=args.popsize, maxiter=args.maxiter, seed=args.seed)
+    record = tune(
+        plants=args.plants,
+        popsize=args.popsize,
+        maxiter=args.maxiter,
+        seed=args.seed,
+        friction_compensation=args.friction_compensation,
+    )
     write_json_atomic(record, args.out)
     print(
         f"best cost {record['cost_s2']:.6g} s^2 after {record['candidates_evaluated']} candidates "
