@@ -16,7 +16,6 @@ Prints:
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import sys
@@ -29,13 +28,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hydro_gym import dynamics  # noqa: E402
-from hydro_gym.dynamics import DEFAULT_SUBSTEP, STATE_NAMES, integrate, integrate_inplace  # noqa: E402
+from hydro_gym.dynamics import DEFAULT_SUBSTEP, STATE_NAMES, integrate, integrate_inplace, substeps_for  # noqa: E402
+from hydro_gym.envs.config import TaskConfig  # noqa: E402
 from hydro_gym.equilibrium import on_stop  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
 from hydro_gym.simulate import simulate  # noqa: E402
 
-ENV_DT = 5e-3  # the env's control period [s]
-SUBSTEPS = max(1, math.ceil(ENV_DT / DEFAULT_SUBSTEP - 1e-9))
+ENV_DT = TaskConfig().dt  # the env's control period [s]
+SUBSTEPS = substeps_for(ENV_DT)
 
 
 def _rate(fn, min_time: float) -> float:

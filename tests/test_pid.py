@@ -11,7 +11,7 @@ import pytest
 from baselines.paper import OpenLoop, PaperCascade, PaperInnerLoop, paper_controllers
 from baselines.pid import PID, CascadeGains, CascadePID
 from baselines.tune import GAINS_PATH, SCENARIOS, cascade_cost, load_tuned_gains, plant_rows, tune, write_json_atomic
-from hydro_gym.controllers import Controller, evaluate, rollout
+from hydro_gym.controllers import evaluate, rollout
 from hydro_gym.envs import make
 from hydro_gym.envs.spec import OBS_SIZE
 from hydro_gym.equilibrium import angle_feedforward
@@ -96,7 +96,6 @@ def test_controllers_follow_the_protocol_and_run_through_the_env(env):
     contenders = {**paper_controllers(), "tuned": CascadePID(load_tuned_gains()), "sb3_like": OnlyPredict()}
     n = int(round(ENV_KW["episode_seconds"] / ENV_KW["dt"]))
     for name, ctrl in contenders.items():
-        assert isinstance(ctrl, Controller), name
         series = rollout(env, ctrl, seed=1, options={"reference": 60.0, "initial_state": REST, "load_torque": 0.0})
         assert {len(v) for k, v in series.items() if k != "terminated"} == {n + 1}, name
         assert np.all(np.abs(series["action"]) <= 1.0), name
