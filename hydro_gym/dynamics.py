@@ -22,6 +22,12 @@ Three pieces of the model are not smooth, and each is handled once, here:
 * **The drive current limit** ``I_MAX``: the drive lowers its terminal voltage so the current
   cannot grow past the limit (``di/dt = 0`` at the limit when pushed outward).
 
+``PlantParams(model="listing")`` (column ``Coef.LISTING``) swaps all three for the paper's
+Appendix II s-function as printed (:func:`_rhs_listing`, which cites it line by line): explicit
+``sgn`` friction, its stop branch decided by the current's sign, and no projection but the
+drive's current limit. It needs no column beyond the equations' own (``Tsc = TC_SW + TMC``; the
+listing only ever uses ``Jd + Jsw``, ``J``); ``odd_reversal`` and the stick window do not apply.
+
 The kernels are compiled with numba (serial for small batches, threaded with ``prange`` for
 large ones, from the same source): a 5-state RK4 is far too small for NumPy's per-call overhead
 to amortise, and a hand-written loop is what makes 10^6 env-steps per second possible.
@@ -89,6 +95,7 @@ class Coef(IntEnum):
     I_MAX = 20  # drive current limit [A] (inf: no limit, as in the paper)
     OMEGA_EPS = 21  # Karnopp stick window [rad/s]
     ODD_REVERSAL = 22  # 1.0: odd extension of eqs (9)-(10) to reversal; 0.0: as printed
+    LISTING = 23  # 1.0: the Appendix II listing's model (PlantParams.model == "listing"); 0.0: eqs (26)-(30)
 
 
 N_COEF = len(Coef)
@@ -125,6 +132,7 @@ def coefficients(params: PlantParams) -> FloatArray:
         row[Coef.I_MAX] = p.max_current_a
         row[Coef.OMEGA_EPS] = p.stick_window_rad_s
         row[Coef.ODD_REVERSAL] = 1.0 if p.odd_reversal else 0.0
+        row[Coef.LISTING] = 1.0 if p.model == "listing" else 0.0
         row.setflags(write=False)
         if len(_ROW_CACHE) < 4096:  # plants are few (the base plant and a handful of variants)
             _ROW_CACHE[params] = row
@@ -195,6 +203,95 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
+def _sgn(v: float) -> float:
+    """MATLAB's ``sign``: -1, 0 or +1 (``sign(0) = 0``)."""
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+@_jit
+def _torques_listing(
+    i: float, w_sw: float, th: float, pp: float, w_m: float, t_load: float, p: FloatArray
+) -> tuple[float, float]:
+    """The listing's row 2 times ``Jd+Jsw`` without ``-sgn(w_sw) Tsc``, and its row 5 times ``Jm``.
+
+    ``T_sw = Kt i - S2 w_sw - S2 th + (Kp1 - Kp2 th) P - sgn(w_m) Tsc - S1`` and
+    ``T_m = Dm P - Bm w_m - T_L`` (lines cited in :func:`_rhs_listing`).
+    """
+    tsc = p[Coef.TC_SW] + p[Coef.TMC]  # Tsc=Tdc+Tds+Tswc+Tmc
+    s2 = p[Coef.S2]
+    t_sw = (
+        p[Coef.KT] * i
+        - s2 * w_sw  # a23 where eq (27) has a22
+        - s2 * th
+        + (p[Coef.KP1] - p[Coef.KP2] * th) * pp
+        - _sgn(w_m) * tsc
+        - p[Coef.S1]
+    )
+    t_m = p[Coef.DM] * pp - p[Coef.BM] * w_m - t_load
+    return t_sw, t_m
+
+
+@_jit
+def _rhs_listing(
+    i: float, w_sw: float, th: float, pp: float, w_m: float, e: float, t_load: float, p: FloatArray
+) -> tuple[float, float, float, float, float]:
+    """The Appendix II s-function ``HydraulicSystem``, ``flag==1`` (the derivatives), as printed.
+
+    Line by line (the listing's symbols; ``J = Jd+Jsw``):
+
+    * ``asw=sign(x2);am=sign(x5);``: explicit signs of the *state* speeds (no stick-slip, so the
+      friction chatters across zero as in the paper's Figs 7b and 15), taken before the stop branch;
+    * ``Tsc=Tdc+Tds+Tswc+Tmc;``: all four Coulomb torques, the motor's ``Tmc`` included;
+    * ``a11=-R/L;a12=-Kb/L``: row 1, eq (26) (back-EMF ``Kb x2``);
+    * ``a21=Kt/J;a22=-(Bd+Bsw)/J;a23=-S2/J;a24=(Kp1-Kp2*x3)/J;a25=0`` and the matrix row
+      ``a21, a23, a23, a24, a25``: row 2 uses ``a23`` where ``a22`` belongs, so the speed is damped
+      by ``S2`` (2.36 N m s/rad) and ``Bd``, ``Bsw`` appear nowhere;
+    * ``a32=1``: row 3, ``dx3/dt = x2``;
+    * ``a43=Be*Kp/Vt;a44=-Be*Ct/Vt;a45=-Be*Dm/Vt``: row 4, flow *linear* in the angle (``Kp x3``,
+      not eq (29)'s ``Kp tan(x3)``);
+    * ``a54=Dm/Jm;a55=-Bm/Jm``: row 5, no Coulomb friction on the motor (it is in ``BT*Tsc``);
+    * ``if (x3>=0.2618) & (x1>0), x(2)=0; a21=0; a22=0;a23=0; a24=0; ...`` (and the mirror
+      ``x3<=-0.2618 & x1<0``): the stop, decided by the *current's* sign; with ``x(2)=0`` in
+      ``A*x`` the angle is held (``dx3/dt = 0``) and the back-EMF vanishes, and with row 2 zeroed
+      only ``BT*Tsc + Bs*S1`` is left in ``dx2/dt``: the speed *state* keeps integrating (the
+      listing's ``x2=0``, ``x3=0.2618`` set local copies that only its outputs see);
+    * ``Bi=[1/L;0;0;0;0]; BT=[0;-(asw+am)/J;0;0;0]; Bs=[0;-1/J;0;0;0]``;
+    * ``BL=[0;0;0;-1/Jm]``: four rows for five states, so ``sys=A*x+...+BL*TL`` cannot be evaluated.
+      **The one repair:** ``BL=[0;0;0;0;-1/Jm]``, the load on the motor speed (the evident intent,
+      eq 30);
+    * ``sys=A*x+Bi*E+BT*Tsc+Bs*S1+BL*TL``.
+
+    The drive current limit ``I_MAX`` (inf by default, as in the listing) is applied as in
+    :func:`_rhs`; it is the drive's, not the plant's.
+    """
+    j = p[Coef.J]
+    th_max = p[Coef.THETA_MAX]
+    asw = _sgn(w_sw)
+    # The listing's branch: on the stop with the current pushing outward, x(2) = 0 in A*x.
+    held = (th >= th_max and i > 0.0) or (th <= -th_max and i < 0.0)
+    w_ax = 0.0 if held else w_sw
+    di = (e - p[Coef.R] * i - p[Coef.KB] * w_ax) / p[Coef.L]
+    i_max = p[Coef.I_MAX]
+    if (i >= i_max and di > 0.0) or (i <= -i_max and di < 0.0):
+        di = 0.0
+    tsc = p[Coef.TC_SW] + p[Coef.TMC]
+    if held:
+        # a21..a24 = 0: only BT*Tsc + Bs*S1 remain.
+        dw_sw = (-(asw + _sgn(w_m)) * tsc - p[Coef.S1]) / j
+    else:
+        t_sw, _ = _torques_listing(i, w_sw, th, pp, w_m, t_load, p)
+        dw_sw = (t_sw - asw * tsc) / j
+    dth = w_ax
+    dp = p[Coef.BETA] / p[Coef.VT] * (p[Coef.KFLOW] * th - p[Coef.CT] * pp - p[Coef.DM] * w_m)
+    dw_m = (p[Coef.DM] * pp - p[Coef.BM] * w_m - t_load) / p[Coef.JM]
+    return di, dw_sw, dth, dp, dw_m
+
+
+@_jit
 def _slip_accel(omega: float, t_drive: float, t_c: float, inertia: float, eps: float) -> float:
     """Karnopp friction: acceleration of a body with drive torque ``t_drive`` and Coulomb ``t_c``."""
     if abs(omega) <= eps:
@@ -208,7 +305,13 @@ def _slip_accel(omega: float, t_drive: float, t_c: float, inertia: float, eps: f
 def _torques(
     i: float, w_sw: float, th: float, pp: float, w_m: float, t_load: float, p: FloatArray
 ) -> tuple[float, float]:
-    """Non-Coulomb torques on the swashplate shaft (eq 27) and the motor shaft (eq 30)."""
+    """Non-Coulomb torques on the swashplate shaft (eq 27) and the motor shaft (eq 30).
+
+    For the listing's model (``Coef.LISTING``) the listing's row 2 instead, without its
+    ``-sgn(w_sw) Tsc`` term (see :func:`_rhs_listing`), and its motor row, which has no Coulomb term.
+    """
+    if p[Coef.LISTING] > 0.5:
+        return _torques_listing(i, w_sw, th, pp, w_m, t_load, p)
     if p[Coef.ODD_REVERSAL] > 0.5:
         # Odd extension of the paper's one-quadrant eqs (9)-(10) to reversal: the barrel torque S1
         # acts against the stroke and the Kp2 term scales with the pressure's magnitude, so the
@@ -227,7 +330,9 @@ def _torques(
 def _rhs(
     i: float, w_sw: float, th: float, pp: float, w_m: float, e: float, t_load: float, p: FloatArray
 ) -> tuple[float, float, float, float, float]:
-    """Eqs (26)-(30) with stick-slip, the stop and the current limit, for one plant."""
+    """Eqs (26)-(30) with stick-slip, the stop and the current limit, for one plant (or the listing's)."""
+    if p[Coef.LISTING] > 0.5:
+        return _rhs_listing(i, w_sw, th, pp, w_m, e, t_load, p)
     # eq (26): armature circuit.
     di = (e - p[Coef.R] * i - p[Coef.KB] * w_sw) / p[Coef.L]
     i_max = p[Coef.I_MAX]
@@ -289,7 +394,11 @@ def _project(
     t_load: float,
     p: FloatArray,
 ) -> tuple[float, float, float, float, float]:
-    """After a sub-step: the current limit, the stop, and sticking of bodies that crossed zero speed."""
+    """After a sub-step: the current limit, the stop, and sticking of bodies that crossed zero speed.
+
+    The listing's model gets the current limit only: its stop and its friction are in its
+    derivatives (:func:`_rhs_listing`), as in the s-function.
+    """
     i_max = p[Coef.I_MAX]
     th_max = p[Coef.THETA_MAX]
     eps = p[Coef.OMEGA_EPS]
@@ -297,6 +406,13 @@ def _project(
         i = i_max
     elif i < -i_max:
         i = -i_max
+    if p[Coef.LISTING] > 0.5:
+        # The sub-step that reached the stop may end a little past it; the listing's branch holds
+        # the angle from then on, so put it on the stop (the listing's own ``x3=0.2618``, where a
+        # variable-step solver would have located the crossing). Its speed state is left alone.
+        if (th > th_max and i > 0.0) or (th < -th_max and i < 0.0):
+            th = th_max if th > 0.0 else -th_max
+        return i, w_sw, th, pp, w_m
     if th >= th_max:
         th = th_max
         if w_sw > 0.0:

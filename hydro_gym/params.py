@@ -24,6 +24,9 @@ import numpy as np
 __all__ = ["PlantParams"]
 
 
+_MODELS = ("equations", "listing")
+
+
 def _positive(value: float) -> bool:
     return math.isfinite(value) and value > 0.0
 
@@ -81,6 +84,12 @@ class PlantParams:
     # True: S1 sgn(theta) and Kp2 |P| theta, the odd extension of eqs (9)-(10) that makes reversal
     # exactly antisymmetric (identical to the paper for theta, P >= 0); False: eqs (9)-(10) as printed.
     odd_reversal: bool = True
+    # "equations": eqs (26)-(30) of the text (the default; see hydro_gym.dynamics). "listing": the
+    # Appendix II s-function as printed (S2 damping row, linear-angle flow, Tmc on the swashplate,
+    # explicit sgn friction, the current-decided stop), with its one repair (BL's missing 5th row);
+    # see hydro_gym.dynamics._rhs_listing and docs/MODEL.md, "The listing's model". Ignores
+    # odd_reversal and stick_window_rad_s (the listing has neither).
+    model: str = "equations"
 
     _POSITIVE = (
         "resistance_ohm",
@@ -105,6 +114,10 @@ class PlantParams:
             if f.name.startswith("_"):
                 continue
             value = getattr(self, f.name)
+            if f.name == "model":
+                if value not in _MODELS:
+                    raise ValueError(f"PlantParams.model must be one of {_MODELS}, got {value!r}")
+                continue
             if f.name == "odd_reversal":
                 if not isinstance(value, (bool, np.bool_)):
                     raise ValueError(f"PlantParams.odd_reversal must be a bool, got {value!r}")
@@ -186,6 +199,11 @@ class PlantParams:
         """L / R [s]."""
         return self.inductance_h / self.resistance_ohm
 
-    def to_dict(self) -> dict[str, float]:
+    @property
+    def is_listing(self) -> bool:
+        """True for the Appendix II listing's model (``model="listing"``)."""
+        return self.model == "listing"
+
+    def to_dict(self) -> dict[str, float | str | bool]:
         """The public fields as a JSON-ready dict."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if not f.name.startswith("_")}
