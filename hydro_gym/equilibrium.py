@@ -13,6 +13,13 @@ Each uses that the non-Coulomb torques of :func:`hydro_gym.dynamics.drive_torque
 the pressure (motor shaft, eq 30) and in the current (swashplate shaft, eq 27), so an equilibrium
 is one torque evaluation at a reference point plus a division: whatever branch the kernel takes
 (the odd extension for reversal, or eqs (9)-(10) as printed) the equilibrium follows it.
+
+For the Appendix II listing's model (``PlantParams(model="listing")``, ``Coef.LISTING``) the same
+balances hold with its three differences: the flow is linear in the angle (``Kp theta``, not
+``Kp tan(theta)``), the motor has no Coulomb friction, and the motor's ``sgn(w_m) Tmc`` acts on
+the swashplate (it is inside its ``drive_torques``); its stop holds whenever the current pushes
+outward. Its explicit ``sgn`` friction has no stick band, so its equilibria with the swashplate at
+rest are the exact zeros of its right-hand side (``sgn(0) = 0``).
 """
 
 from __future__ import annotations
@@ -43,7 +50,8 @@ def operating_point(
     """Equilibrium ``(x, E)`` at motor speed ``speed`` [rad/s] under ``load_torque`` [N m].
 
     The motor slips at ``w`` when its non-Coulomb torque equals ``Tmc sgn(w)`` (eq 30), which
-    fixes the pressure; the flow balance of eq (29) gives ``tan(theta) = (Dm w + Ct P) / Kp``; the
+    fixes the pressure; the flow balance of eq (29) gives ``tan(theta) = (Dm w + Ct P) / Kp``
+    (the listing's model: no ``Tmc`` on the motor and ``theta = (Dm w + Ct P) / Kp``); the
     swashplate rests when its net torque is zero (inside its stick band), which fixes the current,
     and eq (26) with no back-EMF the holding voltage ``E = R i``. With ``clip`` the angle is
     clipped to the stop and the current to the drive limit (inside the reachable envelope neither
@@ -66,9 +74,12 @@ def operating_point(
     x = np.zeros((n, State.SIZE))
     x[:, State.MOTOR_SPEED] = w
     u = np.stack([np.zeros(n), tl], axis=1)
+    listing = rows[:, Coef.LISTING] > 0.5
     t_m0 = drive_torques(x, u, rows)[:, 1]  # motor torque at P = 0
-    pressure = (rows[:, Coef.TMC] * np.sign(w) - t_m0) / rows[:, Coef.DM]
-    theta = np.arctan((rows[:, Coef.DM] * w + rows[:, Coef.CT] * pressure) / rows[:, Coef.KFLOW])
+    t_mc = np.where(listing, 0.0, rows[:, Coef.TMC])  # the listing's motor row has no Coulomb term
+    pressure = (t_mc * np.sign(w) - t_m0) / rows[:, Coef.DM]
+    stroke = (rows[:, Coef.DM] * w + rows[:, Coef.CT] * pressure) / rows[:, Coef.KFLOW]
+    theta = np.where(listing, stroke, np.arctan(stroke))  # the listing's flow is Kp theta
     x[:, State.PRESSURE] = pressure
     x[:, State.SWASH_ANGLE] = np.clip(theta, -rows[:, Coef.THETA_MAX], rows[:, Coef.THETA_MAX]) if clip else theta
     t_sw0 = drive_torques(x, u, rows)[:, 0]  # swashplate torque at i = 0
@@ -107,6 +118,8 @@ def on_stop(params: PlantParams, voltage: float, load_torque: float = 0.0) -> Fl
 
     At the stop the swashplate is still, so the current is E/R (eq 26, or the drive limit), the
     flow is ``Kp tan(theta_max)`` and eqs (29)-(30) are linear in ``(P, w_m)`` once the motor slips.
+    For the listing's model the flow is ``Kp theta_max``, the motor has no Coulomb friction, and
+    the stop holds for any voltage (its branch is decided by the current's sign).
 
     Raises:
         ValueError: zero voltage; the load stalls the motor (``|Dm P|`` below ``Tmc + |T_L|``); or
@@ -116,13 +129,15 @@ def on_stop(params: PlantParams, voltage: float, load_torque: float = 0.0) -> Fl
     if sign == 0.0:
         raise ValueError("on_stop needs a non-zero voltage")
     row = coefficients(params)
+    listing = row[Coef.LISTING] > 0.5
     theta = sign * row[Coef.THETA_MAX]
-    q = row[Coef.KFLOW] * math.tan(theta)
+    q = row[Coef.KFLOW] * (theta if listing else math.tan(theta))  # the listing's flow is Kp theta
     dm, bm, ct = row[Coef.DM], row[Coef.BM], row[Coef.CT]
-    # Motor slips in the direction of the flow: Dm P = Bm w + sign Tmc + T_L, Dm w + Ct P = q.
-    tm = sign * row[Coef.TMC] + load_torque
+    # Motor slips in the direction of the flow: Dm P = Bm w + sign Tmc + T_L, Dm w + Ct P = q
+    # (the listing's motor row has no Tmc).
+    tm = (0.0 if listing else sign * row[Coef.TMC]) + load_torque
     pressure, omega = np.linalg.solve(np.array([[ct, dm], [dm, -bm]]), np.array([q, tm]))
-    if np.sign(omega) != sign:
+    if np.sign(omega) != sign and not listing:  # the listing's motor has no friction to stall it
         raise ValueError("the load stalls the motor; no slipping steady state")
     current = voltage / row[Coef.R]
     if row[Coef.I_MAX] < abs(current):
@@ -132,6 +147,11 @@ def on_stop(params: PlantParams, voltage: float, load_torque: float = 0.0) -> Fl
     x[State.SWASH_ANGLE] = theta
     x[State.PRESSURE] = pressure
     x[State.MOTOR_SPEED] = omega
+    if listing:
+        # The listing's stop holds while the current pushes outward (sign(E) = sign(i) here); its
+        # swashplate speed *state* is not steady there (it integrates BT*Tsc + Bs*S1, see
+        # hydro_gym.dynamics._rhs_listing) but no other state sees it, so it is returned as 0.
+        return x
     # The stop only holds if the net torque pushes the swashplate outward.
     t_sw = drive_torques(x, [voltage, load_torque], row)[0]
     if sign * t_sw <= 0.0:

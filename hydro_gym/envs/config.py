@@ -68,6 +68,7 @@ class TaskConfig:
     pump_speed: float | None = None  # rad/s, fixes the pump speed
     bulk_modulus: float | None = None  # Pa, fixes the bulk modulus
     params: PlantParams | None = None  # base plant (the paper's listing by default)
+    plant_model: str | None = None  # "equations" | "listing" (None: params.model, "equations" by default)
     reference_range: tuple[float, float] = (20.0, 80.0)  # rad/s, |reference|
     moving_start_prob: float = 0.3  # probability of a settled start at a random speed
     reference_change_prob: float = 0.5  # probability of one mid-episode reference change
@@ -98,6 +99,8 @@ class TaskConfig:
             s(self, "bulk_modulus", check_finite("bulk_modulus", self.bulk_modulus, positive=True))
         if self.params is not None and not isinstance(self.params, PlantParams):
             raise ValueError(f"params must be a hydro_gym.PlantParams, got {type(self.params).__name__}")
+        if self.plant_model is not None and self.plant_model not in ("equations", "listing"):
+            raise ValueError(f"plant_model must be 'equations' or 'listing', got {self.plant_model!r}")
         s(self, "reference_range", _range("reference_range", self.reference_range, allow_zero_low=True))
         for name in ("moving_start_prob", "reference_change_prob", "load_prob"):
             v = check_finite(name, getattr(self, name))
@@ -110,11 +113,12 @@ class TaskConfig:
 
     @property
     def base_params(self) -> PlantParams:
-        """The base plant with the drive current limit applied."""
+        """The base plant with the drive current limit and ``plant_model`` (if given) applied."""
         cached: PlantParams | None = self.__dict__.get("_base_params")
         if cached is None:
             base = PlantParams() if self.params is None else self.params
-            cached = dataclasses.replace(base, max_current_a=self.max_current)
+            model = base.model if self.plant_model is None else self.plant_model
+            cached = dataclasses.replace(base, max_current_a=self.max_current, model=model)
             object.__setattr__(self, "_base_params", cached)  # a cache, not a field
         return cached
 

@@ -128,6 +128,7 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
 
     env = gym.make("HydroSpeed-v0", domain_randomization=False)
     env = gym.make("HydroSpeed-v0", dt=0.01, episode_seconds=4.0)  # 400 steps of 10 ms
+    env = gym.make("HydroSpeed-v0", plant_model="listing")  # the paper's Appendix II model
     envs = gym.make_vec("HydroSpeed-v0", num_envs=4096)  # the native HydroSpeedVectorEnv
     ```
 
@@ -143,8 +144,20 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         bulk_modulus_range: ``(low, high)`` bulk modulus [Pa]; covers the paper's perturbed 5 GPa.
         pump_speed: a fixed pump speed [rad/s] (wins over randomisation).
         bulk_modulus: a fixed bulk modulus [Pa] (wins over randomisation).
-        params: the base :class:`~hydro_gym.params.PlantParams` (the paper's listing by default);
-            its ``max_current_a`` is replaced by ``max_current``.
+        params: the base :class:`~hydro_gym.params.PlantParams` (the paper's listing values by
+            default); its ``max_current_a`` is replaced by ``max_current``. Table 1's DC-motor
+            damping ``B_d = 1.43`` N m s/rad (the default is the listing's 1.43e-3, see
+            ``docs/MODEL.md``, discrepancy 8) is
+            ``params=PlantParams(motor_viscous_nm_s_per_rad=1.43)``.
+        plant_model: which model of the paper the kernel computes: ``"equations"`` (eqs 26-30 of
+            the text, with Karnopp stick-slip and an inelastic stop) or ``"listing"`` (the
+            paper's Appendix II s-function as printed, with which its figures were computed:
+            ``S2`` damping on the swashplate speed, flow linear in the angle, the motor's Coulomb
+            friction on the swashplate, explicit ``sgn`` friction that chatters, a stop decided by
+            the current's sign; ``docs/MODEL.md``, "The listing's model"). ``None`` (default)
+            keeps ``params.model`` (``"equations"`` for the default plant). Under ``"listing"``
+            the ``swash_speed`` observation is the listing's speed *state*, which keeps
+            integrating while the plate is held on the stop.
         reference_range: ``(low, high)`` magnitude of the drawn references [rad/s].
         moving_start_prob: probability of a settled, moving start.
         reference_change_prob: probability of one mid-episode reference change.
