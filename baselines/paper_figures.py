@@ -1,11 +1,17 @@
 """Regenerate the simulated figures of Humaidi & Olewi (2009) and check the paper's claims about them.
 
-Run ``python -m baselines.paper_figures`` (``--help`` for options). It writes
-``docs/figures/figNN.png`` for Figs 7, 8, 12-18 (the paper's five panels: (a) DC-motor current,
-(b) swashplate speed, (c) hydraulic-motor speed, (d) swashplate angle, (e) pump pressure, the
-lettering the paper's text uses), ``docs/figures/paper_figures.json`` with every extracted
-number, and ``docs/PAPER_FIGURES.md``, which sets each figure beside the paper's text, and
-prints the numbers.
+Run ``python -m baselines.paper_figures`` (``--help`` for options). It simulates every figure
+under three readings of the paper's plant (:data:`PLANTS`): (a) the default equations with the
+listing's values, (b) the same with Table 1's DC-motor damping ``B_d = 1.43`` N m s/rad, (c) the
+Appendix II listing's own model (``PlantParams(model="listing")``). It writes
+``docs/figures/figNN.png`` for Figs 7, 8, 12-18, the three plants side by side (the paper's five
+panels: (a) DC-motor current, (b) swashplate speed, (c) hydraulic-motor speed, (d) swashplate
+angle, (e) pump pressure, the lettering the paper's text uses), ``docs/figures/paper_figures.json``
+with every extracted number per plant, and ``docs/PAPER_FIGURES.md``, which gives each of the
+paper's claims a verdict under each plant, and prints the numbers.
+
+``--cascade-table`` prints only the paper's cascade (Fig 15) under the three plants: the motor
+speed's mean, std and max over 5-10 s (issue 13's table).
 
 The paper's setup: 10 s, no voltage limit and no current limit (``PlantParams`` default
 ``max_current_a = inf``), the nominal plant of the listing with eqs (9)-(10) as printed
@@ -47,7 +53,7 @@ from baselines.pid import PhysicalController  # noqa: E402
 from hydro_gym.params import PlantParams  # noqa: E402
 from hydro_gym.simulate import simulate  # noqa: E402
 
-__all__ = ["fig9_load", "run_figures", "main"]
+__all__ = ["PLANTS", "fig9_load", "run_figures", "cascade_table", "main"]
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG_DIR = ROOT / "docs" / "figures"
@@ -56,34 +62,62 @@ DURATION = 10.0
 DT = 1e-3
 
 
+#: The three readings of the paper's plant, all with eqs (9)-(10) as printed (``odd_reversal=False``;
+#: the listing's model has no other form). Keys name the plant in the JSON and the doc.
+_EQUATIONS = PlantParams(odd_reversal=False)
+PLANTS: dict[str, PlantParams] = {
+    "default": _EQUATIONS,
+    "table1_bd": replace(_EQUATIONS, motor_viscous_nm_s_per_rad=1.43),
+    "listing": replace(_EQUATIONS, model="listing"),
+}
+PLANT_LABELS = {
+    "default": "(a) default: eqs (26)-(30), listing values (B_d = 1.43e-3)",
+    "table1_bd": "(b) Table 1's B_d = 1.43 N m s/rad",
+    "listing": "(c) the Appendix II listing's model",
+}
+
+
 def _run(controller: PhysicalController, params: PlantParams, reference: float = 0.0, load: Any = 0.0) -> dict:
     out = simulate(controller, load, DURATION, params, reference=reference, dt=DT)
-    return {k: (v if v.ndim == 1 else v[:, 0]) for k, v in out.items()}
+    run = {k: (v if v.ndim == 1 else v[:, 0]) for k, v in out.items()}
+    if params.model == "listing":
+        # What the paper plotted: the s-function's outputs (flag==3, sys=[x1,...,x5]) are the
+        # variables its flag==1 branch sets to x2=0 while the plate is held on the stop; its speed
+        # *state* keeps integrating there (docs/MODEL.md), kept here as "swash_speed_state".
+        stop = params.swash_stop_rad
+        th, i = run["swash_angle"], run["current"]
+        held = ((th >= stop) & (i > 0.0)) | ((th <= -stop) & (i < 0.0))
+        run["swash_speed_state"] = run["swash_speed"]
+        run["swash_speed"] = np.where(held, 0.0, run["swash_speed"])
+    return run
 
 
-def _plot(run: dict, path: Path, title: str) -> None:
-    t = run["time"]
-    panels = [
-        ("(a) DC-motor current [A]", run["current"]),
-        ("(b) swashplate speed [rad/s]", run["swash_speed"]),
-        ("(c) hydraulic-motor speed [rad/s]", run["motor_speed"]),
-        ("(d) swashplate angle [deg]", np.degrees(run["swash_angle"])),
-        ("(e) pump pressure [MPa]", run["pressure"] / 1e6),
-    ]
-    fig, axes = plt.subplots(5, 1, figsize=(7.5, 9.0), sharex=True)
-    for ax, (label, y) in zip(axes, panels, strict=True):
-        # No anti-aliasing: the limit cycles of Figs 15-18 would otherwise make 250 kB PNGs.
-        ax.plot(t, y, lw=0.7, antialiased=False)
-        ax.set_title(label, fontsize=8, loc="left", pad=2)
-        ax.tick_params(labelsize=7)
-        ax.grid(alpha=0.3)
-    if np.any(run["reference"] != 0.0):
-        axes[2].plot(t, run["reference"], "k--", lw=0.7, label="set value")
-        axes[2].legend(fontsize=7, loc="lower right")
-    axes[-1].set_xlabel("time [s]", fontsize=8)
+def _plot(runs: dict[str, dict], path: Path, title: str) -> None:
+    """One column per plant (:data:`PLANTS`), the paper's five panels in rows."""
+    fig, axes = plt.subplots(5, len(runs), figsize=(4.2 * len(runs), 9.0), sharex=True, squeeze=False)
+    for col, (plant, run) in enumerate(runs.items()):
+        t = run["time"]
+        panels = [
+            ("(a) DC-motor current [A]", run["current"]),
+            ("(b) swashplate speed [rad/s]", run["swash_speed"]),
+            ("(c) hydraulic-motor speed [rad/s]", run["motor_speed"]),
+            ("(d) swashplate angle [deg]", np.degrees(run["swash_angle"])),
+            ("(e) pump pressure [MPa]", run["pressure"] / 1e6),
+        ]
+        for row, (label, y) in enumerate(panels):
+            ax = axes[row, col]
+            # No anti-aliasing: the limit cycles of Figs 15-18 would otherwise make 250 kB PNGs.
+            ax.plot(t, y, lw=0.7, antialiased=False)
+            ax.set_title(label if row else f"{PLANT_LABELS.get(plant, plant)}\n{label}", fontsize=8, loc="left", pad=2)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+        if np.any(run["reference"] != 0.0):
+            axes[2, col].plot(t, run["reference"], "k--", lw=0.7, label="set value")
+            axes[2, col].legend(fontsize=7, loc="lower right")
+        axes[-1, col].set_xlabel("time [s]", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=72)
     plt.close(fig)
 
 
@@ -97,6 +131,15 @@ def _settling(t: np.ndarray, y: np.ndarray, band: float = 0.02) -> float:
     if outside[-1] >= y.size - 2:
         return math.nan
     return float(t[outside[-1] + 1])
+
+
+def _zigzag(y: np.ndarray, eps: float = 1e-9) -> float:
+    """Fraction of samples at which ``y``'s increments reverse (chattering: near 1; a smooth curve: near 0)."""
+    d = np.diff(y)
+    d = d[np.abs(d) > eps]
+    if d.size < 2:
+        return 0.0
+    return float(np.mean(np.sign(d[1:]) != np.sign(d[:-1])))
 
 
 def _sign_changes(y: np.ndarray, eps: float = 1e-9) -> int:
@@ -142,11 +185,12 @@ def _osc(run: dict, key: str, t_from: float = 5.0) -> dict[str, float]:
     return {"std": float(np.std(y)), "p2p": float(np.ptp(y)), "freq_hz": _dominant_frequency(run, key, t_from)}
 
 
-def run_figures(cascade_reference: float = PAPER_STEP) -> tuple[dict[str, dict], dict[str, Any]]:
-    """Simulate every figure; return the runs and the extracted numbers."""
+def run_figures(
+    cascade_reference: float = PAPER_STEP, nominal: PlantParams = _EQUATIONS
+) -> tuple[dict[str, dict], dict[str, Any]]:
+    """Simulate every figure on the plant ``nominal``; return the runs and the extracted numbers."""
     # The paper's equations as printed (odd_reversal=False): identical to the default plant while
     # theta, P >= 0 (Figs 7-14), and the paper's own model when the cascade's limit cycle reverses them.
-    nominal = PlantParams(odd_reversal=False)
     runs: dict[str, dict] = {}
     runs["fig07"] = _run(OpenLoop(PAPER_STEP, dt=DT), nominal)
     runs["fig08"] = _run(OpenLoop(PAPER_STEP, dt=DT), nominal, load=fig9_load)
@@ -167,6 +211,8 @@ def run_figures(cascade_reference: float = PAPER_STEP) -> tuple[dict[str, dict],
     stop = nominal.swash_stop_rad
     i_stop = int(np.argmax(f7["swash_angle"] >= stop - 1e-12))
     n["fig07"] = {
+        "swash_speed_sign_changes_before_stop": _sign_changes(f7["swash_speed"][:i_stop]),
+        "swash_speed_zigzag_before_stop": _zigzag(f7["swash_speed"][:i_stop]),
         "current_at_1s_A": float(f7["current"][t.searchsorted(1.0)]),
         "current_final_A": float(f7["current"][-1]),
         "current_settling_2pct_s": _settling(t, f7["current"]),
@@ -223,7 +269,10 @@ def run_figures(cascade_reference: float = PAPER_STEP) -> tuple[dict[str, dict],
             "swash_speed_sign_changes_per_s": _sign_changes(_tail(r, "swash_speed")) / 5.0,
             "current_peak_A": float(np.max(np.abs(r["current"]))),
             "motor_speed_mean_tail_rad_s": float(np.mean(_tail(r, "motor_speed"))),
+            "motor_speed_max_rad_s": float(np.max(r["motor_speed"])),
         }
+        if "swash_speed_state" in r:
+            n[fig]["swash_speed_state_min"] = float(np.min(r["swash_speed_state"]))
     d12, d15 = runs["deg_fig12"], runs["deg_fig15"]
     late = t >= 5.0
     n["degree_reading"] = {
@@ -235,7 +284,9 @@ def run_figures(cascade_reference: float = PAPER_STEP) -> tuple[dict[str, dict],
     p = nominal
     n["constants"] = {
         "electrical_time_constant_ms": 1e3 * p.electrical_time_constant,
-        "shaft_time_constant_ms": 1e3 * p.shaft_inertia / p.shaft_damping,
+        "shaft_time_constant_ms": 1e3
+        * p.shaft_inertia
+        / (p.barrel_torque_s2_nm_per_rad if p.model == "listing" else p.shaft_damping),
         "hydraulic_natural_frequency_rad_s": p.hydraulic_natural_frequency,
         "hydraulic_natural_frequency_5GPa_rad_s": replace(p, bulk_modulus_pa=5.0e9).hydraulic_natural_frequency,
         "flow_gain_ratio_250": 250.0 / p.pump_speed_rad_s,
@@ -247,6 +298,7 @@ def run_figures(cascade_reference: float = PAPER_STEP) -> tuple[dict[str, dict],
         / 180.0,
         "windup_current_slope_per_unit_ki_A_per_s": (PAPER_STEP - stop) / p.resistance_ohm,
         "current_on_stop_10V_A": PAPER_STEP / p.resistance_ohm,
+        "swash_damping_used_nm_s_per_rad": p.barrel_torque_s2_nm_per_rad if p.model == "listing" else p.shaft_damping,
     }
     f15, f16 = runs["fig15"], runs["fig16"]
     n["fig16"]["max_angle_change_vs_fig15_deg"] = float(
@@ -310,9 +362,13 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
         (
             "7b",
             "swashplate speed suffers chattering at the beginning, then falls to zero as the angle reaches 15 deg",
-            f"{f7['swash_speed_sign_changes']} sign changes of the swash speed; stop reached at "
+            f"before the stop the swash speed's increments reverse at "
+            f"{_f(100 * f7['swash_speed_zigzag_before_stop'], 2)} % of the 1 ms samples "
+            f"({f7['swash_speed_sign_changes_before_stop']} sign changes); "
+            f"stop reached at "
             f"{_f(f7['swash_stop_reached_s'])} s; max |w_sw| after it {_f(f7['swash_speed_max_after_stop'])} rad/s",
-            verdict(None if f7["swash_speed_max_after_stop"] == 0.0 else False),
+            # chattering: the increments reverse at a quarter of the samples or more
+            verdict(_both(f7["swash_speed_zigzag_before_stop"] >= 0.25, f7["swash_speed_max_after_stop"] == 0.0)),
             "falls to zero on the stop: yes. Chattering: no, by design: it is the explicit sgn(w_sw) "
             "integration artefact that Karnopp stick-slip removes (MODEL.md, stick-slip and discrepancy 17)",
         )
@@ -402,8 +458,11 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             "12d-14d",
             "a perfect response of the swashplate angle",
             f"angle settles (2 %) after {_f(f12['angle_settling_2pct_s'])} / {_f(f13['angle_settling_2pct_s'])} / "
-            f"{_f(f14['angle_settling_2pct_s'])} s, on the stop",
-            verdict(True),
+            f"{_f(f14['angle_settling_2pct_s'])} s, on the stop (open loop {_f(f7['angle_settling_2pct_s'])} s)",
+            verdict(
+                max(f12["angle_settling_2pct_s"], f13["angle_settling_2pct_s"], f14["angle_settling_2pct_s"])
+                < f7["angle_settling_2pct_s"]
+            ),
             "it goes straight to the stop (its reference, 10 rad, is beyond it)",
         )
     )
@@ -452,7 +511,12 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             f"set value of {_f(f15['speed_reference_rad_s'])}), swash speed std "
             f"{_f(f15['swash_speed_tail']['std'])} rad/s with {_f(f15['swash_speed_sign_changes_per_s'])} sign "
             f"changes/s, plate on a stop {_f(100 * f15['swash_angle_at_stop_fraction'])} % of the time",
-            verdict(None),
+            verdict(
+                _both(
+                    f15["swash_speed_sign_changes_per_s"] > 20.0,
+                    f15["motor_speed_tail"]["std"] > 0.01 * f15["speed_reference_rad_s"],
+                )
+            ),
             "we get a sustained oscillation, not noise: the speed loop's Kp = 0.1 rad per rad/s gives a loop "
             f"gain of about 0.1 x Kp_flow/Dm = {_f(c['speed_loop_gain_rad'])} through the lightly damped hydraulic "
             "mode, so the cascade "
@@ -468,9 +532,15 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
         (
             "15",
             "a great improvement in motor speed and pressure compared with the inner loop only",
-            f"motor speed std over 5-10 s {_f(f15['motor_speed_tail']['std'])} rad/s, pressure std "
-            f"{_f(f15['pressure_tail_MPa']['std'])} MPa",
-            verdict(False),
+            f"motor speed over 5-10 s: mean {_f(f15['motor_speed_mean_tail_rad_s'], 4)}, std "
+            f"{_f(f15['motor_speed_tail']['std'])} rad/s for a set value of {_f(f15['speed_reference_rad_s'])} "
+            f"(max {_f(f15['motor_speed_max_rad_s'])}); pressure std {_f(f15['pressure_tail_MPa']['std'])} MPa "
+            f"(inner loop alone: the speed is uncontrolled, {_f(f13['motor_speed_peak_rad_s'])} rad/s peak)",
+            verdict(
+                abs(f15["motor_speed_mean_tail_rad_s"] - f15["speed_reference_rad_s"])
+                < 0.02 * f15["speed_reference_rad_s"]
+                and f15["motor_speed_tail"]["std"] < 0.05 * f15["speed_reference_rad_s"]
+            ),
             "the paper's cascade limit-cycles in our model (above); see baselines/compare.py for a cascade "
             "that does improve speed and pressure (tuned gains, feedforward, anti-windup)",
         )
@@ -493,8 +563,10 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             f"(Fig 15), pressure std {_f(f17['pressure_tail_MPa']['std'])} vs "
             f"{_f(f15['pressure_tail_MPa']['std'])} MPa",
             verdict(
-                f17["motor_speed_tail"]["std"] > f15["motor_speed_tail"]["std"]
-                and f17["pressure_tail_MPa"]["std"] > f15["pressure_tail_MPa"]["std"]
+                # a fluctuation must exist (1e-3 of the set value, 1 kPa) before it can increase
+                f17["motor_speed_tail"]["std"]
+                > max(f15["motor_speed_tail"]["std"], 1e-3 * f15["speed_reference_rad_s"])
+                and f17["pressure_tail_MPa"]["std"] > max(f15["pressure_tail_MPa"]["std"], 1e-3)
             ),
             f"a faster pump raises the flow gain Kp_flow (x {_f(c['flow_gain_ratio_250'])}) and so the loop gain and "
             "the limit cycle's "
@@ -508,7 +580,11 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
             f"dominant frequency of the pressure {_f(f18['pressure_tail_MPa']['freq_hz'])} Hz vs "
             f"{_f(f15['pressure_tail_MPa']['freq_hz'])} Hz (Fig 15); swash speed std "
             f"{_f(f18['swash_speed_tail']['std'])} vs {_f(f15['swash_speed_tail']['std'])} rad/s",
-            verdict(f18["pressure_tail_MPa"]["freq_hz"] > f15["pressure_tail_MPa"]["freq_hz"]),
+            verdict(
+                # a frequency is only defined for a fluctuation of at least 1 kPa in both runs
+                min(f18["pressure_tail_MPa"]["std"], f15["pressure_tail_MPa"]["std"]) > 1e-3
+                and f18["pressure_tail_MPa"]["freq_hz"] > f15["pressure_tail_MPa"]["freq_hz"]
+            ),
             "the hydraulic mode sqrt(beta Dm^2/(Vt Jm)) scales with sqrt(beta): "
             f"{_f(c['hydraulic_natural_frequency_rad_s'])} -> {_f(c['hydraulic_natural_frequency_5GPa_rad_s'])} rad/s",
         )
@@ -516,25 +592,44 @@ def _claims(n: dict[str, Any]) -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
-def _write_doc(n: dict[str, Any], cascade_reference: float, command: str) -> None:
-    rows = _claims(n)
+def _write_doc(ns: dict[str, dict[str, Any]], ab: dict[str, Any], cascade_reference: float, command: str) -> None:
+    """Write docs/PAPER_FIGURES.md from the numbers of every plant in :data:`PLANTS` and the ablation."""
+    rows = {plant: _claims(n) for plant, n in ns.items()}
+    plants = list(ns)
+    first = rows[plants[0]]
+    score = {plant: sum(r[3] == "reproduced" for r in rows[plant]) for plant in plants}
+    partly = {plant: sum(r[3] == "partly" for r in rows[plant]) for plant in plants}
+    best = max(plants, key=lambda k: (score[k], partly[k]))
+    cas = {plant: ns[plant]["fig15"] for plant in plants}
     lines = [
-        "# The paper's figures, regenerated",
+        "# The paper's figures, regenerated under three readings of its plant",
         "",
         "Generated by `" + command + "` (hydro_gym " + hydro_gym.__version__ + "); do not edit by hand. Every number",
-        "below is extracted by that script from the simulation (also in `docs/figures/paper_figures.json`).",
+        "below is extracted by that script from the simulation (also in `docs/figures/paper_figures.json`,",
+        "keyed by plant).",
         "",
-        "Setup (the paper's): 10 s, nominal plant of the Appendix II listing with the corrections of",
-        "`docs/MODEL.md` and eqs (9)-(10) as printed (`PlantParams(odd_reversal=False)`; the default odd",
-        "extension is identical while theta, P >= 0), no voltage limit and no current limit,",
-        "Fig 9's load profile (+5 N m from 2 to 3 s,",
-        "-5 N m from 6 to 7 s) for Figs 8 and 16, pump speed 250 rad/s for Fig 17, bulk modulus 5 GPa for",
-        "Fig 18; the controllers of `baselines/paper.py` at a 1 ms control period.",
+        "The paper's text (eqs 26-30), its Table 1 and its Appendix II listing disagree (`docs/MODEL.md`,",
+        '"Discrepancies"). Every figure is simulated under three plants, all with eqs (9)-(10) as printed:',
+        "",
+        "* **(a) default**: `PlantParams(odd_reversal=False)`, the text's equations with the listing's values",
+        "  (`B_d = 1.43e-3` N m s/rad), Karnopp stick-slip and an inelastic stop: the benchmark's plant;",
+        "* **(b) Table 1's B_d**: the same with `motor_viscous_nm_s_per_rad=1.43`, Table 1's DC-motor damping;",
+        '* **(c) listing**: `PlantParams(model="listing")`, the Appendix II s-function as printed (`S2` damps',
+        "  the swashplate speed, flow linear in the angle, the motor's Coulomb friction on the swashplate,",
+        "  explicit `sgn`, a stop decided by the current's sign; `docs/MODEL.md`, \"The listing's model\"). Its",
+        "  swashplate speed is plotted as the s-function's output (0 while the plate is held on the stop,",
+        "  as its `flag==3` returns); its speed state winds up there (Fig 15: down to "
+        + (_f(cas["listing"]["swash_speed_state_min"]) if "swash_speed_state_min" in cas.get("listing", {}) else "n/a")
+        + " rad/s).",
+        "",
+        "Setup (the paper's): 10 s, no voltage limit and no current limit, Fig 9's load profile (+5 N m",
+        "from 2 to 3 s, -5 N m from 6 to 7 s) for Figs 8 and 16, pump speed 250 rad/s for Fig 17, bulk",
+        "modulus 5 GPa for Fig 18; the controllers of `baselines/paper.py` at a 1 ms control period.",
         "",
         "Choices where the paper is silent (see `baselines/paper.py`):",
         "",
         "* the angle error is in **radians** (the listing's unit; the degree reading was tried too and is",
-        "  reported under Figs 12a and 15);",
+        "  reported under Figs 12a and 15 of the default plant);",
         "* the inner loop alone (Figs 12-14) tracks the paper's step of height 10, read as **10 rad**, beyond",
         "  the 15 deg stop, which is what lets its integral wind up as the paper describes;",
         f"* in the cascade the speed PID's output is the angle reference [rad], the inner gains are Fig 13's "
@@ -544,32 +639,84 @@ def _write_doc(n: dict[str, Any], cascade_reference: float, command: str) -> Non
         "Panels, with the paper's lettering: (a) DC-motor current, (b) swashplate speed, (c) hydraulic-motor",
         "speed, (d) swashplate angle, (e) pump pressure.",
         "",
-        "## Claims",
+        "## Claims: the verdict under each plant",
         "",
-        "| Fig | The paper says | Our model gives | Verdict | Why |",
-        "|---|---|---|---|---|",
+        "| Fig | The paper says | " + " | ".join(PLANT_LABELS[p] for p in plants) + " |",
+        "|---|---|" + "---|" * len(plants),
     ]
-    for row in rows:
-        fig, claim, ours, verdict, why = (cell.replace("|", "\\|") for cell in row)
-        lines.append(f"| {fig} | {claim} | {ours} | **{verdict}** | {why} |")
-    lines += ["", "## Figures", ""]
+    for k, row in enumerate(first):
+        cells = [f"**{rows[p][k][3]}**" for p in plants]
+        lines.append(f"| {row[0]} | {row[1]} | " + " | ".join(cells) + " |")
+    lines += [
+        "| | **reproduced / partly** | "
+        + " | ".join(f"**{score[p]} / {partly[p]}** of {len(first)}" for p in plants)
+        + " |",
+        "",
+        f"**Which plant reproduces the paper best:** {PLANT_LABELS[best]}, with {score[best]} of {len(first)} claims",
+        f"reproduced and {partly[best]} partly. The paper's cascade (Fig 15) under each plant, motor speed over",
+        "5-10 s for the set value "
+        + f"{cascade_reference:g} rad/s: "
+        + "; ".join(
+            f"{PLANT_LABELS[p].split(':')[0]} mean {_f(cas[p]['motor_speed_mean_tail_rad_s'], 4)}, std "
+            f"{_f(cas[p]['motor_speed_tail']['std'])}, max {_f(cas[p]['motor_speed_max_rad_s'])} rad/s"
+            for p in plants
+        )
+        + ".",
+        "Why, from the variants of `ablation()` (numbers in the JSON under `ablation`): the open loop's slowness",
+        "comes from the listing putting the motor's Coulomb friction on the swashplate: `-(sgn(w_sw) + sgn(w_m)) Tsc`",
+        f"with `Tsc` = {_f(ab['tsc_nm'])} N m: with both speeds positive `2 Tsc` exceeds the DC motor's torque at",
+        f"10 V on the stop (`Kt E/R` = {_f(ab['motor_torque_10v_nm'])} N m), so once the motor turns the plate creeps",
+        "(and chatters) until the pressure torque `Kp1 P` frees it: Fig 7's stop is reached after "
+        f"{_f(ab['listing']['fig07_stop_reached_s'])} s,",
+        f"{_f(ab['listing_without_tmc']['fig07_stop_reached_s'])} s without `Tmc`, "
+        f"{_f(ns[plants[0]]['fig07']['swash_stop_reached_s'])} s under (a). The cascade's stability comes from the",
+        "listing's damping row: the equations with `B_d + B_sw = S2` = 2.36 N m s/rad give Fig 15 a motor speed std of "
+        f"{_f(ab['equations_with_s2_damping']['fig15_motor_speed_std'])}",
+        f"(max {_f(ab['equations_with_s2_damping']['fig15_motor_speed_max'])}) rad/s, the listing without `Tmc` "
+        f"{_f(ab['listing_without_tmc']['fig15_motor_speed_std'])} rad/s; Table 1's `B_d` (B = 1.71) is",
+        "almost as heavy and nearly as stable, the listing's values (B = 0.28) limit-cycle.",
+        'What no plant reproduces is Fig 15\'s "large noise and chattering" *together with* the improvement: under',
+        "the equations the cascade limit-cycles (noise, no improvement); under the listing it settles (improvement,",
+        "no noise at a 1 ms control period with RK4; the paper's chattering is most likely its variable-step",
+        "solver against the explicit `sgn` and the current-decided stop).",
+        "",
+    ]
+    for p in plants:
+        lines += [f"## Details: {PLANT_LABELS[p]}", ""]
+        if p == plants[0]:
+            lines += ["| Fig | The paper says | Our model gives | Verdict | Why |", "|---|---|---|---|---|"]
+            for row in rows[p]:
+                fig, claim, ours, verdict, why = (cell.replace("|", "\\|") for cell in row)
+                lines.append(f"| {fig} | {claim} | {ours} | **{verdict}** | {why} |")
+        else:
+            lines += [
+                "(The *why* of the default plant's table applies where the verdicts agree; the numbers:)",
+                "",
+                "| Fig | The paper says | This plant gives | Verdict |",
+                "|---|---|---|---|",
+            ]
+            for row in rows[p]:
+                fig, claim, ours, verdict, _ = (cell.replace("|", "\\|") for cell in row)
+                lines.append(f"| {fig} | {claim} | {ours} | **{verdict}** |")
+        lines.append("")
+    lines += ["## Figures", "", "Columns: " + "; ".join(PLANT_LABELS[p] for p in plants) + ".", ""]
     for key, title in TITLES.items():
         lines += [f"### {title.format(*CASCADE_INNER_GAINS)}", "", f"![{key}](figures/{key}.png)", ""]
     lines += [
         "## Reading the differences",
         "",
         "* **Chattering (Figs 7b, 15).** In the paper it comes from integrating `sgn(w)` Coulomb friction",
-        "  explicitly: the speed crosses zero every step. `hydro_gym.dynamics` uses Karnopp stick-slip, so",
-        "  the open-loop plate never chatters; the cascade's oscillation in Figs 15-18 is a genuine limit",
-        "  cycle of the closed loop, not this artefact.",
-        "* **Speed of the open-loop response (Fig 7).** The listing's `B_d = 1.43e-3` and the corrected",
-        "  piston area make the plate reach the stop in tens of milliseconds; the paper's plots settle in",
-        "  about a second, which fits neither the listing nor Table 1 exactly (`docs/MODEL.md`, discrepancies",
-        "  1, 4, 8 and 9: the listing's swapped damping term `a23` for `a22`, its unclamped angle state and",
-        "  Table 1's piston area would all change the transient).",
+        "  explicitly: the speed crosses zero every step. The default plant uses Karnopp stick-slip, so",
+        "  its open-loop plate never chatters, and its cascade's oscillation in Figs 15-18 is a genuine",
+        "  limit cycle of the closed loop, not this artefact. The listing's model keeps the explicit `sgn`;",
+        "  it chatters while its plate creeps to the stop (Fig 7b, as in the paper), and where the plate",
+        "  is held by friction off the stop its sampled speed reads a small RK4 offset (`docs/MODEL.md`).",
+        "* **Speed of the open-loop response (Fig 7).** With the equations the plate reaches the stop in",
+        "  tens of milliseconds ((a), (b)); the paper's plots settle in about a second, which the listing's",
+        "  `S2` damping reproduces ((c)).",
         "* **The listing's stop** decides saturation by the sign of the current and lets the speed state wind",
-        "  up against the stop (`docs/MODEL.md`, discrepancy 4); ours is an inelastic stop decided by the net",
-        "  torque. Both hold the plate on the stop in Figs 7-8 and 12-14, so those claims do not depend on it.",
+        "  up against the stop (`docs/MODEL.md`, discrepancy 4); the default's is an inelastic stop decided by",
+        "  the net torque. All three hold the plate on the stop in Figs 7-8 and 12-14.",
         "",
         "## A cascade that works",
         "",
@@ -593,30 +740,97 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+def ablation(cascade_reference: float = PAPER_STEP) -> dict[str, dict[str, float]]:
+    """Which of the listing's differences does what: Fig 7's stop time and Fig 15's motor speed per variant.
+
+    Variants: the listing; the listing without the motor's Coulomb friction (``Tmc = 0``: its
+    ``sgn(w_m) Tmc`` on the swashplate removed); the equations with ``B_d + B_sw = S2`` (only the
+    listing's damping).
+    """
+    variants = {
+        "listing": PLANTS["listing"],
+        "listing_without_tmc": replace(PLANTS["listing"], motor_friction_nm=0.0),
+        "equations_with_s2_damping": replace(
+            _EQUATIONS,
+            motor_viscous_nm_s_per_rad=_EQUATIONS.barrel_torque_s2_nm_per_rad - _EQUATIONS.swash_viscous_nm_s_per_rad,
+        ),
+    }
+    out = {}
+    for name, params in variants.items():
+        r = _run(OpenLoop(PAPER_STEP, dt=DT), params)
+        i_stop = int(np.argmax(r["swash_angle"] >= params.swash_stop_rad - 1e-12))
+        c = _run(PaperCascade(dt=DT), params, cascade_reference)
+        tail = _tail(c, "motor_speed")
+        out[name] = {
+            "fig07_stop_reached_s": float(r["time"][i_stop]),
+            "fig15_motor_speed_mean": float(tail.mean()),
+            "fig15_motor_speed_std": float(tail.std()),
+            "fig15_motor_speed_max": float(np.max(c["motor_speed"])),
+        }
+    return out
+
+
+def cascade_table(cascade_reference: float = PAPER_STEP) -> dict[str, dict[str, float]]:
+    """The paper's cascade (Fig 15) under each plant: motor speed mean, std (5-10 s) and max [rad/s]."""
+    out = {}
+    for plant, params in PLANTS.items():
+        r = _run(PaperCascade(dt=DT), params, cascade_reference)
+        tail = _tail(r, "motor_speed")
+        out[plant] = {"mean": float(tail.mean()), "std": float(tail.std()), "max": float(np.max(r["motor_speed"]))}
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Command line: simulate, plot, print the numbers, write the doc."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cascade-reference", type=float, default=PAPER_STEP, help="speed set value of Figs 15-18 [rad/s]")
     ap.add_argument("--out", type=Path, default=FIG_DIR)
     ap.add_argument("--no-doc", action="store_true", help="do not rewrite docs/PAPER_FIGURES.md")
+    ap.add_argument(
+        "--cascade-table", action="store_true", help="print only Fig 15's motor speed under each plant (no files)"
+    )
     args = ap.parse_args(argv)
+    if args.cascade_table:
+        table = cascade_table(args.cascade_reference)
+        print(f"Paper's cascade, set value {args.cascade_reference:g} rad/s, motor speed over 5-10 s [rad/s]")
+        print("| plant | mean | std | max |\n|---|---|---|---|")
+        for plant, v in table.items():
+            print(f"| {PLANT_LABELS[plant]} | {v['mean']:.4g} | {v['std']:.3g} | {v['max']:.4g} |")
+        return {"cascade_table": table}
     args.out.mkdir(parents=True, exist_ok=True)
-    runs, numbers = run_figures(args.cascade_reference)
+    runs: dict[str, dict[str, dict]] = {}
+    numbers: dict[str, dict[str, Any]] = {}
+    for plant, params in PLANTS.items():
+        runs[plant], numbers[plant] = run_figures(args.cascade_reference, params)
     for key, title in TITLES.items():
-        _plot(runs[key], args.out / f"{key}.png", title.format(*CASCADE_INNER_GAINS))
-    (args.out / "paper_figures.json").write_text(json.dumps(_jsonable(numbers), indent=2) + "\n")
-    for key, vals in numbers.items():
-        print(f"{key}:")
-        for k, v in vals.items():
-            print(f"  {k}: {v}")
+        _plot(
+            {plant: runs[plant][key] for plant in PLANTS}, args.out / f"{key}.png", title.format(*CASCADE_INNER_GAINS)
+        )
+    ab: dict[str, Any] = {
+        **ablation(args.cascade_reference),
+        "motor_torque_10v_nm": PLANTS["listing"].torque_constant_nm_per_a
+        * PAPER_STEP
+        / PLANTS["listing"].resistance_ohm,
+        "tsc_nm": PLANTS["listing"].shaft_coulomb + PLANTS["listing"].motor_friction_nm,
+    }
+    meta = {"plants": {plant: params.to_dict() for plant, params in PLANTS.items()}, "ablation": ab}
+    (args.out / "paper_figures.json").write_text(json.dumps(_jsonable({**meta, **numbers}), indent=2) + "\n")
+    for plant in PLANTS:
+        print(f"=== {PLANT_LABELS[plant]}")
+        for key, vals in numbers[plant].items():
+            print(f"{key}:")
+            for k, v in vals.items():
+                print(f"  {k}: {v}")
     print()
-    for fig, claim, ours, verdict, _why in _claims(numbers):
-        print(f"[{verdict:>14s}] Fig {fig}: {claim}\n                 ours: {ours}")
+    for plant in PLANTS:
+        print(f"=== {PLANT_LABELS[plant]}")
+        for fig, claim, ours, verdict, _why in _claims(numbers[plant]):
+            print(f"[{verdict:>14s}] Fig {fig}: {claim}\n                 ours: {ours}")
     if not args.no_doc:
         cmd = "python -m baselines.paper_figures"
         if args.cascade_reference != PAPER_STEP:
             cmd += f" --cascade-reference {args.cascade_reference:g}"
-        _write_doc(numbers, args.cascade_reference, cmd)
+        _write_doc(numbers, ab, args.cascade_reference, cmd)
         print(f"wrote {DOC}")
     print(f"wrote {len(TITLES)} figures to {args.out}")
     return numbers
