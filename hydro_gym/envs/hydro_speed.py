@@ -178,6 +178,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       ``TimeLimit`` (the env truncates on its own clock, as it always did): episodes, rewards and
       observations are unchanged for the default keywords, and non-default ``episode_seconds``
       or ``dt`` now give ``ceil(episode_seconds / dt)`` steps instead of a silent 400.
+      The keyword ``plant_model`` (issue 13) selects the paper's Appendix II model; the default
+      plant, and so every default episode, is unchanged.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
