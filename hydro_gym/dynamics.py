@@ -25,8 +25,9 @@ Three pieces of the model are not smooth, and each is handled once, here:
 ``PlantParams(model="listing")`` (column ``Coef.LISTING``) swaps all three for the paper's
 Appendix II s-function as printed (:func:`_rhs_listing`, which cites it line by line): explicit
 ``sgn`` friction, its stop branch decided by the current's sign, and no projection but the
-drive's current limit. It needs no column beyond the equations' own (``Tsc = TC_SW + TMC``; the
-listing only ever uses ``Jd + Jsw``, ``J``); ``odd_reversal`` and the stick window do not apply.
+drive's current limit and the held angle put on the stop it crossed. It needs no column beyond
+the equations' own (``Tsc = TC_SW + TMC``; the listing only ever uses ``Jd + Jsw``, ``J``);
+``odd_reversal`` and the stick window do not apply.
 
 The kernels are compiled with numba (serial for small batches, threaded with ``prange`` for
 large ones, from the same source): a 5-state RK4 is far too small for NumPy's per-call overhead
@@ -396,8 +397,8 @@ def _project(
 ) -> tuple[float, float, float, float, float]:
     """After a sub-step: the current limit, the stop, and sticking of bodies that crossed zero speed.
 
-    The listing's model gets the current limit only: its stop and its friction are in its
-    derivatives (:func:`_rhs_listing`), as in the s-function.
+    The listing's model gets the current limit and its held angle put on the stop only: its stop
+    and its friction are in its derivatives (:func:`_rhs_listing`), as in the s-function.
     """
     i_max = p[Coef.I_MAX]
     th_max = p[Coef.THETA_MAX]

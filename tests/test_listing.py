@@ -274,3 +274,19 @@ def test_env_keyword():
     assert via_params.unwrapped.config.base_params.model == "listing"  # None keeps params.model
     with pytest.raises(ValueError, match="plant_model"):
         gymnasium.make("hydro_gym:HydroSpeed-v0", plant_model="table")
+
+
+def test_listing_env_passes_the_checkers():
+    """Gymnasium's and SB3's env checkers raise no warning on the listing's plant."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make("hydro_gym:HydroSpeed-v0", plant_model="listing").unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3.check_env(env, warn=True)
