@@ -230,6 +230,8 @@ def run_figures(
         "motor_speed_settling_2pct_s": _settling(t, f7["motor_speed"]),
         "pressure_settling_2pct_s": _settling(t, f7["pressure"]),
     }
+    if "swash_speed_state" in f7:
+        n["fig07"]["swash_speed_state_at_10s"] = float(f7["swash_speed_state"][-1])
     win = ((t >= 2.0) & (t < 3.5)) | ((t >= 6.0) & (t < 7.5))
     n["fig08"] = {
         "max_current_change_A": float(np.max(np.abs(f8["current"] - f7["current"]))),
@@ -618,9 +620,13 @@ def _write_doc(ns: dict[str, dict[str, Any]], ab: dict[str, Any], cascade_refere
         "  the swashplate speed, flow linear in the angle, the motor's Coulomb friction on the swashplate,",
         "  explicit `sgn`, a stop decided by the current's sign; `docs/MODEL.md`, \"The listing's model\"). Its",
         "  swashplate speed is plotted as the s-function's output (0 while the plate is held on the stop,",
-        "  as its `flag==3` returns); its speed state winds up there (Fig 15: down to "
-        + (_f(cas["listing"]["swash_speed_state_min"]) if "swash_speed_state_min" in cas.get("listing", {}) else "n/a")
-        + " rad/s).",
+        "  as its `flag==3` returns); its speed state winds up there (Fig 7: "
+        + (
+            f"{_f(ns['listing']['fig07']['swash_speed_state_at_10s'])} rad/s at 10 s, held on the stop since "
+            f"{_f(ns['listing']['fig07']['swash_stop_reached_s'])} s)."
+            if "listing" in ns
+            else "n/a)."
+        ),
         "",
         "Setup (the paper's): 10 s, no voltage limit and no current limit, Fig 9's load profile (+5 N m",
         "from 2 to 3 s, -5 N m from 6 to 7 s) for Figs 8 and 16, pump speed 250 rad/s for Fig 17, bulk",
