@@ -592,6 +592,7 @@ def test_coefficient_columns_follow_the_dataclass() -> None:
         Coef.I_MAX: NOMINAL.max_current_a,
         Coef.OMEGA_EPS: NOMINAL.stick_window_rad_s,
         Coef.ODD_REVERSAL: 1.0,
+        Coef.LISTING: 0.0,
     }
     assert set(expected) == set(Coef)
     for c, v in expected.items():
