@@ -64,10 +64,17 @@ def controllers(gains_path: Path = GAINS_PATH) -> dict[str, Any]:
 
 
 def compare(
-    reference: float = 80.0, load: float = 3.0, gains_path: Path = GAINS_PATH, plot: Path | None = None
+    reference: float = 80.0,
+    load: float = 3.0,
+    gains_path: Path = GAINS_PATH,
+    plot: Path | None = None,
+    plant_model: str | None = None,
 ) -> dict[str, dict[str, float]]:
-    """Metrics of every contender on the step and on the load step; prints the table, optionally plots the steps."""
-    env = make(**ENV_KWARGS)
+    """Metrics of every contender on the step and on the load step; prints the table, optionally plots the steps.
+
+    ``plant_model="listing"`` runs them on the paper's Appendix II model (``docs/MODEL.md``).
+    """
+    env = make(**ENV_KWARGS, **({} if plant_model is None else {"plant_model": plant_model}))
     t_load, t_load_end = 1.5, 2.0
     results: dict[str, dict[str, float]] = {}
     series: dict[str, dict] = {}
@@ -148,8 +155,11 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     ap.add_argument("--gains", type=Path, default=GAINS_PATH)
     ap.add_argument("--json", type=Path, default=None, help="also write the metrics here")
     ap.add_argument("--plot", type=Path, default=None, help="also plot the step responses (PNG)")
+    ap.add_argument(
+        "--plant-model", choices=("equations", "listing"), default=None, help="the plant (default: the equations)"
+    )
     args = ap.parse_args(argv)
-    results = compare(args.reference, args.load, args.gains, args.plot)
+    results = compare(args.reference, args.load, args.gains, args.plot, args.plant_model)
     tuned = results["tuned_cascade"]
     paper = results["paper_cascade (Kp=0.1,KI=1 | inner 5,0)"]
     better = tuned["itae"] < paper["itae"] and tuned["overshoot"] < paper["overshoot"]
