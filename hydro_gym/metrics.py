@@ -31,6 +31,9 @@ __all__ = [
     "step_response_metrics",
     "load_disturbance_metrics",
     "effort_metrics",
+    "rms_action_change",
+    "voltage_total_variation",
+    "limit_cycle",
     "episode_metrics",
 ]
 
@@ -231,6 +234,65 @@ def effort_metrics(
     return out
 
 
+def rms_action_change(t: npt.ArrayLike, action: npt.ArrayLike, t_from: float | None = None) -> float:
+    """RMS of the per-step action change, sqrt(mean((a_k - a_{k-1})^2)), over the actions from ``t_from``.
+
+    ``action[k]`` is held over ``[t[k], t[k+1]]`` (the series layout of
+    :func:`hydro_gym.controllers.rollout`, whose last entry repeats the one before and is not an
+    action of its own). The changes counted are those between consecutive actions that both
+    start at or after ``t_from``; ``t_from=None`` counts the last half of the run (from
+    ``(t[0] + t[-1]) / 2``), the window used when the response never settles. In action units
+    (1 = the env's ``max_voltage``, 24 V by default); 0 if fewer than two actions fall in the
+    window. A dither that reverses every step by ``d`` scores ``2 d``; a settled controller
+    scores about 0.
+
+    Args:
+        t: sample times [s].
+        action: normalised actions, same length as ``t``.
+        t_from: start of the window [s], e.g. the 2 % settling instant.
+    """
+    ta = np.asarray(t, dtype=np.float64)[:-1]
+    aa = np.asarray(action, dtype=np.float64)[:-1]
+    start = 0.5 * (float(ta[0]) + float(np.asarray(t, dtype=np.float64)[-1])) if t_from is None else float(t_from)
+    eps = 1e-9 * max(1.0, abs(start))
+    w = aa[ta >= start - eps]
+    if w.size < 2:
+        return 0.0
+    d = np.diff(w)
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def voltage_total_variation(voltage: npt.ArrayLike) -> float:
+    """Total variation of the held voltage, sum_k |E_k - E_{k-1}| [V] over the run.
+
+    ``voltage`` in the series layout (last entry repeats the one before, adding nothing).
+    """
+    v = np.asarray(voltage, dtype=np.float64)
+    return float(np.sum(np.abs(np.diff(v)))) if v.size > 1 else 0.0
+
+
+def limit_cycle(
+    t: npt.ArrayLike,
+    y: npt.ArrayLike,
+    reference: float | npt.ArrayLike,
+    *,
+    window: float = 0.5,
+    threshold: float = 0.05,
+) -> dict[str, float]:
+    """Whether the output still oscillates at the end of the run.
+
+    * ``final_peak_to_peak`` [rad/s]: ``max(y) - min(y)`` over the last ``window`` seconds.
+    * ``limit_cycle``: 1.0 if ``final_peak_to_peak > threshold |reference(t_end)|`` (5 % of the
+      reference by default), else 0.0.
+    """
+    ta = np.asarray(t, dtype=np.float64)
+    ya = np.asarray(y, dtype=np.float64)
+    ra = np.broadcast_to(np.asarray(reference, dtype=np.float64), ta.shape)
+    w = ta >= float(ta[-1]) - window - 1e-9 * max(1.0, abs(float(ta[-1])))
+    ptp = float(np.max(ya[w]) - np.min(ya[w]))
+    return {"final_peak_to_peak": ptp, "limit_cycle": float(ptp > threshold * abs(float(ra[-1])))}
+
+
 def episode_metrics(
     series: Mapping[str, npt.ArrayLike],
     *,
@@ -242,11 +304,13 @@ def episode_metrics(
 ) -> dict[str, float]:
     """All metrics of one run, from a dict of equally long arrays.
 
-    ``series`` needs ``time``, ``motor_speed`` and ``reference``; ``voltage``, ``current`` and
-    ``pressure`` are used when present. The step metrics are those of
+    ``series`` needs ``time``, ``motor_speed`` and ``reference``; ``voltage``, ``current``,
+    ``pressure`` and ``action`` are used when present. The step metrics are those of
     :func:`step_response_metrics` on the window from ``t_step`` to ``t_end``; when ``load_on`` is
     given the :func:`load_disturbance_metrics` of a load starting then (ending at ``load_end``) are
-    added; the effort metrics of :func:`effort_metrics` cover the whole run.
+    added; the effort metrics of :func:`effort_metrics` and :func:`voltage_total_variation` cover
+    the whole run; :func:`rms_action_change` covers the actions after the 2 % settling instant
+    (``t_step + settling_time``), or the last half of the run if the response never settles.
     """
     t = np.asarray(series["time"], dtype=np.float64)
     y = np.asarray(series["motor_speed"], dtype=np.float64)
@@ -256,4 +320,9 @@ def episode_metrics(
         out.update(load_disturbance_metrics(t, y, r, t_on=load_on, t_end=load_end))
     if "voltage" in series:
         out.update(effort_metrics(series["voltage"], series.get("current"), series.get("pressure")))
+        out["voltage_total_variation"] = voltage_total_variation(series["voltage"])
+    if "action" in series:
+        settle = out.get("settling_time", math.nan)
+        t_from = None if math.isnan(settle) else t_step + settle
+        out["rms_action_change"] = rms_action_change(t, series["action"], t_from)
     return out

@@ -13,9 +13,12 @@ from hydro_gym.metrics import (
     iae,
     ise,
     itae,
+    limit_cycle,
     load_disturbance_metrics,
+    rms_action_change,
     steady_state_error,
     step_response_metrics,
+    voltage_total_variation,
 )
 
 DT = 1e-4
@@ -140,3 +143,58 @@ def test_episode_metrics_combines_all():
     ):
         assert key in m
     assert m["recovery_time"] == 0.0
+
+
+def test_rms_action_change_hand_computed():
+    t = np.arange(7) * 0.1  # 0.0 .. 0.6 s, 6 actions + the repeated last entry
+    a = np.array([0.0, 0.5, 0.5, 0.2, -0.2, 0.2, 0.2])
+    # window from 0.3 s: actions 0.2, -0.2, 0.2 -> changes -0.4, 0.4 -> RMS 0.4 (exact up to rounding)
+    assert rms_action_change(t, a, t_from=0.3) == pytest.approx(0.4, abs=1e-15)
+    # no t_from: the last half, from (0 + 0.6) / 2 = 0.3 s, the same window
+    assert rms_action_change(t, a) == pytest.approx(0.4, abs=1e-15)
+    # the whole run: changes 0.5, 0, -0.3, -0.4, 0.4 -> sqrt((0.25 + 0.09 + 0.16 + 0.16) / 5)
+    assert rms_action_change(t, a, t_from=0.0) == pytest.approx(math.sqrt(0.66 / 5), abs=1e-15)
+    # the repeated last entry is not an action: a jump there counts for nothing
+    b = np.array([0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.9])
+    assert rms_action_change(t, b, t_from=0.0) == 0.0
+    # a window of one action has no change
+    assert rms_action_change(t, a, t_from=0.55) == 0.0
+
+
+def test_voltage_total_variation_hand_computed():
+    assert voltage_total_variation([0.0, 12.0, -12.0, -12.0, 6.0, 6.0]) == pytest.approx(12 + 24 + 0 + 18 + 0, abs=0)
+    assert voltage_total_variation([5.0]) == 0.0
+
+
+def test_limit_cycle_flag_hand_computed():
+    t = np.arange(0.0, 2.0 + 1e-9, 0.01)
+    steady = np.full_like(t, 60.0)
+    steady[t < 1.0] = 0.0  # a big transient before the last 0.5 s counts for nothing
+    m = limit_cycle(t, steady, 60.0)
+    assert m == {"final_peak_to_peak": 0.0, "limit_cycle": 0.0}
+    # +-2 rad/s around 60: peak-to-peak 4 > 5 % of 60 = 3 -> a limit cycle
+    osc = 60.0 + 2.0 * np.sign(np.sin(2 * np.pi * 10 * t + 0.1))
+    m = limit_cycle(t, osc, 60.0)
+    assert m["final_peak_to_peak"] == pytest.approx(4.0, abs=1e-12) and m["limit_cycle"] == 1.0
+    # +-1 rad/s: peak-to-peak 2 < 3 -> none
+    assert limit_cycle(t, 60.0 + 0.5 * (osc - 60.0), 60.0)["limit_cycle"] == 0.0
+
+
+def test_episode_metrics_effort_after_settling():
+    # settles at 0.1 s exactly (a step to the reference), holds 0.3, then dithers 0.4 / 0.2 from 1.0 s
+    t = np.arange(0.0, 2.0 + 1e-9, 0.01)  # 201 samples, 200 actions (the last entry repeats)
+    y = np.where(t >= 0.1, 60.0, 0.0)
+    a = np.where(t >= 1.0 - 1e-9, 0.3 + 0.1 * (-1.0) ** np.arange(t.size), 0.3)
+    a[-1] = a[-2]
+    m = episode_metrics(
+        {"time": t, "motor_speed": y, "reference": np.full_like(t, 60.0), "action": a, "voltage": 24.0 * a}
+    )
+    assert m["settling_time"] == pytest.approx(0.1, abs=1e-9)
+    # actions from 0.10 s to 1.99 s: 190, so 189 changes: one of 0.1 (0.3 -> 0.4 at 1.00 s),
+    # then 99 of 0.2 (1.00 -> 1.99 s), the rest 0
+    assert m["rms_action_change"] == pytest.approx(math.sqrt((0.1**2 + 99 * 0.2**2) / 189), rel=1e-12)
+    assert m["voltage_total_variation"] == pytest.approx(24.0 * (0.1 + 99 * 0.2), rel=1e-12)
+    # never settled: the last half (actions from 1.0 s: 0.4, 0.2, ... 100 actions, 99 changes of 0.2)
+    m = episode_metrics({"time": t, "motor_speed": 0.5 * y, "reference": np.full_like(t, 60.0), "action": a})
+    assert math.isnan(m["settling_time"])
+    assert m["rms_action_change"] == pytest.approx(0.2, rel=1e-12)
