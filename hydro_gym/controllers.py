@@ -98,7 +98,7 @@ class _SingleAsBatch:
         obs, info = self.env.reset(seed=seed, options=dict(options) if options is not None else None)
         return obs, {k: np.array([float(info[k])]) for k in (*_INFO_KEYS, "pump_speed", "bulk_modulus") if k in info}
 
-    def step(self, action: Any) -> tuple[Any, FloatArray, npt.NDArray[np.bool_], dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.bool_], dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         info_b = {k: np.array([float(info[k])]) for k in _INFO_KEYS}
         return obs, np.array([float(reward)]), np.array([bool(terminated)]), np.array([bool(truncated)]), info_b
@@ -192,7 +192,7 @@ def rollout(
         plant [ms] (a batched controller shares one call among the ``N`` plants).
     """
     single = not isinstance(env, VectorEnv)
-    venv: Any = _SingleAsBatch(env) if single else env
+    venv: Any = env if isinstance(env, VectorEnv) else _SingleAsBatch(env)
     n = int(venv.num_envs)
     # one seed for the vector env (its rows draw different episodes), or one per row
     seeds: list[int | None] = list(seed) if isinstance(seed, Sequence) else [seed] * n
