@@ -1,13 +1,22 @@
-"""Adapter: an SB3 model answers the same controller protocol as the PID baselines.
+"""Adapter and loader: a saved SB3 agent answers the same controller protocol as the PID baselines.
 
-``predict(obs, deterministic=True) -> (action, state)`` and ``reset()``; the observation is the raw
-env observation (the adapter applies the saved VecNormalize statistics itself), the action the
-normalised voltage in [-1, 1]. A batch of observations (shape ``(B, 9)``) gives a batch of actions,
-so the benchmark can run many plants through one policy call.
+``predict(obs, state, episode_start, deterministic) -> (action, state)`` and ``reset(mask=None)``;
+the observation is the raw env observation (the adapter applies the saved VecNormalize statistics
+itself), the action the normalised voltage in [-1, 1]. A batch of observations (shape ``(B, 9)``)
+gives a batch of actions, so a report runs many plants through one policy call.
+
+:func:`load_agent` accepts a model file or a run folder, from ``train.py`` or from rl-zoo3, and
+refuses, with an error that names the file, what would silently give a different policy: a run
+that trained with observation normalisation whose statistics are missing, a model of another
+algorithm than the caller asked for, or of another algorithm than its ``run.json`` says.
 """
 
 from __future__ import annotations
 
+import json
+import pickle
+import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,9 +24,15 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.factory import detect_algo, load_model, load_vecnormalize, normalize_observation
+from agents.factory import HYDRO_ENV_ID, detect_algo, load_model, normalize_observation, vecnormalize_path
+from agents.residual import ResidualController, make_base
+from hydro_gym.envs.spec import OBS_SIZE
 
-__all__ = ["SB3Controller", "load_controller"]
+__all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
+
+#: Model files looked for in a run folder, in order: train.py's final model, rl-zoo3's final model
+#: (``<run>/<env id>.zip``), the EvalCallback's best model.
+_MODEL_NAMES = ("model.zip", f"{HYDRO_ENV_ID}.zip", "best_model.zip")
 
 
 class SB3Controller:
@@ -38,7 +53,7 @@ class SB3Controller:
         self.vecnormalize = vecnormalize
         self.name = name
 
-    def reset(self) -> None:
+    def reset(self, mask: Any = None) -> None:
         """Nothing to reset: the policy has no internal state."""
 
     def predict(
@@ -54,36 +69,155 @@ class SB3Controller:
         return f"SB3Controller({type(self.model).__name__}, name={self.name!r})"
 
 
-def load_controller(path: str | Path, algo: str | None = None, name: str | None = None) -> SB3Controller:
-    """Load a saved agent (model + VecNormalize stats beside it) as a controller.
+@dataclass(frozen=True)
+class AgentFiles:
+    """The files of one saved agent, and what its run recorded.
+
+    Attributes:
+        model: the SB3 ``.zip``.
+        algo: "ppo" | "sac", detected from the model file.
+        stats: the VecNormalize statistics to apply (None: the run used none).
+        run_file: the run's ``run.json`` (None: not a train.py run, e.g. rl-zoo3).
+        run: its contents ({} without one).
+    """
+
+    model: Path
+    algo: str
+    stats: Path | None
+    run_file: Path | None
+    run: dict[str, Any]
+
+    @property
+    def residual(self) -> dict[str, Any] | None:
+        """The residual setting of the run (base controller, scale, gains), or None."""
+        return self.run.get("residual") or None
+
+    @property
+    def label(self) -> str:
+        """What the agent is: ``ppo``, ``sac``, ``ppo_residual``, ..."""
+        return f"{self.algo}_residual" if self.residual else self.algo
+
+
+def _read_run(model: Path) -> tuple[Path | None, dict[str, Any]]:
+    """The ``run.json`` of the run a model belongs to: beside it, or up to two folders up (checkpoints)."""
+    for folder in (model.parent, model.parent.parent, model.parent.parent.parent):
+        f = folder / "run.json"
+        if f.is_file():
+            try:
+                data = json.loads(f.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise ValueError(f"cannot read {f}: {exc}") from exc
+            if not isinstance(data, dict):
+                raise ValueError(f"{f} does not hold a JSON object")
+            return f, data
+    return None, {}
+
+
+def _zoo_normalize(config: Path) -> bool | None:
+    """Whether an rl-zoo3 ``config.yml`` records ``normalize`` (None: no such key)."""
+    try:
+        text = config.read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+    # rl-zoo3 dumps an OrderedDict: "- - normalize\n  - true" (or a plain "normalize: ...")
+    m = re.search(r"normalize['\"]?\s*(?::|\n\s*-)\s*([^\s#]+)", text)
+    if m is None:
+        return None
+    return m.group(1).strip("'\"").lower() not in ("false", "null", "~", "none")
+
+
+def find_agent(path: str | Path) -> AgentFiles:
+    """Resolve a model file or a run folder into its model, statistics and run record.
+
+    * A folder: its ``model.zip``, else rl-zoo3's ``<env id>.zip``, else ``best_model.zip``.
+    * Statistics: ``<stem>.vecnormalize.pkl`` beside the model (train.py), else rl-zoo3's
+      ``<run>/<env id>/vecnormalize.pkl``, else ``vecnormalize.pkl`` beside the model.
+    * A run that trained with observation normalisation (``run.json`` ``config.normalize_obs``,
+      or rl-zoo3's ``config.yml`` ``normalize``) and has no statistics is refused, naming the file
+      expected; so is a model whose algorithm differs from its ``run.json``'s.
 
     Raises:
-        ValueError: the file is missing, corrupt, of another algorithm, or not a HydroSpeed policy.
+        ValueError: with the offending path in the message.
     """
-    from hydro_gym.envs.spec import OBS_SIZE
+    p = Path(path)
+    if p.is_dir():
+        found = [p / n for n in _MODEL_NAMES if (p / n).is_file()]
+        if not found:
+            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)}")
+        model = found[0]
+    elif p.is_file() or p.with_name(p.name + ".zip").is_file():
+        model = p if p.is_file() else p.with_name(p.name + ".zip")
+    else:
+        raise ValueError(f"agent {p} does not exist (give a model .zip or a run folder)")
+    algo = detect_algo(model)
+    run_file, run = _read_run(model)
+    run_algo = str(run.get("algo", algo)).lower()
+    if run_algo != algo:
+        raise ValueError(f"{model} is a {algo.upper()} model but its {run_file} says {run_algo!r}")
 
-    algo = algo or detect_algo(path)
-    model = load_model(path, algo=algo, observation_shape=(OBS_SIZE,), action_shape=(1,))
-    ctrl = SB3Controller(model, load_vecnormalize(path), name=name or algo)
-    residual = _residual_of(Path(path))
-    if residual:
-        from agents.residual import ResidualController, make_base
+    own = vecnormalize_path(model)
+    zoo_dir = model.parent / HYDRO_ENV_ID
+    candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
+    stats = next((c for c in candidates if c.is_file()), None)
+    if stats is None:
+        if run_file is not None:
+            normalized = bool(run.get("config", {}).get("normalize_obs", False))
+            if normalized:
+                raise ValueError(
+                    f"{model}: its run trained with observation normalisation ({run_file}: normalize_obs) "
+                    f"but the statistics file {own} is missing"
+                )
+        elif _zoo_normalize(zoo_dir / "config.yml"):
+            raise ValueError(
+                f"{model}: its rl-zoo3 run normalised observations ({zoo_dir / 'config.yml'}: normalize) "
+                f"but the statistics file {zoo_dir / 'vecnormalize.pkl'} is missing"
+            )
+    return AgentFiles(model, algo, stats, run_file, run)
 
-        return ResidualController(
-            make_base(residual["base"], residual.get("gains")), ctrl, residual["scale"], name=name or algo
-        )
+
+def _load_stats(path: Path) -> VecNormalize:
+    """VecNormalize statistics from a pickle (no env attached), for inference only."""
+    try:
+        with path.open("rb") as fh:
+            vn = pickle.load(fh)
+    except Exception as exc:
+        raise ValueError(f"cannot load VecNormalize statistics from {path}: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(vn, VecNormalize):
+        raise ValueError(f"{path} does not hold VecNormalize statistics (got {type(vn).__name__})")
+    vn.training = False
+    vn.norm_reward = False
+    return vn
+
+
+def load_agent(path: str | Path, algo: str | None = None, name: str | None = None) -> Any:
+    """Load a saved agent (a model ``.zip`` or a run folder) as a protocol controller.
+
+    Args:
+        path: see :func:`find_agent`.
+        algo: the algorithm the caller expects ("ppo" | "sac"); a model of another is refused.
+        name: label for reports; default the agent's own (:attr:`AgentFiles.label`).
+
+    Returns:
+        An :class:`SB3Controller`, or for a residual run an ``agents.residual.ResidualController``
+        around its base PID; either has ``files`` (the :class:`AgentFiles`) and ``name``.
+
+    Raises:
+        ValueError: missing, corrupt, of another algorithm, missing its statistics, or not a
+            HydroSpeed policy.
+    """
+    files = find_agent(path)
+    if algo is not None and algo.lower() != files.algo:
+        raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
+    label = name or files.label
+    model = load_model(files.model, algo=files.algo, observation_shape=(OBS_SIZE,), action_shape=(1,))
+    ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
+    if files.residual:
+        res = files.residual
+        ctrl = ResidualController(make_base(res["base"], res.get("gains")), ctrl, res["scale"], name=label)
+    ctrl.files = files
     return ctrl
 
 
-def _residual_of(model_path: Path) -> dict[str, Any] | None:
-    """The residual setting recorded in ``run.json`` beside (or one level above, for checkpoints) a model."""
-    import json
-
-    for folder in (model_path.parent, model_path.parent.parent.parent):
-        run = folder / "run.json"
-        if run.is_file():
-            try:
-                return json.loads(run.read_text()).get("residual") or None
-            except (OSError, json.JSONDecodeError) as exc:
-                raise ValueError(f"cannot read {run}: {exc}") from exc
-    return None
+#: The former name (``agents/__init__.py`` and ``tests/test_train.py`` still import it);
+#: the report's public loader is ``report.load_controller(name_or_path)``.
+load_controller = load_agent

@@ -1,5 +1,13 @@
 """The benchmark report: RL against PID (and the model-based baselines) on the same plants.
 
 The only package that imports both ``baselines`` and ``agents``. ``python -m report`` writes
-``reports/benchmark.{md,json}`` and the figures.
+``reports/benchmark.{md,json}`` and the figures. Modules, each importing only those before it:
+``scenarios`` (the plants, references and loads), ``registry`` (``{name: Entry}`` and
+:func:`load_controller`), ``verdict``, ``write`` (markdown and figures), ``run`` (the rollouts,
+the cache, :func:`report.run.run` and :func:`report.run.report_for_agent`), ``__main__`` (the CLI)
+and ``evaluate`` (a quick evidence table).
 """
+
+from report.registry import REGISTRY, load_controller
+
+__all__ = ["REGISTRY", "load_controller"]

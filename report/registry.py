@@ -1,0 +1,324 @@
+"""The report's controllers: ``{name: Entry}``, the one place to add one, and ``load_controller``.
+
+A controller is added with one :func:`register` line: a name, its family (``open_loop``, ``pid``,
+``mpc`` or ``rl``) and a factory ``make(cfg, seed) -> controller`` that builds it for the env
+configuration a scenario runs on (``cfg``, a :class:`hydro_gym.envs.TaskConfig`). Trained agents
+are not listed here but in ``agents/pretrained/manifest.json`` (name, seeds, run folders); an
+agent given on the command line or to :func:`report.run.report_for_agent` becomes an entry
+through :func:`agent_entry`.
+
+``load_controller(name_or_path)`` gives a protocol controller for any name of the registry, any
+agent name of the manifest (its first seed), or any agent run folder or ``model.zip``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.policy import find_agent, load_agent
+from baselines import paper, pid, tune
+from hydro_gym.envs import TaskConfig
+from report.scenarios import OPEN_LOOP_VOLTAGE
+
+try:  # the model-based baselines (issue 10); the report runs without them until they land
+    from baselines import mpc as _mpc
+except ImportError:
+    _mpc = None
+
+__all__ = [
+    "FAMILIES",
+    "Entry",
+    "REGISTRY",
+    "ReportError",
+    "register",
+    "agent_entry",
+    "manifest_entries",
+    "load_controller",
+    "PRETRAINED",
+]
+
+ROOT = Path(__file__).resolve().parents[1]
+PRETRAINED = ROOT / "agents" / "pretrained"
+FAMILIES = ("open_loop", "pid", "mpc", "rl")
+Factory = Callable[[TaskConfig, int], Any]
+
+
+class ReportError(ValueError):
+    """A report that cannot be made as asked (missing agents, partial seed sets, a wrong agent)."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One controller of the report.
+
+    Attributes:
+        name: its label in every table, figure and JSON row.
+        family: "open_loop" | "pid" | "mpc" | "rl".
+        make: ``make(cfg, seed)`` builds the controller for the env configuration ``cfg``.
+        description: one line for the report.
+        seeds: the seeds run and averaged (agents: the training seeds; others: one).
+        scenarios: the only scenarios it runs (None: all).
+        cached: rows are cached by content hash (slow controllers: MPC).
+        in_grid: whether it is run over the robustness grid.
+        paths: agents only: the model file of each seed.
+        ceiling: the privileged controller every row's ``ceiling_ratio`` divides by.
+    """
+
+    name: str
+    family: str
+    make: Factory
+    description: str
+    seeds: tuple[int, ...] = (0,)
+    scenarios: tuple[str, ...] | None = None
+    cached: bool = False
+    in_grid: bool = True
+    paths: tuple[str, ...] = ()
+    ceiling: bool = False
+
+    def __post_init__(self) -> None:
+        """Check the family."""
+        if self.family not in FAMILIES:
+            raise ValueError(f"{self.name}: family must be one of {FAMILIES}, got {self.family!r}")
+
+
+REGISTRY: dict[str, Entry] = {}
+
+
+def register(entry: Entry) -> Entry:
+    """Add ``entry`` to :data:`REGISTRY` (a name registered twice is an error)."""
+    if entry.name in REGISTRY:
+        raise ValueError(f"controller {entry.name!r} is registered twice")
+    REGISTRY[entry.name] = entry
+    return entry
+
+
+def _open_loop(cfg: TaskConfig, seed: int) -> Any:
+    return paper.OpenLoop(OPEN_LOOP_VOLTAGE, dt=cfg.dt, max_voltage=cfg.max_voltage)
+
+
+def _paper_pid(cfg: TaskConfig, seed: int) -> Any:
+    return paper.PaperCascade(dt=cfg.dt, max_voltage=cfg.max_voltage)
+
+
+def _tuned_pid(gains_file: str) -> Factory:
+    gains = tune.load_tuned_gains(tune.GAINS_PATH.with_name(gains_file))
+
+    def make(cfg: TaskConfig, seed: int) -> Any:
+        return pid.CascadePID(gains, dt=cfg.dt, max_voltage=cfg.max_voltage)
+
+    return make
+
+
+register(
+    Entry(
+        "open_loop",
+        "open_loop",
+        _open_loop,
+        f"the paper's open-loop {OPEN_LOOP_VOLTAGE:g} V step (Fig 7)",
+        scenarios=("nominal", "load_pulses"),
+        in_grid=False,
+    )
+)
+register(Entry("paper_pid", "pid", _paper_pid, "the paper's cascade PID (Kp=0.1, KI=1 around the angle P loop)"))
+register(Entry("tuned_pid", "pid", _tuned_pid("tuned_gains.json"), "cascade PID tuned on the nominal plant"))
+register(
+    Entry(
+        "tuned_pid_robust",
+        "pid",
+        _tuned_pid("tuned_gains_robust.json"),
+        "cascade PID tuned over the nominal plant and the box corners",
+    )
+)
+if _mpc is not None:
+    register(Entry("mpc_adaptive", "mpc", _mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
+    register(
+        Entry(
+            "mpc_oracle",
+            "mpc",
+            _mpc.mpc_oracle,
+            "sampled MPC told the true plant (the ceiling)",
+            cached=True,
+            in_grid=False,
+            ceiling=True,
+        )
+    )
+    register(
+        Entry("mpc_nominal", "mpc", _mpc.mpc_nominal, "sampled MPC on the nominal model", cached=True, in_grid=False)
+    )
+
+
+# --------------------------------------------------------------------------- agents
+_LOADED: dict[str, Any] = {}
+
+
+def _agent_factory(paths: dict[int, str], label: str) -> Factory:
+    """``make(cfg, seed)`` for an agent set: each seed's model, loaded once (the policy is stateless)."""
+
+    def make(cfg: TaskConfig, seed: int) -> Any:
+        key = f"{Path(paths[seed]).resolve()}::{label}"
+        if key not in _LOADED:
+            _LOADED[key] = load_agent(paths[seed], name=label)
+        return _LOADED[key]
+
+    return make
+
+
+def agent_entry(paths: list[str], name: str | None = None, algo: str | None = None) -> Entry:
+    """An entry for agents given as model files or run folders (one per seed), all of one kind.
+
+    Args:
+        paths: model ``.zip`` files or run folders.
+        name: the label the caller gives them (``--ppo`` gives "ppo"); refused if it is not what
+            the agents are (a SAC model as ``ppo``, a residual run as ``ppo``). Default: their own
+            label (from the model file and ``run.json``).
+        algo: the algorithm the caller expects.
+
+    Raises:
+        ReportError: an agent is missing or unreadable, or not what ``name``/``algo`` say.
+    """
+    files = []
+    for p in paths:
+        try:
+            f = find_agent(p)
+        except ValueError as exc:
+            raise ReportError(str(exc)) from exc
+        if algo is not None and f.algo != algo:
+            raise ReportError(f"{f.model} is a {f.algo.upper()} model, given as {algo}")
+        if name is not None and f.label != name:
+            raise ReportError(f"{f.model} is a {f.label} agent (from the model file and its run.json), given as {name}")
+        files.append(f)
+    if not files:
+        raise ReportError(f"no agent files given for {name or algo}")
+    labels = {f.label for f in files}
+    if len(labels) > 1:
+        raise ReportError(f"agents of different kinds in one set: {sorted(labels)}")
+    label = name or labels.pop()
+    seeds = tuple(int(f.run.get("args", {}).get("seed", k)) if f.run else k for k, f in enumerate(files))
+    if len(set(seeds)) < len(seeds):  # two runs of one seed: number them instead
+        seeds = tuple(range(len(files)))
+    by_seed = {s: str(f.model) for s, f in zip(seeds, files, strict=True)}
+    return Entry(
+        label,
+        "rl",
+        _agent_factory(by_seed, label),
+        f"trained {label} agent(s): {', '.join(str(f.model) for f in files)}",
+        seeds=seeds,
+        paths=tuple(by_seed[s] for s in seeds),
+    )
+
+
+def read_manifest(pretrained: Path = PRETRAINED) -> dict[str, Any]:
+    """The shipped agents' manifest, ``{name: {"seeds": [...], "folder": "..._seed{seed}"}}``.
+
+    Raises:
+        ReportError: no manifest (``agents/pretrained`` missing) or an unreadable one.
+    """
+    f = pretrained / "manifest.json"
+    if not f.is_file():
+        raise ReportError(
+            f"{f} not found: the shipped agents are missing (restore {pretrained}, pass agents with --ppo/--sac/"
+            "--ppo-residual, or choose --controllers without agents)"
+        )
+    try:
+        data = json.loads(f.read_text())
+        agents = data["agents"]
+        for spec in agents.values():
+            [int(s) for s in spec["seeds"]]
+            str(spec["folder"]).format(seed=0)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ReportError(f"{f} is not a valid agents manifest ({type(exc).__name__}: {exc})") from exc
+    return dict(agents)
+
+
+def manifest_entries(
+    names: list[str] | None = None, allow_partial: bool = False, pretrained: Path = PRETRAINED
+) -> tuple[list[Entry], dict[str, dict[str, Any]]]:
+    """Entries of the shipped agent sets, each with every seed its manifest lists.
+
+    Args:
+        names: only these sets (default: every set of the manifest).
+        allow_partial: report a set with seeds missing on the seeds present, instead of refusing.
+        pretrained: the folder of the manifest.
+
+    Returns:
+        The entries, and per set ``{"seeds": used, "manifest_seeds": listed, "missing": [...]}``.
+
+    Raises:
+        ReportError: no manifest; a set with a missing seed (unless ``allow_partial``); a set
+            with no seed at all.
+    """
+    manifest = read_manifest(pretrained)
+    unknown = sorted(set(names or ()) - set(manifest))
+    if unknown:
+        raise ReportError(f"agent set(s) {unknown} not in {pretrained / 'manifest.json'} (it lists {sorted(manifest)})")
+    entries, seeds_info = [], {}
+    for name in names if names is not None else list(manifest):
+        listed = [int(s) for s in manifest[name]["seeds"]]
+        folder = manifest[name]["folder"]
+        present, missing = [], []
+        for s in listed:
+            d = pretrained / folder.format(seed=s)
+            (present if (d / "model.zip").is_file() else missing).append((s, d))
+        if missing and not allow_partial:
+            raise ReportError(
+                f"agent set {name}: the manifest lists seeds {listed} but "
+                + ", ".join(str(d / "model.zip") for _, d in missing)
+                + " is missing (pass --allow-partial to report on seeds "
+                + f"{[s for s, _ in present]})"
+            )
+        if not present:
+            raise ReportError(f"agent set {name}: none of the seeds {listed} is present in {pretrained}")
+        entry = agent_entry([str(d) for _, d in present], name=name)
+        # the manifest's seed numbers, whatever run.json says
+        by_seed = dict(zip([s for s, _ in present], entry.paths, strict=True))
+        entries.append(
+            Entry(
+                name,
+                "rl",
+                _agent_factory(by_seed, name),
+                entry.description,
+                seeds=tuple(by_seed),
+                paths=tuple(by_seed.values()),
+            )
+        )
+        seeds_info[name] = {"seeds": list(by_seed), "manifest_seeds": listed, "missing": [s for s, _ in missing]}
+    return entries, seeds_info
+
+
+def load_controller(name_or_path: str | Path, seed: int | None = None, cfg: TaskConfig | None = None) -> Any:
+    """A protocol controller for a registered name, a shipped agent name, or an agent folder / ``model.zip``.
+
+    Args:
+        name_or_path: ``open_loop``, ``paper_pid``, ``tuned_pid``, ``tuned_pid_robust`` (and the
+            ``mpc_*`` names once ``baselines.mpc`` exists); ``ppo``, ``sac``, ``ppo_residual`` (the
+            manifest's sets; ``seed`` picks one, default the first); or a path.
+        seed: the seed (agents: the training seed of the set; others: the controller's seed).
+        cfg: the env configuration to build for (default ``TaskConfig()``).
+
+    Raises:
+        ValueError: an unknown name, or an agent that cannot be loaded (see ``agents.policy``).
+    """
+    c = TaskConfig() if cfg is None else cfg
+    key = str(name_or_path)
+    if key in REGISTRY:
+        return REGISTRY[key].make(c, 0 if seed is None else seed)
+    path = Path(name_or_path)
+    if not path.exists() and not path.with_name(path.name + ".zip").exists():
+        try:
+            manifest = read_manifest()
+        except ReportError:
+            manifest = {}
+        if key in manifest:
+            entries, _ = manifest_entries([key], allow_partial=True)
+            e = entries[0]
+            s = e.seeds[0] if seed is None else seed
+            if s not in e.seeds:
+                raise ValueError(f"agent set {key} has no seed {s} (present: {list(e.seeds)})")
+            return e.make(c, s)
+        known = sorted(REGISTRY) + sorted(manifest)
+        raise ValueError(f"unknown controller {key!r}: not a file or folder, and not one of {known}")
+    return load_agent(path)

@@ -1,0 +1,478 @@
+"""Run the report: every registered controller through every scenario, scored, aggregated, written.
+
+One rollout serves everything: :func:`hydro_gym.controllers.rollout` on a
+:class:`~hydro_gym.envs.HydroSpeedVectorEnv` with one sub-env per episode of a scenario (per-env
+seeds and reset options), so one ``predict`` call per step serves every plant of a scenario.
+Rows of slow controllers (``Entry.cached``: the MPC) are cached under a content hash of the
+plant and env code, the controller's source and seed, and the scenario as the env will see it
+(every option, every profile sampled at every control instant, the metric windows); any change
+recomputes them, ``use_cache=False`` forces it.
+
+:func:`run` makes the report of a list of entries; :func:`report_for_agent` the report of one
+trained agent against the baselines (what ``train.py`` writes after training).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import json
+import math
+import os
+import pickle
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import hydro_gym
+from hydro_gym import metrics
+from hydro_gym.controllers import rollout
+from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
+from hydro_gym.provenance import versions
+from report import verdict as V
+from report import write
+from report.registry import REGISTRY, Entry, ReportError, agent_entry
+from report.scenarios import (
+    ENV_ID,
+    GRIDS,
+    HELDOUT_SEED,
+    LIMIT_CYCLE_FRACTION,
+    LIMIT_CYCLE_WINDOW_S,
+    LOAD_SEED,
+    NOMINAL_REFERENCE,
+    Scenario,
+    build_scenarios,
+    grid_scenario,
+    in_training_box,
+    open_loop_speed,
+)
+
+__all__ = ["run", "report_for_agent", "run_scenario", "score", "aggregate", "cache_key", "RENAME"]
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Metric keys of the report, renamed from :func:`hydro_gym.metrics.episode_metrics`.
+RENAME = {
+    "overshoot": "overshoot_pct",
+    "rise_time": "rise_time_s",
+    "settling_time": "settling_time_s",
+    "peak_time": "peak_time_s",
+    "recovery_time": "recovery_time_s",
+    "dip_time": "dip_time_s",
+}
+#: Metrics whose worst episode is reported beside the mean (``row["worst"]``).
+WORST_OF = ("itae", "overshoot_pct", "max_dip", "recovery_time_s", "rms_action_change", "final_peak_to_peak")
+_CACHE_VERSION = 1
+Series = dict[str, np.ndarray]
+
+
+def default_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/hydro_gym/report`` (``~/.cache/hydro_gym/report``)."""
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hydro_gym" / "report"
+
+
+# --------------------------------------------------------------------------- rollouts and scores
+def run_scenario(
+    controller: Any, scenario: Scenario, reference_override: float | Callable[[float], float] | None = None
+) -> list[Series]:
+    """Every episode of ``scenario`` through one controller instance, one sub-env per episode."""
+    episodes = scenario.episodes
+    if reference_override is not None:
+        episodes = [{**e, "reference": reference_override} for e in episodes]
+    env = HydroSpeedVectorEnv(num_envs=len(episodes), **scenario.env_kwargs)
+    try:
+        return rollout(env, controller, seed=scenario.seeds, options=episodes)
+    finally:
+        env.close()
+
+
+def score(s: Series, scenario: Scenario, i: int = 0) -> dict[str, float]:
+    """Metrics of episode ``i`` (``hydro_gym.metrics.episode_metrics``, renamed; |steady-state error|).
+
+    A pulse scenario (``load_random``) adds ``recovered`` (1 if the speed is back in the 2 % band
+    at the end) and the ``limit_cycle`` flag over the last ``LIMIT_CYCLE_WINDOW_S`` (after the
+    pulse; on a step scenario a slow creep to the set value would look the same).
+    """
+    m = metrics.episode_metrics(s, **scenario.windows(i))
+    out = {RENAME.get(k, k): float(v) for k, v in m.items()}
+    out["steady_state_error"] = abs(out["steady_state_error"])
+    out["settled"] = 0.0 if math.isnan(out.get("settling_time_s", math.nan)) else 1.0
+    if scenario.pulse_metrics:
+        out["recovered"] = 0.0 if math.isnan(out.get("recovery_time_s", math.nan)) else 1.0
+        out.update(
+            metrics.limit_cycle(
+                s["time"], s["motor_speed"], s["reference"], window=LIMIT_CYCLE_WINDOW_S, threshold=LIMIT_CYCLE_FRACTION
+            )
+        )
+    if "controller_ms_per_step" in s:
+        out["controller_ms_per_step"] = float(s["controller_ms_per_step"][0])
+    return out
+
+
+def aggregate(per_seed: list[list[dict[str, float]]]) -> dict[str, Any]:
+    """Mean, std over every episode (seeds x plants), std of the per-seed means, worst episode, counts."""
+    rows = [m for seed_rows in per_seed for m in seed_rows]
+    keys = sorted({k for m in rows for k in m})
+    mean, std, seed_std, worst = {}, {}, {}, {}
+    for k in keys:
+        v = np.array([m.get(k, math.nan) for m in rows], dtype=float)
+        finite = v[np.isfinite(v)]
+        mean[k] = float(finite.mean()) if finite.size else math.nan
+        std[k] = float(finite.std()) if finite.size else math.nan
+        seed_means = [
+            np.nanmean([m.get(k, math.nan) for m in sr])
+            if any(np.isfinite(m.get(k, math.nan)) for m in sr)
+            else math.nan
+            for sr in per_seed
+        ]
+        sm = np.array(seed_means, dtype=float)
+        sm = sm[np.isfinite(sm)]
+        seed_std[k] = float(sm.std()) if sm.size > 1 else 0.0
+        if k in WORST_OF:
+            worst[k] = float(finite.max()) if finite.size else math.nan
+    return {
+        "metrics": mean,
+        "std": std,
+        "std_over_seeds": seed_std,
+        "worst": worst,
+        "n": len(rows),
+        "n_seeds": len(per_seed),
+    }
+
+
+# --------------------------------------------------------------------------- cache
+def _file_digest(paths: list[Path]) -> str:
+    h = hashlib.sha256()
+    for p in sorted(paths):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _plant_code_digest() -> str:
+    """The plant and env code: every module of the installed ``hydro_gym`` package."""
+    pkg = Path(hydro_gym.__file__).parent
+    return _file_digest(list(pkg.rglob("*.py")))
+
+
+def _scenario_definition(scenario: Scenario, reference_override: Any) -> dict[str, Any]:
+    """The scenario as the env sees it: options with every profile sampled at every control instant."""
+    cfg = scenario.config
+    t = np.arange(cfg.n_steps + 1) * cfg.dt
+    episodes = []
+    for e in scenario.episodes:
+        e = {**e, "reference": reference_override} if reference_override is not None else e
+        episodes.append({k: ([float(v(float(x))) for x in t] if callable(v) else v) for k, v in sorted(e.items())})
+    task = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "params"}
+    task["base_params"] = dataclasses.asdict(cfg.base_params)
+    return {
+        "task": task,
+        "episodes": episodes,
+        "seeds": scenario.seeds,
+        "windows": [scenario.windows(i) for i in range(len(scenario.episodes))],
+        "pulse_metrics": scenario.pulse_metrics,
+    }
+
+
+def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: Any = None) -> str:
+    """Content hash of a row: plant code, controller source and seed, the scenario definition, the scoring."""
+    src = inspect.getsourcefile(entry.make)
+    definition = {
+        "version": _CACHE_VERSION,
+        "plant_code": _plant_code_digest(),
+        "controller": {
+            "name": entry.name,
+            "seed": seed,
+            "source": _file_digest([Path(src)]) if src else entry.make.__qualname__,
+        },
+        "scoring": _file_digest([Path(__file__), Path(metrics.__file__)]),
+        "scenario": _scenario_definition(scenario, reference_override),
+    }
+    blob = json.dumps(definition, sort_keys=True, default=repr).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+def _rows(
+    entry: Entry, seed: int, scenario: Scenario, reference_override: Any, cache_dir: Path | None
+) -> tuple[list[dict[str, float]], Series]:
+    """Per-episode metrics and the first episode's series of one seed on one scenario (cached if asked)."""
+    path = None
+    if entry.cached and cache_dir is not None:
+        path = cache_dir / f"{cache_key(entry, seed, scenario, reference_override)}.pkl"
+        if path.is_file():
+            try:
+                with path.open("rb") as fh:
+                    hit = pickle.load(fh)
+                return hit["metrics"], hit["first"]
+            except Exception:  # a corrupt entry is recomputed
+                pass
+    series = run_scenario(entry.make(scenario.config, seed), scenario, reference_override)
+    ms = [score(s, scenario, i) for i, s in enumerate(series)]
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        with tmp.open("wb") as fh:
+            pickle.dump({"metrics": ms, "first": series[0]}, fh)
+        tmp.replace(path)
+    return ms, series[0]
+
+
+# --------------------------------------------------------------------------- the report
+def _rel(p: str | Path) -> str:
+    """``p`` relative to the repository root when it lies inside it."""
+    try:
+        return str(Path(p).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def learning_curves(entries: list[Entry]) -> dict[str, Any]:
+    """Evaluation returns against steps from each agent's ``evaluations.npz`` (EvalCallback)."""
+    out: dict[str, Any] = {}
+    for e in entries:
+        curves = []
+        for p in e.paths:
+            f = Path(p).parent / "evaluations.npz"
+            if f.is_file():
+                with np.load(f) as d:
+                    curves.append(
+                        {
+                            "run": Path(p).parent.name,
+                            "timesteps": d["timesteps"].tolist(),
+                            "mean_return": d["results"].mean(axis=1).tolist(),
+                        }
+                    )
+        if curves:
+            out[e.name] = curves
+    return out
+
+
+def _add_ratios(results: list[dict[str, Any]]) -> None:
+    """``ceiling_ratio`` (ITAE / the ceiling controller's) and ``ratio_to_mpc_adaptive`` on every row."""
+    ceilings = [n for n, e in REGISTRY.items() if e.ceiling]
+    by = {(r["controller"], r["scenario"]): r for r in results}
+    for r in results:
+        for key, ref_name in (
+            ("ceiling_ratio", ceilings[0] if ceilings else None),
+            ("ratio_to_mpc_adaptive", "mpc_adaptive"),
+        ):
+            ref = by.get((ref_name, r["scenario"])) if ref_name else None
+            if ref is None:
+                r[key] = None
+                continue
+            a, b = r["metrics"].get("itae", math.nan), ref["metrics"].get("itae", math.nan)
+            r[key] = float(a / b) if np.isfinite(a) and np.isfinite(b) and b > 0 else None
+
+
+def run(
+    entries: list[Entry],
+    out: Path,
+    n_plants: int = 100,
+    grid: str = "full",
+    command: str = "",
+    n_load_plants: int | None = None,
+    use_cache: bool = True,
+    cache_dir: Path | None = None,
+    agent_seeds: dict[str, dict[str, Any]] | None = None,
+    title: str | None = None,
+    scope: str = "",
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run ``entries`` through the scenarios and write benchmark.json, benchmark.md and the figures into ``out``.
+
+    Args:
+        entries: the controllers (see :mod:`report.registry`).
+        out: the output folder.
+        n_plants: plants of ``heldout_random``.
+        grid: the robustness grid, "full" (6 x 6) or "small" (3 x 3).
+        command: the command line recorded in the report.
+        n_load_plants: plants of ``load_random`` (default 50; 0 leaves the scenario out).
+        use_cache: read and write cached rows of slow controllers.
+        cache_dir: where (default :func:`default_cache_dir`).
+        agent_seeds: per agent set, the seeds used and those its manifest lists.
+        title: the report's title (default: from the entries).
+        scope: one sentence on what the report holds (e.g. "one trained agent against the baselines").
+        progress: called with a line per finished controller.
+
+    Returns:
+        The report dict (the contents of benchmark.json).
+    """
+    if not entries:
+        raise ReportError("no controllers to report on")
+    t_start = time.time()
+    out.mkdir(parents=True, exist_ok=True)
+    cdir = (cache_dir or default_cache_dir()) if use_cache else None
+    scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
+    wall: dict[str, float] = {}
+    results: list[dict[str, Any]] = []
+    traces: dict[str, dict[str, Series]] = {}
+    r_ol = open_loop_speed()
+    for e in entries:
+        t0 = time.time()
+        for sc in scenarios.values():
+            if e.scenarios is not None and sc.name not in e.scenarios:
+                continue
+            override = r_ol if e.family == "open_loop" else None
+            per_seed = []
+            for k, seed in enumerate(e.seeds):
+                ms, first = _rows(e, seed, sc, override, cdir)
+                per_seed.append(ms)
+                if k == 0 and sc.name not in ("heldout_random", "load_random"):
+                    traces.setdefault(sc.name, {})[e.name] = first
+            results.append({"controller": e.name, "family": e.family, "scenario": sc.name, **aggregate(per_seed)})
+        wall[e.name] = round(time.time() - t0, 1)
+        if progress is not None:
+            progress(f"{e.name}: {wall[e.name]:.1f} s")
+    _add_ratios(results)
+
+    # robustness map: the nominal step over pump speed x bulk modulus
+    t0 = time.time()
+    pumps, betas = GRIDS[grid]
+    grid_sc = grid_scenario(grid)
+    rob: dict[str, Any] = {
+        "pump_speed": list(pumps),
+        "bulk_modulus": list(betas),
+        "itae": {},
+        "overshoot_pct": {},
+        "summary": {},
+    }
+    inside = np.array([[in_training_box(p, b) for b in betas] for p in pumps])
+    for e in entries:
+        if not e.in_grid:
+            continue
+        mats, overs = [], []
+        for seed in e.seeds:
+            ms, _ = _rows(e, seed, grid_sc, None, cdir)
+            mats.append(np.array([m["itae"] for m in ms]).reshape(len(pumps), len(betas)))
+            overs.append(np.array([m["overshoot_pct"] for m in ms]).reshape(len(pumps), len(betas)))
+        itae = np.mean(mats, axis=0)
+        rob["itae"][e.name] = itae.tolist()
+        rob["overshoot_pct"][e.name] = np.mean(overs, axis=0).tolist()
+        rob["summary"][e.name] = {
+            "inside": float(itae[inside].mean()) if inside.any() else math.nan,
+            "outside": float(itae[~inside].mean()) if (~inside).any() else math.nan,
+            "worst": float(itae.max()),
+        }
+    wall["robustness"] = round(time.time() - t0, 1)
+
+    rl = [e for e in entries if e.family == "rl"]
+    curves = learning_curves(rl)
+    lines, goal = V.verdict(results, [e.name for e in rl])
+    if any(e.name == "tuned_pid_robust" for e in entries) and rl:
+        lines_r, goal_r = V.verdict(results, [e.name for e in rl], baseline="tuned_pid_robust")
+        lines += lines_r
+        goal = {**goal, **{f"{k}_vs_tuned_pid_robust": v for k, v in goal_r.items()}}
+    lines += V.effort_and_ceiling_lines(results)
+    wall["total"] = round(time.time() - t_start, 1)
+
+    task = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "params"}
+    agents_info: dict[str, list[str]] = {}
+    training: dict[str, Any] = {}
+    for e in rl:
+        agents_info[e.name] = [_rel(p) for p in e.paths]
+        run_file = Path(e.paths[0]).parent / "run.json"
+        if run_file.is_file():
+            run_info = json.loads(run_file.read_text())
+            cfg = run_info.get("config", {})
+            training[e.name] = {
+                "env_kwargs": cfg.get("env_kwargs"),
+                "itae_weight": cfg.get("itae_weight"),
+                "num_timesteps": run_info.get("num_timesteps"),
+                "residual": run_info.get("residual"),
+            }
+    families = {f: [e.name for e in entries if e.family == f] for f in ("open_loop", "pid", "mpc", "rl")}
+    report = {
+        "title": title or write.title_for(families),
+        "scope": scope,
+        "command": command or "python -m report",
+        "generated_utc": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        "env": {"id": ENV_ID, "task_defaults": task},
+        "scenarios": {
+            n: {
+                "description": s.description,
+                "n_episodes": len(s.episodes),
+                "env_kwargs": s.env_kwargs,
+                "seeds": s.seeds[:5] + (["..."] if len(s.seeds) > 5 else []),
+                "plants": [
+                    {
+                        k: v
+                        for k, v in ep.items()
+                        if k in ("pump_speed", "bulk_modulus", "reference") and not callable(v)
+                    }
+                    for ep in s.episodes
+                ],
+            }
+            for n, s in scenarios.items()
+        },
+        "nominal_reference": NOMINAL_REFERENCE,
+        "open_loop_reference": r_ol,
+        "heldout_seed": HELDOUT_SEED,
+        "load_seed": LOAD_SEED,
+        "families": families,
+        "controllers": {
+            e.name: {"family": e.family, "description": e.description, "seeds": list(e.seeds)} for e in entries
+        },
+        "agents": agents_info,
+        "agent_seeds": agent_seeds or {},
+        "agent_training": training,
+        "results": results,
+        "robustness": rob,
+        "learning_curves": curves,
+        "verdict": lines,
+        "goal": goal,
+        "cache": {"used": cdir is not None, "dir": str(cdir) if cdir is not None else None},
+        "versions": versions(),
+        "wall_time_s": wall,
+    }
+    (out / "benchmark.json").write_text(json.dumps(report, indent=1, default=_json_default) + "\n")
+    write.plot_traces(traces, {e.name: e.family for e in entries}, out / "traces.png")
+    write.plot_robustness(rob, out / "robustness.png")
+    if curves:
+        write.plot_learning_curves(curves, out / "learning_curves.png")
+    write.write_markdown(report, out)
+    return report
+
+
+def baseline_entries() -> list[Entry]:
+    """Every registered controller (open loop, PIDs, and the MPCs once ``baselines.mpc`` exists)."""
+    return list(REGISTRY.values())
+
+
+def report_for_agent(run_dir: str | Path, out_dir: str | Path, n_plants: int = 100, **kwargs: Any) -> dict[str, Any]:
+    """The report of ONE trained agent against the baselines (what ``train.py`` writes after training).
+
+    The agent is labelled by what it is (``ppo``, ``sac``, ``ppo_residual``, ... from its model
+    file and ``run.json``); the other rows are the registered baselines (PIDs, and the MPCs when
+    registered); no shipped agent is included.
+
+    Args:
+        run_dir: the agent's run folder or model ``.zip``.
+        out_dir: where benchmark.{md,json} and the figures go.
+        n_plants: plants of ``heldout_random``.
+        **kwargs: passed to :func:`run` (``grid``, ``n_load_plants``, ``command``, ...).
+
+    Raises:
+        ReportError: the agent cannot be loaded (missing statistics, unreadable model, ...).
+    """
+    agent = agent_entry([str(run_dir)])
+    kwargs.setdefault("command", f"report_for_agent({_rel(run_dir)!r})")
+    return run(
+        [*baseline_entries(), agent],
+        Path(out_dir),
+        n_plants=n_plants,
+        title=f"HydroSpeed-v0: the trained {agent.name} agent ({_rel(run_dir)}) against the baselines",
+        scope=f"This report shows one trained agent, `{agent.name}` from `{_rel(agent.paths[0])}`, against the "
+        "registered baselines; no shipped agent is included.",
+        **kwargs,
+    )

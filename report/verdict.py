@@ -1,0 +1,179 @@
+"""The verdict: plain-words statements generated from the report's numbers, thresholds named here.
+
+* :func:`verdict`: each RL controller against a tuned PID (the goal of the RL work).
+* :func:`effort_and_ceiling_lines`: who chatters or limit-cycles, and how far each family's
+  best is from the ceiling (``mpc_oracle``) and from ``mpc_adaptive``, when those are registered.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "GOAL_SCENARIOS",
+    "NOMINAL_ITAE_TOLERANCE",
+    "NOMINAL_OVERSHOOT_TOLERANCE_PP",
+    "OVERSHOOT_TIE_PP",
+    "CHATTER_RMS_ACTION_CHANGE",
+    "HEADLINE_SCENARIO",
+    "fmt",
+    "verdict",
+    "effort_and_ceiling_lines",
+]
+
+#: Scenarios where an agent must beat the PID on ITAE and overshoot.
+GOAL_SCENARIOS = ("heldout_random", "pump_250", "bulk_5e9")
+#: On ``nominal`` an agent "loses" above this multiple of the PID's ITAE ...
+NOMINAL_ITAE_TOLERANCE = 1.05
+#: ... or above the PID's overshoot plus this many percentage points.
+NOMINAL_OVERSHOOT_TOLERANCE_PP = 1.0
+#: Overshoots closer than this (percentage points) count as equal in the win/loss lists.
+OVERSHOOT_TIE_PP = 0.1
+#: A controller chatters if its mean ``rms_action_change`` on a scenario exceeds this (action
+#: units per step, 1 = 24 V: 0.05 is a 1.2 V step-to-step dither after settling).
+CHATTER_RMS_ACTION_CHANGE = 0.05
+#: The scenario on which each family's best is chosen (lowest mean ITAE).
+HEADLINE_SCENARIO = "heldout_random"
+#: Scenarios whose ceiling distances the verdict states.
+CEILING_SCENARIOS = ("heldout_random", "load_random")
+
+
+def fmt(v: float | None, digits: int = 3) -> str:
+    """A number for the report: 3 significant digits, scientific outside [0.01, 1e4), "-" for NaN/None."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    a = abs(v)
+    if a != 0 and (a < 1e-2 or a >= 1e4):
+        return f"{v:.2e}"
+    return f"{v:.{digits}g}"
+
+
+def verdict(
+    results: list[dict[str, Any]], rl_names: list[str], baseline: str = "tuned_pid"
+) -> tuple[list[str], dict[str, Any]]:
+    """Plain-words comparison of each RL controller with a tuned PID, generated from the numbers.
+
+    The goal for an agent: lower ITAE and lower overshoot than the PID on :data:`GOAL_SCENARIOS`,
+    without losing on ``nominal`` (ITAE above :data:`NOMINAL_ITAE_TOLERANCE` times the PID's, or
+    overshoot more than :data:`NOMINAL_OVERSHOOT_TOLERANCE_PP` points above it).
+    """
+    by = {(r["controller"], r["scenario"]): r for r in results}
+    lines: list[str] = []
+    goal: dict[str, Any] = {}
+    scenarios = [s for s in dict.fromkeys(r["scenario"] for r in results)]
+    for rl in rl_names:
+        wins, losses = [], []
+        for sc in scenarios:
+            a, b = by.get((rl, sc)), by.get((baseline, sc))
+            if a is None or b is None:
+                continue
+            for k, label in (("itae", "ITAE"), ("overshoot_pct", "overshoot")):
+                va, vb = a["metrics"].get(k, math.nan), b["metrics"].get(k, math.nan)
+                if not (np.isfinite(va) and np.isfinite(vb)):
+                    continue
+                text = f"{label} on {sc} ({fmt(va)} vs {fmt(vb)})"
+                if k == "overshoot_pct" and abs(va - vb) < OVERSHOOT_TIE_PP:
+                    continue  # both essentially equal
+                (wins if va < vb else losses).append(text)
+        ok = True
+        reasons = []
+        for sc in GOAL_SCENARIOS:
+            a, b = by.get((rl, sc)), by.get((baseline, sc))
+            if a is None or b is None:
+                ok = False
+                reasons.append(f"{sc} missing")
+                continue
+            for k in ("itae", "overshoot_pct"):
+                va, vb = a["metrics"][k], b["metrics"][k]
+                if not (va < vb or (k == "overshoot_pct" and va <= vb + 1e-9)):
+                    ok = False
+                    reasons.append(f"{k} on {sc}: {fmt(va)} >= {fmt(vb)}")
+        a, b = by.get((rl, "nominal")), by.get((baseline, "nominal"))
+        if a is not None and b is not None:
+            if a["metrics"]["itae"] > NOMINAL_ITAE_TOLERANCE * b["metrics"]["itae"]:
+                ok = False
+                reasons.append(
+                    f"nominal ITAE {fmt(a['metrics']['itae'])} > {NOMINAL_ITAE_TOLERANCE:g} x "
+                    f"{fmt(b['metrics']['itae'])}"
+                )
+            if a["metrics"]["overshoot_pct"] > b["metrics"]["overshoot_pct"] + NOMINAL_OVERSHOOT_TOLERANCE_PP:
+                ok = False
+                reasons.append(
+                    f"nominal overshoot {fmt(a['metrics']['overshoot_pct'])} % > "
+                    f"{fmt(b['metrics']['overshoot_pct'])} % + {NOMINAL_OVERSHOOT_TOLERANCE_PP:g}"
+                )
+        goal[rl] = {"met": ok, "reasons": reasons}
+        lines.append(
+            f"- **{rl.upper()} vs {baseline}** (mean over seeds"
+            f"{' and plants' if any(s == 'heldout_random' for s in scenarios) else ''}): "
+            f"goal {'MET' if ok else 'NOT met'}" + ("" if ok else f" ({'; '.join(reasons)})") + "."
+        )
+        lines.append(f"  - RL is better on: {', '.join(wins) if wins else 'nothing'}.")
+        lines.append(f"  - RL is worse on: {', '.join(losses) if losses else 'nothing'}.")
+    return lines, goal
+
+
+def effort_and_ceiling_lines(results: list[dict[str, Any]]) -> list[str]:
+    """Who chatters, who limit-cycles, and each family's best against the ceiling and ``mpc_adaptive``.
+
+    * chatter: mean ``rms_action_change`` above :data:`CHATTER_RMS_ACTION_CHANGE` on a scenario;
+    * limit cycle: any episode of a pulse scenario (``load_random``) with the ``limit_cycle`` flag
+      (the speed's peak-to-peak over the last 0.5 s, after the pulse, above 5 % of the reference);
+    * ceiling: for the best of each family on :data:`HEADLINE_SCENARIO` (lowest mean ITAE), its
+      ``ceiling_ratio`` and ``ratio_to_mpc_adaptive`` on :data:`CEILING_SCENARIOS`, when present.
+    """
+    lines: list[str] = []
+    controllers = list(dict.fromkeys(r["controller"] for r in results))
+    chatter, cycles = [], []
+    for c in controllers:
+        rows = [r for r in results if r["controller"] == c]
+        ch = [
+            f"{r['scenario']} ({fmt(r['metrics']['rms_action_change'])})"
+            for r in rows
+            if r["metrics"].get("rms_action_change", 0.0) > CHATTER_RMS_ACTION_CHANGE
+        ]
+        lc = [
+            f"{r['scenario']} ({100.0 * r['metrics']['limit_cycle']:.0f} % of {r['n']} episodes)"
+            for r in rows
+            if r["metrics"].get("limit_cycle", 0.0) > 0.0
+        ]
+        if ch:
+            chatter.append(f"`{c}` on {', '.join(ch)}")
+        if lc:
+            cycles.append(f"`{c}` on {', '.join(lc)}")
+    lines.append(
+        f"- **Chattering** (mean RMS action change per step after settling > {CHATTER_RMS_ACTION_CHANGE:g}, "
+        f"i.e. {24 * CHATTER_RMS_ACTION_CHANGE:g} V at 24 V): " + ("; ".join(chatter) if chatter else "none") + "."
+    )
+    lines.append(
+        "- **Limit cycles** after a load pulse (speed peak-to-peak over the last 0.5 s > 5 % of the reference): "
+        + ("; ".join(cycles) if cycles else "none")
+        + "."
+    )
+    if not any(r.get("ceiling_ratio") is not None for r in results):
+        lines.append("- **Ceiling**: not measured (no privileged controller such as `mpc_oracle` is registered).")
+        return lines
+    by = {(r["controller"], r["scenario"]): r for r in results}
+    families = list(dict.fromkeys(r.get("family", "") for r in results))
+    for fam in families:
+        rows = [r for r in results if r.get("family") == fam and r["scenario"] == HEADLINE_SCENARIO]
+        rows = [r for r in rows if np.isfinite(r["metrics"].get("itae", math.nan))]
+        if not rows:
+            continue
+        best = min(rows, key=lambda r: r["metrics"]["itae"])
+        parts = []
+        for sc in CEILING_SCENARIOS:
+            r = by.get((best["controller"], sc))
+            if r is None:
+                continue
+            parts.append(
+                f"{sc}: ITAE {fmt(r['metrics']['itae'])}, {fmt(r.get('ceiling_ratio'))} x the ceiling, "
+                f"{fmt(r.get('ratio_to_mpc_adaptive'))} x mpc_adaptive"
+            )
+        lines.append(
+            f"- **Best {fam}** (`{best['controller']}`, lowest ITAE on {HEADLINE_SCENARIO}): " + "; ".join(parts) + "."
+        )
+    return lines

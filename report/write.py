@@ -1,0 +1,351 @@
+"""Write the report: ``benchmark.md`` from the report dict, and the figures (every number from the dict).
+
+The markdown holds the verdict, one table per scenario (quality), an effort and load table per
+scenario, the load_random pulse table, the robustness summary and the provenance; the figures
+are the traces (speed, then one voltage panel per controller), the robustness map and the
+learning curves.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydro_gym.envs import TaskConfig
+from report.scenarios import HELDOUT_SEED, LOAD_SEED, OPEN_LOOP_VOLTAGE
+from report.verdict import fmt as _fmt
+
+__all__ = [
+    "COLORS",
+    "TABLE_METRICS",
+    "EFFORT_METRICS",
+    "title_for",
+    "plot_traces",
+    "plot_robustness",
+    "plot_learning_curves",
+    "write_markdown",
+]
+
+TABLE_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
+#: Effort and load columns (issue 10): action units (1 = 24 V), V, A, ms.
+EFFORT_METRICS = (
+    "rms_action_change",
+    "voltage_total_variation",
+    "rms_voltage",
+    "peak_current",
+    "controller_ms_per_step",
+)
+COLORS = {
+    "open_loop": "0.6",
+    "paper_pid": "tab:orange",
+    "tuned_pid": "tab:green",
+    "tuned_pid_robust": "tab:olive",
+    "ppo": "tab:blue",
+    "ppo_residual": "tab:purple",
+    "sac": "tab:red",
+    "mpc_adaptive": "tab:cyan",
+    "mpc_oracle": "k",
+    "mpc_nominal": "tab:brown",
+}
+_FAMILY_WORDS = {"open_loop": "open loop", "pid": "PID", "mpc": "MPC", "rl": "RL"}
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def title_for(families: dict[str, list[str]]) -> str:
+    """The report's title, naming what is in it: ``HydroSpeed-v0 benchmark: PID (...) against RL (...)``."""
+    groups = [f"{_FAMILY_WORDS[f]} ({', '.join(n)})" for f, n in families.items() if n and f != "open_loop"]
+    head = "HydroSpeed-v0 benchmark"
+    if not groups:
+        return head
+    if len(groups) == 1:
+        return f"{head}: {groups[0]}"
+    return f"{head}: {', '.join(groups[:-1])} against {groups[-1]}"
+
+
+def plot_traces(traces: dict[str, dict[str, dict[str, np.ndarray]]], families: dict[str, str], path: Path) -> None:
+    """Speed (top row) and one voltage panel per controller, one column per scenario, first seed of each.
+
+    Each controller's voltage has its own panel, so a chattering controller is visible and a
+    +-24 V limit cycle does not hide the others.
+    """
+    plt = _plt()
+    names = list(traces)
+    ctrls = list(dict.fromkeys(c for sc in names for c in traces[sc]))
+    rows = 1 + len(ctrls)
+    fig, axes = plt.subplots(
+        rows,
+        len(names),
+        figsize=(4.2 * len(names), 3.0 + 1.1 * len(ctrls)),
+        squeeze=False,
+        sharex="col",
+        gridspec_kw={"height_ratios": [3.0] + [1.0] * len(ctrls)},
+    )
+    for j, sc in enumerate(names):
+        for ctrl, s in traces[sc].items():
+            axes[0, j].plot(s["time"], s["motor_speed"], color=COLORS.get(ctrl), label=ctrl, lw=1.2)
+        for i, ctrl in enumerate(ctrls, start=1):
+            ax = axes[i, j]
+            s = traces[sc].get(ctrl)
+            if s is not None:
+                ax.plot(s["time"], s["voltage"], color=COLORS.get(ctrl), lw=0.7)
+            ax.set_ylim(-26.0, 26.0)
+            ax.set_yticks([-24, 0, 24])
+            ax.tick_params(labelsize=6)
+            if j == 0:
+                ax.set_ylabel(f"{ctrl}\n[V]", fontsize=7)
+        closed = [c for c in traces[sc] if families.get(c) != "open_loop"] or list(traces[sc])
+        ref = traces[sc][closed[0]]
+        axes[0, j].plot(ref["time"], ref["reference"], "k--", lw=0.8, label="reference")
+        # Zoom on the set value: an unstable controller's limit cycle would otherwise flatten the others.
+        span = float(np.max(np.abs(ref["reference"])))
+        axes[0, j].set_ylim(float(np.min(ref["reference"])) - 0.6 * span, float(np.max(ref["reference"])) + 0.6 * span)
+        axes[0, j].set_title(sc)
+        axes[-1, j].set_xlabel("time [s]")
+    axes[0, 0].set_ylabel("motor speed [rad/s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=72)
+    plt.close(fig)
+
+
+def plot_robustness(grid: dict[str, Any], path: Path) -> None:
+    """ITAE over pump speed x bulk modulus per controller; the dashed box is the training range."""
+    plt = _plt()
+    pumps, betas = np.array(grid["pump_speed"]), np.array(grid["bulk_modulus"])
+    names = list(grid["itae"])
+    fig, axes = plt.subplots(1, len(names), figsize=(4.0 * len(names), 3.4), squeeze=False)
+    all_v = np.concatenate([np.asarray(grid["itae"][n], dtype=float).ravel() for n in names])
+    all_v = all_v[np.isfinite(all_v) & (all_v > 0)]
+    vmin, vmax = (float(all_v.min()), float(all_v.max())) if all_v.size else (1e-3, 1.0)
+    from matplotlib.colors import LogNorm
+
+    box = TaskConfig()
+    for ax, n in zip(axes[0], names, strict=True):
+        v = np.asarray(grid["itae"][n], dtype=float)
+        im = ax.imshow(v, origin="lower", aspect="auto", norm=LogNorm(vmin=vmin, vmax=vmax), cmap="viridis")
+        ax.set_xticks(range(len(betas)), [f"{b / 1e9:g}" for b in betas], fontsize=7)
+        ax.set_yticks(range(len(pumps)), [f"{p:g}" for p in pumps], fontsize=7)
+        for i in range(len(pumps)):
+            for j in range(len(betas)):
+                ax.text(j, i, f"{v[i, j]:.3g}", ha="center", va="center", fontsize=5.5, color="w")
+        inside_p = np.nonzero((pumps >= box.pump_speed_range[0]) & (pumps <= box.pump_speed_range[1]))[0]
+        inside_b = np.nonzero((betas >= box.bulk_modulus_range[0]) & (betas <= box.bulk_modulus_range[1]))[0]
+        if inside_p.size and inside_b.size:
+            ax.add_patch(
+                plt.Rectangle(
+                    (inside_b[0] - 0.5, inside_p[0] - 0.5),
+                    inside_b[-1] - inside_b[0] + 1,
+                    inside_p[-1] - inside_p[0] + 1,
+                    fill=False,
+                    ls="--",
+                    ec="w",
+                    lw=1.2,
+                )
+            )
+        ax.set_title(f"{n}: ITAE [rad s]", fontsize=9)
+        ax.set_xlabel("bulk modulus [GPa]", fontsize=8)
+        ax.set_ylabel("pump speed [rad/s]", fontsize=8)
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_learning_curves(curves: dict[str, Any], path: Path) -> None:
+    """Mean evaluation return (held-out evaluation plants) against training steps, one line per seed."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, max(len(curves), 1), figsize=(5 * max(len(curves), 1), 3.4), squeeze=False)
+    for ax, (name, runs) in zip(axes[0], curves.items(), strict=False):
+        for r, ls in zip(runs, ("-", "--", ":", "-.") * 4, strict=False):
+            steps = np.asarray(r["timesteps"], dtype=float) / 1000.0
+            ax.plot(steps, r["mean_return"], color=COLORS.get(name), ls=ls, lw=1.2, label=r["run"])
+        ax.set_title(f"{name}: eval return, training reward (5 episodes)", fontsize=9)
+        ax.set_xlabel("environment steps [thousands]")
+        ax.set_ylabel("mean episode return")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_markdown(report: dict[str, Any], out: Path) -> None:
+    """``benchmark.md`` from the report dict (every number comes from ``report``)."""
+    res = report["results"]
+    scen = report["scenarios"]
+    ctrls = list(dict.fromkeys(r["controller"] for r in res))
+    partial = {k: v for k, v in report.get("agent_seeds", {}).items() if v.get("missing")}
+    L = [
+        f"# {report['title']}",
+        "",
+        f"Generated by `{report['command']}` on {report['generated_utc']} in {report['wall_time_s']['total']:.0f} s. "
+        "Every number below comes from `benchmark.json` beside this file.",
+        "",
+    ]
+    if report.get("scope"):
+        L += [report["scope"], ""]
+    if partial:
+        L += [
+            "**Partial agent sets** (`--allow-partial`): "
+            + "; ".join(
+                f"`{k}` on seeds {v['seeds']} of the manifest's {v['manifest_seeds']} (missing {v['missing']})"
+                for k, v in partial.items()
+            )
+            + ".",
+            "",
+        ]
+    L += [
+        "## Verdict",
+        "",
+        *report["verdict"],
+        "",
+        "How the agents were trained, and what else was tried to close the gaps (reward weights, a residual "
+        "policy on the tuned PID, an ITAE-like reward term, budgets): `agents/README.md`.",
+        "",
+        "## Scenarios",
+        "",
+    ]
+    for name, s in scen.items():
+        L.append(f"- `{name}`: {s['description']} ({s['n_episodes']} episode(s)).")
+    L += [
+        "",
+        "Controllers: "
+        + ", ".join(
+            f"`{c}` ({report['controllers'][c]['family']})" if c in report.get("controllers", {}) else f"`{c}`"
+            for c in ctrls
+        )
+        + ". "
+        "RL rows are the mean over agent seeds (and plants); `±` is the standard deviation over every "
+        "episode (seeds x plants); `seed sd` is the standard deviation of the per-seed means. "
+        f"`open_loop` is the constant {OPEN_LOOP_VOLTAGE:g} V step scored against its own steady-state "
+        f"speed ({report['open_loop_reference']:.1f} rad/s). Units: ITAE [rad s], IAE [rad], overshoot [%], "
+        "rise (10-90 %) and 2 % settling times [s], |steady-state error| [rad/s]; settling time averages the "
+        "settled episodes only, `settled` is the fraction that settled.",
+        "",
+    ]
+    has_ceiling = any(r.get("ceiling_ratio") is not None for r in res)
+    for name in scen:
+        rows = [r for r in res if r["scenario"] == name]
+        if not rows:
+            continue
+        L += [
+            f"### {name}",
+            "",
+            "| controller | n | "
+            + " | ".join(TABLE_METRICS)
+            + " | settled | seed sd (ITAE) |"
+            + (" ITAE / ceiling |" if has_ceiling else ""),
+            "|---" * (len(TABLE_METRICS) + 4 + int(has_ceiling)) + "|",
+        ]
+        for r in rows:
+            cells = [
+                f"{_fmt(r['metrics'].get(k, math.nan))} ± {_fmt(r['std'].get(k, math.nan), 2)}"
+                if r["n"] > 1
+                else _fmt(r["metrics"].get(k, math.nan))
+                for k in TABLE_METRICS
+            ]
+            ratio = r.get("ceiling_ratio")
+            extra = "" if ratio is None else f" | {_fmt(ratio)}"
+            L.append(
+                f"| {r['controller']} | {r['n']} | "
+                + " | ".join(cells)
+                + f" | {_fmt(r['metrics'].get('settled', math.nan), 2)} | "
+                f"{_fmt(r['std_over_seeds'].get('itae', math.nan), 2)}{extra} |"
+            )
+        if name == "load_pulses":
+            L.append("")
+            L.append(
+                "First pulse (+5 N m at 2 s): largest speed dip [rad/s] / recovery to the 2 % band [s]: "
+                + "; ".join(
+                    f"{r['controller']} {_fmt(r['metrics'].get('max_dip', math.nan))} / "
+                    f"{_fmt(r['metrics'].get('recovery_time_s', math.nan))}"
+                    for r in rows
+                )
+                + "."
+            )
+        if name == "load_random":
+            L += [
+                "",
+                "Pulse: mean / worst speed dip [rad/s], mean / worst recovery to the 2 % band [s], fraction "
+                "recovered, fraction limit-cycling (peak-to-peak over the last 0.5 s > 5 % of the reference):",
+                "",
+                "| controller | dip mean | dip worst | recovery mean | recovery worst | recovered | limit cycle |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for r in rows:
+                m, w = r["metrics"], r.get("worst", {})
+                L.append(
+                    f"| {r['controller']} | {_fmt(m.get('max_dip', math.nan))} | {_fmt(w.get('max_dip', math.nan))} | "
+                    f"{_fmt(m.get('recovery_time_s', math.nan))} | {_fmt(w.get('recovery_time_s', math.nan))} | "
+                    f"{_fmt(m.get('recovered', math.nan), 2)} | {_fmt(m.get('limit_cycle', math.nan), 2)} |"
+                )
+        L += [
+            "",
+            "Effort and load (mean over episodes): RMS action change per step after the 2 % settling time "
+            "(last half if unsettled; 1 = 24 V), voltage total variation [V], RMS voltage [V], peak current [A], "
+            "controller wall time per step and plant [ms]:",
+            "",
+            "| controller | " + " | ".join(EFFORT_METRICS) + " |",
+            "|---" * (len(EFFORT_METRICS) + 1) + "|",
+        ]
+        for r in rows:
+            L.append(
+                f"| {r['controller']} | "
+                + " | ".join(_fmt(r["metrics"].get(k, math.nan)) for k in EFFORT_METRICS)
+                + " |"
+            )
+        L.append("")
+    L += [
+        "## Figures",
+        "",
+        "Step responses (first seed of each agent): speed on top, then each controller's voltage in its own panel:",
+        "",
+        "![traces](traces.png)",
+        "",
+        "Robustness: ITAE of the nominal step over pump speed x bulk modulus (dashed box: training ranges; RL "
+        "maps are the mean over seeds):",
+        "",
+        "![robustness](robustness.png)",
+        "",
+    ]
+    if report["learning_curves"]:
+        L += [
+            "Learning curves (EvalCallback: return of the deterministic policy on 5 randomised evaluation episodes "
+            "per point, measured with the reward the agent was trained on, so PPO and SAC curves share a scale):",
+            "",
+            "![learning curves](learning_curves.png)",
+            "",
+        ]
+    rob = report["robustness"]
+    L += ["Robustness summary, ITAE [rad s] inside / outside the training box (mean over grid points):", ""]
+    L += ["| controller | inside | outside | worst |", "|---|---|---|---|"]
+    for n, s in rob["summary"].items():
+        L.append(f"| {n} | {_fmt(s['inside'])} | {_fmt(s['outside'])} | {_fmt(s['worst'])} |")
+    L += [
+        "",
+        "## Provenance",
+        "",
+        f"- Env: `{report['env']['id']}` (hydro_gym {report['versions']['hydro_gym']}), settings "
+        f"`{json.dumps(report['env']['task_defaults'])}`.",
+        f"- Held-out plants: seed {HELDOUT_SEED} (numpy `default_rng`), env seeds {HELDOUT_SEED}..; training "
+        f"uses seeds < 100 000. load_random plants: seed {LOAD_SEED}, env seeds {LOAD_SEED}...",
+        "- Agents: " + ("; ".join(f"{k}: {', '.join(v)}" for k, v in report["agents"].items()) or "none") + ".",
+        "- Agent training (from each first seed's `run.json`; the benchmark itself uses the env defaults): "
+        + "; ".join(f"{k}: `{json.dumps(v)}`" for k, v in report.get("agent_training", {}).items())
+        + ".",
+        f"- Versions: `{json.dumps(report['versions'])}`.",
+        f"- Wall times [s]: `{json.dumps(report['wall_time_s'])}`; cached rows (MPC): "
+        f"{'`' + str(report['cache']['dir']) + '`' if report['cache']['used'] else 'off (--no-cache)'}.",
+        "",
+    ]
+    (out / "benchmark.md").write_text("\n".join(L))
