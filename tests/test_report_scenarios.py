@@ -1,0 +1,86 @@
+"""report.scenarios: the held-out and load plants come from TaskConfig's box, the load pulse as specified."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from baselines.pid import CascadePID
+from baselines.tune import GAINS_PATH, load_tuned_gains
+from hydro_gym.envs import TaskConfig
+from report import scenarios as S
+from report.run import run_scenario, score
+
+SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout_random", "load_random")
+
+
+def test_heldout_box_is_taskconfigs_box() -> None:
+    cfg = TaskConfig()
+    plants = S.heldout_plants(2000)
+    assert plants == S.heldout_plants(2000)  # reproducible (exact)
+    for key, (lo, hi) in (("pump_speed", cfg.pump_speed_range), ("bulk_modulus", cfg.bulk_modulus_range)):
+        v = np.array([p[key] for p in plants])
+        # inside the env's box and filling it: 2000 uniform draws come within 0.5 % of both ends
+        assert v.min() >= lo and v.max() <= hi, key
+        assert v.min() - lo < 0.005 * (hi - lo) and hi - v.max() < 0.005 * (hi - lo), key
+    ref = np.abs([p["reference"] for p in plants])
+    lo, hi = cfg.reference_range
+    assert ref.min() >= lo and ref.max() <= hi and ref.min() - lo < 0.005 * (hi - lo) and hi - ref.max() < 0.005 * (hi - lo)
+
+
+def test_a_changed_env_box_moves_every_report_plant(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No restated box: change TaskConfig's default box and the held-out and load plants follow."""
+    box = {"pump_speed_range": (100.0, 110.0), "bulk_modulus_range": (7.0e9, 7.5e9), "reference_range": (33.0, 34.0)}
+    monkeypatch.setattr(S, "TaskConfig", lambda **kw: TaskConfig(**{**box, **kw}))
+    sc = S.build_scenarios(20, 20)
+    for name in ("heldout_random", "load_random"):
+        for e in sc[name].episodes:
+            assert 100.0 <= e["pump_speed"] <= 110.0 and 7.0e9 <= e["bulk_modulus"] <= 7.5e9, name
+    assert all(33.0 <= abs(e["reference"]) <= 34.0 for e in sc["heldout_random"].episodes)
+    assert S.in_training_box(105.0, 7.2e9) and not S.in_training_box(200.0, 2e9)
+
+
+def test_scenario_list_and_seeds() -> None:
+    sc = S.build_scenarios(7)
+    assert list(sc) == list(SCENARIOS)
+    assert len(sc["heldout_random"].episodes) == 7
+    assert len(sc["load_random"].episodes) == S.DEFAULT_LOAD_PLANTS >= 50
+    # train.py seeds its plants with seed + i and seed + 10000 + i for small seeds: far below these.
+    assert min(sc["heldout_random"].seeds) >= 100_000 and min(sc["load_random"].seeds) >= 100_000
+    assert not set(sc["heldout_random"].seeds) & set(sc["load_random"].seeds)
+    assert S.fig9_load(2.5) == 5.0 and S.fig9_load(6.5) == -5.0 and S.fig9_load(4.0) == 0.0
+
+
+def test_load_random_pulse_opposes_the_motion_for_half_a_second() -> None:
+    sc = S.build_scenarios(1, 60)["load_random"]
+    cfg = TaskConfig()
+    for e, (on, _) in zip(sc.episodes, sc.load_windows or [], strict=True):
+        assert cfg.pump_speed_range[0] <= e["pump_speed"] <= cfg.pump_speed_range[1]
+        assert cfg.bulk_modulus_range[0] <= e["bulk_modulus"] <= cfg.bulk_modulus_range[1]
+        assert 30.0 <= abs(e["reference"]) <= 70.0 and e["initial_state"] == [0.0] * 5
+        load = e["load_torque"]
+        assert 1.5 <= on <= 2.5 and load.t_on == on and load.width == 0.5
+        # positive torque brakes positive speed (Fig 9's +5 N m makes the speed dip)
+        assert load(on) == math.copysign(5.0, e["reference"]) and load(on - 1e-6) == 0.0 and load(on + 0.5) == 0.0
+    signs = {math.copysign(1.0, e["reference"]) for e in sc.episodes}
+    assert signs == {-1.0, 1.0}
+
+
+def test_load_random_metrics_through_the_env() -> None:
+    sc = S.build_scenarios(1, 2)["load_random"]
+    series = run_scenario(CascadePID(load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))), sc)
+    for i, s in enumerate(series):
+        on = (sc.load_windows or [])[i][0]
+        applied = s["load_torque"][:-1] != 0.0
+        t_applied = s["time"][:-1][applied]
+        # the env holds the pulse over the 100 control steps from the first at or after ``on``; the
+        # series' load_torque[k] is the info after step k+1, which already holds the next step's load,
+        # so it shows the pulse one sample early (the series layout, see the report to the lead)
+        assert int(applied.sum()) == 100
+        assert t_applied.min() == pytest.approx(math.ceil(on / 0.005 - 1e-9) * 0.005 - 0.005, abs=1e-9)
+        m = score(s, sc, i)
+        assert m["max_dip"] > 0.0 and m["recovered"] in (0.0, 1.0) and m["limit_cycle"] in (0.0, 1.0)
+        assert m["recovered"] == (0.0 if math.isnan(m["recovery_time_s"]) else 1.0)
+        assert m["rms_action_change"] >= 0.0 and m["voltage_total_variation"] > 0.0 and m["peak_current"] <= 3.0 + 1e-9
