@@ -74,11 +74,16 @@ def title_for(families: dict[str, list[str]]) -> str:
     return f"{head}: {', '.join(groups[:-1])} against {groups[-1]}"
 
 
-def plot_traces(traces: dict[str, dict[str, dict[str, np.ndarray]]], families: dict[str, str], path: Path) -> None:
+def plot_traces(
+    traces: dict[str, dict[str, dict[str, np.ndarray]]], families: dict[str, str], path: Path
+) -> dict[tuple[int, int], list[str]]:
     """Speed (top row) and one voltage panel per controller, one column per scenario, first seed of each.
 
     Each controller's voltage has its own panel, so a chattering controller is visible and a
     +-24 V limit cycle does not hide the others.
+
+    Returns:
+        ``{(row, column): [controllers drawn in that panel]}`` (row 0: the speeds).
     """
     plt = _plt()
     names = list(traces)
@@ -92,14 +97,17 @@ def plot_traces(traces: dict[str, dict[str, dict[str, np.ndarray]]], families: d
         sharex="col",
         gridspec_kw={"height_ratios": [3.0] + [1.0] * len(ctrls)},
     )
+    drawn: dict[tuple[int, int], list[str]] = {}
     for j, sc in enumerate(names):
         for ctrl, s in traces[sc].items():
             axes[0, j].plot(s["time"], s["motor_speed"], color=COLORS.get(ctrl), label=ctrl, lw=1.2)
+            drawn.setdefault((0, j), []).append(ctrl)
         for i, ctrl in enumerate(ctrls, start=1):
             ax = axes[i, j]
             s = traces[sc].get(ctrl)
             if s is not None:
                 ax.plot(s["time"], s["voltage"], color=COLORS.get(ctrl), lw=0.7)
+                drawn.setdefault((i, j), []).append(ctrl)
             ax.set_ylim(-26.0, 26.0)
             ax.set_yticks([-24, 0, 24])
             ax.tick_params(labelsize=6)
@@ -118,6 +126,7 @@ def plot_traces(traces: dict[str, dict[str, dict[str, np.ndarray]]], families: d
     fig.tight_layout()
     fig.savefig(path, dpi=72)
     plt.close(fig)
+    return drawn
 
 
 def plot_robustness(grid: dict[str, Any], path: Path) -> None:
@@ -321,7 +330,8 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
     if report["learning_curves"]:
         L += [
             "Learning curves (EvalCallback: return of the deterministic policy on 5 randomised evaluation episodes "
-            "per point, measured with the reward the agent was trained on, so PPO and SAC curves share a scale):",
+            "per point, measured with the reward the agent was trained on, so the curves of different algorithms "
+            "share a scale):",
             "",
             "![learning curves](learning_curves.png)",
             "",

@@ -1,106 +1,241 @@
-"""The benchmark report generator: scenarios, the batched rollout, aggregation, the verdict, and a
-small end-to-end report on the shipped agents."""
+"""The report: aggregation, the verdict and its thresholds, ratios, the cache, the figures, and small
+end-to-end reports (slow) on the shipped agents, on one agent (report_for_agent) and on a partial set."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
-import sys
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from report import run as R
+from report import verdict as V
+from report import write as W
+from report.__main__ import main
+from report.registry import PRETRAINED, REGISTRY
+from report.scenarios import Scenario, build_scenarios
 
-from report import benchmark as B  # noqa: E402
-
-SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout_random")
+SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout_random", "load_random")
 REQUIRED_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
+EFFORT = ("rms_action_change", "voltage_total_variation", "rms_voltage", "peak_current", "controller_ms_per_step")
 
 
-def test_heldout_plants_are_reproducible_in_range_and_unseen() -> None:
-    a, b = B.heldout_plants(50), B.heldout_plants(50)
-    assert a == b  # same seed, same plants (exact)
-    assert len(a) == 50
-    for p in a:
-        assert B.TRAIN_PUMP_RANGE[0] <= p["pump_speed"] <= B.TRAIN_PUMP_RANGE[1]
-        assert B.TRAIN_BULK_RANGE[0] <= p["bulk_modulus"] <= B.TRAIN_BULK_RANGE[1]
-        assert 20.0 <= abs(p["reference"]) <= 80.0
-    sc = B.build_scenarios(7)
-    assert [s for s in sc] == list(SCENARIOS)
-    assert len(sc["heldout_random"].episodes) == 7
-    # train.py seeds its plants with seed + i and seed + 10000 + i for small seeds: far below these.
-    assert min(sc["heldout_random"].seeds) >= 100_000
-    assert B.fig9_load(2.5) == 5.0 and B.fig9_load(6.5) == -5.0 and B.fig9_load(4.0) == 0.0
-
-
-def test_batched_rollout_equals_the_single_env_rollout() -> None:
-    from hydro_gym.controllers import rollout
-    from hydro_gym.envs import make
-
-    sc = B.build_scenarios(2)["heldout_random"]
-    factory = B.tuned_pid_factory()
-    batched = B.run_episodes(factory, sc)
-    for k, (opts, seed) in enumerate(zip(sc.episodes, sc.seeds, strict=True)):
-        single = rollout(make(B.ENV_ID, **sc.env_kwargs), factory(), seed=seed, options=opts)
-        for key in ("time", "motor_speed", "voltage", "reference"):
-            np.testing.assert_allclose(batched[k][key], single[key], rtol=0, atol=1e-9, err_msg=key)
-
-
-def test_aggregate_means_and_seed_spread() -> None:
+def test_aggregate_means_seed_spread_and_worst() -> None:
     per_seed = [
         [{"itae": 1.0, "settling_time_s": math.nan}, {"itae": 3.0, "settling_time_s": 0.2}],
         [{"itae": 5.0, "settling_time_s": 0.4}, {"itae": 7.0, "settling_time_s": 0.6}],
     ]
-    agg = B.aggregate(per_seed)
+    agg = R.aggregate(per_seed)
     assert agg["n"] == 4 and agg["n_seeds"] == 2
     assert agg["metrics"]["itae"] == pytest.approx(4.0, abs=1e-12)
     assert agg["std"]["itae"] == pytest.approx(np.std([1, 3, 5, 7]), abs=1e-12)
     assert agg["std_over_seeds"]["itae"] == pytest.approx(2.0, abs=1e-12)  # seed means 2 and 6
     assert agg["metrics"]["settling_time_s"] == pytest.approx(0.4, abs=1e-12)  # NaN (not settled) skipped
+    assert agg["worst"]["itae"] == 7.0
 
 
-def _row(ctrl: str, sc: str, itae: float, os_: float) -> dict:
-    return {"controller": ctrl, "scenario": sc, "metrics": {"itae": itae, "overshoot_pct": os_}, "n": 1}
+def _row(ctrl: str, sc: str, itae: float, os_: float, family: str = "", **extra: float) -> dict:
+    return {
+        "controller": ctrl,
+        "family": family,
+        "scenario": sc,
+        "metrics": {"itae": itae, "overshoot_pct": os_, **extra},
+        "n": 4,
+    }
 
 
 def test_verdict_follows_the_numbers() -> None:
     rows = []
     for sc in ("nominal", "heldout_random", "pump_250", "bulk_5e9"):
         rows += [_row("tuned_pid", sc, 1.0, 5.0), _row("ppo", sc, 0.5, 1.0), _row("sac", sc, 2.0, 1.0)]
-    lines, goal = B.verdict(rows, ["ppo", "sac"])
+    lines, goal = V.verdict(rows, ["ppo", "sac"])
     assert goal["ppo"]["met"] is True
     assert goal["sac"]["met"] is False and any("itae" in r for r in goal["sac"]["reasons"])
     assert any("PPO" in line and "MET" in line for line in lines)
-    # Losing on nominal alone (ITAE 10 % worse) breaks the goal.
+    # Losing on nominal alone (ITAE 10 % worse, tolerance 5 %) breaks the goal; 4 % worse does not.
     rows = [r for r in rows if not (r["controller"] == "ppo" and r["scenario"] == "nominal")]
-    rows.append(_row("ppo", "nominal", 1.1, 1.0))
-    _, goal = B.verdict(rows, ["ppo"])
+    _, goal = V.verdict([*rows, _row("ppo", "nominal", 1.04, 1.0)], ["ppo"])
+    assert goal["ppo"]["met"] is True
+    _, goal = V.verdict([*rows, _row("ppo", "nominal", 1.1, 1.0)], ["ppo"])
     assert goal["ppo"]["met"] is False and "nominal" in goal["ppo"]["reasons"][0]
+    assert V.NOMINAL_ITAE_TOLERANCE == 1.05 and V.NOMINAL_OVERSHOOT_TOLERANCE_PP == 1.0
+
+
+def test_verdict_names_chatter_and_limit_cycles() -> None:
+    rows = [
+        _row("calm", "heldout_random", 1.0, 1.0, "pid", rms_action_change=0.05),  # at the threshold: not chatter
+        _row("dither", "heldout_random", 1.0, 1.0, "rl", rms_action_change=0.051),
+        _row("calm", "load_random", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.0),
+        _row("cycler", "load_random", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.25),
+    ]
+    lines = V.effort_and_ceiling_lines(rows)
+    chatter = next(line for line in lines if "Chattering" in line)
+    cycles = next(line for line in lines if "Limit cycles" in line)
+    assert "`dither` on heldout_random (0.051)" in chatter and "calm" not in chatter
+    assert "`cycler` on load_random (25 % of 4 episodes)" in cycles and "calm" not in cycles
+    assert any("Ceiling**: not measured" in line for line in lines)
+
+
+def test_ceiling_ratios_and_the_families_best(monkeypatch: pytest.MonkeyPatch) -> None:
+    pid = REGISTRY["tuned_pid"]
+    monkeypatch.setitem(REGISTRY, "mpc_oracle", dataclasses.replace(pid, name="mpc_oracle", family="mpc", ceiling=True))
+    monkeypatch.setitem(REGISTRY, "mpc_adaptive", dataclasses.replace(pid, name="mpc_adaptive", family="mpc"))
+    rows = []
+    for sc, k in (("heldout_random", 1.0), ("load_random", 2.0)):
+        rows += [
+            _row("mpc_oracle", sc, 0.02 * k, 0.0, "mpc"),
+            _row("mpc_adaptive", sc, 0.04 * k, 0.0, "mpc"),
+            _row("tuned_pid", sc, 2.0 * k, 1.0, "pid"),
+            _row("paper_pid", sc, 9.0 * k, 1.0, "pid"),
+            _row("ppo", sc, 1.0 * k, 1.0, "rl"),
+        ]
+    R._add_ratios(rows)
+    by = {(r["controller"], r["scenario"]): r for r in rows}
+    assert by[("tuned_pid", "heldout_random")]["ceiling_ratio"] == pytest.approx(100.0, rel=1e-12)
+    assert by[("tuned_pid", "load_random")]["ratio_to_mpc_adaptive"] == pytest.approx(50.0, rel=1e-12)
+    assert by[("mpc_oracle", "load_random")]["ceiling_ratio"] == pytest.approx(1.0, rel=1e-12)
+    lines = V.effort_and_ceiling_lines(rows)
+    best_pid = next(line for line in lines if line.startswith("- **Best pid**"))
+    assert "`tuned_pid`" in best_pid and "100 x the ceiling" in best_pid and "50 x mpc_adaptive" in best_pid
+    assert any(line.startswith("- **Best rl** (`ppo`") and "50 x the ceiling" in line for line in lines)
+
+
+def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    slow = dataclasses.replace(REGISTRY["tuned_pid"], name="slow_pid", family="mpc", cached=True)
+    sc = build_scenarios(2, 0)["heldout_random"]
+    first, s0 = R._rows(slow, 0, sc, None, tmp_path)
+    assert len(list(tmp_path.glob("*.pkl"))) == 1
+
+    def no_rollout(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the cached row was recomputed")
+
+    with monkeypatch.context() as m:
+        m.setattr(R, "run_scenario", no_rollout)
+        again, s1 = R._rows(slow, 0, sc, None, tmp_path)  # a hit: no rollout
+    assert json.dumps(again) == json.dumps(first) and np.array_equal(s0["motor_speed"], s1["motor_speed"])
+    # any change of plant, reference, seed, env setting or controller is a different key
+    key = R.cache_key(slow, 0, sc)
+    changed_plant = dataclasses.replace(sc, episodes=[{**sc.episodes[0], "pump_speed": 201.0}, sc.episodes[1]])
+    changed_env = dataclasses.replace(sc, env_kwargs={**sc.env_kwargs, "max_current": 2.5})
+    other = dataclasses.replace(slow, name="other")
+    for k in (
+        R.cache_key(slow, 1, sc),
+        R.cache_key(slow, 0, changed_plant),
+        R.cache_key(slow, 0, changed_env),
+        R.cache_key(other, 0, sc),
+        R.cache_key(slow, 0, sc, reference_override=10.0),
+    ):
+        assert k != key
+    assert R.cache_key(slow, 0, sc) == key  # and stable
+    # a callable profile is hashed by its values at the control instants
+    lp = build_scenarios(1, 0)["load_pulses"]
+    lp2 = dataclasses.replace(
+        lp, episodes=[{**lp.episodes[0], "load_torque": lambda t: 5.0 if 2.0 <= t < 3.0 else 0.0}]
+    )
+    assert R.cache_key(slow, 0, lp) != R.cache_key(slow, 0, lp2)
+    # not cached without a cache folder (--no-cache): recomputed
+    with monkeypatch.context() as m:
+        m.setattr(R, "run_scenario", no_rollout)
+        with pytest.raises(AssertionError, match="recomputed"):
+            R._rows(slow, 0, sc, None, None)
+
+
+def test_traces_figure_has_a_voltage_panel_per_controller(tmp_path: Path) -> None:
+    t = np.linspace(0.0, 1.0, 11)
+    s = {"time": t, "motor_speed": t, "reference": np.ones_like(t), "voltage": 24.0 * np.sign(np.sin(9 * t))}
+    traces = {"nominal": {"a": s, "b": s, "c": s}, "reversal": {"a": s, "c": s}}
+    drawn = W.plot_traces(traces, {"a": "pid", "b": "rl", "c": "mpc"}, tmp_path / "t.png")
+    assert drawn[(0, 0)] == ["a", "b", "c"]  # speeds together
+    assert drawn[(1, 0)] == ["a"] and drawn[(2, 0)] == ["b"] and drawn[(3, 0)] == ["c"]  # one voltage each
+    assert drawn[(3, 1)] == ["c"] and (2, 1) not in drawn
+    assert (tmp_path / "t.png").stat().st_size > 0
+
+
+def test_title_names_what_is_in_the_report() -> None:
+    t = W.title_for({"open_loop": ["open_loop"], "pid": ["tuned_pid"], "mpc": [], "rl": ["ppo", "sac"]})
+    assert t == "HydroSpeed-v0 benchmark: PID (tuned_pid) against RL (ppo, sac)"
+    assert "SAC" not in W.title_for({"pid": ["tuned_pid"], "rl": ["ppo"]}).upper().replace("(PPO)", "")
+    assert W.title_for({"pid": ["tuned_pid"], "mpc": ["mpc_oracle"], "rl": ["ppo"]}).endswith(
+        "PID (tuned_pid), MPC (mpc_oracle) against RL (ppo)"
+    )
+
+
+def test_effort_metrics_on_every_row() -> None:
+    sc = Scenario(
+        "tiny", "a 0.2 s step", {"domain_randomization": False, "episode_seconds": 0.2}, [{"reference": 30.0}]
+    )
+    sc.seeds = [1]
+    ms, _ = R._rows(REGISTRY["tuned_pid"], 0, sc, None, None)
+    for k in EFFORT:
+        assert np.isfinite(ms[0][k]), k
 
 
 @pytest.mark.slow
 def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
-    ppo, sac = B.default_agents("ppo"), B.default_agents("sac")
-    assert len(ppo) >= 3 and len(sac) >= 3, "agents/pretrained must hold >= 3 seeds of each"
-    assert B.main(["--n-plants", "3", "--grid", "small", "--out", str(tmp_path)]) == 0
+    assert main(["--n-plants", "3", "--n-load-plants", "2", "--grid", "small", "--out", str(tmp_path)]) == 0
     for name in ("benchmark.md", "benchmark.json", "traces.png", "robustness.png", "learning_curves.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     rep = json.loads((tmp_path / "benchmark.json").read_text())
     rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
-    for ctrl in ("paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac"):
+    for ctrl in ("paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac", "ppo_residual"):
         for sc in SCENARIOS:
             r = rows[(ctrl, sc)]
-            assert set(REQUIRED_METRICS) <= set(r["metrics"]), (ctrl, sc)
+            assert set(REQUIRED_METRICS) <= set(r["metrics"]) and set(EFFORT) <= set(r["metrics"]), (ctrl, sc)
             assert np.isfinite(r["metrics"]["itae"]) and r["metrics"]["itae"] >= 0.0
-    assert rows[("ppo", "heldout_random")]["n"] == 3 * len(ppo)  # seeds x plants
-    assert rows[("ppo", "nominal")]["n_seeds"] == len(ppo)
+            assert r["family"] == ("rl" if ctrl in ("ppo", "sac", "ppo_residual") else "pid")
+        assert {"max_dip", "recovery_time_s", "recovered", "limit_cycle"} <= set(rows[(ctrl, "load_random")]["metrics"])
+    assert rows[("open_loop", "nominal")]["family"] == "open_loop"
+    assert rows[("ppo", "heldout_random")]["n"] == 3 * 3  # seeds x plants
+    assert rows[("ppo", "nominal")]["n_seeds"] == 3
     assert rows[("tuned_pid", "heldout_random")]["n"] == 3
     assert ("open_loop", "nominal") in rows and ("open_loop", "reversal") not in rows
-    assert set(rep["robustness"]["itae"]) == {"paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac", "ppo_residual"}
+    assert set(rep["robustness"]["itae"]) == {
+        "paper_pid",
+        "tuned_pid",
+        "tuned_pid_robust",
+        "ppo",
+        "sac",
+        "ppo_residual",
+    }
     assert np.array(rep["robustness"]["itae"]["ppo"]).shape == (3, 3)
+    assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
+    assert md.startswith(
+        "# HydroSpeed-v0 benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust) against RL (ppo, sac, ppo_residual)"
+    )
     assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md
-    assert "PPO vs tuned_pid_robust**" in md and "SAC vs tuned_pid_robust**" in md
+    assert "PPO vs tuned_pid_robust**" in md and "SAC vs tuned_pid_robust**" in md and "**Chattering**" in md
+
+
+@pytest.mark.slow
+def test_report_for_one_agent_holds_that_agent_and_the_baselines_only(tmp_path: Path) -> None:
+    run = tmp_path / "my_run"
+    shutil.copytree(PRETRAINED / "ppo_residual_seed1", run)
+    rep = R.report_for_agent(run, tmp_path / "out", n_plants=2, grid="small", n_load_plants=1)
+    ctrls = {r["controller"] for r in rep["results"]}
+    assert ctrls == set(REGISTRY) | {"ppo_residual"}  # labelled from run.json; no shipped agent
+    assert rep["agents"] == {"ppo_residual": [str(run / "model.zip")]}
+    md = (tmp_path / "out" / "benchmark.md").read_text()
+    assert md.splitlines()[0] == f"# HydroSpeed-v0: the trained ppo_residual agent ({run}) against the baselines"
+    assert "`sac`" not in md and "`ppo`" not in md and "SAC vs" not in md and "PPO vs" not in md
+
+
+@pytest.mark.slow
+def test_partial_report_says_which_seeds(tmp_path: Path) -> None:
+    root = tmp_path / "pretrained"
+    root.mkdir()
+    shutil.copytree(PRETRAINED / "sac_seed2", root / "sac_seed2")
+    (root / "manifest.json").write_text(json.dumps({"agents": {"sac": {"seeds": [0, 2], "folder": "sac_seed{seed}"}}}))
+    argv = ["--pretrained", str(root), "--controllers", "tuned_pid", "sac", "--n-plants", "2", "--n-load-plants", "0"]
+    argv += ["--grid", "small", "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    assert main([*argv, "--allow-partial"]) == 0
+    rep = json.loads((tmp_path / "out" / "benchmark.json").read_text())
+    assert rep["agent_seeds"]["sac"] == {"seeds": [2], "manifest_seeds": [0, 2], "missing": [0]}
+    md = (tmp_path / "out" / "benchmark.md").read_text()
+    assert "`sac` on seeds [2] of the manifest's [0, 2] (missing [0])" in md
+    assert {r["controller"] for r in rep["results"]} == {"tuned_pid", "sac"}

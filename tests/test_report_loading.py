@@ -67,7 +67,9 @@ def test_rl_zoo3_run_folder_finds_its_stats(tmp_path: Path) -> None:
     run = tmp_path / "logs" / "ppo" / "HydroSpeed-v0_1"
     (run / "HydroSpeed-v0").mkdir(parents=True)
     shutil.copy(PRETRAINED / "ppo_seed0" / "model.zip", run / "HydroSpeed-v0.zip")
-    (run / "HydroSpeed-v0" / "config.yml").write_text("!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - true\n")
+    (run / "HydroSpeed-v0" / "config.yml").write_text(
+        "!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - true\n"
+    )
     with pytest.raises(ValueError, match=r"rl-zoo3 run normalised.*HydroSpeed-v0/vecnormalize\.pkl is missing"):
         load_agent(run)
     shutil.copy(PRETRAINED / "ppo_seed0" / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl")
@@ -106,7 +108,9 @@ def _fake_pretrained(tmp_path: Path, seeds_present: tuple[int, ...], listed: tup
 
 def test_a_partial_seed_set_is_refused_unless_allowed(tmp_path: Path) -> None:
     root = _fake_pretrained(tmp_path, (0,))
-    with pytest.raises(ReportError, match=r"lists seeds \[0, 1\] but .*sac_seed1/model.zip is missing.*--allow-partial"):
+    with pytest.raises(
+        ReportError, match=r"lists seeds \[0, 1\] but .*sac_seed1/model.zip is missing.*--allow-partial"
+    ):
         manifest_entries(pretrained=root)
     entries, info = manifest_entries(allow_partial=True, pretrained=root)
     assert entries[0].seeds == (0,) and info["sac"] == {"seeds": [0], "manifest_seeds": [0, 1], "missing": [1]}

@@ -27,7 +27,12 @@ def test_heldout_box_is_taskconfigs_box() -> None:
         assert v.min() - lo < 0.005 * (hi - lo) and hi - v.max() < 0.005 * (hi - lo), key
     ref = np.abs([p["reference"] for p in plants])
     lo, hi = cfg.reference_range
-    assert ref.min() >= lo and ref.max() <= hi and ref.min() - lo < 0.005 * (hi - lo) and hi - ref.max() < 0.005 * (hi - lo)
+    assert (
+        ref.min() >= lo
+        and ref.max() <= hi
+        and ref.min() - lo < 0.005 * (hi - lo)
+        and hi - ref.max() < 0.005 * (hi - lo)
+    )
 
 
 def test_a_changed_env_box_moves_every_report_plant(monkeypatch: pytest.MonkeyPatch) -> None:
