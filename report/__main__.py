@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from report.registry import PRETRAINED, REGISTRY, ReportError, agent_entry, manifest_entries, read_manifest
 from report.run import ROOT, run
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                 algo, label = AGENT_OPTIONS[name]
                 agents.append(agent_entry(paths, name=label, algo=algo))
         shipped = [n for n in (manifest or list(AGENT_OPTIONS)) if n not in given and (wanted is None or n in wanted)]
-        seeds_info = {}
+        seeds_info: dict[str, dict[str, Any]] = {}
         if shipped:
             shipped_entries, seeds_info = manifest_entries(
                 shipped, allow_partial=a.allow_partial, pretrained=pretrained

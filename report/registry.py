@@ -24,8 +24,9 @@ from baselines import paper, pid, tune
 from hydro_gym.envs import TaskConfig
 from report.scenarios import OPEN_LOOP_VOLTAGE
 
+_mpc: Any
 try:  # the model-based baselines (issue 10); the report runs without them until they land
-    from baselines import mpc as _mpc
+    from baselines import mpc as _mpc  # type: ignore[attr-defined,no-redef]
 except ImportError:
     _mpc = None
 
@@ -259,7 +260,8 @@ def manifest_entries(
     for name in names if names is not None else list(manifest):
         listed = [int(s) for s in manifest[name]["seeds"]]
         folder = manifest[name]["folder"]
-        present, missing = [], []
+        present: list[tuple[int, Path]] = []
+        missing: list[tuple[int, Path]] = []
         for s in listed:
             d = pretrained / folder.format(seed=s)
             (present if (d / "model.zip").is_file() else missing).append((s, d))

@@ -102,7 +102,7 @@ class Scenario:
         """The env configuration the scenario runs on."""
         return TaskConfig.from_kwargs(self.env_kwargs)
 
-    def windows(self, i: int) -> dict[str, float | None]:
+    def windows(self, i: int) -> dict[str, Any]:
         """Metric windows of episode ``i`` (keywords of :func:`hydro_gym.metrics.episode_metrics`)."""
         on, off = self.load_windows[i] if self.load_windows is not None else (self.load_on, self.load_end)
         return {"t_step": self.t_step, "t_end": self.t_end, "load_on": on, "load_end": off}

@@ -65,7 +65,8 @@ def verdict(
     goal: dict[str, Any] = {}
     scenarios = [s for s in dict.fromkeys(r["scenario"] for r in results)]
     for rl in rl_names:
-        wins, losses = [], []
+        wins: list[str] = []
+        losses: list[str] = []
         for sc in scenarios:
             a, b = by.get((rl, sc)), by.get((baseline, sc))
             if a is None or b is None:

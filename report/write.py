@@ -104,9 +104,9 @@ def plot_traces(
             drawn.setdefault((0, j), []).append(ctrl)
         for i, ctrl in enumerate(ctrls, start=1):
             ax = axes[i, j]
-            s = traces[sc].get(ctrl)
-            if s is not None:
-                ax.plot(s["time"], s["voltage"], color=COLORS.get(ctrl), lw=0.7)
+            v = traces[sc].get(ctrl)
+            if v is not None:
+                ax.plot(v["time"], v["voltage"], color=COLORS.get(ctrl), lw=0.7)
                 drawn.setdefault((i, j), []).append(ctrl)
             ax.set_ylim(-26.0, 26.0)
             ax.set_yticks([-24, 0, 24])
