@@ -29,7 +29,7 @@ from typing import Any, Protocol, overload, runtime_checkable
 import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
-from gymnasium.vector import VectorEnv
+from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv
 
 from hydro_gym.metrics import episode_metrics
 
@@ -50,6 +50,7 @@ SERIES_STATE_KEYS = ("current", "swash_speed", "swash_angle", "pressure", "motor
 #: Inputs held over ``[time[k], time[k+1]]`` (the ``info`` of the step that applied them).
 SERIES_INPUT_KEYS = ("voltage", "load_torque")
 _INFO_KEYS = ("time", *SERIES_STATE_KEYS, *SERIES_INPUT_KEYS)
+_RESET_INFO_KEYS = (*_INFO_KEYS, "pump_speed", "bulk_modulus")
 
 
 @runtime_checkable
@@ -96,7 +97,7 @@ class _SingleAsBatch:
 
     def reset(self, seed: int | None, options: Mapping[str, Any] | None) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=dict(options) if options is not None else None)
-        return obs, {k: np.array([float(info[k])]) for k in (*_INFO_KEYS, "pump_speed", "bulk_modulus") if k in info}
+        return obs, {k: np.array([float(info[k])]) for k in _RESET_INFO_KEYS if k in info}
 
     def step(self, action: Any) -> tuple[Any, FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.bool_], dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -109,22 +110,38 @@ def _reset_vector(
 ) -> tuple[Any, dict[str, Any]]:
     """Reset sub-env ``i`` with ``seeds[i]`` and ``options[i]``.
 
-    ``HydroSpeedVectorEnv.reset`` applies one options dict to every row it resets, so rows with
-    their own options are reset one by one through ``options["reset_mask"]`` after a first reset
-    of all rows (row 0's seed and options). A seeded reset of one row draws exactly what a single
-    env seeded alike draws, so row ``i`` sees the episode ``HydroSpeedEnv.reset(seed=seeds[i],
-    options=options[i])`` would.
+    A vector env applies one options dict to every row it resets, so rows with their own options
+    are reset one by one through ``options["reset_mask"]`` after a first reset of all rows (row
+    0's seed and options), and the info of each row is taken from the reset that set it. A seeded
+    reset of one row draws exactly what a single env seeded alike draws, so row ``i`` sees the
+    episode ``HydroSpeedEnv.reset(seed=seeds[i], options=options[i])`` would.
+    ``HydroSpeedVectorEnv`` takes one integer seed per reset; Gymnasium's sync and async vector
+    envs take a list (an integer ``s`` would seed row ``j`` with ``s + j``).
     """
     n = env.num_envs
+    seed_lists = isinstance(env.unwrapped, (SyncVectorEnv, AsyncVectorEnv))
     same = not per_row and all(o is options[0] for o in options)
-    obs, info = env.reset(seed=seeds[0], options=dict(options[0]) if options[0] is not None else None)
+
+    def seed_for(i: int | None) -> Any:
+        if i is None:  # the first reset, of every row
+            return list(seeds) if seed_lists and per_row else seeds[0]
+        if not per_row:  # one seed for the env: later rows continue its random stream
+            return None
+        return [seeds[i] if j == i else None for j in range(n)] if seed_lists else seeds[i]
+
+    obs, info = env.reset(seed=seed_for(None), options=dict(options[0]) if options[0] is not None else None)
     if same or n == 1:
         return obs, info
+    acc = {k: np.array(v, dtype=np.float64, copy=True) for k, v in info.items() if k in _RESET_INFO_KEYS}
     for i in range(1, n):
+        if seed_lists and per_row and options[i] is options[0]:
+            continue  # already reset with its own seed and these options
         mask = np.zeros(n, dtype=np.bool_)
         mask[i] = True
-        obs, info = env.reset(seed=seeds[i], options={**(options[i] or {}), "reset_mask": mask})
-    return obs, info
+        obs, info = env.reset(seed=seed_for(i), options={**(options[i] or {}), "reset_mask": mask})
+        for k in acc:
+            acc[k][i] = float(np.asarray(info[k])[i])
+    return obs, acc
 
 
 @overload

@@ -178,7 +178,12 @@ def _scenario_definition(scenario: Scenario, reference_override: Any) -> dict[st
 
 
 def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: Any = None) -> str:
-    """Content hash of a row: plant code, controller source and seed, the scenario definition, the scoring."""
+    """Content hash of a row: plant code, controller source and seed, the scenario definition, the scoring.
+
+    The controller's source is every module of the package its factory lives in; the plant code
+    is every module of ``hydro_gym``; the scenario is what the env will see
+    (:func:`_scenario_definition`); the scoring is this module and ``hydro_gym.metrics``.
+    """
     src = inspect.getsourcefile(entry.make)
     definition = {
         "version": _CACHE_VERSION,
@@ -186,7 +191,8 @@ def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: A
         "controller": {
             "name": entry.name,
             "seed": seed,
-            "source": _file_digest([Path(src)]) if src else entry.make.__qualname__,
+            # the factory's module and its package (baselines/ for the MPC: helpers it imports)
+            "source": _file_digest(sorted(Path(src).parent.glob("*.py"))) if src else entry.make.__qualname__,
         },
         "scoring": _file_digest([Path(__file__), Path(metrics.__file__)]),
         "scenario": _scenario_definition(scenario, reference_override),

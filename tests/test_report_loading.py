@@ -146,3 +146,12 @@ def test_registry_entries_are_well_formed() -> None:
     for name, e in REGISTRY.items():
         assert e.name == name and e.family in ("open_loop", "pid", "mpc", "rl")
     assert {n for n, e in REGISTRY.items() if e.family == "pid"} >= {"paper_pid", "tuned_pid", "tuned_pid_robust"}
+
+
+def test_evaluate_prints_a_row_per_controller(capsys: pytest.CaptureFixture[str]) -> None:
+    from report.evaluate import main as evaluate
+
+    assert evaluate(["tuned_pid", str(PRETRAINED / "sac_seed0"), "--episodes", "2", "--plants", "2"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
+    assert len(rows) == 3 and rows[1].startswith("| tuned_pid | -") and "sac_seed0" in rows[2]
+    assert evaluate(["no_such_controller"]) == 2

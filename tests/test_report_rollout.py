@@ -111,3 +111,28 @@ def test_single_env_is_a_batch_of_one_and_max_steps_stops_it() -> None:
 def test_wrong_number_of_options_is_refused() -> None:
     with pytest.raises(ValueError, match="one options dict per sub-env"):
         rollout(HydroSpeedVectorEnv(num_envs=2), Recorder(), options=[{}, {}, {}])
+
+
+@pytest.mark.parametrize("mode", ["vector_entry_point", "sync"])
+def test_make_vec_envs_give_the_same_episodes(mode: str) -> None:
+    """gymnasium.make_vec in the entry-point and sync modes: per-env options and seeds land on their rows."""
+    opts = [{"reference": 30.0}, {"reference": -50.0, "pump_speed": 170.0}, {"reference": -50.0}]
+    ref = rollout(HydroSpeedVectorEnv(num_envs=3), Recorder(), seed=[3, 4, 5], options=opts, max_steps=40)
+    env = gym.make_vec("HydroSpeed-v0", num_envs=3, vectorization_mode=mode)
+    out = rollout(env, Recorder(), seed=[3, 4, 5], options=opts, max_steps=40)
+    env.close()
+    for a, b in zip(ref, out, strict=True):
+        for key in KEYS:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_one_seed_with_per_row_options_draws_different_rows() -> None:
+    """One seed for the env: later rows continue its random stream (not three copies of one draw)."""
+    ctrl = Recorder()
+    opts = [{"reference": 40.0}, {"reference": 40.0}, {}]
+    rollout(HydroSpeedVectorEnv(num_envs=3), ctrl, seed=9, options=opts, max_steps=3)
+    pumps = ctrl.plants[0][0]
+    assert len(set(pumps.tolist())) == 3
+    again = Recorder()
+    rollout(HydroSpeedVectorEnv(num_envs=3), again, seed=9, options=opts, max_steps=3)
+    np.testing.assert_array_equal(again.plants[0][0], pumps)  # and reproducible
