@@ -97,17 +97,14 @@ def plot_traces(
         sharex="col",
         gridspec_kw={"height_ratios": [3.0] + [1.0] * len(ctrls)},
     )
-    drawn: dict[tuple[int, int], list[str]] = {}
     for j, sc in enumerate(names):
         for ctrl, s in traces[sc].items():
             axes[0, j].plot(s["time"], s["motor_speed"], color=COLORS.get(ctrl), label=ctrl, lw=1.2)
-            drawn.setdefault((0, j), []).append(ctrl)
         for i, ctrl in enumerate(ctrls, start=1):
             ax = axes[i, j]
             v = traces[sc].get(ctrl)
             if v is not None:
-                ax.plot(v["time"], v["voltage"], color=COLORS.get(ctrl), lw=0.7)
-                drawn.setdefault((i, j), []).append(ctrl)
+                ax.plot(v["time"], v["voltage"], color=COLORS.get(ctrl), label=ctrl, lw=0.7)
             ax.set_ylim(-26.0, 26.0)
             ax.set_yticks([-24, 0, 24])
             ax.tick_params(labelsize=6)
@@ -125,8 +122,14 @@ def plot_traces(
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=72)
+    # what each panel shows, read back from the figure
+    drawn = {
+        (r, c): [ln.get_label() for ln in axes[r, c].get_lines() if ln.get_label() in ctrls]
+        for r in range(axes.shape[0])
+        for c in range(axes.shape[1])
+    }
     plt.close(fig)
-    return drawn
+    return {k: v for k, v in drawn.items() if v}
 
 
 def plot_robustness(grid: dict[str, Any], path: Path) -> None:
