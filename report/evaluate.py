@@ -17,6 +17,7 @@ import sys
 from typing import Any
 
 import numpy as np
+import torch
 
 from hydro_gym.controllers import rollout
 from hydro_gym.envs import HydroSpeedVectorEnv
@@ -42,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20, help="training-distribution episodes (default 20)")
     parser.add_argument("--plants", type=int, default=40, help="held-out plants (default 40)")
     a = parser.parse_args(argv)
+    torch.set_num_threads(1)  # small batches: one thread is fastest (see report.run.run)
     scenarios = build_scenarios(a.plants, 0)
     head = "| controller | return | " + " | ".join(f"{s} ITAE / OS %" for s in SCENARIOS) + " |"
     print(head)

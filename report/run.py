@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 import hydro_gym
 from hydro_gym import metrics
@@ -281,7 +282,22 @@ def _add_ratios(results: list[dict[str, Any]]) -> None:
             r[key] = float(a / b) if np.isfinite(a) and np.isfinite(b) and b > 0 else None
 
 
-def run(
+def run(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """Run ``entries`` through the scenarios and write the report; see :func:`_run` for the arguments.
+
+    Torch runs single-threaded meanwhile (restored after): the policies see at most a few hundred
+    observations per call, where one thread is fastest, and torch's default (one per core) spins
+    against every other process on a shared machine (9x slower measured on a loaded 2-core box).
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _run(*args, **kwargs)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(
     entries: list[Entry],
     out: Path,
     n_plants: int = 100,

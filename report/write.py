@@ -288,8 +288,9 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         if name == "load_random":
             L += [
                 "",
-                "Pulse: mean / worst speed dip [rad/s], mean / worst recovery to the 2 % band [s], fraction "
-                "recovered, fraction limit-cycling (peak-to-peak over the last 0.5 s > 5 % of the reference):",
+                "Pulse: mean / worst speed dip [rad/s], mean / worst recovery to the 2 % band [s] (of the "
+                "episodes that recover), fraction recovered, fraction limit-cycling (peak-to-peak over the last "
+                "0.5 s > 5 % of the reference):",
                 "",
                 "| controller | dip mean | dip worst | recovery mean | recovery worst | recovered | limit cycle |",
                 "|---|---|---|---|---|---|---|",
