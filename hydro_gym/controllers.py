@@ -266,7 +266,9 @@ def rollout(
         for j, key in enumerate(SERIES_STATE_KEYS, start=1):
             s[key] = info_k[: m + 1, j, b].copy()
         for j, key in enumerate(SERIES_INPUT_KEYS, start=1 + len(SERIES_STATE_KEYS)):
-            held = info_k[1 : m + 1, j, b]
+            # info after a step holds the voltage that step applied, but the load from its time on
+            # (the env advances its profiles after integrating), so the two come from different rows
+            held = info_k[1 : m + 1, j, b] if key == "voltage" else info_k[:m, j, b]
             s[key] = np.concatenate([held, held[-1:]]) if m else info_k[:1, j, b].copy()
         s["action"] = np.concatenate([act[:m, b], act[m - 1 : m, b]]) if m else np.zeros(1)
         s["reward"] = np.concatenate([rew[:m, b], [0.0]])

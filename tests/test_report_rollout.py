@@ -136,3 +136,12 @@ def test_one_seed_with_per_row_options_draws_different_rows() -> None:
     again = Recorder()
     rollout(HydroSpeedVectorEnv(num_envs=3), again, seed=9, options=opts, max_steps=3)
     np.testing.assert_array_equal(again.plants[0][0], pumps)  # and reproducible
+
+
+def test_inputs_are_those_held_over_each_interval() -> None:
+    """voltage[k] and load_torque[k] both act over [time[k], time[k+1]]: a load from 0.1 s shows at 0.1 s."""
+    env = HydroSpeedVectorEnv(num_envs=1, episode_seconds=0.2)
+    s = rollout(env, Recorder(), seed=0, options={"load_torque": lambda t: 2.0 if t >= 0.1 - 1e-9 else 0.0})[0]
+    k = int(np.argmax(s["load_torque"] > 0.0))
+    assert s["time"][k] == pytest.approx(0.1, abs=1e-9) and s["load_torque"][k - 1] == 0.0
+    np.testing.assert_allclose(s["voltage"][:-1], 24.0 * s["action"][:-1], rtol=0, atol=1e-5)

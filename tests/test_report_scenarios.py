@@ -80,11 +80,9 @@ def test_load_random_metrics_through_the_env() -> None:
         on = (sc.load_windows or [])[i][0]
         applied = s["load_torque"][:-1] != 0.0
         t_applied = s["time"][:-1][applied]
-        # the env holds the pulse over the 100 control steps from the first at or after ``on``; the
-        # series' load_torque[k] is the info after step k+1, which already holds the next step's load,
-        # so it shows the pulse one sample early (the series layout, see the report to the lead)
+        # the env holds the pulse over the 100 control steps starting in [on, on + 0.5)
         assert int(applied.sum()) == 100
-        assert t_applied.min() == pytest.approx(math.ceil(on / 0.005 - 1e-9) * 0.005 - 0.005, abs=1e-9)
+        assert t_applied.min() == pytest.approx(math.ceil(on / 0.005 - 1e-9) * 0.005, abs=1e-9)
         m = score(s, sc, i)
         assert m["max_dip"] > 0.0 and m["recovered"] in (0.0, 1.0) and m["limit_cycle"] in (0.0, 1.0)
         assert m["recovered"] == (0.0 if math.isnan(m["recovery_time_s"]) else 1.0)
