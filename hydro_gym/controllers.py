@@ -205,8 +205,8 @@ def rollout(
         :data:`SERIES_INPUT_KEYS` and ``action`` (clipped to [-1, 1]) applied over
         ``[time[k], time[k+1]]`` (the last entry repeats the one before); ``reward[k]`` earned
         by the step from ``time[k]`` (last entry 0); ``terminated`` (1.0 if the episode ended on
-        a fault); and ``controller_ms_per_step``, the wall time of ``predict`` per step and per
-        plant [ms] (a batched controller shares one call among the ``N`` plants).
+        a fault); and ``controller_ms[k]``, the wall time of the ``predict`` call of step ``k``
+        per plant [ms] (a batched controller shares one call among the ``N`` plants).
     """
     single = not isinstance(env, VectorEnv)
     venv: Any = env if isinstance(env, VectorEnv) else _SingleAsBatch(env)
@@ -236,11 +236,11 @@ def rollout(
     terminated_at = np.zeros(n, dtype=np.bool_)
     state: Any = None
     episode_start = np.ones((n,), dtype=np.bool_)
-    t_ctrl = 0.0
+    t_ctrl: list[float] = []
     while alive.any():
         t0 = time.perf_counter()
         action, state = controller.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
-        t_ctrl += time.perf_counter() - t0
+        t_ctrl.append(1e3 * (time.perf_counter() - t0) / n)
         episode_start = np.zeros((n,), dtype=np.bool_)
         a = np.asarray(action, dtype=np.float64).reshape(n)
         obs, reward, terminated, truncated, info = venv.step(action)
@@ -254,8 +254,7 @@ def rollout(
             ended |= length >= max_steps
         alive &= ~ended
 
-    steps = len(actions)
-    ms = 1e3 * t_ctrl / max(steps, 1) / n
+    ms = np.array(t_ctrl)
     info_k = np.stack(rows)  # (steps + 1, keys, n)
     act = np.stack(actions) if actions else np.zeros((0, n))
     rew = np.stack(rewards) if rewards else np.zeros((0, n))
@@ -273,7 +272,7 @@ def rollout(
         s["action"] = np.concatenate([act[:m, b], act[m - 1 : m, b]]) if m else np.zeros(1)
         s["reward"] = np.concatenate([rew[:m, b], [0.0]])
         s["terminated"] = np.array([float(terminated_at[b])])
-        s["controller_ms_per_step"] = np.array([ms])
+        s["controller_ms"] = np.concatenate([ms[:m], ms[m - 1 : m]]) if m else np.zeros(1)
         out.append(s)
     return out[0] if single else out
 

@@ -108,8 +108,11 @@ def score(s: Series, scenario: Scenario, i: int = 0) -> dict[str, float]:
                 s["time"], s["motor_speed"], s["reference"], window=LIMIT_CYCLE_WINDOW_S, threshold=LIMIT_CYCLE_FRACTION
             )
         )
-    if "controller_ms_per_step" in s:
-        out["controller_ms_per_step"] = float(s["controller_ms_per_step"][0])
+    if "controller_ms" in s:
+        # the median over steps: one slow first call (lazy initialisation) does not count
+        out["controller_ms_per_step"] = float(
+            np.median(s["controller_ms"][:-1] if s["controller_ms"].size > 1 else s["controller_ms"])
+        )
     return out
 
 

@@ -83,7 +83,7 @@ def test_the_loop_calls_reset_predict_and_set_plants_as_the_protocol_says() -> N
     for s in out:
         # the action recorded is the one applied: voltage = 24 V x action over the same interval
         np.testing.assert_allclose(s["voltage"], 24.0 * s["action"], rtol=0, atol=1e-5)
-        assert s["controller_ms_per_step"].shape == (1,) and s["controller_ms_per_step"][0] >= 0.0
+        assert s["controller_ms"].shape == s["time"].shape and np.all(s["controller_ms"] >= 0.0)
 
 
 def test_a_reset_without_mask_is_accepted_and_a_missing_reset_too() -> None:
