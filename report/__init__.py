@@ -9,5 +9,6 @@ and ``evaluate`` (a quick evidence table).
 """
 
 from report.registry import REGISTRY, load_controller
+from report.run import report_for_agent
 
-__all__ = ["REGISTRY", "load_controller"]
+__all__ = ["REGISTRY", "load_controller", "report_for_agent"]
