@@ -196,7 +196,7 @@ def test_vector_bad_actions_raise(bad, match):
         ({"num_envs": 0}, "num_envs"),
         ({"num_envs": 2.5}, "num_envs"),
         ({"max_episode_steps": 0}, "max_episode_steps"),
-        ({"render_mode": "rgb_array"}, "render"),
+        ({"render_mode": "ansi"}, "render_mode"),
         ({"dt": -0.005}, "dt"),
         ({"no_such_keyword": 1}, "no_such_keyword"),
     ],

@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from hydro_gym.envs.render import EpisodeHistory, HumanWindow, to_rgb_array
+from hydro_gym.envs.render import EpisodeRenderer
 from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE
 from hydro_gym.envs.tasks import TaskBatch, TaskConfig
 from hydro_gym.params import PlantParams
@@ -154,7 +154,10 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         w_action: weight of the control-effort term ``a^2``.
         w_action_change: weight of the action-change term ``(a - a')^2``.
         render_mode: ``None``, ``"rgb_array"`` (a 640x480 image of the episode so far: speed
-            against reference, swashplate angle, pressure, voltage) or ``"human"`` (a window).
+            against reference, swashplate angle, pressure, voltage; a few ms per frame) or
+            ``"human"`` (the same picture in a window, paced to real time).
+            ``metadata["render_fps"]`` is ``1 / dt``: one frame per step, so a ``RecordVideo``
+            file plays in real time.
 
     Every bad value raises ``ValueError`` naming the keyword.
 
@@ -163,7 +166,10 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     * v0: initial release (hydro_gym 0.1.0).
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    # render_fps is one frame per control period, 1 / dt (200 at the default 5 ms), set per instance
+    # below: Gymnasium's RecordVideo captures a frame after every step and writes them at
+    # metadata["render_fps"], so the video plays in real time for any dt
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 200.0}
 
     def __init__(
         self,
@@ -216,9 +222,13 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_SIZE,), dtype=np.float32)
         self.reward_range = (-self.config.reward_bound, 0.0)
         self._task = TaskBatch(self.config, 1)
-        self._history = EpisodeHistory() if render_mode is not None else None
-        self._window = HumanWindow() if render_mode == "human" else None
-        self._human_every = max(1, round(1.0 / (self.metadata["render_fps"] * self.config.dt)))
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.dt}
+        self._renderer = (
+            None
+            if render_mode is None
+            else EpisodeRenderer(render_mode, self.config.episode_seconds, self.config.max_voltage)
+        )
+        self._history = None if self._renderer is None else self._renderer.history
         self._needs_reset = True
 
     @property
@@ -239,11 +249,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         self._task.reset(self.np_random, options)
         self._needs_reset = False
         info = self._task.info_row(0)
-        if self._history is not None:
-            self._history.clear()
-            self._history.append(info)
-            if self._window is not None:
-                self.render()
+        if self._renderer is not None:
+            self._renderer.reset(info)
         return self._task.obs[0].copy(), info
 
     def step(self, action: npt.ArrayLike) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -253,26 +260,23 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         task = self._task
         r, terminated, truncated = task.step_single(action)
         info = task.info_row(0)
-        if self._history is not None:
-            self._history.append(info)
-            if self._window is not None and (terminated or truncated or int(task.steps[0]) % self._human_every == 0):
-                self.render()
+        if self._renderer is not None:
+            self._renderer.step(info, terminated or truncated)
         return task.obs[0].copy(), r, terminated, truncated, info
 
     def render(self) -> npt.NDArray[np.uint8] | None:
-        """Plot the episode so far (``rgb_array``: return the image; ``human``: show it)."""
-        if self.render_mode is None:
+        """Plot the episode so far (``rgb_array``: return the 480x640 RGB image; ``human``: update the window).
+
+        ``human`` also updates the window during ``step`` (paced to real time, at most 30 redraws
+        per second); see :mod:`hydro_gym.envs.render`.
+        """
+        if self._renderer is None:
             gym.logger.warn('render() without a render_mode; make the env with render_mode="rgb_array" or "human"')
             return None
-        assert self._history is not None
-        if self.render_mode == "rgb_array":
-            return to_rgb_array(self._history, self.config.episode_seconds, self.config.max_voltage)
-        assert self._window is not None
-        self._window.show(self._history, self.config.episode_seconds, self.config.max_voltage)
-        return None
+        return self._renderer.render()
 
     def close(self) -> None:
         """Close the render window, if any."""
-        if self._window is not None:
-            self._window.close()
+        if self._renderer is not None:
+            self._renderer.close()
         super().close()

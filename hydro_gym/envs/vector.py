@@ -6,10 +6,12 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import gymnasium as gym
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hydro_gym.envs.render import EpisodeRenderer
 from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE
 from hydro_gym.envs.tasks import INFO_KEYS, TaskBatch, TaskConfig
 
@@ -41,12 +43,15 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
     Args:
         num_envs: number of sub-envs.
         max_episode_steps: optional cap on the episode length in steps.
-        render_mode: only ``None`` (render a single env instead).
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"``: renders sub-env 0 only, the picture of
+            the single env (:meth:`render` returns one frame, not one per sub-env);
+            ``metadata["render_fps"]`` is ``1 / dt``.
         **kwargs: the keywords of :class:`~hydro_gym.envs.hydro_speed.HydroSpeedEnv`; unknown
             keywords raise ``ValueError``.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    # render_fps: one frame per control period, set per instance to 1 / dt (see HydroSpeedEnv)
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 200.0, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
         self, num_envs: int = 1, max_episode_steps: int | None = None, render_mode: str | None = None, **kwargs: Any
@@ -59,11 +64,17 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
             or max_episode_steps < 1
         ):
             raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-        if render_mode is not None:
-            raise ValueError(f"HydroSpeedVectorEnv does not render (render_mode must be None, got {render_mode!r})")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.config = TaskConfig.from_kwargs(kwargs)
         self.num_envs = int(num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.dt}
+        self._renderer = (
+            None
+            if render_mode is None
+            else EpisodeRenderer(render_mode, self.config.episode_seconds, self.config.max_voltage)
+        )
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (OBS_SIZE,), dtype=np.float32)
@@ -97,6 +108,8 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
         self._task.reset(self.np_random, opts, idx)
         self._autoreset[idx] = False
         self._needs_reset = False
+        if self._renderer is not None and idx.shape[0] and idx[0] == 0:
+            self._renderer.reset(self._task.info_row(0))
         return self._task.obs.copy(), self._info()
 
     def step(
@@ -110,13 +123,20 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
         task = self._task
         a = task.check_actions(actions)
         rewards, terminated, truncated = task.step(a)
+        restarted = False
         if self._autoreset.any():
             idx = np.flatnonzero(self._autoreset)
             task.reset(self.np_random, None, idx)
             rewards[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
+            restarted = bool(self._autoreset[0])
         self._autoreset = terminated | truncated
+        if self._renderer is not None:
+            if restarted:
+                self._renderer.reset(task.info_row(0))
+            else:
+                self._renderer.step(task.info_row(0), bool(self._autoreset[0]))
         return task.obs.copy(), rewards, terminated, truncated, self._info()
 
     def _info(self) -> dict[str, Any]:
@@ -124,3 +144,19 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
         for k in INFO_KEYS:
             info["_" + k] = self._all
         return info
+
+    def render(self) -> npt.NDArray[np.uint8] | None:
+        """Plot sub-env 0's episode so far (``rgb_array``: return its 480x640 RGB image; ``human``: update the window).
+
+        One frame, not Gymnasium's tuple of one frame per sub-env: a batch of thousands of plants
+        is watched through one of them.
+        """
+        if self._renderer is None:
+            gym.logger.warn('render() without a render_mode; make the env with render_mode="rgb_array" or "human"')
+            return None
+        return self._renderer.render()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the render window, if any (called by ``close``)."""
+        if self._renderer is not None:
+            self._renderer.close()
