@@ -33,7 +33,7 @@ Importing this module imports stable-baselines3; ``import hydro_gym`` does not.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -44,6 +44,32 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from hydro_gym.envs.vector import HydroSpeedVectorEnv
 
 __all__ = ["HydroSpeedVecEnv"]
+
+
+class _RowStreams:
+    """Stands in for the native env's ``np_random`` during one masked reset of ``m`` rows.
+
+    The native env draws every row of a reset from one generator, as row ``j`` of one
+    ``np_random.random((m, d))`` matrix (``tasks.draw_episodes``: "every episode consumes exactly
+    ``_N_DRAWS`` numbers ... episode k of a batch sees the same numbers as a batch of one seeded
+    alike"). Here row ``j`` of that matrix comes from row ``j``'s own generator, which is what a
+    single env seeded alike draws. Any other use of the generator fails loudly (no other method;
+    a shape that is not ``(m, d)`` raises), so a change of the native draws cannot silently break
+    the equivalence with ``DummyVecEnv`` (which ``tests/test_sb3.py`` checks). One native reset
+    for all finished rows costs about what one row costs; a reset per row was 0.5 ms each.
+    """
+
+    def __init__(self, rngs: Sequence[np.random.Generator]) -> None:
+        self._rngs = rngs
+
+    def random(self, size: tuple[int, int]) -> npt.NDArray[np.float64]:
+        """Row ``j`` drawn from generator ``j``: ``rngs[j].random(d)``."""
+        m, d = size
+        if m != len(self._rngs):
+            raise RuntimeError(
+                f"the native env drew {m} rows for a reset of {len(self._rngs)}; hydro_gym.sb3 needs one row each"
+            )
+        return np.stack([rng.random(d) for rng in self._rngs])
 
 
 class HydroSpeedVecEnv(VecEnv):
@@ -58,7 +84,7 @@ class HydroSpeedVecEnv(VecEnv):
 
     Each env ``k`` draws its episodes from its own generator (``seed + k`` after
     :meth:`seed`), as a single env would; the native env itself draws every row from one shared
-    stream, so the adapter resets each finishing row separately with that row's generator.
+    stream; the adapter hands it the rows' own generators for each reset (see :class:`_RowStreams`).
 
     Args:
         num_envs: number of plants.
@@ -96,29 +122,35 @@ class HydroSpeedVecEnv(VecEnv):
             self.action_space.seed(seed)
 
     # ---- reset and step ----
-    def _reset_rows(self, rows: Sequence[int], options: Sequence[dict[str, Any]] | None = None) -> npt.NDArray[np.float32]:
+    def _reset_rows(
+        self, rows: Sequence[int], options: Sequence[dict[str, Any]] | None = None
+    ) -> npt.NDArray[np.float32]:
         """Start new episodes in ``rows``, row ``k`` drawing from its own generator; returns all observations.
 
-        One masked native reset per row: the native env draws every row of a reset from one
-        generator (see the module docstring of :mod:`hydro_gym.sb3` and the report in
-        ``perf/bench_train.py`` for its cost).
+        Rows without options are reset by one masked native reset, rows with options (scripted
+        evaluation) one by one. The per-row draws go through :class:`_RowStreams`.
         """
+        plain = [k for j, k in enumerate(rows) if options is None or not options[j]]
+        groups: list[tuple[list[int], dict[str, Any]]] = [(plain, {})] if plain else []
+        if options is not None:
+            groups += [([k], dict(options[j])) for j, k in enumerate(rows) if options[j]]
         venv = self.venv
         shared = venv.np_random
-        mask = np.zeros(self.num_envs, dtype=np.bool_)
         obs: npt.NDArray[np.float32] | None = None
-        for j, k in enumerate(rows):
-            rng = self._rngs[k]
-            if rng is None:  # never seeded: fresh OS entropy, as a single env's first reset(seed=None)
-                rng = self._rngs[k] = seeding.np_random(None)[0]
-            venv.np_random = rng
-            mask[k] = True
-            opts = dict(options[j]) if options is not None else {}
-            opts["reset_mask"] = mask
-            obs, info = venv.reset(options=opts)
-            mask[k] = False
-            self.reset_infos[k] = {key: float(v[k]) for key, v in info.items() if not key.startswith("_")}
-        venv.np_random = shared
+        for group, opts in groups:
+            for k in group:
+                if self._rngs[k] is None:  # never seeded: OS entropy, as a single env's first reset(seed=None)
+                    self._rngs[k] = seeding.np_random(None)[0]
+            mask = np.zeros(self.num_envs, dtype=np.bool_)
+            mask[group] = True
+            venv.np_random = cast(Any, _RowStreams([cast(np.random.Generator, self._rngs[k]) for k in group]))
+            try:
+                obs, info = venv.reset(options={**opts, "reset_mask": mask})
+            finally:
+                venv.np_random = shared
+            columns = {key: v[group].tolist() for key, v in info.items() if not key.startswith("_")}
+            for j, k in enumerate(group):
+                self.reset_infos[k] = {key: col[j] for key, col in columns.items()}
         assert obs is not None
         return obs
 
@@ -145,6 +177,8 @@ class HydroSpeedVecEnv(VecEnv):
         """Step every env; finished envs are reset at once (their last observation goes into the infos)."""
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self._actions is None:
+            raise RuntimeError("step_async() must come before step_wait()")
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         if self.full_info:
@@ -185,7 +219,9 @@ class HydroSpeedVecEnv(VecEnv):
             )
         setattr(self.venv, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         """Call a method of the native env once; its result is returned once per index."""
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [result] * self._count(indices)

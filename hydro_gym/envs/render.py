@@ -196,8 +196,8 @@ class EpisodeRenderer:
         self.history.clear()
         self.history.append(info)
         if self.render_mode == "human":
-            self._wall_start = time.perf_counter()
             self.render()
+            self._wall_start = time.perf_counter()  # the clock starts once the first picture is up
 
     def step(self, info: dict[str, Any], ended: bool) -> None:
         """Record one step; ``human``: keep to real time and redraw at most ``HUMAN_FPS`` times a second."""

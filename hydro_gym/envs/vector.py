@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
-import gymnasium as gym
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -145,7 +145,8 @@ class HydroSpeedVectorEnv(VectorEnv[npt.NDArray[np.float32], npt.NDArray[np.floa
             info["_" + k] = self._all
         return info
 
-    def render(self) -> npt.NDArray[np.uint8] | None:
+    # one frame, not Gymnasium's tuple of one frame per sub-env (hence the override of the return type)
+    def render(self) -> npt.NDArray[np.uint8] | None:  # type: ignore[override]
         """Plot sub-env 0's episode so far (``rgb_array``: return its 480x640 RGB image; ``human``: update the window).
 
         One frame, not Gymnasium's tuple of one frame per sub-env: a batch of thousands of plants
