@@ -94,7 +94,7 @@ class HydroSpeedVecEnv(VecEnv):
         full_info: put the single env's ``info`` entries (plant state, reference, voltage, load,
             time, plant parameters; SI units) into every step's ``infos[i]``, like
             ``DummyVecEnv``. Off by default: building ``num_envs`` dicts of 11 floats per step
-            costs more than the step itself; ``infos[i]`` then holds only SB3's keys.
+            about doubles the cost of a step at 256 envs; ``infos[i]`` then holds only SB3's keys.
             :attr:`reset_infos` always holds the full reset info.
         **env_kwargs: the keywords of :class:`~hydro_gym.envs.hydro_speed.HydroSpeedEnv`
             (``max_episode_steps`` too, as for the native env).
