@@ -153,6 +153,12 @@ def test_human_mode_paints_the_same_picture_headless(monkeypatch):
     assert human.render() is None
     canvas = human._renderer._painter.canvas
     assert np.array_equal(np.asarray(canvas.buffer_rgba())[..., :3], rgb.render())
+    import matplotlib.pyplot as plt
+
+    plt.close(human._renderer._painter.fig)  # the user closes the window: the next frame opens a new one
+    human.step(np.full(1, 0.3, np.float32))
+    human.render()
+    assert plt.fignum_exists(human._renderer._painter.fig.number)
     human.close()
     assert human._renderer._painter is None
 

@@ -215,6 +215,11 @@ class EpisodeRenderer:
 
     # ---- drawing ----
     def _ensure_painter(self) -> _Painter:
+        if self._painter is not None and self.render_mode == "human":
+            import matplotlib.pyplot as plt
+
+            if not plt.fignum_exists(self._painter.fig.number):  # the user closed the window: open a new one
+                self._painter = None
         if self._painter is None:
             if self.render_mode == "rgb_array":
                 from matplotlib.backends.backend_agg import FigureCanvasAgg
