@@ -9,7 +9,8 @@ Run: ``nice -n 10 python perf/bench_render.py`` (``--episodes 1`` for a quick ru
 * ``env step``: ``env.step`` without rendering, same actions.
 
 Target: at most 20 ms per reused-figure frame (issue 12). Prints the load average: other
-processes on the machine slow every number alike.
+processes on the machine slow every wall-clock number alike; the CPU time per frame
+(``time.process_time``) is printed too, as the figure that does not depend on the load.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def step_time(episodes: int) -> float:
     return float(np.mean(times))
 
 
-def frame_times(episodes: int) -> tuple[float, np.ndarray]:
+def frame_times(episodes: int) -> tuple[float, np.ndarray, float]:
     env = HydroSpeedEnv(render_mode="rgb_array")
     a = actions(env.max_episode_steps, 0)
     env.reset(seed=0)
@@ -56,14 +57,16 @@ def frame_times(episodes: int) -> tuple[float, np.ndarray]:
     env.render()
     first = time.perf_counter() - t0
     times = []
+    cpu = 0.0
     for ep in range(episodes):
         env.reset(seed=ep)
         for x in a:
             env.step(x)
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             env.render()
             times.append(time.perf_counter() - t0)
-    return first, np.asarray(times)
+            cpu += time.process_time() - c0
+    return first, np.asarray(times), cpu / max(1, len(times))
 
 
 def fresh_figure_times(frames: int) -> np.ndarray:
@@ -91,7 +94,7 @@ def main() -> None:
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"load average {load}, {os.cpu_count()} cpus")
     step = step_time(max(1, args.episodes))
-    first, reused = frame_times(args.episodes)
+    first, reused, cpu = frame_times(args.episodes)
     fresh = fresh_figure_times(args.fresh_frames)
     ms = 1e3
     print(f"env step (no rendering):  {step * 1e6:8.1f} us")
@@ -100,7 +103,7 @@ def main() -> None:
         f"reused figure, {reused.size} frames: mean {reused.mean() * ms:.2f} ms, "
         f"median {np.median(reused) * ms:.2f} ms, "
         f"p95 {np.percentile(reused, 95) * ms:.2f} ms, max {reused.max() * ms:.1f} ms; "
-        f"mean = {reused.mean() / step:.0f} env steps"
+        f"mean = {reused.mean() / step:.0f} env steps; CPU time {cpu * ms:.2f} ms/frame (independent of the load)"
     )
     print(
         f"fresh figure, {fresh.size} frames: mean {fresh.mean() * ms:.1f} ms, median {np.median(fresh) * ms:.1f} ms "
