@@ -17,6 +17,10 @@ Every configuration runs in this one process, one after the other, and is report
   - PPO ``throughput``: ``n_steps=--ppo-n-steps`` (128), 4 minibatches per epoch
     (``batch_size = N n_steps / 4``), ``n_epochs=--ppo-epochs`` (5): fewer, larger
     minibatches, the settings that use 2 cores at 64-256 envs;
+  - PPO ``balanced``: ``n_steps=64``, 16 minibatches per epoch (``batch_size = N 64 / 16``),
+    ``n_epochs=5``: four times the gradient steps per sample of ``throughput``; in a 120 s
+    wall-clock check (one seed, see the report of issue 11) it learned better than both
+    ``throughput`` and ``dummy-4`` at 256 envs;
   - SAC: the shipped ``train_freq=1, gradient_steps=1`` (one gradient step per vector step,
     so N transitions per gradient step: the update-to-data ratio is 1/N).
 
@@ -172,6 +176,19 @@ def main() -> None:
             report(
                 "PPO",
                 f"native-{n} throughput",
+                f"n_steps={steps} batch={cfg.batch_size} epochs={cfg.n_epochs}",
+                r,
+                s,
+            )
+        for n in args.envs:
+            steps = 64
+            cfg = dataclasses.replace(base, n_steps=steps, batch_size=max(64, n * steps // 16), n_epochs=5)
+            rate_guess = rate * 4.0
+            it = max(2, round(scale * args.ppo_seconds * rate_guess / (steps * n)) + 1)
+            r, s = time_ppo(native_env(n, cfg, args.seed), cfg, it, args.seed)
+            report(
+                "PPO",
+                f"native-{n} balanced",
                 f"n_steps={steps} batch={cfg.batch_size} epochs={cfg.n_epochs}",
                 r,
                 s,
