@@ -18,9 +18,10 @@ Every configuration runs in this one process, one after the other, and is report
     (``batch_size = N n_steps / 4``), ``n_epochs=--ppo-epochs`` (5): fewer, larger
     minibatches, the settings that use 2 cores at 64-256 envs;
   - PPO ``balanced``: ``n_steps=64``, 16 minibatches per epoch (``batch_size = N 64 / 16``),
-    ``n_epochs=5``: four times the gradient steps per sample of ``throughput``; in a 120 s
-    wall-clock check (one seed, see the report of issue 11) it learned better than both
-    ``throughput`` and ``dummy-4`` at 256 envs;
+    ``n_epochs=5``: four times the gradient steps per sample of ``throughput``. In one
+    120 s wall-clock training per setting (one seed, a rough indication only; not a shipped
+    result) it reached a better evaluation return than ``throughput`` and ``dummy-4`` at 256
+    envs: steps/s alone is not learning speed when the gradient steps are what 2 cores lack;
   - SAC: the shipped ``train_freq=1, gradient_steps=1`` (one gradient step per vector step,
     so N transitions per gradient step: the update-to-data ratio is 1/N).
 
