@@ -1,36 +1,49 @@
 """Train a PPO or SAC agent on HydroSpeed-v0 (CleanRL-style: read it top to bottom).
 
-    python train.py                                # PPO, defaults, then the benchmark report for it
-    python train.py --algo sac --seed 1            # SAC, 50 000 steps
-    python train.py --algo ppo --out agents/trained/ppo_seed0 --resume   # continue the last checkpoint
+    python train.py                                   # PPO, defaults, then the report of this agent
+    python train.py --algo sac --seed 1               # SAC, 50 000 steps
+    python train.py --out agents/trained/ppo_seed0    # an explicit output folder
+    python train.py --out agents/trained/ppo_seed0 --resume   # continue its newest complete checkpoint
 
-Outputs in ``--out``: ``model.zip`` (+ ``model.vecnormalize.pkl``), ``run.json`` (args, hyperparameters,
-plant parameters, versions, wall time), ``evaluations.npz`` (EvalCallback), ``best_model.zip`` and
-``checkpoints/`` (atomic; ``latest.json`` names the newest complete one). TensorBoard logs go to
-``runs/<env>__<algo>__<seed>__<time>``.
+Output folder (``--out``; default ``runs/<env>__<algo>__<seed>__<unix time>`` under the repository root,
+wherever the command is run from): ``model.zip`` (+ ``model.vecnormalize.pkl``), ``best_model.zip``
+(+ ``best_model.vecnormalize.pkl``), ``evaluations.npz``, ``run.json`` (settings, hyperparameters, plant,
+versions, wall time of every session), ``checkpoints/<steps>_steps/`` (see ``agents/checkpoint.py``) and
+``tb/`` (TensorBoard, unless ``--tb-dir``). Every file is written to a temporary name and renamed.
+
+A new run refuses a non-empty ``--out`` (``--resume`` continues it, ``--force`` moves it aside to
+``<out>.old-<time>``). ``--resume`` continues exactly: a run killed at any point after its first checkpoint
+and resumed ends with the same weights, bit for bit, as an uninterrupted run (``agents/README.md``, Training).
 """
 
 from __future__ import annotations
 
-import argparse
-import ast
 import dataclasses
-import inspect
 import io
 import json
+import math
 import os
 import shutil
 import sys
+import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+import torch
+import tyro
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback, ProgressBarCallback
+from stable_baselines3.common.logger import HParam, configure
+from stable_baselines3.common.utils import set_random_seed
+
+import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
+from agents import checkpoint as ckpt_lib
+from agents.config import ALGOS, as_dict, config_for
+from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
 
 ROOT = Path(__file__).resolve().parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 #: Default budgets. Plain ``python train.py`` (PPO, 400k steps, then its report) took 1 min 58 s on the
 #: 2-core machine (109 s of training); SAC runs about 8x fewer steps per second than PPO on CPU.
@@ -39,180 +52,543 @@ DEFAULT_TIMESTEPS = {"ppo": 400_000, "sac": 50_000}
 
 @dataclass
 class Args:
-    algo: str = "ppo"
-    """algorithm: ppo | sac"""
+    """Every option of ``train.py``. ``None`` means: the default for a new run, the run's own value on --resume."""
+
+    algo: Literal["ppo", "sac"] | None = None
+    """algorithm (default ppo; on --resume the run's, and another one is refused)"""
     timesteps: int | None = None
-    """total environment steps to reach (a resumed run continues up to this total); default per algorithm"""
-    seed: int = 0
-    """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000)"""
+    """total env steps to reach, >= 1 (default 400000 for PPO, 50000 for SAC; on --resume the run's total)"""
+    seed: int | None = None
+    """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000); default 0"""
     n_envs: int | None = None
-    """parallel training envs (default: the algorithm config's n_envs)"""
+    """parallel training envs, >= 1 (default: the algorithm config's n_envs, PPO 4, SAC 1)"""
+    vec: Literal["native", "dummy", "subproc"] | None = None
+    """VecEnv: native (hydro_gym.sb3, batched), dummy (one process) or subproc; default native if installed"""
     out: str | None = None
-    """output directory (default agents/trained/<algo>_seed<seed>)"""
+    """output folder (default runs/<env>__<algo>__<seed>__<time> under the repository root)"""
     resume: bool = False
-    """continue from the newest checkpoint in --out without losing steps"""
-    eval_freq: int = 10_000
-    """evaluate the deterministic policy every this many env steps (summed over envs)"""
-    n_eval_episodes: int = 5
-    """episodes per evaluation (each on its own randomised plant)"""
-    checkpoint_freq: int = 20_000
-    """write an atomic checkpoint every this many env steps"""
-    env_id: str = "HydroSpeed-v0"
-    """Gymnasium id (any Box-action env works, e.g. Pendulum-v1 for debugging)"""
-    env_kwargs: str = "{}"
-    """JSON dict of env keyword arguments (reward weights, ranges, ...) on top of the config's env_kwargs"""
-    residual: str = ""
-    """residual RL: the PID base the agent corrects (tuned_pid | tuned_pid_robust | default_pid); empty: plain RL"""
-    residual_scale: float = 0.3
-    """residual RL: action = clip(a_pid + scale * a_agent, -1, 1)"""
-    hp: list[str] = field(default_factory=list)
-    """hyperparameter overrides of agents/config.py, e.g. --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
+    """continue the newest complete checkpoint in --out (scanning if latest.json is missing or stale)"""
+    force: bool = False
+    """move a non-empty --out aside to <out>.old-<time> and start a new run there (nothing is deleted)"""
+    eval_freq: int | None = None
+    """evaluate the deterministic policy every this many env steps (summed over envs); 0: off; default 10000"""
+    n_eval_episodes: int | None = None
+    """episodes per evaluation, >= 1 (each on its own randomised plant); default 5"""
+    checkpoint_freq: int | None = None
+    """env steps between checkpoints, >= 1 (PPO: rounded up to a rollout boundary); default 20000"""
+    keep_checkpoints: int = 2
+    """complete checkpoints kept, by step count (the newest is never removed)"""
+    env_id: str | None = None
+    """Gymnasium id (default HydroSpeed-v0; any Box-action env works, e.g. Pendulum-v1 for debugging)"""
+    env_kwargs: str | None = None
+    """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
+    residual: str | None = None
+    """residual RL: the PID base the agent corrects (tuned_pid | tuned_pid_robust | default_pid); default none"""
+    residual_scale: float | None = None
+    """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
+    hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
+    """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
-    """after training, write the benchmark report for this agent into --report-dir (--no-report skips it)"""
+    """after training, write the report of this agent against the PID baselines (--no-report skips it)"""
     report_dir: str | None = None
     """where the post-training report goes (default <out>/report, so reports/ is not overwritten)"""
     report_plants: int = 100
-    """held-out plants in the post-training report"""
+    """held-out plants in the post-training report, >= 1"""
     progress: bool = True
     """show a tqdm/rich progress bar"""
     torch_threads: int = 1
-    """torch CPU threads (the small MLPs gain nothing from more; the machine is shared)"""
+    """torch CPU threads, >= 1 (1: the small MLPs gain nothing from more, and a resume is bit-exact)"""
     verbose: int = 0
     """SB3 verbosity"""
-    runs_dir: str = "runs"
-    """root of the TensorBoard logs: <runs-dir>/<env>__<algo>__<seed>__<time>"""
+    tb_dir: str | None = None
+    """TensorBoard log folder (default <out>/tb)"""
 
 
-def _field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of a dataclass (CleanRL style), for the --help text."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs: dict[str, str] = {}
-    for node, nxt in zip(body, body[1:], strict=False):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            if isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
-                docs[node.target.id] = nxt.value.value
-    return docs
+#: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
+RUN_SETTINGS = (
+    "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
+    "residual", "residual_scale", "hp",
+)  # fmt: skip
 
 
+class UsageError(Exception):
+    """A mistake in the command line or the output folder: one line on stderr, exit code 2."""
+
+
+# ============================================================================ 1. arguments
 def parse_args(argv: list[str] | None = None) -> Args:
-    """Build the argparse CLI from the ``Args`` dataclass."""
-    docs = _field_docs(Args)
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        help_ = f"{docs.get(f.name, '')} (default: {default})"
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=help_)
-        elif f.name == "hp":
-            parser.add_argument(flag, dest=f.name, action="append", default=[], metavar="KEY=VALUE", help=help_)
-        else:
-            kind = {"int | None": int, "str | None": str, "int": int, "str": str, "float": float}[str(f.type)]
-            parser.add_argument(flag, dest=f.name, type=kind, default=default, help=help_)
-    ns = parser.parse_args(argv)
-    args = Args(**vars(ns))
-    args.algo = args.algo.lower()
-    if args.algo not in DEFAULT_TIMESTEPS:
-        parser.error(f"--algo must be one of {sorted(DEFAULT_TIMESTEPS)}, got {args.algo!r}")
-    return args
+    """The CLI, generated by tyro from ``Args`` (its errors exit with code 2)."""
+    return tyro.cli(Args, args=argv, description=__doc__)
 
 
-def _parse_hp(items: list[str]) -> dict[str, Any]:
+def _parse_env_kwargs(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"--env-kwargs is not valid JSON ({exc.msg} at character {exc.pos}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise UsageError(f"--env-kwargs must be a JSON object like '{{\"w_overshoot\": 2.0}}', got {text!r}")
+    return value
+
+
+def _parse_hp(algo: str, items: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    fields = {f.name: f for f in dataclasses.fields(ALGOS[algo])}
+    defaults = dataclasses.asdict(ALGOS[algo]())
     out: dict[str, Any] = {}
     for item in items:
-        key, _, raw = item.partition("=")
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep:
+            raise UsageError(f"--hp expects KEY=VALUE, got {item!r}")
+        if key not in fields:
+            raise UsageError(f"--hp {key!r} is not a hyperparameter of {algo}; valid: {', '.join(sorted(fields))}")
         try:
             value = json.loads(raw)
         except json.JSONDecodeError:
             value = raw
-        out[key.strip()] = tuple(value) if isinstance(value, list) else value
+        want = defaults[key]
+        if isinstance(want, tuple):
+            value = tuple(value) if isinstance(value, list) else value
+        ok = (
+            isinstance(value, bool) if isinstance(want, bool)
+            else isinstance(value, (int, float)) and not isinstance(value, bool) if isinstance(want, float)
+            else isinstance(value, int) and not isinstance(value, bool) if isinstance(want, int)
+            else isinstance(value, type(want))
+        )  # fmt: skip
+        if not ok:
+            raise UsageError(f"--hp {key}={raw!r}: expected a {type(want).__name__} like {want!r}")
+        out[key] = float(value) if isinstance(want, float) else value
     return out
 
 
-def versions() -> dict[str, str]:
-    """Versions of the packages that determine a result (:func:`hydro_gym.provenance.versions`)."""
-    from hydro_gym.provenance import versions as _versions
-
-    return _versions()
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name("." + path.name + ".tmp")
-    with tmp.open("wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _atomic_json(path: Path, obj: Any) -> None:
-    _atomic_write_bytes(path, (json.dumps(obj, indent=2, default=str) + "\n").encode())
-
-
-def _make_checkpoint_callback(directory: Path, save_freq: int, keep: int = 2) -> Any:
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class AtomicCheckpointCallback(BaseCallback):
-        """Checkpoint model, VecNormalize stats and (SAC) replay buffer, atomically.
-
-        Each checkpoint is written into its own ``<steps>_steps/`` folder, every file via a temporary
-        file and ``os.replace``; only then does ``latest.json`` (also replaced atomically) point at it.
-        A crash mid-write therefore leaves the previous checkpoint intact and named. Saving happens
-        at the start of a rollout, i.e. after the previous gradient update, so the saved weights and
-        ``num_timesteps`` agree and a resumed run loses no steps.
-        """
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.last_saved = -1
-
-        def _on_training_start(self) -> None:
-            self.last_saved = self.num_timesteps
-
-        def _on_rollout_start(self) -> None:
-            if self.num_timesteps - self.last_saved >= save_freq:
-                self.save()
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_training_end(self) -> None:
-            if self.num_timesteps != self.last_saved:
-                self.save()
-
-        def save(self) -> None:
-            steps = int(self.num_timesteps)
-            folder = directory / f"{steps}_steps"
-            folder.mkdir(parents=True, exist_ok=True)
-            buf = io.BytesIO()
-            self.model.save(buf)
-            _atomic_write_bytes(folder / "model.zip", buf.getvalue())
-            vn = self.model.get_vec_normalize_env()
-            if vn is not None:
-                tmp = folder / ".model.vecnormalize.pkl.tmp"
-                vn.save(str(tmp))
-                os.replace(tmp, folder / "model.vecnormalize.pkl")
-            if hasattr(self.model, "replay_buffer") and self.model.replay_buffer is not None:
-                buf = io.BytesIO()
-                self.model.save_replay_buffer(buf)  # type: ignore[attr-defined]
-                _atomic_write_bytes(folder / "replay_buffer.pkl", buf.getvalue())
-            _atomic_json(directory / "latest.json", {"folder": folder.name, "num_timesteps": steps})
-            self.last_saved = steps
-            old = sorted((p for p in directory.glob("*_steps") if p.is_dir()), key=lambda p: int(p.name.split("_")[0]))
-            for p in old[:-keep]:
-                shutil.rmtree(p, ignore_errors=True)
-
-    return AtomicCheckpointCallback()
+def _check_ranges(s: dict[str, Any], args: Args) -> None:
+    """Every numeric setting in range, before anything is written."""
+    rules = [
+        ("timesteps", s["timesteps"], s["timesteps"] >= 1, ">= 1"),
+        ("n-envs", s["n_envs"], s["n_envs"] >= 1, ">= 1"),
+        ("seed", s["seed"], 0 <= s["seed"] < 2**32 - 20_000, ">= 0 and < 2**32 - 20000"),
+        ("eval-freq", s["eval_freq"], s["eval_freq"] >= 0, ">= 0 (0: no evaluation)"),
+        ("n-eval-episodes", s["n_eval_episodes"], s["n_eval_episodes"] >= 1, ">= 1"),
+        ("checkpoint-freq", s["checkpoint_freq"], s["checkpoint_freq"] >= 1, ">= 1"),
+        ("residual-scale", s["residual_scale"], math.isfinite(s["residual_scale"]) and s["residual_scale"] > 0, "> 0"),
+        ("keep-checkpoints", args.keep_checkpoints, args.keep_checkpoints >= 1, ">= 1"),
+        ("report-plants", args.report_plants, args.report_plants >= 1, ">= 1"),
+        ("torch-threads", args.torch_threads, args.torch_threads >= 1, ">= 1"),
+    ]
+    for name, value, ok, want in rules:
+        if not ok:
+            raise UsageError(f"--{name} must be {want}, got {value}")
 
 
-def latest_checkpoint(out: Path) -> Path | None:
-    """Folder of the newest complete checkpoint under ``out/checkpoints``, or None."""
-    latest = out / "checkpoints" / "latest.json"
-    if not latest.is_file():
-        return None
-    folder = out / "checkpoints" / json.loads(latest.read_text())["folder"]
-    return folder if (folder / "model.zip").is_file() else None
+@dataclass
+class Plan:
+    """What ``train`` will do, decided before any file is written."""
+
+    settings: dict[str, Any]
+    out: Path
+    resume_from: Path | None = None
+    move_aside: bool = False
+    notes: list[str] = dataclasses.field(default_factory=list)
+
+
+def _run_json(out: Path) -> dict[str, Any]:
+    path = out / "run.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"cannot resume {out}: {path} is unreadable ({type(exc).__name__}: {exc})") from None
+
+
+def plan(args: Args) -> Plan:
+    """Resolve the settings, check them and the output folder; raises :class:`UsageError`, writes nothing."""
+    given = {k: getattr(args, k) for k in RUN_SETTINGS}
+    out = Path(args.out).expanduser().resolve() if args.out else None
+    notes: list[str] = []
+    occupied = out is not None and out.exists() and (not out.is_dir() or any(out.iterdir()))
+    if out is not None and out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file, not a folder")
+    resume_from: Path | None = None
+    move_aside = False
+    ckpt_dir = out / "checkpoints" if out is not None else None
+    if args.resume and out is None:
+        raise UsageError("--resume needs --out, the folder of the run to continue")
+    if args.resume and occupied:
+        assert ckpt_dir is not None and out is not None
+        resume_from, note = ckpt_lib.find_checkpoint(ckpt_dir)
+        if note:
+            notes.append(note)
+        if resume_from is None:
+            if not args.force:
+                have = [p.name for _, p in ckpt_lib.checkpoint_folders(ckpt_dir)]
+                what = f"no complete checkpoint among {have}" if have else "no checkpoint"
+                raise UsageError(
+                    f"--resume: {out} holds {what} (the run stopped before its first one); "
+                    "--force moves it aside and starts a new run"
+                )
+            move_aside = True
+    elif args.resume:
+        notes.append(f"--resume: nothing to resume in {out}; starting a new run there")
+    elif occupied:
+        if not args.force:
+            raise UsageError(
+                f"--out {out} is not empty; pass --resume to continue that run or --force to move it aside"
+            )
+        move_aside = True
+
+    if resume_from is not None:
+        assert out is not None
+        run = _run_json(out)
+        recorded = run.get("settings")
+        if not isinstance(recorded, dict):
+            raise UsageError(
+                f"cannot resume {out}: {out / 'run.json'} has no 'settings' (written by an older train.py?)"
+            )
+        if given["algo"] is not None and given["algo"] != recorded["algo"]:
+            raise UsageError(
+                f"--algo {given['algo']} does not match the run in {out}, which is {recorded['algo']} (run.json); "
+                f"drop --algo or pass --algo {recorded['algo']}"
+            )
+        for key in RUN_SETTINGS:
+            mine = list(given[key]) if key == "hp" else given[key]
+            if mine not in (None, []) and mine != recorded[key]:
+                flag = "--" + key.replace("_", "-")
+                raise UsageError(f"{flag} {mine!r} differs from the run's {recorded[key]!r} ({out / 'run.json'}); "
+                                 "a resumed run keeps its settings")  # fmt: skip
+        s = dict(recorded)
+        s["timesteps"] = args.timesteps if args.timesteps is not None else recorded["timesteps"]
+    else:
+        algo = given["algo"] or "ppo"
+        cfg = config_for(algo)
+        s = {
+            "algo": algo,
+            "seed": 0 if given["seed"] is None else given["seed"],
+            "n_envs": cfg.n_envs if given["n_envs"] is None else given["n_envs"],
+            "vec": given["vec"] or default_vec(),
+            "eval_freq": 10_000 if given["eval_freq"] is None else given["eval_freq"],
+            "n_eval_episodes": 5 if given["n_eval_episodes"] is None else given["n_eval_episodes"],
+            "checkpoint_freq": 20_000 if given["checkpoint_freq"] is None else given["checkpoint_freq"],
+            "env_id": given["env_id"] or "HydroSpeed-v0",
+            "env_kwargs": given["env_kwargs"] or "{}",
+            "residual": given["residual"] or "",
+            "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
+            "hp": list(given["hp"]),
+            "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
+        }
+        if s["vec"] == "native" and (s["residual"] or s["env_id"].split(":")[-1] != "HydroSpeed-v0"):
+            if given["vec"] == "native":
+                raise UsageError("--vec native runs HydroSpeed-v0 without --residual; use --vec dummy or subproc")
+            s["vec"] = "dummy"
+    _check_ranges(s, args)
+    _parse_env_kwargs(s["env_kwargs"])
+    _parse_hp(s["algo"], s["hp"])
+    if s["residual"]:
+        from agents.residual import BASES
+
+        if s["residual"] not in BASES:
+            raise UsageError(f"--residual {s['residual']!r} is not a base; valid: {', '.join(sorted(BASES))}")
+    if out is None:
+        name = f"{s['env_id'].split(':')[-1]}__{s['algo']}__{s['seed']}__{int(time.time())}"
+        out = ROOT / "runs" / name
+    return Plan(s, out, resume_from, move_aside, notes)
+
+
+# ============================================================================ 2. the run record
+class RunRecord:
+    """``run.json``: settings, provenance and one entry per session (start, steps, wall time, how it ended).
+
+    Rewritten atomically at the start, at every checkpoint and evaluation, and at most every 10 s otherwise,
+    so the wall time of a session that was killed is known to within that.
+    """
+
+    def __init__(self, path: Path, base: dict[str, Any], previous: dict[str, Any] | None, from_steps: int) -> None:
+        self.path = path
+        self.t0 = time.time()
+        self.last_write = 0.0
+        sessions = list((previous or {}).get("sessions", []))
+        for sess in sessions:
+            if sess.get("status") == "running":
+                sess["status"] = "killed"
+        self.data = {**(previous or {}), **base, "sessions": sessions}
+        self.session = {
+            "started_utc": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(self.t0)),
+            "from_steps": from_steps,
+            "to_steps": from_steps,
+            "wall_time_s": 0.0,
+            "status": "running",
+        }
+        sessions.append(self.session)
+        self.write(from_steps)
+
+    def earlier_wall_time(self) -> float:
+        return float(sum(s["wall_time_s"] for s in self.data["sessions"] if s is not self.session))
+
+    def write(self, steps: int, force: bool = True, **fields: Any) -> None:
+        now = time.time()
+        if not force and now - self.last_write < 10.0:
+            return
+        self.session["to_steps"] = int(steps)
+        self.session["wall_time_s"] = round(now - self.t0, 1)
+        self.data.update(fields)
+        self.data["num_timesteps"] = int(steps)
+        self.data["wall_time_s"] = round(self.earlier_wall_time() + now - self.t0, 1)
+        ckpt_lib.atomic_json(self.path, self.data)
+        self.last_write = now
+
+
+# ============================================================================ 3. evaluation extras
+class _Policy:
+    """The training model as a controller on raw observations (the evaluation env's normalisation stats)."""
+
+    def __init__(self, model: Any, vecnormalize: Any) -> None:
+        self.model, self.vn = model, vecnormalize
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> Any:
+        o = np.asarray(obs, dtype=np.float32)
+        if self.vn is not None and self.vn.norm_obs:
+            o = self.vn.normalize_obs(o)
+        return self.model.predict(o, deterministic=True)
+
+
+class AfterEval(BaseCallback):
+    """Run after each SB3 evaluation: ``evaluations.npz`` (atomic), control metrics to TensorBoard, run.json.
+
+    The control metrics (ITAE, overshoot, settling time, rms action change; :mod:`hydro_gym.metrics`) are
+    measured on the evaluation plants (env seeds ``seed + 10000 + k``), the same ones every evaluation, in a
+    separate env, so the evaluation env and every generator of the training stay untouched.
+    """
+
+    def __init__(self, out: Path, record: RunRecord, metrics_env: Any, seeds: list[int]) -> None:
+        super().__init__()
+        self.out, self.record, self.metrics_env, self.seeds = out, record, metrics_env, seeds
+
+    def _on_step(self) -> bool:
+        from hydro_gym.controllers import rollout
+        from hydro_gym.metrics import episode_metrics
+
+        ev: EvalCallback = self.parent  # type: ignore[assignment]
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            timesteps=np.array(ev.evaluations_timesteps),
+            results=np.array(ev.evaluations_results),
+            ep_lengths=np.array(ev.evaluations_length),
+        )
+        ckpt_lib.atomic_write_bytes(self.out / "evaluations.npz", buf.getvalue())
+        if self.metrics_env is not None:
+            policy = _Policy(self.model, ev.eval_env if hasattr(ev.eval_env, "obs_rms") else None)
+            rows = []
+            for seed in self.seeds:
+                series = rollout(self.metrics_env, policy, seed=seed)
+                m = episode_metrics(series)
+                m["rms_action_change"] = float(np.sqrt(np.mean(np.diff(series["action"][:-1]) ** 2)))
+                rows.append(m)
+            for key, name in (
+                ("itae", "itae"),
+                ("overshoot", "overshoot_pct"),
+                ("settling_time", "settling_time_s"),
+                ("rms_action_change", "rms_action_change"),
+            ):
+                vals = [r[key] for r in rows if key in r and math.isfinite(r[key])]
+                if vals:
+                    self.logger.record(f"eval/{name}", float(np.mean(vals)))
+        self.record.write(self.num_timesteps)
+        return True
+
+
+class SaveBest(BaseCallback):
+    """``best_model.zip`` and its own ``best_model.vecnormalize.pkl`` (atomic), on each new best evaluation."""
+
+    def __init__(self, out: Path) -> None:
+        super().__init__()
+        self.out = out
+
+    def _on_step(self) -> bool:
+        save_agent(self.model, self.out / "best_model.zip")
+        return True
+
+
+class Heartbeat(BaseCallback):
+    """Keeps ``run.json``'s wall time of this session current (at most every 10 s)."""
+
+    def __init__(self, record: RunRecord) -> None:
+        super().__init__()
+        self.record = record
+
+    def _on_rollout_start(self) -> None:
+        self.record.write(self.num_timesteps, force=False)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+# ============================================================================ 4. training
+def train(p: Plan, args: Args) -> Path:
+    """Train (or resume) one agent; returns the path of the saved final model."""
+    s = p.settings
+    cfg = config_for(s["algo"], **_parse_hp(s["algo"], s["hp"]))
+    env_kwargs = {**dict(cfg.env_kwargs), **_parse_env_kwargs(s["env_kwargs"])}
+    out = p.out
+    previous = _run_json(out) if p.resume_from is not None else None
+
+    # ---- seeding: torch, numpy, python (SB3 seeds the envs and the action space from the same seed) ----
+    torch.set_num_threads(args.torch_threads)
+    torch.use_deterministic_algorithms(True)
+    set_random_seed(s["seed"])
+
+    # ---- envs: training plants seed+i, evaluation plants seed+10000+i (never the report's) ----
+    residual = None
+    if s["residual"]:
+        from agents.residual import base_gains
+
+        residual = (previous or {}).get("residual") or {  # a resumed run keeps the gains it started with
+            "base": s["residual"],
+            "scale": s["residual_scale"],
+            "gains": base_gains(s["residual"]),
+        }
+    env_args = dict(env_kwargs=env_kwargs, residual=residual, itae_weight=cfg.itae_weight, vec=s["vec"])
+    try:
+        venv = make_vec_env(
+            s["env_id"], s["n_envs"], s["seed"], normalize_obs=cfg.normalize_obs,
+            normalize_reward=cfg.normalize_reward, gamma=cfg.gamma, **env_args,
+        )  # fmt: skip
+        eval_env = None
+        if s["eval_freq"] > 0:
+            eval_env = make_vec_env(
+                s["env_id"], 1, s["seed"] + 10_000, normalize_obs=cfg.normalize_obs, normalize_reward=False,
+                gamma=cfg.gamma, training=False, **{**env_args, "vec": "dummy" if s["vec"] == "native" else s["vec"]},
+            )  # fmt: skip
+    except (TypeError, ValueError, KeyError) as exc:  # the env's own validation of its keywords
+        raise UsageError(
+            f"--env-kwargs {s['env_kwargs']!r} (with the config's {dict(cfg.env_kwargs)}): {exc}"
+        ) from None
+
+    # ---- output folder: moved aside if --force, created; run.json first ----
+    if p.move_aside:
+        aside = out.with_name(f"{out.name}.old-{time.strftime('%Y%m%d-%H%M%S')}")
+        os.replace(out, aside)
+        print(f"moved the previous run in {out} aside to {aside}", file=sys.stderr)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    for note in p.notes:
+        print(note, file=sys.stderr)
+    tb_dir = Path(args.tb_dir) if args.tb_dir else out / "tb"
+    state = ckpt_lib.load_state(p.resume_from) if p.resume_from is not None else None
+    record = RunRecord(
+        out / "run.json",
+        {
+            "settings": s,
+            "algo": s["algo"],
+            "env_id": s["env_id"],
+            "total_timesteps": s["timesteps"],
+            "config": as_dict(cfg),
+            "n_envs": s["n_envs"],
+            "normalize_obs": cfg.normalize_obs,
+            "normalize_reward": cfg.normalize_reward,
+            "residual": residual,
+            "plant": plant_description(env_kwargs),
+            "versions": versions(),
+            "tensorboard_dir": str(tb_dir),
+            "command": " ".join(["python", "train.py", *sys.argv[1:]]) if __name__ == "__main__" else None,
+            "resumed_from": str(p.resume_from) if p.resume_from is not None else None,
+        },
+        previous,
+        state["num_timesteps"] if state is not None else 0,
+    )
+
+    try:
+        # ---- model: fresh, or the checkpoint with everything SB3 does not save itself ----
+        if p.resume_from is not None:
+            assert state is not None
+            model = ALGO_CLASSES[s["algo"]].load(p.resume_from / "model.zip", env=venv, device="cpu", force_reset=False)
+            if (p.resume_from / "replay_buffer.pkl").is_file():
+                model.load_replay_buffer(p.resume_from / "replay_buffer.pkl")  # type: ignore[attr-defined]
+            ckpt_lib.restore_env_state(venv, state["train_env"])
+            print(f"resuming from {p.resume_from} at {model.num_timesteps} steps", file=sys.stderr)
+        else:
+            model = make_model(s["algo"], venv, s["seed"], cfg, verbose=args.verbose)
+        model.set_logger(configure(str(tb_dir), ["tensorboard", "csv"] + (["stdout"] if args.verbose else [])))
+
+        # ---- callbacks: evaluation (+ best model, metrics), exact checkpoints, heartbeat, progress bar ----
+        callbacks: list[BaseCallback] = []
+        eval_cb = None
+        scratch = tempfile.TemporaryDirectory(prefix="train-eval-")  # EvalCallback's own (non-atomic) npz
+        if eval_env is not None:
+            metrics_env = None
+            if s["env_id"].split(":")[-1] == "HydroSpeed-v0":
+                metrics_env = make_env_fn(s["env_id"], env_kwargs, monitor=False, residual=residual)()
+            seeds = [s["seed"] + 10_000 + k for k in range(s["n_eval_episodes"])]
+            eval_cb = EvalCallback(
+                eval_env,
+                n_eval_episodes=s["n_eval_episodes"],
+                eval_freq=max(s["eval_freq"] // s["n_envs"], 1),
+                log_path=scratch.name,
+                callback_on_new_best=SaveBest(out),
+                callback_after_eval=AfterEval(out, record, metrics_env, seeds),
+                deterministic=True,
+                verbose=0,
+            )
+            callbacks.append(eval_cb)
+
+        def extra_state() -> dict[str, Any]:
+            extra: dict[str, Any] = {
+                "elapsed_s": record.earlier_wall_time() + time.time() - record.t0,
+                "n_calls": [cb.n_calls for cb in callbacks],
+            }
+            if eval_cb is not None:
+                extra["eval"] = {
+                    k: getattr(eval_cb, k)
+                    for k in ("evaluations_timesteps", "evaluations_results", "evaluations_length",
+                              "evaluations_successes", "best_mean_reward", "last_mean_reward")
+                }  # fmt: skip
+                extra["eval_env"] = ckpt_lib.capture_env_state(eval_cb.eval_env)
+            return extra
+
+        checkpoint_cb = ckpt_lib.CheckpointCallback(
+            out / "checkpoints",
+            s["checkpoint_freq"],
+            extra_state,
+            keep=args.keep_checkpoints,
+            on_saved=lambda folder: record.write(model.num_timesteps, last_checkpoint=folder.name),
+        )
+        callbacks += [checkpoint_cb, Heartbeat(record)]
+        if state is not None:
+            for cb, n in zip(callbacks, state["n_calls"], strict=False):
+                cb.n_calls = n
+            if eval_cb is not None:
+                for k, v in state["eval"].items():
+                    setattr(eval_cb, k, v)
+                ckpt_lib.restore_env_state(eval_cb.eval_env, state["eval_env"])
+        if args.progress:
+            callbacks.append(ProgressBarCallback())
+        hparams = {"algo": s["algo"], "seed": s["seed"], "n_envs": s["n_envs"], "timesteps": s["timesteps"]}
+        hparams |= {k: (str(v) if isinstance(v, (list, tuple, dict)) else v) for k, v in as_dict(cfg).items()}
+        model.logger.record(
+            "hparams", HParam(hparams, {"eval/mean_reward": 0.0, "eval/itae": 0.0}),
+            exclude=("stdout", "log", "json", "csv"),
+        )  # fmt: skip
+
+        # ---- the loop; the generators are restored last (loading a model reseeds them) ----
+        if state is not None:
+            ckpt_lib.restore_rng(model, state["rng"])
+        remaining = s["timesteps"] - model.num_timesteps
+        if remaining > 0:
+            model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=p.resume_from is None)
+        scratch.cleanup()
+    except BaseException:
+        record.session["status"] = "failed"
+        if created and not ckpt_lib.checkpoint_folders(out / "checkpoints"):
+            shutil.rmtree(out, ignore_errors=True)  # a run that failed before its first checkpoint leaves nothing
+        else:
+            record.write(record.session["to_steps"])
+        raise
+    model_path = save_agent(model, out / "model.zip")
+    record.session["status"] = "finished"
+    record.write(model.num_timesteps)
+    venv.close()
+    if eval_env is not None:
+        eval_env.close()
+    print(f"saved {model_path} after {model.num_timesteps} steps in {time.time() - record.t0:.0f} s", file=sys.stderr)
+    return model_path
 
 
 def plant_description(env_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -226,166 +602,48 @@ def plant_description(env_kwargs: dict[str, Any]) -> dict[str, Any]:
     return {"base_params": base, "env_kwargs": env_kwargs}
 
 
-def train(args: Args) -> Path:
-    """Train (or resume) one agent; returns the path of the saved final model."""
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback, ProgressBarCallback
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
+def versions() -> dict[str, str]:
+    """Versions of the packages that determine a result (:func:`hydro_gym.provenance.versions`)."""
+    from hydro_gym.provenance import versions as _versions
 
-    import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
-    from agents.config import as_dict, config_for
-    from agents.factory import ALGO_CLASSES, make_model, make_vec_env, save_agent
+    return _versions()
 
-    t0 = time.time()
-    # ---- seeding and settings ----
-    torch.set_num_threads(args.torch_threads)
-    set_random_seed(args.seed)
-    cfg = config_for(args.algo, **_parse_hp(args.hp))
-    n_envs = args.n_envs or cfg.n_envs
-    total = args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[args.algo]
-    env_kwargs = {**dict(cfg.env_kwargs), **json.loads(args.env_kwargs)}
-    out = Path(args.out or f"agents/trained/{args.algo}_seed{args.seed}")
-    out.mkdir(parents=True, exist_ok=True)
-    run_name = f"{args.env_id.split(':')[-1]}__{args.algo}__{args.seed}__{int(t0)}"
-    run_dir = Path(args.runs_dir) / run_name
 
-    # ---- envs: training plants seed+i, evaluation plants seed+10000+i (never the benchmark's) ----
-    residual = None
-    if args.residual:
-        from agents.residual import base_gains
+# ============================================================================ 5. the report of this agent
+def agent_label(settings: dict[str, Any]) -> str:
+    """What the agent is: ``ppo``, ``sac``, ``ppo_residual``, ..."""
+    return settings["algo"] + ("_residual" if settings["residual"] else "")
 
-        residual = {"base": args.residual, "scale": args.residual_scale, "gains": base_gains(args.residual)}
-        if args.resume and (out / "run.json").is_file():  # keep the gains the run started with
-            residual = json.loads((out / "run.json").read_text()).get("residual") or residual
-    venv = make_vec_env(
-        args.env_id,
-        n_envs,
-        args.seed,
-        env_kwargs,
-        normalize_obs=cfg.normalize_obs,
-        normalize_reward=cfg.normalize_reward,
-        gamma=cfg.gamma,
-        residual=residual,
-        itae_weight=cfg.itae_weight,
-    )
-    eval_env = make_vec_env(
-        args.env_id,
-        1,
-        args.seed + 10_000,
-        env_kwargs,
-        normalize_obs=cfg.normalize_obs,
-        normalize_reward=False,
-        gamma=cfg.gamma,
-        training=False,
-        residual=residual,
-        itae_weight=cfg.itae_weight,
-    )
 
-    if not (out / "run.json").is_file():  # a stub, so checkpoints of a running job can be loaded as controllers
-        _atomic_json(
-            out / "run.json",
-            {
-                "args": dataclasses.asdict(args),
-                "algo": args.algo,
-                "residual": residual,
-                "num_timesteps": None,
-                "wall_time_s": 0.0,
-            },
-        )
+def write_report(model_path: Path, label: str, report_dir: Path, n_plants: int) -> None:
+    """This agent alone against the PID baselines. The one call into ``report``."""
+    from report import benchmark
 
-    # ---- model: fresh, or the newest checkpoint ----
-    ckpt = latest_checkpoint(out) if args.resume else None
-    if args.resume and ckpt is None:
-        print(f"--resume: no checkpoint in {out / 'checkpoints'}, starting fresh", file=sys.stderr)
-    if ckpt is not None:
-        if isinstance(venv, VecNormalize):
-            stats = ckpt / "model.vecnormalize.pkl"
-            venv = VecNormalize.load(str(stats), venv.venv)
-            venv.training, venv.norm_reward = True, cfg.normalize_reward
-        model = ALGO_CLASSES[args.algo].load(ckpt / "model.zip", env=venv, device="cpu")
-        if (ckpt / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")  # type: ignore[attr-defined]
-        print(f"resuming from {ckpt} at {model.num_timesteps} steps", file=sys.stderr)
-    else:
-        model = make_model(args.algo, venv, args.seed, cfg, verbose=args.verbose)
-    model.set_logger(configure(str(run_dir), ["tensorboard", "csv"]))
-
-    # ---- callbacks: atomic checkpoints, evaluation, progress bar ----
-    eval_cb = EvalCallback(
-        eval_env,
-        n_eval_episodes=args.n_eval_episodes,
-        eval_freq=max(args.eval_freq // n_envs, 1),
-        log_path=str(out),
-        best_model_save_path=str(out),
-        deterministic=True,
-        verbose=0,
-    )
-    prev_evals = out / "evaluations.npz"
-    if ckpt is not None and prev_evals.is_file():  # keep the learning curve of the earlier part of the run
-        with np.load(prev_evals) as d:
-            keep = d["timesteps"] <= model.num_timesteps
-            eval_cb.evaluations_timesteps = [int(t) for t in d["timesteps"][keep]]
-            eval_cb.evaluations_results = [list(r) for r in d["results"][keep]]
-            eval_cb.evaluations_length = [list(r) for r in d["ep_lengths"][keep]]
-    callbacks = [_make_checkpoint_callback(out / "checkpoints", args.checkpoint_freq), eval_cb]
-    if args.progress:
-        callbacks.append(ProgressBarCallback())
-
-    # ---- the loop ----
-    remaining = max(total - model.num_timesteps, 0)
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), reset_num_timesteps=ckpt is None)
-    model_path = save_agent(model, out / "model.zip")
-
-    # ---- provenance ----
-    prev_run = json.loads((out / "run.json").read_text()) if ckpt is not None else {}
-    _atomic_json(
-        out / "run.json",
-        {
-            "args": dataclasses.asdict(args),
-            "command": " ".join(["python", "train.py", *sys.argv[1:]]) if __name__ == "__main__" else None,
-            "algo": args.algo,
-            "env_id": args.env_id,
-            "config": as_dict(cfg),
-            "n_envs": n_envs,
-            "residual": residual,
-            "num_timesteps": int(model.num_timesteps),
-            "plant": plant_description(env_kwargs),
-            "versions": versions(),
-            "wall_time_s": round(time.time() - t0, 1) + float(prev_run.get("wall_time_s", 0.0)),
-            "tensorboard_dir": str(run_dir),
-            "resumed_from": str(ckpt) if ckpt is not None else None,
-        },
-    )
-    venv.close()
-    eval_env.close()
-    print(f"saved {model_path} after {model.num_timesteps} steps in {time.time() - t0:.0f} s", file=sys.stderr)
-    return model_path
+    slots = {"ppo": "ppo", "sac": "sac", "ppo_residual": "ppo_residual"}
+    if label not in slots:
+        print(f"report: the report has no slot for {label!r} yet; skipped", file=sys.stderr)
+        return
+    agents = {name: ([str(model_path)] if name == label else []) for name in slots.values()}
+    benchmark.run(
+        agents["ppo"], agents["sac"], report_dir, n_plants=n_plants,
+        controllers=["paper_pid", "tuned_pid", "tuned_pid_robust", label],
+        command=" ".join(["python", "train.py", *sys.argv[1:]]), ppo_residual=agents["ppo_residual"],
+    )  # fmt: skip
+    md = report_dir / "benchmark.md"  # until the report titles itself by what it holds (report/ rewrite)
+    md.write_text(md.read_text().replace("PID against PPO and SAC", f"PID against {label}", 1))
+    print(f"report written to {md}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    model_path = train(args)
-    if args.report and args.env_id.split(":")[-1] == "HydroSpeed-v0":
-        from report import benchmark
-
-        report_dir = Path(args.report_dir or model_path.parent / "report")
-        other = "sac" if args.algo == "ppo" else "ppo"
-        # The report of this agent alone against the PIDs (``--{other}`` with no paths: no shipped agents).
-        benchmark.main(
-            [
-                f"--{args.algo}",
-                str(model_path),
-                f"--{other}",
-                "--out",
-                str(report_dir),
-                "--n-plants",
-                str(args.report_plants),
-            ]
-        )
-        print(f"report written to {report_dir / 'benchmark.md'}", file=sys.stderr)
+    try:
+        p = plan(args)
+        model_path = train(p, args)
+    except UsageError as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        return 2
+    if args.report and p.settings["env_id"].split(":")[-1] == "HydroSpeed-v0":
+        write_report(model_path, agent_label(p.settings), Path(args.report_dir or p.out / "report"), args.report_plants)
     return 0
 
 

@@ -30,6 +30,8 @@ __all__ = [
     "HYDRO_ENV_ID",
     "make_env_fn",
     "make_vec_env",
+    "default_vec",
+    "VEC_KINDS",
     "make_model",
     "save_agent",
     "load_model",
@@ -81,6 +83,16 @@ def make_env_fn(
     return thunk
 
 
+VEC_KINDS = ("native", "dummy", "subproc")
+
+
+def default_vec() -> str:
+    """``native`` when :mod:`hydro_gym.sb3` (the batched SB3 VecEnv) is installed, else ``dummy``."""
+    import importlib.util
+
+    return "native" if importlib.util.find_spec("hydro_gym.sb3") is not None else "dummy"
+
+
 def make_vec_env(
     env_id: str = HYDRO_ENV_ID,
     n_envs: int = 1,
@@ -93,13 +105,43 @@ def make_vec_env(
     subproc: bool = False,
     residual: dict[str, Any] | None = None,
     itae_weight: float = 0.0,
+    vec: str | None = None,
 ) -> VecEnv:
-    """An SB3 VecEnv of ``n_envs`` single envs, env ``i`` seeded ``seed + i``, optionally VecNormalize-d.
+    """An SB3 VecEnv of ``n_envs`` plants, env ``i`` seeded ``seed + i``, optionally VecNormalize-d.
 
-    Gymnasium's native vector env is not an SB3 ``VecEnv``, so SB3 gets its own wrapper of single envs.
+    ``vec``: ``dummy`` (SB3's ``make_vec_env`` of single envs, one process), ``subproc`` (the same in worker
+    processes) or ``native`` (:class:`hydro_gym.sb3.HydroSpeedVecEnv`, every plant stepped in one batched
+    call; HydroSpeed only, no residual base). Default ``dummy`` here (``subproc=True`` means ``subproc``);
+    ``train.py`` chooses :func:`default_vec`.
     """
-    fns = [make_env_fn(env_id, env_kwargs, residual=residual, itae_weight=itae_weight) for _ in range(n_envs)]
-    venv: VecEnv = SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+
+    kind = vec or ("subproc" if subproc else "dummy")
+    if kind not in VEC_KINDS:
+        raise ValueError(f"vec must be one of {VEC_KINDS}, got {kind!r}")
+    if kind == "native":
+        if env_id.split(":")[-1] != HYDRO_ENV_ID or residual:
+            raise ValueError("vec 'native' runs HydroSpeed-v0 without a residual base; use vec 'dummy' or 'subproc'")
+        from hydro_gym.sb3 import HydroSpeedVecEnv  # type: ignore[import-not-found]
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        venv: VecEnv = VecMonitor(HydroSpeedVecEnv(n_envs, seed=seed, **dict(env_kwargs or {})))
+        if itae_weight > 0.0:
+            from agents.shaping import VecTimeWeightedError
+
+            venv = VecTimeWeightedError(venv, itae_weight, float((env_kwargs or {}).get("episode_seconds", 2.0)))
+    else:
+        from agents.checkpoint import StateSnapshot
+
+        # SB3's make_vec_env seeds env i with seed + i, wraps each in Monitor, then in StateSnapshot (the
+        # outermost wrapper, so a checkpoint can pickle the whole stack out of any worker process).
+        venv = sb3_make_vec_env(
+            make_env_fn(env_id, env_kwargs, monitor=False, residual=residual, itae_weight=itae_weight),
+            n_envs=n_envs,
+            seed=seed,
+            vec_env_cls=SubprocVecEnv if kind == "subproc" and n_envs > 1 else DummyVecEnv,
+            wrapper_class=StateSnapshot,
+        )
     venv.seed(seed)
     venv.action_space.seed(seed)
     if normalize_obs or normalize_reward:
@@ -146,13 +188,19 @@ def _zip_path(path: str | Path) -> Path:
 
 
 def save_agent(model: BaseAlgorithm, path: str | Path) -> Path:
-    """Save ``model`` to ``path`` (``.zip``) and its VecNormalize stats beside it, if it has any."""
+    """Save ``model`` to ``path`` (``.zip``) and its VecNormalize stats beside it, if it has any, atomically."""
+    import io
+
+    from agents.checkpoint import atomic_write_bytes
+
     zp = _zip_path(path)
     zp.parent.mkdir(parents=True, exist_ok=True)
-    model.save(zp)
+    buf = io.BytesIO()
+    model.save(buf)
+    atomic_write_bytes(zp, buf.getvalue())  # a reader (or a kill) never sees half a model
     vn = model.get_vec_normalize_env()
     if vn is not None:
-        vn.save(str(vecnormalize_path(zp)))
+        atomic_write_bytes(vecnormalize_path(zp), pickle.dumps(vn))
     return zp
 
 
