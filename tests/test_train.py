@@ -1,102 +1,360 @@
-"""train.py end to end on a tiny budget (fresh, resume), and loading bad model files."""
+"""train.py: output folders, checkpoints, exact resume, argument errors, loading files (tiny budgets)."""
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+import inspect
 import json
+import os
+import pickle
+import random
+import shutil
+import signal
+import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+
+import train
+from agents import checkpoint as ck
+from agents.factory import load_model, make_model, make_vec_env, save_agent, vecnormalize_path
+from agents.policy import load_controller
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import train  # noqa: E402
-from agents.factory import load_model, make_model, make_vec_env, save_agent, vecnormalize_path  # noqa: E402
-from agents.policy import load_controller  # noqa: E402
-
-# A PPO small enough to train in seconds: 2 envs x 64 steps per rollout.
-TINY_PPO = ["--hp", "n_steps=64", "--hp", "batch_size=64", "--hp", "n_epochs=1", "--n-envs", "2"]
+# A PPO small enough to train in seconds: 2 envs x 64 steps per rollout, one epoch.
+TINY_PPO = ["--hp", "n_steps=64", "--hp", "batch_size=64", "--hp", "n_epochs=1", "--n-envs", "2", "--vec", "dummy"]
+QUIET = ["--no-report", "--no-progress"]
 
 
-def _run(tmp_path: Path, *extra: str) -> Path:
-    out = tmp_path / "agent"
-    argv = [
-        "--out",
-        str(out),
-        "--runs-dir",
-        str(tmp_path / "runs"),
-        "--eval-freq",
-        "128",
-        "--n-eval-episodes",
-        "1",
-        "--checkpoint-freq",
-        "128",
-        "--no-report",
-        "--no-progress",
-        *extra,
-    ]
-    assert train.main(argv) == 0
+def _main(*argv: str) -> int:
+    return train.main([*argv])
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One tiny PPO run: 512 steps, checkpoints every 128 (4 written, 2 kept), evaluations every 128."""
+    out = tmp_path_factory.mktemp("ppo") / "run"
+    rc = _main("--out", str(out), "--timesteps", "512", "--checkpoint-freq", "128", "--eval-freq", "128",
+               "--n-eval-episodes", "1", *TINY_PPO, *QUIET)  # fmt: skip
+    assert rc == 0
     return out
 
 
-def test_args_cli_has_a_help_line_per_field() -> None:
-    docs = train._field_docs(train.Args)
-    import dataclasses
+def _one_line_error(capsys: pytest.CaptureFixture[str], *needles: str) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("train.py: error: "), err
+    for n in needles:
+        assert n in err, (n, err)
+    return err
 
-    assert set(docs) == {f.name for f in dataclasses.fields(train.Args)}
-    args = train.parse_args(["--algo", "SAC", "--timesteps", "7", "--no-report", "--hp", "gamma=0.9"])
-    assert (args.algo, args.timesteps, args.report, args.hp) == ("sac", 7, False, ["gamma=0.9"])
-    with pytest.raises(SystemExit):
+
+# --------------------------------------------------------------------------- the CLI
+def test_every_args_field_has_a_docstring_and_tyro_parses() -> None:
+    tree = ast.parse(inspect.getsource(train.Args))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    documented = {
+        node.target.id
+        for node, nxt in zip(body, body[1:], strict=False)
+        if isinstance(node, ast.AnnAssign)
+        and isinstance(node.target, ast.Name)
+        and isinstance(nxt, ast.Expr)
+        and isinstance(nxt.value, ast.Constant)
+    }
+    assert documented == {f.name for f in dataclasses.fields(train.Args)}
+    args = train.parse_args(["--algo", "sac", "--timesteps", "7", "--no-report", "--hp", "gamma=0.9", "--hp", "tau=0.01"])
+    assert (args.algo, args.timesteps, args.report, args.hp) == ("sac", 7, False, ("gamma=0.9", "tau=0.01"))
+
+
+def test_cli_library_errors_exit_2() -> None:
+    with pytest.raises(SystemExit) as exc:
         train.parse_args(["--algo", "dqn"])
+    assert exc.value.code == 2
 
 
-def test_train_then_resume_continues_the_step_count(tmp_path: Path) -> None:
-    out = _run(tmp_path, "--timesteps", "256", *TINY_PPO)
-    run = json.loads((out / "run.json").read_text())
-    assert run["num_timesteps"] == 256  # 2 rollouts of 2 x 64 steps, exactly
+def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.chdir(tmp_path)  # not relative to the working directory
+    p = train.plan(train.parse_args(["--algo", "sac", "--seed", "3"]))
+    assert p.out.parent == ROOT / "runs"
+    assert p.out.name.startswith("HydroSpeed-v0__sac__3__")
+    assert not p.out.exists()
+
+
+# --------------------------------------------------------------------------- argument errors: one line, exit 2, no file
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--timesteps", "-5"], "--timesteps must be >= 1, got -5"),
+        (["--timesteps", "0"], "--timesteps must be >= 1"),
+        (["--n-envs", "0"], "--n-envs must be >= 1, got 0"),
+        (["--n-envs", "-2"], "--n-envs must be >= 1, got -2"),
+        (["--eval-freq", "-1"], "--eval-freq must be >= 0 (0: no evaluation), got -1"),
+        (["--checkpoint-freq", "0"], "--checkpoint-freq must be >= 1"),
+        (["--n-eval-episodes", "0"], "--n-eval-episodes must be >= 1"),
+        (["--residual-scale", "-0.1"], "--residual-scale must be > 0"),
+        (["--env-kwargs", '{"w_overshoot": 3,}'], "--env-kwargs is not valid JSON"),
+        (["--env-kwargs", "[1, 2]"], "--env-kwargs must be a JSON object"),
+        (["--env-kwargs", '{"no_such_keyword": 1}'], "no_such_keyword"),
+        (["--hp", "lerning_rate=1e-3"], "valid: anneal_lr, batch_size"),
+        (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
+        (["--hp", "gamma"], "--hp expects KEY=VALUE"),
+        (["--residual", "pid_of_my_own"], "valid: default_pid, tuned_pid, tuned_pid_robust"),
+    ],
+)
+def test_argument_errors_are_one_line_exit_2_and_write_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    out = tmp_path / "run"
+    assert _main("--out", str(out), "--vec", "dummy", *argv, *QUIET) == 2
+    err = _one_line_error(capsys, needle)
+    if argv[0] == "--env-kwargs" and "JSON" in needle:
+        assert argv[1] in err  # the offending text is shown
+    assert not out.exists()
+
+
+def test_argument_error_from_the_command_line_has_no_traceback(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), "--out", str(out), "--eval-freq", "-1"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2
+    assert r.stderr.strip() == "train.py: error: --eval-freq must be >= 0 (0: no evaluation), got -1"
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------- output folders
+def test_new_run_refuses_a_non_empty_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "model.zip").write_bytes(b"precious")
+    assert _main("--out", str(out), *TINY_PPO, *QUIET) == 2
+    _one_line_error(capsys, str(out), "--resume", "--force")
+    assert (out / "model.zip").read_bytes() == b"precious" and len(list(out.iterdir())) == 1
+
+
+def test_force_moves_the_old_run_aside(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "model.zip").write_bytes(b"precious")
+    assert _main("--out", str(out), "--force", "--timesteps", "1", "--eval-freq", "0", *TINY_PPO, *QUIET) == 0
+    aside = [p for p in tmp_path.iterdir() if p.name.startswith("run.old-")]
+    assert len(aside) == 1 and (aside[0] / "model.zip").read_bytes() == b"precious"
+    assert json.loads((out / "run.json").read_text())["num_timesteps"] == 128  # one rollout of 2 x 64
+    assert not (out / "evaluations.npz").exists()  # --eval-freq 0: no evaluation
+
+
+def test_a_run_failing_before_its_first_checkpoint_leaves_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(*a: object, **k: object) -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(train, "make_model", broken)
+    out = tmp_path / "deep" / "run"
+    with pytest.raises(RuntimeError, match="boom"):
+        _main("--out", str(out), *TINY_PPO, *QUIET)
+    assert not out.exists()
+
+
+def test_tiny_run_writes_every_file(ppo_run: Path) -> None:
+    run = json.loads((ppo_run / "run.json").read_text())
+    assert run["num_timesteps"] == 512 and run["total_timesteps"] == 512
+    assert (run["algo"], run["normalize_obs"], run["residual"]) == ("ppo", True, None)
+    assert run["sessions"][-1]["status"] == "finished" and run["wall_time_s"] > 0
     assert run["plant"]["base_params"]["pump_speed_rad_s"] == pytest.approx(183.3)
-    tb = Path(run["tensorboard_dir"])
-    assert tb.parent == tmp_path / "runs" and tb.name.startswith("HydroSpeed-v0__ppo__0__")
-    assert list(tb.glob("events.out.tfevents.*")), "TensorBoard event file missing"
+    assert Path(run["tensorboard_dir"]) == ppo_run / "tb" and list((ppo_run / "tb").glob("events.out.tfevents.*"))
     for name in ("model.zip", "model.vecnormalize.pkl", "evaluations.npz", "best_model.zip"):
-        assert (out / name).is_file(), name
-    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
-    assert latest["num_timesteps"] == 256
-    assert not list(out.rglob(".*.tmp")), "atomic writes must not leave temporary files"
+        assert (ppo_run / name).is_file(), name
+    assert not list(ppo_run.rglob("*.tmp")), "atomic writes must not leave temporary files"
+    with np.load(ppo_run / "evaluations.npz") as d:
+        assert d["timesteps"].tolist() == [128, 256, 384, 512]
 
-    out2 = _run(tmp_path, "--timesteps", "512", "--resume", *TINY_PPO)
-    run2 = json.loads((out2 / "run.json").read_text())
-    assert run2["num_timesteps"] == 512  # continued from 256, not restarted from 0
-    assert run2["resumed_from"].endswith("256_steps")
-    with np.load(out2 / "evaluations.npz") as d:
-        steps = d["timesteps"].tolist()
-    assert steps == sorted(steps) and steps[0] <= 256 < steps[-1]  # the curve keeps its first part
-    assert json.loads((out2 / "checkpoints" / "latest.json").read_text())["num_timesteps"] == 512
 
-    ctrl = load_controller(out2 / "model.zip")
-    assert ctrl.vecnormalize is not None  # the PPO config normalises observations
-    a, state = ctrl.predict(np.zeros(9, dtype=np.float32))
-    assert a.shape == (1,) and state is None and -1.0 <= float(a[0]) <= 1.0
-    batch, _ = ctrl.predict(np.zeros((4, 9), dtype=np.float32))
-    assert batch.shape == (4, 1)
+def test_checkpoints_are_pruned_by_step_count_keeping_the_newest(ppo_run: Path) -> None:
+    folders = ck.checkpoint_folders(ppo_run / "checkpoints")
+    assert [s for s, _ in folders] == [384, 512]  # keep 2 of 128, 256, 384, 512
+    assert all(ck.is_complete(p) for _, p in folders)
+    assert json.loads((ppo_run / "checkpoints" / "latest.json").read_text())["folder"] == "512_steps"
+
+
+def _fake_checkpoint(directory: Path, steps: int, complete: bool = True) -> Path:
+    folder = directory / f"{steps}_steps"
+    folder.mkdir(parents=True)
+    data = f"model of {steps}".encode()
+    (folder / "model.zip").write_bytes(data)
+    if complete:
+        import hashlib
+
+        files = {"model.zip": {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}}
+        (folder / ck.MANIFEST).write_text(json.dumps({"files": files}))
+    return folder
+
+
+def test_prune_orders_by_steps_not_by_name(tmp_path: Path) -> None:
+    for steps in (9, 80, 100, 1000):  # by name: 100 < 1000 < 80 < 9
+        _fake_checkpoint(tmp_path, steps)
+    _fake_checkpoint(tmp_path, 50, complete=False)  # debris older than the newest
+    _fake_checkpoint(tmp_path, 2000, complete=False)  # being written: newer than the newest
+    ck.prune(tmp_path, keep=2)
+    assert [s for s, _ in ck.checkpoint_folders(tmp_path)] == [100, 1000, 2000]
+    ck.prune(tmp_path, keep=1)
+    assert [s for s, _ in ck.checkpoint_folders(tmp_path)] == [1000, 2000]
+
+
+def test_find_checkpoint_scans_when_latest_json_is_missing_corrupt_or_stale(tmp_path: Path) -> None:
+    for steps in (100, 200):
+        _fake_checkpoint(tmp_path, steps)
+    _fake_checkpoint(tmp_path, 300, complete=False)
+    latest = tmp_path / "latest.json"
+    assert ck.find_checkpoint(tmp_path) == (tmp_path / "200_steps", ck.find_checkpoint(tmp_path)[1])
+    assert "latest.json is missing" in ck.find_checkpoint(tmp_path)[1]  # type: ignore[operator]
+    latest.write_text('{"folder": "200_')
+    found, note = ck.find_checkpoint(tmp_path)
+    assert found == tmp_path / "200_steps" and str(latest) in note and "unreadable" in note  # type: ignore[operator]
+    latest.write_text('{"folder": "300_steps"}')  # incomplete
+    found, note = ck.find_checkpoint(tmp_path)
+    assert found == tmp_path / "200_steps" and "300_steps, an incomplete or missing folder" in note  # type: ignore[operator]
+    latest.write_text('{"folder": "999_steps"}')  # gone
+    assert ck.find_checkpoint(tmp_path)[0] == tmp_path / "200_steps"
+    latest.write_text('{"folder": "100_steps"}')  # stale
+    found, note = ck.find_checkpoint(tmp_path)
+    assert found == tmp_path / "200_steps" and "an older checkpoint" in note  # type: ignore[operator]
+    latest.write_text('{"folder": "200_steps"}')
+    assert ck.find_checkpoint(tmp_path) == (tmp_path / "200_steps", None)
+    # a corrupted file inside a checkpoint makes it incomplete
+    (tmp_path / "200_steps" / "model.zip").write_bytes(b"model of 20X")
+    assert ck.find_checkpoint(tmp_path)[0] == tmp_path / "100_steps"
+
+
+def test_resume_never_starts_fresh_over_checkpoints(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    _fake_checkpoint(out / "checkpoints", 128, complete=False)
+    assert _main("--out", str(out), "--resume", *QUIET) == 2
+    _one_line_error(capsys, str(out), "no complete checkpoint among ['128_steps']", "--force")
+    assert (out / "checkpoints" / "128_steps" / "model.zip").is_file()
+
+
+def test_resume_with_another_algo_names_both(ppo_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main("--out", str(ppo_run), "--resume", "--algo", "sac", *QUIET) == 2
+    _one_line_error(capsys, "--algo sac", "which is ppo")
+    assert _main("--out", str(ppo_run), "--resume", "--n-envs", "3", *QUIET) == 2
+    _one_line_error(capsys, "--n-envs 3 differs from the run's 2")
+
+
+def test_best_model_has_its_own_normalisation_stats(ppo_run: Path) -> None:
+    stats = vecnormalize_path(ppo_run / "best_model.zip")
+    assert stats.name == "best_model.vecnormalize.pkl" and stats.is_file()
+    with stats.open("rb") as fh:
+        vn = pickle.load(fh)
+    assert vn.obs_rms.count > 1  # statistics of the training run, not fresh ones
+    ctrl = load_controller(ppo_run / "best_model.zip")
+    assert ctrl.vecnormalize is not None
+
+
+def test_report_gets_this_agent_only(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from report import benchmark
+
+    calls: list[tuple[tuple[object, ...], dict[str, object]]] = []
+
+    def fake_run(*a: object, **k: object) -> dict[str, object]:
+        calls.append((a, k))
+        (tmp_path / "benchmark.md").write_text("# HydroSpeed-v0 benchmark: PID against PPO and SAC\n")
+        return {}
+
+    monkeypatch.setattr(benchmark, "run", fake_run)
+    label = train.agent_label({"algo": "ppo", "residual": "tuned_pid_robust"})
+    train.write_report(tmp_path / "model.zip", label, tmp_path, 7)
+    (ppo, sac, out), kw = calls[0]
+    assert (label, ppo, sac, kw["ppo_residual"]) == ("ppo_residual", [], [], [str(tmp_path / "model.zip")])
+    assert kw["controllers"] == ["paper_pid", "tuned_pid", "tuned_pid_robust", "ppo_residual"]
+    assert (tmp_path / "benchmark.md").read_text().startswith("# HydroSpeed-v0 benchmark: PID against ppo_residual")
+
+
+# --------------------------------------------------------------------------- kill at a random point, resume, same weights
+KILL_CASES = {
+    "ppo": ["--timesteps", "1024", "--hp", "n_steps=128", "--hp", "batch_size=64", "--hp", "n_epochs=2",
+            "--n-envs", "2", "--checkpoint-freq", "256", "--eval-freq", "256"],
+    "sac": ["--algo", "sac", "--timesteps", "600", "--hp", "learning_starts=100", "--hp", "batch_size=32",
+            "--hp", "buffer_size=1000", "--checkpoint-freq", "150", "--eval-freq", "200"],
+}  # fmt: skip
+
+
+def _launch(out: Path, *argv: str) -> subprocess.Popen[bytes]:
+    cmd = [sys.executable, str(ROOT / "train.py"), "--out", str(out), *argv, "--no-report", "--no-progress"]
+    return subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE)
+
+
+def _wait_for(path: Path, proc: subprocess.Popen[bytes]) -> float:
+    while not path.exists():
+        assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+        time.sleep(0.02)
+    return time.monotonic()
+
+
+def _all_tensors(model: object) -> dict[str, torch.Tensor]:
+    tensors = dict(model.policy.state_dict())  # type: ignore[attr-defined]
+    if getattr(model, "log_ent_coef", None) is not None:
+        tensors["log_ent_coef"] = model.log_ent_coef.detach()  # type: ignore[attr-defined]
+    return tensors
 
 
 @pytest.mark.slow
-def test_sac_resume_restores_the_replay_buffer(tmp_path: Path) -> None:
-    hp = ["--algo", "sac", "--hp", "learning_starts=50", "--hp", "batch_size=32"]
-    out = _run(tmp_path, "--timesteps", "150", *hp)
-    ckpt = train.latest_checkpoint(out)
-    assert ckpt is not None and (ckpt / "replay_buffer.pkl").is_file()
-    out = _run(tmp_path, "--timesteps", "300", "--resume", *hp)
-    assert json.loads((out / "run.json").read_text())["num_timesteps"] == 300
-    model = load_model(out / "checkpoints" / "300_steps" / "model.zip")
-    model.load_replay_buffer(out / "checkpoints" / "300_steps" / "replay_buffer.pkl")
-    assert model.replay_buffer.size() == 300  # the 150 steps before the resume were kept
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo: str) -> None:
+    argv = [*KILL_CASES[algo], "--n-eval-episodes", "1", "--vec", "dummy"]
+    straight = tmp_path / "straight"
+    proc = _launch(straight, *argv)
+    t_first = _wait_for(straight / "checkpoints" / ck.LATEST, proc)
+    assert proc.wait(timeout=300) == 0
+    span = time.monotonic() - t_first  # how long the run went on after its first checkpoint
+
+    rng = random.Random()
+    seed = rng.randrange(2**31)
+    delay = random.Random(seed).uniform(0.0, 0.7 * span)
+    killed = tmp_path / "killed"
+    for _attempt in range(3):  # on a loaded machine the run may finish before the kill: retry sooner
+        shutil.rmtree(killed, ignore_errors=True)
+        proc = _launch(killed, *argv)
+        _wait_for(killed / "checkpoints" / ck.LATEST, proc)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        if proc.wait(timeout=60) == -signal.SIGKILL:
+            break
+        delay /= 4
+    else:
+        pytest.fail("could not kill the run before it finished")
+    at = json.loads((killed / "checkpoints" / ck.LATEST).read_text())["num_timesteps"]
+    if algo == "sac":  # also resume through a corrupt latest.json: the scan finds the newest complete checkpoint
+        (killed / "checkpoints" / ck.LATEST).write_text("{garbage")
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), "--out", str(killed), "--resume", "--no-report", "--no-progress"],
+        capture_output=True, text=True, cwd=ROOT, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    if algo == "sac":
+        assert f"{killed / 'checkpoints' / ck.LATEST} is unreadable" in r.stderr
+    a, b = load_model(straight / "model.zip"), load_model(killed / "model.zip")
+    ta, tb = _all_tensors(a), _all_tensors(b)
+    differ = [k for k in ta if not torch.equal(ta[k], tb[k])]
+    assert not differ, f"kill after {delay:.2f} s (seed {seed}, checkpoint {at}): {differ}"
+    opt_a, opt_b = a.policy.optimizer.state_dict(), b.policy.optimizer.state_dict()  # PPO's; SAC's actor's
+    assert all(torch.equal(opt_a["state"][i]["exp_avg"], opt_b["state"][i]["exp_avg"]) for i in opt_a["state"])
+    with np.load(straight / "evaluations.npz") as da, np.load(killed / "evaluations.npz") as db:
+        assert np.array_equal(da["timesteps"], db["timesteps"]) and np.array_equal(da["results"], db["results"])
+    run = json.loads((killed / "run.json").read_text())
+    assert [s["status"] for s in run["sessions"]] == ["killed", "finished"]
+    assert run["wall_time_s"] == pytest.approx(sum(s["wall_time_s"] for s in run["sessions"]), abs=0.2)
 
 
+# --------------------------------------------------------------------------- loading bad model files
 def test_corrupt_model_file_gives_a_clear_error(tmp_path: Path) -> None:
     bad = tmp_path / "model.zip"
     bad.write_bytes(b"this is not a zip file")
@@ -131,3 +389,4 @@ def test_truncated_and_mismatched_models_give_clear_errors(tmp_path: Path) -> No
 
     with pytest.raises(ValueError, match="vecnormalize"):
         load_vecnormalize(path)
+    assert not os.path.exists(str(path) + ".tmp")
