@@ -69,7 +69,9 @@ def test_every_args_field_has_a_docstring_and_tyro_parses() -> None:
         and isinstance(nxt.value, ast.Constant)
     }
     assert documented == {f.name for f in dataclasses.fields(train.Args)}
-    args = train.parse_args(["--algo", "sac", "--timesteps", "7", "--no-report", "--hp", "gamma=0.9", "--hp", "tau=0.01"])
+    args = train.parse_args(
+        ["--algo", "sac", "--timesteps", "7", "--no-report", "--hp", "gamma=0.9", "--hp", "tau=0.01"]
+    )
     assert (args.algo, args.timesteps, args.report, args.hp) == ("sac", 7, False, ("gamma=0.9", "tau=0.01"))
 
 
@@ -278,12 +280,12 @@ def test_report_gets_this_agent_only(monkeypatch: pytest.MonkeyPatch, tmp_path: 
     assert (tmp_path / "benchmark.md").read_text().startswith("# HydroSpeed-v0 benchmark: PID against ppo_residual")
 
 
-# --------------------------------------------------------------------------- kill at a random point, resume, same weights
+# ------------------------------------------------------------------------- kill at a random point, resume, same weights
 KILL_CASES = {
     "ppo": ["--timesteps", "1024", "--hp", "n_steps=128", "--hp", "batch_size=64", "--hp", "n_epochs=2",
             "--n-envs", "2", "--checkpoint-freq", "256", "--eval-freq", "256"],
-    "sac": ["--algo", "sac", "--timesteps", "600", "--hp", "learning_starts=100", "--hp", "batch_size=32",
-            "--hp", "buffer_size=1000", "--checkpoint-freq", "150", "--eval-freq", "200"],
+    "sac": ["--algo", "sac", "--timesteps", "400", "--hp", "learning_starts=100", "--hp", "batch_size=32",
+            "--hp", "buffer_size=1000", "--checkpoint-freq", "100", "--eval-freq", "200"],
 }  # fmt: skip
 
 
@@ -300,9 +302,19 @@ def _wait_for(path: Path, proc: subprocess.Popen[bytes]) -> float:
 
 
 def _all_tensors(model: object) -> dict[str, torch.Tensor]:
+    """Every parameter and every optimiser moment of a PPO or SAC model, by name."""
     tensors = dict(model.policy.state_dict())  # type: ignore[attr-defined]
     if getattr(model, "log_ent_coef", None) is not None:
         tensors["log_ent_coef"] = model.log_ent_coef.detach()  # type: ignore[attr-defined]
+    names = ["policy.optimizer"] if hasattr(model.policy, "optimizer") else []  # type: ignore[attr-defined]
+    names += ["actor.optimizer", "critic.optimizer", "ent_coef_optimizer"]
+    for name in names:
+        obj: object = model
+        for part in name.split("."):
+            obj = getattr(obj, part, None)
+        if obj is not None:
+            for i, st in obj.state_dict()["state"].items():  # type: ignore[attr-defined]
+                tensors |= {f"{name}.{i}.{k}": v for k, v in st.items() if isinstance(v, torch.Tensor)}
     return tensors
 
 
@@ -345,8 +357,7 @@ def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo:
     ta, tb = _all_tensors(a), _all_tensors(b)
     differ = [k for k in ta if not torch.equal(ta[k], tb[k])]
     assert not differ, f"kill after {delay:.2f} s (seed {seed}, checkpoint {at}): {differ}"
-    opt_a, opt_b = a.policy.optimizer.state_dict(), b.policy.optimizer.state_dict()  # PPO's; SAC's actor's
-    assert all(torch.equal(opt_a["state"][i]["exp_avg"], opt_b["state"][i]["exp_avg"]) for i in opt_a["state"])
+    assert any(".exp_avg" in k for k in ta) and ta.keys() == tb.keys()
     with np.load(straight / "evaluations.npz") as da, np.load(killed / "evaluations.npz") as db:
         assert np.array_equal(da["timesteps"], db["timesteps"]) and np.array_equal(da["results"], db["results"])
     run = json.loads((killed / "run.json").read_text())
