@@ -4,7 +4,9 @@
 #   bash agents/reproduce.sh ppo_residual 0   # one residual agent
 #   bash agents/reproduce.sh ppo 0      # one agent
 # Each run writes agents/pretrained/<algo>_seed<seed>/{model.zip, model.vecnormalize.pkl (PPO), run.json,
-# evaluations.npz}; the checkpoints and best_model.zip are training by-products and are removed (not shipped).
+# evaluations.npz}; the checkpoints, best_model.* and tb/ are training by-products and are removed (not shipped).
+# --vec dummy: the shipped agents were trained on SB3 DummyVecEnvs of single envs, which train.py's default
+# (the native batched VecEnv, once hydro_gym.sb3 is installed) would not reproduce bit for bit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 train_one() {
@@ -16,8 +18,8 @@ train_one() {
     extra=(--residual tuned_pid_robust)
   fi
   rm -rf "$out"
-  nice -n 10 python train.py --algo "$algo" --seed "$seed" "${extra[@]}" --out "$out" --no-report --no-progress
-  rm -rf "$out/checkpoints" "$out/best_model.zip"
+  nice -n 10 python train.py --algo "$algo" --seed "$seed" "${extra[@]}" --out "$out" --vec dummy --no-report --no-progress
+  rm -rf "$out/checkpoints" "$out"/best_model.* "$out/tb"
 }
 if [[ $# -eq 2 ]]; then
   train_one "$1" "$2"
