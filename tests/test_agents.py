@@ -15,8 +15,17 @@ from hydro_gym.envs import make
 from hydro_gym.envs.spec import SPEED_SCALE
 
 
+class _Record(gymnasium.Wrapper):
+    """Remembers the action the wrapper above it passed down."""
+
+    def step(self, action: object) -> tuple:
+        self.last_action = np.array(action, copy=True)
+        return self.env.step(action)
+
+
 def test_residual_action_is_base_plus_scaled_correction_clipped() -> None:
-    wrapped = ResidualActionWrapper(make("HydroSpeed-v0"), "default_pid", scale=0.3)
+    inner = _Record(make("HydroSpeed-v0"))
+    wrapped = ResidualActionWrapper(inner, "default_pid", scale=0.3)
     twin, base = make("HydroSpeed-v0"), make_base("default_pid")
     obs_w, _ = wrapped.reset(seed=5)
     obs_t, _ = twin.reset(seed=5)
@@ -31,6 +40,7 @@ def test_residual_action_is_base_plus_scaled_correction_clipped() -> None:
         clipped += int(abs(raw[0]) > 1.0)
         obs_w, r_w, term_w, trunc_w, info_w = wrapped.step(a)
         obs_t, r_t, term_t, trunc_t, info_t = twin.step(total)
+        assert np.array_equal(inner.last_action, total) and inner.last_action.dtype == np.float32, k
         # exact: the wrapper must apply the very same float32 action
         assert np.array_equal(obs_w, obs_t) and r_w == r_t and (term_w, trunc_w) == (term_t, trunc_t), k
         assert info_w["voltage"] == info_t["voltage"]

@@ -114,7 +114,8 @@ def test_argument_errors_are_one_line_exit_2_and_write_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
 ) -> None:
     out = tmp_path / "run"
-    assert _main("--out", str(out), "--vec", "dummy", *argv, *QUIET) == 2
+    # a tiny budget first (the last occurrence of an option wins), so a broken guard fails fast instead of training
+    assert _main("--out", str(out), "--timesteps", "1", "--eval-freq", "0", *TINY_PPO, *argv, *QUIET) == 2
     err = _one_line_error(capsys, needle)
     if argv[0] == "--env-kwargs" and "JSON" in needle:
         assert argv[1] in err  # the offending text is shown
@@ -137,7 +138,7 @@ def test_new_run_refuses_a_non_empty_out(tmp_path: Path, capsys: pytest.CaptureF
     out = tmp_path / "run"
     out.mkdir()
     (out / "model.zip").write_bytes(b"precious")
-    assert _main("--out", str(out), *TINY_PPO, *QUIET) == 2
+    assert _main("--out", str(out), "--timesteps", "1", "--eval-freq", "0", *TINY_PPO, *QUIET) == 2
     _one_line_error(capsys, str(out), "--resume", "--force")
     assert (out / "model.zip").read_bytes() == b"precious" and len(list(out.iterdir())) == 1
 
@@ -239,7 +240,7 @@ def test_find_checkpoint_scans_when_latest_json_is_missing_corrupt_or_stale(tmp_
 def test_resume_never_starts_fresh_over_checkpoints(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
     _fake_checkpoint(out / "checkpoints", 128, complete=False)
-    assert _main("--out", str(out), "--resume", *QUIET) == 2
+    assert _main("--out", str(out), "--resume", "--timesteps", "1", "--eval-freq", "0", *TINY_PPO, *QUIET) == 2
     _one_line_error(capsys, str(out), "no complete checkpoint among ['128_steps']", "--force")
     assert (out / "checkpoints" / "128_steps" / "model.zip").is_file()
 
