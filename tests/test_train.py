@@ -285,8 +285,8 @@ def test_report_gets_this_agent_only(monkeypatch: pytest.MonkeyPatch, tmp_path: 
 KILL_CASES = {
     "ppo": ["--timesteps", "1024", "--hp", "n_steps=128", "--hp", "batch_size=64", "--hp", "n_epochs=2",
             "--n-envs", "2", "--checkpoint-freq", "256", "--eval-freq", "256"],
-    "sac": ["--algo", "sac", "--timesteps", "400", "--hp", "learning_starts=100", "--hp", "batch_size=32",
-            "--hp", "buffer_size=1000", "--checkpoint-freq", "100", "--eval-freq", "200"],
+    "sac": ["--algo", "sac", "--timesteps", "300", "--hp", "learning_starts=50", "--hp", "batch_size=32",
+            "--hp", "buffer_size=1000", "--checkpoint-freq", "75", "--eval-freq", "150"],
 }  # fmt: skip
 
 
