@@ -463,8 +463,14 @@ def train(p: Plan, args: Args) -> Path:
         ) from None
 
     # ---- output folder: moved aside if --force, created; run.json first ----
+    aside = None
     if p.move_aside:
-        aside = out.with_name(f"{out.name}.old-{time.strftime('%Y%m%d-%H%M%S')}")
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        aside = out.with_name(f"{out.name}.old-{stamp}")
+        for k in range(2, 1000):  # two --force runs within a second get distinct siblings
+            if not aside.exists():
+                break
+            aside = out.with_name(f"{out.name}.old-{stamp}-{k}")
         os.replace(out, aside)
         print(f"moved the previous run in {out} aside to {aside}", file=sys.stderr)
     created = not out.exists()
@@ -576,8 +582,17 @@ def train(p: Plan, args: Args) -> Path:
         scratch.cleanup()
     except BaseException:
         record.session["status"] = "failed"
-        if created and not ckpt_lib.checkpoint_folders(out / "checkpoints"):
-            shutil.rmtree(out, ignore_errors=True)  # a run that failed before its first checkpoint leaves nothing
+        if p.resume_from is None and not ckpt_lib.checkpoint_folders(out / "checkpoints"):
+            # A new run that failed before its first checkpoint leaves nothing: the folder was empty, absent
+            # or moved aside when it started, so all it holds is this run's; a moved-aside run goes back.
+            if created:
+                shutil.rmtree(out, ignore_errors=True)
+            else:
+                for child in out.iterdir():
+                    shutil.rmtree(child) if child.is_dir() else child.unlink()
+            if aside is not None:
+                os.replace(aside, out)
+                print(f"moved the previous run back from {aside} to {out}", file=sys.stderr)
         else:
             record.write(record.session["to_steps"])
         raise

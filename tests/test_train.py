@@ -165,6 +165,14 @@ def test_a_run_failing_before_its_first_checkpoint_leaves_no_folder(
     with pytest.raises(RuntimeError, match="boom"):
         _main("--out", str(out), *TINY_PPO, *QUIET)
     assert not out.exists()
+    out.mkdir()  # an empty folder given by the user stays, empty
+    with pytest.raises(RuntimeError, match="boom"):
+        _main("--out", str(out), *TINY_PPO, *QUIET)
+    assert out.is_dir() and not list(out.iterdir())
+    (out / "model.zip").write_bytes(b"precious")  # --force, then a failure: the old run is moved back
+    with pytest.raises(RuntimeError, match="boom"):
+        _main("--out", str(out), "--force", *TINY_PPO, *QUIET)
+    assert [p.name for p in out.parent.iterdir()] == ["run"] and (out / "model.zip").read_bytes() == b"precious"
 
 
 def test_tiny_run_writes_every_file(ppo_run: Path) -> None:
