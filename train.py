@@ -35,7 +35,13 @@ import numpy as np
 import torch
 import tyro
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback, ProgressBarCallback
-from stable_baselines3.common.logger import HParam, configure
+from stable_baselines3.common.logger import (
+    CSVOutputFormat,
+    HParam,
+    HumanOutputFormat,
+    Logger,
+    TensorBoardOutputFormat,
+)
 from stable_baselines3.common.utils import set_random_seed
 
 import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
@@ -131,6 +137,15 @@ def _parse_env_kwargs(text: str) -> dict[str, Any]:
     return value
 
 
+def _same_kind(value: Any, default: Any) -> bool:
+    """Whether an ``--hp`` value can replace ``default`` (an int where a float is expected, never a bool)."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float))
+    return isinstance(value, type(default))
+
+
 def _parse_hp(algo: str, items: tuple[str, ...] | list[str]) -> dict[str, Any]:
     fields = {f.name: f for f in dataclasses.fields(ALGOS[algo])}
     defaults = dataclasses.asdict(ALGOS[algo]())
@@ -149,13 +164,7 @@ def _parse_hp(algo: str, items: tuple[str, ...] | list[str]) -> dict[str, Any]:
         want = defaults[key]
         if isinstance(want, tuple):
             value = tuple(value) if isinstance(value, list) else value
-        ok = (
-            isinstance(value, bool) if isinstance(want, bool)
-            else isinstance(value, (int, float)) and not isinstance(value, bool) if isinstance(want, float)
-            else isinstance(value, int) and not isinstance(value, bool) if isinstance(want, int)
-            else isinstance(value, type(want))
-        )  # fmt: skip
-        if not ok:
+        if not _same_kind(value, want):
             raise UsageError(f"--hp {key}={raw!r}: expected a {type(want).__name__} like {want!r}")
         out[key] = float(value) if isinstance(want, float) else value
     return out
@@ -512,7 +521,11 @@ def train(p: Plan, args: Args) -> Path:
             print(f"resuming from {p.resume_from} at {model.num_timesteps} steps", file=sys.stderr)
         else:
             model = make_model(s["algo"], venv, s["seed"], cfg, verbose=args.verbose)
-        model.set_logger(configure(str(tb_dir), ["tensorboard", "csv"] + (["stdout"] if args.verbose else [])))
+        # TensorBoard appends across sessions; the CSV of a resumed session gets its own file (SB3 truncates).
+        csv_name = "progress.csv" if state is None else f"progress-from-{state['num_timesteps']}.csv"
+        tb_dir.mkdir(parents=True, exist_ok=True)
+        formats = [TensorBoardOutputFormat(str(tb_dir)), CSVOutputFormat(str(tb_dir / csv_name))]
+        model.set_logger(Logger(str(tb_dir), formats + ([HumanOutputFormat(sys.stdout)] if args.verbose else [])))
 
         # ---- callbacks: evaluation (+ best model, metrics), exact checkpoints, heartbeat, progress bar ----
         callbacks: list[BaseCallback] = []
