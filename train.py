@@ -318,7 +318,7 @@ class RunRecord:
             if sess.get("status") == "running":
                 sess["status"] = "killed"
         self.data = {**(previous or {}), **base, "sessions": sessions}
-        self.session = {
+        self.session: dict[str, Any] = {
             "started_utc": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(self.t0)),
             "from_steps": from_steps,
             "to_steps": from_steps,
@@ -602,12 +602,15 @@ def train(p: Plan, args: Args) -> Path:
                 shutil.rmtree(out, ignore_errors=True)
             else:
                 for child in out.iterdir():
-                    shutil.rmtree(child) if child.is_dir() else child.unlink()
+                    if child.is_dir():
+                        shutil.rmtree(child)
+                    else:
+                        child.unlink()
             if aside is not None:
                 os.replace(aside, out)
                 print(f"moved the previous run back from {aside} to {out}", file=sys.stderr)
         else:
-            record.write(record.session["to_steps"])
+            record.write(int(record.session["to_steps"]))
         raise
     model_path = save_agent(model, out / "model.zip")
     record.session["status"] = "finished"

@@ -95,7 +95,7 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         )
         obs, reward, terminated, truncated, info = self.env.step(total.astype(np.float32))
         self._obs = obs
-        return obs, reward, terminated, truncated, info
+        return obs, float(reward), terminated, truncated, info
 
 
 class ResidualController:
