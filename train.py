@@ -647,22 +647,13 @@ def agent_label(settings: dict[str, Any]) -> str:
 
 
 def write_report(model_path: Path, label: str, report_dir: Path, n_plants: int) -> None:
-    """This agent alone against the PID baselines. The one call into ``report``."""
-    from report import benchmark
+    """This agent alone against the registered baselines (PIDs, MPCs). The one call into ``report``."""
+    from report.run import report_for_agent
 
-    slots = {"ppo": "ppo", "sac": "sac", "ppo_residual": "ppo_residual"}
-    if label not in slots:
-        print(f"report: the report has no slot for {label!r} yet; skipped", file=sys.stderr)
-        return
-    agents = {name: ([str(model_path)] if name == label else []) for name in slots.values()}
-    benchmark.run(
-        agents["ppo"], agents["sac"], report_dir, n_plants=n_plants,
-        controllers=["paper_pid", "tuned_pid", "tuned_pid_robust", label],
-        command=" ".join(["python", "train.py", *sys.argv[1:]]), ppo_residual=agents["ppo_residual"],
-    )  # fmt: skip
-    md = report_dir / "benchmark.md"  # until the report titles itself by what it holds (report/ rewrite)
-    md.write_text(md.read_text().replace("PID against PPO and SAC", f"PID against {label}", 1))
-    print(f"report written to {md}", file=sys.stderr)
+    report_for_agent(
+        model_path.parent, report_dir, n_plants=n_plants, command=" ".join(["python", "train.py", *sys.argv[1:]])
+    )
+    print(f"report on {label} written to {report_dir / 'benchmark.md'}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

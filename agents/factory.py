@@ -45,11 +45,7 @@ ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 
 
 def _make_single(env_id: str, env_kwargs: dict[str, Any]) -> gymnasium.Env:
-    """One env; HydroSpeed goes through ``hydro_gym.envs.make`` so the time limit matches ``episode_seconds``."""
-    if env_id.split(":")[-1] == HYDRO_ENV_ID:
-        from hydro_gym.envs import make
-
-        return make(HYDRO_ENV_ID, **env_kwargs)
+    """One env (HydroSpeed truncates on its own clock: no TimeLimit to match)."""
     return gymnasium.make(env_id, **env_kwargs)
 
 
@@ -122,10 +118,13 @@ def make_vec_env(
     if kind == "native":
         if env_id.split(":")[-1] != HYDRO_ENV_ID or residual:
             raise ValueError("vec 'native' runs HydroSpeed-v0 without a residual base; use vec 'dummy' or 'subproc'")
-        from hydro_gym.sb3 import HydroSpeedVecEnv  # type: ignore[import-not-found]
         from stable_baselines3.common.vec_env import VecMonitor
 
-        venv: VecEnv = VecMonitor(HydroSpeedVecEnv(n_envs, seed=seed, **dict(env_kwargs or {})))
+        from hydro_gym.sb3 import HydroSpeedVecEnv
+
+        # the ITAE-like shaping reads reference, speed and time from each env's info
+        native = HydroSpeedVecEnv(n_envs, seed=seed, full_info=itae_weight > 0.0, **dict(env_kwargs or {}))
+        venv: VecEnv = VecMonitor(native)
         if itae_weight > 0.0:
             from agents.shaping import VecTimeWeightedError
 

@@ -271,22 +271,21 @@ def test_best_model_has_its_own_normalisation_stats(ppo_run: Path) -> None:
 
 
 def test_report_gets_this_agent_only(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from report import benchmark
+    import report.run
 
     calls: list[tuple[tuple[object, ...], dict[str, object]]] = []
 
-    def fake_run(*a: object, **k: object) -> dict[str, object]:
+    def fake_report_for_agent(*a: object, **k: object) -> dict[str, object]:
         calls.append((a, k))
-        (tmp_path / "benchmark.md").write_text("# HydroSpeed-v0 benchmark: PID against PPO and SAC\n")
         return {}
 
-    monkeypatch.setattr(benchmark, "run", fake_run)
+    monkeypatch.setattr(report.run, "report_for_agent", fake_report_for_agent)
     label = train.agent_label({"algo": "ppo", "residual": "tuned_pid_robust"})
-    train.write_report(tmp_path / "model.zip", label, tmp_path, 7)
-    (ppo, sac, out), kw = calls[0]
-    assert (label, ppo, sac, kw["ppo_residual"]) == ("ppo_residual", [], [], [str(tmp_path / "model.zip")])
-    assert kw["controllers"] == ["paper_pid", "tuned_pid", "tuned_pid_robust", "ppo_residual"]
-    assert (tmp_path / "benchmark.md").read_text().startswith("# HydroSpeed-v0 benchmark: PID against ppo_residual")
+    assert label == "ppo_residual"
+    train.write_report(tmp_path / "run" / "model.zip", label, tmp_path / "report", 7)
+    (run_dir, out), kw = calls[0]
+    # the run folder of this agent, nothing else; the report labels it from its run.json
+    assert (run_dir, out, kw["n_plants"]) == (tmp_path / "run", tmp_path / "report", 7)
 
 
 # ------------------------------------------------------------------------- kill at a random point, resume, same weights
@@ -410,3 +409,13 @@ def test_truncated_and_mismatched_models_give_clear_errors(tmp_path: Path) -> No
     with pytest.raises(ValueError, match="vecnormalize"):
         load_vecnormalize(path)
     assert not os.path.exists(str(path) + ".tmp")
+
+
+def test_native_vec_trains_with_the_itae_shaping(tmp_path: Path) -> None:
+    # --vec native (hydro_gym.sb3) under the default PPO config, whose ITAE-like shaping reads infos
+    out = tmp_path / "native"
+    rc = train.main(["--timesteps", "512", "--n-envs", "4", "--vec", "native", "--hp", "n_steps=128",
+                     "--eval-freq", "0", "--out", str(out), "--no-report"])  # fmt: skip
+    assert rc == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["settings"]["vec"] == "native" and run["num_timesteps"] >= 512
