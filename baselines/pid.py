@@ -384,7 +384,7 @@ class CascadePID(PhysicalController):
         theta_ff = angle_feedforward(self._row, r) if self.speed_feedforward else 0.0
         theta_ref = self.speed_pid.update(r - w, measurement=w, feedforward=theta_ff)
         theta = np.asarray(signals["swash_angle"], dtype=np.float64)
-        e_ff = holding_voltage(self._row, theta_ref, signals["pressure"]) if self.voltage_feedforward else 0.0
+        e_ff: Any = holding_voltage(self._row, theta_ref, signals["pressure"]) if self.voltage_feedforward else 0.0
         e_theta = theta_ref - theta
         if self.friction_voltage:
             # only while the plate sticks: a moving plate feels its (smaller) kinetic friction
