@@ -1,8 +1,13 @@
 """Automatic tuning of the cascade PID (:class:`baselines.pid.CascadePID`) on the batched plant.
 
 Run ``python -m baselines.tune`` (options: ``--help``) to reproduce ``baselines/tuned_gains.json``
-(nominal plant), and ``python -m baselines.tune --plants robust --out baselines/tuned_gains_robust.json``
-for the gains tuned over the env's randomisation box.
+(nominal plant);
+``python -m baselines.tune --plants box --popsize 8 --maxiter 30 --out baselines/tuned_gains_robust.json``
+for the gains tuned over the env's randomisation box with load pulses (``tuned_pid_robust``), and the
+same with ``--friction-compensation 1.0 --out baselines/tuned_gains_fc.json`` for ``tuned_pid_fc``.
+``baselines/tuned_gains_corners.json`` (``--plants robust``: the nominal plant and the box's four
+corners) is the earlier robust tuning, kept for comparison: under a 5 N m pulse it falls into a
+sustained 0-140 rad/s limit cycle on some interior plants of the box, which the corners do not show.
 
 What is tuned
     Eight values, searched in log10 space within :data:`BOUNDS`: the six gains ``speed_kp,

@@ -131,7 +131,22 @@ register(
         "tuned_pid_robust",
         "pid",
         _tuned_pid("tuned_gains_robust.json"),
-        "cascade PID tuned over the nominal plant and the box corners",
+        "cascade PID tuned over the nominal plant and a 4x4 grid of the box, with 5 N m load pulses",
+    )
+)
+
+
+def _tuned_pid_fc(cfg: TaskConfig, seed: int) -> Any:
+    path = tune.GAINS_PATH.with_name("tuned_gains_fc.json")
+    return tune.load_tuned_controller(path, dt=cfg.dt, max_voltage=cfg.max_voltage)
+
+
+register(
+    Entry(
+        "tuned_pid_fc",
+        "pid",
+        _tuned_pid_fc,
+        "the box-tuned cascade with a breakaway feedforward on the sticking swashplate (friction compensation)",
     )
 )
 if _mpc is not None:

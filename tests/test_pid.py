@@ -225,3 +225,40 @@ def test_tuner_tiny_budget(tmp_path):
 def test_gains_file_exists_and_is_complete():
     gains = load_tuned_gains(GAINS_PATH)
     assert all(np.isfinite(v) and v >= 0.0 for v in gains.to_dict().values())
+
+
+def test_friction_compensation_adds_the_breakaway_voltage_only_while_stuck():
+    # E = E_pid + fraction R Tc_sw/Kt clip(e_theta / band, -1, 1) when |w_sw| < 1e-3, else E_pid exactly
+    p = PlantParams()
+    gains = load_tuned_gains()
+    th = float(angle_feedforward(p, 60.0))
+    sig = {  # at the set value, the plate 5 mrad short of / past its angle: a small, unsaturated correction
+        "reference": np.array([60.0, 60.0, 60.0]),
+        "motor_speed": np.array([60.0, 60.0, 60.0]),
+        "swash_angle": np.array([th - 5e-3, th + 5e-3, th - 5e-3]),
+        "swash_speed": np.array([0.0, 0.0, 0.5]),  # stuck, stuck, moving
+        "pressure": np.array([2e6, 2e6, 2e6]),
+    }
+    base = CascadePID(CascadeGains(**{k: np.repeat(v, 3) for k, v in gains.to_arrays().items()}))
+    fc = CascadePID(
+        CascadeGains(**{k: np.repeat(v, 3) for k, v in gains.to_arrays().items()}),
+        friction_compensation=1.0,
+        friction_band=1e-3,
+    )
+    e0, e1 = base.voltage(sig), fc.voltage(sig)
+    breakaway = p.resistance_ohm * p.shaft_coulomb / p.torque_constant_nm_per_a
+    assert breakaway == pytest.approx(0.766, abs=1e-3)  # the +-0.77 V stick band of the issue
+    diff = e1 - e0
+    assert np.all(np.abs(e0) < 20.0)  # no saturation: the difference is the compensation itself
+    assert diff[0] == pytest.approx(breakaway, rel=1e-9) and diff[1] == pytest.approx(-breakaway, rel=1e-9)
+    assert diff[2] == 0.0  # a moving plate gets no relay term
+    with pytest.raises(ValueError, match="friction_compensation"):
+        CascadePID(gains, friction_compensation=-1.0)
+
+
+def test_tuned_controller_files_carry_their_options():
+    from baselines.tune import load_tuned_controller
+
+    fc = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_fc.json"))
+    plain = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    assert fc.friction_voltage > 0.7 and plain.friction_voltage == 0.0
