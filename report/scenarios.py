@@ -229,6 +229,13 @@ def build_scenarios(n_plants: int = 100, n_load_plants: int = DEFAULT_LOAD_PLANT
             [{**step, **nom, "bulk_modulus": 5.0e9}],
         ),
         Scenario(
+            "listing_nominal",
+            "nominal step on the paper's Appendix II model (plant_model='listing', docs/MODEL.md): "
+            "how much easier or harder each controller finds the paper's own plant",
+            {**base, "plant_model": "listing"},
+            [{**step, **nom}],
+        ),
+        Scenario(
             "heldout_random",
             f"{n_plants} plants uniform in pump {cfg.pump_speed_range} rad/s x bulk "
             f"{cfg.bulk_modulus_range} Pa, reference +-U({cfg.reference_range[0]:g}, {cfg.reference_range[1]:g}) rad/s "

@@ -13,7 +13,16 @@ from hydro_gym.envs import TaskConfig
 from report import scenarios as S
 from report.run import run_scenario, score
 
-SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout_random", "load_random")
+SCENARIOS = (
+    "nominal",
+    "load_pulses",
+    "reversal",
+    "pump_250",
+    "bulk_5e9",
+    "listing_nominal",
+    "heldout_random",
+    "load_random",
+)
 
 
 def test_heldout_box_is_taskconfigs_box() -> None:
@@ -56,6 +65,7 @@ def test_scenario_list_and_seeds() -> None:
     assert min(sc["heldout_random"].seeds) >= 100_000 and min(sc["load_random"].seeds) >= 100_000
     assert not set(sc["heldout_random"].seeds) & set(sc["load_random"].seeds)
     assert S.fig9_load(2.5) == 5.0 and S.fig9_load(6.5) == -5.0 and S.fig9_load(4.0) == 0.0
+    assert sc["listing_nominal"].env_kwargs["plant_model"] == "listing"  # the paper's own model (issue 13)
 
 
 def test_load_random_pulse_opposes_the_motion_for_half_a_second() -> None:
