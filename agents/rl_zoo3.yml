@@ -1,0 +1,35 @@
+# rl-zoo3 hyperparameters of the project's PPO agent (agents/pretrained/ppo_seed*), rl-zoo3's format.
+#
+#   pip install -e ".[zoo]"
+#   python -m rl_zoo3.train --algo ppo --env HydroSpeed-v0 --gym-packages hydro_gym \
+#       --conf-file agents/rl_zoo3.yml -f logs --seed 0 --eval-freq 10000 --eval-episodes 5
+#
+# Run from the repository root: env_wrapper names agents.shaping, which is not part of the installed package.
+# rl-zoo3 keys a file by env id only, so each algorithm has its own file, as in rl-zoo3's hyperparams/<algo>.yml:
+#   agents/rl_zoo3.yml              --algo ppo   (this file)
+#   agents/rl_zoo3_sac.yml          --algo sac   (agents/pretrained/sac_seed*)
+#   agents/rl_zoo3_ppo_residual.yml --algo ppo   (agents/pretrained/ppo_residual_seed*)
+# Every value is agents/config.py's PPOConfig default; tests/test_zoo.py fails when the two drift apart.
+HydroSpeed-v0:
+  n_timesteps: !!float 4e5         # train.py DEFAULT_TIMESTEPS["ppo"]
+  policy: 'MlpPolicy'
+  n_envs: 4                        # DummyVecEnv of 4 randomised plants (rl-zoo3 seeds env i with seed + i)
+  normalize: true                  # VecNormalize obs and reward, gamma taken from below; stats saved as
+                                   # <run>/HydroSpeed-v0/vecnormalize.pkl
+  learning_rate: lin_3e-4          # PPOConfig.anneal_lr: 3e-4 decayed linearly to 0
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  env_kwargs:                      # the training task's reward weights; --env-kwargs replaces the whole dict
+    w_overshoot: 3.0
+  env_wrapper:                     # PPOConfig.itae_weight: the training-only ITAE-like reward term
+    - agents.shaping.TimeWeightedError:
+        weight: 10.0
+        episode_seconds: 2.0

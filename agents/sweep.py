@@ -1,0 +1,402 @@
+"""Sweeps of ``train.py`` trainings as Ray Tune trials: seeds x algorithms x hyperparameters x env kwargs.
+
+    python -m agents.sweep --grid seed=0,1,2 --grid algo=ppo,sac --set timesteps=20000
+    python -m agents.sweep --grid hp.learning_rate=1e-4,3e-4 --grid env.w_overshoot=2,3 --name lr_wos
+    python -m agents.sweep --sample hp.learning_rate=loguniform:1e-5:1e-3 --num-samples 8 --name lr_search
+    python -m agents.sweep --name lr_wos                                    # re-run after a kill: resumes
+    python -m agents.sweep --name lr_wos --export-best agents/pretrained/ppo_lr_best
+    python -m agents.sweep --address auto --storage-path /shared/sweeps ... # on a running Ray cluster
+    python -m agents.sweep --address ray://head:10001 --storage-path s3://bucket/sweeps ...
+
+Keys of ``--grid`` / ``--set`` / ``--sample``: a field of ``train.Args`` (``seed``, ``algo``, ``timesteps``,
+``residual``, ...), ``hp.<field>`` of ``agents/config.py`` (as ``train.py --hp``) or ``env.<keyword>`` of
+HydroSpeed-v0 (as ``train.py --env-kwargs``). Values are JSON (``[32,32]``, ``true``) or plain strings.
+
+Each trial is one call of ``train.train(train.Args(...))`` -- the function ``python train.py`` runs -- with
+its output folder (model, VecNormalize stats, ``run.json``, ``train.py``'s own atomic checkpoints) in the
+trial's folder. When it ends, the trial scores the deterministic agent on :data:`EVAL_PLANTS` with
+:func:`hydro_gym.controllers.rollout` and :mod:`hydro_gym.metrics`, and reports the means of ``itae``
+[rad s], ``overshoot_pct`` [%] and ``rms_action_change`` [-] (see :func:`rms_action_change`) to Tune with
+the agent as the trial's Tune checkpoint.
+
+Where it runs: without ``--address`` Ray starts on this machine with ``--num-cpus`` CPUs (default: all)
+and one trial per CPU; ``--address auto`` / ``ray://host:port`` joins a running cluster and ships this
+repository as the job's working directory, nothing else changes. On a cluster ``--storage-path`` must be
+storage every node sees (NFS, S3, GCS): Tune keeps its experiment state and the trials' checkpoints there.
+
+Resuming: the experiment lives in ``<storage-path>/<name>``; running the same command again after a kill
+restores it with :meth:`ray.tune.Tuner.restore` (finished trials are kept, unfinished and errored ones
+are continued) and each unfinished trial continues from ``train.py``'s newest checkpoint in its folder
+(``train.Args.resume``). Results: ``<storage-path>/<name>/results.csv`` and ``results.md``, one row per
+trial; ``--export-best DIR`` copies the best trial's agent (``--metric``, lowest first) to ``DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The fixed evaluation plants of every trial: a step from rest to 60 rad/s (the benchmark's nominal
+#: reference) on the nominal plant and on the two paper variations the report shows (Fig 17 pump at
+#: 250 rad/s, Fig 18 oil at 5 GPa), plus the slow-pump corner of the training box, no load. Fixed plants,
+#: not random draws, so every trial of a sweep is scored on the same four episodes.
+EVAL_PLANTS: tuple[dict[str, Any], ...] = (
+    {"name": "nominal", "pump_speed": 183.3, "bulk_modulus": 1.45e9},
+    {"name": "pump_250", "pump_speed": 250.0, "bulk_modulus": 1.45e9},
+    {"name": "bulk_5e9", "pump_speed": 183.3, "bulk_modulus": 5.0e9},
+    {"name": "pump_150", "pump_speed": 150.0, "bulk_modulus": 1.45e9},
+)
+EVAL_REFERENCE = 60.0  # rad/s, report.benchmark.NOMINAL_REFERENCE
+EVAL_SEED = 30_000  # env seeds of the evaluation episodes (training uses seed+i and seed+10000+i)
+METRICS = ("itae", "overshoot_pct", "rms_action_change", "settling_time_s")
+#: Reward weights change what is learnt, not the plant: they are dropped from the evaluation env so that
+#: trials with different weights are scored on the same task.
+REWARD_KEYWORDS = ("w_error", "w_overshoot", "w_action", "w_action_change")
+
+
+# --------------------------------------------------------------------------- metrics
+def rms_action_change(series: Mapping[str, np.ndarray], settling_time: float) -> float:
+    """``sqrt(mean((a[k+1] - a[k])^2))`` over the steps after ``settling_time`` [s] (the last half if NaN).
+
+    ``series`` is a :func:`hydro_gym.controllers.rollout` result: ``action[k]`` is applied over
+    ``[time[k], time[k+1]]`` and its last entry repeats the one before, so it is dropped. The chatter of a
+    settled loop is what this measures: a smooth law holds its voltage, a bang-bang one flips it.
+    """
+    t = np.asarray(series["time"], dtype=np.float64)[:-1]
+    a = np.asarray(series["action"], dtype=np.float64)[:-1]
+    du = np.diff(a)  # du[k] = a[k+1] - a[k], the change at time t[k+1]
+    tk = t[1:]
+    if math.isnan(settling_time):
+        keep = np.arange(du.size) >= du.size // 2
+    else:
+        keep = tk >= t[0] + settling_time
+    return float(np.sqrt(np.mean(du[keep] ** 2))) if keep.any() else 0.0
+
+
+def evaluate_agent(model_path: str | Path, env_kwargs: Mapping[str, Any] | None = None) -> dict[str, float]:
+    """Mean metrics of the agent at ``model_path`` over :data:`EVAL_PLANTS`, and one ``<plant>/<metric>`` each.
+
+    The agent is loaded with :func:`agents.policy.load_controller` (VecNormalize statistics and the residual
+    base from beside the model); the env is ``HydroSpeed-v0`` with ``env_kwargs`` less the reward weights,
+    without domain randomisation.
+    """
+    import gymnasium
+
+    import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
+    from agents.policy import load_controller
+    from hydro_gym.controllers import rollout
+    from hydro_gym.metrics import episode_metrics
+
+    kwargs = {k: v for k, v in dict(env_kwargs or {}).items() if k not in REWARD_KEYWORDS}
+    kwargs["domain_randomization"] = False
+    env = gymnasium.make("hydro_gym:HydroSpeed-v0", **kwargs)
+    ctrl = load_controller(model_path)
+    per: dict[str, list[float]] = {m: [] for m in METRICS}
+    out: dict[str, float] = {}
+    for i, plant in enumerate(EVAL_PLANTS):
+        options = {k: v for k, v in plant.items() if k != "name"}
+        options.update(reference=EVAL_REFERENCE, load_torque=0.0, initial_state=[0.0] * 5)
+        series = rollout(env, ctrl, seed=EVAL_SEED + i, options=options)
+        m = episode_metrics(series)
+        row = {
+            "itae": m["itae"],
+            "overshoot_pct": m["overshoot"],
+            "settling_time_s": m["settling_time"],
+            "rms_action_change": rms_action_change(series, m["settling_time"]),
+        }
+        for k, v in row.items():
+            per[k].append(float(v))
+            out[f"{plant['name']}/{k}"] = float(v)
+    env.close()
+    for k, vs in per.items():
+        # settling time: NaN on any plant means "not settled everywhere", which the mean keeps (nanmean would hide it)
+        out[k] = float(np.mean(vs))
+    return out
+
+
+# --------------------------------------------------------------------------- one trial
+def _import_train() -> Any:
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import train
+
+    return train
+
+
+def trial_args(config: Mapping[str, Any], out: Path) -> Any:
+    """The ``train.Args`` of one trial: Args fields, ``hp.*`` -> ``--hp``, ``env.*`` -> ``--env-kwargs``."""
+    train = _import_train()
+    fields = {f.name for f in dataclasses.fields(train.Args)}
+    plain: dict[str, Any] = {}
+    hp: list[str] = []
+    env: dict[str, Any] = {}
+    for key, value in config.items():
+        if key.startswith("hp."):
+            hp.append(f"{key[3:]}={json.dumps(value)}")
+        elif key.startswith("env."):
+            env[key[4:]] = value
+        elif key in fields:
+            plain[key] = value
+        else:
+            raise ValueError(f"unknown sweep key {key!r}: use a train.Args field, hp.<name> or env.<name>")
+    if plain.get("env_kwargs"):
+        env = {**json.loads(plain.pop("env_kwargs")), **env}
+    defaults = {"report": False, "progress": False, "verbose": 0, "torch_threads": 1}
+    args = train.Args(**{**defaults, **plain})
+    args.algo = str(args.algo).lower()
+    args.out = str(out / "agent")
+    args.runs_dir = str(out / "tb")
+    args.resume = True  # a restored trial continues from train.py's newest checkpoint (fresh when none)
+    args.hp = [*list(args.hp), *hp]
+    args.env_kwargs = json.dumps(env)
+    return args
+
+
+def _model_path(returned: Path) -> Path:
+    """``train.train`` returns the model zip today; the tyro rewrite returns the run folder. Accept both."""
+    p = Path(returned)
+    return p if p.suffix == ".zip" else p / "model.zip"
+
+
+def run_trial(config: dict[str, Any]) -> None:
+    """The Tune trainable: one ``train.train`` call, then the evaluation, reported with the agent as checkpoint."""
+    from ray import tune
+
+    ctx = tune.get_context()
+    trial_dir = Path(ctx.get_trial_dir())
+    t0 = time.time()
+    args = trial_args(config, trial_dir)
+    model = _model_path(_import_train().train(args))
+    env_kwargs = {k[4:]: v for k, v in config.items() if k.startswith("env.")}
+    metrics = evaluate_agent(model, env_kwargs)
+    run = json.loads((model.parent / "run.json").read_text())
+    metrics.update(num_timesteps=float(run.get("num_timesteps") or 0), wall_time_s=time.time() - t0)
+    with tempfile.TemporaryDirectory() as tmp:
+        # The checkpoint holds the agent as agents/pretrained/* lays it out, not train.py's resume state.
+        for name in ("model.zip", "model.vecnormalize.pkl", "run.json", "evaluations.npz"):
+            if (model.parent / name).is_file():
+                shutil.copy2(model.parent / name, Path(tmp) / name)
+        (Path(tmp) / "sweep_trial.json").write_text(
+            json.dumps({"trial_id": ctx.get_trial_id(), "config": config, "metrics": metrics}, indent=2) + "\n"
+        )
+        tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(tmp))
+
+
+# --------------------------------------------------------------------------- the search space
+def _value(raw: str) -> Any:
+    try:
+        return json.loads(raw)
+    except json.JSONDecodeError:
+        return raw
+
+
+def _split(item: str) -> tuple[str, str]:
+    key, sep, raw = item.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {item!r}")
+    return key.strip(), raw
+
+
+def _split_values(raw: str) -> list[Any]:
+    """``1e-4,3e-4`` -> [1e-4, 3e-4]; commas inside brackets stay (``[32,32],[64,64]``)."""
+    parts, depth, cur = [], 0, ""
+    for ch in raw:
+        depth += ch in "[{"
+        depth -= ch in "]}"
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    parts.append(cur)
+    return [_value(p) for p in parts]
+
+
+def _sampler(raw: str) -> Any:
+    from ray import tune
+
+    kind, *bounds = raw.split(":")
+    if kind in ("uniform", "loguniform", "randint"):
+        lo, hi = (_value(b) for b in bounds)
+        return getattr(tune, kind)(lo, hi)
+    if kind == "choice":
+        return tune.choice(_split_values(":".join(bounds)))
+    raise argparse.ArgumentTypeError(f"unknown sampler {kind!r}: uniform:a:b, loguniform:a:b, randint:a:b, choice:x,y")
+
+
+def param_space(grid: Sequence[str], fixed: Sequence[str], sample: Sequence[str]) -> dict[str, Any]:
+    """Tune's ``param_space``: ``--grid`` as ``grid_search`` (all combinations), ``--sample`` as samplers."""
+    from ray import tune
+
+    space: dict[str, Any] = {}
+    for item in fixed:
+        k, raw = _split(item)
+        space[k] = _value(raw)
+    for item in grid:
+        k, raw = _split(item)
+        space[k] = tune.grid_search(_split_values(raw))
+    for item in sample:
+        k, raw = _split(item)
+        space[k] = _sampler(raw)
+    return space
+
+
+# --------------------------------------------------------------------------- results
+def results_table(result_grid: Any, metric: str) -> list[dict[str, Any]]:
+    """One row per trial: id, status, config, the mean metrics and the checkpoint path, best ``metric`` first."""
+    rows = []
+    for r in result_grid:
+        m = r.metrics or {}
+        row: dict[str, Any] = {"trial_id": m.get("trial_id", ""), "status": "ERROR" if r.error else "OK"}
+        row.update({k: v for k, v in sorted((r.config or {}).items())})
+        for k in (*METRICS, "num_timesteps", "wall_time_s"):
+            row[k] = m.get(k, math.nan)
+        row["checkpoint"] = r.checkpoint.path if r.checkpoint is not None else ""
+        rows.append(row)
+
+    def key(row: dict[str, Any]) -> float:
+        v = row.get(metric, math.nan)
+        return math.inf if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+    return sorted(rows, key=key)
+
+
+def write_tables(rows: list[dict[str, Any]], folder: Path) -> tuple[Path, Path]:
+    """``results.csv`` and ``results.md`` (the same rows) in ``folder``."""
+    import csv
+
+    cols: list[str] = []
+    for row in rows:
+        cols += [c for c in row if c not in cols]
+    csv_path, md_path = folder / "results.csv", folder / "results.md"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+
+    def fmt(v: Any) -> str:
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    md_cols = [c for c in cols if c != "checkpoint"]
+    lines = [
+        "| " + " | ".join(md_cols) + " |",
+        "|" + "---|" * len(md_cols),
+        *("| " + " | ".join(fmt(r.get(c, "")) for c in md_cols) + " |" for r in rows),
+    ]
+    md_path.write_text(
+        f"Sweep `{folder.name}`: {len(rows)} trials, mean over the evaluation plants "
+        f"{', '.join(p['name'] for p in EVAL_PLANTS)} (agents/sweep.py); written by `python -m agents.sweep`.\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    return csv_path, md_path
+
+
+def export_best(result_grid: Any, dest: Path, metric: str) -> Path:
+    """Copy the checkpoint (the agent) of the trial with the lowest ``metric`` to ``dest``."""
+    best = result_grid.get_best_result(metric=metric, mode="min", filter_nan_and_inf=True)
+    if best.checkpoint is None:
+        raise SystemExit(f"the best trial by {metric} has no checkpoint")
+    if dest.exists():
+        raise SystemExit(f"{dest} exists; remove it or choose another --export-best folder")
+    with best.checkpoint.as_directory() as d:
+        shutil.copytree(d, dest)
+    return dest
+
+
+# --------------------------------------------------------------------------- driver
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2", help="grid axis (all combinations)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="the same value in every trial")
+    p.add_argument("--sample", action="append", default=[], metavar="KEY=KIND:A:B", help="random-search axis")
+    p.add_argument("--num-samples", type=int, default=1, help="samples of --sample (times the whole grid)")
+    p.add_argument("--name", default="sweep", help="experiment name: folder <storage-path>/<name>")
+    p.add_argument("--storage-path", default=str(ROOT / "runs" / "sweeps"), help="experiment root (shared on a cluster)")
+    p.add_argument("--address", default=None, help="Ray cluster: auto or ray://host:port (default: local Ray)")
+    p.add_argument("--num-cpus", type=int, default=None, help="local Ray only: CPUs to use (default: all)")
+    p.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs each trial reserves")
+    p.add_argument("--metric", default="itae", choices=METRICS, help="what 'best' means (lowest wins)")
+    p.add_argument("--export-best", default=None, metavar="DIR", help="copy the best trial's agent here")
+    p.add_argument("--max-failures", type=int, default=1, help="retries of a failing trial")
+    return p.parse_args(argv)
+
+
+def init_ray(address: str | None, num_cpus: int | None) -> None:
+    """Local Ray by default; ``address`` joins a cluster and ships this repo as the working directory."""
+    import ray
+
+    if address is None:
+        ray.init(num_cpus=num_cpus, include_dashboard=False, ignore_reinit_error=True)
+        return
+    excludes = [".venv", ".git", "runs", "agents/trained", "reports", "**/__pycache__"]
+    ray.init(address=address, runtime_env={"working_dir": str(ROOT), "excludes": excludes})
+
+
+def make_tuner(ns: argparse.Namespace, exp_dir: Path) -> Any:
+    """A new :class:`ray.tune.Tuner`, or the restored one when ``exp_dir`` holds an experiment."""
+    from ray import tune
+
+    trainable = tune.with_resources(run_trial, {"cpu": ns.cpus_per_trial})
+    if tune.Tuner.can_restore(str(exp_dir)):
+        if ns.grid or ns.sample:
+            print(f"{exp_dir} exists: resuming it; --grid/--sample are ignored (the stored space is used)", file=sys.stderr)
+        return tune.Tuner.restore(str(exp_dir), trainable=trainable, resume_unfinished=True, resume_errored=True)
+    if not (ns.grid or ns.set or ns.sample):
+        raise SystemExit(f"no experiment at {exp_dir} and no --grid/--set/--sample to start one")
+    return tune.Tuner(
+        trainable,
+        param_space=param_space(ns.grid, ns.set, ns.sample),
+        tune_config=tune.TuneConfig(num_samples=ns.num_samples),
+        run_config=tune.RunConfig(
+            name=ns.name,
+            storage_path=ns.storage_path,
+            failure_config=tune.FailureConfig(max_failures=ns.max_failures),
+            checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+            verbose=1,
+        ),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ns = parse_args(argv)
+    if "://" not in ns.storage_path:
+        ns.storage_path = str(Path(ns.storage_path).resolve())
+    exp_dir = Path(ns.storage_path) / ns.name
+    # Trials import train.py and the repo's packages; a local Ray worker inherits PYTHONPATH.
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    init_ray(ns.address, ns.num_cpus)
+    tuner = make_tuner(ns, exp_dir)
+    result_grid = tuner.fit()
+    rows = results_table(result_grid, ns.metric)
+    if "://" not in ns.storage_path:
+        csv_path, md_path = write_tables(rows, exp_dir)
+        print(f"results: {csv_path} and {md_path}", file=sys.stderr)
+    else:  # remote storage: the tables are written locally, under the experiment name
+        local = ROOT / "runs" / "sweeps" / ns.name
+        local.mkdir(parents=True, exist_ok=True)
+        csv_path, md_path = write_tables(rows, local)
+        print(f"results: {csv_path} and {md_path}", file=sys.stderr)
+    errors = sum(r["status"] == "ERROR" for r in rows)
+    if ns.export_best:
+        dest = export_best(result_grid, Path(ns.export_best), ns.metric)
+        print(f"best trial by {ns.metric} exported to {dest}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

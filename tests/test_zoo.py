@@ -1,0 +1,215 @@
+"""rl-zoo3 with agents/rl_zoo3.yml (slow, needs the ``zoo`` extra), and the env id in fresh processes.
+
+The id tests always run: ``gymnasium.make("hydro_gym:HydroSpeed-v0")`` must work in a process that never
+imported hydro_gym (Gymnasium imports the module before the ``:``), which is what SubprocVecEnv workers are.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "agents" / "rl_zoo3.yml"
+
+
+def _env() -> dict[str, str]:
+    # Fresh interpreters must find hydro_gym through the installed package, not through the repo on sys.path.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["OMP_NUM_THREADS"] = "1"
+    return env
+
+
+# --------------------------------------------------------------------------- the id (issue 12, item 6)
+def test_prefixed_id_needs_no_import_in_a_fresh_process(tmp_path):
+    code = textwrap.dedent(
+        """
+        import sys
+        import gymnasium
+        assert "hydro_gym" not in sys.modules
+        env = gymnasium.make("hydro_gym:HydroSpeed-v0")
+        obs, _ = env.reset(seed=0)
+        obs, r, term, trunc, _ = env.step(env.action_space.sample())
+        print(obs.shape, "hydro_gym" in sys.modules)
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=_env(), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["(9,)", "True"]  # the prefix imported hydro_gym, which registered the id
+
+
+def test_bare_id_needs_the_import(tmp_path):
+    code = "import gymnasium\ngymnasium.make('HydroSpeed-v0')\n"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=_env(), capture_output=True, text=True)
+    assert out.returncode != 0 and "NameNotFound" in out.stderr  # documented: the bare id needs `import hydro_gym`
+
+
+def test_subproc_vec_env_workers_with_the_prefixed_id(tmp_path):
+    """A script that never imports hydro_gym: SB3's SubprocVecEnv workers (forkserver) build the env themselves."""
+    script = tmp_path / "vec.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import sys
+            import numpy as np
+            from stable_baselines3.common.env_util import make_vec_env
+            from stable_baselines3.common.vec_env import SubprocVecEnv
+
+            if __name__ == "__main__":
+                venv = make_vec_env("hydro_gym:HydroSpeed-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
+                obs = venv.reset()
+                for _ in range(5):
+                    obs, reward, done, info = venv.step(np.zeros((2, 1), dtype=np.float32))
+                venv.close()
+                print(obs.shape, reward.shape, "hydro_gym" in sys.modules)
+            """
+        )
+    )
+    out = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=_env(), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["(2,", "9)", "(2,)", "False"]  # the main process never imported hydro_gym
+
+
+def test_subproc_vec_env_in_process():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = make_vec_env("hydro_gym:HydroSpeed-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
+    try:
+        obs = venv.reset()
+        assert obs.shape == (2, 9)
+        obs, reward, done, _ = venv.step(np.zeros((2, 1), dtype=np.float32))
+        assert obs.shape == (2, 9) and reward.shape == (2,) and np.all(np.isfinite(reward))
+    finally:
+        venv.close()
+
+
+# --------------------------------------------------------------------------- agents/rl_zoo3.yml (no rl-zoo3 needed)
+def test_zoo_file_matches_agents_config():
+    """Each entry reproduces agents/config.py: any change of a default there must be made in the yml too."""
+    from agents.config import PPOConfig, SACConfig
+
+    docs = {p.stem: yaml.safe_load(p.read_text()) for p in _conf_files()}
+    ppo = docs["rl_zoo3"]["HydroSpeed-v0"]
+    cfg = PPOConfig()
+    for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
+        assert ppo[key] == getattr(cfg, key), key
+    assert ppo["max_grad_norm"] == cfg.max_grad_norm and ppo["n_envs"] == cfg.n_envs
+    assert ppo["learning_rate"] == f"lin_{cfg.learning_rate:g}" and cfg.anneal_lr
+    assert ppo["normalize"] is True and cfg.normalize_obs and cfg.normalize_reward  # VecNormalize obs and reward
+    assert ppo["env_kwargs"] == dict(cfg.env_kwargs)
+    assert ppo["policy_kwargs"] == (
+        f"dict(log_std_init={cfg.log_std_init:g}, net_arch=dict(pi={list(cfg.net_arch)}, vf={list(cfg.net_arch)}))"
+    )
+    assert ppo["env_wrapper"] == [
+        {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}}
+    ]
+    sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v0"], SACConfig()
+    for key in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
+        assert sac[key] == getattr(scfg, key), key
+    assert sac["gradient_steps"] == scfg.gradient_steps and sac["ent_coef"] == scfg.ent_coef
+    assert sac["n_envs"] == scfg.n_envs and "normalize" not in sac  # SAC reads the raw observation
+    assert sac["policy_kwargs"] == f"dict(net_arch={list(scfg.net_arch)})"
+    assert sac["env_kwargs"] == dict(scfg.env_kwargs)
+    res = docs["rl_zoo3_ppo_residual"]["HydroSpeed-v0"]
+    assert {k: v for k, v in res.items() if k != "env_wrapper"} == {k: v for k, v in ppo.items() if k != "env_wrapper"}
+    (wrap,) = res["env_wrapper"][0].items()
+    assert wrap[0] == "agents.residual.ResidualActionWrapper"
+    assert wrap[1]["base"] == "tuned_pid_robust" and wrap[1]["scale"] == 0.3
+    assert res["env_wrapper"][1] == ppo["env_wrapper"][0]
+
+
+def _conf_files() -> list[Path]:
+    return sorted((ROOT / "agents").glob("rl_zoo3*.yml"))
+
+
+def test_zoo_residual_gains_are_the_pretrained_agents():
+    """The residual entry pins the base gains agents/pretrained/ppo_residual_seed* were trained with."""
+    import json
+
+    res = yaml.safe_load((ROOT / "agents" / "rl_zoo3_ppo_residual.yml").read_text())["HydroSpeed-v0"]
+    gains = res["env_wrapper"][0]["agents.residual.ResidualActionWrapper"]["gains"]
+    run = json.loads((ROOT / "agents" / "pretrained" / "ppo_residual_seed0" / "run.json").read_text())
+    assert gains == pytest.approx(run["residual"]["gains"], rel=1e-12)
+
+
+# --------------------------------------------------------------------------- rl-zoo3 end to end (slow)
+def _zoo(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = _env()
+    env["PYTHONPATH"] = str(ROOT)  # the wrappers named in the yml (agents.shaping, agents.residual) live in the repo
+    return subprocess.run(
+        [sys.executable, "-m", *argv], cwd=cwd, env=env, capture_output=True, text=True, timeout=900
+    )
+
+
+@pytest.mark.slow
+def test_rl_zoo3_train_enjoy_and_score(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    logs = tmp_path / "logs"
+    train = _zoo(
+        "rl_zoo3.train", "--algo", "ppo", "--env", "HydroSpeed-v0", "--gym-packages", "hydro_gym",
+        "--conf-file", str(CONF), "-n", "4096", "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
+        "--log-interval", "-1",
+        cwd=ROOT,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
+    (run,) = (logs / "ppo").glob("HydroSpeed-v0_*")
+    assert (run / "HydroSpeed-v0.zip").is_file()
+    stats = run / "HydroSpeed-v0" / "vecnormalize.pkl"
+    assert stats.is_file()  # normalize: from the yml, saved where rl-zoo3 keeps it
+    config = (run / "HydroSpeed-v0" / "config.yml").read_text()
+    assert "agents.shaping.TimeWeightedError" in config and "w_overshoot" in config  # the yml was used
+
+    enjoy = _zoo(
+        "rl_zoo3.enjoy", "--algo", "ppo", "--env", "HydroSpeed-v0", "--gym-packages", "hydro_gym",
+        "-f", str(logs), "--no-render", "-n", "400", "--deterministic",
+        cwd=ROOT,
+    )  # fmt: skip
+    assert enjoy.returncode == 0, enjoy.stdout[-3000:] + enjoy.stderr[-3000:]
+
+    ctrl = _load_zoo_controller(run)
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs import make
+    from hydro_gym.metrics import episode_metrics
+
+    env = make("HydroSpeed-v0", domain_randomization=False)
+    options = {"reference": 60.0, "load_torque": 0.0, "initial_state": [0.0] * 5}
+    series = rollout(env, ctrl, seed=0, options=options)
+    m = episode_metrics(series)
+    assert series["time"].size == 401  # 2 s at 5 ms: the env's own truncation, no TimeLimit needed
+    assert np.isfinite(m["itae"]) and m["itae"] > 0.0
+    print(f"zoo PPO after 4096 steps, nominal step to 60 rad/s: ITAE {m['itae']:.3g} rad s, OS {m['overshoot']:.3g} %")
+
+
+def _load_zoo_controller(run: Path):
+    """The zoo run as a controller.
+
+    LEAD, ON MERGE: when report.load_controller exists (the report branch), the first branch below is
+    taken and this test checks it reads ``<run>/HydroSpeed-v0/vecnormalize.pkl``. Until then the fallback
+    loads the zoo model and its statistics through SB3 and the project's SB3Controller adapter.
+    """
+    try:
+        from report import load_controller  # type: ignore[attr-defined]
+    except ImportError:
+        load_controller = None
+    if load_controller is not None:
+        return load_controller(str(run))
+    # ---- fallback: SB3 directly (no report.load_controller in this branch) ----
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    from agents.policy import SB3Controller
+
+    model = PPO.load(run / "HydroSpeed-v0.zip", device="cpu")
+    with (run / "HydroSpeed-v0" / "vecnormalize.pkl").open("rb") as fh:
+        vn = pickle.load(fh)
+    vn.training, vn.norm_reward = False, False
+    return SB3Controller(model, vn, name="zoo_ppo")
