@@ -326,7 +326,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sample", action="append", default=[], metavar="KEY=KIND:A:B", help="random-search axis")
     p.add_argument("--num-samples", type=int, default=1, help="samples of --sample (times the whole grid)")
     p.add_argument("--name", default="sweep", help="experiment name: folder <storage-path>/<name>")
-    p.add_argument("--storage-path", default=str(ROOT / "runs" / "sweeps"), help="experiment root (shared on a cluster)")
+    p.add_argument(
+        "--storage-path", default=str(ROOT / "runs" / "sweeps"), help="experiment root (shared storage on a cluster)"
+    )
     p.add_argument("--address", default=None, help="Ray cluster: auto or ray://host:port (default: local Ray)")
     p.add_argument("--num-cpus", type=int, default=None, help="local Ray only: CPUs to use (default: all)")
     p.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs each trial reserves")
@@ -353,8 +355,8 @@ def make_tuner(ns: argparse.Namespace, exp_dir: Path) -> Any:
 
     trainable = tune.with_resources(run_trial, {"cpu": ns.cpus_per_trial})
     if tune.Tuner.can_restore(str(exp_dir)):
-        if ns.grid or ns.sample:
-            print(f"{exp_dir} exists: resuming it; --grid/--sample are ignored (the stored space is used)", file=sys.stderr)
+        note = "; --grid/--set/--sample are ignored, its stored space is used" if ns.grid or ns.set or ns.sample else ""
+        print(f"restoring the experiment in {exp_dir} (Tuner.restore){note}", file=sys.stderr)
         return tune.Tuner.restore(str(exp_dir), trainable=trainable, resume_unfinished=True, resume_errored=True)
     if not (ns.grid or ns.set or ns.sample):
         raise SystemExit(f"no experiment at {exp_dir} and no --grid/--set/--sample to start one")

@@ -102,7 +102,8 @@ def test_zoo_file_matches_agents_config():
     for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
         assert ppo[key] == getattr(cfg, key), key
     assert ppo["max_grad_norm"] == cfg.max_grad_norm and ppo["n_envs"] == cfg.n_envs
-    assert ppo["learning_rate"] == f"lin_{cfg.learning_rate:g}" and cfg.anneal_lr
+    kind, lr0 = ppo["learning_rate"].split("_")  # rl-zoo3's lin_<initial>: linear decay to 0, as anneal_lr
+    assert kind == "lin" and float(lr0) == cfg.learning_rate and cfg.anneal_lr
     assert ppo["normalize"] is True and cfg.normalize_obs and cfg.normalize_reward  # VecNormalize obs and reward
     assert ppo["env_kwargs"] == dict(cfg.env_kwargs)
     assert ppo["policy_kwargs"] == (
@@ -144,9 +145,7 @@ def test_zoo_residual_gains_are_the_pretrained_agents():
 def _zoo(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
     env = _env()
     env["PYTHONPATH"] = str(ROOT)  # the wrappers named in the yml (agents.shaping, agents.residual) live in the repo
-    return subprocess.run(
-        [sys.executable, "-m", *argv], cwd=cwd, env=env, capture_output=True, text=True, timeout=900
-    )
+    return subprocess.run([sys.executable, "-m", *argv], cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
 
 
 @pytest.mark.slow

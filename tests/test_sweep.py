@@ -1,0 +1,128 @@
+"""agents/sweep.py: the metric, the search-space syntax, the trial's train.Args, and (slow) a 2-trial
+local sweep with a kill, a restore, the result tables and --export-best. Needs the ``sweep`` extra."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from agents import sweep  # noqa: E402
+
+# A PPO that trains in seconds: 2 envs x 64 steps per rollout, one epoch.
+TINY = [
+    "--set", "algo=ppo", "--set", "n_envs=2", "--set", "eval_freq=512", "--set", "n_eval_episodes=1",
+    "--set", "hp.n_steps=64", "--set", "hp.batch_size=64", "--set", "hp.n_epochs=1",
+]  # fmt: skip
+
+
+def test_rms_action_change_after_settling():
+    t = np.arange(11) * 0.1
+    a = np.array([0, 1, 0, 1, 0, 0.5, 0.5, 0.5, 0.7, 0.7, 0.7])  # last entry repeats the one before
+    # du[k] = a[k+1] - a[k] happens at t[k+1] = 0.1 .. 0.9: 1, -1, 1, -1, 0.5, 0, 0, 0.2, 0
+    # settled at 0.65 s: the changes at 0.7, 0.8, 0.9 -> sqrt(0.04 / 3)
+    assert sweep.rms_action_change({"time": t, "action": a}, 0.65) == pytest.approx(math.sqrt(0.04 / 3), abs=1e-12)
+    # never settled: the last half of the 9 changes (from t = 0.5 on) -> sqrt((0.25 + 0.04) / 5)
+    never = sweep.rms_action_change({"time": t, "action": a}, math.nan)
+    assert never == pytest.approx(math.sqrt(0.29 / 5), abs=1e-12)
+
+
+def test_split_values_keeps_lists():
+    assert sweep._split_values("1e-4,3e-4") == [1e-4, 3e-4]
+    assert sweep._split_values("[32,32],[64,64]") == [[32, 32], [64, 64]]
+    assert sweep._split_values("ppo,sac") == ["ppo", "sac"]
+
+
+def test_trial_args_map_keys_to_train_args(tmp_path):
+    config = {"algo": "SAC", "seed": 3, "timesteps": 100, "hp.learning_rate": 1e-3, "hp.net_arch": [32, 32],
+              "env.w_overshoot": 2.0, "residual": "tuned_pid"}  # fmt: skip
+    args = sweep.trial_args(config, tmp_path)
+    assert (args.algo, args.seed, args.timesteps, args.residual) == ("sac", 3, 100, "tuned_pid")
+    assert args.hp == ["learning_rate=0.001", "net_arch=[32, 32]"]
+    assert json.loads(args.env_kwargs) == {"w_overshoot": 2.0}
+    assert args.out == str(tmp_path / "agent") and args.resume and not args.report
+    with pytest.raises(ValueError, match="unknown sweep key"):
+        sweep.trial_args({"learning_rate": 1e-3}, tmp_path)
+
+
+def test_param_space_grid_and_samplers():
+    pytest.importorskip("ray.tune")
+    space = sweep.param_space(["seed=0,1"], ["algo=ppo"], ["hp.learning_rate=loguniform:1e-5:1e-3"])
+    assert space["algo"] == "ppo"
+    assert space["seed"] == {"grid_search": [0, 1]}
+    assert type(space["hp.learning_rate"]).__name__ == "Float"
+
+
+# --------------------------------------------------------------------------- end to end (slow)
+def _sweep_cmd(storage: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "agents.sweep", "--storage-path", str(storage), "--name", "t", "--num-cpus", "2",
+            *extra]  # fmt: skip
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(OMP_NUM_THREADS="1", RAY_USAGE_STATS_ENABLED="0", PYTHONPATH=str(ROOT))
+    return env
+
+
+@pytest.mark.slow
+def test_sweep_two_trials_killed_restored_and_exported(tmp_path):
+    pytest.importorskip("ray.tune")
+    storage = tmp_path / "sweeps"
+    cmd = _sweep_cmd(storage, "--grid", "seed=0,1", "--set", "timesteps=4096", "--set", "checkpoint_freq=512", *TINY)
+    # ---- start, and interrupt as soon as a trial has written a train.py checkpoint ----
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(), start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None:
+        if list(storage.glob("t/*/agent/checkpoints/latest.json")):
+            break
+        time.sleep(1.0)
+    interrupted = proc.poll() is None
+    if interrupted:
+        proc.send_signal(signal.SIGINT)  # Ctrl+C: Tune saves the experiment state and stops
+        try:
+            proc.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)  # the process group this test started
+            proc.wait()
+    first = proc.stdout.read() if proc.stdout else ""
+    assert (storage / "t" / "tuner.pkl").is_file(), first[-3000:]
+    # ---- the same command again: restores the experiment and finishes it ----
+    again = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "restoring the experiment" in again.stderr
+    with (storage / "t" / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted(r["seed"] for r in rows) == ["0", "1"] and all(r["status"] == "OK" for r in rows)
+    for r in rows:
+        assert float(r["num_timesteps"]) >= 4096 and np.isfinite(float(r["itae"])) and float(r["itae"]) > 0
+        assert float(r["rms_action_change"]) >= 0.0 and float(r["overshoot_pct"]) >= 0.0
+    assert "| trial_id |" in (storage / "t" / "results.md").read_text()
+    if interrupted:  # at least one trial went on from train.py's checkpoint rather than from step 0
+        runs = [json.loads(p.read_text()) for p in storage.glob("t/*/agent/run.json")]
+        assert any(r.get("resumed_from") for r in runs), [r.get("resumed_from") for r in runs]
+    # ---- --export-best on the finished experiment: no training, the best agent copied and loadable ----
+    dest = tmp_path / "best"
+    exp = subprocess.run(_sweep_cmd(storage, "--export-best", str(dest)), cwd=ROOT, env=_env(),
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert exp.returncode == 0, exp.stdout[-3000:] + exp.stderr[-3000:]
+    assert {"model.zip", "model.vecnormalize.pkl", "run.json", "sweep_trial.json"} <= {p.name for p in dest.iterdir()}
+    best = json.loads((dest / "sweep_trial.json").read_text())
+    assert best["metrics"]["itae"] == pytest.approx(min(float(r["itae"]) for r in rows), rel=1e-6)
+    from agents.policy import load_controller
+
+    action, _ = load_controller(dest / "model.zip").predict(np.zeros(9, np.float32))
+    assert np.asarray(action).shape == (1,)
