@@ -172,12 +172,20 @@ def _model_path(returned: Path) -> Path:
     return p if p.suffix == ".zip" else p / "model.zip"
 
 
-def run_trial(config: dict[str, Any]) -> None:
-    """The Tune trainable: one ``train.train`` call, then the evaluation, reported with the agent as checkpoint."""
+def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None:
+    """The Tune trainable: one ``train.train`` call, then the evaluation, reported with the agent as checkpoint.
+
+    ``experiment_dir`` (local storage) is where the trial folder lives for good: ``train.py`` writes there
+    directly, so a restored trial finds its checkpoints. Tune's own ``get_trial_dir()`` is a per-session
+    staging folder after a restore (``/tmp/ray/session_*/artifacts/...``), synced to storage later; with
+    remote storage it is the only choice.
+    """
     from ray import tune
 
     ctx = tune.get_context()
-    trial_dir = Path(ctx.get_trial_dir())
+    staging = Path(ctx.get_trial_dir())
+    trial_dir = Path(experiment_dir) / staging.name if experiment_dir else staging
+    trial_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     args = trial_args(config, trial_dir)
     model = _model_path(_import_train().train(args))
@@ -261,7 +269,9 @@ def results_table(result_grid: Any, metric: str) -> list[dict[str, Any]]:
     rows = []
     for r in result_grid:
         m = r.metrics or {}
-        row: dict[str, Any] = {"trial_id": m.get("trial_id", ""), "status": "ERROR" if r.error else "OK"}
+        # no metrics and no error: the trial had not finished when the sweep was stopped (Ctrl+C)
+        status = "ERROR" if r.error else ("OK" if METRICS[0] in m else "UNFINISHED")
+        row: dict[str, Any] = {"trial_id": m.get("trial_id", ""), "status": status}
         row.update({k: v for k, v in sorted((r.config or {}).items())})
         for k in (*METRICS, "num_timesteps", "wall_time_s"):
             row[k] = m.get(k, math.nan)
@@ -353,7 +363,8 @@ def make_tuner(ns: argparse.Namespace, exp_dir: Path) -> Any:
     """A new :class:`ray.tune.Tuner`, or the restored one when ``exp_dir`` holds an experiment."""
     from ray import tune
 
-    trainable = tune.with_resources(run_trial, {"cpu": ns.cpus_per_trial})
+    local = None if "://" in ns.storage_path else str(exp_dir)
+    trainable = tune.with_resources(tune.with_parameters(run_trial, experiment_dir=local), {"cpu": ns.cpus_per_trial})
     if tune.Tuner.can_restore(str(exp_dir)):
         note = "; --grid/--set/--sample are ignored, its stored space is used" if ns.grid or ns.set or ns.sample else ""
         print(f"restoring the experiment in {exp_dir} (Tuner.restore){note}", file=sys.stderr)
@@ -394,6 +405,10 @@ def main(argv: list[str] | None = None) -> int:
         csv_path, md_path = write_tables(rows, local)
         print(f"results: {csv_path} and {md_path}", file=sys.stderr)
     errors = sum(r["status"] == "ERROR" for r in rows)
+    unfinished = sum(r["status"] == "UNFINISHED" for r in rows)
+    if unfinished:
+        print(f"{unfinished} trial(s) unfinished: run the same command again to resume them", file=sys.stderr)
+        return 2
     if ns.export_best:
         dest = export_best(result_grid, Path(ns.export_best), ns.metric)
         print(f"best trial by {ns.metric} exported to {dest}", file=sys.stderr)

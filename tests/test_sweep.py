@@ -99,6 +99,7 @@ def test_sweep_two_trials_killed_restored_and_exported(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)  # the process group this test started
             proc.wait()
     first = proc.stdout.read() if proc.stdout else ""
+    assert proc.returncode != 0 or not interrupted  # an interrupted sweep says so (exit 2: trials unfinished)
     assert (storage / "t" / "tuner.pkl").is_file(), first[-3000:]
     # ---- the same command again: restores the experiment and finishes it ----
     again = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=900)
@@ -111,9 +112,10 @@ def test_sweep_two_trials_killed_restored_and_exported(tmp_path):
         assert float(r["num_timesteps"]) >= 4096 and np.isfinite(float(r["itae"])) and float(r["itae"]) > 0
         assert float(r["rms_action_change"]) >= 0.0 and float(r["overshoot_pct"]) >= 0.0
     assert "| trial_id |" in (storage / "t" / "results.md").read_text()
-    if interrupted:  # at least one trial went on from train.py's checkpoint rather than from step 0
-        runs = [json.loads(p.read_text()) for p in storage.glob("t/*/agent/run.json")]
-        assert any(r.get("resumed_from") for r in runs), [r.get("resumed_from") for r in runs]
+    # at least one trial went on from train.py's checkpoint written before the interruption, not from step 0
+    assert interrupted, "the sweep finished before the test could interrupt it: raise timesteps"
+    runs = [json.loads(p.read_text()) for p in storage.glob("t/*/agent/run.json")]
+    assert any(r.get("resumed_from") for r in runs), [r.get("resumed_from") for r in runs]
     # ---- --export-best on the finished experiment: no training, the best agent copied and loadable ----
     dest = tmp_path / "best"
     exp = subprocess.run(_sweep_cmd(storage, "--export-best", str(dest)), cwd=ROOT, env=_env(),
