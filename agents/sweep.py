@@ -353,7 +353,9 @@ def init_ray(address: str | None, num_cpus: int | None) -> None:
     import ray
 
     if address is None:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, ignore_reinit_error=True)
+        # address="local": always a fresh Ray on this machine. A bare ray.init() joins any cluster it finds
+        # (RAY_ADDRESS, or /tmp/ray/ray_current_cluster left by a `ray start`), and then refuses num_cpus.
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, ignore_reinit_error=True)
         return
     excludes = [".venv", ".git", "runs", "agents/trained", "reports", "**/__pycache__"]
     ray.init(address=address, runtime_env={"working_dir": str(ROOT), "excludes": excludes})

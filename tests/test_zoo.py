@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "agents" / "rl_zoo3.yml"
@@ -94,6 +93,7 @@ def test_subproc_vec_env_in_process():
 # --------------------------------------------------------------------------- agents/rl_zoo3.yml (no rl-zoo3 needed)
 def test_zoo_file_matches_agents_config():
     """Each entry reproduces agents/config.py: any change of a default there must be made in the yml too."""
+    yaml = pytest.importorskip("yaml")  # PyYAML comes with the zoo (and sweep) extra, not with the base install
     from agents.config import PPOConfig, SACConfig
 
     docs = {p.stem: yaml.safe_load(p.read_text()) for p in _conf_files()}
@@ -135,6 +135,7 @@ def test_zoo_residual_gains_are_the_pretrained_agents():
     """The residual entry pins the base gains agents/pretrained/ppo_residual_seed* were trained with."""
     import json
 
+    yaml = pytest.importorskip("yaml")
     res = yaml.safe_load((ROOT / "agents" / "rl_zoo3_ppo_residual.yml").read_text())["HydroSpeed-v0"]
     gains = res["env_wrapper"][0]["agents.residual.ResidualActionWrapper"]["gains"]
     run = json.loads((ROOT / "agents" / "pretrained" / "ppo_residual_seed0" / "run.json").read_text())
