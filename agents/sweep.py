@@ -189,8 +189,7 @@ def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None
     t0 = time.time()
     args = trial_args(config, trial_dir)
     model = _model_path(_import_train().train(args))
-    env_kwargs = {k[4:]: v for k, v in config.items() if k.startswith("env.")}
-    metrics = evaluate_agent(model, env_kwargs)
+    metrics = evaluate_agent(model, json.loads(args.env_kwargs))  # env.* and --set env_kwargs={...} alike
     run = json.loads((model.parent / "run.json").read_text())
     metrics.update(num_timesteps=float(run.get("num_timesteps") or 0), wall_time_s=time.time() - t0)
     with tempfile.TemporaryDirectory() as tmp:
