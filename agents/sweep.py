@@ -130,6 +130,8 @@ def evaluate_agent(model_path: str | Path, env_kwargs: Mapping[str, Any] | None 
 
 # --------------------------------------------------------------------------- one trial
 def _import_train() -> Any:
+    # This module is a driver above train.py (it runs trainings), the one module of agents/ that imports it:
+    # tests/test_architecture.py has to place agents.sweep above the train layer.
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     import train
