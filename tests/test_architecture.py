@@ -15,6 +15,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = {"hydro_gym": 0, "baselines": 1, "agents": 2, "report": 3, "train": 4}
+#: Drivers that run train.py's training function as a library (``python -m agents.sweep``): they sit above it.
+DRIVERS = {"agents.sweep": 5}
 
 
 def _module_name(path: Path) -> str:
@@ -86,7 +88,7 @@ def _graph() -> dict[str, set[str]]:
 
 
 def _layer(module: str) -> int:
-    return LAYERS[module.split(".")[0]]
+    return DRIVERS.get(module, LAYERS[module.split(".")[0]])
 
 
 def test_imports_only_go_downward():
