@@ -1,0 +1,673 @@
+"""Sampled model-predictive control of the hydraulic speed drive, with online identification.
+
+Three variants of one controller (:class:`SampledMPC`), built for an env configuration by
+:func:`mpc_adaptive`, :func:`mpc_oracle` and :func:`mpc_nominal`:
+
+* ``adaptive``: no privileged information. The pump speed, the bulk modulus and the load torque
+  are identified online from consecutive observations (:class:`KernelIdentifier`), starting at
+  the centre of the env's randomisation box.
+* ``oracle``: the true pump speed and bulk modulus of each episode, handed over through
+  :meth:`SampledMPC.set_plants` after each reset (the ceiling: what any controller could reach
+  with the plant known; labelled as such wherever it is reported). Only the load is identified.
+* ``nominal``: the paper's nominal plant, nothing identified (what a model-based design on the
+  datasheet alone gives off-nominal).
+
+Each decision rolls a few dozen candidate plans over a receding horizon through the project's
+batched plant kernel (:func:`hydro_gym.dynamics.integrate_inplace`, one call per horizon step over
+all plants x candidates), scores them, applies the first action of the best and keeps the plan
+as the warm start of the next decision. See ``docs/MPC.md`` for the design and the numbers.
+
+Run the report's scenarios with::
+
+    python -m baselines.mpc --scenario heldout_random --variant adaptive [--n-plants N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+# --- the plant API, imported in this one place (names may move; fix them here only) -------------
+from hydro_gym.dynamics import State, drive_torques, integrate_inplace
+from hydro_gym.envs.spec import OBS_SIZE, decode
+from hydro_gym.envs.tasks import TaskConfig, settled_state
+from hydro_gym.envs.tasks import param_rows as coefficient_rows_for
+from hydro_gym.params import P
+
+__all__ = [
+    "MPCConfig",
+    "KernelIdentifier",
+    "SampledMPC",
+    "mpc_adaptive",
+    "mpc_oracle",
+    "mpc_nominal",
+    "VARIANTS",
+]
+
+FloatArray = npt.NDArray[np.float64]
+VARIANTS = ("adaptive", "oracle", "nominal")
+
+# Kernel calls with fewer rows than this stay on the serial kernel (one core); the threaded one
+# only pays off when cores are free, and the timing claim is "one core".
+_SERIAL_CHUNK = 500
+
+# Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
+_OPEN, _LAW = 0, 1
+
+
+def _integrate_rows(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, substeps: int) -> None:
+    """integrate_inplace over row chunks small enough for the serial kernel."""
+    n = x.shape[0]
+    if n <= _SERIAL_CHUNK:
+        integrate_inplace(x, u, p, dt, substeps)
+        return
+    shared = p.shape[0] == 1
+    for a in range(0, n, _SERIAL_CHUNK):
+        b = min(n, a + _SERIAL_CHUNK)
+        integrate_inplace(x[a:b], u[a:b], p if shared else p[a:b], dt, substeps)
+
+
+def _holding_voltage(x: FloatArray, rows: FloatArray) -> FloatArray:
+    """E = R i_hold: the voltage whose current cancels the swashplate's torque at rest (eq 26-27).
+
+    The swashplate sticks for any voltage within R Tc / Kt (about 0.77 V) of this, so it is the
+    centre of the stick band: the voltage that holds the plate where it is.
+    """
+    xr = x.copy()
+    xr[:, State.CURRENT] = 0.0
+    xr[:, State.SWASH_SPEED] = 0.0
+    t_sw0 = drive_torques(xr, np.zeros((x.shape[0], 2)), rows)[:, 0]
+    return rows[:, P.R] * (-t_sw0 / rows[:, P.KT])
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Tuning of :class:`SampledMPC` (the plant limits and period come from the TaskConfig)."""
+
+    horizon: int = 30  # control steps (30 x 5 ms = 0.15 s)
+    bang_steps: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 8, 10)  # full-stroke burst lengths [steps]
+    brake_steps: tuple[int, ...] = (0, 1, 2)  # full reverse steps after a burst
+    pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 12.0, 18).tolist())  # V beyond the hold
+    two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
+    law_gains: tuple[float, ...] = (150.0, 400.0)  # angle-law gains [V/rad]
+    target_offsets: tuple[float, ...] = (-0.04, -0.02, -0.01, 0.01, 0.02, 0.04, 0.08)  # rad, towards the reference
+    offset_steps: tuple[int, ...] = (2, 4, 6, 9)  # steps the offset target is held
+    bang_offsets: tuple[float, ...] = (-0.04, -0.02)  # rad: the dip after a burst
+    bang_offset_steps: tuple[int, ...] = (3, 6)
+    law_damping_s: float = 0.004  # derivative time of the angle law [s]
+    terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
+    time_weight_floor_s: float = 0.05  # errors weigh max(t, floor): ITAE's time weight, floored
+    overshoot_weight: float = 1.0  # extra weight of overshoot over |e|
+    swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
+    action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
+
+
+class KernelIdentifier:
+    """Batched recursive Gauss-Newton estimate of pump speed, bulk modulus and load torque.
+
+    Each step predicts the observed transition ``x_k -> x_{k+1}`` under the applied voltage through
+    the plant kernel, at the current estimate and at three perturbed estimates (one kernel call of
+    4 N rows), and corrects the estimate by an extended-Kalman (recursive least squares) update on
+    the pressure and motor-speed residuals. The model is the plant's own, so the residual at the
+    true parameters is only the float32 rounding of the observation, and the estimate converges
+    as soon as the transition excites it: eq (29) is linear in beta Kp and beta (the pump speed
+    enters through Kp), eq (30) in the load torque.
+
+    Args:
+        cfg: the env configuration (base plant, period).
+        n: batch size.
+        free: which of (pump speed, bulk modulus, load) are estimated.
+        pump0, beta0: initial estimates [rad/s], [Pa] (default: centre of the randomisation box).
+    """
+
+    #: finite-difference steps: pump [rad/s], bulk [GPa], load [N m]
+    _FD = np.array([0.5, 0.01, 0.005])
+    #: residual noise: pressure [Pa], motor speed [rad/s]
+    _NOISE = np.array([2.0e3, 2.0e-3])
+    #: parameter random walk per step (load changes as pulses)
+    _WALK = np.array([0.0, 0.0, 0.05])
+    _LO = np.array([50.0, 0.2, -50.0])
+    _HI = np.array([600.0, 20.0, 50.0])
+
+    def __init__(
+        self,
+        cfg: TaskConfig,
+        n: int,
+        free: tuple[bool, bool, bool] = (True, True, True),
+        pump0: float | None = None,
+        beta0: float | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.free = np.array(free, dtype=bool)
+        p0 = float(np.mean(cfg.pump_speed_range)) if pump0 is None else pump0
+        b0 = float(np.mean(cfg.bulk_modulus_range)) if beta0 is None else beta0
+        self.theta0 = np.array([p0, b0 / 1e9, 0.0])
+        half = np.array(
+            [
+                0.5 * (cfg.pump_speed_range[1] - cfg.pump_speed_range[0]),
+                0.5 * (cfg.bulk_modulus_range[1] - cfg.bulk_modulus_range[0]) / 1e9,
+                max(cfg.max_load_torque, 1.0),
+            ]
+        )
+        # a prior of two half-widths: plants outside the box are reachable, not excluded
+        self.cov0 = np.diag((2.0 * half) ** 2 * self.free)
+        self.n = 0
+        self.resize(n)
+
+    def resize(self, n: int) -> None:
+        """Start over for ``n`` plants."""
+        self.n = n
+        self.theta = np.repeat(self.theta0[None, :], n, axis=0)
+        self.cov = np.repeat(self.cov0[None, :, :], n, axis=0)
+
+    def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None:
+        """Forget the estimates of all plants, or of those where ``mask`` is true."""
+        m = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        self.theta[m] = self.theta0
+        self.cov[m] = self.cov0
+
+    def set(self, pump_speed: FloatArray | None = None, bulk_modulus: FloatArray | None = None) -> None:
+        """Fix the pump speed and/or bulk modulus (the oracle)."""
+        if pump_speed is not None:
+            self.theta[:, 0] = pump_speed
+        if bulk_modulus is not None:
+            self.theta[:, 1] = np.asarray(bulk_modulus) / 1e9
+
+    def rows(self, theta: FloatArray | None = None) -> FloatArray:
+        """Kernel coefficient rows of the estimates."""
+        th = self.theta if theta is None else theta
+        return coefficient_rows_for(self.cfg, th[:, 0], th[:, 1] * 1e9)
+
+    def update(self, x0: FloatArray, voltage: FloatArray, x1: FloatArray, active: npt.NDArray[np.bool_]) -> None:
+        """One recursive update from the transitions ``x0 -> x1`` under ``voltage`` (plants where ``active``)."""
+        if not self.free.any() or not active.any():
+            return
+        idx = np.flatnonzero(active)
+        m = idx.size
+        th = self.theta[idx]
+        trial = np.repeat(th[:, None, :], 4, axis=1)  # (m, 4, 3): estimate, then one perturbation each
+        for j in range(3):
+            trial[:, j + 1, j] += self._FD[j]
+        trial = trial.reshape(4 * m, 3)
+        x = np.ascontiguousarray(np.repeat(x0[idx], 4, axis=0))
+        u = np.empty((4 * m, 2))
+        u[:, 0] = np.repeat(voltage[idx], 4)
+        u[:, 1] = trial[:, 2]
+        _integrate_rows(x, u, self.rows(trial), self.cfg.dt, self.cfg.substeps)
+        pred = x[:, [State.PRESSURE, State.MOTOR_SPEED]].reshape(m, 4, 2)
+        y = x1[idx][:, [State.PRESSURE, State.MOTOR_SPEED]]
+        r = (y - pred[:, 0]) / self._NOISE  # (m, 2), whitened
+        jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self._NOISE[:, None]  # (m, 2, 3)
+        jac = jac * self.free
+        cov = self.cov[idx] + np.diag(self._WALK**2 * self.free)
+        s = jac @ cov @ jac.transpose(0, 2, 1) + np.eye(2)
+        gain = cov @ jac.transpose(0, 2, 1) @ np.linalg.inv(s)  # (m, 3, 2)
+        th = th + (gain @ r[:, :, None])[:, :, 0]
+        cov = cov - gain @ jac @ cov
+        self.theta[idx] = np.clip(th, self._LO, self._HI)
+        self.cov[idx] = 0.5 * (cov + cov.transpose(0, 2, 1))
+
+
+class SampledMPC:
+    """Sampled receding-horizon control over families of candidate plans, behind the controller protocol.
+
+    ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` takes
+    observations of shape ``(N, 9)`` (or ``(9,)``) for ``N`` plants at once and returns actions of
+    shape ``(N, 1)`` (``(1,)`` for one observation), float32 in [-1, 1]; ``reset(mask=None)``
+    forgets the memory of all plants or those where ``mask`` is true.
+
+    **The oracle hook.** ``set_plants(pump_speed, bulk_modulus)`` (arrays of shape ``(N,)``, rad/s
+    and Pa) hands the controller the true plants of the current episodes; the report calls it
+    after each reset, for every variant. Only the ``oracle`` variant uses it; the others ignore it.
+
+    A plan is a sequence over the horizon of steps, each either an open-loop voltage or the
+    in-rollout angle law ``E = E_hold(x) + g (theta* - theta) - g T_d w_sw + offset`` (clipped
+    to the drive voltage), where ``E_hold`` is the centre of the swashplate's stick band at the
+    predicted state. The candidate families are: the warm start (the previous best plan shifted
+    by one step); holding; the angle law towards the angle that gives the reference speed, at a
+    few gains; full-stroke bursts of 1..``bang_steps`` steps followed by the law (with and
+    without one braking step); and one- and two-step breakaway pulses of graded amplitude
+    followed by holding, which move the sticking swashplate by the small amounts that fix the
+    last fraction of a rad/s. The cost is the sum over the horizon of ``|e|`` plus extra
+    overshoot, a terminal term for the steady speed error that the final angle implies, the
+    final swashplate speed and a small action-change penalty.
+
+    Args:
+        cfg: the env configuration (voltage limit, period, sub-steps, base plant, box).
+        variant: ``"adaptive"``, ``"oracle"`` or ``"nominal"``.
+        seed: seed of the controller's generator (the candidate sets are deterministic; the seed
+            only breaks exact cost ties, so results are reproducible for a seed).
+        tuning: an :class:`MPCConfig`.
+    """
+
+    def __init__(
+        self, cfg: TaskConfig | None = None, variant: str = "adaptive", seed: int = 0, tuning: MPCConfig | None = None
+    ) -> None:
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+        self.cfg = TaskConfig() if cfg is None else cfg
+        self.variant = variant
+        self.seed = seed
+        self.tuning = MPCConfig() if tuning is None else tuning
+        self.v_max = self.cfg.max_voltage
+        self.dt = self.cfg.dt
+        self.substeps = self.cfg.substeps
+        base = self.cfg.base_params
+        if variant == "adaptive":
+            self.ident = KernelIdentifier(self.cfg, 1)
+        else:
+            # oracle: the true plant arrives by set_plants; nominal: the base plant, nothing learned
+            free = (False, False, variant == "oracle")
+            self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
+        self._build_templates()
+        self._alloc(1)
+
+    # ------------------------------------------------------------------ memory
+    def _alloc(self, n: int) -> None:
+        self.n = n
+        self.ident.resize(n)
+        self.rng = np.random.default_rng(self.seed)
+        h = self.tuning.horizon
+        self.prev_x = np.zeros((n, State.SIZE))
+        self.has_prev = np.zeros(n, dtype=bool)
+        self.plan_kind = np.full((n, h), _LAW, dtype=np.int8)
+        self.plan_v = np.zeros((n, h))
+        self.plan_gain = np.zeros((n, h))
+        self.plan_off = np.zeros((n, h))
+        self.has_plan = np.zeros(n, dtype=bool)
+        self.last_ref = np.full(n, np.nan)
+        self.since_change = np.zeros(n)
+        self.decision_seconds: list[float] = []
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Forget the memory of all plants, or of those where ``mask`` is true."""
+        m = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(self.n)
+        self.ident.reset(m)
+        self.has_prev[m] = False
+        self.has_plan[m] = False
+        self.last_ref[m] = np.nan
+        if mask is None:
+            self.rng = np.random.default_rng(self.seed)
+
+    def set_plants(self, pump_speed: npt.ArrayLike, bulk_modulus: npt.ArrayLike) -> None:
+        """The true pump speeds [rad/s] and bulk moduli [Pa] of the current episodes (used by ``oracle`` only)."""
+        if self.variant != "oracle":
+            return
+        pump = np.asarray(pump_speed, dtype=np.float64).reshape(-1)
+        beta = np.asarray(bulk_modulus, dtype=np.float64).reshape(-1)
+        if pump.size != self.n:
+            self._alloc(pump.size)
+        self.ident.set(pump, beta)
+
+    # ------------------------------------------------------------------ candidates
+    def _build_templates(self) -> None:
+        """The fixed part of the candidate set, as per-step arrays over the horizon.
+
+        ``flag`` marks what is filled in per decision: +1/-1 a full-stroke step towards/away from
+        the reference, 2 a pulse relative to the current holding voltage (its offset in ``v``).
+        ``off`` is the law's target angle relative to the reference angle, signed towards the
+        reference.
+        """
+        t = self.tuning
+        h = t.horizon
+        kinds, vs, gains, flags, offs = [], [], [], [], []
+
+        def add(kind: list[int], v: list[float], gain: list[float], flag: list[int], off: list[float]) -> None:
+            kinds.append(kind)
+            vs.append(v)
+            gains.append(gain)
+            flags.append(flag)
+            offs.append(off)
+
+        zeros = [0.0] * h
+        # holding, and the angle law at each gain
+        add([_LAW] * h, zeros, zeros, [0] * h, zeros)
+        for g in t.law_gains:
+            add([_LAW] * h, zeros, [g] * h, [0] * h, zeros)
+        g0 = t.law_gains[-1]
+        # the law towards an offset angle for m steps, then the reference angle: the dip (or
+        # boost) of flow that lands the motor without exciting the pressure/inertia mode
+        for d in t.target_offsets:
+            for m in t.offset_steps:
+                add([_LAW] * h, zeros, [g0] * h, [0] * h, [d] * m + [0.0] * (h - m))
+        # full-stroke bursts toward the reference, braking steps, then the law (optionally offset)
+        for n in t.bang_steps:
+            for brake in t.brake_steps:
+                m = n + brake
+                k = [_OPEN] * m + [_LAW] * (h - m)
+                f = [1] * n + [-1] * brake + [0] * (h - m)
+                add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros)
+            for d in t.bang_offsets:
+                for mo in t.bang_offset_steps:
+                    k = [_OPEN] * n + [_LAW] * (h - n)
+                    f = [1] * n + [0] * (h - n)
+                    off = [0.0] * n + [d] * mo + [0.0] * max(0, h - n - mo)
+                    add(k, zeros, [0.0] * n + [g0] * (h - n), f, off[:h])
+        # breakaway pulses of one and two steps, both signs, then holding
+        for a in t.pulse_amplitudes:
+            for s in (1.0, -1.0):
+                for width in (1, 2):
+                    if width == 2 and a > t.two_step_pulse_max:
+                        continue
+                    k = [_OPEN] * width + [_LAW] * (h - width)
+                    add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros)
+        self.t_kind = np.array(kinds, dtype=np.int8)
+        self.t_v = np.array(vs)
+        self.t_gain = np.array(gains)
+        self.t_flag = np.array(flags, dtype=np.int8)
+        self.t_off = np.array(offs)
+        self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
+
+    # ------------------------------------------------------------------ protocol
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[npt.NDArray[np.float32], Any]:
+        """The normalised voltages for a batch of observations (see the class docstring)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        if obs.shape[-1] != OBS_SIZE:
+            raise ValueError(f"observation must have shape (N, {OBS_SIZE}) or ({OBS_SIZE},), got {obs.shape}")
+        n = obs.shape[0]
+        if n != self.n:
+            self._alloc(n)
+        if episode_start is not None:
+            start = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if start.size == n and start.any():
+                self._forget_episode(start)
+        t0 = time.perf_counter()
+        volts = self._decide(obs)
+        self.decision_seconds.append(time.perf_counter() - t0)
+        action = np.clip(volts / self.v_max, -1.0, 1.0).astype(np.float32)
+        return (action.reshape(1) if single else action.reshape(n, 1)), state
+
+    def _forget_episode(self, start: npt.NDArray[np.bool_]) -> None:
+        # the oracle's plant came by set_plants and stays; only the learned parts go
+        if self.variant == "oracle":
+            keep = self.ident.theta[:, :2].copy()
+            self.ident.reset(start)
+            self.ident.theta[:, :2] = keep
+        else:
+            self.ident.reset(start)
+        self.has_prev[start] = False
+        self.has_plan[start] = False
+
+    # ------------------------------------------------------------------ the decision
+    def _decide(self, obs: FloatArray) -> FloatArray:
+        sig = decode(obs)
+        n = obs.shape[0]
+        x = np.empty((n, State.SIZE))
+        x[:, State.CURRENT] = sig["current"]
+        x[:, State.SWASH_SPEED] = sig["swash_speed"]
+        x[:, State.SWASH_ANGLE] = sig["swash_angle"]
+        x[:, State.PRESSURE] = sig["pressure"]
+        x[:, State.MOTOR_SPEED] = sig["motor_speed"]
+        ref = sig["reference"]
+        v_prev = sig["prev_action"] * self.v_max
+        self.ident.update(self.prev_x, v_prev, x, self.has_prev)
+        self.prev_x[:] = x
+        self.has_prev[:] = True
+        # a reference change invalidates the plan
+        changed = ~np.isclose(ref, self.last_ref, rtol=0.0, atol=1e-6)
+        self.has_plan &= ~changed
+        self.since_change = np.where(changed, 0.0, self.since_change + self.dt)
+        self.last_ref = ref.copy()
+
+        t = self.tuning
+        h, k_c = t.horizon, self.n_cand
+        rows_n = self.ident.rows()
+        load = self.ident.theta[:, 2]
+        x_ref, _ = settled_state(rows_n, ref, load)
+        th_ref = x_ref[:, State.SWASH_ANGLE]
+        e_hold_now = _holding_voltage(x, rows_n)
+        toward = np.where(th_ref >= x[:, State.SWASH_ANGLE], 1.0, -1.0)
+        toward = np.where(np.abs(ref - x[:, State.MOTOR_SPEED]) > 1.0, np.sign(ref - x[:, State.MOTOR_SPEED]), toward)
+        toward[toward == 0.0] = 1.0
+
+        # per-plant candidate arrays (n, k_c, h): template rows, then the warm start last
+        kind = np.empty((n, k_c, h), dtype=np.int8)
+        v = np.empty((n, k_c, h))
+        gain = np.empty((n, k_c, h))
+        off = np.empty((n, k_c, h))
+        kind[:, :-1] = self.t_kind
+        gain[:, :-1] = self.t_gain
+        off[:, :-1] = self.t_off * toward[:, None, None]
+        flag = self.t_flag[None]
+        tv = self.t_v[None]
+        v[:, :-1] = np.where(
+            flag == 1,
+            toward[:, None, None] * self.v_max,
+            np.where(
+                flag == -1,
+                -toward[:, None, None] * self.v_max,
+                np.where(flag == 2, e_hold_now[:, None, None] + tv, 0.0),
+            ),
+        )
+        # warm start: the previous best plan shifted by one step (or holding)
+        wk = np.roll(self.plan_kind, -1, axis=1)
+        wv = np.roll(self.plan_v, -1, axis=1)
+        wg = np.roll(self.plan_gain, -1, axis=1)
+        wk[:, -1], wv[:, -1], wg[:, -1] = _LAW, 0.0, wg[:, -2]
+        no = ~self.has_plan
+        wk[no], wv[no], wg[no] = _LAW, 0.0, 0.0
+        kind[:, -1], v[:, -1], gain[:, -1] = wk, wv, wg
+        wo = np.roll(self.plan_off, -1, axis=1)
+        wo[:, -1] = 0.0
+        wo[no] = 0.0
+        off[:, -1] = wo
+
+        # rollout of every (plant, candidate) row
+        b = n * k_c
+        xs = np.ascontiguousarray(np.repeat(x, k_c, axis=0))
+        rows = np.ascontiguousarray(np.repeat(rows_n, k_c, axis=0))
+        u = np.zeros((b, 2))
+        u[:, 1] = np.repeat(load, k_c)
+        kind_b = kind.reshape(b, h)
+        v_b = v.reshape(b, h)
+        gain_b = gain.reshape(b, h)
+        off_b = off.reshape(b, h)
+        ref_b = np.repeat(ref, k_c)
+        th_ref_b = np.repeat(th_ref, k_c)
+        dirn = np.sign(ref_b - xs[:, State.MOTOR_SPEED])
+        t_b = np.repeat(self.since_change, k_c)
+        cost = np.zeros(b)
+        applied = np.empty((b, h))
+        prev_v = np.repeat(v_prev, k_c)
+        td = t.law_damping_s
+        for k in range(h):
+            law = kind_b[:, k] == _LAW
+            volt = v_b[:, k].copy()
+            if law.any():
+                eh = _holding_voltage(xs, rows)
+                target = th_ref_b + off_b[:, k]
+                lv = eh + gain_b[:, k] * (target - xs[:, State.SWASH_ANGLE] - td * xs[:, State.SWASH_SPEED])
+                volt = np.where(law, lv + v_b[:, k], volt)
+            volt = np.clip(volt, -self.v_max, self.v_max)
+            applied[:, k] = volt
+            u[:, 0] = volt
+            _integrate_rows(xs, u, rows, self.dt, self.substeps)
+            e = ref_b - xs[:, State.MOTOR_SPEED]
+            over = np.maximum(-dirn * e, 0.0)
+            du = (volt - prev_v) / self.v_max
+            # ITAE weighs an error by the time since the reference changed; the floor keeps the
+            # first steps of a change from being free
+            wt = np.maximum(t_b + (k + 1) * self.dt, t.time_weight_floor_s) / t.time_weight_floor_s
+            cost += wt * (np.abs(e) + t.overshoot_weight * over) + t.action_change_weight * du * du
+            prev_v = volt
+        # terminal: the steady speed the final angle implies, and a still swashplate
+        gain_ss = rows[:, P.KFLOW] / rows[:, P.DM]
+        ss_err = gain_ss * np.abs(np.tan(xs[:, State.SWASH_ANGLE]) - np.tan(th_ref_b))
+        wt = np.maximum(t_b + h * self.dt, t.time_weight_floor_s) / t.time_weight_floor_s
+        cost += wt * t.terminal_weight_steps * ss_err + t.swash_speed_weight * np.abs(xs[:, State.SWASH_SPEED])
+        cost = cost.reshape(n, k_c)
+        cost += 1e-9 * self.rng.random(cost.shape)  # deterministic tie-break
+        best = np.argmin(cost, axis=1)
+        sel = np.arange(n) * k_c + best
+        # keep the structure of the best plan (its feedback law), not its voltages
+        self.plan_kind = kind_b[sel].copy()
+        self.plan_v = v_b[sel].copy()
+        self.plan_gain = gain_b[sel].copy()
+        self.plan_off = off_b[sel].copy()
+        self.has_plan[:] = True
+        self.last_choice = best
+        self.last_cost = cost
+        return applied[sel, 0]
+
+
+def _variant_factory(variant: str):
+    def factory(cfg: TaskConfig | None = None, seed: int = 0, tuning: MPCConfig | None = None) -> SampledMPC:
+        return SampledMPC(cfg, variant=variant, seed=seed, tuning=tuning)
+
+    factory.__name__ = f"mpc_{variant}"
+    factory.__doc__ = f"A :class:`SampledMPC` of the ``{variant}`` variant built for the env configuration ``cfg``."
+    return factory
+
+
+mpc_adaptive = _variant_factory("adaptive")
+mpc_oracle = _variant_factory("oracle")
+mpc_nominal = _variant_factory("nominal")
+
+
+# ---------------------------------------------------------------------- evaluation entry point
+#: The report's held-out seed and box (``report/benchmark.py``: HELDOUT_SEED, heldout_plants); rebuilt
+#: here from hydro_gym alone, because baselines must not import the report.
+HELDOUT_SEED = 20_091_000
+NOMINAL_REFERENCE = 60.0
+
+
+def random_plants(n: int, seed: int, cfg: TaskConfig | None = None) -> list[dict[str, float]]:
+    """``n`` plants and references drawn as the report's ``heldout_plants`` draws them (same order of draws)."""
+    cfg = TaskConfig() if cfg is None else cfg
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        pump = rng.uniform(*cfg.pump_speed_range)
+        beta = rng.uniform(*cfg.bulk_modulus_range)
+        ref = rng.uniform(*cfg.reference_range) * (1.0 if rng.uniform() < 0.5 else -1.0)
+        out.append({"pump_speed": float(pump), "bulk_modulus": float(beta), "reference": float(ref)})
+    return out
+
+
+def scenario_episodes(name: str, n_plants: int = 100, seed: int = HELDOUT_SEED) -> list[dict[str, Any]]:
+    """Reset options of the episodes of ``heldout_random`` or ``nominal`` (as the report builds them)."""
+    rest = [0.0] * State.SIZE
+    if name == "nominal":
+        base = TaskConfig().base_params
+        return [
+            {
+                "pump_speed": base.pump_speed_rad_s,
+                "bulk_modulus": base.bulk_modulus_pa,
+                "reference": NOMINAL_REFERENCE,
+                "load_torque": 0.0,
+                "initial_state": rest,
+            }
+        ]
+    if name == "heldout_random":
+        return [{**p, "load_torque": 0.0, "initial_state": rest} for p in random_plants(n_plants, seed)]
+    raise ValueError(f"unknown scenario {name!r}")
+
+
+def run_closed_loop(
+    controller: Any, episodes: list[dict[str, Any]], seed0: int = HELDOUT_SEED, env_kwargs: dict[str, Any] | None = None
+) -> list[dict[str, FloatArray]]:
+    """Every episode in lockstep, one env each, through one batched controller (as the report runs them)."""
+    from hydro_gym.envs import make
+
+    kwargs = {"domain_randomization": False, **(env_kwargs or {})}
+    envs = [make("HydroSpeed-v0", **kwargs) for _ in episodes]
+    obs, infos = [], []
+    for i, (env, opts) in enumerate(zip(envs, episodes, strict=True)):
+        o, info = env.reset(seed=seed0 + i, options=dict(opts))
+        obs.append(o)
+        infos.append([info])
+    obs_b = np.stack(obs)
+    if callable(getattr(controller, "reset", None)):
+        controller.reset()
+    if callable(getattr(controller, "set_plants", None)):
+        controller.set_plants(
+            np.array([i[0]["pump_speed"] for i in infos]), np.array([i[0]["bulk_modulus"] for i in infos])
+        )
+    done = np.zeros(len(envs), dtype=bool)
+    start = np.ones(len(envs), dtype=bool)
+    actions: list[list[float]] = [[] for _ in envs]
+    while not done.all():
+        action, _ = controller.predict(obs_b, episode_start=start, deterministic=True)
+        start[:] = False
+        action = np.asarray(action, dtype=np.float32).reshape(len(envs), -1)
+        for i, env in enumerate(envs):
+            if done[i]:
+                continue
+            o, _, term, trunc, info = env.step(action[i])
+            obs_b[i] = o
+            infos[i].append(info)
+            actions[i].append(float(action[i, 0]))
+            done[i] = bool(term or trunc)
+    out = []
+    for inf, act in zip(infos, actions, strict=True):
+        s = {k: np.array([float(i[k]) for i in inf]) for k in ("time", "motor_speed", "reference", "current")}
+        held = [float(i["voltage"]) for i in inf[1:]]
+        s["voltage"] = np.array(held + held[-1:])
+        s["action"] = np.array(act + act[-1:])
+        out.append(s)
+    return out
+
+
+def score_series(s: dict[str, FloatArray]) -> dict[str, float]:
+    """The report's step metrics (``hydro_gym.metrics.episode_metrics`` from t = 0) plus the effort of issue 10."""
+    from hydro_gym import metrics
+
+    m = metrics.episode_metrics(s, t_step=0.0)
+    out = {k: float(v) for k, v in m.items()}
+    out["settled"] = 0.0 if math.isnan(out.get("settling_time", math.nan)) else 1.0
+    # rms action change after the 2 % settling time (the last half if it never settles)
+    a = s["action"][:-1]
+    ts = out.get("settling_time", math.nan)
+    k0 = int(np.searchsorted(s["time"], ts)) if math.isfinite(ts) else a.size // 2
+    da = np.diff(a[max(k0 - 1, 0) :])
+    out["rms_action_change"] = float(np.sqrt(np.mean(da * da))) if da.size else 0.0
+    return out
+
+
+def main(argv: list[str] | None = None) -> dict[str, float]:
+    """Command line: run one variant on one of the report's scenarios and print its summary."""
+    ap = argparse.ArgumentParser(prog="python -m baselines.mpc", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="heldout_random", choices=("heldout_random", "nominal"))
+    ap.add_argument("--variant", default="adaptive", choices=VARIANTS)
+    ap.add_argument("--n-plants", type=int, default=100)
+    ap.add_argument("--plant-seed", type=int, default=HELDOUT_SEED, help="seed of the plant draws (design on others)")
+    ap.add_argument("--seed", type=int, default=0, help="controller seed")
+    args = ap.parse_args(argv)
+    episodes = scenario_episodes(args.scenario, args.n_plants, args.plant_seed)
+    ctrl = SampledMPC(TaskConfig(), variant=args.variant, seed=args.seed)
+    t0 = time.perf_counter()
+    series = run_closed_loop(ctrl, episodes)
+    wall = time.perf_counter() - t0
+    rows = [score_series(s) for s in series]
+    itae = np.array([r["itae"] for r in rows])
+    over = np.array([r["overshoot"] for r in rows])
+    summary = {
+        "itae": float(itae.mean()),
+        "overshoot_pct": float(np.nanmean(over)),
+        "worst_overshoot_pct": float(np.nanmax(over)),
+        "settled": float(np.mean([r["settled"] for r in rows])),
+        "rms_action_change": float(np.mean([r["rms_action_change"] for r in rows])),
+        "ms_per_decision_batch": 1e3 * float(np.median(ctrl.decision_seconds)),
+        "ms_per_decision_per_plant": 1e3 * float(np.median(ctrl.decision_seconds)) / len(episodes),
+        "wall_s": wall,
+    }
+    print(f"scenario={args.scenario} variant={args.variant} plants={len(episodes)} plant_seed={args.plant_seed}")
+    for k, val in summary.items():
+        print(f"  {k:28s} {val:.5g}")
+    worst = int(np.argmax(itae))
+    print(f"  worst ITAE plant {worst}: {itae[worst]:.4g} ({episodes[worst]})")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
