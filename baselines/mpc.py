@@ -91,18 +91,18 @@ class MPCConfig:
     """Tuning of :class:`SampledMPC` (the plant limits and period come from the TaskConfig)."""
 
     horizon: int = 30  # control steps (30 x 5 ms = 0.15 s)
-    bang_steps: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 8, 10)  # full-stroke burst lengths [steps]
+    bang_steps: tuple[int, ...] = (1, 2, 3, 4, 6, 8)  # full-stroke burst lengths [steps]
     brake_steps: tuple[int, ...] = (0, 1, 2)  # full reverse steps after a burst
-    pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 12.0, 18).tolist())  # V beyond the hold
+    pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 10.0, 14).tolist())  # V beyond the hold
     two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
-    law_gains: tuple[float, ...] = (150.0, 400.0)  # angle-law gains [V/rad]
-    target_offsets: tuple[float, ...] = (-0.04, -0.02, -0.01, 0.01, 0.02, 0.04, 0.08)  # rad, towards the reference
-    offset_steps: tuple[int, ...] = (2, 4, 6, 9)  # steps the offset target is held
-    bang_offsets: tuple[float, ...] = (-0.04, -0.02)  # rad: the dip after a burst
-    bang_offset_steps: tuple[int, ...] = (3, 6)
+    law_gains: tuple[float, ...] = (100.0, 250.0)  # angle-law gains [V/rad]
+    ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
+    ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
+    ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
+    friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
     terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
-    time_weight_floor_s: float = 0.05  # errors weigh max(t, floor): ITAE's time weight, floored
+    time_weight_floor_s: float = 0.1  # errors weigh max(t, floor): ITAE's time weight, floored
     overshoot_weight: float = 1.0  # extra weight of overshoot over |e|
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
@@ -265,6 +265,7 @@ class SampledMPC:
             # oracle: the true plant arrives by set_plants; nominal: the base plant, nothing learned
             free = (False, False, variant == "oracle")
             self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
+        self.debug = False
         self._build_templates()
         self._alloc(1)
 
@@ -311,44 +312,49 @@ class SampledMPC:
 
         ``flag`` marks what is filled in per decision: +1/-1 a full-stroke step towards/away from
         the reference, 2 a pulse relative to the current holding voltage (its offset in ``v``).
-        ``off`` is the law's target angle relative to the reference angle, signed towards the
-        reference.
+        The law's target angle is ``theta_ref + off * sgn + frm * (theta_now - theta_ref)``: ``off`` an
+        offset signed towards the reference, ``frm`` the share of the way still to go on a ramp.
         """
         t = self.tuning
         h = t.horizon
-        kinds, vs, gains, flags, offs = [], [], [], [], []
+        kinds, vs, gains, flags, offs, froms = [], [], [], [], [], []
 
-        def add(kind: list[int], v: list[float], gain: list[float], flag: list[int], off: list[float]) -> None:
+        def add(
+            kind: list[int], v: list[float], gain: list[float], flag: list[int], off: list[float], frm: list[float]
+        ) -> None:
             kinds.append(kind)
             vs.append(v)
             gains.append(gain)
             flags.append(flag)
             offs.append(off)
+            froms.append(frm)
 
         zeros = [0.0] * h
         # holding, and the angle law at each gain
-        add([_LAW] * h, zeros, zeros, [0] * h, zeros)
+        add([_LAW] * h, zeros, zeros, [0] * h, zeros, zeros)
         for g in t.law_gains:
-            add([_LAW] * h, zeros, [g] * h, [0] * h, zeros)
+            add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, zeros)
+        # the law along a ramp of the target angle from where the plate is to the reference angle in
+        # m steps: the flow rises no faster than the motor can follow, so its friction does not catch
+        # it (a stick-slip cycle) and the pressure/inertia mode is not excited
+        for g in t.law_gains:
+            for m in t.ramp_steps:
+                frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
+                add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, frac)
+        # ramps that overshoot the reference angle by d for m more steps, then settle on it
         g0 = t.law_gains[-1]
-        # the law towards an offset angle for m steps, then the reference angle: the dip (or
-        # boost) of flow that lands the motor without exciting the pressure/inertia mode
-        for d in t.target_offsets:
-            for m in t.offset_steps:
-                add([_LAW] * h, zeros, [g0] * h, [0] * h, [d] * m + [0.0] * (h - m))
-        # full-stroke bursts toward the reference, braking steps, then the law (optionally offset)
+        for d in t.ramp_overshoot:
+            for m in t.ramp_overshoot_steps:
+                frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
+                bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
+                add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
+        # full-stroke bursts toward the reference, braking steps, then the law
         for n in t.bang_steps:
             for brake in t.brake_steps:
                 m = n + brake
                 k = [_OPEN] * m + [_LAW] * (h - m)
                 f = [1] * n + [-1] * brake + [0] * (h - m)
-                add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros)
-            for d in t.bang_offsets:
-                for mo in t.bang_offset_steps:
-                    k = [_OPEN] * n + [_LAW] * (h - n)
-                    f = [1] * n + [0] * (h - n)
-                    off = [0.0] * n + [d] * mo + [0.0] * max(0, h - n - mo)
-                    add(k, zeros, [0.0] * n + [g0] * (h - n), f, off[:h])
+                add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
         # breakaway pulses of one and two steps, both signs, then holding
         for a in t.pulse_amplitudes:
             for s in (1.0, -1.0):
@@ -356,12 +362,13 @@ class SampledMPC:
                     if width == 2 and a > t.two_step_pulse_max:
                         continue
                     k = [_OPEN] * width + [_LAW] * (h - width)
-                    add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros)
+                    add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros, zeros)
         self.t_kind = np.array(kinds, dtype=np.int8)
         self.t_v = np.array(vs)
         self.t_gain = np.array(gains)
         self.t_flag = np.array(flags, dtype=np.int8)
         self.t_off = np.array(offs)
+        self.t_from = np.array(froms)
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
 
     # ------------------------------------------------------------------ protocol
@@ -437,7 +444,7 @@ class SampledMPC:
         off = np.empty((n, k_c, h))
         kind[:, :-1] = self.t_kind
         gain[:, :-1] = self.t_gain
-        off[:, :-1] = self.t_off * toward[:, None, None]
+        off[:, :-1] = self.t_off * toward[:, None, None] + self.t_from * (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
         flag = self.t_flag[None]
         tv = self.t_v[None]
         v[:, :-1] = np.where(
@@ -480,18 +487,27 @@ class SampledMPC:
         applied = np.empty((b, h))
         prev_v = np.repeat(v_prev, k_c)
         td = t.law_damping_s
+        band = rows[:, P.R] * rows[:, P.TC_SW] / rows[:, P.KT]  # half-width of the stick band [V]
+        self.debug_traj = []
         for k in range(h):
             law = kind_b[:, k] == _LAW
             volt = v_b[:, k].copy()
             if law.any():
                 eh = _holding_voltage(xs, rows)
                 target = th_ref_b + off_b[:, k]
-                lv = eh + gain_b[:, k] * (target - xs[:, State.SWASH_ANGLE] - td * xs[:, State.SWASH_SPEED])
+                err = target - xs[:, State.SWASH_ANGLE]
+                lv = eh + gain_b[:, k] * (err - td * xs[:, State.SWASH_SPEED])
+                # Coulomb compensation: a law that asks for motion steps out of the stick band at
+                # once (else a slow ramp's first steps sit inside it, and re-planning keeps
+                # choosing a fresh slow ramp: the plate never moves)
+                lv += np.where(gain_b[:, k] > 0.0, band * np.clip(err / t.friction_comp_rad, -1.0, 1.0), 0.0)
                 volt = np.where(law, lv + v_b[:, k], volt)
             volt = np.clip(volt, -self.v_max, self.v_max)
             applied[:, k] = volt
             u[:, 0] = volt
             _integrate_rows(xs, u, rows, self.dt, self.substeps)
+            if self.debug:
+                self.debug_traj.append(xs.copy())
             e = ref_b - xs[:, State.MOTOR_SPEED]
             over = np.maximum(-dirn * e, 0.0)
             du = (volt - prev_v) / self.v_max
