@@ -30,11 +30,14 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
 # --- the plant API, imported in this one place (names may move; fix them here only) -------------
 from hydro_gym.dynamics import State, drive_torques, integrate_inplace
+from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
+from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
 from hydro_gym.envs.spec import OBS_SIZE, decode
 from hydro_gym.envs.tasks import TaskConfig, settled_state
 from hydro_gym.envs.tasks import param_rows as coefficient_rows_for
@@ -56,6 +59,9 @@ VARIANTS = ("adaptive", "oracle", "nominal")
 # Kernel calls with fewer rows than this stay on the serial kernel (one core); the threaded one
 # only pays off when cores are free, and the timing claim is "one core".
 _SERIAL_CHUNK = 500
+
+# Coefficient columns as module constants: numba freezes them into the rollout kernel.
+_R, _KT, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.TC_SW, P.KFLOW, P.DM
 
 # Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
 _OPEN, _LAW = 0, 1
@@ -84,6 +90,81 @@ def _holding_voltage(x: FloatArray, rows: FloatArray) -> FloatArray:
     xr[:, State.SWASH_SPEED] = 0.0
     t_sw0 = drive_torques(xr, np.zeros((x.shape[0], 2)), rows)[:, 0]
     return rows[:, P.R] * (-t_sw0 / rows[:, P.KT])
+
+
+@numba.njit(cache=True, nogil=True)
+def _rollout_kernel(
+    x0: FloatArray,
+    rows: FloatArray,
+    kind: npt.NDArray[np.int8],
+    volt_open: FloatArray,
+    gain: FloatArray,
+    off: FloatArray,
+    th_ref: FloatArray,
+    ref: FloatArray,
+    load: FloatArray,
+    t_since: FloatArray,
+    v_prev: FloatArray,
+    w: FloatArray,
+    v_max: float,
+    dt: float,
+    substeps: int,
+    k_c: int,
+    cost: FloatArray,
+    first: FloatArray,
+) -> None:
+    """Roll every (plant, candidate) row over the horizon and score it, in place into ``cost``/``first``.
+
+    The plant is advanced by the project's own one-plant step (``hydro_gym.dynamics``), so the
+    rollouts are the env's physics exactly; only the in-plan angle law and the cost are written
+    here. Hand-written in numba because it is the hot loop (a NumPy version spends two thirds of
+    its time in per-step array overhead). ``w`` holds the weights: time floor, overshoot,
+    action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
+    """
+    n_rows, h = kind.shape
+    floor, w_over, w_du, w_term, w_sw, fc_rad, td = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    hsub = dt / substeps
+    x = np.empty(5)
+    u = np.empty(2)
+    for b in range(n_rows):
+        q = b // k_c  # the plant of this row
+        p = rows[q]
+        for j in range(5):
+            x[j] = x0[q, j]
+        u[1] = load[q]
+        r = ref[q]
+        dirn = 1.0 if r - x[4] > 0.0 else (-1.0 if r - x[4] < 0.0 else 0.0)
+        band = p[_R] * p[_TC_SW] / p[_KT]
+        c = 0.0
+        vp = v_prev[q]
+        for k in range(h):
+            if kind[b, k] == _LAW:
+                # centre of the stick band at this state: the current that cancels the torque at rest
+                t_sw0 = _plant_torques(0.0, 0.0, x[2], x[3], 0.0, u[1], p)[0]
+                e_hold = p[_R] * (-t_sw0 / p[_KT])
+                err = th_ref[q] + off[b, k] - x[2]
+                g = gain[b, k]
+                v = e_hold + g * (err - td * x[1]) + volt_open[b, k]
+                if g > 0.0:
+                    # Coulomb compensation: a law that asks for motion leaves the stick band at once
+                    v += band * min(max(err / fc_rad, -1.0), 1.0)
+            else:
+                v = volt_open[b, k]
+            v = min(max(v, -v_max), v_max)
+            if k == 0:
+                first[b] = v
+            u[0] = v
+            _plant_step(x, u, p, hsub, substeps)
+            e = r - x[4]
+            over = max(-dirn * e, 0.0)
+            du = (v - vp) / v_max
+            vp = v
+            wt = max(t_since[q] + (k + 1) * dt, floor) / floor
+            c += wt * (abs(e) + w_over * over) + w_du * du * du
+        gain_ss = p[_KFLOW] / p[_DM]
+        ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
+        wt = max(t_since[q] + h * dt, floor) / floor
+        cost[b] = c + wt * w_term * ss_err + w_sw * abs(x[1])
 
 
 @dataclass(frozen=True)
@@ -469,58 +550,45 @@ class SampledMPC:
         wo[no] = 0.0
         off[:, -1] = wo
 
-        # rollout of every (plant, candidate) row
+        # rollout of every (plant, candidate) row, in one compiled call
         b = n * k_c
-        xs = np.ascontiguousarray(np.repeat(x, k_c, axis=0))
-        rows = np.ascontiguousarray(np.repeat(rows_n, k_c, axis=0))
-        u = np.zeros((b, 2))
-        u[:, 1] = np.repeat(load, k_c)
+        cost = np.empty(b)
+        first = np.empty(b)
+        weights = np.array(
+            [
+                t.time_weight_floor_s,
+                t.overshoot_weight,
+                t.action_change_weight,
+                t.terminal_weight_steps,
+                t.swash_speed_weight,
+                t.friction_comp_rad,
+                t.law_damping_s,
+            ]
+        )
         kind_b = kind.reshape(b, h)
         v_b = v.reshape(b, h)
         gain_b = gain.reshape(b, h)
         off_b = off.reshape(b, h)
-        ref_b = np.repeat(ref, k_c)
-        th_ref_b = np.repeat(th_ref, k_c)
-        dirn = np.sign(ref_b - xs[:, State.MOTOR_SPEED])
-        t_b = np.repeat(self.since_change, k_c)
-        cost = np.zeros(b)
-        applied = np.empty((b, h))
-        prev_v = np.repeat(v_prev, k_c)
-        td = t.law_damping_s
-        band = rows[:, P.R] * rows[:, P.TC_SW] / rows[:, P.KT]  # half-width of the stick band [V]
-        self.debug_traj = []
-        for k in range(h):
-            law = kind_b[:, k] == _LAW
-            volt = v_b[:, k].copy()
-            if law.any():
-                eh = _holding_voltage(xs, rows)
-                target = th_ref_b + off_b[:, k]
-                err = target - xs[:, State.SWASH_ANGLE]
-                lv = eh + gain_b[:, k] * (err - td * xs[:, State.SWASH_SPEED])
-                # Coulomb compensation: a law that asks for motion steps out of the stick band at
-                # once (else a slow ramp's first steps sit inside it, and re-planning keeps
-                # choosing a fresh slow ramp: the plate never moves)
-                lv += np.where(gain_b[:, k] > 0.0, band * np.clip(err / t.friction_comp_rad, -1.0, 1.0), 0.0)
-                volt = np.where(law, lv + v_b[:, k], volt)
-            volt = np.clip(volt, -self.v_max, self.v_max)
-            applied[:, k] = volt
-            u[:, 0] = volt
-            _integrate_rows(xs, u, rows, self.dt, self.substeps)
-            if self.debug:
-                self.debug_traj.append(xs.copy())
-            e = ref_b - xs[:, State.MOTOR_SPEED]
-            over = np.maximum(-dirn * e, 0.0)
-            du = (volt - prev_v) / self.v_max
-            # ITAE weighs an error by the time since the reference changed; the floor keeps the
-            # first steps of a change from being free
-            wt = np.maximum(t_b + (k + 1) * self.dt, t.time_weight_floor_s) / t.time_weight_floor_s
-            cost += wt * (np.abs(e) + t.overshoot_weight * over) + t.action_change_weight * du * du
-            prev_v = volt
-        # terminal: the steady speed the final angle implies, and a still swashplate
-        gain_ss = rows[:, P.KFLOW] / rows[:, P.DM]
-        ss_err = gain_ss * np.abs(np.tan(xs[:, State.SWASH_ANGLE]) - np.tan(th_ref_b))
-        wt = np.maximum(t_b + h * self.dt, t.time_weight_floor_s) / t.time_weight_floor_s
-        cost += wt * t.terminal_weight_steps * ss_err + t.swash_speed_weight * np.abs(xs[:, State.SWASH_SPEED])
+        _rollout_kernel(
+            x,
+            rows_n,
+            kind_b,
+            v_b,
+            gain_b,
+            off_b,
+            th_ref,
+            ref,
+            load,
+            self.since_change,
+            v_prev,
+            weights,
+            self.v_max,
+            self.dt,
+            self.substeps,
+            k_c,
+            cost,
+            first,
+        )
         cost = cost.reshape(n, k_c)
         cost += 1e-9 * self.rng.random(cost.shape)  # deterministic tie-break
         best = np.argmin(cost, axis=1)
@@ -533,7 +601,7 @@ class SampledMPC:
         self.has_plan[:] = True
         self.last_choice = best
         self.last_cost = cost
-        return applied[sel, 0]
+        return first[sel]
 
 
 def _variant_factory(variant: str):
