@@ -180,6 +180,10 @@ class MPCConfig:
     ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
     ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
     ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
+    refine_samples: int = 32  # stage-2 perturbations of the best plan per decision
+    refine_knots: int = 6  # knots of the smooth perturbation over the horizon
+    refine_sigma_rad: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03)  # target-angle perturbation scales [rad]
+    refine_sigma_v: float = 6.0  # open-voltage perturbation at the largest scale [V]
     friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
     terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
@@ -550,10 +554,63 @@ class SampledMPC:
         wo[no] = 0.0
         off[:, -1] = wo
 
-        # rollout of every (plant, candidate) row, in one compiled call
-        b = n * k_c
-        cost = np.empty(b)
-        first = np.empty(b)
+        # stage 1: every (plant, candidate) row in one compiled call
+        kind_b = kind.reshape(n * k_c, h)
+        v_b = v.reshape(n * k_c, h)
+        gain_b = gain.reshape(n * k_c, h)
+        off_b = off.reshape(n * k_c, h)
+        ctx = (x, rows_n, th_ref, ref, load, v_prev)
+        cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
+        cost = cost.reshape(n, k_c) + 1e-9 * self.rng.random((n, k_c))  # deterministic tie-break
+        best = np.argmin(cost, axis=1)
+        sel = np.arange(n) * k_c + best
+        pk, pv, pg, po = kind_b[sel], v_b[sel], gain_b[sel], off_b[sel]
+        p_cost, p_first = cost[np.arange(n), best], first[sel]
+        # stage 2: random smooth perturbations of the best plan (its target angles and open voltages)
+        m = t.refine_samples
+        if m > 0:
+            rk = np.repeat(pk, m, axis=0)
+            rg = np.repeat(pg, m, axis=0)
+            knots = np.linspace(0.0, h - 1.0, t.refine_knots)
+            z = self.rng.standard_normal((n * m, t.refine_knots))
+            smooth = np.stack([np.interp(np.arange(h), knots, zz) for zz in z])
+            scale = np.tile(np.asarray(t.refine_sigma_rad), n * m // len(t.refine_sigma_rad) + 1)[: n * m]
+            ro = np.repeat(po, m, axis=0) + scale[:, None] * smooth * (rk == _LAW)
+            vscale = scale / t.refine_sigma_rad[-1] * t.refine_sigma_v
+            rv = np.repeat(pv, m, axis=0) + vscale[:, None] * smooth * (rk == _OPEN)
+            r_cost, r_first = self._score(ctx, rk, rv, rg, ro, m)
+            r_cost = r_cost.reshape(n, m)
+            r_best = np.argmin(r_cost, axis=1)
+            better = r_cost[np.arange(n), r_best] < p_cost
+            rs = np.arange(n) * m + r_best
+            pk = np.where(better[:, None], rk[rs], pk)
+            pv = np.where(better[:, None], rv[rs], pv)
+            pg = np.where(better[:, None], rg[rs], pg)
+            po = np.where(better[:, None], ro[rs], po)
+            p_first = np.where(better, r_first[rs], p_first)
+            best = np.where(better, -1 - r_best, best)
+        # keep the structure of the best plan (its feedback law), not its voltages
+        self.plan_kind, self.plan_v, self.plan_gain, self.plan_off = pk.copy(), pv.copy(), pg.copy(), po.copy()
+        self.has_plan[:] = True
+        self.last_choice = best
+        self.last_cost = cost
+        return np.clip(p_first, -self.v_max, self.v_max)
+
+    def _score(
+        self,
+        ctx: tuple[FloatArray, ...],
+        kind: npt.NDArray[np.int8],
+        v: FloatArray,
+        gain: FloatArray,
+        off: FloatArray,
+        per_plant: int,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
+        x, rows_n, th_ref, ref, load, v_prev = ctx
+        t = self.tuning
+        nb = kind.shape[0]
+        cost = np.empty(nb)
+        first = np.empty(nb)
         weights = np.array(
             [
                 t.time_weight_floor_s,
@@ -565,17 +622,13 @@ class SampledMPC:
                 t.law_damping_s,
             ]
         )
-        kind_b = kind.reshape(b, h)
-        v_b = v.reshape(b, h)
-        gain_b = gain.reshape(b, h)
-        off_b = off.reshape(b, h)
         _rollout_kernel(
             x,
             rows_n,
-            kind_b,
-            v_b,
-            gain_b,
-            off_b,
+            np.ascontiguousarray(kind),
+            np.ascontiguousarray(v),
+            np.ascontiguousarray(gain),
+            np.ascontiguousarray(off),
             th_ref,
             ref,
             load,
@@ -585,23 +638,11 @@ class SampledMPC:
             self.v_max,
             self.dt,
             self.substeps,
-            k_c,
+            per_plant,
             cost,
             first,
         )
-        cost = cost.reshape(n, k_c)
-        cost += 1e-9 * self.rng.random(cost.shape)  # deterministic tie-break
-        best = np.argmin(cost, axis=1)
-        sel = np.arange(n) * k_c + best
-        # keep the structure of the best plan (its feedback law), not its voltages
-        self.plan_kind = kind_b[sel].copy()
-        self.plan_v = v_b[sel].copy()
-        self.plan_gain = gain_b[sel].copy()
-        self.plan_off = off_b[sel].copy()
-        self.has_plan[:] = True
-        self.last_choice = best
-        self.last_cost = cost
-        return first[sel]
+        return cost, first
 
 
 def _variant_factory(variant: str):
