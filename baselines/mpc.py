@@ -61,7 +61,7 @@ VARIANTS = ("adaptive", "oracle", "nominal")
 _SERIAL_CHUNK = 500
 
 # Coefficient columns as module constants: numba freezes them into the rollout kernel.
-_R, _KT, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.TC_SW, P.KFLOW, P.DM
+_R, _KT, _KB, _B, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.KB, P.B, P.TC_SW, P.KFLOW, P.DM
 
 # Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
 _OPEN, _LAW = 0, 1
@@ -144,7 +144,11 @@ def _rollout_kernel(
                 e_hold = p[_R] * (-t_sw0 / p[_KT])
                 err = th_ref[q] + off[b, k] - x[2]
                 g = gain[b, k]
-                v = e_hold + g * (err - td * x[1]) + volt_open[b, k]
+                # the target's rate, fed forward through the back-EMF and viscous drag of the shaft
+                rate = (off[b, k + 1] - off[b, k]) / dt if k + 1 < h else 0.0
+                v = e_hold + g * (err + td * (rate - x[1])) + volt_open[b, k]
+                if g > 0.0:
+                    v += (p[_KB] + p[_R] * p[_B] / p[_KT]) * rate
                 if g > 0.0:
                     # Coulomb compensation: a law that asks for motion leaves the stick band at once
                     v += band * min(max(err / fc_rad, -1.0), 1.0)
@@ -177,6 +181,8 @@ class MPCConfig:
     pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 10.0, 14).tolist())  # V beyond the hold
     two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
     law_gains: tuple[float, ...] = (100.0, 250.0)  # angle-law gains [V/rad]
+    flat_rise_s: tuple[float, ...] = (0.015, 0.02, 0.025, 0.03, 0.04, 0.055, 0.075)  # flat-trajectory rise times
+    flat_lead_s: tuple[float, ...] = (0.0, 0.005)  # the angle target leads the speed trajectory by this
     ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
     ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
     ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
@@ -433,6 +439,9 @@ class SampledMPC:
                 frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
                 bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
                 add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
+        # flat speed trajectories (filled in per decision by _flat_offsets): flag 3
+        for _ in range(len(t.flat_rise_s) * len(t.flat_lead_s)):
+            add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
         # full-stroke bursts toward the reference, braking steps, then the law
         for n in t.bang_steps:
             for brake in t.brake_steps:
@@ -454,7 +463,56 @@ class SampledMPC:
         self.t_flag = np.array(flags, dtype=np.int8)
         self.t_off = np.array(offs)
         self.t_from = np.array(froms)
+        self.flat_idx = np.flatnonzero(self.t_flag[:, 0] == 3)
+        self.t_flag[self.t_flag == 3] = 0
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
+
+    def _flat_offsets(
+        self, x: FloatArray, rows: FloatArray, ref: FloatArray, load: FloatArray, th_ref: FloatArray
+    ) -> FloatArray:
+        """Target-angle offsets (n, n_flat, h) that make the motor follow smooth speed trajectories.
+
+        The motor speed is a flat output of eqs (29)-(30) with the swashplate angle as input: for a
+        speed trajectory w*(t) (a quintic from the present speed and acceleration to the reference,
+        at rest at the end, over a rise time T), eq (30) gives the pressure it needs, P* = (Jm w*' +
+        Bm w* + Tmc sgn(w*) + T_L) / Dm, and eq (29) the flow, Q* = Dm w* + Ct P* + (Vt / beta) P*';
+        the angle is arctan(Q* / Kp). The plan tracks that angle (led by the swashplate's lag); the
+        rollout, not this inversion, decides how good it is.
+        """
+        t = self.tuning
+        h = t.horizon
+        n = x.shape[0]
+        w0 = x[:, State.MOTOR_SPEED]
+        jm, dm, bm, tmc = rows[:, P.JM], rows[:, P.DM], rows[:, P.BM], rows[:, P.TMC]
+        moving = w0 != 0.0
+        a0 = np.where(moving, (dm * x[:, State.PRESSURE] - bm * w0 - tmc * np.sign(w0) - load) / jm, 0.0)
+        out = np.empty((n, len(t.flat_rise_s) * len(t.flat_lead_s), h))
+        j = 0
+        for rise in t.flat_rise_s:
+            for lead in t.flat_lead_s:
+                tt = (np.arange(h) + 1.0) * self.dt + lead
+                s = np.clip(tt / rise, 0.0, 1.0)[None, :]
+                dw = (ref - w0)[:, None]
+                # quintic blend with w(0) = w0, w'(0) = a0, w''(0) = 0 and rest at the reference at T
+                a0t = (a0 * rise)[:, None]
+                c3 = 10.0 * dw - 6.0 * a0t
+                c4 = -15.0 * dw + 8.0 * a0t
+                c5 = 6.0 * dw - 3.0 * a0t
+                ws = w0[:, None] + a0t * s + c3 * s**3 + c4 * s**4 + c5 * s**5
+                d1 = (a0t + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4) / rise
+                d2 = (6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3) / rise**2
+                done = s >= 1.0
+                d1 = np.where(done, 0.0, d1)
+                d2 = np.where(done, 0.0, d2)
+                sg = np.sign(np.where(ws != 0.0, ws, ref[:, None]))
+                pr = (jm[:, None] * d1 + bm[:, None] * ws + tmc[:, None] * sg + load[:, None]) / dm[:, None]
+                dpr = (jm[:, None] * d2 + bm[:, None] * d1) / dm[:, None]
+                q = dm[:, None] * ws + rows[:, P.CT, None] * pr + rows[:, P.VT, None] / rows[:, P.BETA, None] * dpr
+                th = np.arctan(q / rows[:, P.KFLOW, None])
+                th = np.clip(th, -rows[:, P.THETA_MAX, None], rows[:, P.THETA_MAX, None])
+                out[:, j] = th - th_ref[:, None]
+                j += 1
+        return out
 
     # ------------------------------------------------------------------ protocol
     def predict(
@@ -530,6 +588,7 @@ class SampledMPC:
         kind[:, :-1] = self.t_kind
         gain[:, :-1] = self.t_gain
         off[:, :-1] = self.t_off * toward[:, None, None] + self.t_from * (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
+        off[:, self.flat_idx] = self._flat_offsets(x, rows_n, ref, load, th_ref)
         flag = self.t_flag[None]
         tv = self.t_v[None]
         v[:, :-1] = np.where(
