@@ -62,6 +62,7 @@ _SERIAL_CHUNK = 500
 
 # Coefficient columns as module constants: numba freezes them into the rollout kernel.
 _R, _KT, _KB, _B, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.KB, P.B, P.TC_SW, P.KFLOW, P.DM
+_BETA, _VT, _JM = P.BETA, P.VT, P.JM
 
 # Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
 _OPEN, _LAW = 0, 1
@@ -101,6 +102,7 @@ def _rollout_kernel(
     gain: FloatArray,
     off: FloatArray,
     th_ref: FloatArray,
+    p_ref: FloatArray,
     ref: FloatArray,
     load: FloatArray,
     t_since: FloatArray,
@@ -122,7 +124,7 @@ def _rollout_kernel(
     action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
     """
     n_rows, h = kind.shape
-    floor, w_over, w_du, w_term, w_sw, fc_rad, td = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    floor, w_over, w_du, w_term, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -168,7 +170,11 @@ def _rollout_kernel(
         gain_ss = p[_KFLOW] / p[_DM]
         ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
         wt = max(t_since[q] + h * dt, floor) / floor
-        cost[b] = c + wt * w_term * ss_err + w_sw * abs(x[1])
+        # the pressure/inertia mode still ringing at the end: its amplitude in rad/s of motor speed
+        omega = math.sqrt(p[_BETA] * p[_DM] * p[_DM] / (p[_VT] * p[_JM]))
+        dp = (x[3] - p_ref[q]) * p[_DM] / (p[_JM] * omega)
+        ring = math.sqrt((x[4] - r) ** 2 + dp * dp)
+        cost[b] = c + wt * (w_term * ss_err + w_osc * ring) + w_sw * abs(x[1])
 
 
 @dataclass(frozen=True)
@@ -193,8 +199,9 @@ class MPCConfig:
     friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
     terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
+    terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
     time_weight_floor_s: float = 0.1  # errors weigh max(t, floor): ITAE's time weight, floored
-    overshoot_weight: float = 1.0  # extra weight of overshoot over |e|
+    overshoot_weight: float = 3.0  # extra weight of overshoot over |e|
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
 
@@ -618,7 +625,7 @@ class SampledMPC:
         v_b = v.reshape(n * k_c, h)
         gain_b = gain.reshape(n * k_c, h)
         off_b = off.reshape(n * k_c, h)
-        ctx = (x, rows_n, th_ref, ref, load, v_prev)
+        ctx = (x, rows_n, th_ref, x_ref[:, State.PRESSURE].copy(), ref, load, v_prev)
         cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
         cost = cost.reshape(n, k_c) + 1e-9 * self.rng.random((n, k_c))  # deterministic tie-break
         best = np.argmin(cost, axis=1)
@@ -665,7 +672,7 @@ class SampledMPC:
         per_plant: int,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, ref, load, v_prev = ctx
+        x, rows_n, th_ref, p_ref, ref, load, v_prev = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -679,6 +686,7 @@ class SampledMPC:
                 t.swash_speed_weight,
                 t.friction_comp_rad,
                 t.law_damping_s,
+                t.terminal_ring_steps,
             ]
         )
         _rollout_kernel(
@@ -689,6 +697,7 @@ class SampledMPC:
             np.ascontiguousarray(gain),
             np.ascontiguousarray(off),
             th_ref,
+            p_ref,
             ref,
             load,
             self.since_change,
