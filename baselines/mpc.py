@@ -193,6 +193,7 @@ class MPCConfig:
     ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
     ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
     refine_samples: int = 32  # stage-2 perturbations of the best plan per decision
+    refine_tables: int = 16  # perturbation tables, cycled over decisions
     refine_knots: int = 6  # knots of the smooth perturbation over the horizon
     refine_sigma_rad: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03)  # target-angle perturbation scales [rad]
     refine_sigma_v: float = 6.0  # open-voltage perturbation at the largest scale [V]
@@ -364,6 +365,11 @@ class SampledMPC:
             free = (False, False, variant == "oracle")
             self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
         self.debug = False
+        # the stage-2 perturbations: a fixed table drawn once from the seed, cycled by each plant's
+        # own decision count, so a plant's actions do not depend on the others in the batch
+        rng = np.random.default_rng(seed)
+        t = self.tuning
+        self.noise = rng.standard_normal((t.refine_tables, t.refine_samples, t.refine_knots))
         self._build_templates()
         self._alloc(1)
 
@@ -371,8 +377,8 @@ class SampledMPC:
     def _alloc(self, n: int) -> None:
         self.n = n
         self.ident.resize(n)
-        self.rng = np.random.default_rng(self.seed)
         h = self.tuning.horizon
+        self.n_decisions = np.zeros(n, dtype=np.int64)
         self.prev_x = np.zeros((n, State.SIZE))
         self.has_prev = np.zeros(n, dtype=bool)
         self.plan_kind = np.full((n, h), _LAW, dtype=np.int8)
@@ -391,8 +397,7 @@ class SampledMPC:
         self.has_prev[m] = False
         self.has_plan[m] = False
         self.last_ref[m] = np.nan
-        if mask is None:
-            self.rng = np.random.default_rng(self.seed)
+        self.n_decisions[m] = 0
 
     def set_plants(self, pump_speed: npt.ArrayLike, bulk_modulus: npt.ArrayLike) -> None:
         """The true pump speeds [rad/s] and bulk moduli [Pa] of the current episodes (used by ``oracle`` only)."""
@@ -554,6 +559,7 @@ class SampledMPC:
             self.ident.reset(start)
         self.has_prev[start] = False
         self.has_plan[start] = False
+        self.n_decisions[start] = 0
 
     # ------------------------------------------------------------------ the decision
     def _decide(self, obs: FloatArray) -> FloatArray:
@@ -627,7 +633,7 @@ class SampledMPC:
         off_b = off.reshape(n * k_c, h)
         ctx = (x, rows_n, th_ref, x_ref[:, State.PRESSURE].copy(), ref, load, v_prev)
         cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
-        cost = cost.reshape(n, k_c) + 1e-9 * self.rng.random((n, k_c))  # deterministic tie-break
+        cost = cost.reshape(n, k_c)
         best = np.argmin(cost, axis=1)
         sel = np.arange(n) * k_c + best
         pk, pv, pg, po = kind_b[sel], v_b[sel], gain_b[sel], off_b[sel]
@@ -638,7 +644,8 @@ class SampledMPC:
             rk = np.repeat(pk, m, axis=0)
             rg = np.repeat(pg, m, axis=0)
             knots = np.linspace(0.0, h - 1.0, t.refine_knots)
-            z = self.rng.standard_normal((n * m, t.refine_knots))
+            # each plant draws from the table of its own decision count: batch-independent
+            z = self.noise[self.n_decisions % self.noise.shape[0]].reshape(n * m, t.refine_knots)
             smooth = np.stack([np.interp(np.arange(h), knots, zz) for zz in z])
             scale = np.tile(np.asarray(t.refine_sigma_rad), n * m // len(t.refine_sigma_rad) + 1)[: n * m]
             ro = np.repeat(po, m, axis=0) + scale[:, None] * smooth * (rk == _LAW)
@@ -658,6 +665,7 @@ class SampledMPC:
         # keep the structure of the best plan (its feedback law), not its voltages
         self.plan_kind, self.plan_v, self.plan_gain, self.plan_off = pk.copy(), pv.copy(), pg.copy(), po.copy()
         self.has_plan[:] = True
+        self.n_decisions += 1
         self.last_choice = best
         self.last_cost = cost
         return np.clip(p_first, -self.v_max, self.v_max)
