@@ -106,6 +106,7 @@ def _rollout_kernel(
     ref: FloatArray,
     load: FloatArray,
     t_since: FloatArray,
+    direction: FloatArray,
     v_prev: FloatArray,
     w: FloatArray,
     v_max: float,
@@ -135,7 +136,7 @@ def _rollout_kernel(
             x[j] = x0[q, j]
         u[1] = load[q]
         r = ref[q]
-        dirn = 1.0 if r - x[4] > 0.0 else (-1.0 if r - x[4] < 0.0 else 0.0)
+        dirn = direction[q]
         band = p[_R] * p[_TC_SW] / p[_KT]
         c = 0.0
         vp = v_prev[q]
@@ -388,6 +389,7 @@ class SampledMPC:
         self.has_plan = np.zeros(n, dtype=bool)
         self.last_ref = np.full(n, np.nan)
         self.since_change = np.zeros(n)
+        self.direction = np.zeros(n)
         self.decision_seconds: list[float] = []
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
@@ -580,6 +582,8 @@ class SampledMPC:
         changed = ~np.isclose(ref, self.last_ref, rtol=0.0, atol=1e-6)
         self.has_plan &= ~changed
         self.since_change = np.where(changed, 0.0, self.since_change + self.dt)
+        # overshoot is motion beyond the reference in the direction of the last change (as the env scores it)
+        self.direction = np.where(changed, np.sign(ref - x[:, State.MOTOR_SPEED]), self.direction)
         self.last_ref = ref.copy()
 
         t = self.tuning
@@ -709,6 +713,7 @@ class SampledMPC:
             ref,
             load,
             self.since_change,
+            self.direction,
             v_prev,
             weights,
             self.v_max,
