@@ -193,7 +193,7 @@ class MPCConfig:
     ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
     ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
     ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
-    refine_samples: int = 32  # stage-2 perturbations of the best plan per decision
+    refine_samples: int = 0  # stage-2 perturbations of the best plan per decision
     refine_tables: int = 16  # perturbation tables, cycled over decisions
     refine_knots: int = 6  # knots of the smooth perturbation over the horizon
     refine_sigma_rad: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03)  # target-angle perturbation scales [rad]
@@ -203,7 +203,7 @@ class MPCConfig:
     terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
     terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
     time_weight_floor_s: float = 0.1  # errors weigh max(t, floor): ITAE's time weight, floored
-    overshoot_weight: float = 3.0  # extra weight of overshoot over |e|
+    overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
 
