@@ -108,6 +108,7 @@ def _rollout_kernel(
     t_since: FloatArray,
     direction: FloatArray,
     v_prev: FloatArray,
+    p_prev: FloatArray,
     w: FloatArray,
     v_max: float,
     dt: float,
@@ -125,7 +126,7 @@ def _rollout_kernel(
     action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
     """
     n_rows, h = kind.shape
-    floor, w_over, w_du, w_term, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
+    floor, w_over, w_du, w_term, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -140,10 +141,14 @@ def _rollout_kernel(
         band = p[_R] * p[_TC_SW] / p[_KT]
         c = 0.0
         vp = v_prev[q]
+        p_last = p_prev[q]
         for k in range(h):
             if kind[b, k] == _LAW:
                 # centre of the stick band at this state: the current that cancels the torque at rest
-                t_sw0 = _plant_torques(0.0, 0.0, x[2], x[3], 0.0, u[1], p)[0]
+                # at the pressure extrapolated into the step: the pressure torque Kp1 P on the
+                # plate changes within a step as fast as the pressure does
+                p_eff = x[3] + w_ant * (x[3] - p_last)
+                t_sw0 = _plant_torques(0.0, 0.0, x[2], p_eff, 0.0, u[1], p)[0]
                 e_hold = p[_R] * (-t_sw0 / p[_KT])
                 err = th_ref[q] + off[b, k] - x[2]
                 g = gain[b, k]
@@ -161,6 +166,7 @@ def _rollout_kernel(
             if k == 0:
                 first[b] = v
             u[0] = v
+            p_last = x[3]
             _plant_step(x, u, p, hsub, substeps)
             e = r - x[4]
             over = max(-dirn * e, 0.0)
@@ -189,7 +195,7 @@ class MPCConfig:
     two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
     law_gains: tuple[float, ...] = (100.0, 250.0)  # angle-law gains [V/rad]
     flat_rise_s: tuple[float, ...] = (0.015, 0.02, 0.025, 0.03, 0.04, 0.055, 0.075)  # flat-trajectory rise times
-    flat_lead_s: tuple[float, ...] = (0.0, 0.005)  # the angle target leads the speed trajectory by this
+    flat_lead_s: tuple[float, ...] = (0.0, 0.005, 0.01, 0.015)  # the angle target leads the speed trajectory [s]
     ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
     ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
     ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
@@ -198,6 +204,7 @@ class MPCConfig:
     refine_knots: int = 6  # knots of the smooth perturbation over the horizon
     refine_sigma_rad: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03)  # target-angle perturbation scales [rad]
     refine_sigma_v: float = 6.0  # open-voltage perturbation at the largest scale [V]
+    pressure_anticipation: float = 0.0  # the hold uses P + a (P - P_prev step); 0: off (it cost ITAE on seed 2)
     friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
     terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
@@ -576,6 +583,7 @@ class SampledMPC:
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
         self.ident.update(self.prev_x, v_prev, x, self.has_prev)
+        p_prev = np.where(self.has_prev, self.prev_x[:, State.PRESSURE], x[:, State.PRESSURE])
         self.prev_x[:] = x
         self.has_prev[:] = True
         # a reference change invalidates the plan
@@ -635,7 +643,7 @@ class SampledMPC:
         v_b = v.reshape(n * k_c, h)
         gain_b = gain.reshape(n * k_c, h)
         off_b = off.reshape(n * k_c, h)
-        ctx = (x, rows_n, th_ref, x_ref[:, State.PRESSURE].copy(), ref, load, v_prev)
+        ctx = (x, rows_n, th_ref, x_ref[:, State.PRESSURE].copy(), ref, load, v_prev, p_prev)
         cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
         cost = cost.reshape(n, k_c)
         best = np.argmin(cost, axis=1)
@@ -684,7 +692,7 @@ class SampledMPC:
         per_plant: int,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, p_ref, ref, load, v_prev = ctx
+        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -699,6 +707,7 @@ class SampledMPC:
                 t.friction_comp_rad,
                 t.law_damping_s,
                 t.terminal_ring_steps,
+                t.pressure_anticipation,
             ]
         )
         _rollout_kernel(
@@ -715,6 +724,7 @@ class SampledMPC:
             self.since_change,
             self.direction,
             v_prev,
+            p_prev,
             weights,
             self.v_max,
             self.dt,
