@@ -231,6 +231,7 @@ class KernelIdentifier:
         n: batch size.
         free: which of (pump speed, bulk modulus, load) are estimated.
         pump0, beta0: initial estimates [rad/s], [Pa] (default: centre of the randomisation box).
+        iterations: Gauss-Newton iterations per update (iterated EKF).
     """
 
     #: finite-difference steps: pump [rad/s], bulk [GPa], load [N m]
@@ -238,7 +239,7 @@ class KernelIdentifier:
     #: residual noise: pressure [Pa], motor speed [rad/s]
     _NOISE = np.array([2.0e3, 2.0e-3])
     #: parameter random walk per step (load changes as pulses)
-    _WALK = np.array([0.0, 0.0, 0.05])
+    _WALK = np.array([0.5, 0.02, 0.05])
     _LO = np.array([50.0, 0.2, -50.0])
     _HI = np.array([600.0, 20.0, 50.0])
 
@@ -249,9 +250,11 @@ class KernelIdentifier:
         free: tuple[bool, bool, bool] = (True, True, True),
         pump0: float | None = None,
         beta0: float | None = None,
+        iterations: int = 1,
     ) -> None:
         self.cfg = cfg
         self.free = np.array(free, dtype=bool)
+        self.iterations = iterations
         p0 = float(np.mean(cfg.pump_speed_range)) if pump0 is None else pump0
         b0 = float(np.mean(cfg.bulk_modulus_range)) if beta0 is None else beta0
         self.theta0 = np.array([p0, b0 / 1e9, 0.0])
@@ -297,25 +300,31 @@ class KernelIdentifier:
             return
         idx = np.flatnonzero(active)
         m = idx.size
-        th = self.theta[idx]
-        trial = np.repeat(th[:, None, :], 4, axis=1)  # (m, 4, 3): estimate, then one perturbation each
-        for j in range(3):
-            trial[:, j + 1, j] += self._FD[j]
-        trial = trial.reshape(4 * m, 3)
-        x = np.ascontiguousarray(np.repeat(x0[idx], 4, axis=0))
-        u = np.empty((4 * m, 2))
-        u[:, 0] = np.repeat(voltage[idx], 4)
-        u[:, 1] = trial[:, 2]
-        _integrate_rows(x, u, self.rows(trial), self.cfg.dt, self.cfg.substeps)
-        pred = x[:, [State.PRESSURE, State.MOTOR_SPEED]].reshape(m, 4, 2)
-        y = x1[idx][:, [State.PRESSURE, State.MOTOR_SPEED]]
-        r = (y - pred[:, 0]) / self._NOISE  # (m, 2), whitened
-        jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self._NOISE[:, None]  # (m, 2, 3)
-        jac = jac * self.free
+        prior = self.theta[idx]
         cov = self.cov[idx] + np.diag(self._WALK**2 * self.free)
-        s = jac @ cov @ jac.transpose(0, 2, 1) + np.eye(2)
-        gain = cov @ jac.transpose(0, 2, 1) @ np.linalg.inv(s)  # (m, 3, 2)
-        th = th + (gain @ r[:, :, None])[:, :, 0]
+        y = x1[idx][:, [State.PRESSURE, State.MOTOR_SPEED]]
+        x0i = np.repeat(x0[idx], 4, axis=0)
+        vi = np.repeat(voltage[idx], 4)
+        th = prior
+        for _ in range(self.iterations):
+            # iterated EKF: re-linearise the one-step map at the latest estimate (the map is far from
+            # linear in beta over a 5 ms step on a stiff plant: 1-2 rad of the hydraulic mode)
+            trial = np.repeat(th[:, None, :], 4, axis=1)  # (m, 4, 3): estimate, then one perturbation each
+            for j in range(3):
+                trial[:, j + 1, j] += self._FD[j]
+            trial = trial.reshape(4 * m, 3)
+            x = np.ascontiguousarray(x0i)
+            u = np.empty((4 * m, 2))
+            u[:, 0] = vi
+            u[:, 1] = trial[:, 2]
+            _integrate_rows(x, u, self.rows(trial), self.cfg.dt, self.cfg.substeps)
+            pred = x[:, [State.PRESSURE, State.MOTOR_SPEED]].reshape(m, 4, 2)
+            jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self._NOISE[:, None]  # (m, 2, 3)
+            jac = jac * self.free
+            r = (y - pred[:, 0]) / self._NOISE - (jac @ (prior - th)[:, :, None])[:, :, 0]
+            s = jac @ cov @ jac.transpose(0, 2, 1) + np.eye(2)
+            gain = cov @ jac.transpose(0, 2, 1) @ np.linalg.inv(s)  # (m, 3, 2)
+            th = np.clip(prior + (gain @ r[:, :, None])[:, :, 0], self._LO, self._HI)
         cov = cov - gain @ jac @ cov
         self.theta[idx] = np.clip(th, self._LO, self._HI)
         self.cov[idx] = 0.5 * (cov + cov.transpose(0, 2, 1))

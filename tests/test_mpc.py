@@ -1,0 +1,171 @@
+"""Tests of the sampled MPC baseline (baselines/mpc.py): identification, protocol, limits, closed loop.
+
+Plants here are chosen by hand or drawn from small seeds, never from the report's held-out seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines import mpc
+from hydro_gym.envs import make
+from hydro_gym.envs.tasks import TaskConfig
+
+#: (pump speed rad/s, bulk modulus Pa): inside the box, and outside it on every side
+PLANTS_IN = [(160.0, 1.5e9), (240.0, 4.5e9)]
+PLANTS_OUT = [(120.0, 0.6e9), (300.0, 8.0e9), (130.0, 7.0e9)]
+
+
+def _envs(plants, reference, episode_seconds=2.0):
+    envs, obs = [], []
+    for k, (pump, beta) in enumerate(plants):
+        env = make("HydroSpeed-v0", domain_randomization=False, episode_seconds=episode_seconds)
+        ref = reference[k] if isinstance(reference, (list, tuple)) else reference
+        o, _ = env.reset(
+            seed=k,
+            options={
+                "pump_speed": pump,
+                "bulk_modulus": beta,
+                "reference": ref,
+                "load_torque": 0.0,
+                "initial_state": [0.0] * 5,
+            },
+        )
+        envs.append(env)
+        obs.append(o)
+    return envs, np.stack(obs)
+
+
+def _run(ctrl, envs, obs, steps):
+    actions = []
+    start = np.ones(len(envs), dtype=bool)
+    for _ in range(steps):
+        a, _ = ctrl.predict(obs, episode_start=start)
+        start[:] = False
+        actions.append(a.copy())
+        for i, env in enumerate(envs):
+            obs[i] = env.step(a[i])[0]
+    return np.array(actions)
+
+
+@pytest.mark.parametrize(
+    ("plants", "beta_rtol"), [(PLANTS_IN, 0.02), (PLANTS_OUT, 0.15)], ids=["inside_box", "outside_box"]
+)
+def test_identification_recovers_pump_speed_and_bulk_modulus(plants, beta_rtol):
+    """After 0.15 s of a step from rest: pump speed within 1 %, bulk modulus within 2 % (inside the box)
+    or 15 % (outside; the worst is the stiff, slow 130 rad/s / 7 GPa plant at about -12 %)."""
+    ctrl = mpc.mpc_adaptive(TaskConfig())
+    envs, obs = _envs(plants, 50.0)
+    _run(ctrl, envs, obs, 30)
+    pump = np.array([p for p, _ in plants])
+    beta = np.array([b for _, b in plants])
+    est = ctrl.ident.theta
+    np.testing.assert_allclose(est[:, 0], pump, rtol=0.01)
+    np.testing.assert_allclose(est[:, 1] * 1e9, beta, rtol=beta_rtol)
+    assert np.all(np.abs(est[:, 2]) < 0.1)  # no load applied: |T_L| estimate below 0.1 N m
+
+
+def test_identifier_starts_at_box_centre_and_learns_a_load():
+    """The prior is the centre of the configured box; a constant 2 N m load is recovered within 0.1 N m."""
+    cfg = TaskConfig(pump_speed_range=(100.0, 200.0), bulk_modulus_range=(1e9, 3e9))
+    ident = mpc.KernelIdentifier(cfg, 1)
+    np.testing.assert_allclose(ident.theta[0], [150.0, 2.0, 0.0])
+    ctrl = mpc.mpc_adaptive(TaskConfig())
+    env = make("HydroSpeed-v0", domain_randomization=False)
+    o, _ = env.reset(
+        seed=0, options={"pump_speed": 200.0, "bulk_modulus": 2e9, "reference": 40.0, "load_torque": 2.0}
+    )
+    obs = o[None].copy()
+    start = np.ones(1, dtype=bool)
+    for _ in range(60):
+        a, _ = ctrl.predict(obs, episode_start=start)
+        start[:] = False
+        obs[0] = env.step(a[0])[0]
+    assert abs(ctrl.ident.theta[0, 2] - 2.0) < 0.1
+
+
+def test_actions_within_limits_and_shapes():
+    ctrl = mpc.mpc_adaptive()
+    envs, obs = _envs(PLANTS_IN, [60.0, -70.0])
+    acts = _run(ctrl, envs, obs, 15)
+    assert acts.dtype == np.float32 and acts.shape == (15, 2, 1)
+    assert np.all(np.abs(acts) <= 1.0)
+    single, state = ctrl.predict(obs[0])
+    assert single.shape == (1,) and single.dtype == np.float32 and state is None
+
+
+def test_deterministic_for_a_seed():
+    runs = []
+    for _ in range(2):
+        envs, obs = _envs(PLANTS_IN, 45.0)
+        runs.append(_run(mpc.mpc_adaptive(seed=3), envs, obs, 20))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_batched_equals_single():
+    """A plant's actions do not depend on the other plants in the batch (to float32 action rounding)."""
+    plants = PLANTS_IN + PLANTS_OUT[:1]
+    refs = [55.0, -35.0, 70.0]
+    envs, obs = _envs(plants, refs)
+    batched = _run(mpc.mpc_adaptive(), envs, obs, 20)[:, :, 0]
+    for k in range(len(plants)):
+        e1, o1 = _envs([plants[k]], [refs[k]])
+        single = _run(mpc.mpc_adaptive(), e1, o1, 20)[:, 0, 0]
+        np.testing.assert_allclose(batched[:, k], single, atol=1e-6)
+
+
+def test_reset_mask_forgets_only_the_masked_plants():
+    ctrl = mpc.mpc_adaptive()
+    envs, obs = _envs(PLANTS_IN, 50.0)
+    _run(ctrl, envs, obs, 20)
+    learned = ctrl.ident.theta.copy()
+    ctrl.reset(np.array([True, False]))
+    np.testing.assert_allclose(ctrl.ident.theta[0], ctrl.ident.theta0)
+    np.testing.assert_array_equal(ctrl.ident.theta[1], learned[1])
+
+
+def test_factories_build_for_the_env_config():
+    """Limits and period come from the TaskConfig: a 12 V drive never gets asked for more than 12 V."""
+    cfg = TaskConfig(max_voltage=12.0)
+    for factory in (mpc.mpc_adaptive, mpc.mpc_oracle, mpc.mpc_nominal):
+        ctrl = factory(cfg)
+        assert ctrl.v_max == 12.0 and ctrl.dt == cfg.dt and ctrl.substeps == cfg.substeps
+    assert mpc.mpc_oracle().variant == "oracle" and mpc.mpc_nominal().variant == "nominal"
+
+
+def test_set_plants_is_used_by_the_oracle_only():
+    pump, beta = np.array([230.0, 170.0]), np.array([4.0e9, 1.2e9])
+    oracle, nominal = mpc.mpc_oracle(), mpc.mpc_nominal()
+    oracle.set_plants(pump, beta)
+    nominal.set_plants(pump, beta)
+    np.testing.assert_allclose(oracle.ident.theta[:, 0], pump)
+    np.testing.assert_allclose(oracle.ident.theta[:, 1] * 1e9, beta)
+    np.testing.assert_allclose(nominal.ident.theta[:, 0], TaskConfig().base_params.pump_speed_rad_s)
+    # the oracle keeps its plants across an episode start (episode_start=True)
+    envs, obs = _envs(list(zip(pump, beta, strict=True)), 40.0)
+    _run(oracle, envs, obs, 2)
+    np.testing.assert_allclose(oracle.ident.theta[:, 0], pump)
+
+
+def test_closed_loop_step_itae_bound():
+    """0.6 s steps on two plants away from the nominal: ITAE below a bound that PID is far above.
+
+    Bounds (rad s, over 0.6 s): adaptive <= 0.05, oracle <= 0.05 per plant, and overshoot below
+    25 %; the tuned PIDs of the report sit at 1-2 rad s over 2 s.
+    """
+    from hydro_gym import metrics
+
+    plants = [(220.0, 3.5e9), (165.0, 1.8e9)]
+    refs = [45.0, -60.0]
+    for factory in (mpc.mpc_adaptive, mpc.mpc_oracle):
+        ctrl = factory()
+        eps = [
+            {"pump_speed": p, "bulk_modulus": b, "reference": r, "load_torque": 0.0, "initial_state": [0.0] * 5}
+            for (p, b), r in zip(plants, refs, strict=True)
+        ]
+        series = mpc.run_closed_loop(ctrl, eps, seed0=0, env_kwargs={"episode_seconds": 0.6})
+        for s in series:
+            m = metrics.episode_metrics(s, t_step=0.0)
+            assert m["itae"] <= 0.05, (factory.__name__, m["itae"])
+            assert m["overshoot"] <= 25.0, (factory.__name__, m["overshoot"])
