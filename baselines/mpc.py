@@ -381,7 +381,6 @@ class SampledMPC:
             # oracle: the true plant arrives by set_plants; nominal: the base plant, nothing learned
             free = (False, False, variant == "oracle")
             self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
-        self.debug = False
         # the stage-2 perturbations: a fixed table drawn once from the seed, cycled by each plant's
         # own decision count, so a plant's actions do not depend on the others in the batch
         rng = np.random.default_rng(seed)
@@ -621,7 +620,8 @@ class SampledMPC:
         off = np.empty((n, k_c, h))
         kind[:, :-1] = self.t_kind
         gain[:, :-1] = self.t_gain
-        off[:, :-1] = self.t_off * toward[:, None, None] + self.t_from * (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
+        to_go = (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
+        off[:, :-1] = self.t_off * toward[:, None, None] + self.t_from * to_go
         off[:, self.flat_idx] = self._flat_offsets(x, rows_n, ref, load, th_ref)
         flag = self.t_flag[None]
         tv = self.t_v[None]

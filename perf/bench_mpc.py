@@ -69,8 +69,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=200)
     args = ap.parse_args()
-    print(f"python {platform.python_version()}, {platform.processor() or platform.machine()}, "
-          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(
+        f"python {platform.python_version()}, {platform.processor() or platform.machine()}, "
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+    )
     print(f"{'variant':10s} {'candidates':>10s} {'median ms':>10s} {'p90 ms':>8s} {'env step ms':>12s} {'ratio':>8s}")
     for variant in mpc.VARIANTS:
         med, p90, step, k = time_variant(variant, args.steps)

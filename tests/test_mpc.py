@@ -73,9 +73,7 @@ def test_identifier_starts_at_box_centre_and_learns_a_load():
     np.testing.assert_allclose(ident.theta[0], [150.0, 2.0, 0.0])
     ctrl = mpc.mpc_adaptive(TaskConfig())
     env = make("HydroSpeed-v0", domain_randomization=False)
-    o, _ = env.reset(
-        seed=0, options={"pump_speed": 200.0, "bulk_modulus": 2e9, "reference": 40.0, "load_torque": 2.0}
-    )
+    o, _ = env.reset(seed=0, options={"pump_speed": 200.0, "bulk_modulus": 2e9, "reference": 40.0, "load_torque": 2.0})
     obs = o[None].copy()
     start = np.ones(1, dtype=bool)
     for _ in range(60):
