@@ -12,10 +12,11 @@ Three variants of one controller (:class:`SampledMPC`), built for an env configu
 * ``nominal``: the paper's nominal plant, nothing identified (what a model-based design on the
   datasheet alone gives off-nominal).
 
-Each decision rolls a few dozen candidate plans over a receding horizon through the project's
-batched plant kernel (:func:`hydro_gym.dynamics.integrate_inplace`, one call per horizon step over
-all plants x candidates), scores them, applies the first action of the best and keeps the plan
-as the warm start of the next decision. See ``docs/MPC.md`` for the design and the numbers.
+Each decision rolls about a hundred candidate plans per plant over a receding horizon of 0.15 s
+through the project's own plant step (``hydro_gym.dynamics``; all plants x candidates in one
+compiled call, :func:`_rollout_kernel`), scores them, applies the first action of the best and
+keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and the
+numbers.
 
 Run the report's scenarios with::
 
@@ -343,22 +344,27 @@ class SampledMPC:
     after each reset, for every variant. Only the ``oracle`` variant uses it; the others ignore it.
 
     A plan is a sequence over the horizon of steps, each either an open-loop voltage or the
-    in-rollout angle law ``E = E_hold(x) + g (theta* - theta) - g T_d w_sw + offset`` (clipped
-    to the drive voltage), where ``E_hold`` is the centre of the swashplate's stick band at the
-    predicted state. The candidate families are: the warm start (the previous best plan shifted
-    by one step); holding; the angle law towards the angle that gives the reference speed, at a
-    few gains; full-stroke bursts of 1..``bang_steps`` steps followed by the law (with and
-    without one braking step); and one- and two-step breakaway pulses of graded amplitude
-    followed by holding, which move the sticking swashplate by the small amounts that fix the
-    last fraction of a rad/s. The cost is the sum over the horizon of ``|e|`` plus extra
-    overshoot, a terminal term for the steady speed error that the final angle implies, the
-    final swashplate speed and a small action-change penalty.
+    in-rollout angle law ``E = E_hold(x) + g (theta* - theta + T_d (dtheta*/dt - w_sw))`` plus
+    the target rate fed forward and a Coulomb compensation (clipped to the drive voltage), where
+    ``E_hold`` is the centre of the swashplate's stick band at the predicted state. The candidate
+    families are: the warm start (the previous best plan shifted by one step); holding; the law
+    towards the angle that gives the reference speed, at two gains; target ramps (some
+    overshooting); flat speed trajectories (quintic speed profiles whose angle comes from
+    inverting eqs 29-30, see :meth:`_flat_offsets`); full-stroke bursts followed by braking steps
+    and the law; and one- and two-step breakaway pulses of graded amplitude followed by holding,
+    which move the sticking swashplate by the small amounts that fix the last fraction of a
+    rad/s. The cost is the ITAE-like time-weighted sum over the horizon of ``|e|`` plus extra
+    overshoot, terminal terms for the steady speed error that the final angle implies and for the
+    still-ringing pressure/inertia mode, the final swashplate speed and a small action-change
+    penalty. The oracle's and the adaptive variant's estimates live in :attr:`ident`
+    (a :class:`KernelIdentifier`; ``ident.theta[:, :3]`` = pump speed [rad/s], bulk modulus [GPa],
+    load [N m]).
 
     Args:
         cfg: the env configuration (voltage limit, period, sub-steps, base plant, box).
         variant: ``"adaptive"``, ``"oracle"`` or ``"nominal"``.
-        seed: seed of the controller's generator (the candidate sets are deterministic; the seed
-            only breaks exact cost ties, so results are reproducible for a seed).
+        seed: seed of the generator of the stage-2 perturbation table (used only when
+            ``tuning.refine_samples > 0``; the structured candidate sets are deterministic).
         tuning: an :class:`MPCConfig`.
     """
 
