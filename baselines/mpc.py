@@ -516,37 +516,35 @@ class SampledMPC:
         """
         t = self.tuning
         h = t.horizon
-        n = x.shape[0]
         w0 = x[:, State.MOTOR_SPEED]
         jm, dm, bm, tmc = rows[:, P.JM], rows[:, P.DM], rows[:, P.BM], rows[:, P.TMC]
         moving = w0 != 0.0
         a0 = np.where(moving, (dm * x[:, State.PRESSURE] - bm * w0 - tmc * np.sign(w0) - load) / jm, 0.0)
-        out = np.empty((n, len(t.flat_rise_s) * len(t.flat_lead_s), h))
-        j = 0
-        for rise in t.flat_rise_s:
-            for lead in t.flat_lead_s:
-                tt = (np.arange(h) + 1.0) * self.dt + lead
-                s = np.clip(tt / rise, 0.0, 1.0)[None, :]
-                dw = (ref - w0)[:, None]
-                # quintic blend with w(0) = w0, w'(0) = a0, w''(0) = 0 and rest at the reference at T
-                a0t = (a0 * rise)[:, None]
-                c3 = 10.0 * dw - 6.0 * a0t
-                c4 = -15.0 * dw + 8.0 * a0t
-                c5 = 6.0 * dw - 3.0 * a0t
-                ws = w0[:, None] + a0t * s + c3 * s**3 + c4 * s**4 + c5 * s**5
-                d1 = (a0t + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4) / rise
-                d2 = (6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3) / rise**2
-                done = s >= 1.0
-                d1 = np.where(done, 0.0, d1)
-                d2 = np.where(done, 0.0, d2)
-                sg = np.sign(np.where(ws != 0.0, ws, ref[:, None]))
-                pr = (jm[:, None] * d1 + bm[:, None] * ws + tmc[:, None] * sg + load[:, None]) / dm[:, None]
-                dpr = (jm[:, None] * d2 + bm[:, None] * d1) / dm[:, None]
-                q = dm[:, None] * ws + rows[:, P.CT, None] * pr + rows[:, P.VT, None] / rows[:, P.BETA, None] * dpr
-                th = np.arctan(q / rows[:, P.KFLOW, None])
-                th = np.clip(th, -rows[:, P.THETA_MAX, None], rows[:, P.THETA_MAX, None])
-                out[:, j] = th - th_ref[:, None]
-                j += 1
+        # every (rise time, lead) pair at once: arrays (n, pairs, h)
+        rise = np.repeat(np.asarray(t.flat_rise_s, dtype=np.float64), len(t.flat_lead_s))[None, :, None]
+        lead = np.tile(np.asarray(t.flat_lead_s, dtype=np.float64), len(t.flat_rise_s))[None, :, None]
+        tt = (np.arange(h) + 1.0)[None, None, :] * self.dt + lead
+        s = np.clip(tt / rise, 0.0, 1.0)
+        dw = (ref - w0)[:, None, None]
+        # quintic blend with w(0) = w0, w'(0) = a0, w''(0) = 0 and rest at the reference at T
+        a0t = a0[:, None, None] * rise
+        c3 = 10.0 * dw - 6.0 * a0t
+        c4 = -15.0 * dw + 8.0 * a0t
+        c5 = 6.0 * dw - 3.0 * a0t
+        ws = w0[:, None, None] + a0t * s + c3 * s**3 + c4 * s**4 + c5 * s**5
+        d1 = (a0t + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4) / rise
+        d2 = (6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3) / rise**2
+        done = s >= 1.0
+        d1 = np.where(done, 0.0, d1)
+        d2 = np.where(done, 0.0, d2)
+        col = (slice(None), None, None)
+        sg = np.sign(np.where(ws != 0.0, ws, ref[col]))
+        pr = (jm[col] * d1 + bm[col] * ws + tmc[col] * sg + load[col]) / dm[col]
+        dpr = (jm[col] * d2 + bm[col] * d1) / dm[col]
+        q = dm[col] * ws + rows[:, P.CT][col] * pr + (rows[:, P.VT] / rows[:, P.BETA])[col] * dpr
+        th = np.arctan(q / rows[:, P.KFLOW][col])
+        th = np.clip(th, -rows[:, P.THETA_MAX][col], rows[:, P.THETA_MAX][col])
+        out = th - th_ref[col]
         return out
 
     # ------------------------------------------------------------------ protocol
