@@ -128,6 +128,7 @@ def _rollout_kernel(
     """
     n_rows, h = kind.shape
     floor, w_over, w_du, w_term, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
+    w_over2 = w[9]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -174,7 +175,7 @@ def _rollout_kernel(
             du = (v - vp) / v_max
             vp = v
             wt = max(t_since[q] + (k + 1) * dt, floor) / floor
-            c += wt * (abs(e) + w_over * over) + w_du * du * du
+            c += wt * (abs(e) + w_over * over + w_over2 * over * over) + w_du * du * du
         gain_ss = p[_KFLOW] / p[_DM]
         ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
         wt = max(t_since[q] + h * dt, floor) / floor
@@ -212,6 +213,7 @@ class MPCConfig:
     terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
     time_weight_floor_s: float = 0.1  # errors weigh max(t, floor): ITAE's time weight, floored
     overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
+    overshoot_sq_weight: float = 0.0  # weight of overshoot^2 [per rad/s], against tall peaks
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
 
@@ -721,6 +723,7 @@ class SampledMPC:
                 t.law_damping_s,
                 t.terminal_ring_steps,
                 t.pressure_anticipation,
+                t.overshoot_sq_weight,
             ]
         )
         _rollout_kernel(
