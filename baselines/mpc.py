@@ -213,7 +213,7 @@ class MPCConfig:
     terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
     time_weight_floor_s: float = 0.1  # errors weigh max(t, floor): ITAE's time weight, floored
     overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
-    overshoot_sq_weight: float = 0.0  # weight of overshoot^2 [per rad/s], against tall peaks
+    overshoot_sq_weight: float = 5.0  # weight of overshoot^2 [per rad/s], against tall peaks
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
 
