@@ -54,7 +54,7 @@ def _run(ctrl, envs, obs, steps):
 )
 def test_identification_recovers_pump_speed_and_bulk_modulus(plants, beta_rtol):
     """After 0.15 s of a step from rest: pump speed within 1 %, bulk modulus within 2 % (inside the box)
-    or 15 % (outside; the worst is the stiff, slow 130 rad/s / 7 GPa plant at about -12 %)."""
+    or 15 % (outside; the worst is the stiff, slow 130 rad/s / 7 GPa plant at about -10 %)."""
     ctrl = mpc.mpc_adaptive(TaskConfig())
     envs, obs = _envs(plants, 50.0)
     _run(ctrl, envs, obs, 30)
