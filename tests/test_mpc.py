@@ -169,3 +169,14 @@ def test_closed_loop_step_itae_bound():
             m = metrics.episode_metrics(s, t_step=0.0)
             assert m["itae"] <= bound, (factory.__name__, m["itae"])
             assert m["overshoot"] <= 25.0, (factory.__name__, m["overshoot"])
+
+
+def test_entry_point_rebuilds_the_reports_heldout_plants():
+    """``python -m baselines.mpc`` draws exactly the report's held-out plants (without importing the report)."""
+    from report import benchmark
+
+    assert mpc.HELDOUT_SEED == benchmark.HELDOUT_SEED
+    assert mpc.random_plants(100, mpc.HELDOUT_SEED) == benchmark.heldout_plants(100)
+    ours = mpc.scenario_episodes("heldout_random", 100)
+    theirs = benchmark.build_scenarios(100)["heldout_random"].episodes
+    assert ours == theirs
