@@ -35,14 +35,15 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from hydro_gym.dynamics import Coef as P  # kernel columns
+
 # --- the plant API, imported in this one place (names may move; fix them here only) -------------
-from hydro_gym.dynamics import State, drive_torques, integrate_inplace
+from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
 from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
 from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
+from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import OBS_SIZE, decode
-from hydro_gym.envs.tasks import TaskConfig, settled_state
-from hydro_gym.envs.tasks import param_rows as coefficient_rows_for
-from hydro_gym.params import P
+from hydro_gym.equilibrium import holding_voltage, operating_point
 
 __all__ = [
     "MPCConfig",
@@ -82,16 +83,12 @@ def _integrate_rows(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, subs
 
 
 def _holding_voltage(x: FloatArray, rows: FloatArray) -> FloatArray:
-    """E = R i_hold: the voltage whose current cancels the swashplate's torque at rest (eq 26-27).
+    """E = R i_hold at the states' angles and pressures (:func:`hydro_gym.equilibrium.holding_voltage`).
 
     The swashplate sticks for any voltage within R Tc / Kt (about 0.77 V) of this, so it is the
     centre of the stick band: the voltage that holds the plate where it is.
     """
-    xr = x.copy()
-    xr[:, State.CURRENT] = 0.0
-    xr[:, State.SWASH_SPEED] = 0.0
-    t_sw0 = drive_torques(xr, np.zeros((x.shape[0], 2)), rows)[:, 0]
-    return rows[:, P.R] * (-t_sw0 / rows[:, P.KT])
+    return holding_voltage(rows, x[:, State.SWASH_ANGLE], x[:, State.PRESSURE])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -295,7 +292,7 @@ class KernelIdentifier:
     def rows(self, theta: FloatArray | None = None) -> FloatArray:
         """Kernel coefficient rows of the estimates."""
         th = self.theta if theta is None else theta
-        return coefficient_rows_for(self.cfg, th[:, 0], th[:, 1] * 1e9)
+        return coefficient_rows(self.cfg.base_params, th[:, 0], th[:, 1] * 1e9)
 
     def update(self, x0: FloatArray, voltage: FloatArray, x1: FloatArray, active: npt.NDArray[np.bool_]) -> None:
         """One recursive update from the transitions ``x0 -> x1`` under ``voltage`` (plants where ``active``)."""
@@ -612,7 +609,7 @@ class SampledMPC:
         h, k_c = t.horizon, self.n_cand
         rows_n = self.ident.rows()
         load = self.ident.theta[:, 2]
-        x_ref, _ = settled_state(rows_n, ref, load)
+        x_ref, _ = operating_point(rows_n, ref, load)
         th_ref = x_ref[:, State.SWASH_ANGLE]
         e_hold_now = _holding_voltage(x, rows_n)
         toward = np.where(th_ref >= x[:, State.SWASH_ANGLE], 1.0, -1.0)

@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from baselines import mpc  # noqa: E402
 from hydro_gym.envs import make  # noqa: E402
-from hydro_gym.envs.tasks import TaskConfig  # noqa: E402
+from hydro_gym.envs.config import TaskConfig  # noqa: E402
 
 
 def time_variant(variant: str, steps: int) -> tuple[float, float, float, int]:

@@ -10,7 +10,7 @@ import pytest
 
 from baselines import mpc
 from hydro_gym.envs import make
-from hydro_gym.envs.tasks import TaskConfig
+from hydro_gym.envs.config import TaskConfig
 
 #: (pump speed rad/s, bulk modulus Pa): inside the box, and outside it on every side
 PLANTS_IN = [(160.0, 1.5e9), (240.0, 4.5e9)]
@@ -173,7 +173,7 @@ def test_closed_loop_step_itae_bound():
 
 def test_entry_point_rebuilds_the_reports_heldout_plants():
     """``python -m baselines.mpc`` draws exactly the report's held-out plants (without importing the report)."""
-    from report import benchmark
+    from report import scenarios as benchmark
 
     assert mpc.HELDOUT_SEED == benchmark.HELDOUT_SEED
     assert mpc.random_plants(100, mpc.HELDOUT_SEED) == benchmark.heldout_plants(100)
