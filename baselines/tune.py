@@ -70,6 +70,7 @@ import scipy
 import scipy.optimize
 
 from baselines.pid import CascadeGains, CascadePID
+from hydro_gym import metrics
 from hydro_gym.dynamics import coefficients
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.params import PlantParams
@@ -210,12 +211,8 @@ def cascade_cost(
         # A load step at a constant set value is scored against the set value itself, without overshoot.
         regulation = amp == 0.0
         amp = np.where(regulation, target, amp)
-        err = np.abs(target[None, :] - ww)
-        f = tw[:, None] * err
-        itae[:, seg] = np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(tw)[:, None], axis=0) / np.abs(amp)
-        sgn = np.sign(amp)
-        peak = np.maximum(0.0, np.max(sgn[None, :] * (ww - target[None, :]), axis=0))
-        over[:, seg] = np.where(regulation, 0.0, 100.0 * peak / np.abs(amp))
+        itae[:, seg] = metrics.itae(tw, target[None, :] - ww, 0.0) / np.abs(amp)
+        over[:, seg] = np.where(regulation, 0.0, metrics.overshoot_pct(ww, target - amp, target))
         if limit_cycle_weight:
             late = tw >= SEGMENT - LC_WINDOW - 1e-9
             p2p = np.max(ww[late], axis=0) - np.min(ww[late], axis=0)

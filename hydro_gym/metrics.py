@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 import control
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "overshoot_pct",
     "iae",
     "ise",
     "itae",
@@ -58,17 +60,41 @@ def ise(t: npt.ArrayLike, error: npt.ArrayLike) -> float:
     return _trapezoid(ea * ea, ta)
 
 
-def itae(t: npt.ArrayLike, error: npt.ArrayLike, t0: float | None = None) -> float:
+def itae(t: npt.ArrayLike, error: npt.ArrayLike, t0: float | None = None) -> Any:
     """Integral of time-weighted absolute error, ITAE = int (t - t0) |e(t)| dt [units of e times s^2].
 
     Args:
-        t: sample times [s].
-        error: error samples.
+        t: sample times [s], shape ``(n,)``.
+        error: error samples, ``(n,)``, or ``(n, batch)`` for many responses on one time grid
+            (the tuner's candidates): then one ITAE per column.
         t0: the time origin of the weight (the step time); default ``t[0]``.
+
+    Returns:
+        A float, or an array ``(batch,)`` for a 2-D ``error``.
     """
     ta, ea = np.asarray(t, dtype=np.float64), np.asarray(error, dtype=np.float64)
     origin = float(ta[0]) if t0 is None else float(t0)
+    if ea.ndim == 2:
+        f = (ta - origin)[:, None] * np.abs(ea)
+        if ta.size < 2:
+            return np.zeros(ea.shape[1])
+        return np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(ta)[:, None], axis=0)
     return _trapezoid((ta - origin) * np.abs(ea), ta)
+
+
+def overshoot_pct(y: npt.ArrayLike, y0: npt.ArrayLike, reference: npt.ArrayLike) -> Any:
+    """Peak overshoot past the set value, ``100 max(0, max_t sgn(A) (y - r)) / |A|`` with ``A = r - y0`` [%].
+
+    ``y`` is ``(n,)`` with scalar ``y0`` and ``reference``, or ``(n, batch)`` with ``(batch,)`` ones
+    (time along axis 0). A zero step ``A`` gives NaN.
+    """
+    ya = np.asarray(y, dtype=np.float64)
+    r = np.asarray(reference, dtype=np.float64)
+    amp = r - np.asarray(y0, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        peak = np.maximum(0.0, np.max(np.sign(amp) * (ya - r), axis=0))
+        out = np.where(amp != 0.0, 100.0 * peak / np.abs(amp), np.nan)
+    return float(out) if out.ndim == 0 else out
 
 
 def steady_state_error(t: npt.ArrayLike, error: npt.ArrayLike, fraction: float = 0.1) -> float:
@@ -154,7 +180,7 @@ def step_response_metrics(
     rel = yw - start
     sgn = math.copysign(1.0, amplitude)
     out["peak_time"] = float(tw[int(np.argmax(sgn * rel))])
-    out["overshoot"] = float(100.0 * max(0.0, float(np.max(sgn * (yw - r_final)))) / abs(amplitude))
+    out["overshoot"] = overshoot_pct(yw, start, r_final)
     if not np.any(sgn * (rel - 0.9 * amplitude) >= 0.0):
         # control.step_info indexes the first 90 % crossing and cannot handle its absence.
         out["rise_time"] = math.nan

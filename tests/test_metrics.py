@@ -198,3 +198,19 @@ def test_episode_metrics_effort_after_settling():
     m = episode_metrics({"time": t, "motor_speed": 0.5 * y, "reference": np.full_like(t, 60.0), "action": a})
     assert math.isnan(m["settling_time"])
     assert m["rms_action_change"] == pytest.approx(0.2, rel=1e-12)
+
+
+def test_batched_itae_and_overshoot_equal_the_one_dimensional_ones():
+    # the tuner's batched scoring is the same function as the report's, column by column
+    from hydro_gym.metrics import itae, overshoot_pct
+
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 1.5, 301)
+    y = 60.0 * (1.0 - np.exp(-t[:, None] / rng.uniform(0.05, 0.3, 4))) + rng.normal(0, 0.5, (301, 4))
+    batch_itae = itae(t, 60.0 - y, 0.0)
+    batch_os = overshoot_pct(y, np.zeros(4), np.full(4, 60.0))
+    for j in range(4):
+        assert batch_itae[j] == pytest.approx(itae(t, 60.0 - y[:, j], 0.0), rel=1e-13)
+        assert batch_os[j] == pytest.approx(overshoot_pct(y[:, j], 0.0, 60.0), rel=1e-13)
+    assert overshoot_pct(np.array([0.0, 70.0, 60.0]), 0.0, 60.0) == pytest.approx(100.0 * 10.0 / 60.0)
+    assert overshoot_pct(np.array([0.0, -70.0, -60.0]), 0.0, -60.0) == pytest.approx(100.0 * 10.0 / 60.0)
