@@ -805,46 +805,21 @@ def scenario_episodes(name: str, n_plants: int = 100, seed: int = HELDOUT_SEED) 
 def run_closed_loop(
     controller: Any, episodes: list[dict[str, Any]], seed0: int = HELDOUT_SEED, env_kwargs: dict[str, Any] | None = None
 ) -> list[dict[str, FloatArray]]:
-    """Every episode in lockstep, one env each, through one batched controller (as the report runs them)."""
-    from hydro_gym.envs import make
+    """Every episode at once through one batched controller: :func:`hydro_gym.controllers.rollout` on the vector env.
 
-    kwargs = {"domain_randomization": False, **(env_kwargs or {})}
-    envs = [make("HydroSpeed-v0", **kwargs) for _ in episodes]
-    obs, infos = [], []
-    for i, (env, opts) in enumerate(zip(envs, episodes, strict=True)):
-        o, info = env.reset(seed=seed0 + i, options=dict(opts))
-        obs.append(o)
-        infos.append([info])
-    obs_b = np.stack(obs)
-    if callable(getattr(controller, "reset", None)):
-        controller.reset()
-    if callable(getattr(controller, "set_plants", None)):
-        controller.set_plants(
-            np.array([i[0]["pump_speed"] for i in infos]), np.array([i[0]["bulk_modulus"] for i in infos])
-        )
-    done = np.zeros(len(envs), dtype=bool)
-    start = np.ones(len(envs), dtype=bool)
-    actions: list[list[float]] = [[] for _ in envs]
-    while not done.all():
-        action, _ = controller.predict(obs_b, episode_start=start, deterministic=True)
-        start[:] = False
-        action = np.asarray(action, dtype=np.float32).reshape(len(envs), -1)
-        for i, env in enumerate(envs):
-            if done[i]:
-                continue
-            o, _, term, trunc, info = env.step(action[i])
-            obs_b[i] = o
-            infos[i].append(info)
-            actions[i].append(float(action[i, 0]))
-            done[i] = bool(term or trunc)
-    out = []
-    for inf, act in zip(infos, actions, strict=True):
-        s = {k: np.array([float(i[k]) for i in inf]) for k in ("time", "motor_speed", "reference", "current")}
-        held = [float(i["voltage"]) for i in inf[1:]]
-        s["voltage"] = np.array(held + held[-1:])
-        s["action"] = np.array(act + act[-1:])
-        out.append(s)
-    return out
+    Episode ``i`` is reset with seed ``seed0 + i`` and its own options, as the report runs them
+    (the rollout calls ``reset`` and, for the oracle, ``set_plants``).
+    """
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs import HydroSpeedVectorEnv
+
+    env = HydroSpeedVectorEnv(num_envs=len(episodes), **{"domain_randomization": False, **(env_kwargs or {})})
+    try:
+        seeds = [seed0 + i for i in range(len(episodes))]
+        out = rollout(env, controller, seed=seeds, options=[dict(e) for e in episodes])
+    finally:
+        env.close()
+    return out if isinstance(out, list) else [out]
 
 
 def score_series(s: dict[str, FloatArray]) -> dict[str, float]:
@@ -855,11 +830,8 @@ def score_series(s: dict[str, FloatArray]) -> dict[str, float]:
     out = {k: float(v) for k, v in m.items()}
     out["settled"] = 0.0 if math.isnan(out.get("settling_time", math.nan)) else 1.0
     # rms action change after the 2 % settling time (the last half if it never settles)
-    a = s["action"][:-1]
     ts = out.get("settling_time", math.nan)
-    k0 = int(np.searchsorted(s["time"], ts)) if math.isfinite(ts) else a.size // 2
-    da = np.diff(a[max(k0 - 1, 0) :])
-    out["rms_action_change"] = float(np.sqrt(np.mean(da * da))) if da.size else 0.0
+    out["rms_action_change"] = metrics.rms_action_change(s["time"], s["action"], ts if math.isfinite(ts) else None)
     return out
 
 
