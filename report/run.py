@@ -462,7 +462,7 @@ def _run(
     }
     (out / "benchmark.json").write_text(json.dumps(report, indent=1, default=_json_default) + "\n")
     write.plot_traces(traces, {e.name: e.family for e in entries}, out / "traces.png")
-    write.plot_robustness(rob, out / "robustness.png")
+    write.plot_robustness(rob, out / "robustness.png", {e.name: e.family for e in entries})
     if curves:
         write.plot_learning_curves(curves, out / "learning_curves.png")
     write.write_markdown(report, out)

@@ -132,26 +132,53 @@ def plot_traces(
     return {k: v for k, v in drawn.items() if v}
 
 
-def plot_robustness(grid: dict[str, Any], path: Path) -> None:
-    """ITAE over pump speed x bulk modulus per controller; the dashed box is the training range."""
+def best_per_family(grid: dict[str, Any], families: dict[str, str]) -> dict[str, str]:
+    """``{family: controller}``: per family, the in-grid controller with the lowest mean ITAE inside the box."""
+    best: dict[str, str] = {}
+    for name, summary in grid["summary"].items():
+        fam = families.get(name, "other")
+        score = summary.get("inside", math.inf)
+        if not math.isfinite(score):
+            continue
+        if fam not in best or score < grid["summary"][best[fam]]["inside"]:
+            best[fam] = name
+    order = ("open_loop", "pid", "mpc", "rl", "other")
+    return {f: best[f] for f in order if f in best}
+
+
+def plot_robustness(grid: dict[str, Any], path: Path, families: dict[str, str] | None = None) -> None:
+    """ITAE over pump speed x bulk modulus, one panel per controller family's best, one shared log colour scale.
+
+    The dashed box is the training range; every cell carries its value; the colour bar is labelled
+    with the metric and its unit. All controllers' maps are in ``benchmark.json``.
+    """
     plt = _plt()
+    from matplotlib.colors import LogNorm
+
     pumps, betas = np.array(grid["pump_speed"]), np.array(grid["bulk_modulus"])
-    names = list(grid["itae"])
-    fig, axes = plt.subplots(1, len(names), figsize=(4.0 * len(names), 3.4), squeeze=False)
+    fams = families or {}
+    best = best_per_family(grid, fams) if fams else {n: n for n in grid["itae"]}
+    names = list(best.values()) or list(grid["itae"])
+    fig, axes = plt.subplots(
+        1, len(names), figsize=(4.6 * len(names) + 1.2, 4.4), squeeze=False, constrained_layout=True
+    )
     all_v = np.concatenate([np.asarray(grid["itae"][n], dtype=float).ravel() for n in names])
     all_v = all_v[np.isfinite(all_v) & (all_v > 0)]
     vmin, vmax = (float(all_v.min()), float(all_v.max())) if all_v.size else (1e-3, 1.0)
-    from matplotlib.colors import LogNorm
-
+    norm = LogNorm(vmin=vmin, vmax=max(vmax, vmin * 1.01))
     box = TaskConfig()
+    im = None
     for ax, n in zip(axes[0], names, strict=True):
         v = np.asarray(grid["itae"][n], dtype=float)
-        im = ax.imshow(v, origin="lower", aspect="auto", norm=LogNorm(vmin=vmin, vmax=vmax), cmap="viridis")
-        ax.set_xticks(range(len(betas)), [f"{b / 1e9:g}" for b in betas], fontsize=7)
-        ax.set_yticks(range(len(pumps)), [f"{p:g}" for p in pumps], fontsize=7)
+        im = ax.imshow(v, origin="lower", aspect="auto", norm=norm, cmap="viridis")
+        ax.set_xticks(range(len(betas)), [f"{b / 1e9:g}" for b in betas], fontsize=9)
+        ax.set_yticks(range(len(pumps)), [f"{p:g}" for p in pumps], fontsize=9)
         for i in range(len(pumps)):
             for j in range(len(betas)):
-                ax.text(j, i, f"{v[i, j]:.3g}", ha="center", va="center", fontsize=5.5, color="w")
+                val = v[i, j]
+                # dark text on the light (high) end of viridis, white on the dark end
+                light = np.isfinite(val) and val > 0 and norm(val) > 0.6
+                ax.text(j, i, f"{val:.2g}", ha="center", va="center", fontsize=8, color="k" if light else "w")
         inside_p = np.nonzero((pumps >= box.pump_speed_range[0]) & (pumps <= box.pump_speed_range[1]))[0]
         inside_b = np.nonzero((betas >= box.bulk_modulus_range[0]) & (betas <= box.bulk_modulus_range[1]))[0]
         if inside_p.size and inside_b.size:
@@ -163,14 +190,18 @@ def plot_robustness(grid: dict[str, Any], path: Path) -> None:
                     fill=False,
                     ls="--",
                     ec="w",
-                    lw=1.2,
+                    lw=1.5,
                 )
             )
-        ax.set_title(f"{n}: ITAE [rad s]", fontsize=9)
-        ax.set_xlabel("bulk modulus [GPa]", fontsize=8)
-        ax.set_ylabel("pump speed [rad/s]", fontsize=8)
-    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
-    fig.savefig(path, dpi=90, bbox_inches="tight")
+        fam = fams.get(n)
+        ax.set_title(f"{n}" + (f"  (best {fam})" if fam else ""), fontsize=10)
+        ax.set_xlabel("bulk modulus [GPa]", fontsize=9)
+        ax.set_ylabel("pump speed [rad/s]", fontsize=9)
+    if im is not None:
+        cb = fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
+        cb.set_label("ITAE of the nominal step [rad s] (log scale)", fontsize=9)
+    fig.suptitle("Robustness: nominal step over pump speed x bulk modulus (dashed: the training box)", fontsize=10)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
