@@ -71,8 +71,11 @@ Series = dict[str, np.ndarray]
 
 
 def default_cache_dir() -> Path:
-    """``$XDG_CACHE_HOME/hydro_gym/report`` (``~/.cache/hydro_gym/report``)."""
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hydro_gym" / "report"
+    """``reports/cache`` in the checkout (committed, so a fresh clone's reports reuse the MPC rows), or
+    ``$HYDRO_GYM_REPORT_CACHE``. An entry is used only when its content hash matches (plant code,
+    controller source, scenario, scoring); ``python -m report --no-cache`` recomputes every row."""
+    env = os.environ.get("HYDRO_GYM_REPORT_CACHE")
+    return Path(env) if env else ROOT / "reports" / "cache"
 
 
 # --------------------------------------------------------------------------- rollouts and scores
@@ -469,9 +472,14 @@ def _run(
     return report
 
 
-def baseline_entries() -> list[Entry]:
-    """Every registered controller (open loop, PIDs, and the MPCs once ``baselines.mpc`` exists)."""
-    return list(REGISTRY.values())
+def baseline_entries(names: list[str] | None = None) -> list[Entry]:
+    """The registered controllers (open loop, PIDs, MPCs), or only ``names``; an unknown name raises ``ReportError``."""
+    if names is None:
+        return list(REGISTRY.values())
+    unknown = sorted(set(names) - set(REGISTRY))
+    if unknown:
+        raise ReportError(f"unknown baseline(s) {unknown}; registered: {sorted(REGISTRY)}")
+    return [REGISTRY[n] for n in names]
 
 
 def report_for_agent(run_dir: str | Path, out_dir: str | Path, n_plants: int = 100, **kwargs: Any) -> dict[str, Any]:
@@ -485,15 +493,17 @@ def report_for_agent(run_dir: str | Path, out_dir: str | Path, n_plants: int = 1
         run_dir: the agent's run folder or model ``.zip``.
         out_dir: where benchmark.{md,json} and the figures go.
         n_plants: plants of ``heldout_random``.
-        **kwargs: passed to :func:`run` (``grid``, ``n_load_plants``, ``command``, ...).
+        **kwargs: passed to :func:`run` (``grid``, ``n_load_plants``, ``command``, ...); ``baselines``
+            (a list of registered names) limits the baselines.
 
     Raises:
         ReportError: the agent cannot be loaded (missing statistics, unreadable model, ...).
     """
+    baselines = kwargs.pop("baselines", None)
     agent = agent_entry([str(run_dir)])
     kwargs.setdefault("command", f"report_for_agent({_rel(run_dir)!r})")
     return run(
-        [*baseline_entries(), agent],
+        [*baseline_entries(baselines), agent],
         Path(out_dir),
         n_plants=n_plants,
         title=f"HydroSpeed-v0: the trained {agent.name} agent ({_rel(run_dir)}) against the baselines",

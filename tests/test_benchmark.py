@@ -176,12 +176,15 @@ def test_effort_metrics_on_every_row() -> None:
 
 @pytest.mark.slow
 def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
-    assert main(["--n-plants", "3", "--n-load-plants", "2", "--grid", "small", "--out", str(tmp_path)]) == 0
+    # every registered controller but the MPCs (their end-to-end test is below, on its own budget)
+    ctrls = [n for n in REGISTRY if REGISTRY[n].family != "mpc"] + ["ppo", "sac", "ppo_residual"]
+    argv = ["--n-plants", "3", "--n-load-plants", "2", "--grid", "small", "--out", str(tmp_path), "--no-cache"]
+    assert main([*argv, "--controllers", *ctrls]) == 0
     for name in ("benchmark.md", "benchmark.json", "traces.png", "robustness.png", "learning_curves.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     rep = json.loads((tmp_path / "benchmark.json").read_text())
     rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
-    for ctrl in ("paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac", "ppo_residual"):
+    for ctrl in ("paper_pid", "tuned_pid", "tuned_pid_robust", "tuned_pid_fc", "ppo", "sac", "ppo_residual"):
         for sc in SCENARIOS:
             r = rows[(ctrl, sc)]
             assert set(REQUIRED_METRICS) <= set(r["metrics"]) and set(EFFORT) <= set(r["metrics"]), (ctrl, sc)
@@ -197,6 +200,7 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
         "paper_pid",
         "tuned_pid",
         "tuned_pid_robust",
+        "tuned_pid_fc",
         "ppo",
         "sac",
         "ppo_residual",
@@ -205,7 +209,8 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
     assert md.startswith(
-        "# HydroSpeed-v0 benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust) against RL (ppo, sac, ppo_residual)"
+        "# HydroSpeed-v0 benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc) against RL (ppo, sac, "
+        "ppo_residual)"
     )
     assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md
     assert "PPO vs tuned_pid_robust**" in md and "SAC vs tuned_pid_robust**" in md and "**Chattering**" in md
@@ -215,9 +220,10 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
 def test_report_for_one_agent_holds_that_agent_and_the_baselines_only(tmp_path: Path) -> None:
     run = tmp_path / "my_run"
     shutil.copytree(PRETRAINED / "ppo_residual_seed1", run)
-    rep = R.report_for_agent(run, tmp_path / "out", n_plants=2, grid="small", n_load_plants=1)
+    pids = [n for n in REGISTRY if REGISTRY[n].family == "pid"]
+    rep = R.report_for_agent(run, tmp_path / "out", n_plants=2, grid="small", n_load_plants=1, baselines=pids)
     ctrls = {r["controller"] for r in rep["results"]}
-    assert ctrls == set(REGISTRY) | {"ppo_residual"}  # labelled from run.json; no shipped agent
+    assert ctrls == set(pids) | {"ppo_residual"}  # labelled from run.json; no shipped agent
     assert rep["agents"] == {"ppo_residual": [str(run / "model.zip")]}
     md = (tmp_path / "out" / "benchmark.md").read_text()
     assert md.splitlines()[0] == f"# HydroSpeed-v0: the trained ppo_residual agent ({run}) against the baselines"
@@ -239,3 +245,19 @@ def test_partial_report_says_which_seeds(tmp_path: Path) -> None:
     md = (tmp_path / "out" / "benchmark.md").read_text()
     assert "`sac` on seeds [2] of the manifest's [0, 2] (missing [0])" in md
     assert {r["controller"] for r in rep["results"]} == {"tuned_pid", "sac"}
+
+
+@pytest.mark.slow
+def test_report_with_the_mpc_rows_and_the_ceiling(tmp_path: Path) -> None:
+    # the model-based rows end to end on a tiny budget, not cached: family, ceiling ratios, in the map
+    argv = ["--n-plants", "2", "--n-load-plants", "1", "--grid", "small", "--out", str(tmp_path), "--no-cache"]
+    assert main([*argv, "--controllers", "tuned_pid_robust", "mpc_oracle", "mpc_adaptive"]) == 0
+    rep = json.loads((tmp_path / "benchmark.json").read_text())
+    rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
+    assert rows[("mpc_oracle", "heldout_random")]["family"] == "mpc"
+    assert rows[("mpc_oracle", "heldout_random")]["ceiling_ratio"] == pytest.approx(1.0)
+    pid = rows[("tuned_pid_robust", "heldout_random")]
+    assert pid["ceiling_ratio"] == pytest.approx(
+        pid["metrics"]["itae"] / rows[("mpc_oracle", "heldout_random")]["metrics"]["itae"], rel=1e-9
+    )
+    assert "mpc_adaptive" in rep["robustness"]["itae"] and "mpc_oracle" not in rep["robustness"]["itae"]
