@@ -464,7 +464,7 @@ def train(p: Plan, args: Args) -> Path:
         if s["eval_freq"] > 0:
             eval_env = make_vec_env(
                 s["env_id"], 1, s["seed"] + 10_000, normalize_obs=cfg.normalize_obs, normalize_reward=False,
-                gamma=cfg.gamma, training=False, **{**env_args, "vec": "dummy" if s["vec"] == "native" else s["vec"]},
+                gamma=cfg.gamma, training=False, **env_args,  # the training env's wrapper stack (SB3 syncs the stats)
             )  # fmt: skip
     except (TypeError, ValueError, KeyError) as exc:  # the env's own validation of its keywords
         raise UsageError(
@@ -654,6 +654,15 @@ def write_report(model_path: Path, label: str, report_dir: Path, n_plants: int) 
         model_path.parent, report_dir, n_plants=n_plants, command=" ".join(["python", "train.py", *sys.argv[1:]])
     )
     print(f"report on {label} written to {report_dir / 'benchmark.md'}", file=sys.stderr)
+
+
+def run(args: Args) -> Path:
+    """Check ``args`` and train: ``plan`` then ``train``, what ``python train.py`` does before its report.
+
+    The entry point for drivers that run trainings as a library (``python -m agents.sweep``);
+    raises :class:`UsageError` on bad arguments, before any file is written.
+    """
+    return train(plan(args), args)
 
 
 def main(argv: list[str] | None = None) -> int:

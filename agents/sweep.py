@@ -12,7 +12,7 @@ Keys of ``--grid`` / ``--set`` / ``--sample``: a field of ``train.Args`` (``seed
 ``residual``, ...), ``hp.<field>`` of ``agents/config.py`` (as ``train.py --hp``) or ``env.<keyword>`` of
 HydroSpeed-v0 (as ``train.py --env-kwargs``). Values are JSON (``[32,32]``, ``true``) or plain strings.
 
-Each trial is one call of ``train.train(train.Args(...))`` -- the function ``python train.py`` runs -- with
+Each trial is one call of ``train.run(train.Args(...))`` -- the function ``python train.py`` runs -- with
 its output folder (model, VecNormalize stats, ``run.json``, ``train.py``'s own atomic checkpoints) in the
 trial's folder. When it ends, the trial scores the deterministic agent on :data:`EVAL_PLANTS` with
 :func:`hydro_gym.controllers.rollout` and :mod:`hydro_gym.metrics`, and reports the means of ``itae``
@@ -190,7 +190,7 @@ def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None
     trial_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     args = trial_args(config, trial_dir)
-    model = _model_path(_import_train().train(args))
+    model = _model_path(_import_train().run(args))
     metrics = evaluate_agent(model, json.loads(args.env_kwargs))  # env.* and --set env_kwargs={...} alike
     run = json.loads((model.parent / "run.json").read_text())
     metrics.update(num_timesteps=float(run.get("num_timesteps") or 0), wall_time_s=time.time() - t0)

@@ -159,6 +159,8 @@ def plot_robustness(grid: dict[str, Any], path: Path, families: dict[str, str] |
     fams = families or {}
     best = best_per_family(grid, fams) if fams else {n: n for n in grid["itae"]}
     names = list(best.values()) or list(grid["itae"])
+    if not names:  # no controller of this report is in the robustness grid
+        return
     fig, axes = plt.subplots(
         1, len(names), figsize=(4.6 * len(names) + 1.2, 4.4), squeeze=False, constrained_layout=True
     )

@@ -414,8 +414,9 @@ def test_truncated_and_mismatched_models_give_clear_errors(tmp_path: Path) -> No
 def test_native_vec_trains_with_the_itae_shaping(tmp_path: Path) -> None:
     # --vec native (hydro_gym.sb3) under the default PPO config, whose ITAE-like shaping reads infos
     out = tmp_path / "native"
+    # with evaluation on: SB3 syncs the normalisation stats through the same wrapper stack (it raised here)
     rc = train.main(["--timesteps", "512", "--n-envs", "4", "--vec", "native", "--hp", "n_steps=128",
-                     "--eval-freq", "0", "--out", str(out), "--no-report"])  # fmt: skip
+                     "--eval-freq", "256", "--n-eval-episodes", "1", "--out", str(out), "--no-report"])  # fmt: skip
     assert rc == 0
     run = json.loads((out / "run.json").read_text())
     assert run["settings"]["vec"] == "native" and run["num_timesteps"] >= 512
