@@ -260,15 +260,18 @@ def load_model(
 def load_vecnormalize(model_path: str | Path) -> VecNormalize | None:
     """The VecNormalize statistics saved beside a model (no env attached), or None if there are none."""
     vp = vecnormalize_path(_zip_path(model_path))
-    if not vp.is_file():
-        return None
+    return read_vecnormalize(vp) if vp.is_file() else None
+
+
+def read_vecnormalize(path: Path) -> VecNormalize:
+    """VecNormalize statistics from a pickle (no env attached), frozen for inference; ``ValueError`` naming the file."""
     try:
-        with vp.open("rb") as fh:
+        with path.open("rb") as fh:
             vn = pickle.load(fh)
     except Exception as exc:
-        raise ValueError(f"cannot load VecNormalize statistics from {vp}: {type(exc).__name__}: {exc}") from exc
+        raise ValueError(f"cannot load VecNormalize statistics from {path}: {type(exc).__name__}: {exc}") from exc
     if not isinstance(vn, VecNormalize):
-        raise ValueError(f"{vp} does not hold VecNormalize statistics (got {type(vn).__name__})")
+        raise ValueError(f"{path} does not hold VecNormalize statistics (got {type(vn).__name__})")
     vn.training = False
     vn.norm_reward = False
     return vn

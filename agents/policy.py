@@ -14,7 +14,6 @@ algorithm than the caller asked for, or of another algorithm than its ``run.json
 from __future__ import annotations
 
 import json
-import pickle
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +23,14 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.factory import HYDRO_ENV_ID, detect_algo, load_model, normalize_observation, vecnormalize_path
+from agents.factory import (
+    HYDRO_ENV_ID,
+    detect_algo,
+    load_model,
+    normalize_observation,
+    read_vecnormalize,
+    vecnormalize_path,
+)
 from agents.residual import ResidualController, make_base
 from hydro_gym.envs.spec import OBS_SIZE
 
@@ -177,16 +183,7 @@ def find_agent(path: str | Path) -> AgentFiles:
 
 def _load_stats(path: Path) -> VecNormalize:
     """VecNormalize statistics from a pickle (no env attached), for inference only."""
-    try:
-        with path.open("rb") as fh:
-            vn = pickle.load(fh)
-    except Exception as exc:
-        raise ValueError(f"cannot load VecNormalize statistics from {path}: {type(exc).__name__}: {exc}") from exc
-    if not isinstance(vn, VecNormalize):
-        raise ValueError(f"{path} does not hold VecNormalize statistics (got {type(vn).__name__})")
-    vn.training = False
-    vn.norm_reward = False
-    return vn
+    return read_vecnormalize(path)
 
 
 def load_agent(path: str | Path, algo: str | None = None, name: str | None = None) -> Any:
