@@ -326,6 +326,15 @@ def _all_tensors(model: object) -> dict[str, torch.Tensor]:
     return tensors
 
 
+def _finished(out: Path) -> bool:
+    """Whether the run in ``out`` recorded a finished last session in its run.json."""
+    try:
+        sessions = json.loads((out / "run.json").read_text()).get("sessions", [])
+    except (OSError, ValueError):
+        return False
+    return bool(sessions) and sessions[-1].get("status") == "finished"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo: str) -> None:
@@ -346,7 +355,8 @@ def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo:
         _wait_for(killed / "checkpoints" / ck.LATEST, proc)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
-        if proc.wait(timeout=60) == -signal.SIGKILL:
+        # killed, and before the run recorded its end (a kill during the exit would leave nothing to resume)
+        if proc.wait(timeout=60) == -signal.SIGKILL and not _finished(killed):
             break
         delay /= 4
     else:
