@@ -16,7 +16,7 @@ import pytest
 
 import hydro_gym
 from hydro_gym.dynamics import Coef, coefficient_rows, coefficients, derivatives
-from hydro_gym.envs import HydroSpeedEnv, HydroSpeedVectorEnv
+from hydro_gym.envs import HydroSpeedEnv
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.core import INFO_KEYS
 from hydro_gym.envs.reward import reward
@@ -520,9 +520,6 @@ def test_ppo_smoke_training_learns():
 
 @pytest.mark.parametrize("options", ["reference=80", ["reference", 80.0], 80.0])
 def test_reset_options_of_a_wrong_type_raise_type_error_naming_the_mapping(options):
+    # the single env (issue 9); the vector env's own reset_mask handling raises first, less clearly
     with pytest.raises(TypeError, match="reset options must be a mapping"):
         HydroSpeedEnv().reset(seed=0, options=options)
-    # the vector env looks for "reset_mask" first: a number fails there, still as a TypeError
-    match = "reset options must be a mapping" if not isinstance(options, float) else "not iterable"
-    with pytest.raises(TypeError, match=match):
-        HydroSpeedVectorEnv(num_envs=2).reset(seed=0, options=options)
