@@ -154,17 +154,19 @@ def in_training_box(pump_speed: float, bulk_modulus: float, cfg: TaskConfig | No
     )
 
 
+def _draw_plant(rng: np.random.Generator, c: TaskConfig, ref_range: tuple[float, float]) -> dict[str, float]:
+    """One plant uniform in ``c``'s box and a reference of random sign, in this order of draws."""
+    pump = rng.uniform(*c.pump_speed_range)
+    beta = rng.uniform(*c.bulk_modulus_range)
+    ref = rng.uniform(*ref_range) * (1.0 if rng.uniform() < 0.5 else -1.0)
+    return {"pump_speed": float(pump), "bulk_modulus": float(beta), "reference": float(ref)}
+
+
 def heldout_plants(n: int, seed: int = HELDOUT_SEED, cfg: TaskConfig | None = None) -> list[dict[str, float]]:
     """``n`` held-out plants and references, uniform in the env's box and reference range, from ``seed``."""
     c = TaskConfig() if cfg is None else cfg
     rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        pump = rng.uniform(*c.pump_speed_range)
-        beta = rng.uniform(*c.bulk_modulus_range)
-        ref = rng.uniform(*c.reference_range) * (1.0 if rng.uniform() < 0.5 else -1.0)
-        out.append({"pump_speed": float(pump), "bulk_modulus": float(beta), "reference": float(ref)})
-    return out
+    return [_draw_plant(rng, c, c.reference_range) for _ in range(n)]
 
 
 def load_plants(n: int, seed: int = LOAD_SEED, cfg: TaskConfig | None = None) -> list[dict[str, float]]:
@@ -173,11 +175,8 @@ def load_plants(n: int, seed: int = LOAD_SEED, cfg: TaskConfig | None = None) ->
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
-        pump = rng.uniform(*c.pump_speed_range)
-        beta = rng.uniform(*c.bulk_modulus_range)
-        ref = rng.uniform(*LOAD_REFERENCE_RANGE) * (1.0 if rng.uniform() < 0.5 else -1.0)
-        t_on = rng.uniform(*LOAD_ONSET_RANGE)
-        out.append({"pump_speed": float(pump), "bulk_modulus": float(beta), "reference": float(ref), "t_on": t_on})
+        plant = _draw_plant(rng, c, LOAD_REFERENCE_RANGE)
+        out.append({**plant, "t_on": rng.uniform(*LOAD_ONSET_RANGE)})
     return out
 
 
