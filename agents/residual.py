@@ -111,7 +111,7 @@ class ResidualController:
 
     def reset(self, mask: Any = None) -> None:
         """Reset the base controller's memory (the policy has none)."""
-        self.base.reset(mask) if mask is not None else self.base.reset()
+        self.base.reset(mask)
 
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         """``clip(a_base + scale a_policy, -1, 1)``."""
