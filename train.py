@@ -45,6 +45,7 @@ from stable_baselines3.common.logger import (
 from stable_baselines3.common.utils import set_random_seed
 
 import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
+from hydro_gym.envs.config import VERSIONS
 from agents import checkpoint as ckpt_lib
 from agents.config import ALGOS, as_dict, config_for
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
@@ -283,9 +284,9 @@ def plan(args: Args) -> Plan:
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
-        if s["vec"] == "native" and (s["residual"] or s["env_id"].split(":")[-1] != "HydroSpeed-v0"):
+        if s["vec"] == "native" and s["env_id"].split(":")[-1] not in VERSIONS:
             if given["vec"] == "native":
-                raise UsageError("--vec native runs HydroSpeed-v0 without --residual; use --vec dummy or subproc")
+                raise UsageError(f"--vec native runs the HydroSpeed ids {sorted(VERSIONS)}; use --vec dummy or subproc")
             s["vec"] = "dummy"
     _check_ranges(s, args)
     _parse_env_kwargs(s["env_kwargs"])
@@ -447,12 +448,13 @@ def train(p: Plan, args: Args) -> Path:
     # ---- envs: training plants seed+i, evaluation plants seed+10000+i (never the report's) ----
     residual = None
     if s["residual"]:
-        from agents.residual import base_gains
+        from agents.residual import base_friction_compensation, base_gains
 
         residual = (previous or {}).get("residual") or {  # a resumed run keeps the gains it started with
             "base": s["residual"],
             "scale": s["residual_scale"],
             "gains": base_gains(s["residual"]),
+            "friction_compensation": base_friction_compensation(s["residual"]),
         }
     env_args = dict(env_kwargs=env_kwargs, residual=residual, itae_weight=cfg.itae_weight, vec=s["vec"])
     try:
@@ -533,7 +535,7 @@ def train(p: Plan, args: Args) -> Path:
         scratch = tempfile.TemporaryDirectory(prefix="train-eval-")  # EvalCallback's own (non-atomic) npz
         if eval_env is not None:
             metrics_env = None
-            if s["env_id"].split(":")[-1] == "HydroSpeed-v0":
+            if s["env_id"].split(":")[-1] in VERSIONS:
                 metrics_env = make_env_fn(s["env_id"], env_kwargs, monitor=False, residual=residual)()
             seeds = [s["seed"] + 10_000 + k for k in range(s["n_eval_episodes"])]
             eval_cb = EvalCallback(
@@ -673,7 +675,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"train.py: error: {exc}", file=sys.stderr)
         return 2
-    if args.report and p.settings["env_id"].split(":")[-1] == "HydroSpeed-v0":
+    if args.report and p.settings["env_id"].split(":")[-1] in VERSIONS:
         write_report(model_path, agent_label(p.settings), Path(args.report_dir or p.out / "report"), args.report_plants)
     return 0
 

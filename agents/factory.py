@@ -69,7 +69,9 @@ def make_env_fn(
         if residual:
             from agents.residual import ResidualActionWrapper
 
-            env = ResidualActionWrapper(env, residual["base"], residual["scale"], residual.get("gains"))
+            env = ResidualActionWrapper(
+                env, residual["base"], residual["scale"], residual.get("gains"), residual.get("friction_compensation")
+            )
         if itae_weight > 0.0:
             from agents.shaping import TimeWeightedError
 
@@ -107,8 +109,8 @@ def make_vec_env(
 
     ``vec``: ``dummy`` (SB3's ``make_vec_env`` of single envs, one process), ``subproc`` (the same in worker
     processes) or ``native`` (:class:`hydro_gym.sb3.HydroSpeedVecEnv`, every plant stepped in one batched
-    call; HydroSpeed only, no residual base). Default ``dummy`` here (``subproc=True`` means ``subproc``);
-    ``train.py`` chooses :func:`default_vec`.
+    call; HydroSpeed ids only, a residual base through :class:`agents.residual.VecResidualAction`). Default
+    ``dummy`` here (``subproc=True`` means ``subproc``); ``train.py`` chooses :func:`default_vec`.
     """
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 
@@ -116,19 +118,28 @@ def make_vec_env(
     if kind not in VEC_KINDS:
         raise ValueError(f"vec must be one of {VEC_KINDS}, got {kind!r}")
     if kind == "native":
-        if env_id.split(":")[-1] != HYDRO_ENV_ID or residual:
-            raise ValueError("vec 'native' runs HydroSpeed-v0 without a residual base; use vec 'dummy' or 'subproc'")
         from stable_baselines3.common.vec_env import VecMonitor
 
+        from hydro_gym.envs.config import VERSIONS
         from hydro_gym.sb3 import HydroSpeedVecEnv
 
+        if env_id.split(":")[-1] not in VERSIONS:
+            raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use vec 'dummy'")
         # the ITAE-like shaping reads reference, speed and time from each env's info
-        native = HydroSpeedVecEnv(n_envs, seed=seed, full_info=itae_weight > 0.0, **dict(env_kwargs or {}))
+        native = HydroSpeedVecEnv(
+            n_envs, seed=seed, full_info=itae_weight > 0.0, env_id=env_id.split(":")[-1], **dict(env_kwargs or {})
+        )
         venv: VecEnv = VecMonitor(native)
         if itae_weight > 0.0:
             from agents.shaping import VecTimeWeightedError
 
             venv = VecTimeWeightedError(venv, itae_weight, float((env_kwargs or {}).get("episode_seconds", 2.0)))
+        if residual:
+            from agents.residual import VecResidualAction
+
+            venv = VecResidualAction(
+                venv, residual["base"], residual["scale"], residual.get("gains"), residual.get("friction_compensation")
+            )
     else:
         from agents.checkpoint import StateSnapshot
 

@@ -210,7 +210,8 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
     if files.residual:
         res = files.residual
-        ctrl = ResidualController(make_base(res["base"], res.get("gains")), ctrl, res["scale"], name=label)
+        base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"))
+        ctrl = ResidualController(base, ctrl, res["scale"], name=label)
     ctrl.files = files
     return ctrl
 

@@ -6,8 +6,12 @@ resonance, the plant spread). The same composition is used for training (:class:
 an env wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
 
 Bases (by name, so a saved agent can rebuild its base): ``tuned_pid`` (``CascadePID`` with
-``baselines/tuned_gains.json``), ``tuned_pid_robust`` (``baselines/tuned_gains_robust.json``) and
+``baselines/tuned_gains.json``), ``tuned_pid_robust`` (``baselines/tuned_gains_robust.json``),
+``tuned_pid_fc`` (``baselines/tuned_gains_fc.json``, with its friction compensation) and
 ``default_pid`` (``CascadePID`` with its default gains).
+
+Training on the native batched VecEnv uses :class:`VecResidualAction`, the same composition over a
+batch (one batched PID for all plants, reset per finished episode).
 """
 
 from __future__ import annotations
@@ -18,7 +22,15 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-__all__ = ["BASES", "base_gains", "make_base", "ResidualActionWrapper", "ResidualController"]
+__all__ = [
+    "BASES",
+    "base_gains",
+    "base_friction_compensation",
+    "make_base",
+    "ResidualActionWrapper",
+    "ResidualController",
+    "VecResidualAction",
+]
 
 
 def _tuned() -> dict[str, float]:
@@ -33,6 +45,12 @@ def _tuned_robust() -> dict[str, float]:
     return tune.load_tuned_gains(tune.GAINS_PATH.with_name("tuned_gains_robust.json")).to_dict()
 
 
+def _tuned_fc() -> dict[str, float]:
+    from baselines import tune
+
+    return tune.load_tuned_gains(tune.GAINS_PATH.with_name("tuned_gains_fc.json")).to_dict()
+
+
 def _default() -> dict[str, float]:
     from baselines import pid
 
@@ -44,8 +62,26 @@ def _default() -> dict[str, float]:
 BASES: dict[str, Callable[[], dict[str, float]]] = {
     "tuned_pid": _tuned,
     "tuned_pid_robust": _tuned_robust,
+    "tuned_pid_fc": _tuned_fc,
     "default_pid": _default,
 }
+
+#: Bases tuned with friction compensation, and the gains file that records its fraction.
+_FC_FILES = {"tuned_pid_fc": "tuned_gains_fc.json"}
+
+
+def base_friction_compensation(name: str) -> float:
+    """The friction-compensation fraction base ``name`` was tuned with (0 for the bases without)."""
+    if name not in BASES:
+        raise ValueError(f"unknown residual base {name!r}; choose one of {sorted(BASES)}")
+    if name not in _FC_FILES:
+        return 0.0
+    import json
+
+    from baselines import tune
+
+    record = json.loads(tune.GAINS_PATH.with_name(_FC_FILES[name]).read_text())
+    return float(record.get("friction_compensation", 0.0))
 
 
 def base_gains(name: str) -> dict[str, float]:
@@ -56,11 +92,14 @@ def base_gains(name: str) -> dict[str, float]:
         raise ValueError(f"unknown residual base {name!r}; choose one of {sorted(BASES)}") from None
 
 
-def make_base(name: str, gains: dict[str, float] | None = None) -> Any:
-    """A fresh ``CascadePID`` base: the recorded ``gains``, or the current gains of base ``name``."""
+def make_base(name: str, gains: dict[str, float] | None = None, friction_compensation: float | None = None) -> Any:
+    """A fresh ``CascadePID`` base: the recorded ``gains`` and friction compensation, or base ``name``'s current ones."""
     from baselines import pid
 
-    return pid.CascadePID(pid.CascadeGains.from_dict(gains if gains is not None else base_gains(name)))
+    fc = base_friction_compensation(name) if friction_compensation is None else float(friction_compensation)
+    return pid.CascadePID(
+        pid.CascadeGains.from_dict(gains if gains is not None else base_gains(name)), friction_compensation=fc
+    )
 
 
 class ResidualActionWrapper(gymnasium.Wrapper):
@@ -71,12 +110,17 @@ class ResidualActionWrapper(gymnasium.Wrapper):
     """
 
     def __init__(
-        self, env: gymnasium.Env, base: str = "tuned_pid", scale: float = 0.3, gains: dict[str, float] | None = None
+        self,
+        env: gymnasium.Env,
+        base: str = "tuned_pid",
+        scale: float = 0.3,
+        gains: dict[str, float] | None = None,
+        friction_compensation: float | None = None,
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
-        self.base = make_base(base, gains)
+        self.base = make_base(base, gains, friction_compensation)
         self._obs: np.ndarray | None = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
@@ -119,3 +163,60 @@ class ResidualController:
         a_pol, _ = self.policy.predict(obs, deterministic=deterministic)
         a = np.clip(np.asarray(a_base, dtype=np.float32) + self.scale * np.asarray(a_pol, dtype=np.float32), -1, 1)
         return a.astype(np.float32), state
+
+
+def _compose(base_action: Any, action: Any, scale: float) -> np.ndarray:
+    """``clip(a_base + scale a, -1, 1)`` in float32, the arithmetic of :class:`ResidualActionWrapper`."""
+    return np.clip(
+        np.asarray(base_action, dtype=np.float32) + scale * np.asarray(action, dtype=np.float32), -1.0, 1.0
+    ).astype(np.float32)
+
+
+try:
+    from stable_baselines3.common.vec_env import VecEnvWrapper as _VecEnvWrapper
+except ImportError:  # pragma: no cover - SB3 is a dependency of agents/
+    _VecEnvWrapper = object  # type: ignore[assignment,misc]
+
+
+class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
+    """:class:`ResidualActionWrapper` over a batched VecEnv: one batched base PID for every plant.
+
+    ``step_async(a)`` sends ``clip(a_pid(obs) + scale a, -1, 1)``, with ``obs`` the raw observation the
+    wrapped VecEnv returned last (wrap it *inside* ``VecNormalize``); a finished episode resets its
+    row of the PID's memory, as the single-env wrapper resets its PID at every ``reset``. The PID's
+    memory is an attribute, so a checkpoint (``agents.checkpoint``) pickles it with the wrapper.
+    """
+
+    def __init__(
+        self,
+        venv: Any,
+        base: str = "tuned_pid",
+        scale: float = 0.3,
+        gains: dict[str, float] | None = None,
+        friction_compensation: float | None = None,
+    ) -> None:
+        super().__init__(venv)
+        self.base_name = base
+        self.scale = float(scale)
+        self.base = make_base(base, gains, friction_compensation)
+        self._obs: np.ndarray | None = None
+
+    def reset(self) -> Any:
+        self.base.reset()
+        self._obs = self.venv.reset()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._obs is None:
+            raise RuntimeError("VecResidualAction: call reset() before step()")
+        base_action, _ = self.base.predict(self._obs, deterministic=True)
+        n = self.num_envs
+        total = _compose(np.reshape(base_action, (n, 1)), np.reshape(actions, (n, 1)), self.scale)
+        self.venv.step_async(total)
+
+    def step_wait(self) -> Any:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        if np.any(dones):
+            self.base.reset(np.asarray(dones, dtype=bool))
+        self._obs = obs
+        return obs, rewards, dones, infos

@@ -1,6 +1,6 @@
 """hydro_gym: the Humaidi-Olewi (2009) hydraulic speed drive as a Gymnasium benchmark.
 
-``import hydro_gym`` registers ``HydroSpeed-v0`` with Gymnasium.
+``import hydro_gym`` registers ``HydroSpeed-v0`` and ``HydroSpeed-v1`` with Gymnasium.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from hydro_gym.envs import TaskConfig, make
 from hydro_gym.params import PlantParams
 from hydro_gym.simulate import simulate
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 __all__ = [
     "PlantParams",

@@ -41,6 +41,7 @@ import numpy.typing as npt
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from hydro_gym.envs.config import version_kwargs
 from hydro_gym.envs.vector import HydroSpeedVectorEnv
 
 __all__ = ["HydroSpeedVecEnv"]
@@ -107,9 +108,13 @@ class HydroSpeedVecEnv(VecEnv):
         *,
         render_mode: str | None = None,
         full_info: bool = False,
+        env_id: str = "HydroSpeed-v0",
         **env_kwargs: Any,
     ) -> None:
-        self.venv = HydroSpeedVectorEnv(num_envs=num_envs, render_mode=render_mode, **env_kwargs)
+        # the id's registered keyword defaults (v1's reward weights), then the caller's keywords
+        kwargs = {**version_kwargs(env_id), **env_kwargs}
+        self.env_id = env_id
+        self.venv = HydroSpeedVectorEnv(num_envs=num_envs, render_mode=render_mode, **kwargs)
         super().__init__(self.venv.num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         # DummyVecEnv exposes its envs' metadata (render_fps for VecVideoRecorder)
         self.metadata = {**self.venv.metadata, "render_modes": self.metadata["render_modes"]}

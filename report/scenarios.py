@@ -185,8 +185,17 @@ def _seeded(s: Scenario, first: int = HELDOUT_SEED) -> Scenario:
     return s
 
 
-def build_scenarios(n_plants: int = 100, n_load_plants: int = DEFAULT_LOAD_PLANTS) -> dict[str, Scenario]:
-    """The scenarios of the report (see the module docstring), in report order."""
+def build_scenarios(
+    n_plants: int = 100,
+    n_load_plants: int = DEFAULT_LOAD_PLANTS,
+    heldout_seed: int = HELDOUT_SEED,
+    load_seed: int = LOAD_SEED,
+) -> dict[str, Scenario]:
+    """The scenarios of the report (see the module docstring), in report order.
+
+    ``heldout_seed`` and ``load_seed`` draw other random plants (``report/design_eval.py`` designs on
+    plants of its own seeds, so the report's held-out plants stay unseen by every design choice).
+    """
     cfg = TaskConfig()
     nom = _nominal_plant()
     step = {"reference": NOMINAL_REFERENCE, "load_torque": 0.0, "initial_state": _rest()}
@@ -238,14 +247,17 @@ def build_scenarios(n_plants: int = 100, n_load_plants: int = DEFAULT_LOAD_PLANT
             "heldout_random",
             f"{n_plants} plants uniform in pump {cfg.pump_speed_range} rad/s x bulk "
             f"{cfg.bulk_modulus_range} Pa, reference +-U({cfg.reference_range[0]:g}, {cfg.reference_range[1]:g}) rad/s "
-            f"from rest, seed {HELDOUT_SEED}",
+            f"from rest, seed {heldout_seed}",
             dict(base),
-            [{**p, "load_torque": 0.0, "initial_state": _rest()} for p in heldout_plants(n_plants, cfg=cfg)],
+            [
+                {**p, "load_torque": 0.0, "initial_state": _rest()}
+                for p in heldout_plants(n_plants, seed=heldout_seed, cfg=cfg)
+            ],
         ),
     ]
-    sc = [_seeded(s) for s in sc]
+    sc = [_seeded(s, heldout_seed) for s in sc]
     if n_load_plants > 0:
-        plants = load_plants(n_load_plants, cfg=cfg)
+        plants = load_plants(n_load_plants, seed=load_seed, cfg=cfg)
         sc.append(
             _seeded(
                 Scenario(
@@ -253,7 +265,7 @@ def build_scenarios(n_plants: int = 100, n_load_plants: int = DEFAULT_LOAD_PLANT
                     f"{n_load_plants} plants uniform in the training box, hold +-U({LOAD_REFERENCE_RANGE[0]:g}, "
                     f"{LOAD_REFERENCE_RANGE[1]:g}) rad/s from rest, a {LOAD_PULSE_TORQUE:g} N m pulse opposing the "
                     f"motion from U({LOAD_ONSET_RANGE[0]:g}, {LOAD_ONSET_RANGE[1]:g}) s "
-                    f"for {LOAD_PULSE_SECONDS:g} s, {LOAD_EPISODE_SECONDS:g} s, seed {LOAD_SEED}",
+                    f"for {LOAD_PULSE_SECONDS:g} s, {LOAD_EPISODE_SECONDS:g} s, seed {load_seed}",
                     {**base, "episode_seconds": LOAD_EPISODE_SECONDS},
                     [
                         {
@@ -271,7 +283,7 @@ def build_scenarios(n_plants: int = 100, n_load_plants: int = DEFAULT_LOAD_PLANT
                     load_windows=[(p["t_on"], LOAD_EPISODE_SECONDS) for p in plants],
                     pulse_metrics=True,
                 ),
-                LOAD_SEED,
+                load_seed,
             )
         )
     return {s.name: s for s in sc}

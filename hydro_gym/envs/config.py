@@ -19,7 +19,7 @@ from hydro_gym.dynamics import substeps_for
 from hydro_gym.envs.reward import reward_bound
 from hydro_gym.params import PlantParams
 
-__all__ = ["TaskConfig", "check_finite"]
+__all__ = ["TaskConfig", "check_finite", "VERSIONS", "version_kwargs"]
 
 
 def _range(name: str, value: Any, *, allow_zero_low: bool = False) -> tuple[float, float]:
@@ -78,6 +78,9 @@ class TaskConfig:
     w_overshoot: float = 1.0  # extra weight of the overshoot / SPEED_SCALE
     w_action: float = 0.01  # weight of a^2
     w_action_change: float = 0.01  # weight of (a - a_prev)^2
+    w_precision: float = 0.0  # weight of 1 - exp(-|e| / precision_scale) (v1: 0.5)
+    precision_scale: float = 1.0  # rad/s, width of the precision term
+    w_action_rate: float = 0.0  # weight of |a - a_prev| (v1: 0.05)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field."""
@@ -108,8 +111,9 @@ class TaskConfig:
                 raise ValueError(f"{name} must lie in [0, 1], got {v!r}")
             s(self, name, v)
         s(self, "max_load_torque", check_finite("max_load_torque", self.max_load_torque, non_negative=True))
-        for name in ("w_error", "w_overshoot", "w_action", "w_action_change"):
+        for name in ("w_error", "w_overshoot", "w_action", "w_action_change", "w_precision", "w_action_rate"):
             s(self, name, check_finite(name, getattr(self, name), non_negative=True))
+        s(self, "precision_scale", check_finite("precision_scale", self.precision_scale, positive=True))
 
     @property
     def base_params(self) -> PlantParams:
@@ -135,7 +139,9 @@ class TaskConfig:
     @property
     def reward_bound(self) -> float:
         """Largest possible per-step penalty; rewards lie in ``[-reward_bound, 0]``."""
-        return reward_bound(self.w_error, self.w_overshoot, self.w_action, self.w_action_change)
+        return reward_bound(
+            self.w_error, self.w_overshoot, self.w_action, self.w_action_change, self.w_precision, self.w_action_rate
+        )
 
     @classmethod
     def from_kwargs(cls, kwargs: Mapping[str, Any]) -> TaskConfig:
@@ -145,3 +151,26 @@ class TaskConfig:
         if unknown:
             raise ValueError(f"unknown HydroSpeed-v0 keyword(s) {unknown}; known: {sorted(known)}")
         return cls(**kwargs)
+
+
+#: The registered versions of the task: each id's keyword defaults on top of :class:`TaskConfig`'s.
+#: v0 is TaskConfig's defaults and stays exactly so (Gymnasium's versioning convention); a change of
+#: the default reward, observation or dynamics gets a new id here.
+#:
+#: * ``HydroSpeed-v1``: the reward pays precision and costs chatter (the observation and dynamics are
+#:   v0's). Overshoot costs 4x the plain error (``w_overshoot=3``: the weight every v0 agent trained
+#:   on), a precision term ``0.5 (1 - exp(-|e| / 1 rad/s))`` is steep near zero error, and an L1
+#:   action-rate term ``0.05 |a - a'|`` makes dither cost (``agents/README.md``, "The task").
+VERSIONS: dict[str, dict[str, Any]] = {
+    "HydroSpeed-v0": {},
+    "HydroSpeed-v1": {"w_overshoot": 3.0, "w_precision": 0.5, "precision_scale": 1.0, "w_action_rate": 0.05},
+}
+
+
+def version_kwargs(env_id: str) -> dict[str, Any]:
+    """The keyword defaults of a registered HydroSpeed id (``"HydroSpeed-v1"`` or ``"hydro_gym:HydroSpeed-v1"``)."""
+    name = env_id.split(":")[-1]
+    try:
+        return dict(VERSIONS[name])
+    except KeyError:
+        raise ValueError(f"unknown HydroSpeed id {env_id!r}; registered: {sorted(VERSIONS)}") from None

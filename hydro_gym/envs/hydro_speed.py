@@ -79,6 +79,13 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     per unit and falling short costs ``w_error``. Every reward lies in
     ``[-(2 w_error + 2 w_overshoot + w_action + 4 w_action_change), 0]`` (``[-4.05, 0]`` by default).
 
+    Two more terms, zero in v0 and weighted in ``HydroSpeed-v1``, are subtracted:
+    ``w_precision (1 - exp(-|e| / precision_scale))``, steep near zero error (slope
+    ``w_precision / precision_scale`` against ``w_error / 120``), and ``w_action_rate |a - a'|``, an
+    L1 action-rate cost (a dither costs every step, a single pulse once); the bound grows by
+    ``w_precision + 2 w_action_rate``. v1's weights are in
+    :data:`hydro_gym.envs.config.VERSIONS` (``[-8.65, 0]``).
+
     ## Starting State
 
     Each reset draws, from ``self.np_random``:
@@ -167,6 +174,9 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         w_overshoot: extra weight of the overshoot term.
         w_action: weight of the control-effort term ``a^2``.
         w_action_change: weight of the action-change term ``(a - a')^2``.
+        w_precision: weight of the precision term ``1 - exp(-|e| / precision_scale)`` (v0: 0).
+        precision_scale: width of the precision term [rad/s].
+        w_action_rate: weight of the L1 action-rate term ``|a - a'|`` (v0: 0).
         render_mode: ``None``, ``"rgb_array"`` (a 640x480 image of the episode so far: speed
             against reference, swashplate angle, pressure, voltage; a few ms per frame) or
             ``"human"`` (the same picture in a window, paced to real time).
@@ -183,6 +193,10 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       or ``dt`` now give ``ceil(episode_seconds / dt)`` steps instead of a silent 400.
       The keyword ``plant_model`` (issue 13) selects the paper's Appendix II model; the default
       plant, and so every default episode, is unchanged.
+    * v1 (hydro_gym 0.3.0): the same plant, episodes and observation as v0; the reward adds the
+      precision term (``w_precision=0.5``, ``precision_scale=1`` rad/s) and the L1 action-rate term
+      (``w_action_rate=0.05``), and overshoot costs 4x the plain error (``w_overshoot=3``). v0 is
+      registered unchanged: its keywords default to zero for the new terms, which it never evaluates.
     """
 
     # render_fps is one frame per control period, 1 / dt (200 at the default 5 ms), set per instance

@@ -1,8 +1,14 @@
-"""The reward of HydroSpeed-v0 and its bound: pure functions over arrays or floats."""
+"""The reward of HydroSpeed-v0/v1 and its bound: pure functions over arrays or floats.
+
+v1 adds two terms to v0's formula, both zero-weighted in v0 (so v0's rewards are bit for bit
+what they were): a precision term that stays steep near zero error, and an L1 action-rate term.
+"""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
+
+import math
 
 import numpy as np
 
@@ -14,9 +20,16 @@ if TYPE_CHECKING:
 __all__ = ["reward", "reward_bound", "SCALAR_OPS", "NUMPY_OPS"]
 
 
-def reward_bound(w_error: float, w_overshoot: float, w_action: float, w_action_change: float) -> float:
-    """Largest per-step penalty: 2 w_err + 2 w_over + w_u + 4 w_du."""
-    return 2.0 * w_error + 2.0 * w_overshoot + w_action + 4.0 * w_action_change
+def reward_bound(
+    w_error: float,
+    w_overshoot: float,
+    w_action: float,
+    w_action_change: float,
+    w_precision: float = 0.0,
+    w_action_rate: float = 0.0,
+) -> float:
+    """Largest per-step penalty: 2 w_err + 2 w_over + w_u + 4 w_du + w_prec + 2 w_rate."""
+    return 2.0 * w_error + 2.0 * w_overshoot + w_action + 4.0 * w_action_change + w_precision + 2.0 * w_action_rate
 
 
 class _ScalarOps:
@@ -30,6 +43,7 @@ class _ScalarOps:
     minimum = staticmethod(min)
     maximum = staticmethod(max)
     absolute = staticmethod(abs)
+    exp = staticmethod(math.exp)
 
 
 SCALAR_OPS: Any = _ScalarOps
@@ -37,21 +51,33 @@ NUMPY_OPS: Any = np
 
 
 def reward(error: Any, direction: Any, action: Any, prev_action: Any, cfg: TaskConfig, ops: Any = NUMPY_OPS) -> Any:
-    """Reward r = -(w_err min(|e|/S, 2) + w_over min(max(0, -d e)/S, 2) + w_u a^2 + w_du (a - a_prev)^2).
+    """Reward r = -(w_err min(|e|/S, 2) + w_over min(max(0, -d e)/S, 2) + w_u a^2 + w_du (a - a_prev)^2
+    + w_prec (1 - exp(-|e|/e_p)) + w_rate |a - a_prev|).
 
     ``e`` is the speed error [rad/s] against the reference held over the step, ``d`` in
     {-1, 0, 1} the direction of travel (sign of the last reference change, or of reference minus
     speed at the start of the episode), so ``-d e > 0`` is overshoot: speed beyond the reference.
     ``S`` is ``SPEED_SCALE``; actions are the clipped normalised actions in [-1, 1]. Arrays
     (``ops=NUMPY_OPS``) or floats (``ops=SCALAR_OPS``).
+
+    The last two terms are HydroSpeed-v1's (weights 0 in v0, where they are not evaluated at all):
+    ``1 - exp(-|e|/e_p)`` (``e_p = precision_scale``, 1 rad/s in v1) has slope ``1/e_p`` at zero,
+    120x that of ``|e|/S``, so the last rad/s before the set value pays; ``|a - a_prev|`` (L1, not
+    squared) makes a dither of amplitude ``d`` cost ``d`` per step while one sparse pulse costs
+    once, so a breakaway pulse is cheap and noise is not.
     """
     cap = 2.0 * SPEED_SCALE
     # min(max(-d e, 0), cap) = -max(min(d e, 0), -cap): overshoot is d e < 0
     over = ops.maximum(ops.minimum(direction * error, 0.0), -cap)
     du = action - prev_action
-    return (
+    r = (
         (-cfg.w_error / SPEED_SCALE) * ops.minimum(ops.absolute(error), cap)
         + (cfg.w_overshoot / SPEED_SCALE) * over
         - cfg.w_action * (action * action)
         - cfg.w_action_change * (du * du)
     )
+    if cfg.w_precision:
+        r = r - cfg.w_precision * (1.0 - ops.exp(ops.absolute(error) * (-1.0 / cfg.precision_scale)))
+    if cfg.w_action_rate:
+        r = r - cfg.w_action_rate * ops.absolute(du)
+    return r

@@ -1,0 +1,81 @@
+"""Score controllers on *design* plants: the plants every RL design choice in agents/README.md was made on.
+
+    python -m report.design_eval runs/my_run tuned_pid_fc --plants 40 --load-plants 20
+
+The report's held-out plants (``report.scenarios.HELDOUT_SEED``, ``LOAD_SEED``) must stay unseen by
+every choice of reward, hyperparameter or budget, so the agents were compared here instead: the
+report's ``nominal``, ``heldout_random`` and ``load_random`` scenarios built from other seeds
+(``DESIGN_SEED``, ``DESIGN_LOAD_SEED``; training uses env seeds below 100 000). One markdown row per
+controller: nominal ITAE; random-plant ITAE, overshoot and ``rms_action_change``; the load
+scenario's recovered fraction and limit-cycle fraction.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+import numpy as np
+import torch
+
+from report.registry import load_controller
+from report.run import run_scenario, score
+from report.scenarios import build_scenarios
+
+DESIGN_SEED = 31_000_000
+DESIGN_LOAD_SEED = 32_000_000
+
+__all__ = ["DESIGN_SEED", "DESIGN_LOAD_SEED", "design_scores", "main"]
+
+
+def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20) -> dict[str, float]:
+    """The design metrics of one controller (means over the design plants)."""
+    scenarios = build_scenarios(n_plants, n_load_plants, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    out: dict[str, float] = {}
+    for name in ("nominal", "heldout_random", "load_random"):
+        if name not in scenarios:
+            continue
+        sc = scenarios[name]
+        rows = [score(x, sc, i) for i, x in enumerate(run_scenario(controller, sc))]
+        for key in ("itae", "overshoot_pct", "rms_action_change", "recovered", "limit_cycle"):
+            vals = [r[key] for r in rows if key in r]
+            if vals:
+                out[f"{name}.{key}"] = float(np.mean(vals))
+        if name == "heldout_random":
+            out[f"{name}.worst_overshoot_pct"] = float(np.max([r["overshoot_pct"] for r in rows]))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the table; exit code 2 with a one-line error for a controller that cannot be loaded."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("controllers", nargs="+", help="agent folders / model zips, or registered names")
+    parser.add_argument("--plants", type=int, default=40, help="design random plants (default 40)")
+    parser.add_argument("--load-plants", type=int, default=20, help="design load-pulse plants (default 20; 0: skip)")
+    a = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    print(
+        "| controller | nominal ITAE | random ITAE | random OS % | worst OS % | rms du | "
+        "load recovered | load limit cycle |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for name in a.controllers:
+        try:
+            ctrl = load_controller(name)
+        except ValueError as exc:
+            print(f"design_eval: error: {exc}", file=sys.stderr)
+            return 2
+        m = design_scores(ctrl, a.plants, a.load_plants)
+        print(
+            f"| {name} | {m['nominal.itae']:.3f} | {m['heldout_random.itae']:.3f} | "
+            f"{m['heldout_random.overshoot_pct']:.2f} | {m['heldout_random.worst_overshoot_pct']:.1f} | "
+            f"{m['heldout_random.rms_action_change']:.4f} | {m.get('load_random.recovered', float('nan')):.2f} | "
+            f"{m.get('load_random.limit_cycle', float('nan')):.2f} |",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
