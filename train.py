@@ -93,6 +93,9 @@ class Args:
     """residual RL: the PID base the agent corrects (tuned_pid | tuned_pid_robust | default_pid); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
+    features: bool = False
+    """append the precision features (agents/features.py: zoomed error, leaky error integral) to the policy's
+    observation; recorded in run.json, applied again when the agent is loaded; default off"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
@@ -114,7 +117,7 @@ class Args:
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (
     "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
-    "residual", "residual_scale", "hp",
+    "residual", "residual_scale", "features", "hp",
 )  # fmt: skip
 
 
@@ -212,6 +215,7 @@ def _run_json(out: Path) -> dict[str, Any]:
 def plan(args: Args) -> Plan:
     """Resolve the settings, check them and the output folder; raises :class:`UsageError`, writes nothing."""
     given = {k: getattr(args, k) for k in RUN_SETTINGS}
+    given["features"] = given["features"] or None  # a flag: absent means "the run's own" on --resume
     out = Path(args.out).expanduser().resolve() if args.out else None
     notes: list[str] = []
     occupied = out is not None and out.exists() and (not out.is_dir() or any(out.iterdir()))
@@ -260,11 +264,12 @@ def plan(args: Args) -> Plan:
             )
         for key in RUN_SETTINGS:
             mine = list(given[key]) if key == "hp" else given[key]
-            if mine not in (None, []) and mine != recorded[key]:
+            theirs = recorded.get(key, False if key == "features" else None)  # runs before --features had none
+            if mine not in (None, []) and mine != theirs:
                 flag = "--" + key.replace("_", "-")
-                raise UsageError(f"{flag} {mine!r} differs from the run's {recorded[key]!r} ({out / 'run.json'}); "
+                raise UsageError(f"{flag} {mine!r} differs from the run's {theirs!r} ({out / 'run.json'}); "
                                  "a resumed run keeps its settings")  # fmt: skip
-        s = dict(recorded)
+        s = {"features": False, **recorded}
         s["timesteps"] = args.timesteps if args.timesteps is not None else recorded["timesteps"]
     else:
         algo = given["algo"] or "ppo"
@@ -281,6 +286,7 @@ def plan(args: Args) -> Plan:
             "env_kwargs": given["env_kwargs"] or "{}",
             "residual": given["residual"] or "",
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
+            "features": bool(given["features"]),
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
@@ -376,14 +382,7 @@ class AfterEval(BaseCallback):
         from hydro_gym.metrics import episode_metrics
 
         ev: EvalCallback = self.parent  # type: ignore[assignment]
-        buf = io.BytesIO()
-        np.savez(
-            buf,
-            timesteps=np.array(ev.evaluations_timesteps),
-            results=np.array(ev.evaluations_results),
-            ep_lengths=np.array(ev.evaluations_length),
-        )
-        ckpt_lib.atomic_write_bytes(self.out / "evaluations.npz", buf.getvalue())
+        means: dict[str, float] = {}
         if self.metrics_env is not None:
             policy = _Policy(self.model, ev.eval_env if hasattr(ev.eval_env, "obs_rms") else None)
             rows = []
@@ -399,8 +398,27 @@ class AfterEval(BaseCallback):
                 ("rms_action_change", "rms_action_change"),
             ):
                 vals = [r[key] for r in rows if key in r and math.isfinite(r[key])]
+                means[name] = float(np.mean(vals)) if vals else math.nan
                 if vals:
-                    self.logger.record(f"eval/{name}", float(np.mean(vals)))
+                    self.logger.record(f"eval/{name}", means[name])
+        # the control metrics of every evaluation so far (a learning curve in ITAE, not only in return);
+        # kept on the EvalCallback beside SB3's own lists, so a checkpoint saves and restores them alike
+        history: list[dict[str, float]] = getattr(ev, "evaluations_control", [])
+        history.append(means)
+        ev.evaluations_control = history  # type: ignore[attr-defined]
+        control = {
+            name: np.array([h.get(name, math.nan) for h in history])
+            for name in ("itae", "overshoot_pct", "settling_time_s", "rms_action_change")
+        }
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            timesteps=np.array(ev.evaluations_timesteps),
+            results=np.array(ev.evaluations_results),
+            ep_lengths=np.array(ev.evaluations_length),
+            **control,
+        )
+        ckpt_lib.atomic_write_bytes(self.out / "evaluations.npz", buf.getvalue())
         self.record.write(self.num_timesteps)
         return True
 
@@ -456,7 +474,15 @@ def train(p: Plan, args: Args) -> Path:
             "gains": base_gains(s["residual"]),
             "friction_compensation": base_friction_compensation(s["residual"]),
         }
-    env_args = dict(env_kwargs=env_kwargs, residual=residual, itae_weight=cfg.itae_weight, vec=s["vec"])
+    features = None
+    if s["features"]:
+        from agents.features import FeatureSpec
+
+        # the features' dt is the env's control period
+        features = (previous or {}).get("features") or FeatureSpec(dt=_env_dt(s["env_id"], env_kwargs)).to_dict()
+    env_args = dict(
+        env_kwargs=env_kwargs, residual=residual, itae_weight=cfg.itae_weight, vec=s["vec"], features=features
+    )
     try:
         venv = make_vec_env(
             s["env_id"], s["n_envs"], s["seed"], normalize_obs=cfg.normalize_obs,
@@ -502,6 +528,7 @@ def train(p: Plan, args: Args) -> Path:
             "normalize_obs": cfg.normalize_obs,
             "normalize_reward": cfg.normalize_reward,
             "residual": residual,
+            "features": features,
             "plant": plant_description(env_kwargs),
             "versions": versions(),
             "tensorboard_dir": str(tb_dir),
@@ -536,7 +563,9 @@ def train(p: Plan, args: Args) -> Path:
         if eval_env is not None:
             metrics_env = None
             if s["env_id"].split(":")[-1] in VERSIONS:
-                metrics_env = make_env_fn(s["env_id"], env_kwargs, monitor=False, residual=residual)()
+                metrics_env = make_env_fn(
+                    s["env_id"], env_kwargs, monitor=False, residual=residual, features=features
+                )()
             seeds = [s["seed"] + 10_000 + k for k in range(s["n_eval_episodes"])]
             eval_cb = EvalCallback(
                 eval_env,
@@ -548,6 +577,7 @@ def train(p: Plan, args: Args) -> Path:
                 deterministic=True,
                 verbose=0,
             )
+            eval_cb.evaluations_control = []  # type: ignore[attr-defined]  (AfterEval's metrics per evaluation)
             callbacks.append(eval_cb)
 
         def extra_state() -> dict[str, Any]:
@@ -559,7 +589,8 @@ def train(p: Plan, args: Args) -> Path:
                 extra["eval"] = {
                     k: getattr(eval_cb, k)
                     for k in ("evaluations_timesteps", "evaluations_results", "evaluations_length",
-                              "evaluations_successes", "best_mean_reward", "last_mean_reward")
+                              "evaluations_successes", "best_mean_reward", "last_mean_reward",
+                              "evaluations_control")
                 }  # fmt: skip
                 extra["eval_env"] = ckpt_lib.capture_env_state(eval_cb.eval_env)
             return extra
@@ -622,6 +653,15 @@ def train(p: Plan, args: Args) -> Path:
         eval_env.close()
     print(f"saved {model_path} after {model.num_timesteps} steps in {time.time() - record.t0:.0f} s", file=sys.stderr)
     return model_path
+
+
+def _env_dt(env_id: str, env_kwargs: dict[str, Any]) -> float:
+    """The control period of the task (HydroSpeed ids: its TaskConfig; others: 0.005 s, unused)."""
+    if env_id.split(":")[-1] not in VERSIONS:
+        return 0.005
+    from hydro_gym.envs.config import TaskConfig, version_kwargs
+
+    return TaskConfig.from_kwargs({**version_kwargs(env_id), **env_kwargs}).dt
 
 
 def plant_description(env_kwargs: dict[str, Any]) -> dict[str, Any]:

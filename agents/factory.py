@@ -55,6 +55,7 @@ def make_env_fn(
     monitor: bool = True,
     residual: dict[str, Any] | None = None,
     itae_weight: float = 0.0,
+    features: dict[str, Any] | None = None,
 ) -> Callable[[], Any]:
     """A thunk building one monitored env (picklable, so it also works with ``SubprocVecEnv``).
 
@@ -76,6 +77,10 @@ def make_env_fn(
             from agents.shaping import TimeWeightedError
 
             env = TimeWeightedError(env, itae_weight, float(kwargs.get("episode_seconds", 2.0)))
+        if features:
+            from agents.features import FeatureSpec, PrecisionFeatures
+
+            env = PrecisionFeatures(env, FeatureSpec.from_dict(features))
         return Monitor(env) if monitor else env
 
     return thunk
@@ -104,6 +109,7 @@ def make_vec_env(
     residual: dict[str, Any] | None = None,
     itae_weight: float = 0.0,
     vec: str | None = None,
+    features: dict[str, Any] | None = None,
 ) -> VecEnv:
     """An SB3 VecEnv of ``n_envs`` plants, env ``i`` seeded ``seed + i``, optionally VecNormalize-d.
 
@@ -140,13 +146,17 @@ def make_vec_env(
             venv = VecResidualAction(
                 venv, residual["base"], residual["scale"], residual.get("gains"), residual.get("friction_compensation")
             )
+        if features:
+            from agents.features import FeatureSpec, VecPrecisionFeatures
+
+            venv = VecPrecisionFeatures(venv, FeatureSpec.from_dict(features))
     else:
         from agents.checkpoint import StateSnapshot
 
         # SB3's make_vec_env seeds env i with seed + i, wraps each in Monitor, then in StateSnapshot (the
         # outermost wrapper, so a checkpoint can pickle the whole stack out of any worker process).
         venv = sb3_make_vec_env(
-            make_env_fn(env_id, env_kwargs, monitor=False, residual=residual, itae_weight=itae_weight),
+            make_env_fn(env_id, env_kwargs, monitor=False, residual=residual, itae_weight=itae_weight, features=features),
             n_envs=n_envs,
             seed=seed,
             vec_env_cls=SubprocVecEnv if kind == "subproc" and n_envs > 1 else DummyVecEnv,

@@ -31,6 +31,7 @@ from agents.factory import (
     read_vecnormalize,
     vecnormalize_path,
 )
+from agents.features import N_FEATURES, FeatureController, FeatureSpec
 from agents.residual import ResidualController, make_base
 from hydro_gym.envs.spec import OBS_SIZE
 
@@ -206,8 +207,12 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     if algo is not None and algo.lower() != files.algo:
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
-    model = load_model(files.model, algo=files.algo, observation_shape=(OBS_SIZE,), action_shape=(1,))
+    features = files.run.get("features") or None
+    n_obs = OBS_SIZE + (N_FEATURES if features else 0)
+    model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(1,))
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
+    if features:
+        ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
     if files.residual:
         res = files.residual
         base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"))

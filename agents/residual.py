@@ -154,8 +154,10 @@ class ResidualController:
         self.name = name
 
     def reset(self, mask: Any = None) -> None:
-        """Reset the base controller's memory (the policy has none)."""
+        """Reset the base controller's memory, and the policy's if it has one (precision features)."""
         self.base.reset(mask)
+        if hasattr(self.policy, "reset"):
+            self.policy.reset(mask)
 
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         """``clip(a_base + scale a_policy, -1, 1)``."""

@@ -250,8 +250,32 @@ def _json_default(o: Any) -> Any:
     return str(o)
 
 
+#: The convergence test of a learning curve: the last fifth of training improves the evaluation ITAE by
+#: less than this fraction (issue 11's "flattened").
+FLAT_FRACTION = 0.05
+
+
+def last_fifth_improvement(timesteps: Any, itae: Any) -> float | None:
+    """``1 - min(ITAE over the last fifth) / ITAE at 80 % of training``: what the last fifth gained.
+
+    The reference is the last evaluation at or before 80 % of the final step count; the minimum over
+    the evaluations after it counts any gain, however brief (so a noisy curve has to be flat to pass).
+    ``None`` without ITAE records or with fewer than two evaluations on either side.
+    """
+    t = np.asarray(timesteps, dtype=float)
+    v = np.asarray(itae, dtype=float)
+    if t.size < 2 or v.size != t.size or not np.isfinite(v).all():
+        return None
+    cut = 0.8 * t[-1]
+    before, after = np.flatnonzero(t <= cut), np.flatnonzero(t > cut)
+    if before.size == 0 or after.size == 0:
+        return None
+    ref = v[before[-1]]
+    return float(1.0 - v[after].min() / ref) if ref > 0 else None
+
+
 def learning_curves(entries: list[Entry]) -> dict[str, Any]:
-    """Evaluation returns against steps from each agent's ``evaluations.npz`` (EvalCallback)."""
+    """Evaluation returns (and ITAE, if recorded) against steps from each agent's ``evaluations.npz``."""
     out: dict[str, Any] = {}
     for e in entries:
         curves = []
@@ -259,13 +283,16 @@ def learning_curves(entries: list[Entry]) -> dict[str, Any]:
             f = Path(p).parent / "evaluations.npz"
             if f.is_file():
                 with np.load(f) as d:
-                    curves.append(
-                        {
-                            "run": Path(p).parent.name,
-                            "timesteps": d["timesteps"].tolist(),
-                            "mean_return": d["results"].mean(axis=1).tolist(),
-                        }
-                    )
+                    c: dict[str, Any] = {
+                        "run": Path(p).parent.name,
+                        "timesteps": d["timesteps"].tolist(),
+                        "mean_return": d["results"].mean(axis=1).tolist(),
+                    }
+                    if "itae" in d.files:
+                        c["itae"] = d["itae"].tolist()
+                        c["last_fifth_improvement"] = last_fifth_improvement(d["timesteps"], d["itae"])
+                        c["flat"] = c["last_fifth_improvement"] is not None and c["last_fifth_improvement"] < FLAT_FRACTION
+                    curves.append(c)
         if curves:
             out[e.name] = curves
     return out

@@ -208,17 +208,39 @@ def plot_robustness(grid: dict[str, Any], path: Path, families: dict[str, str] |
 
 
 def plot_learning_curves(curves: dict[str, Any], path: Path) -> None:
-    """Mean evaluation return (held-out evaluation plants) against training steps, one line per seed."""
+    """Per agent set: evaluation return (top) and evaluation ITAE (bottom, log, when recorded) against steps.
+
+    One line per seed; the last fifth of each run is shaded, and each ITAE line's legend entry gives what
+    that fifth gained (``report.run.last_fifth_improvement``; flattened means < 5 %).
+    """
     plt = _plt()
-    fig, axes = plt.subplots(1, max(len(curves), 1), figsize=(5 * max(len(curves), 1), 3.4), squeeze=False)
-    for ax, (name, runs) in zip(axes[0], curves.items(), strict=False):
+    n = max(len(curves), 1)
+    has_itae = any("itae" in r for runs in curves.values() for r in runs)
+    rows = 2 if has_itae else 1
+    fig, axes = plt.subplots(rows, n, figsize=(5 * n, 3.2 * rows), squeeze=False)
+    for j, (name, runs) in enumerate(curves.items()):
+        ax = axes[0, j]
         for r, ls in zip(runs, ("-", "--", ":", "-.") * 4, strict=False):
-            steps = np.asarray(r["timesteps"], dtype=float) / 1000.0
+            steps = np.asarray(r["timesteps"], dtype=float) / 1e6
             ax.plot(steps, r["mean_return"], color=COLORS.get(name), ls=ls, lw=1.2, label=r["run"])
-        ax.set_title(f"{name}: eval return, training reward (5 episodes)", fontsize=9)
-        ax.set_xlabel("environment steps [thousands]")
+        ax.set_title(f"{name}: eval return (its training reward)", fontsize=9)
+        ax.set_xlabel("environment steps [millions]")
         ax.set_ylabel("mean episode return")
         ax.legend(fontsize=7)
+        if rows == 2:
+            ax = axes[1, j]
+            for r, ls in zip(runs, ("-", "--", ":", "-.") * 4, strict=False):
+                if "itae" not in r:
+                    continue
+                steps = np.asarray(r["timesteps"], dtype=float) / 1e6
+                g = r.get("last_fifth_improvement")
+                tag = "n/a" if g is None else f"last fifth {100 * g:+.1f} %"
+                ax.semilogy(steps, r["itae"], color=COLORS.get(name), ls=ls, lw=1.2, label=f"{r['run']}: {tag}")
+                ax.axvspan(0.8 * steps[-1], steps[-1], color="0.9", zorder=0)
+            ax.set_title(f"{name}: eval ITAE (evaluation plants); shaded: last fifth", fontsize=9)
+            ax.set_xlabel("environment steps [millions]")
+            ax.set_ylabel("mean ITAE [rad s]")
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -366,13 +388,24 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
     ]
     if report["learning_curves"]:
         L += [
-            "Learning curves (EvalCallback: return of the deterministic policy on 5 randomised evaluation episodes "
-            "per point, measured with the reward the agent was trained on, so the curves of different algorithms "
-            "share a scale):",
+            "Learning curves (EvalCallback: the deterministic policy on the run's randomised evaluation episodes, "
+            "env seeds seed + 10000.., never the report's plants; top: return under the reward the agent was "
+            "trained on; bottom: mean ITAE, where recorded). A curve has *flattened* when the last fifth of "
+            "training improves the evaluation ITAE by less than 5 %:",
             "",
             "![learning curves](learning_curves.png)",
             "",
         ]
+        conv = [
+            (name, r["run"], r["last_fifth_improvement"], r["timesteps"][-1])
+            for name, runs in report["learning_curves"].items()
+            for r in runs
+            if r.get("last_fifth_improvement") is not None
+        ]
+        if conv:
+            L += ["| agent | run | steps | ITAE gain over the last fifth | flattened (< 5 %) |", "|---|---|---|---|---|"]
+            L += [f"| {n} | {run} | {t:,} | {100 * g:+.1f} % | {'yes' if g < 0.05 else 'no'} |" for n, run, g, t in conv]
+            L += [""]
     rob = report["robustness"]
     L += ["Robustness summary, ITAE [rad s] inside / outside the training box (mean over grid points):", ""]
     L += ["| controller | inside | outside | worst |", "|---|---|---|---|"]

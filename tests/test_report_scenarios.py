@@ -97,3 +97,37 @@ def test_load_random_metrics_through_the_env() -> None:
         assert m["max_dip"] > 0.0 and m["recovered"] in (0.0, 1.0) and m["limit_cycle"] in (0.0, 1.0)
         assert m["recovered"] == (0.0 if math.isnan(m["recovery_time_s"]) else 1.0)
         assert m["rms_action_change"] >= 0.0 and m["voltage_total_variation"] > 0.0 and m["peak_current"] <= 3.0 + 1e-9
+
+
+def test_last_fifth_improvement_by_hand():
+    from report.run import FLAT_FRACTION, last_fifth_improvement
+
+    t = [100, 200, 300, 400, 500]  # 80 % of 500 = 400: reference ITAE at 400, the last fifth is 500
+    assert last_fifth_improvement(t, [5.0, 2.0, 1.0, 1.0, 0.9]) == pytest.approx(0.1)
+    assert last_fifth_improvement(t, [5.0, 2.0, 1.0, 1.0, 1.2]) == pytest.approx(-0.2)  # got worse: flat
+    t2 = [100, 200, 300, 400, 450, 500]  # the minimum over 450 and 500 counts
+    assert last_fifth_improvement(t2, [5, 2, 1, 1.0, 0.97, 1.1]) == pytest.approx(0.03)
+    assert 0.03 < FLAT_FRACTION < 0.1
+    assert last_fifth_improvement([100], [1.0]) is None
+    assert last_fifth_improvement(t, [1.0, 1.0, 1.0, float("nan"), 1.0]) is None
+    assert last_fifth_improvement(t, [1.0, 1.0]) is None  # no ITAE record per evaluation
+
+
+def test_learning_curves_read_itae_from_evaluations_npz(tmp_path):
+    from report.registry import Entry
+    from report.run import learning_curves
+
+    run = tmp_path / "ppo_seed0"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"")
+    np.savez(
+        run / "evaluations.npz",
+        timesteps=np.array([10, 20, 30, 40, 50]),
+        results=np.ones((5, 3)),
+        ep_lengths=np.ones((5, 3)),
+        itae=np.array([3.0, 2.0, 1.5, 1.0, 0.98]),
+    )
+    e = Entry("ppo", "rl", lambda cfg, seed: None, "x", seeds=(0,), paths=(str(run / "model.zip"),))
+    c = learning_curves([e])["ppo"][0]
+    assert c["itae"] == [3.0, 2.0, 1.5, 1.0, 0.98]
+    assert c["last_fifth_improvement"] == pytest.approx(0.02) and c["flat"] is True

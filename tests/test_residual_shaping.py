@@ -73,3 +73,44 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
         assert r1 == pytest.approx(r0 - w * (info["time"] / 2.0) * e, rel=1e-12, abs=1e-15)
         if k > 0:
             assert r1 < r0  # the motor is off its reference: the term costs
+
+
+@pytest.mark.parametrize("env_id", ["HydroSpeed-v0", "HydroSpeed-v1"])
+def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id):
+    """VecResidualAction over the native batch = ResidualActionWrapper over single envs: obs exact, rewards to float32."""
+    from agents.factory import make_vec_env
+    from agents.residual import VecResidualAction, base_friction_compensation, base_gains
+
+    res = {
+        "base": "tuned_pid_fc",
+        "scale": 0.3,
+        "gains": base_gains("tuned_pid_fc"),
+        "friction_compensation": base_friction_compensation("tuned_pid_fc"),
+    }
+    assert res["friction_compensation"] > 0.0
+    kw = {"episode_seconds": 0.5}
+    a = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="native", itae_weight=10.0)
+    b = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="dummy", itae_weight=10.0)
+    assert isinstance(a, VecResidualAction)
+    assert np.array_equal(a.reset(), b.reset())
+    rng = np.random.default_rng(0)
+    dones = 0
+    for t in range(400):
+        act = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        oa, ra, da, _ = a.step(act)
+        ob, rb, db, _ = b.step(act)
+        assert np.array_equal(oa, ob), t
+        np.testing.assert_allclose(ra, rb, rtol=0, atol=2e-6)
+        assert np.array_equal(da, db)
+        dones += int(da.sum())
+    assert dones >= 6  # every row restarted (and its PID row reset) at least twice
+
+
+def test_friction_compensation_reaches_the_residual_base():
+    from agents.residual import base_friction_compensation, make_base
+
+    fc = base_friction_compensation("tuned_pid_fc")
+    assert make_base("tuned_pid_fc").friction_voltage > 0.0
+    assert make_base("tuned_pid_fc", friction_compensation=0.0).friction_voltage == 0.0
+    assert make_base("tuned_pid_robust").friction_voltage == 0.0
+    assert fc == 1.0

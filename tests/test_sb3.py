@@ -209,3 +209,14 @@ def test_render_is_env_0():
 def test_import_hydro_gym_does_not_import_sb3():
     code = "import sys, hydro_gym, hydro_gym.envs; assert 'stable_baselines3' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_v1_native_equals_dummy_over_v1_single_envs():
+    n = 3
+    native = HydroSpeedVecEnv(n, env_id="HydroSpeed-v1", **SHORT)
+    dummy = DummyVecEnv([lambda: gym.make("HydroSpeed-v1", **SHORT) for _ in range(n)])
+    assert native.venv.config.w_precision == 0.5
+    native.seed(4)
+    dummy.seed(4)
+    assert np.array_equal(native.reset(), dummy.reset())
+    assert _run_both(native, dummy, 120, np.random.default_rng(2)) >= n

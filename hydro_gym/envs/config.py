@@ -78,7 +78,7 @@ class TaskConfig:
     w_overshoot: float = 1.0  # extra weight of the overshoot / SPEED_SCALE
     w_action: float = 0.01  # weight of a^2
     w_action_change: float = 0.01  # weight of (a - a_prev)^2
-    w_precision: float = 0.0  # weight of 1 - exp(-|e| / precision_scale) (v1: 0.5)
+    w_precision: float = 0.0  # weight of |e| / (|e| + precision_scale) (v1: 0.5)
     precision_scale: float = 1.0  # rad/s, width of the precision term
     w_action_rate: float = 0.0  # weight of |a - a_prev| (v1: 0.05)
 
@@ -159,7 +159,7 @@ class TaskConfig:
 #:
 #: * ``HydroSpeed-v1``: the reward pays precision and costs chatter (the observation and dynamics are
 #:   v0's). Overshoot costs 4x the plain error (``w_overshoot=3``: the weight every v0 agent trained
-#:   on), a precision term ``0.5 (1 - exp(-|e| / 1 rad/s))`` is steep near zero error, and an L1
+#:   on), a precision term ``0.5 |e| / (|e| + 1 rad/s)`` is steep near zero error, and an L1
 #:   action-rate term ``0.05 |a - a'|`` makes dither cost (``agents/README.md``, "The task").
 VERSIONS: dict[str, dict[str, Any]] = {
     "HydroSpeed-v0": {},

@@ -80,7 +80,7 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     ``[-(2 w_error + 2 w_overshoot + w_action + 4 w_action_change), 0]`` (``[-4.05, 0]`` by default).
 
     Two more terms, zero in v0 and weighted in ``HydroSpeed-v1``, are subtracted:
-    ``w_precision (1 - exp(-|e| / precision_scale))``, steep near zero error (slope
+    ``w_precision (|e| / (|e| + precision_scale))``, steep near zero error (slope
     ``w_precision / precision_scale`` against ``w_error / 120``), and ``w_action_rate |a - a'|``, an
     L1 action-rate cost (a dither costs every step, a single pulse once); the bound grows by
     ``w_precision + 2 w_action_rate``. v1's weights are in
@@ -174,7 +174,7 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         w_overshoot: extra weight of the overshoot term.
         w_action: weight of the control-effort term ``a^2``.
         w_action_change: weight of the action-change term ``(a - a')^2``.
-        w_precision: weight of the precision term ``1 - exp(-|e| / precision_scale)`` (v0: 0).
+        w_precision: weight of the precision term ``|e| / (|e| + precision_scale)`` (v0: 0).
         precision_scale: width of the precision term [rad/s].
         w_action_rate: weight of the L1 action-rate term ``|a - a'|`` (v0: 0).
         render_mode: ``None``, ``"rgb_array"`` (a 640x480 image of the episode so far: speed

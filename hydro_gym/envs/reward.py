@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import math
-
 import numpy as np
 
 from hydro_gym.envs.spec import SPEED_SCALE
@@ -43,7 +41,6 @@ class _ScalarOps:
     minimum = staticmethod(min)
     maximum = staticmethod(max)
     absolute = staticmethod(abs)
-    exp = staticmethod(math.exp)
 
 
 SCALAR_OPS: Any = _ScalarOps
@@ -52,7 +49,7 @@ NUMPY_OPS: Any = np
 
 def reward(error: Any, direction: Any, action: Any, prev_action: Any, cfg: TaskConfig, ops: Any = NUMPY_OPS) -> Any:
     """Reward r = -(w_err min(|e|/S, 2) + w_over min(max(0, -d e)/S, 2) + w_u a^2 + w_du (a - a_prev)^2
-    + w_prec (1 - exp(-|e|/e_p)) + w_rate |a - a_prev|).
+    + w_prec |e| / (|e| + e_p) + w_rate |a - a_prev|).
 
     ``e`` is the speed error [rad/s] against the reference held over the step, ``d`` in
     {-1, 0, 1} the direction of travel (sign of the last reference change, or of reference minus
@@ -61,10 +58,12 @@ def reward(error: Any, direction: Any, action: Any, prev_action: Any, cfg: TaskC
     (``ops=NUMPY_OPS``) or floats (``ops=SCALAR_OPS``).
 
     The last two terms are HydroSpeed-v1's (weights 0 in v0, where they are not evaluated at all):
-    ``1 - exp(-|e|/e_p)`` (``e_p = precision_scale``, 1 rad/s in v1) has slope ``1/e_p`` at zero,
-    120x that of ``|e|/S``, so the last rad/s before the set value pays; ``|a - a_prev|`` (L1, not
-    squared) makes a dither of amplitude ``d`` cost ``d`` per step while one sparse pulse costs
-    once, so a breakaway pulse is cheap and noise is not.
+    ``|e| / (|e| + e_p)`` (``e_p = precision_scale``, 1 rad/s in v1) has slope ``1/e_p`` at zero,
+    120x that of ``|e|/S``, so the last rad/s before the set value pays; it saturates at 1 (half
+    way at ``e_p``) and keeps a gradient ``e_p / e^2`` far out. It is a ratio, not an exponential,
+    so the float path and the NumPy path round alike (``exp`` differs in the last bit between
+    libm and NumPy). ``|a - a_prev|`` (L1, not squared) makes a dither of amplitude ``d`` cost
+    ``d`` per step while one sparse pulse costs once, so a breakaway pulse is cheap and noise is not.
     """
     cap = 2.0 * SPEED_SCALE
     # min(max(-d e, 0), cap) = -max(min(d e, 0), -cap): overshoot is d e < 0
@@ -77,7 +76,8 @@ def reward(error: Any, direction: Any, action: Any, prev_action: Any, cfg: TaskC
         - cfg.w_action_change * (du * du)
     )
     if cfg.w_precision:
-        r = r - cfg.w_precision * (1.0 - ops.exp(ops.absolute(error) * (-1.0 / cfg.precision_scale)))
+        ae = ops.absolute(error)
+        r = r - cfg.w_precision * (ae / (ae + cfg.precision_scale))
     if cfg.w_action_rate:
         r = r - cfg.w_action_rate * ops.absolute(du)
     return r
