@@ -423,6 +423,32 @@ class AfterEval(BaseCallback):
         return True
 
 
+class StdSchedule(BaseCallback):
+    """PPO's exploration std annealed log-linearly from ``std0`` to ``std1`` over ``total`` steps (not learned).
+
+    Set at every rollout start from ``num_timesteps`` alone, so a resumed run sets the same values.
+    """
+
+    def __init__(self, std0: float, std1: float, total: int) -> None:
+        super().__init__()
+        self.log0, self.log1, self.total = math.log(std0), math.log(std1), max(int(total), 1)
+
+    def _on_training_start(self) -> None:
+        self.model.policy.log_std.requires_grad_(False)  # type: ignore[union-attr,operator]
+        self._set()
+
+    def _on_rollout_start(self) -> None:
+        self._set()
+
+    def _set(self) -> None:
+        frac = min(self.num_timesteps / self.total, 1.0)
+        with torch.no_grad():
+            self.model.policy.log_std.fill_(self.log0 + frac * (self.log1 - self.log0))  # type: ignore[union-attr,operator]
+
+    def _on_step(self) -> bool:
+        return True
+
+
 class SaveBest(BaseCallback):
     """``best_model.zip`` and its own ``best_model.vecnormalize.pkl`` (atomic), on each new best evaluation."""
 
@@ -603,6 +629,8 @@ def train(p: Plan, args: Args) -> Path:
             on_saved=lambda folder: record.write(model.num_timesteps, last_checkpoint=folder.name),
         )
         callbacks += [checkpoint_cb, Heartbeat(record)]
+        if getattr(cfg, "final_std", 0.0) > 0.0:
+            callbacks.append(StdSchedule(math.exp(cfg.log_std_init), cfg.final_std, s["timesteps"]))
         if state is not None:
             for cb, n in zip(callbacks, state["n_calls"], strict=False):
                 cb.n_calls = n

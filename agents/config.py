@@ -47,6 +47,12 @@ class PPOConfig:
     """Gradient clipping (SB3 default)."""
     log_std_init: float = -0.5
     """Initial exploration std exp(-0.5) = 0.6 of full voltage: wide enough to find the stop, not bang-bang."""
+    final_std: float = 0.0
+    """0: the exploration std is learned (SB3). > 0: it is not learned but annealed log-linearly from
+    exp(log_std_init) to final_std over the run (``train.StdSchedule``). The learned std settled at 0.04-0.05
+    (about 1 V, the width of the swashplate's stick band), so the stochastic training policy had the noise
+    dither the plate loose and the deterministic policy, evaluated without it, stuck 0.1-0.2 rad/s off the
+    set value; annealing the noise far below the band makes the policy break the stiction itself (README)."""
     net_arch: tuple[int, ...] = (64, 64)
     """Small MLP for both actor and critic; the observation is 9 numbers and the law is smooth."""
     normalize_obs: bool = True

@@ -147,20 +147,9 @@ class VecPrecisionFeatures(_VecEnvWrapper):  # type: ignore[misc,valid-type]
             for i in np.flatnonzero(dones_b):
                 term = infos[i].get("terminal_observation")
                 if term is not None:
-                    e = float(np.asarray(term, dtype=np.float32)[Obs.ERROR]) * SPEED_SCALE
-                    lk = self.transform.decay * leak[i] + e * self.transform.spec.dt
-                    infos[i]["terminal_observation"] = np.concatenate(
-                        [
-                            np.asarray(term, dtype=np.float32),
-                            np.array(
-                                [
-                                    math.tanh(e / self.transform.spec.error_scale),
-                                    math.tanh(lk / self.transform.spec.leak_scale),
-                                ],
-                                dtype=np.float32,
-                            ),
-                        ]
-                    )
+                    one = _Transform(self.transform.spec)
+                    one.leak = leak[i : i + 1].copy()
+                    infos[i]["terminal_observation"] = one(np.asarray(term, dtype=np.float32))
             self.transform.reset(dones_b)
         return self.transform(obs), rewards, dones, infos
 

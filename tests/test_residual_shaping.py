@@ -114,3 +114,49 @@ def test_friction_compensation_reaches_the_residual_base():
     assert make_base("tuned_pid_fc", friction_compensation=0.0).friction_voltage == 0.0
     assert make_base("tuned_pid_robust").friction_voltage == 0.0
     assert fc == 1.0
+
+
+def test_precision_features_native_equal_single_env_wrappers_and_the_controller():
+    """VecPrecisionFeatures (native) = PrecisionFeatures over single envs, step for step, terminal obs included;
+    FeatureController fed the raw observations reproduces the features the policy was trained on."""
+    from agents.factory import make_vec_env
+    from agents.features import FeatureController, FeatureSpec
+
+    spec = FeatureSpec().to_dict()
+    kw = {"episode_seconds": 0.3}
+    a = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native", features=spec)
+    b = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="dummy", features=spec)
+    raw = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native")
+    assert a.observation_space.shape == (11,)
+    seen = []
+
+    class Spy:
+        def predict(self, obs, deterministic=True):
+            seen.append(np.array(obs))
+            return np.zeros((len(obs), 1), np.float32), None
+
+    ctrl = FeatureController(Spy(), FeatureSpec())
+    oa, ob, orw = a.reset(), b.reset(), raw.reset()
+    ctrl.reset()
+    rng = np.random.default_rng(1)
+    dones = 0
+    for t in range(200):
+        ctrl.predict(orw)
+        assert np.array_equal(seen[-1], oa), t  # the controller sees what training saw
+        act = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        oa, _, da, ia = a.step(act)
+        ob, _, db, ib = b.step(act)
+        orw, _, dr, _ = raw.step(act)
+        assert np.array_equal(oa, ob), t
+        for k in np.flatnonzero(da):
+            assert np.array_equal(ia[k]["terminal_observation"], ib[k]["terminal_observation"]), (t, k)
+        if dr.any():
+            ctrl.reset(dr)
+        dones += int(da.sum())
+    assert dones >= 6
+    # the features by hand at the first step of an episode: tanh(e / 0.5), tanh(e dt / 0.02)
+    o, _ = __import__("gymnasium").make("HydroSpeed-v1").reset(seed=0)
+    f = FeatureController(Spy(), FeatureSpec())
+    f.predict(o[None])
+    e = float(o[0]) * SPEED_SCALE
+    np.testing.assert_allclose(seen[-1][0, 9:], [np.tanh(e / 0.5), np.tanh(e * 0.005 / 0.02)], rtol=1e-6)
