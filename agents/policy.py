@@ -8,11 +8,14 @@ gives a batch of actions, so a report runs many plants through one policy call.
 :func:`load_agent` accepts a model file or a run folder, from ``train.py`` or from rl-zoo3, and
 refuses, with an error that names the file, what would silently give a different policy: a run
 that trained with observation normalisation whose statistics are missing, a model of another
-algorithm than the caller asked for, or of another algorithm than its ``run.json`` says.
+algorithm than the caller asked for, or of another algorithm than its ``run.json`` says. A
+residual run gets its PID base back either way: from ``run.json``'s ``residual`` (train.py) or
+from the ``agents.residual`` wrapper its rl-zoo3 ``config.yml`` names (``agents/rl_zoo3_ppo_residual.yml``).
 """
 
 from __future__ import annotations
 
+import inspect
 import json
 import re
 from dataclasses import dataclass
@@ -31,7 +34,7 @@ from agents.factory import (
     read_vecnormalize,
     vecnormalize_path,
 )
-from agents.residual import ResidualController, make_base
+from agents.residual import ResidualActionWrapper, ResidualController, VecResidualAction, make_base
 from hydro_gym.envs.spec import OBS_SIZE
 
 __all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
@@ -85,6 +88,9 @@ class AgentFiles:
         stats: the VecNormalize statistics to apply (None: the run used none).
         run_file: the run's ``run.json`` (None: not a train.py run, e.g. rl-zoo3).
         run: its contents ({} without one).
+        zoo_config: an rl-zoo3 run's ``<run>/<env id>/config.yml`` (None: no such file, or a train.py run).
+        zoo_residual: the residual setting read from that file's ``agents.residual`` wrapper, in
+            ``run.json``'s layout (None: the zoo run has no residual wrapper).
     """
 
     model: Path
@@ -92,11 +98,16 @@ class AgentFiles:
     stats: Path | None
     run_file: Path | None
     run: dict[str, Any]
+    zoo_config: Path | None = None
+    zoo_residual: dict[str, Any] | None = None
 
     @property
     def residual(self) -> dict[str, Any] | None:
-        """The residual setting of the run (base controller, scale, gains), or None."""
-        return self.run.get("residual") or None
+        """The residual setting of the run (base controller, scale, gains), or None.
+
+        From ``run.json`` (train.py), else from the rl-zoo3 ``config.yml``'s residual wrapper.
+        """
+        return self.run.get("residual") or self.zoo_residual or None
 
     @property
     def label(self) -> str:
@@ -132,6 +143,110 @@ def _zoo_normalize(config: Path) -> bool | None:
     return m.group(1).strip("'\"").lower() not in ("false", "null", "~", "none")
 
 
+#: The wrappers of agents.residual an rl-zoo3 config may name, by config key: rl-zoo3 applies
+#: ``env_wrapper`` to each env and ``vec_env_wrapper`` to the VecEnv inside VecNormalize; both add
+#: ``scale`` times the agent's action to the base PID's, as :class:`ResidualController` does.
+_ZOO_RESIDUAL_WRAPPERS = {
+    "env_wrapper": "agents.residual.ResidualActionWrapper",
+    "vec_env_wrapper": "agents.residual.VecResidualAction",
+}
+
+
+def _zoo_yaml(text: str) -> Any:
+    """Parse an rl-zoo3 ``config.yml`` without executing it.
+
+    rl-zoo3 dumps its hyperparameters as ``!!python/object/apply:collections.OrderedDict`` (a list of
+    ``[key, value]`` pairs); a safe loader that reads that tag as a dict, and any other ``python/``
+    tag as its plain YAML content, so a run folder from elsewhere cannot run code when it is loaded.
+    """
+    import yaml
+
+    class _Loader(yaml.SafeLoader):
+        pass
+
+    def _python(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            data: Any = loader.construct_mapping(node, deep=True)
+            args = data.get("args", []) if suffix.startswith("object/apply:") else None
+        elif isinstance(node, yaml.SequenceNode):
+            data = loader.construct_sequence(node, deep=True)
+            args = data
+        else:
+            return loader.construct_scalar(node)  # type: ignore[arg-type]
+        if suffix == "object/apply:collections.OrderedDict":
+            pairs = args[0] if args else []
+            return {k: v for k, v in pairs}
+        return data
+
+    _Loader.add_multi_constructor("tag:yaml.org,2002:python/", _python)
+    return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no object is built from a tag
+
+
+def _zoo_residual(config: Path) -> dict[str, Any] | None:
+    """The residual setting of an rl-zoo3 run, from the ``agents.residual`` wrapper its ``config.yml`` names.
+
+    Returns ``{"base", "scale", "gains", "friction_compensation"}`` (``run.json``'s ``residual``
+    layout; what the config leaves out is the wrapper's default, as rl-zoo3 built it), or None: no
+    ``config.yml``, or no residual wrapper in it.
+
+    Raises:
+        ValueError: the file is unreadable, names a residual wrapper but PyYAML is not installed,
+            names two, or gives the wrapper an argument it does not take.
+    """
+    if not config.is_file():
+        return None
+    try:
+        text = config.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {config}: {exc}") from exc
+    if "agents.residual." not in text:
+        return None
+    try:
+        data = _zoo_yaml(text)
+    except ImportError:
+        raise ValueError(
+            f"{config} names an agents.residual wrapper: reading it needs PyYAML (pip install -e '.[zoo]'); "
+            "without it the agent would be scored without its PID base"
+        ) from None
+    except Exception as exc:  # yaml.YAMLError and whatever a malformed file raises
+        raise ValueError(f"cannot parse {config}: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{config} does not hold rl-zoo3 hyperparameters (a mapping)")
+    found: list[tuple[str, Any]] = []
+    for key, wrapper in _ZOO_RESIDUAL_WRAPPERS.items():
+        spec = data.get(key)
+        for item in spec if isinstance(spec, list) else [] if spec is None else [spec]:
+            # rl-zoo3's forms: "module.Class" or {"module.Class": {kwargs}}
+            kwargs: Any
+            if isinstance(item, str):
+                name, kwargs = item, {}
+            elif isinstance(item, dict) and len(item) == 1:
+                ((name, kwargs),) = item.items()
+            else:
+                continue
+            if name == wrapper:
+                found.append((key, kwargs or {}))
+    if not found:
+        return None
+    if len(found) > 1:
+        raise ValueError(f"{config} names {len(found)} residual wrappers ({[k for k, _ in found]}); expected one")
+    key, kwargs = found[0]
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{config}: the arguments of {_ZOO_RESIDUAL_WRAPPERS[key]} are not a mapping: {kwargs!r}")
+    cls = ResidualActionWrapper if key == "env_wrapper" else VecResidualAction
+    params = dict(list(inspect.signature(cls).parameters.items())[1:])  # all but the env / venv
+    unknown = sorted(set(kwargs) - set(params))
+    if unknown:
+        raise ValueError(f"{config}: {_ZOO_RESIDUAL_WRAPPERS[key]} takes no argument(s) {unknown}")
+    setting = {n: kwargs.get(n, p.default) for n, p in params.items()}
+    try:
+        setting["scale"] = float(setting["scale"])
+    except (TypeError, ValueError):
+        wrapper = _ZOO_RESIDUAL_WRAPPERS[key]
+        raise ValueError(f"{config}: {wrapper}'s scale is not a number: {setting['scale']!r}") from None
+    return setting
+
+
 def find_agent(path: str | Path) -> AgentFiles:
     """Resolve a model file or a run folder into its model, statistics and run record.
 
@@ -141,6 +256,9 @@ def find_agent(path: str | Path) -> AgentFiles:
     * A run that trained with observation normalisation (``run.json`` ``config.normalize_obs``,
       or rl-zoo3's ``config.yml`` ``normalize``) and has no statistics is refused, naming the file
       expected; so is a model whose algorithm differs from its ``run.json``'s.
+    * An rl-zoo3 run (no ``run.json``) whose ``config.yml`` names ``agents.residual.ResidualActionWrapper``
+      (or ``VecResidualAction``) is a residual agent: :attr:`AgentFiles.residual` holds the wrapper's
+      base, scale, gains and friction compensation, and :func:`load_agent` puts the base back.
 
     Raises:
         ValueError: with the offending path in the message.
@@ -178,7 +296,9 @@ def find_agent(path: str | Path) -> AgentFiles:
                 f"{model}: its rl-zoo3 run normalised observations ({zoo_dir / 'config.yml'}: normalize) "
                 f"but the statistics file {zoo_dir / 'vecnormalize.pkl'} is missing"
             )
-    return AgentFiles(model, algo, stats, run_file, run)
+    zoo_config = zoo_dir / "config.yml" if run_file is None and (zoo_dir / "config.yml").is_file() else None
+    zoo_residual = _zoo_residual(zoo_config) if zoo_config is not None else None
+    return AgentFiles(model, algo, stats, run_file, run, zoo_config, zoo_residual)
 
 
 def _load_stats(path: Path) -> VecNormalize:

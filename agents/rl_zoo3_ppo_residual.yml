@@ -7,8 +7,10 @@
 #
 # The PPO values are those of agents/rl_zoo3.yml. The base's gains are pinned to the ones the shipped agents
 # were trained with (their run.json), so a later re-tune of baselines/tuned_gains_robust.json changes nothing.
-# A zoo run of this file is scored with the same base: load its policy with agents.residual.ResidualController
-# (rl_zoo3.enjoy plays it correctly, the wrapper is applied there too).
+# A zoo run of this file is scored with the same base: report.load_controller(<run folder>) (and
+# python -m report --ppo-residual <run folder>) reads the wrapper and its arguments from the run's
+# HydroSpeed-v0/config.yml and returns agents.residual.ResidualController(base, policy, 0.3)
+# (agents.policy.find_agent); rl_zoo3.enjoy plays it correctly, the wrapper is applied there too.
 HydroSpeed-v0:
   n_timesteps: !!float 4e5         # train.py DEFAULT_TIMESTEPS["ppo"]
   policy: 'MlpPolicy'

@@ -213,3 +213,173 @@ def _load_zoo_controller(run: Path):
         vn = pickle.load(fh)
     vn.training, vn.norm_reward = False, False
     return SB3Controller(model, vn, name="zoo_ppo")
+
+
+# --------------------------------------------------------------------------- a residual zoo run keeps its PID base
+RESIDUAL_CONF = ROOT / "agents" / "rl_zoo3_ppo_residual.yml"
+OBS = np.zeros((3, 9), dtype=np.float32)
+OBS[:, 0] = [0.5, -0.5, 0.05]  # speed errors (scaled)
+OBS[:, 1] = [0.5, -0.5, 0.2]  # references (scaled)
+
+
+def _residual_wrapper_kwargs() -> dict:
+    yaml = pytest.importorskip("yaml")
+    res = yaml.safe_load(RESIDUAL_CONF.read_text())["HydroSpeed-v0"]
+    return res["env_wrapper"][0]["agents.residual.ResidualActionWrapper"]
+
+
+def _expected_residual_action(model_zip: Path, stats: Path, kwargs: dict) -> tuple[np.ndarray, np.ndarray]:
+    """clip(a_base + scale a_policy, -1, 1) built without agents.policy: the yml's base, SB3's own loader."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    from agents.residual import make_base
+
+    model = PPO.load(model_zip, device="cpu")
+    with stats.open("rb") as fh:
+        vn = pickle.load(fh)
+    a_pol, _ = model.predict(vn.normalize_obs(OBS), deterministic=True)
+    a_base, _ = make_base(kwargs["base"], kwargs["gains"]).predict(OBS, deterministic=True)
+    expected = np.clip(np.asarray(a_base, np.float32) + np.float32(kwargs["scale"]) * a_pol, -1.0, 1.0)
+    return expected, np.asarray(a_pol)
+
+
+def _zoo_config_text(wrappers: str) -> str:
+    """A config.yml in the layout rl-zoo3 dumps (an OrderedDict as a list of [key, value] pairs)."""
+    return (
+        "!!python/object/apply:collections.OrderedDict\n"
+        "- - - batch_size\n    - 256\n"
+        "  - - env_kwargs\n    - w_overshoot: 3.0\n"
+        f"  - - env_wrapper\n{wrappers}"
+        "  - - n_envs\n    - 4\n"
+        "  - - normalize\n    - true\n"
+        "  - - policy\n    - MlpPolicy\n"
+    )
+
+
+def _residual_wrappers_text(kwargs: dict) -> str:
+    gains = "".join(f"            {k}: {v!r}\n" for k, v in sorted(kwargs["gains"].items()))
+    return (
+        "    - - agents.residual.ResidualActionWrapper:\n"
+        f"          base: {kwargs['base']}\n"
+        "          gains:\n"
+        f"{gains}"
+        f"          scale: {kwargs['scale']}\n"
+        "      - agents.shaping.TimeWeightedError:\n"
+        "          episode_seconds: 2.0\n"
+        "          weight: 10.0\n"
+    )
+
+
+def _fake_zoo_run(tmp_path: Path, config: str) -> Path:
+    """An rl-zoo3 run folder around the shipped residual PPO's network and statistics (no training)."""
+    import shutil
+
+    from report.registry import PRETRAINED
+
+    run = tmp_path / "logs" / "ppo" / "HydroSpeed-v0_1"
+    (run / "HydroSpeed-v0").mkdir(parents=True)
+    shutil.copy(PRETRAINED / "ppo_residual_seed0" / "model.zip", run / "HydroSpeed-v0.zip")
+    shutil.copy(
+        PRETRAINED / "ppo_residual_seed0" / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl"
+    )
+    (run / "HydroSpeed-v0" / "config.yml").write_text(config)
+    return run
+
+
+def test_zoo_residual_config_puts_the_base_back(tmp_path):
+    """A hand-written zoo config.yml naming ResidualActionWrapper: the run loads as the shipped residual agent."""
+    from agents.policy import find_agent
+    from agents.residual import ResidualController
+    from report import load_controller
+    from report.registry import PRETRAINED, ReportError, agent_entry
+
+    kwargs = _residual_wrapper_kwargs()
+    run = _fake_zoo_run(tmp_path, _zoo_config_text(_residual_wrappers_text(kwargs)))
+    files = find_agent(run)
+    assert files.run_file is None and files.zoo_config == run / "HydroSpeed-v0" / "config.yml"
+    assert files.label == "ppo_residual"
+    assert files.residual == {**kwargs, "friction_compensation": None}  # the wrapper's default: the base's own (0)
+    ctrl = load_controller(str(run))
+    assert isinstance(ctrl, ResidualController) and ctrl.name == "ppo_residual" and ctrl.scale == 0.3
+    expected, a_pol = _expected_residual_action(
+        run / "HydroSpeed-v0.zip", run / "HydroSpeed-v0" / "vecnormalize.pkl", kwargs
+    )
+    assert np.abs(a_pol).max() > 1e-3  # the policy's part is not negligible, so a missing base would show
+    np.testing.assert_array_equal(ctrl.predict(OBS)[0], expected)  # a fresh base, as the expected one
+    # same network, statistics and base gains as the shipped agent: the same actions (both bases fresh)
+    ctrl.reset()
+    shipped = load_controller(PRETRAINED / "ppo_residual_seed0")
+    shipped.reset()
+    np.testing.assert_array_equal(ctrl.predict(OBS)[0], shipped.predict(OBS)[0])
+    with pytest.raises(ReportError, match="is a ppo_residual agent.*given as ppo"):
+        agent_entry([str(run)], name="ppo", algo="ppo")
+    assert agent_entry([str(run)], name="ppo_residual", algo="ppo").name == "ppo_residual"
+
+
+def test_zoo_config_without_residual_wrapper_is_a_plain_policy(tmp_path):
+    from agents.policy import SB3Controller, find_agent, load_agent
+
+    pytest.importorskip("yaml")
+    plain = "    - - agents.shaping.TimeWeightedError:\n          episode_seconds: 2.0\n          weight: 10.0\n"
+    run = _fake_zoo_run(tmp_path, _zoo_config_text(plain))
+    assert find_agent(run).residual is None and find_agent(run).label == "ppo"
+    assert isinstance(load_agent(run), SB3Controller)
+
+
+def test_zoo_residual_config_forms_and_refusals(tmp_path, monkeypatch):
+    from agents.policy import find_agent
+
+    pytest.importorskip("yaml")
+    # the bare-name form: the wrapper's defaults (tuned_pid, 0.3, the base's current gains)
+    run = _fake_zoo_run(tmp_path / "a", _zoo_config_text("    - agents.residual.ResidualActionWrapper\n"))
+    assert find_agent(run).residual == {"base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None}
+    # the VecEnv form, rl-zoo3's vec_env_wrapper (applied inside VecNormalize)
+    vec = _zoo_config_text("    - []\n").replace(
+        "  - - n_envs",
+        "  - - vec_env_wrapper\n    - agents.residual.VecResidualAction:\n        scale: 0.2\n  - - n_envs",
+    )
+    run = _fake_zoo_run(tmp_path / "b", vec)
+    assert find_agent(run).residual["scale"] == 0.2
+    bad = _zoo_config_text("    - - agents.residual.ResidualActionWrapper:\n          scael: 0.3\n")
+    run = _fake_zoo_run(tmp_path / "c", bad)
+    with pytest.raises(
+        ValueError, match=r"config\.yml: agents\.residual\.ResidualActionWrapper takes no argument.*scael"
+    ):
+        find_agent(run)
+    # without PyYAML a residual zoo run is refused, not loaded without its base
+    run = _fake_zoo_run(tmp_path / "d", _zoo_config_text("    - agents.residual.ResidualActionWrapper\n"))
+    monkeypatch.setitem(sys.modules, "yaml", None)
+    with pytest.raises(ValueError, match=r"config\.yml names an agents\.residual wrapper: reading it needs PyYAML"):
+        find_agent(run)
+
+
+@pytest.mark.slow
+def test_rl_zoo3_residual_run_loads_with_its_base(tmp_path):
+    """A zoo run of agents/rl_zoo3_ppo_residual.yml is scored as base + scale * policy, not as the bare policy."""
+    pytest.importorskip("rl_zoo3")
+    from agents.residual import ResidualController
+    from report import load_controller
+
+    logs = tmp_path / "logs"
+    train = _zoo(
+        "rl_zoo3.train", "--algo", "ppo", "--env", "HydroSpeed-v0", "--gym-packages", "hydro_gym",
+        "--conf-file", str(RESIDUAL_CONF), "-n", "2048", "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
+        "--log-interval", "-1",
+        cwd=ROOT,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
+    (run,) = (logs / "ppo").glob("HydroSpeed-v0_*")
+    assert "agents.residual.ResidualActionWrapper" in (run / "HydroSpeed-v0" / "config.yml").read_text()
+    kwargs = _residual_wrapper_kwargs()
+    ctrl = load_controller(str(run))
+    assert isinstance(ctrl, ResidualController), type(ctrl)
+    assert ctrl.name == "ppo_residual" and ctrl.scale == kwargs["scale"]
+    assert ctrl.files.residual["gains"] == kwargs["gains"] and ctrl.files.residual["base"] == kwargs["base"]
+    expected, a_pol = _expected_residual_action(
+        run / "HydroSpeed-v0.zip", run / "HydroSpeed-v0" / "vecnormalize.pkl", kwargs
+    )
+    assert np.abs(a_pol).max() > 1e-4  # the policy's part is not zero, so the test tells base+policy from base
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.predict(OBS)[0], expected)
