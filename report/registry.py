@@ -205,7 +205,10 @@ def agent_entry(paths: list[str], name: str | None = None, algo: str | None = No
         if algo is not None and f.algo != algo:
             raise ReportError(f"{f.model} is a {f.algo.upper()} model, given as {algo}")
         if name is not None and f.label != name:
-            raise ReportError(f"{f.model} is a {f.label} agent (from the model file and its run.json), given as {name}")
+            raise ReportError(
+                f"{f.model} is a {f.label} agent (from the model file and its run.json or rl-zoo3 config.yml), "
+                f"given as {name}"
+            )
         files.append(f)
     if not files:
         raise ReportError(f"no agent files given for {name or algo}")
