@@ -45,10 +45,10 @@ from stable_baselines3.common.logger import (
 from stable_baselines3.common.utils import set_random_seed
 
 import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
-from hydro_gym.envs.config import VERSIONS
 from agents import checkpoint as ckpt_lib
 from agents.config import ALGOS, as_dict, config_for
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
+from hydro_gym.envs.config import VERSIONS
 
 ROOT = Path(__file__).resolve().parent
 

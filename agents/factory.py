@@ -130,7 +130,7 @@ def make_vec_env(
         from hydro_gym.sb3 import HydroSpeedVecEnv
 
         if env_id.split(":")[-1] not in VERSIONS:
-            raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use vec 'dummy'")
+            raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use 'dummy'")
         # the ITAE-like shaping reads reference, speed and time from each env's info
         native = HydroSpeedVecEnv(
             n_envs, seed=seed, full_info=itae_weight > 0.0, env_id=env_id.split(":")[-1], **dict(env_kwargs or {})
@@ -156,7 +156,9 @@ def make_vec_env(
         # SB3's make_vec_env seeds env i with seed + i, wraps each in Monitor, then in StateSnapshot (the
         # outermost wrapper, so a checkpoint can pickle the whole stack out of any worker process).
         venv = sb3_make_vec_env(
-            make_env_fn(env_id, env_kwargs, monitor=False, residual=residual, itae_weight=itae_weight, features=features),
+            make_env_fn(
+                env_id, env_kwargs, monitor=False, residual=residual, itae_weight=itae_weight, features=features
+            ),
             n_envs=n_envs,
             seed=seed,
             vec_env_cls=SubprocVecEnv if kind == "subproc" and n_envs > 1 else DummyVecEnv,

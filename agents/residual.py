@@ -93,7 +93,7 @@ def base_gains(name: str) -> dict[str, float]:
 
 
 def make_base(name: str, gains: dict[str, float] | None = None, friction_compensation: float | None = None) -> Any:
-    """A fresh ``CascadePID`` base: the recorded ``gains`` and friction compensation, or base ``name``'s current ones."""
+    """A fresh ``CascadePID`` base: the recorded gains and friction compensation, or base ``name``'s current ones."""
     from baselines import pid
 
     fc = base_friction_compensation(name) if friction_compensation is None else float(friction_compensation)

@@ -74,11 +74,11 @@ CASCADE_SPEED_GAINS = (0.1, 1.0, 0.0)
 CASCADE_INNER_GAINS = INNER_GAIN_SETS["fig13"]
 
 
-
 def _env_period_and_limit(dt: float | None, max_voltage: float | None) -> tuple[float, float]:
     """The control period and voltage scale, defaulting to the env's (``TaskConfig()``)."""
     cfg = TaskConfig()
     return (cfg.dt if dt is None else float(dt)), (cfg.max_voltage if max_voltage is None else float(max_voltage))
+
 
 class OpenLoop(PhysicalController):
     """A constant voltage, ignoring every measurement (Figs 7-8).

@@ -321,9 +321,7 @@ class CascadePID(PhysicalController):
         if not (math.isfinite(friction_band) and friction_band > 0.0):
             raise ValueError(f"friction_band must be positive, got {friction_band!r}")
         p = self.params
-        self.friction_voltage = (
-            friction_compensation * p.resistance_ohm * p.shaft_coulomb / p.torque_constant_nm_per_a
-        )
+        self.friction_voltage = friction_compensation * p.resistance_ohm * p.shaft_coulomb / p.torque_constant_nm_per_a
         self.friction_band = float(friction_band)
         self.dt = _ENV.dt if dt is None else float(dt)
         self.max_voltage = _ENV.max_voltage if max_voltage is None else float(max_voltage)

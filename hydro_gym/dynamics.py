@@ -162,7 +162,6 @@ def coefficient_rows(
     return rows
 
 
-
 class State:
     """Indices of the state vector (paper's x1..x5)."""
 
@@ -199,6 +198,7 @@ def substeps_for(dt: float, substep: float = DEFAULT_SUBSTEP) -> int:
     if not (math.isfinite(substep) and substep > 0.0):
         raise ValueError(f"substep must be positive and finite, got {substep!r}")
     return max(1, math.ceil(dt / substep - 1e-9))
+
 
 _jit = numba.njit(cache=True, nogil=True)
 

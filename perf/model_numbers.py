@@ -71,8 +71,10 @@ def main() -> None:
     e_odd = p.resistance_ohm * p.swash_coulomb_friction_nm / p.torque_constant_nm_per_a
     print(f"swashplate breakaway voltage      = +-{e_odd:.4f} V (R Tswc/Kt; default odd extension, no S1 at 0)")
     print(f"  with eqs (9)-(10) as printed    = +{e_pos:.4f} V / {e_neg:.4f} V (R (Tswc +- S1)/Kt; S1 biases it)")
-    print(f"  printed form at 0 V: |-S1| = {p.barrel_torque_s1_nm} N m < Tswc = {p.swash_coulomb_friction_nm} N m"
-          " -> held by friction")
+    print(
+        f"  printed form at 0 V: |-S1| = {p.barrel_torque_s1_nm} N m < Tswc = {p.swash_coulomb_friction_nm} N m"
+        " -> held by friction"
+    )
 
     print("\n## Time constants")
     print(

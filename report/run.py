@@ -291,7 +291,8 @@ def learning_curves(entries: list[Entry]) -> dict[str, Any]:
                     if "itae" in d.files:
                         c["itae"] = d["itae"].tolist()
                         c["last_fifth_improvement"] = last_fifth_improvement(d["timesteps"], d["itae"])
-                        c["flat"] = c["last_fifth_improvement"] is not None and c["last_fifth_improvement"] < FLAT_FRACTION
+                        gain = c["last_fifth_improvement"]
+                        c["flat"] = gain is not None and gain < FLAT_FRACTION
                     curves.append(c)
         if curves:
             out[e.name] = curves

@@ -403,8 +403,11 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
             if r.get("last_fifth_improvement") is not None
         ]
         if conv:
-            L += ["| agent | run | steps | ITAE gain over the last fifth | flattened (< 5 %) |", "|---|---|---|---|---|"]
-            L += [f"| {n} | {run} | {t:,} | {100 * g:+.1f} % | {'yes' if g < 0.05 else 'no'} |" for n, run, g, t in conv]
+            L += ["| agent | run | steps | ITAE gain over the last fifth | flattened (< 5 %) |"]
+            L += ["|---|---|---|---|---|"]
+            L += [
+                f"| {n} | {run} | {t:,} | {100 * g:+.1f} % | {'yes' if g < 0.05 else 'no'} |" for n, run, g, t in conv
+            ]
             L += [""]
     rob = report["robustness"]
     L += ["Robustness summary, ITAE [rad s] inside / outside the training box (mean over grid points):", ""]

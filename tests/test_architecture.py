@@ -92,12 +92,7 @@ def _layer(module: str) -> int:
 
 
 def test_imports_only_go_downward():
-    bad = [
-        f"{m} imports {d}"
-        for m, deps in _graph().items()
-        for d in deps
-        if _layer(d) > _layer(m)
-    ]
+    bad = [f"{m} imports {d}" for m, deps in _graph().items() for d in deps if _layer(d) > _layer(m)]
     assert not bad, "upward imports:\n" + "\n".join(sorted(bad))
 
 

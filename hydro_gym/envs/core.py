@@ -75,7 +75,6 @@ _NEVER = 2**62  # a step index no episode reaches (exact in float64)
 _INTEGRAL_BOUND = OBS_BOUND * INTEGRAL_SCALE  # rad; the integral saturates where its observation clips
 
 
-
 class TaskBatch:
     """State of ``n`` episodes of HydroSpeed-v0, stepped together by one kernel call.
 

@@ -41,6 +41,7 @@ _LOAD_START_FRACTION = (0.2, 0.6)
 _LOAD_WIDTH_FRACTION = (0.1, 0.3)
 _CHANGE_TIME_FRACTION = (0.3, 0.7)
 
+
 @dataclass
 class Episodes:
     """Per-episode draws for a batch of ``n`` episodes (SI units)."""

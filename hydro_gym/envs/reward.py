@@ -48,8 +48,10 @@ NUMPY_OPS: Any = np
 
 
 def reward(error: Any, direction: Any, action: Any, prev_action: Any, cfg: TaskConfig, ops: Any = NUMPY_OPS) -> Any:
-    """Reward r = -(w_err min(|e|/S, 2) + w_over min(max(0, -d e)/S, 2) + w_u a^2 + w_du (a - a_prev)^2
-    + w_prec |e| / (|e| + e_p) + w_rate |a - a_prev|).
+    """The reward of one step (arrays or floats), v0's terms and v1's.
+
+    ``r = -(w_err min(|e|/S, 2) + w_over min(max(0, -d e)/S, 2) + w_u a^2 + w_du (a - a_prev)^2
+    + w_prec |e| / (|e| + e_p) + w_rate |a - a_prev|)``.
 
     ``e`` is the speed error [rad/s] against the reference held over the step, ``d`` in
     {-1, 0, 1} the direction of travel (sign of the last reference change, or of reference minus
