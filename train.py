@@ -47,14 +47,21 @@ from stable_baselines3.common.utils import set_random_seed
 import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
 from agents import checkpoint as ckpt_lib
 from agents.config import ALGOS, as_dict, config_for
+from agents.config import from_dict as config_from_dict
+from agents.schedules import StdSchedule
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
 from hydro_gym.envs.config import VERSIONS
 
 ROOT = Path(__file__).resolve().parent
 
-#: Default budgets. Plain ``python train.py`` (PPO, 400k steps, then its report) took 1 min 58 s on the
-#: 2-core machine (109 s of training); SAC runs about 8x fewer steps per second than PPO on CPU.
-DEFAULT_TIMESTEPS = {"ppo": 400_000, "sac": 50_000}
+#: Default budgets: each trains in about 6-7 minutes on one core of the 2-core machine (PPO on 256 native
+#: envs at 25-30 k steps/s, SAC on 32 at about 4 k; agents/README.md), so ``python train.py`` with its
+#: report stays within 10 minutes.
+DEFAULT_TIMESTEPS = {"ppo": 10_000_000, "sac": 1_500_000}
+#: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
+#: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).
+DEFAULT_EVAL_FREQ = {"ppo": 500_000, "sac": 75_000}
+DEFAULT_CHECKPOINT_FREQ = {"ppo": 1_000_000, "sac": 150_000}
 
 
 @dataclass
@@ -64,11 +71,11 @@ class Args:
     algo: Literal["ppo", "sac"] | None = None
     """algorithm (default ppo; on --resume the run's, and another one is refused)"""
     timesteps: int | None = None
-    """total env steps to reach, >= 1 (default 400000 for PPO, 50000 for SAC; on --resume the run's total)"""
+    """total env steps to reach, >= 1 (default 10000000 for PPO, 1500000 for SAC; on --resume the run's total)"""
     seed: int | None = None
     """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000); default 0"""
     n_envs: int | None = None
-    """parallel training envs, >= 1 (default: the algorithm config's n_envs, PPO 4, SAC 1)"""
+    """parallel training envs, >= 1 (default: the algorithm config's n_envs, PPO 256, SAC 32)"""
     vec: Literal["native", "dummy", "subproc"] | None = None
     """VecEnv: native (hydro_gym.sb3, batched), dummy (one process) or subproc; default native if installed"""
     out: str | None = None
@@ -78,24 +85,23 @@ class Args:
     force: bool = False
     """move a non-empty --out aside to <out>.old-<time> and start a new run there (nothing is deleted)"""
     eval_freq: int | None = None
-    """evaluate the deterministic policy every this many env steps (summed over envs); 0: off; default 10000"""
+    """evaluate the deterministic policy every this many env steps (summed over envs); 0: off;
+    default 500000 (PPO), 75000 (SAC)"""
     n_eval_episodes: int | None = None
-    """episodes per evaluation, >= 1 (each on its own randomised plant); default 5"""
+    """episodes per evaluation, >= 1 (each on its own randomised plant); default 10"""
     checkpoint_freq: int | None = None
-    """env steps between checkpoints, >= 1 (PPO: rounded up to a rollout boundary); default 20000"""
+    """env steps between checkpoints, >= 1 (PPO: rounded up to a rollout boundary);
+    default 1000000 (PPO), 150000 (SAC)"""
     keep_checkpoints: int = 2
     """complete checkpoints kept, by step count (the newest is never removed)"""
     env_id: str | None = None
-    """Gymnasium id (default HydroSpeed-v0; any Box-action env works, e.g. Pendulum-v1 for debugging)"""
+    """Gymnasium id (default HydroSpeed-v1, the current task; HydroSpeed-v0 for the old reward; any Box-action env works, e.g. Pendulum-v1)"""
     env_kwargs: str | None = None
     """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
     residual: str | None = None
     """residual RL: the PID base the agent corrects (tuned_pid | tuned_pid_robust | default_pid); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
-    features: bool = False
-    """append the precision features (agents/features.py: zoomed error, leaky error integral) to the policy's
-    observation; recorded in run.json, applied again when the agent is loaded; default off"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
@@ -117,7 +123,7 @@ class Args:
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (
     "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
-    "residual", "residual_scale", "features", "hp",
+    "residual", "residual_scale", "hp",
 )  # fmt: skip
 
 
@@ -215,7 +221,6 @@ def _run_json(out: Path) -> dict[str, Any]:
 def plan(args: Args) -> Plan:
     """Resolve the settings, check them and the output folder; raises :class:`UsageError`, writes nothing."""
     given = {k: getattr(args, k) for k in RUN_SETTINGS}
-    given["features"] = given["features"] or None  # a flag: absent means "the run's own" on --resume
     out = Path(args.out).expanduser().resolve() if args.out else None
     notes: list[str] = []
     occupied = out is not None and out.exists() and (not out.is_dir() or any(out.iterdir()))
@@ -264,12 +269,12 @@ def plan(args: Args) -> Plan:
             )
         for key in RUN_SETTINGS:
             mine = list(given[key]) if key == "hp" else given[key]
-            theirs = recorded.get(key, False if key == "features" else None)  # runs before --features had none
+            theirs = recorded[key]
             if mine not in (None, []) and mine != theirs:
                 flag = "--" + key.replace("_", "-")
                 raise UsageError(f"{flag} {mine!r} differs from the run's {theirs!r} ({out / 'run.json'}); "
                                  "a resumed run keeps its settings")  # fmt: skip
-        s = {"features": False, **recorded}
+        s = dict(recorded)
         s["timesteps"] = args.timesteps if args.timesteps is not None else recorded["timesteps"]
     else:
         algo = given["algo"] or "ppo"
@@ -279,14 +284,15 @@ def plan(args: Args) -> Plan:
             "seed": 0 if given["seed"] is None else given["seed"],
             "n_envs": cfg.n_envs if given["n_envs"] is None else given["n_envs"],
             "vec": given["vec"] or default_vec(),
-            "eval_freq": 10_000 if given["eval_freq"] is None else given["eval_freq"],
-            "n_eval_episodes": 5 if given["n_eval_episodes"] is None else given["n_eval_episodes"],
-            "checkpoint_freq": 20_000 if given["checkpoint_freq"] is None else given["checkpoint_freq"],
-            "env_id": given["env_id"] or "HydroSpeed-v0",
+            "eval_freq": DEFAULT_EVAL_FREQ[algo] if given["eval_freq"] is None else given["eval_freq"],
+            "n_eval_episodes": 10 if given["n_eval_episodes"] is None else given["n_eval_episodes"],
+            "checkpoint_freq": (
+                DEFAULT_CHECKPOINT_FREQ[algo] if given["checkpoint_freq"] is None else given["checkpoint_freq"]
+            ),
+            "env_id": given["env_id"] or "HydroSpeed-v1",
             "env_kwargs": given["env_kwargs"] or "{}",
             "residual": given["residual"] or "",
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
-            "features": bool(given["features"]),
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
@@ -423,32 +429,6 @@ class AfterEval(BaseCallback):
         return True
 
 
-class StdSchedule(BaseCallback):
-    """PPO's exploration std annealed log-linearly from ``std0`` to ``std1`` over ``total`` steps (not learned).
-
-    Set at every rollout start from ``num_timesteps`` alone, so a resumed run sets the same values.
-    """
-
-    def __init__(self, std0: float, std1: float, total: int) -> None:
-        super().__init__()
-        self.log0, self.log1, self.total = math.log(std0), math.log(std1), max(int(total), 1)
-
-    def _on_training_start(self) -> None:
-        self.model.policy.log_std.requires_grad_(False)  # type: ignore[union-attr,operator]
-        self._set()
-
-    def _on_rollout_start(self) -> None:
-        self._set()
-
-    def _set(self) -> None:
-        frac = min(self.num_timesteps / self.total, 1.0)
-        with torch.no_grad():
-            self.model.policy.log_std.fill_(self.log0 + frac * (self.log1 - self.log0))  # type: ignore[union-attr,operator]
-
-    def _on_step(self) -> bool:
-        return True
-
-
 class SaveBest(BaseCallback):
     """``best_model.zip`` and its own ``best_model.vecnormalize.pkl`` (atomic), on each new best evaluation."""
 
@@ -479,10 +459,13 @@ class Heartbeat(BaseCallback):
 def train(p: Plan, args: Args) -> Path:
     """Train (or resume) one agent; returns the path of the saved final model."""
     s = p.settings
-    cfg = config_for(s["algo"], **_parse_hp(s["algo"], s["hp"]))
-    env_kwargs = {**dict(cfg.env_kwargs), **_parse_env_kwargs(s["env_kwargs"])}
     out = p.out
     previous = _run_json(out) if p.resume_from is not None else None
+    if previous is not None and isinstance(previous.get("config"), dict):
+        cfg = config_from_dict(s["algo"], previous["config"])  # the run's own, whatever today's defaults are
+    else:
+        cfg = config_for(s["algo"], **_parse_hp(s["algo"], s["hp"]))
+    env_kwargs = {**dict(cfg.env_kwargs), **_parse_env_kwargs(s["env_kwargs"])}
 
     # ---- seeding: torch, numpy, python (SB3 seeds the envs and the action space from the same seed) ----
     torch.set_num_threads(args.torch_threads)
@@ -501,11 +484,14 @@ def train(p: Plan, args: Args) -> Path:
             "friction_compensation": base_friction_compensation(s["residual"]),
         }
     features = None
-    if s["features"]:
+    if getattr(cfg, "features", False) and s["env_id"].split(":")[-1] in VERSIONS:
         from agents.features import FeatureSpec
 
-        # the features' dt is the env's control period
-        features = (previous or {}).get("features") or FeatureSpec(dt=_env_dt(s["env_id"], env_kwargs)).to_dict()
+        # the precision features (config.features); their dt is the env's control period. A resumed run
+        # keeps the spec it started with.
+        features = FeatureSpec(dt=_env_dt(s["env_id"], env_kwargs)).to_dict()
+    if previous is not None:
+        features = previous.get("features")  # a resumed run keeps what it trained with (none before features)
     env_args = dict(
         env_kwargs=env_kwargs, residual=residual, itae_weight=cfg.itae_weight, vec=s["vec"], features=features
     )

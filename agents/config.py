@@ -15,7 +15,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PPOConfig", "SACConfig", "ALGOS", "config_for", "as_dict"]
+__all__ = ["PPOConfig", "SACConfig", "ALGOS", "config_for", "from_dict", "as_dict"]
 
 
 @dataclass(frozen=True)
@@ -27,12 +27,13 @@ class PPOConfig:
     anneal_lr: bool = True
     """Decay the step linearly to 0 over the run (CleanRL's default): without it the final policy kept
     jumping between a fast, overshooting law and a slow one from one update to the next (README)."""
-    n_steps: int = 1024
-    """Rollout length per env (5.1 s of plant time = 2.5 episodes), so every update sees whole transients."""
-    batch_size: int = 256
-    """Minibatch size; 4 envs x 1024 steps gives 16 minibatches per epoch."""
-    n_epochs: int = 10
-    """Passes over each rollout (SB3 default)."""
+    n_steps: int = 64
+    """Rollout length per env (0.32 s of plant time): with 256 envs a rollout is 16 384 steps, and the
+    envs' episodes are staggered, so each update sees every phase of the transient (v0's agents: 1024 x 4)."""
+    batch_size: int = 1024
+    """Minibatch size; 256 envs x 64 steps gives 16 minibatches per epoch (v0's agents: 256)."""
+    n_epochs: int = 5
+    """Passes over each rollout; 5 on 16 384-step rollouts learned faster per second than SB3's 10 (README)."""
     gamma: float = 0.99
     """Discount: ~100-step (0.5 s) horizon, the settling time of the speed loop."""
     gae_lambda: float = 0.95
@@ -47,8 +48,8 @@ class PPOConfig:
     """Gradient clipping (SB3 default)."""
     log_std_init: float = -0.5
     """Initial exploration std exp(-0.5) = 0.6 of full voltage: wide enough to find the stop, not bang-bang."""
-    final_std: float = 0.0
-    """0: the exploration std is learned (SB3). > 0: it is not learned but annealed log-linearly from
+    final_std: float = 0.01
+    """0: the exploration std is learned (SB3; v0's agents). > 0: it is not learned but annealed log-linearly from
     exp(log_std_init) to final_std over the run (``train.StdSchedule``). The learned std settled at 0.04-0.05
     (about 1 V, the width of the swashplate's stick band), so the stochastic training policy had the noise
     dither the plate loose and the deterministic policy, evaluated without it, stuck 0.1-0.2 rad/s off the
@@ -57,14 +58,17 @@ class PPOConfig:
     """Small MLP for both actor and critic; the observation is 9 numbers and the law is smooth."""
     normalize_obs: bool = True
     """VecNormalize the observation (stats saved beside the model as ``vecnormalize.pkl``)."""
+    features: bool = True
+    """Append the precision features of :mod:`agents.features` (the error zoomed to 0.5 rad/s, a leaky error
+    integral) to the policy's observation: in the env's scaling a 0.1 rad/s error is 8e-4 (README)."""
     normalize_reward: bool = True
     """VecNormalize the reward for training only; the evaluation reward stays raw."""
-    n_envs: int = 4
-    """Parallel training plants (each its own randomised draw)."""
-    env_kwargs: tuple[tuple[str, Any], ...] = (("w_overshoot", 3.0),)
-    """Env keywords of the training task (the reward weights); ``--env-kwargs`` overrides them. Overshoot
-    costs 4x the plain error (env default 2x): with 2x the agent overshot 8-67 % across the scenarios,
-    with 11x (w_overshoot=10) it stopped short of the reference (README, "Hyperparameters")."""
+    n_envs: int = 256
+    """Parallel training plants (each its own randomised draw), stepped in one batch by the native VecEnv
+    (``hydro_gym.sb3``): 15-25 k steps/s on one core, against about 3 k with v0's 4 DummyVecEnv envs."""
+    env_kwargs: tuple[tuple[str, Any], ...] = ()
+    """Env keywords on top of the task's own (``--env-kwargs`` overrides them). HydroSpeed-v1 carries the
+    reward it was designed with; v0's agents trained on v0 with ``w_overshoot=3`` (README)."""
     itae_weight: float = 10.0
     """Weight of the training-only ITAE-like reward term of :mod:`agents.shaping`: the late (settled) speed
     error costs up to 11x the early one. Without it the agents crept up to the set value from below through
@@ -99,10 +103,11 @@ class SACConfig:
 
     learning_rate: float = 3e-4
     """Adam step for actor, critics and temperature (SB3 default)."""
-    buffer_size: int = 100_000
-    """Replay capacity; larger than any budget we train for, so nothing is forgotten."""
-    learning_starts: int = 2_000
-    """Random-action warm-up: 5 episodes of uniform voltages show the critic the stop and the stall."""
+    buffer_size: int = 1_000_000
+    """Replay capacity; as large as the budget, so nothing is forgotten (v0's agents: 100 000)."""
+    learning_starts: int = 10_000
+    """Random-action warm-up: 25 episodes of uniform voltages over the 32 envs show the critic the stop and the
+    stall (v0's agents: 2 000 on one env)."""
     batch_size: int = 256
     """Replay minibatch (SB3 default)."""
     tau: float = 0.005
@@ -112,20 +117,23 @@ class SACConfig:
     train_freq: int = 1
     """Gradient steps after every env step (SB3 default)."""
     gradient_steps: int = 1
-    """One update per env step (SB3 default); 2 doubles the CPU cost for little gain at this budget."""
+    """One update per step of the 32 envs (32 transitions): the gradient step is SAC's cost on CPU, and the
+    native batch makes the transitions cheap (README)."""
     ent_coef: str = "auto"
     """Learned temperature, target entropy -1 (one action dimension)."""
     net_arch: tuple[int, ...] = (64, 64)
     """Small MLPs like PPO, so the two are compared at equal capacity and the zips stay small."""
+    features: bool = True
+    """The same precision features as PPO (:mod:`agents.features`)."""
     normalize_obs: bool = False
     """The observation is already scaled to O(1) by ``hydro_gym.envs.spec``; moving stats would make replayed
     transitions stale, so SAC reads the raw observation."""
     normalize_reward: bool = False
     """SAC's temperature is tuned against the raw reward scale."""
-    n_envs: int = 1
-    """One env: SAC's cost is the gradient step, not the simulation."""
-    env_kwargs: tuple[tuple[str, Any], ...] = (("w_overshoot", 3.0),)
-    """Env keywords of the training task: the same reward weights as PPO, so the two solve the same task."""
+    n_envs: int = 32
+    """32 plants in one native batch, one gradient step per batch step (v0's agents: 1 env)."""
+    env_kwargs: tuple[tuple[str, Any], ...] = ()
+    """The same task as PPO (HydroSpeed-v1's own reward weights)."""
     itae_weight: float = 10.0
     """The same training-only ITAE-like reward term as PPO. For SAC at 50 000 steps it lowered the pump_250
     overshoot (37-44 % against 50-52 % with the env defaults) but not the nominal ITAE (README)."""
@@ -161,6 +169,28 @@ def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:
     if bad:
         raise ValueError(f"{cls.__name__} has no field(s) {sorted(bad)}")
     return dataclasses.replace(cfg, **overrides)
+
+
+def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
+    """The config a run recorded (``run.json`` ``config``), on top of today's defaults for fields it predates.
+
+    A resumed run continues with the settings it started with, even after a default changed. A field the
+    record lacks takes the default that held when it was added, ``False`` for on/off switches added later
+    (``features``) and 0 for ``final_std``, so an old run resumes as it was trained.
+    """
+    cls = ALGOS[algo.lower()]
+    names = {f.name for f in dataclasses.fields(cls)}
+    kept = {k: v for k, v in recorded.items() if k in names}
+    kept.setdefault("features", False)
+    if cls is PPOConfig:
+        kept.setdefault("final_std", 0.0)
+    if "env_kwargs" in kept:
+        kept["env_kwargs"] = tuple(dict(kept["env_kwargs"]).items())
+    defaults = dataclasses.asdict(cls())
+    for k, v in list(kept.items()):
+        if isinstance(defaults.get(k), tuple) and isinstance(v, list):
+            kept[k] = tuple(v)
+    return dataclasses.replace(cls(), **kept)
 
 
 def as_dict(cfg: PPOConfig | SACConfig) -> dict[str, Any]:

@@ -231,7 +231,10 @@ def agent_entry(paths: list[str], name: str | None = None, algo: str | None = No
 
 
 def read_manifest(pretrained: Path = PRETRAINED) -> dict[str, Any]:
-    """The shipped agents' manifest, ``{name: {"seeds": [...], "folder": "..._seed{seed}"}}``.
+    """The shipped agents' manifest, ``{name: {"seeds": [...], "folder": "..._seed{seed}", "kind": ...}}``.
+
+    ``kind`` (optional, default the set's name) is what the agents are, as their model file and
+    ``run.json`` say (``ppo``, ``sac``, ``ppo_residual``); a set whose agents are of another kind is refused.
 
     Raises:
         ReportError: no manifest (``agents/pretrained`` missing) or an unreadable one.
@@ -292,7 +295,8 @@ def manifest_entries(
             )
         if not present:
             raise ReportError(f"agent set {name}: none of the seeds {listed} is present in {pretrained}")
-        entry = agent_entry([str(d) for _, d in present], name=name)
+        # "kind": what the agents are (ppo, sac, ppo_residual), when the set's name says more (ppo_v0)
+        entry = agent_entry([str(d) for _, d in present], name=str(manifest[name].get("kind", name)))
         # the manifest's seed numbers, whatever run.json says
         by_seed = dict(zip([s for s, _ in present], entry.paths, strict=True))
         entries.append(

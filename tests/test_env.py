@@ -60,8 +60,14 @@ def test_sb3_check_env_zero_warnings():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(gym.make("HydroSpeed-v0"), warn=True)
+        check_env(gym.make("HydroSpeed-v1"), warn=True)
         check_env(HydroSpeedEnv(domain_randomization=False), warn=True)
+    # v0 stays registered unchanged; Gymnasium's only remark is its standard one on an older version
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(gym.make("HydroSpeed-v0"), warn=True)
+    assert [str(w.message) for w in caught if "out of date" not in str(w.message)] == []
+    assert any("upgrading to version `v1`" in str(w.message) for w in caught)
 
 
 def test_registration_without_import():

@@ -77,7 +77,7 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
 
 @pytest.mark.parametrize("env_id", ["HydroSpeed-v0", "HydroSpeed-v1"])
 def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id):
-    """VecResidualAction over the native batch = ResidualActionWrapper over single envs: obs exact, rewards to float32."""
+    """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32."""
     from agents.factory import make_vec_env
     from agents.residual import VecResidualAction, base_friction_compensation, base_gains
 
@@ -160,3 +160,33 @@ def test_precision_features_native_equal_single_env_wrappers_and_the_controller(
     f.predict(o[None])
     e = float(o[0]) * SPEED_SCALE
     np.testing.assert_allclose(seen[-1][0, 9:], [np.tanh(e / 0.5), np.tanh(e * 0.005 / 0.02)], rtol=1e-6)
+
+
+def test_std_schedule_anneals_log_linearly_and_freezes_the_std():
+    import math
+
+    from stable_baselines3 import PPO
+
+    from agents.factory import make_vec_env
+    from agents.schedules import StdSchedule
+
+    sched = StdSchedule(0.5, 0.005, 1000)
+    assert sched.std_at(0) == pytest.approx(0.5) and sched.std_at(1000) == pytest.approx(0.005)
+    assert sched.std_at(500) == pytest.approx(0.05)  # the geometric mean half way
+    assert sched.std_at(5000) == pytest.approx(0.005)  # held after the budget
+    env = make_vec_env("HydroSpeed-v1", 2, 0, env_kwargs={"episode_seconds": 0.2}, vec="native")
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
+    seen = []
+
+    class Spy(StdSchedule):
+        def _on_rollout_start(self) -> None:
+            super()._on_rollout_start()
+            seen.append((self.num_timesteps, float(self.model.policy.log_std.exp())))
+
+    model.learn(512, callback=Spy(0.5, 0.005, 512))
+    assert [t for t, _ in seen] == [0, 128, 256, 384]
+    for t, std in seen:
+        assert std == pytest.approx(math.exp(math.log(0.5) + t / 512 * math.log(0.005 / 0.5)), rel=1e-6)
+    assert not model.policy.log_std.requires_grad  # the optimiser never moved it between rollouts
+    with pytest.raises(ValueError, match="StdSchedule"):
+        StdSchedule(0.5, 0.0, 10)

@@ -21,12 +21,12 @@ def test_v0_is_registered_exactly_as_before_and_v1_with_its_weights():
     assert gym.spec("HydroSpeed-v0").kwargs == {}
     assert gym.spec("HydroSpeed-v0").max_episode_steps is None
     assert gym.spec("HydroSpeed-v1").kwargs == V1
-    assert V1 == {"w_overshoot": 3.0, "w_precision": 0.5, "precision_scale": 1.0, "w_action_rate": 0.05}
+    assert V1 == {"w_overshoot": 10.0, "w_precision": 1.0, "precision_scale": 0.1, "w_action_rate": 0.05}
     v0 = TaskConfig()
     assert (v0.w_precision, v0.w_action_rate, v0.w_overshoot) == (0.0, 0.0, 1.0)
     env = gym.make("HydroSpeed-v1", w_precision=0.25)  # a caller's keyword overrides the id's default
     cfg = env.unwrapped.config
-    assert (cfg.w_precision, cfg.w_action_rate, cfg.w_overshoot) == (0.25, 0.05, 3.0)
+    assert (cfg.w_precision, cfg.w_action_rate, cfg.w_overshoot) == (0.25, 0.05, 10.0)
     assert version_kwargs("hydro_gym:HydroSpeed-v1") == V1
     with pytest.raises(ValueError, match="unknown HydroSpeed id"):
         version_kwargs("HydroSpeed-v9")
@@ -38,19 +38,19 @@ def test_v1_reward_is_v0_minus_precision_and_l1_rate_by_hand():
     d = np.ones(5)
     a = np.array([0.1, 0.3, -0.2, 1.0, -1.0])
     prev = np.array([0.1, 0.0, 0.2, -1.0, 1.0])
-    r0 = reward(e, d, a, prev, TaskConfig(w_overshoot=3.0))
+    r0 = reward(e, d, a, prev, TaskConfig(w_overshoot=10.0))
     r1 = reward(e, d, a, prev, v1)
-    hand = r0 - 0.5 * np.abs(e) / (np.abs(e) + 1.0) - 0.05 * np.abs(a - prev)
+    hand = r0 - 1.0 * np.abs(e) / (np.abs(e) + 0.1) - 0.05 * np.abs(a - prev)
     np.testing.assert_allclose(r1, hand, rtol=1e-13, atol=1e-15)
     # at zero error and no action change only the effort term is left
     assert r1[0] == pytest.approx(-0.01 * 0.01, rel=1e-12)
-    # slope at zero error: 0.5 / 1 rad/s of the precision term plus w_error / S of the plain term
+    # slope at zero error: 1 / 0.1 rad/s of the precision term plus w_error / S of the plain term
     eps = 1e-6
     slope = (reward(0.0, 1.0, 0.0, 0.0, v1, SCALAR_OPS) - reward(eps, 1.0, 0.0, 0.0, v1, SCALAR_OPS)) / eps
-    assert slope == pytest.approx(0.5 + 1.0 / SPEED_SCALE, rel=1e-4)
+    assert slope == pytest.approx(10.0 + 1.0 / SPEED_SCALE, rel=1e-4)
     # the bound: a huge overshoot with a full reversal of the action
-    assert r1[4] == pytest.approx(-v1.reward_bound, rel=1e-6)  # |e| / (|e| + 1) -> 1
-    assert v1.reward_bound == pytest.approx(v0.reward_bound + 2 * 2.0 + 0.5 + 2 * 0.05)
+    assert r1[4] == pytest.approx(-v1.reward_bound, rel=1e-6)  # |e| / (|e| + 0.1) -> 1
+    assert v1.reward_bound == pytest.approx(v0.reward_bound + 2 * 9.0 + 1.0 + 2 * 0.05)
     # floats and arrays agree exactly
     for k in range(5):
         assert reward(float(e[k]), 1.0, float(a[k]), float(prev[k]), v1, SCALAR_OPS) == r1[k]

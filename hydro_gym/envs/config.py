@@ -78,8 +78,8 @@ class TaskConfig:
     w_overshoot: float = 1.0  # extra weight of the overshoot / SPEED_SCALE
     w_action: float = 0.01  # weight of a^2
     w_action_change: float = 0.01  # weight of (a - a_prev)^2
-    w_precision: float = 0.0  # weight of |e| / (|e| + precision_scale) (v1: 0.5)
-    precision_scale: float = 1.0  # rad/s, width of the precision term
+    w_precision: float = 0.0  # weight of |e| / (|e| + precision_scale) (v1: 1.0)
+    precision_scale: float = 1.0  # rad/s, width of the precision term (v1: 0.1)
     w_action_rate: float = 0.0  # weight of |a - a_prev| (v1: 0.05)
 
     def __post_init__(self) -> None:
@@ -158,12 +158,12 @@ class TaskConfig:
 #: the default reward, observation or dynamics gets a new id here.
 #:
 #: * ``HydroSpeed-v1``: the reward pays precision and costs chatter (the observation and dynamics are
-#:   v0's). Overshoot costs 4x the plain error (``w_overshoot=3``: the weight every v0 agent trained
-#:   on), a precision term ``0.5 |e| / (|e| + 1 rad/s)`` is steep near zero error, and an L1
-#:   action-rate term ``0.05 |a - a'|`` makes dither cost (``agents/README.md``, "The task").
+#:   v0's). A precision term ``|e| / (|e| + 0.1 rad/s)`` is steep near zero error (slope 10 per rad/s
+#:   against v0's 1/120), overshoot costs 11x the plain error (``w_overshoot=10``), and an L1
+#:   action-rate term ``0.05 |a - a'|`` makes dither cost (``agents/README.md``, "HydroSpeed-v1").
 VERSIONS: dict[str, dict[str, Any]] = {
     "HydroSpeed-v0": {},
-    "HydroSpeed-v1": {"w_overshoot": 3.0, "w_precision": 0.5, "precision_scale": 1.0, "w_action_rate": 0.05},
+    "HydroSpeed-v1": {"w_overshoot": 10.0, "w_precision": 1.0, "precision_scale": 0.1, "w_action_rate": 0.05},
 }
 
 

@@ -84,7 +84,7 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     ``w_precision / precision_scale`` against ``w_error / 120``), and ``w_action_rate |a - a'|``, an
     L1 action-rate cost (a dither costs every step, a single pulse once); the bound grows by
     ``w_precision + 2 w_action_rate``. v1's weights are in
-    :data:`hydro_gym.envs.config.VERSIONS` (``[-8.65, 0]``).
+    :data:`hydro_gym.envs.config.VERSIONS` (``[-23.15, 0]``).
 
     ## Starting State
 
@@ -194,8 +194,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       The keyword ``plant_model`` (issue 13) selects the paper's Appendix II model; the default
       plant, and so every default episode, is unchanged.
     * v1 (hydro_gym 0.3.0): the same plant, episodes and observation as v0; the reward adds the
-      precision term (``w_precision=0.5``, ``precision_scale=1`` rad/s) and the L1 action-rate term
-      (``w_action_rate=0.05``), and overshoot costs 4x the plain error (``w_overshoot=3``). v0 is
+      precision term (``w_precision=1``, ``precision_scale=0.1`` rad/s) and the L1 action-rate term
+      (``w_action_rate=0.05``), and overshoot costs 11x the plain error (``w_overshoot=10``). v0 is
       registered unchanged: its keywords default to zero for the new terms, which it never evaluates.
     """
 
