@@ -57,7 +57,7 @@ ROOT = Path(__file__).resolve().parent
 #: Default budgets: each trains in about 6-7 minutes on one core of the 2-core machine (PPO on 256 native
 #: envs at 25-30 k steps/s, SAC on 32 at about 4 k; agents/README.md), so ``python train.py`` with its
 #: report stays within 10 minutes.
-DEFAULT_TIMESTEPS = {"ppo": 10_000_000, "sac": 1_500_000}
+DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "sac": 1_500_000}
 #: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
 #: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).
 DEFAULT_EVAL_FREQ = {"ppo": 500_000, "sac": 75_000}
@@ -71,7 +71,7 @@ class Args:
     algo: Literal["ppo", "sac"] | None = None
     """algorithm (default ppo; on --resume the run's, and another one is refused)"""
     timesteps: int | None = None
-    """total env steps to reach, >= 1 (default 10000000 for PPO, 1500000 for SAC; on --resume the run's total)"""
+    """total env steps to reach, >= 1 (default 6000000 for PPO, 1500000 for SAC; on --resume the run's total)"""
     seed: int | None = None
     """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000); default 0"""
     n_envs: int | None = None

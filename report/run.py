@@ -184,12 +184,34 @@ def _scenario_definition(scenario: Scenario, reference_override: Any) -> dict[st
     }
 
 
+def _scoring_source() -> str:
+    return inspect.getsource(run_scenario) + inspect.getsource(score)
+
+
+#: The source of the scoring functions as this file defines them (read once, so a test that replaces
+#: ``run_scenario`` to count rollouts does not change the key).
+_SCORING_SOURCE = _scoring_source()
+
+
+def _scoring_digest() -> str:
+    """The scoring: the source of :func:`run_scenario` and :func:`score`, what they read, and ``hydro_gym.metrics``.
+
+    Only the code a cached row depends on (not, say, the learning-curve code of this module), so a change
+    of the report's figures or text does not throw away the MPC rows, while a change of a metric does.
+    """
+    h = hashlib.sha256()
+    h.update(_SCORING_SOURCE.encode())
+    h.update(repr((sorted(RENAME.items()), LIMIT_CYCLE_WINDOW_S, LIMIT_CYCLE_FRACTION)).encode())
+    h.update(Path(metrics.__file__).read_bytes())
+    return h.hexdigest()
+
+
 def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: Any = None) -> str:
     """Content hash of a row: plant code, controller source and seed, the scenario definition, the scoring.
 
     The controller's source is every module of the package its factory lives in; the plant code
     is every module of ``hydro_gym``; the scenario is what the env will see
-    (:func:`_scenario_definition`); the scoring is this module and ``hydro_gym.metrics``.
+    (:func:`_scenario_definition`); the scoring is :func:`_scoring_digest`.
     """
     src = inspect.getsourcefile(entry.make)
     definition = {
@@ -201,7 +223,7 @@ def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: A
             # the factory's module and its package (baselines/ for the MPC: helpers it imports)
             "source": _file_digest(sorted(Path(src).parent.glob("*.py"))) if src else entry.make.__qualname__,
         },
-        "scoring": _file_digest([Path(__file__), Path(metrics.__file__)]),
+        "scoring": _scoring_digest(),
         "scenario": _scenario_definition(scenario, reference_override),
     }
     blob = json.dumps(definition, sort_keys=True, default=repr).encode()
@@ -534,7 +556,7 @@ def report_for_agent(run_dir: str | Path, out_dir: str | Path, n_plants: int = 1
         [*baseline_entries(baselines), agent],
         Path(out_dir),
         n_plants=n_plants,
-        title=f"HydroSpeed-v0: the trained {agent.name} agent ({_rel(run_dir)}) against the baselines",
+        title=f"HydroSpeed: the trained {agent.name} agent ({_rel(run_dir)}) against the baselines",
         scope=f"This report shows one trained agent, `{agent.name}` from `{_rel(agent.paths[0])}`, against the "
         "registered baselines; no shipped agent is included.",
         **kwargs,

@@ -131,6 +131,18 @@ def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     ):
         assert k != key
     assert R.cache_key(slow, 0, sc) == key  # and stable
+    # the scoring is part of the key: a metric threshold, or the scoring functions' source
+    with monkeypatch.context() as m:
+        m.setattr(R, "LIMIT_CYCLE_FRACTION", 0.06)
+        assert R.cache_key(slow, 0, sc) != key
+    with monkeypatch.context() as m:
+        m.setattr(R, "_SCORING_SOURCE", R._SCORING_SOURCE.replace("recovered", "recovered!"))
+        assert R.cache_key(slow, 0, sc) != key
+    assert "def score(" in R._SCORING_SOURCE and "def run_scenario(" in R._SCORING_SOURCE
+    # code of the module that scores nothing (figures, learning curves) is not
+    with monkeypatch.context() as m:
+        m.setattr(R, "learning_curves", lambda entries: {})
+        assert R.cache_key(slow, 0, sc) == key
     # a callable profile is hashed by its values at the control instants
     lp = build_scenarios(1, 0)["load_pulses"]
     lp2 = dataclasses.replace(
