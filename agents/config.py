@@ -15,7 +15,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PPOConfig", "SACConfig", "ALGOS", "config_for", "from_dict", "as_dict"]
+__all__ = ["PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "config_for", "from_dict", "as_dict"]
 
 
 @dataclass(frozen=True)
@@ -155,6 +155,19 @@ class SACConfig:
 
 
 ALGOS: dict[str, type[PPOConfig] | type[SACConfig]] = {"ppo": PPOConfig, "sac": SACConfig}
+
+#: The configs of the HydroSpeed-v0 agents (``agents/pretrained/{ppo,sac,ppo_residual}_seed*``, the manifest's
+#: ``ppo_v0``, ``sac_v0`` and ``ppo_residual`` sets), which ``agents/rl_zoo3*.yml`` reproduce: 4 (SAC: 1)
+#: DummyVecEnv envs of HydroSpeed-v0 with ``w_overshoot=3``, no precision features, a learned std.
+V0_CONFIGS: dict[str, PPOConfig | SACConfig] = {
+    "ppo": PPOConfig(
+        n_steps=1024, batch_size=256, n_epochs=10, n_envs=4, final_std=0.0, features=False,
+        env_kwargs=(("w_overshoot", 3.0),),
+    ),
+    "sac": SACConfig(
+        buffer_size=100_000, learning_starts=2_000, n_envs=1, features=False, env_kwargs=(("w_overshoot", 3.0),)
+    ),
+}  # fmt: skip
 
 
 def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:

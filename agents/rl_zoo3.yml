@@ -9,9 +9,10 @@
 #   agents/rl_zoo3.yml              --algo ppo   (this file)
 #   agents/rl_zoo3_sac.yml          --algo sac   (agents/pretrained/sac_seed*)
 #   agents/rl_zoo3_ppo_residual.yml --algo ppo   (agents/pretrained/ppo_residual_seed*)
-# Every value is agents/config.py's PPOConfig default; tests/test_zoo.py fails when the two drift apart.
+# Every value is agents/config.py's V0_CONFIGS["ppo"] (the HydroSpeed-v0 agents, the manifest's ppo_v0 set; the v1
+# agents' recipe needs train.py: see agents/README.md); tests/test_zoo.py fails when the two drift apart.
 HydroSpeed-v0:
-  n_timesteps: !!float 4e5         # train.py DEFAULT_TIMESTEPS["ppo"]
+  n_timesteps: !!float 4e5         # the v0 agents' budget (train.py --timesteps 400000)
   policy: 'MlpPolicy'
   n_envs: 4                        # DummyVecEnv of 4 randomised plants (rl-zoo3 seeds env i with seed + i)
   normalize: true                  # VecNormalize obs and reward, gamma taken from below; stats saved as

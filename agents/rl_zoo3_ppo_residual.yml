@@ -12,7 +12,7 @@
 # HydroSpeed-v0/config.yml and returns agents.residual.ResidualController(base, policy, 0.3)
 # (agents.policy.find_agent); rl_zoo3.enjoy plays it correctly, the wrapper is applied there too.
 HydroSpeed-v0:
-  n_timesteps: !!float 4e5         # train.py DEFAULT_TIMESTEPS["ppo"]
+  n_timesteps: !!float 4e5         # the v0 agents' budget (train.py --timesteps 400000)
   policy: 'MlpPolicy'
   n_envs: 4                        # DummyVecEnv of 4 randomised plants (rl-zoo3 seeds env i with seed + i)
   normalize: true                  # VecNormalize obs and reward, gamma taken from below; stats saved as

@@ -3,9 +3,9 @@
 #   python -m rl_zoo3.train --algo sac --env HydroSpeed-v0 --gym-packages hydro_gym \
 #       --conf-file agents/rl_zoo3_sac.yml -f logs --seed 0 --eval-freq 10000 --eval-episodes 5
 #
-# Every value is agents/config.py's SACConfig default (see agents/rl_zoo3.yml for the layout of these files).
+# Every value is agents/config.py's V0_CONFIGS["sac"] (see agents/rl_zoo3.yml for the layout of these files).
 HydroSpeed-v0:
-  n_timesteps: !!float 5e4         # train.py DEFAULT_TIMESTEPS["sac"]
+  n_timesteps: !!float 5e4         # the v0 agents' budget (train.py --timesteps 50000)
   policy: 'MlpPolicy'
   n_envs: 1
   # no normalize: SAC reads the raw observation (already O(1)) and the raw reward

@@ -452,6 +452,10 @@ def _run(
         lines += lines_r
         goal = {**goal, **{f"{k}_vs_tuned_pid_robust": v for k, v in goal_r.items()}}
     lines += V.effort_and_ceiling_lines(results)
+    rl_lines, rl_goal = V.rl_target_lines(results)
+    lines += rl_lines
+    if rl_goal:
+        goal = {**goal, "rl_targets": rl_goal}
     wall["total"] = round(time.time() - t_start, 1)
 
     task = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "params"}

@@ -178,3 +178,74 @@ def effort_and_ceiling_lines(results: list[dict[str, Any]]) -> list[str]:
             f"- **Best {fam}** (`{best['controller']}`, lowest ITAE on {HEADLINE_SCENARIO}): " + "; ".join(parts) + "."
         )
     return lines
+
+
+#: The RL targets (issue 11), checked on :data:`HEADLINE_SCENARIO` for the RL family's best by mean ITAE.
+RL_TARGETS = {"itae_vs_best_pid": 0.5, "overshoot_pct": 2.0, "rms_action_change": 0.05, "goal_vs_mpc_adaptive": 3.0}
+
+
+def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
+    """Whether the RL family's best meets the RL targets; every number from ``results``.
+
+    The best RL row on :data:`HEADLINE_SCENARIO` is the one of lowest mean ITAE (means over its seeds and
+    plants). Targets: ITAE at most ``RL_TARGETS["itae_vs_best_pid"]`` x the best PID's on the same
+    scenario, mean overshoot <= 2 %, ``rms_action_change`` <= 0.05; nominal ITAE no worse than
+    ``tuned_pid_robust``'s; every ``load_random`` episode recovered; the goal, within 3x of ``mpc_adaptive``.
+    """
+    by = {(r["controller"], r["scenario"]): r for r in results}
+    head = [
+        r for r in results if r["scenario"] == HEADLINE_SCENARIO and np.isfinite(r["metrics"].get("itae", math.nan))
+    ]
+    rl = [r for r in head if r.get("family") == "rl"]
+    pid = [r for r in head if r.get("family") == "pid"]
+    if not rl or not pid:
+        return [], {}
+    best = min(rl, key=lambda r: r["metrics"]["itae"])
+    best_pid = min(pid, key=lambda r: r["metrics"]["itae"])
+    name, m = best["controller"], best["metrics"]
+    checks: dict[str, Any] = {}
+    limit = RL_TARGETS["itae_vs_best_pid"] * best_pid["metrics"]["itae"]
+    checks["itae"] = (m["itae"], limit, m["itae"] <= limit)
+    checks["overshoot_pct"] = (m["overshoot_pct"], 2.0, m["overshoot_pct"] <= 2.0)
+    du = m.get("rms_action_change", math.nan)
+    checks["rms_action_change"] = (du, 0.05, du <= 0.05)
+    nom, nom_ref = by.get((name, "nominal")), by.get(("tuned_pid_robust", "nominal"))
+    if nom is not None and nom_ref is not None:
+        a, b = nom["metrics"]["itae"], nom_ref["metrics"]["itae"]
+        checks["nominal_itae"] = (a, b, a <= b)
+    load = by.get((name, "load_random"))
+    if load is not None and "recovered" in load["metrics"]:
+        rec = load["metrics"]["recovered"]
+        checks["load_recovered"] = (rec, 1.0, rec >= 1.0)
+    mpc = by.get(("mpc_adaptive", HEADLINE_SCENARIO))
+    goal = None
+    if mpc is not None:
+        ratio = m["itae"] / mpc["metrics"]["itae"]
+        goal = (ratio, RL_TARGETS["goal_vs_mpc_adaptive"], ratio <= RL_TARGETS["goal_vs_mpc_adaptive"])
+
+    def mark(ok: bool) -> str:
+        return "met" if ok else "NOT met"
+
+    parts = [
+        f"ITAE {fmt(checks['itae'][0])} against <= {fmt(limit)} (0.5 x `{best_pid['controller']}`'s "
+        f"{fmt(best_pid['metrics']['itae'])}): {mark(checks['itae'][2])}",
+        f"mean overshoot {fmt(checks['overshoot_pct'][0])} % against <= 2 %: {mark(checks['overshoot_pct'][2])}",
+        f"rms_action_change {fmt(du)} against <= 0.05: {mark(checks['rms_action_change'][2])}",
+    ]
+    if "nominal_itae" in checks:
+        a, b, ok = checks["nominal_itae"]
+        parts.append(f"nominal ITAE {fmt(a)} against `tuned_pid_robust`'s {fmt(b)}: {mark(ok)}")
+    if "load_recovered" in checks:
+        rec, _, ok = checks["load_recovered"]
+        parts.append(f"load_random recovered {100 * rec:.0f} % of episodes against 100 %: {mark(ok)}")
+    if goal is not None:
+        parts.append(f"goal, within 3x of `mpc_adaptive`: {fmt(goal[0])}x, {mark(goal[2])}")
+    lines = [
+        f"- **RL targets** (the RL family's best on {HEADLINE_SCENARIO} by mean ITAE over its seeds, `{name}`): "
+        + "; ".join(parts)
+        + "."
+    ]
+    out = {k: {"value": v[0], "target": v[1], "met": bool(v[2])} for k, v in checks.items()}
+    out["controller"] = name
+    out["all_met"] = all(v[2] for v in checks.values())
+    return lines, out

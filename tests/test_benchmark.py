@@ -273,3 +273,31 @@ def test_report_with_the_mpc_rows_and_the_ceiling(tmp_path: Path) -> None:
         pid["metrics"]["itae"] / rows[("mpc_oracle", "heldout_random")]["metrics"]["itae"], rel=1e-9
     )
     assert "mpc_adaptive" in rep["robustness"]["itae"] and "mpc_oracle" not in rep["robustness"]["itae"]
+
+
+def test_rl_target_lines_by_hand() -> None:
+    def row(c, fam, sc, **m):
+        return {"controller": c, "family": fam, "scenario": sc, "n": 10, "metrics": m}
+
+    rows = [
+        row("tuned_pid_fc", "pid", "heldout_random", itae=0.4, overshoot_pct=7.0, rms_action_change=0.01),
+        row("tuned_pid_robust", "pid", "heldout_random", itae=1.7, overshoot_pct=19.0, rms_action_change=0.002),
+        row("tuned_pid_robust", "pid", "nominal", itae=1.8),
+        row("mpc_adaptive", "mpc", "heldout_random", itae=0.05),
+        row("ppo", "rl", "heldout_random", itae=0.19, overshoot_pct=1.5, rms_action_change=0.02),
+        row("ppo", "rl", "nominal", itae=0.3),
+        row("ppo", "rl", "load_random", itae=1.0, recovered=1.0),
+        row("sac", "rl", "heldout_random", itae=0.9, overshoot_pct=0.5, rms_action_change=0.2),
+    ]
+    lines, goal = V.rl_target_lines(rows)
+    assert goal["controller"] == "ppo" and goal["all_met"] is True
+    assert goal["itae"] == {"value": 0.19, "target": pytest.approx(0.2), "met": True}
+    assert "3.8x, NOT met" in lines[0]  # the goal beyond the targets: 0.19 / 0.05
+    rows[4]["metrics"]["overshoot_pct"] = 2.5
+    rows[6]["metrics"]["recovered"] = 0.98
+    lines, goal = V.rl_target_lines(rows)
+    assert goal["all_met"] is False and not goal["overshoot_pct"]["met"] and not goal["load_recovered"]["met"]
+    assert "mean overshoot 2.5 % against <= 2 %: NOT met" in lines[0]
+    rows[4]["metrics"]["itae"] = 0.21  # above 0.5 x 0.4
+    assert V.rl_target_lines(rows)[1]["itae"]["met"] is False
+    assert V.rl_target_lines([r for r in rows if r["family"] != "rl"]) == ([], {})

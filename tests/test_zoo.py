@@ -92,13 +92,14 @@ def test_subproc_vec_env_in_process():
 
 # --------------------------------------------------------------------------- agents/rl_zoo3.yml (no rl-zoo3 needed)
 def test_zoo_file_matches_agents_config():
-    """Each entry reproduces agents/config.py: any change of a default there must be made in the yml too."""
+    """Each entry reproduces the v0 agents' config (agents/config.py V0_CONFIGS): a change there must be made here."""
     yaml = pytest.importorskip("yaml")  # PyYAML comes with the zoo (and sweep) extra, not with the base install
-    from agents.config import PPOConfig, SACConfig
+    from agents.config import V0_CONFIGS
 
     docs = {p.stem: yaml.safe_load(p.read_text()) for p in _conf_files()}
     ppo = docs["rl_zoo3"]["HydroSpeed-v0"]
-    cfg = PPOConfig()
+    cfg = V0_CONFIGS["ppo"]
+    assert not cfg.features and cfg.final_std == 0.0  # the zoo file has neither
     for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
         assert ppo[key] == getattr(cfg, key), key
     assert ppo["max_grad_norm"] == cfg.max_grad_norm and ppo["n_envs"] == cfg.n_envs
@@ -112,7 +113,7 @@ def test_zoo_file_matches_agents_config():
     assert ppo["env_wrapper"] == [
         {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}}
     ]
-    sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v0"], SACConfig()
+    sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v0"], V0_CONFIGS["sac"]
     for key in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
         assert sac[key] == getattr(scfg, key), key
     assert sac["gradient_steps"] == scfg.gradient_steps and sac["ent_coef"] == scfg.ent_coef
