@@ -1,31 +1,46 @@
 #!/usr/bin/env bash
 # Re-train the shipped agents in agents/pretrained/ exactly as they were produced, then regenerate the report.
-#   bash agents/reproduce.sh            # all nine (about 40 CPU-minutes on the 2-core machine)
-#   bash agents/reproduce.sh ppo_residual 0   # one residual agent
-#   bash agents/reproduce.sh ppo 0      # one agent
-# Each run writes agents/pretrained/<algo>_seed<seed>/{model.zip, model.vecnormalize.pkl (PPO), run.json,
-# evaluations.npz}; the checkpoints, best_model.* and tb/ are training by-products and are removed (not shipped).
-# --vec dummy: the shipped agents were trained on SB3 DummyVecEnvs of single envs, which train.py's default
-# (the native batched VecEnv, once hydro_gym.sb3 is installed) would not reproduce bit for bit.
+#   bash agents/reproduce.sh                 # the HydroSpeed-v1 agents: PPO and SAC, seeds 0 1 2 (~45 CPU-minutes)
+#   bash agents/reproduce.sh ppo 1           # one v1 agent (ppo | sac)
+#   bash agents/reproduce.sh ppo_v0 0        # one of the earlier HydroSpeed-v0 agents (ppo_v0 | sac_v0 | ppo_residual)
+#   bash agents/reproduce.sh v0              # all nine v0 agents (about 40 CPU-minutes)
+# Each run writes agents/pretrained/<folder>/{model.zip, model.vecnormalize.pkl (PPO), run.json, evaluations.npz};
+# the checkpoints, best_model.* and tb/ are training by-products and are removed (not shipped). run.json records
+# the budget (total_timesteps, num_timesteps) and the wall time of every session.
+#
+# v1 agents: train.py's defaults (HydroSpeed-v1, the native batched VecEnv, PPO 6 M steps on 256 envs, SAC 1.5 M
+# steps on 32 envs, precision features, PPO's annealed exploration std; agents/config.py).
+# v0 agents: HydroSpeed-v0 with their own settings (agents/config.py V0_CONFIGS), on SB3 DummyVecEnvs of single
+# envs, which is how they were trained (the native VecEnv would not reproduce them bit for bit).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+V0_PPO=(--env-id HydroSpeed-v0 --vec dummy --n-envs 4 --timesteps 400000 --eval-freq 10000 --n-eval-episodes 5
+        --checkpoint-freq 20000 --env-kwargs '{"w_overshoot": 3.0}'
+        --hp n_steps=1024 --hp batch_size=256 --hp n_epochs=10 --hp final_std=0.0 --hp features=false)
+V0_SAC=(--algo sac --env-id HydroSpeed-v0 --vec dummy --n-envs 1 --timesteps 50000 --eval-freq 10000
+        --n-eval-episodes 5 --checkpoint-freq 20000 --env-kwargs '{"w_overshoot": 3.0}'
+        --hp buffer_size=100000 --hp learning_starts=2000 --hp features=false)
 train_one() {
-  local algo=$1 seed=$2 out=agents/pretrained/${1}_seed${2}
-  local extra=()
-  if [[ $algo == ppo_residual ]]; then
+  local kind=$1 seed=$2 out args=()
+  case $kind in
+    ppo) out=agents/pretrained/ppo_v1_seed$seed ;;
+    sac) out=agents/pretrained/sac_v1_seed$seed; args=(--algo sac) ;;
+    ppo_v0) out=agents/pretrained/ppo_seed$seed; args=("${V0_PPO[@]}") ;;
+    sac_v0) out=agents/pretrained/sac_seed$seed; args=("${V0_SAC[@]}") ;;
     # PPO correcting the robust-tuned cascade PID: action = clip(a_pid + 0.3 a_agent, -1, 1)
-    algo=ppo
-    extra=(--residual tuned_pid_robust)
-  fi
+    ppo_residual) out=agents/pretrained/ppo_residual_seed$seed; args=("${V0_PPO[@]}" --residual tuned_pid_robust) ;;
+    *) echo "reproduce.sh: unknown agent $kind (ppo | sac | ppo_v0 | sac_v0 | ppo_residual)" >&2; exit 2 ;;
+  esac
   rm -rf "$out"
-  nice -n 10 python train.py --algo "$algo" --seed "$seed" "${extra[@]}" --out "$out" --vec dummy --no-report --no-progress
+  nice -n 10 python train.py --seed "$seed" "${args[@]}" --out "$out" --no-report --no-progress
   rm -rf "$out/checkpoints" "$out"/best_model.* "$out/tb"
 }
 if [[ $# -eq 2 ]]; then
   train_one "$1" "$2"
+elif [[ $# -eq 1 && $1 == v0 ]]; then
+  for kind in ppo_v0 sac_v0 ppo_residual; do for seed in 0 1 2; do train_one $kind $seed; done; done
+  nice -n 10 python -m report
 else
-  for seed in 0 1 2; do train_one ppo $seed; done
-  for seed in 0 1 2; do train_one sac $seed; done
-  for seed in 0 1 2; do train_one ppo_residual $seed; done
+  for kind in ppo sac; do for seed in 0 1 2; do train_one $kind $seed; done; done
   nice -n 10 python -m report
 fi

@@ -5,10 +5,10 @@ Run: ``nice -n 10 python perf/bench_train.py`` (about 3 minutes; ``--quick`` hal
 Every configuration runs in this one process, one after the other, and is reported as env-steps
 (transitions) per second of ``model.learn`` and as a ratio to the ``dummy-4`` reference:
 
-* ``dummy-4``: today's default training env, ``agents.factory.make_vec_env`` with 4 envs
-  (``DummyVecEnv`` of ``Monitor``-ed single envs, the ITAE shaping wrapper, ``VecNormalize``),
-  with the shipped ``agents.config`` hyperparameters (PPO: ``n_steps=1024, batch_size=256,
-  n_epochs=10``; SAC: ``train_freq=1, gradient_steps=1, batch_size=256``);
+* ``dummy-4``: the v0 agents' default training env (``agents.config.V0_CONFIGS``),
+  ``agents.factory.make_vec_env`` with 4 envs (``DummyVecEnv`` of ``Monitor``-ed single envs, the
+  ITAE shaping wrapper, ``VecNormalize``; PPO: ``n_steps=1024, batch_size=256, n_epochs=10``; SAC:
+  ``train_freq=1, gradient_steps=1, batch_size=256``);
 * ``native-N``: ``VecNormalize(VecMonitor(hydro_gym.sb3.HydroSpeedVecEnv(N)))`` with the same
   env keywords (no ITAE shaping: it is a single-env wrapper today), for N = 16, 64, 256:
   - PPO ``same-work``: ``n_steps = 4096 / N``, ``batch_size=256``, ``n_epochs=10``: the same
@@ -18,7 +18,8 @@ Every configuration runs in this one process, one after the other, and is report
     (``batch_size = N n_steps / 4``), ``n_epochs=--ppo-epochs`` (5): fewer, larger
     minibatches, the settings that use 2 cores at 64-256 envs;
   - PPO ``balanced``: ``n_steps=64``, 16 minibatches per epoch (``batch_size = N 64 / 16``),
-    ``n_epochs=5``: four times the gradient steps per sample of ``throughput``. In one
+    ``n_epochs=5``: four times the gradient steps per sample of ``throughput``; at N = 256 these are
+    today's PPO defaults (``agents.config.PPOConfig``, without the precision features). In one
     120 s wall-clock training per setting (one seed, a rough indication only; not a shipped
     result) it reached a better evaluation return than ``throughput`` and ``dummy-4`` at 256
     envs: steps/s alone is not learning speed when the gradient steps are what 2 cores lack;
@@ -52,7 +53,7 @@ import torch  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize  # noqa: E402
 
-from agents.config import PPOConfig, SACConfig  # noqa: E402
+from agents.config import V0_CONFIGS, PPOConfig, SACConfig  # noqa: E402
 from agents.factory import make_model, make_vec_env  # noqa: E402
 from hydro_gym.sb3 import HydroSpeedVecEnv  # noqa: E402
 
@@ -156,7 +157,7 @@ def main() -> None:
         print(f"{algo} {name:<22} {settings:<44} {rate:9.0f} steps/s  x{rate / ref:5.2f}{share}", flush=True)
 
     if args.skip != "ppo":
-        base = PPOConfig()
+        base = V0_CONFIGS["ppo"]  # the reference: the v0 agents' default (4 DummyVecEnv envs)
         # iterations so that each row takes about --ppo-seconds at the speed measured for dummy-4
         ref_rate = 2500.0
         iters = max(2, round(scale * args.ppo_seconds * ref_rate / (base.n_steps * 4)) + 1)
@@ -204,7 +205,7 @@ def main() -> None:
             if a == "PPO" and n != "dummy-4":
                 print(f"    PPO {n:<22} x{r / mean:5.2f}")
     if args.skip != "sac":
-        sac = SACConfig()
+        sac = V0_CONFIGS["sac"]
         steps = max(20, round(scale * args.sac_steps))
         settings = f"train_freq={sac.train_freq} gradient_steps={sac.gradient_steps} batch={sac.batch_size}"
         report("SAC", "dummy-4", settings + " (UTD 1/4)", time_sac(dummy_env(4, sac, args.seed), sac, steps, args.seed))
