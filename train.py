@@ -44,12 +44,12 @@ from stable_baselines3.common.logger import (
 )
 from stable_baselines3.common.utils import set_random_seed
 
-import hydro_gym  # noqa: F401  (registers HydroSpeed-v0)
+import hydro_gym  # noqa: F401  (registers the HydroSpeed ids)
 from agents import checkpoint as ckpt_lib
-from agents.config import ALGOS, as_dict, config_for
+from agents.config import ALGOS, PPOConfig, as_dict, config_for
 from agents.config import from_dict as config_from_dict
-from agents.schedules import StdSchedule
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
+from agents.schedules import StdSchedule
 from hydro_gym.envs.config import VERSIONS
 
 ROOT = Path(__file__).resolve().parent
@@ -95,7 +95,8 @@ class Args:
     keep_checkpoints: int = 2
     """complete checkpoints kept, by step count (the newest is never removed)"""
     env_id: str | None = None
-    """Gymnasium id (default HydroSpeed-v1, the current task; HydroSpeed-v0 for the old reward; any Box-action env works, e.g. Pendulum-v1)"""
+    """Gymnasium id (default HydroSpeed-v1, the current task; HydroSpeed-v0: the old reward; any Box-action env,
+    e.g. Pendulum-v1)"""
     env_kwargs: str | None = None
     """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
     residual: str | None = None
@@ -417,13 +418,13 @@ class AfterEval(BaseCallback):
             for name in ("itae", "overshoot_pct", "settling_time_s", "rms_action_change")
         }
         buf = io.BytesIO()
-        np.savez(
-            buf,
-            timesteps=np.array(ev.evaluations_timesteps),
-            results=np.array(ev.evaluations_results),
-            ep_lengths=np.array(ev.evaluations_length),
+        arrays: dict[str, Any] = {
+            "timesteps": np.array(ev.evaluations_timesteps),
+            "results": np.array(ev.evaluations_results),
+            "ep_lengths": np.array(ev.evaluations_length),
             **control,
-        )
+        }
+        np.savez(buf, **arrays)
         ckpt_lib.atomic_write_bytes(self.out / "evaluations.npz", buf.getvalue())
         self.record.write(self.num_timesteps)
         return True
@@ -589,7 +590,7 @@ def train(p: Plan, args: Args) -> Path:
                 deterministic=True,
                 verbose=0,
             )
-            eval_cb.evaluations_control = []  # type: ignore[attr-defined]  (AfterEval's metrics per evaluation)
+            eval_cb.evaluations_control = []  # type: ignore[attr-defined]  # AfterEval's metrics per evaluation
             callbacks.append(eval_cb)
 
         def extra_state() -> dict[str, Any]:
@@ -615,7 +616,7 @@ def train(p: Plan, args: Args) -> Path:
             on_saved=lambda folder: record.write(model.num_timesteps, last_checkpoint=folder.name),
         )
         callbacks += [checkpoint_cb, Heartbeat(record)]
-        if getattr(cfg, "final_std", 0.0) > 0.0:
+        if isinstance(cfg, PPOConfig) and cfg.final_std > 0.0:
             callbacks.append(StdSchedule(math.exp(cfg.log_std_init), cfg.final_std, s["timesteps"]))
         if state is not None:
             for cb, n in zip(callbacks, state["n_calls"], strict=False):

@@ -201,7 +201,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         self.base_name = base
         self.scale = float(scale)
         self.base = make_base(base, gains, friction_compensation)
-        self._obs: np.ndarray | None = None
+        self._obs: Any = None
 
     def reset(self) -> Any:
         self.base.reset()

@@ -245,7 +245,7 @@ def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str,
         + "; ".join(parts)
         + "."
     ]
-    out = {k: {"value": v[0], "target": v[1], "met": bool(v[2])} for k, v in checks.items()}
+    out: dict[str, Any] = {k: {"value": v[0], "target": v[1], "met": bool(v[2])} for k, v in checks.items()}
     out["controller"] = name
     out["all_met"] = all(v[2] for v in checks.values())
     return lines, out
