@@ -671,12 +671,19 @@ def train(p: Plan, args: Args) -> Path:
 
 
 def _env_dt(env_id: str, env_kwargs: dict[str, Any]) -> float:
-    """The control period of the task (HydroSpeed ids: its TaskConfig; others: 0.005 s, unused)."""
+    """The control period of the task (HydroSpeed ids: its TaskConfig; others: 0.005 s, unused).
+
+    Raises:
+        UsageError: a bad env keyword (the env's own one-line message).
+    """
     if env_id.split(":")[-1] not in VERSIONS:
         return 0.005
     from hydro_gym.envs.config import TaskConfig, version_kwargs
 
-    return TaskConfig.from_kwargs({**version_kwargs(env_id), **env_kwargs}).dt
+    try:
+        return TaskConfig.from_kwargs({**version_kwargs(env_id), **env_kwargs}).dt
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"--env-kwargs: {exc}") from None
 
 
 def plant_description(env_kwargs: dict[str, Any]) -> dict[str, Any]:

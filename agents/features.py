@@ -164,6 +164,16 @@ class FeatureController:
         self.transform = _Transform(spec or FeatureSpec())
         self.name = name
 
+    @property
+    def vecnormalize(self) -> Any:
+        """The wrapped policy's observation statistics (``SB3Controller.vecnormalize``), if any."""
+        return getattr(self.policy, "vecnormalize", None)
+
+    @property
+    def model(self) -> Any:
+        """The wrapped policy's SB3 model, if any."""
+        return getattr(self.policy, "model", None)
+
     def reset(self, mask: Any = None) -> None:
         """Forget the leaky integral (of the rows in ``mask``)."""
         self.transform.reset(mask)

@@ -67,9 +67,9 @@ def _plt() -> Any:
 
 
 def title_for(families: dict[str, list[str]]) -> str:
-    """The report's title, naming what is in it: ``HydroSpeed-v0 benchmark: PID (...) against RL (...)``."""
+    """The report's title, naming what is in it: ``HydroSpeed benchmark: PID (...) against RL (...)``."""
     groups = [f"{_FAMILY_WORDS[f]} ({', '.join(n)})" for f, n in families.items() if n and f != "open_loop"]
-    head = "HydroSpeed-v0 benchmark"
+    head = "HydroSpeed benchmark"
     if not groups:
         return head
     if len(groups) == 1:

@@ -169,7 +169,7 @@ def test_traces_figure_has_a_voltage_panel_per_controller(tmp_path: Path) -> Non
 
 def test_title_names_what_is_in_the_report() -> None:
     t = W.title_for({"open_loop": ["open_loop"], "pid": ["tuned_pid"], "mpc": [], "rl": ["ppo", "sac"]})
-    assert t == "HydroSpeed-v0 benchmark: PID (tuned_pid) against RL (ppo, sac)"
+    assert t == "HydroSpeed benchmark: PID (tuned_pid) against RL (ppo, sac)"
     assert "SAC" not in W.title_for({"pid": ["tuned_pid"], "rl": ["ppo"]}).upper().replace("(PPO)", "")
     assert W.title_for({"pid": ["tuned_pid"], "mpc": ["mpc_oracle"], "rl": ["ppo"]}).endswith(
         "PID (tuned_pid), MPC (mpc_oracle) against RL (ppo)"
@@ -221,7 +221,7 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
     assert md.startswith(
-        "# HydroSpeed-v0 benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc) against RL (ppo, sac, "
+        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc) against RL (ppo, sac, "
         "ppo_residual)"
     )
     assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md
@@ -238,7 +238,7 @@ def test_report_for_one_agent_holds_that_agent_and_the_baselines_only(tmp_path: 
     assert ctrls == set(pids) | {"ppo_residual"}  # labelled from run.json; no shipped agent
     assert rep["agents"] == {"ppo_residual": [str(run / "model.zip")]}
     md = (tmp_path / "out" / "benchmark.md").read_text()
-    assert md.splitlines()[0] == f"# HydroSpeed-v0: the trained ppo_residual agent ({run}) against the baselines"
+    assert md.splitlines()[0] == f"# HydroSpeed: the trained ppo_residual agent ({run}) against the baselines"
     assert "`sac`" not in md and "`ppo`" not in md and "SAC vs" not in md and "PPO vs" not in md
 
 

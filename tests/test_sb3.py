@@ -215,7 +215,7 @@ def test_v1_native_equals_dummy_over_v1_single_envs():
     n = 3
     native = HydroSpeedVecEnv(n, env_id="HydroSpeed-v1", **SHORT)
     dummy = DummyVecEnv([lambda: gym.make("HydroSpeed-v1", **SHORT) for _ in range(n)])
-    assert native.venv.config.w_precision == 0.5
+    assert native.venv.config.w_precision == 1.0
     native.seed(4)
     dummy.seed(4)
     assert np.array_equal(native.reset(), dummy.reset())
