@@ -20,6 +20,10 @@ V0_PPO=(--env-id HydroSpeed-v0 --vec dummy --n-envs 4 --timesteps 400000 --eval-
 V0_SAC=(--algo sac --env-id HydroSpeed-v0 --vec dummy --n-envs 1 --timesteps 50000 --eval-freq 10000
         --n-eval-episodes 5 --checkpoint-freq 20000 --env-kwargs '{"w_overshoot": 3.0}'
         --hp buffer_size=100000 --hp learning_starts=2000 --hp features=false)
+# Budgets of the v1 agents: 6 M (PPO) / 1.5 M (SAC) steps, then, while the last fifth of training still improved
+# the evaluation ITAE by 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M
+# (SAC 0.5 M) more: each resume re-stretches the lr and std schedules to the new total, so the totals are listed.
+declare -A EXTEND=([ppo:1]="8000000 10000000" [ppo:2]="8000000" [sac:1]="2000000 2500000")
 train_one() {
   local kind=$1 seed=$2 out args=()
   case $kind in
@@ -33,6 +37,9 @@ train_one() {
   esac
   rm -rf "$out"
   nice -n 10 python train.py --seed "$seed" "${args[@]}" --out "$out" --no-report --no-progress
+  for total in ${EXTEND[$kind:$seed]:-}; do
+    nice -n 10 python train.py --out "$out" --resume --timesteps "$total" --no-report --no-progress
+  done
   rm -rf "$out/checkpoints" "$out"/best_model.* "$out/tb"
 }
 if [[ $# -eq 2 ]]; then

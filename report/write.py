@@ -232,6 +232,11 @@ def plot_learning_curves(curves: dict[str, Any], path: Path) -> None:
         ax.legend(fontsize=7)
         if rows == 2:
             ax = axes[1, j]
+            if not any("itae" in r for r in runs):
+                ax.text(0.5, 0.5, "no ITAE per evaluation recorded\n(trained before hydro_gym 0.3)", ha="center",
+                        va="center", fontsize=9, transform=ax.transAxes)  # fmt: skip
+                ax.set_axis_off()
+                continue
             for r, ls in zip(runs, ("-", "--", ":", "-.") * 4, strict=False):
                 if "itae" not in r:
                     continue
