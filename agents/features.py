@@ -103,9 +103,10 @@ def _space(base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
 class PrecisionFeatures(gymnasium.ObservationWrapper):
     """Single env: append the precision features to every observation (memory reset at ``reset``)."""
 
-    def __init__(self, env: gymnasium.Env, spec: FeatureSpec | None = None) -> None:
+    def __init__(self, env: gymnasium.Env, spec: FeatureSpec | dict[str, Any] | None = None) -> None:
         super().__init__(env)
-        self.transform = _Transform(spec or FeatureSpec())
+        # a dict: the settings as rl-zoo3's env_wrapper gives them (agents/rl_zoo3.yml)
+        self.transform = _Transform(spec if isinstance(spec, FeatureSpec) else FeatureSpec.from_dict(spec))
         self.observation_space = _space(env.observation_space)  # type: ignore[arg-type]
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:

@@ -36,13 +36,15 @@ from agents.factory import (
 )
 from agents.features import N_FEATURES, FeatureController, FeatureSpec
 from agents.residual import ResidualActionWrapper, ResidualController, VecResidualAction, make_base
+from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
 
 __all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
 
 #: Model files looked for in a run folder, in order: train.py's final model, rl-zoo3's final model
 #: (``<run>/<env id>.zip``), the EvalCallback's best model.
-_MODEL_NAMES = ("model.zip", f"{HYDRO_ENV_ID}.zip", "best_model.zip")
+_ZOO_IDS = tuple(VERSIONS)  # rl-zoo3 names a run's files after its env id
+_MODEL_NAMES = ("model.zip", *(f"{i}.zip" for i in _ZOO_IDS), "best_model.zip")
 
 
 class SB3Controller:
@@ -101,6 +103,15 @@ class AgentFiles:
     run: dict[str, Any]
     zoo_config: Path | None = None
     zoo_residual: dict[str, Any] | None = None
+    zoo_features: dict[str, Any] | None = None
+
+    @property
+    def features(self) -> dict[str, Any] | None:
+        """The precision-feature settings (``agents.features``) of the run, or None.
+
+        From ``run.json`` (train.py), else from the rl-zoo3 ``config.yml``'s ``PrecisionFeatures`` wrapper.
+        """
+        return self.run.get("features") or self.zoo_features or None
 
     @property
     def residual(self) -> dict[str, Any] | None:
@@ -248,6 +259,42 @@ def _zoo_residual(config: Path) -> dict[str, Any] | None:
     return setting
 
 
+def _zoo_features(config: Path) -> dict[str, Any] | None:
+    """The precision-feature settings of an rl-zoo3 run (its ``config.yml`` names ``PrecisionFeatures``).
+
+    Returns the :class:`agents.features.FeatureSpec` settings as a dict (the wrapper's defaults for what
+    the config leaves out), or None without such a wrapper.
+
+    Raises:
+        ValueError: the file names the wrapper but cannot be read, or gives it bad settings.
+    """
+    text = config.read_text()
+    if "agents.features.PrecisionFeatures" not in text:
+        return None
+    try:
+        data = _zoo_yaml(text)
+    except ImportError:
+        raise ValueError(f"{config} names agents.features.PrecisionFeatures: reading it needs PyYAML") from None
+    except Exception as exc:
+        raise ValueError(f"cannot parse {config}: {type(exc).__name__}: {exc}") from exc
+    spec = data.get("env_wrapper") if isinstance(data, dict) else None
+    for item in spec if isinstance(spec, list) else [] if spec is None else [spec]:
+        kwargs: Any = {}
+        if isinstance(item, str):
+            name = item
+        elif isinstance(item, dict) and len(item) == 1:
+            ((name, kwargs),) = item.items()
+        else:
+            continue
+        if name == "agents.features.PrecisionFeatures":
+            settings = (kwargs or {}).get("spec") or {}
+            try:
+                return FeatureSpec.from_dict(dict(settings)).to_dict()
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{config}: agents.features.PrecisionFeatures: {exc}") from None
+    return None
+
+
 def find_agent(path: str | Path) -> AgentFiles:
     """Resolve a model file or a run folder into its model, statistics and run record.
 
@@ -281,7 +328,10 @@ def find_agent(path: str | Path) -> AgentFiles:
         raise ValueError(f"{model} is a {algo.upper()} model but its {run_file} says {run_algo!r}")
 
     own = vecnormalize_path(model)
-    zoo_dir = model.parent / HYDRO_ENV_ID
+    # rl-zoo3's <run>/<env id>/ (the model is <run>/<env id>.zip)
+    zoo_dir = model.parent / (model.stem if model.stem in _ZOO_IDS else HYDRO_ENV_ID)
+    if not zoo_dir.is_dir():
+        zoo_dir = next((model.parent / i for i in _ZOO_IDS if (model.parent / i).is_dir()), zoo_dir)
     candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
     stats = next((c for c in candidates if c.is_file()), None)
     if stats is None:
@@ -299,7 +349,8 @@ def find_agent(path: str | Path) -> AgentFiles:
             )
     zoo_config = zoo_dir / "config.yml" if run_file is None and (zoo_dir / "config.yml").is_file() else None
     zoo_residual = _zoo_residual(zoo_config) if zoo_config is not None else None
-    return AgentFiles(model, algo, stats, run_file, run, zoo_config, zoo_residual)
+    zoo_features = _zoo_features(zoo_config) if zoo_config is not None else None
+    return AgentFiles(model, algo, stats, run_file, run, zoo_config, zoo_residual, zoo_features)
 
 
 def _load_stats(path: Path) -> VecNormalize:
@@ -327,7 +378,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     if algo is not None and algo.lower() != files.algo:
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
-    features = files.run.get("features") or None
+    features = files.features
     n_obs = OBS_SIZE + (N_FEATURES if features else 0)
     model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(1,))
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)

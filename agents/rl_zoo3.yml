@@ -4,6 +4,8 @@
 #   python -m rl_zoo3.train --algo ppo --env HydroSpeed-v0 --gym-packages hydro_gym \
 #       --conf-file agents/rl_zoo3.yml -f logs --seed 0 --eval-freq 10000 --eval-episodes 5
 #
+# Two entries: HydroSpeed-v0 (the v0 agents: ppo_v0, agents/pretrained/ppo_seed*) and HydroSpeed-v1 (the current
+# agents: ppo, agents/pretrained/ppo_v1_seed*); pass --env HydroSpeed-v1 for the latter.
 # Run from the repository root: env_wrapper names agents.shaping, which is not part of the installed package.
 # rl-zoo3 keys a file by env id only, so each algorithm has its own file, as in rl-zoo3's hyperparams/<algo>.yml:
 #   agents/rl_zoo3.yml              --algo ppo   (this file)
@@ -34,3 +36,35 @@ HydroSpeed-v0:
     - agents.shaping.TimeWeightedError:
         weight: 10.0
         episode_seconds: 2.0
+
+# The HydroSpeed-v1 PPO agents (agents/pretrained/ppo_v1_seed*, the manifest's ppo set): agents/config.py's
+# PPOConfig defaults (tests/test_zoo.py checks them). rl-zoo3 steps the 256 envs as a DummyVecEnv of single envs
+# (about 3 k steps/s here, so the 6 M steps take about half an hour; train.py's native batch takes 4-7 minutes) and
+# resumes differently from train.py, so a zoo run is the same recipe, not the same weights.
+HydroSpeed-v1:
+  n_timesteps: !!float 6e6         # train.py DEFAULT_TIMESTEPS["ppo"]
+  policy: 'MlpPolicy'
+  n_envs: 256
+  normalize: true
+  learning_rate: lin_3e-4
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  env_wrapper:                     # the ITAE-like term, then the precision features (agents/features.py)
+    - agents.shaping.TimeWeightedError:
+        weight: 10.0
+        episode_seconds: 2.0
+    - agents.features.PrecisionFeatures:
+        spec: {error_scale: 0.5, leak_tau: 0.25, leak_scale: 0.02, dt: 0.005}
+  callback:                        # PPOConfig.final_std: the exploration std annealed from exp(-0.5) to 0.01
+    - agents.schedules.StdSchedule:
+        std0: 0.6065306597126334
+        std1: 0.01
+        total: 6000000

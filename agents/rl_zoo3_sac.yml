@@ -25,3 +25,25 @@ HydroSpeed-v0:
     - agents.shaping.TimeWeightedError:
         weight: 10.0
         episode_seconds: 2.0
+
+# The HydroSpeed-v1 SAC agents (agents/pretrained/sac_v1_seed*): agents/config.py's SACConfig defaults.
+HydroSpeed-v1:
+  n_timesteps: !!float 1.5e6       # train.py DEFAULT_TIMESTEPS["sac"]
+  policy: 'MlpPolicy'
+  n_envs: 32
+  learning_rate: !!float 3e-4
+  buffer_size: 1000000
+  learning_starts: 10000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: 'auto'
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  env_wrapper:
+    - agents.shaping.TimeWeightedError:
+        weight: 10.0
+        episode_seconds: 2.0
+    - agents.features.PrecisionFeatures:
+        spec: {error_scale: 0.5, leak_tau: 0.25, leak_scale: 0.02, dt: 0.005}

@@ -6,6 +6,7 @@ imported hydro_gym (Gymnasium imports the module before the ``:``), which is wha
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -126,6 +127,76 @@ def test_zoo_file_matches_agents_config():
     assert wrap[0] == "agents.residual.ResidualActionWrapper"
     assert wrap[1]["base"] == "tuned_pid_robust" and wrap[1]["scale"] == 0.3
     assert res["env_wrapper"][1] == ppo["env_wrapper"][0]
+
+
+def test_zoo_v1_entries_match_the_current_config():
+    """The HydroSpeed-v1 entries are agents/config.py's PPOConfig / SACConfig defaults: wrappers and callback too."""
+    yaml = pytest.importorskip("yaml")
+    from agents.config import PPOConfig, SACConfig
+    from agents.features import FeatureSpec
+    from train import DEFAULT_TIMESTEPS
+
+    docs = {p.stem: yaml.safe_load(p.read_text()) for p in _conf_files()}
+    ppo, cfg = docs["rl_zoo3"]["HydroSpeed-v1"], PPOConfig()
+    for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
+        assert ppo[key] == getattr(cfg, key), key
+    assert ppo["n_envs"] == cfg.n_envs and ppo["n_timesteps"] == DEFAULT_TIMESTEPS["ppo"]
+    assert ppo["learning_rate"] == "lin_3e-4" and cfg.learning_rate == 3e-4 and cfg.anneal_lr
+    assert ppo["normalize"] is True and cfg.normalize_obs and cfg.normalize_reward and not cfg.env_kwargs
+    assert "env_kwargs" not in ppo  # HydroSpeed-v1's own reward weights
+    assert ppo["policy_kwargs"] == (
+        f"dict(log_std_init={cfg.log_std_init:g}, net_arch=dict(pi={list(cfg.net_arch)}, vf={list(cfg.net_arch)}))"
+    )
+    wrappers = [
+        {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}},
+        {"agents.features.PrecisionFeatures": {"spec": FeatureSpec().to_dict()}},
+    ]
+    assert cfg.features and ppo["env_wrapper"] == wrappers
+    ((name, kw),) = ppo["callback"][0].items()
+    assert name == "agents.schedules.StdSchedule"
+    assert kw == {
+        "std0": pytest.approx(math.exp(cfg.log_std_init)),
+        "std1": cfg.final_std,
+        "total": DEFAULT_TIMESTEPS["ppo"],
+    }
+    sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v1"], SACConfig()
+    for key in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
+        assert sac[key] == getattr(scfg, key), key
+    assert sac["gradient_steps"] == scfg.gradient_steps and sac["n_envs"] == scfg.n_envs
+    assert sac["n_timesteps"] == DEFAULT_TIMESTEPS["sac"] and "normalize" not in sac and not scfg.normalize_obs
+    assert scfg.features and sac["env_wrapper"] == [
+        {"agents.shaping.TimeWeightedError": {"weight": scfg.itae_weight, "episode_seconds": 2.0}},
+        wrappers[1],
+    ]
+
+
+@pytest.mark.slow
+def test_rl_zoo3_v1_run_loads_with_its_precision_features(tmp_path):
+    """A tiny zoo PPO run on HydroSpeed-v1 with the v1 entry; report.load_controller puts the features back."""
+    pytest.importorskip("rl_zoo3")
+    logs = tmp_path / "logs"
+    train = _zoo(
+        "rl_zoo3.train", "--algo", "ppo", "--env", "HydroSpeed-v1", "--gym-packages", "hydro_gym",
+        "--conf-file", str(CONF), "-n", "512", "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
+        "--log-interval", "-1", "--hyperparams", "n_envs:4", "batch_size:64",
+        cwd=ROOT,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
+    (run,) = (logs / "ppo").glob("HydroSpeed-v1_*")
+    assert (run / "HydroSpeed-v1.zip").is_file() and (run / "HydroSpeed-v1" / "vecnormalize.pkl").is_file()
+    from agents.features import FeatureController
+    from agents.policy import find_agent
+    from report import load_controller
+
+    files = find_agent(run)
+    assert files.features is not None and files.stats == run / "HydroSpeed-v1" / "vecnormalize.pkl"
+    ctrl = load_controller(run)
+    assert isinstance(ctrl, FeatureController) and ctrl.vecnormalize is not None
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs import HydroSpeedVectorEnv
+
+    series = rollout(HydroSpeedVectorEnv(num_envs=2), ctrl, seed=[0, 1])
+    assert all(np.isfinite(s["motor_speed"]).all() for s in series)
 
 
 def _conf_files() -> list[Path]:
