@@ -131,3 +131,23 @@ def test_learning_curves_read_itae_from_evaluations_npz(tmp_path):
     c = learning_curves([e])["ppo"][0]
     assert c["itae"] == [3.0, 2.0, 1.5, 1.0, 0.98]
     assert c["last_fifth_improvement"] == pytest.approx(0.02) and c["flat"] is True
+
+
+def test_design_plants_are_not_the_report_plants():
+    from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED, design_scores
+    from report.registry import load_controller
+
+    design = S.build_scenarios(3, 2, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    report = S.build_scenarios(3, 2)
+    for name in ("heldout_random", "load_random"):
+        assert not set(design[name].seeds) & set(report[name].seeds)
+        plants = {(e["pump_speed"], e["bulk_modulus"]) for e in design[name].episodes}
+        assert not plants & {(e["pump_speed"], e["bulk_modulus"]) for e in report[name].episodes}
+    m = design_scores(load_controller("tuned_pid_fc"), 2, 1)
+    assert {
+        "nominal.itae",
+        "heldout_random.itae",
+        "heldout_random.worst_overshoot_pct",
+        "load_random.recovered",
+    } <= set(m)
+    assert all(np.isfinite(v) for v in m.values())

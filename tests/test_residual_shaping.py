@@ -190,3 +190,23 @@ def test_std_schedule_anneals_log_linearly_and_freezes_the_std():
     assert not model.policy.log_std.requires_grad  # the optimiser never moved it between rollouts
     with pytest.raises(ValueError, match="StdSchedule"):
         StdSchedule(0.5, 0.0, 10)
+
+
+def test_a_recorded_config_resumes_as_it_was_trained():
+    """agents.config.from_dict: run.json's config wins over today's defaults; older records get the old switches."""
+    from agents.config import V0_CONFIGS, PPOConfig, SACConfig, as_dict, from_dict
+
+    old = as_dict(V0_CONFIGS["ppo"])
+    del old["features"], old["final_std"]  # a record written before these fields existed
+    cfg = from_dict("ppo", old)
+    assert isinstance(cfg, PPOConfig) and cfg == V0_CONFIGS["ppo"]
+    assert (
+        cfg.features is False
+        and cfg.final_std == 0.0
+        and cfg.n_steps == 1024
+        and cfg.env_kwargs == (("w_overshoot", 3.0),)
+    )
+    assert from_dict("ppo", as_dict(PPOConfig())) == PPOConfig()
+    sac = as_dict(V0_CONFIGS["sac"])
+    del sac["features"]
+    assert from_dict("sac", sac) == V0_CONFIGS["sac"] and isinstance(from_dict("sac", sac), SACConfig)
