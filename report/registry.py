@@ -149,6 +149,23 @@ register(
         "the box-tuned cascade with a breakaway feedforward on the sticking swashplate (friction compensation)",
     )
 )
+
+
+def _lqi(cfg: TaskConfig, seed: int) -> Any:
+    from baselines import lqi
+
+    return lqi.lqi(cfg, seed)
+
+
+register(
+    Entry(
+        "lqi",
+        "pid",
+        _lqi,
+        "LQI on hydro_gym.linearize at the nominal operating point, scheduled on the set value (family pid: "
+        "the classical linear baselines)",
+    )
+)
 if _mpc is not None:
     register(Entry("mpc_adaptive", "mpc", _mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
     register(
