@@ -81,17 +81,20 @@ class _Transform:
         else:
             self.leak[np.asarray(mask, dtype=bool).reshape(-1)] = 0.0
 
+    def extend(self, obs: np.ndarray, leak: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observations ``(n, 9)`` with their features appended, and the updated leaky integrals (no memory kept)."""
+        e = obs[:, Obs.ERROR].astype(np.float64) * SPEED_SCALE
+        leak = self.decay * leak + e * self.spec.dt
+        f = np.stack([np.tanh(e / self.spec.error_scale), np.tanh(leak / self.spec.leak_scale)], axis=1)
+        return np.concatenate([obs, f.astype(np.float32)], axis=1), leak
+
     def __call__(self, obs: Any) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
-        single = o.ndim == 1
         o2 = o.reshape(-1, OBS_SIZE)
-        e = o2[:, Obs.ERROR].astype(np.float64) * SPEED_SCALE
-        if self.leak is None or self.leak.shape[0] != e.shape[0]:
-            self.leak = np.zeros(e.shape[0])
-        self.leak = self.decay * self.leak + e * self.spec.dt
-        f = np.stack([np.tanh(e / self.spec.error_scale), np.tanh(self.leak / self.spec.leak_scale)], axis=1)
-        out = np.concatenate([o2, f.astype(np.float32)], axis=1)
-        return out[0] if single else out
+        if self.leak is None or self.leak.shape[0] != o2.shape[0]:
+            self.leak = np.zeros(o2.shape[0])
+        out, self.leak = self.extend(o2, self.leak)
+        return out[0] if o.ndim == 1 else out
 
 
 def _space(base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
@@ -144,13 +147,12 @@ class VecPrecisionFeatures(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         if dones_b.any():
             # the finished episodes' last observations continue their memory
             assert self.transform.leak is not None
-            leak = self.transform.leak.copy()
-            for i in np.flatnonzero(dones_b):
-                term = infos[i].get("terminal_observation")
-                if term is not None:
-                    one = _Transform(self.transform.spec)
-                    one.leak = leak[i : i + 1].copy()
-                    infos[i]["terminal_observation"] = one(np.asarray(term, dtype=np.float32))
+            rows = [i for i in np.flatnonzero(dones_b) if infos[i].get("terminal_observation") is not None]
+            if rows:
+                terms = np.stack([np.asarray(infos[i]["terminal_observation"], dtype=np.float32) for i in rows])
+                extended, _ = self.transform.extend(terms, self.transform.leak[rows])
+                for i, t in zip(rows, extended, strict=True):
+                    infos[i]["terminal_observation"] = t
             self.transform.reset(dones_b)
         return self.transform(obs), rewards, dones, infos
 

@@ -194,6 +194,49 @@ def _zoo_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no object is built from a tag
 
 
+def _zoo_wrappers(data: dict[str, Any], key: str) -> list[tuple[str, Any]]:
+    """The ``(name, kwargs)`` of each wrapper under ``key`` in rl-zoo3 hyperparameters.
+
+    rl-zoo3's forms: one entry or a list of them, each ``"module.Class"`` or ``{"module.Class": {kwargs}}``.
+    """
+    spec = data.get(key)
+    out: list[tuple[str, Any]] = []
+    for item in spec if isinstance(spec, list) else [] if spec is None else [spec]:
+        if isinstance(item, str):
+            out.append((item, {}))
+        elif isinstance(item, dict) and len(item) == 1:
+            ((name, kwargs),) = item.items()
+            out.append((name, kwargs or {}))
+    return out
+
+
+def _zoo_parsed(config: Path, needle: str, label: str, why: str) -> dict[str, Any] | None:
+    """An rl-zoo3 ``config.yml`` parsed, if its text names ``needle`` (None otherwise, or without the file).
+
+    ``label`` names the wrapper in the errors.
+
+    Raises:
+        ValueError: unreadable, unparsable, not a mapping, or PyYAML missing (``why`` says what is at stake).
+    """
+    if not config.is_file():
+        return None
+    try:
+        text = config.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {config}: {exc}") from exc
+    if needle not in text:
+        return None
+    try:
+        data = _zoo_yaml(text)
+    except ImportError:
+        raise ValueError(f"{config} names {label}: reading it needs PyYAML (pip install -e '.[zoo]'); {why}") from None
+    except Exception as exc:  # yaml.YAMLError and whatever a malformed file raises
+        raise ValueError(f"cannot parse {config}: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{config} does not hold rl-zoo3 hyperparameters (a mapping)")
+    return data
+
+
 def _zoo_residual(config: Path) -> dict[str, Any] | None:
     """The residual setting of an rl-zoo3 run, from the ``agents.residual`` wrapper its ``config.yml`` names.
 
@@ -205,39 +248,20 @@ def _zoo_residual(config: Path) -> dict[str, Any] | None:
         ValueError: the file is unreadable, names a residual wrapper but PyYAML is not installed,
             names two, or gives the wrapper an argument it does not take.
     """
-    if not config.is_file():
+    data = _zoo_parsed(
+        config,
+        "agents.residual.",
+        "an agents.residual wrapper",
+        "without it the agent would be scored without its PID base",
+    )
+    if data is None:
         return None
-    try:
-        text = config.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {config}: {exc}") from exc
-    if "agents.residual." not in text:
-        return None
-    try:
-        data = _zoo_yaml(text)
-    except ImportError:
-        raise ValueError(
-            f"{config} names an agents.residual wrapper: reading it needs PyYAML (pip install -e '.[zoo]'); "
-            "without it the agent would be scored without its PID base"
-        ) from None
-    except Exception as exc:  # yaml.YAMLError and whatever a malformed file raises
-        raise ValueError(f"cannot parse {config}: {type(exc).__name__}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ValueError(f"{config} does not hold rl-zoo3 hyperparameters (a mapping)")
-    found: list[tuple[str, Any]] = []
-    for key, wrapper in _ZOO_RESIDUAL_WRAPPERS.items():
-        spec = data.get(key)
-        for item in spec if isinstance(spec, list) else [] if spec is None else [spec]:
-            # rl-zoo3's forms: "module.Class" or {"module.Class": {kwargs}}
-            kwargs: Any
-            if isinstance(item, str):
-                name, kwargs = item, {}
-            elif isinstance(item, dict) and len(item) == 1:
-                ((name, kwargs),) = item.items()
-            else:
-                continue
-            if name == wrapper:
-                found.append((key, kwargs or {}))
+    found = [
+        (key, kwargs)
+        for key, wrapper in _ZOO_RESIDUAL_WRAPPERS.items()
+        for name, kwargs in _zoo_wrappers(data, key)
+        if name == wrapper
+    ]
     if not found:
         return None
     if len(found) > 1:
@@ -268,30 +292,15 @@ def _zoo_features(config: Path) -> dict[str, Any] | None:
     Raises:
         ValueError: the file names the wrapper but cannot be read, or gives it bad settings.
     """
-    text = config.read_text()
-    if "agents.features.PrecisionFeatures" not in text:
-        return None
-    try:
-        data = _zoo_yaml(text)
-    except ImportError:
-        raise ValueError(f"{config} names agents.features.PrecisionFeatures: reading it needs PyYAML") from None
-    except Exception as exc:
-        raise ValueError(f"cannot parse {config}: {type(exc).__name__}: {exc}") from exc
-    spec = data.get("env_wrapper") if isinstance(data, dict) else None
-    for item in spec if isinstance(spec, list) else [] if spec is None else [spec]:
-        kwargs: Any = {}
-        if isinstance(item, str):
-            name = item
-        elif isinstance(item, dict) and len(item) == 1:
-            ((name, kwargs),) = item.items()
-        else:
-            continue
-        if name == "agents.features.PrecisionFeatures":
-            settings = (kwargs or {}).get("spec") or {}
+    wrapper = "agents.features.PrecisionFeatures"
+    data = _zoo_parsed(config, wrapper, wrapper, "without it the agent would be scored without its features")
+    for name, kwargs in _zoo_wrappers(data or {}, "env_wrapper"):
+        if name == wrapper:
+            settings = (kwargs if isinstance(kwargs, dict) else {}).get("spec") or {}
             try:
                 return FeatureSpec.from_dict(dict(settings)).to_dict()
             except (TypeError, ValueError) as exc:
-                raise ValueError(f"{config}: agents.features.PrecisionFeatures: {exc}") from None
+                raise ValueError(f"{config}: {wrapper}: {exc}") from None
     return None
 
 
