@@ -107,6 +107,7 @@ def _rollout_kernel(
     direction: FloatArray,
     v_prev: FloatArray,
     p_prev: FloatArray,
+    peak_prev: FloatArray,
     w: FloatArray,
     v_max: float,
     dt: float,
@@ -125,7 +126,7 @@ def _rollout_kernel(
     """
     n_rows, h = kind.shape
     floor, w_over, w_du, w_term, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
-    w_over2 = w[9]
+    w_over2, w_peak = w[9], w[10]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -141,6 +142,7 @@ def _rollout_kernel(
         c = 0.0
         vp = v_prev[q]
         p_last = p_prev[q]
+        peak = peak_prev[q]
         for k in range(h):
             if kind[b, k] == _LAW:
                 # centre of the stick band at this state: the current that cancels the torque at rest
@@ -169,6 +171,10 @@ def _rollout_kernel(
             _plant_step(x, u, p, hsub, substeps)
             e = r - x[4]
             over = max(-dirn * e, 0.0)
+            if over > peak:
+                # the episode's overshoot is its peak: only a new peak costs, once, by its growth
+                c += w_peak * (over - peak)
+                peak = over
             du = (v - vp) / v_max
             vp = v
             wt = max(t_since[q] + (k + 1) * dt, floor) / floor
@@ -208,11 +214,21 @@ class MPCConfig:
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
     terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
     terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
-    time_weight_floor_s: float = 0.1  # errors weigh max(t, floor): ITAE's time weight, floored
+    time_weight_floor_s: float = 0.2  # errors weigh max(t, floor): ITAE's time weight, floored
     overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
     overshoot_sq_weight: float = 5.0  # weight of overshoot^2 [per rad/s], against tall peaks
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
+    coast_levels: tuple[float, ...] = (24.0, 12.0)  # V toward the reference: bursts followed by holding (coasting)
+    coast_steps: tuple[int, ...] = (1, 2, 3, 4, 6)
+    coast_brake_level: float = 24.0  # V of the braking steps after a coasting burst
+    robust_z: float = 1.0  # while the pump speed is uncertain, score plans at the estimate -+ z sd (0: off)
+    robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
+    fine_band: float = 0.5  # rad/s: within this of the reference, with the plate at rest, search doublets (0: never)
+    doublet_amplitudes: tuple[float, ...] = (1.6, 1.9, 2.3, 2.8, 3.4, 4.2, 5.0)  # V beyond the hold, first step
+    doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1, 1.3)  # counter-pulse / pulse
+    peak_overshoot_weight: float = 1000.0  # per rad/s by which a plan raises the episode's overshoot peak
+    peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
 
 
 class KernelIdentifier:
@@ -410,6 +426,8 @@ class SampledMPC:
         self.last_ref = np.full(n, np.nan)
         self.since_change = np.zeros(n)
         self.direction = np.zeros(n)
+        self.peak_over = np.zeros(n)
+        self.peak_free = np.zeros(n)
         self.decision_seconds: list[float] = []
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
@@ -473,6 +491,7 @@ class SampledMPC:
                 frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
                 bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
                 add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
+        n_settled = len(kinds)  # rows before this are useful settled and in transients alike
         # flat speed trajectories (filled in per decision by _flat_offsets): flag 3
         for _ in range(len(t.flat_rise_s) * len(t.flat_lead_s)):
             add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
@@ -483,6 +502,17 @@ class SampledMPC:
                 k = [_OPEN] * m + [_LAW] * (h - m)
                 f = [1] * n + [-1] * brake + [0] * (h - m)
                 add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
+        # bursts of a given level toward the reference, braking steps, then holding (the plate coasts
+        # to rest wherever friction stops it): flag 4 = the level signed toward the reference
+        for lvl in t.coast_levels:
+            for n in t.coast_steps:
+                for brake in t.brake_steps:
+                    m = n + brake
+                    k = [_OPEN] * m + [_LAW] * (h - m)
+                    f = [4] * m + [0] * (h - m)
+                    vv = [lvl] * n + [-t.coast_brake_level] * brake + [0.0] * (h - m)
+                    add(k, vv, zeros, f, zeros, zeros)
+        n_transient = len(kinds) - n_settled
         # breakaway pulses of one and two steps, both signs, then holding
         for a in t.pulse_amplitudes:
             for s in (1.0, -1.0):
@@ -491,12 +521,38 @@ class SampledMPC:
                         continue
                     k = [_OPEN] * width + [_LAW] * (h - width)
                     add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros, zeros)
-        self.t_kind = np.array(kinds, dtype=np.int8)
-        self.t_v = np.array(vs)
-        self.t_gain = np.array(gains)
-        self.t_flag = np.array(flags, dtype=np.int8)
-        self.t_off = np.array(offs)
-        self.t_from = np.array(froms)
+        # near the set value (settled plants) the transient rows give way to doublets: a breakaway
+        # pulse and a counter-pulse one step later, which stop the plate after a much smaller move
+        # than a single pulse (whose smallest move, through the 7 ms armature lag, is worth about
+        # 0.15 rad/s of motor speed; doublets reach a few mrad/s)
+        fine = []
+        for a in t.doublet_amplitudes:
+            for ratio in t.doublet_ratios:
+                for sgn in (1.0, -1.0):
+                    fine.append(
+                        ([_OPEN, _OPEN] + [_LAW] * (h - 2), [sgn * a, -sgn * a * ratio] + [0.0] * (h - 2), [2, 2] + [0] * (h - 2))
+                    )
+        fine = fine[:n_transient]
+        fine += [([_LAW] * h, zeros, [0] * h)] * (n_transient - len(fine))
+
+        def arrays(rows_k, rows_v, rows_flag, rows_gain, rows_off, rows_from):
+            return (
+                np.array(rows_k, dtype=np.int8),
+                np.array(rows_v),
+                np.array(rows_gain),
+                np.array(rows_flag, dtype=np.int8),
+                np.array(rows_off),
+                np.array(rows_from),
+            )
+
+        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = arrays(kinds, vs, flags, gains, offs, froms)
+        sl = slice(n_settled, n_settled + n_transient)
+        fk, fv, fg, ff, fo, fr = (a.copy() for a in (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from))
+        fk[sl] = [r[0] for r in fine]
+        fv[sl] = [r[1] for r in fine]
+        ff[sl] = [r[2] for r in fine]
+        fg[sl], fo[sl], fr[sl] = 0.0, 0.0, 0.0
+        self.f_kind, self.f_v, self.f_gain, self.f_flag, self.f_off, self.f_from = fk, fv, fg, ff, fo, fr
         self.flat_idx = np.flatnonzero(self.t_flag[:, 0] == 3)
         self.t_flag[self.t_flag == 3] = 0
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
@@ -579,6 +635,7 @@ class SampledMPC:
             self.ident.reset(start)
         self.has_prev[start] = False
         self.has_plan[start] = False
+        self.last_ref[start] = np.nan
         self.n_decisions[start] = 0
 
     # ------------------------------------------------------------------ the decision
@@ -604,6 +661,11 @@ class SampledMPC:
         # overshoot is motion beyond the reference in the direction of the last change (as the env scores it)
         self.direction = np.where(changed, np.sign(ref - x[:, State.MOTOR_SPEED]), self.direction)
         self.last_ref = ref.copy()
+        # the overshoot peak since the last reference change, as observed
+        over_now = np.maximum(-self.direction * (ref - x[:, State.MOTOR_SPEED]), 0.0)
+        self.peak_over = np.where(changed, over_now, np.maximum(self.peak_over, over_now))
+        # overshoot below this is free of the peak term (it would bias the settled error to one side)
+        self.peak_free = np.maximum(self.peak_over, self.tuning.peak_tolerance * np.abs(ref))
 
         t = self.tuning
         h, k_c = t.horizon, self.n_cand
@@ -621,20 +683,28 @@ class SampledMPC:
         v = np.empty((n, k_c, h))
         gain = np.empty((n, k_c, h))
         off = np.empty((n, k_c, h))
-        kind[:, :-1] = self.t_kind
-        gain[:, :-1] = self.t_gain
+        # settled plants (within fine_band of the reference, the plate at rest) search the doublets
+        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < t.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+        sm = settled[:, None, None]
+        kind[:, :-1] = np.where(sm, self.f_kind, self.t_kind)
+        gain[:, :-1] = np.where(sm, self.f_gain, self.t_gain)
         to_go = (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
-        off[:, :-1] = self.t_off * toward[:, None, None] + self.t_from * to_go
-        off[:, self.flat_idx] = self._flat_offsets(x, rows_n, ref, load, th_ref)
-        flag = self.t_flag[None]
-        tv = self.t_v[None]
+        off[:, :-1] = np.where(sm, self.f_off, self.t_off) * toward[:, None, None] + np.where(sm, self.f_from, self.t_from) * to_go
+        flat = self._flat_offsets(x, rows_n, ref, load, th_ref)
+        off[:, self.flat_idx] = np.where(sm, off[:, self.flat_idx], flat)
+        flag = np.where(sm, self.f_flag, self.t_flag)
+        tv = np.where(sm, self.f_v, self.t_v)
         v[:, :-1] = np.where(
             flag == 1,
             toward[:, None, None] * self.v_max,
             np.where(
                 flag == -1,
                 -toward[:, None, None] * self.v_max,
-                np.where(flag == 2, e_hold_now[:, None, None] + tv, 0.0),
+                np.where(
+                    flag == 2,
+                    e_hold_now[:, None, None] + tv,
+                    np.where(flag == 4, toward[:, None, None] * tv, 0.0),
+                ),
             ),
         )
         # warm start: the previous best plan shifted by one step (or holding)
@@ -655,9 +725,37 @@ class SampledMPC:
         v_b = v.reshape(n * k_c, h)
         gain_b = gain.reshape(n * k_c, h)
         off_b = off.reshape(n * k_c, h)
-        ctx = (x, rows_n, th_ref, x_ref[:, State.PRESSURE].copy(), ref, load, v_prev, p_prev)
-        cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
-        cost = cost.reshape(n, k_c)
+        ctx = (
+            x,
+            rows_n,
+            th_ref,
+            x_ref[:, State.PRESSURE].copy(),
+            ref,
+            load,
+            v_prev,
+            p_prev,
+            self.since_change,
+            self.direction,
+            self.peak_free,
+        )
+        hyp = self._hypotheses()
+        if hyp is None:
+            cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
+            cost = cost.reshape(n, k_c)
+        else:
+            # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
+            # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
+            # plan is what the controller believes), and scored by its worst case
+            n_h = hyp.shape[1]
+            ctx_h = tuple(np.repeat(c, n_h, axis=0) for c in ctx)
+            ctx_h = (ctx_h[0], hyp.reshape(n * n_h, -1)) + ctx_h[2:]
+
+            def rep(a):
+                return np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(n * n_h * k_c, h)
+
+            cost_h, first_h = self._score(ctx_h, rep(kind_b), rep(v_b), rep(gain_b), rep(off_b), k_c)
+            cost = cost_h.reshape(n, n_h, k_c).max(axis=1)
+            first = first_h.reshape(n, n_h, k_c)[:, 0].reshape(n * k_c)
         best = np.argmin(cost, axis=1)
         sel = np.arange(n) * k_c + best
         pk, pv, pg, po = kind_b[sel], v_b[sel], gain_b[sel], off_b[sel]
@@ -694,6 +792,24 @@ class SampledMPC:
         self.last_cost = cost
         return np.clip(p_first, -self.v_max, self.v_max)
 
+    def _hypotheses(self) -> FloatArray | None:
+        """Kernel rows (n, 3, cols) of the estimate and the estimate -+ z sd of the pump speed, or None.
+
+        None when no plant's pump-speed sd exceeds ``robust_sd`` (rad/s) or robust scoring is off.
+        """
+        t = self.tuning
+        if t.robust_z <= 0.0 or not self.ident.free[0]:
+            return None
+        sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
+        if not np.any(sd > t.robust_sd):
+            return None
+        th = np.repeat(self.ident.theta[:, None, :], 3, axis=1)
+        dz = np.where(sd > t.robust_sd, t.robust_z * sd, 0.0)
+        th[:, 1, 0] -= dz
+        th[:, 2, 0] += dz
+        th[:, :, 0] = np.clip(th[:, :, 0], self.ident._LO[0], self.ident._HI[0])
+        return self.ident.rows(th.reshape(-1, 3)).reshape(self.n, 3, -1)
+
     def _score(
         self,
         ctx: tuple[FloatArray, ...],
@@ -704,7 +820,7 @@ class SampledMPC:
         per_plant: int,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev = ctx
+        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev, since, direction, peak_free = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -721,6 +837,7 @@ class SampledMPC:
                 t.terminal_ring_steps,
                 t.pressure_anticipation,
                 t.overshoot_sq_weight,
+                t.peak_overshoot_weight,
             ]
         )
         _rollout_kernel(
@@ -734,10 +851,11 @@ class SampledMPC:
             p_ref,
             ref,
             load,
-            self.since_change,
-            self.direction,
+            since,
+            direction,
             v_prev,
             p_prev,
+            peak_free,
             weights,
             self.v_max,
             self.dt,

@@ -149,7 +149,7 @@ class TaskConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(kwargs) - known)
         if unknown:
-            raise ValueError(f"unknown HydroSpeed-v0 keyword(s) {unknown}; known: {sorted(known)}")
+            raise ValueError(f"unknown HydroSpeed keyword(s) {unknown}; known: {sorted(known)}")
         return cls(**kwargs)
 
 
