@@ -219,14 +219,19 @@ class MPCConfig:
     overshoot_sq_weight: float = 5.0  # weight of overshoot^2 [per rad/s], against tall peaks
     swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
     action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
+    posicast_shares: tuple[float, ...] = (0.5,)  # share of the angle step taken at once
+    posicast_steps: tuple[int, ...] = (2, 3, 4, 5, 6, 7, 8, 9, 10)  # delay of the rest [steps]
     coast_levels: tuple[float, ...] = (24.0, 12.0)  # V toward the reference: bursts followed by holding (coasting)
     coast_steps: tuple[int, ...] = (1, 2, 3, 4, 6)
     coast_brake_level: float = 24.0  # V of the braking steps after a coasting burst
     robust_z: float = 1.0  # while the pump speed is uncertain, score plans at the estimate -+ z sd (0: off)
     robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
+    model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
+    settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
+    settled_pulse_min: float = 1.1  # V: one-step pulses of the settled set from this amplitude
     fine_band: float = 0.5  # rad/s: within this of the reference, with the plate at rest, search doublets (0: never)
-    doublet_amplitudes: tuple[float, ...] = (1.6, 1.9, 2.3, 2.8, 3.4, 4.2, 5.0)  # V beyond the hold, first step
-    doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1, 1.3)  # counter-pulse / pulse
+    doublet_amplitudes: tuple[float, ...] = (1.6, 2.0, 2.6, 3.4)  # V beyond the hold, first step
+    doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1)  # counter-pulse / pulse
     peak_overshoot_weight: float = 1000.0  # per rad/s by which a plan raises the episode's overshoot peak
     peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
 
@@ -394,7 +399,8 @@ class SampledMPC:
         self.tuning = MPCConfig() if tuning is None else tuning
         self.v_max = self.cfg.max_voltage
         self.dt = self.cfg.dt
-        self.substeps = self.cfg.substeps
+        # the prediction model's RK4 sub-steps per control step (the env's unless the tuning says)
+        self.substeps = self.tuning.model_substeps or self.cfg.substeps
         base = self.cfg.base_params
         if variant == "adaptive":
             self.ident = KernelIdentifier(self.cfg, 1)
@@ -451,57 +457,80 @@ class SampledMPC:
 
     # ------------------------------------------------------------------ candidates
     def _build_templates(self) -> None:
-        """The fixed part of the candidate set, as per-step arrays over the horizon.
+        """The fixed part of the candidate sets, as per-step arrays over the horizon.
 
+        Two sets: the *transient* set (``t_*``), searched while the motor is away from its
+        reference or the swashplate moves, and the smaller *settled* set (``s_*``), searched
+        within ``fine_band`` of the reference with the plate at rest (most decisions of an
+        episode; what it lacks, the transient families, is never chosen there).
         ``flag`` marks what is filled in per decision: +1/-1 a full-stroke step towards/away from
-        the reference, 2 a pulse relative to the current holding voltage (its offset in ``v``).
+        the reference, 2 a pulse relative to the current holding voltage (its offset in ``v``),
+        3 a flat trajectory (:meth:`_flat_offsets`), 4 a level signed towards the reference.
         The law's target angle is ``theta_ref + off * sgn + frm * (theta_now - theta_ref)``: ``off`` an
         offset signed towards the reference, ``frm`` the share of the way still to go on a ramp.
         """
         t = self.tuning
         h = t.horizon
-        kinds, vs, gains, flags, offs, froms = [], [], [], [], [], []
-
-        def add(
-            kind: list[int], v: list[float], gain: list[float], flag: list[int], off: list[float], frm: list[float]
-        ) -> None:
-            kinds.append(kind)
-            vs.append(v)
-            gains.append(gain)
-            flags.append(flag)
-            offs.append(off)
-            froms.append(frm)
-
         zeros = [0.0] * h
-        # holding, and the angle law at each gain
-        add([_LAW] * h, zeros, zeros, [0] * h, zeros, zeros)
-        for g in t.law_gains:
-            add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, zeros)
-        # the law along a ramp of the target angle from where the plate is to the reference angle in
-        # m steps: the flow rises no faster than the motor can follow, so its friction does not catch
-        # it (a stick-slip cycle) and the pressure/inertia mode is not excited
-        for g in t.law_gains:
-            for m in t.ramp_steps:
-                frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
-                add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, frac)
-        # ramps that overshoot the reference angle by d for m more steps, then settle on it
         g0 = t.law_gains[-1]
+
+        class _Set:
+            def __init__(self) -> None:
+                self.rows: list[tuple[list[int], list[float], list[float], list[int], list[float], list[float]]] = []
+
+            def add(self, kind, v, gain, flag, off, frm) -> None:  # type: ignore[no-untyped-def]
+                self.rows.append((kind, v, gain, flag, off, frm))
+
+            def ramps(self, steps: tuple[int, ...]) -> None:
+                # the law along a ramp of the target angle from where the plate is to the reference
+                # angle in m steps: the flow rises no faster than the motor can follow, so its friction
+                # does not catch it (a stick-slip cycle) and the pressure/inertia mode is not excited
+                for g in t.law_gains:
+                    for m in steps:
+                        frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
+                        self.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, frac)
+
+            def pulse(self, a: float, width: int) -> None:
+                for s in (1.0, -1.0):
+                    k = [_OPEN] * width + [_LAW] * (h - width)
+                    self.add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros, zeros)
+
+            def arrays(self) -> tuple[np.ndarray, ...]:
+                cols = list(zip(*self.rows))
+                dtypes = (np.int8, np.float64, np.float64, np.int8, np.float64, np.float64)
+                return tuple(np.array(c, dtype=d) for c, d in zip(cols, dtypes))
+
+        tr, st = _Set(), _Set()
+        for c in (tr, st):
+            # holding, and the angle law at each gain
+            c.add([_LAW] * h, zeros, zeros, [0] * h, zeros, zeros)
+            for g in t.law_gains:
+                c.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, zeros)
+        tr.ramps(t.ramp_steps)
+        st.ramps(t.settled_ramp_steps)
+        # ramps that overshoot the reference angle by d for m more steps, then settle on it
         for d in t.ramp_overshoot:
             for m in t.ramp_overshoot_steps:
                 frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
                 bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
-                add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
-        n_settled = len(kinds)  # rows before this are useful settled and in transients alike
+                tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
+        # posicast (zero-vibration) steps of the target angle: a share a of the way at once, the rest
+        # m steps later; with m half a period of the pressure/inertia mode, the second half of the
+        # flow step cancels the ringing the first one started
+        for a in t.posicast_shares:
+            for m in t.posicast_steps:
+                frac = [(1.0 - a) if k < m else 0.0 for k in range(h)]
+                tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, zeros, frac)
         # flat speed trajectories (filled in per decision by _flat_offsets): flag 3
         for _ in range(len(t.flat_rise_s) * len(t.flat_lead_s)):
-            add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
+            tr.add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
         # full-stroke bursts toward the reference, braking steps, then the law
         for n in t.bang_steps:
             for brake in t.brake_steps:
                 m = n + brake
                 k = [_OPEN] * m + [_LAW] * (h - m)
                 f = [1] * n + [-1] * brake + [0] * (h - m)
-                add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
+                tr.add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
         # bursts of a given level toward the reference, braking steps, then holding (the plate coasts
         # to rest wherever friction stops it): flag 4 = the level signed toward the reference
         for lvl in t.coast_levels:
@@ -511,50 +540,46 @@ class SampledMPC:
                     k = [_OPEN] * m + [_LAW] * (h - m)
                     f = [4] * m + [0] * (h - m)
                     vv = [lvl] * n + [-t.coast_brake_level] * brake + [0.0] * (h - m)
-                    add(k, vv, zeros, f, zeros, zeros)
-        n_transient = len(kinds) - n_settled
-        # breakaway pulses of one and two steps, both signs, then holding
+                    tr.add(k, vv, zeros, f, zeros, zeros)
+        # breakaway pulses of one and two steps, both signs, then holding; the settled set keeps
+        # those that move a plate at rest (a one-step pulse below about 1.5 V, through the 7 ms
+        # armature lag, does not)
         for a in t.pulse_amplitudes:
-            for s in (1.0, -1.0):
-                for width in (1, 2):
-                    if width == 2 and a > t.two_step_pulse_max:
-                        continue
-                    k = [_OPEN] * width + [_LAW] * (h - width)
-                    add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros, zeros)
-        # near the set value (settled plants) the transient rows give way to doublets: a breakaway
-        # pulse and a counter-pulse one step later, which stop the plate after a much smaller move
-        # than a single pulse (whose smallest move, through the 7 ms armature lag, is worth about
-        # 0.15 rad/s of motor speed; doublets reach a few mrad/s)
-        fine = []
+            tr.pulse(a, 1)
+            if a <= t.two_step_pulse_max:
+                tr.pulse(a, 2)
+            if a >= t.settled_pulse_min:
+                st.pulse(a, 1)
+            if t.settled_pulse_min / 2.0 <= a <= t.two_step_pulse_max:
+                st.pulse(a, 2)
+        # near the set value, doublets: a breakaway pulse and a counter-pulse one step later, which
+        # stop the plate after a much smaller move than a single pulse (whose smallest move is worth
+        # about 0.15 rad/s of motor speed; doublets reach a few mrad/s)
         for a in t.doublet_amplitudes:
             for ratio in t.doublet_ratios:
                 for sgn in (1.0, -1.0):
-                    fine.append(
-                        ([_OPEN, _OPEN] + [_LAW] * (h - 2), [sgn * a, -sgn * a * ratio] + [0.0] * (h - 2), [2, 2] + [0] * (h - 2))
+                    st.add(
+                        [_OPEN, _OPEN] + [_LAW] * (h - 2),
+                        [sgn * a, -sgn * a * ratio] + [0.0] * (h - 2),
+                        zeros,
+                        [2, 2] + [0] * (h - 2),
+                        zeros,
+                        zeros,
                     )
-        fine = fine[:n_transient]
-        fine += [([_LAW] * h, zeros, [0] * h)] * (n_transient - len(fine))
-
-        def arrays(rows_k, rows_v, rows_flag, rows_gain, rows_off, rows_from):
-            return (
-                np.array(rows_k, dtype=np.int8),
-                np.array(rows_v),
-                np.array(rows_gain),
-                np.array(rows_flag, dtype=np.int8),
-                np.array(rows_off),
-                np.array(rows_from),
-            )
-
-        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = arrays(kinds, vs, flags, gains, offs, froms)
-        sl = slice(n_settled, n_settled + n_transient)
-        fk, fv, fg, ff, fo, fr = (a.copy() for a in (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from))
-        fk[sl] = [r[0] for r in fine]
-        fv[sl] = [r[1] for r in fine]
-        ff[sl] = [r[2] for r in fine]
-        fg[sl], fo[sl], fr[sl] = 0.0, 0.0, 0.0
-        self.f_kind, self.f_v, self.f_gain, self.f_flag, self.f_off, self.f_from = fk, fv, fg, ff, fo, fr
+        if len(st.rows) > len(tr.rows):
+            raise ValueError(f"the settled candidate set ({len(st.rows)}) must not exceed the transient one ({len(tr.rows)})")
+        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = tr.arrays()
+        self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = st.arrays()
         self.flat_idx = np.flatnonzero(self.t_flag[:, 0] == 3)
         self.t_flag[self.t_flag == 3] = 0
+        # the settled set padded to the transient set's size with holding rows, for mixed batches
+        pad = len(tr.rows) - len(st.rows)
+        hold_row = tuple(a[:1] for a in (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from))
+        self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = (
+            np.concatenate([a, np.repeat(r, pad, axis=0)])
+            for a, r in zip((self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from), hold_row)
+        )
+        self.n_settled_cand = self.s_kind.shape[0] + 1
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
 
     def _flat_offsets(
@@ -678,22 +703,36 @@ class SampledMPC:
         toward = np.where(np.abs(ref - x[:, State.MOTOR_SPEED]) > 1.0, np.sign(ref - x[:, State.MOTOR_SPEED]), toward)
         toward[toward == 0.0] = 1.0
 
+        # settled plants (within fine_band of the reference, the plate at rest) search the settled
+        # set; a batch of settled plants only (most decisions) rolls that smaller set out alone
+        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < t.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+        all_settled = bool(settled.all())
+        if all_settled:
+            k_c = self.n_settled_cand
+            tk, tvv, tg, tf, to, tfr = self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from
+        else:
+            sm = settled[:, None, None]
+            tk, tvv, tg, tf, to, tfr = (
+                np.where(sm, p, q)
+                for p, q in zip(
+                    (self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from),
+                    (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from),
+                )
+            )
         # per-plant candidate arrays (n, k_c, h): template rows, then the warm start last
         kind = np.empty((n, k_c, h), dtype=np.int8)
         v = np.empty((n, k_c, h))
         gain = np.empty((n, k_c, h))
         off = np.empty((n, k_c, h))
-        # settled plants (within fine_band of the reference, the plate at rest) search the doublets
-        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < t.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
-        sm = settled[:, None, None]
-        kind[:, :-1] = np.where(sm, self.f_kind, self.t_kind)
-        gain[:, :-1] = np.where(sm, self.f_gain, self.t_gain)
+        kind[:, :-1] = tk
+        gain[:, :-1] = tg
         to_go = (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
-        off[:, :-1] = np.where(sm, self.f_off, self.t_off) * toward[:, None, None] + np.where(sm, self.f_from, self.t_from) * to_go
-        flat = self._flat_offsets(x, rows_n, ref, load, th_ref)
-        off[:, self.flat_idx] = np.where(sm, off[:, self.flat_idx], flat)
-        flag = np.where(sm, self.f_flag, self.t_flag)
-        tv = np.where(sm, self.f_v, self.t_v)
+        off[:, :-1] = to * toward[:, None, None] + tfr * to_go
+        if not all_settled:
+            flat = self._flat_offsets(x, rows_n, ref, load, th_ref)
+            off[:, self.flat_idx] = np.where(settled[:, None, None], off[:, self.flat_idx], flat)
+        flag = tf
+        tv = tvv
         v[:, :-1] = np.where(
             flag == 1,
             toward[:, None, None] * self.v_max,

@@ -3,8 +3,9 @@
 Run: ``nice -n 10 python perf/bench_mpc.py`` (``--steps N`` decisions per variant, default 200).
 
 Each variant (adaptive, oracle, nominal) controls one HydroSpeed-v0 env through a step from rest
-(nominal plant, 0 -> 60 rad/s); every ``predict`` call is timed, and the median and the 90th
-percentile are printed, with the median time of one ``env.step`` of the same run for reference
+(nominal plant, 0 -> 60 rad/s); every ``predict`` call is timed, and the median, the 90th
+percentile and the maximum are printed (candidates: plans per decision in a transient / near the
+set value with the plate at rest, where most decisions fall), with the median time of one ``env.step`` of the same run for reference
 (the ratio is what carries over between machines: the target is a decision within the 5 ms
 control period on one core, the goal 1 ms). The rollouts run on the serial kernel (one core).
 The load average is printed too: on a shared machine the absolute numbers inflate with it.
@@ -27,8 +28,8 @@ from hydro_gym.envs import make  # noqa: E402
 from hydro_gym.envs.config import TaskConfig  # noqa: E402
 
 
-def time_variant(variant: str, steps: int) -> tuple[float, float, float, int]:
-    """Median and p90 decision time [ms], median env-step time [ms], and the candidate count."""
+def time_variant(variant: str, steps: int) -> tuple[float, float, float, float, str]:
+    """Median, p90 and max decision time [ms], median env-step time [ms], the candidate counts (transient/settled)."""
     cfg = TaskConfig()
     ctrl = mpc.SampledMPC(cfg, variant=variant, seed=0)
     env = make("HydroSpeed-v0", domain_randomization=False)
@@ -61,7 +62,8 @@ def time_variant(variant: str, steps: int) -> tuple[float, float, float, int]:
             obs, _ = env.reset(seed=0, options=opts)
             start[:] = True
     d = 1e3 * np.array(decide)
-    return float(np.median(d)), float(np.percentile(d, 90)), 1e3 * float(np.median(stepping)), ctrl.n_cand
+    counts = f"{ctrl.n_cand}/{ctrl.n_settled_cand}"
+    return float(np.median(d)), float(np.percentile(d, 90)), float(d.max()), 1e3 * float(np.median(stepping)), counts
 
 
 def main() -> None:
@@ -73,10 +75,13 @@ def main() -> None:
         f"python {platform.python_version()}, {platform.processor() or platform.machine()}, "
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
     )
-    print(f"{'variant':10s} {'candidates':>10s} {'median ms':>10s} {'p90 ms':>8s} {'env step ms':>12s} {'ratio':>8s}")
+    print(
+        f"{'variant':10s} {'candidates':>10s} {'median ms':>10s} {'p90 ms':>8s} {'max ms':>8s} "
+        f"{'env step ms':>12s} {'ratio':>8s}"
+    )
     for variant in mpc.VARIANTS:
-        med, p90, step, k = time_variant(variant, args.steps)
-        print(f"{variant:10s} {k:10d} {med:10.3f} {p90:8.3f} {step:12.4f} {med / step:8.0f}")
+        med, p90, mx, step, k = time_variant(variant, args.steps)
+        print(f"{variant:10s} {k:>10s} {med:10.3f} {p90:8.3f} {mx:8.3f} {step:12.4f} {med / step:8.0f}")
 
 
 if __name__ == "__main__":

@@ -149,16 +149,18 @@ def test_set_plants_is_used_by_the_oracle_only():
 def test_closed_loop_step_itae_bound():
     """0.6 s steps on two plants away from the nominal: ITAE below a bound that PID is far above.
 
-    Bounds per plant (rad s, over 0.6 s): adaptive <= 0.15, oracle <= 0.08, overshoot <= 25 %
-    (measured at this commit: adaptive 0.043 / 0.109, oracle 0.014 / 0.055, overshoot <= 15 %;
-    with identification switched off the adaptive MPC gets 1.6, the nominal-model MPC 3.1 / 1.6
-    and the report's tuned PIDs 1-2 rad s).
+    Bounds per plant (rad s, over 0.6 s): adaptive <= 0.05, oracle <= 0.04, overshoot <= 1.5 %
+    (measured at this commit: adaptive 0.032 / 0.026, oracle 0.020 / 0.029, overshoot <= 0.83 %;
+    without the peak-overshoot term the oracle overshoots 9.5 % on the first plant, without the
+    robust scoring of the first decisions the adaptive MPC 4.8 %; with identification switched off
+    the adaptive MPC gets ITAE 1.6, the nominal-model MPC 3.1 / 1.6 and the report's tuned PIDs
+    1-2 rad s).
     """
     from hydro_gym import metrics
 
     plants = [(220.0, 3.5e9), (165.0, 1.8e9)]
     refs = [45.0, -60.0]
-    for factory, bound in ((mpc.mpc_adaptive, 0.15), (mpc.mpc_oracle, 0.08)):
+    for factory, bound in ((mpc.mpc_adaptive, 0.05), (mpc.mpc_oracle, 0.04)):
         ctrl = factory()
         eps = [
             {"pump_speed": p, "bulk_modulus": b, "reference": r, "load_torque": 0.0, "initial_state": [0.0] * 5}
@@ -168,7 +170,93 @@ def test_closed_loop_step_itae_bound():
         for s in series:
             m = metrics.episode_metrics(s, t_step=0.0)
             assert m["itae"] <= bound, (factory.__name__, m["itae"])
-            assert m["overshoot"] <= 25.0, (factory.__name__, m["overshoot"])
+            assert m["overshoot"] <= 1.5, (factory.__name__, m["overshoot"])
+
+
+def _settled_nominal(ref=40.0):
+    """The nominal plant's kernel row and its settled state at ``ref`` (rad/s)."""
+    from hydro_gym.dynamics import coefficient_rows
+    from hydro_gym.equilibrium import operating_point
+
+    base = TaskConfig().base_params
+    rows = coefficient_rows(base, np.array([base.pump_speed_rad_s]), np.array([base.bulk_modulus_pa]))
+    x, _ = operating_point(rows, np.array([ref]), np.array([0.0]))
+    return rows, x
+
+
+def test_doublets_move_a_resting_plate_far_less_than_any_single_pulse():
+    """The settled set's doublets (pulse, counter-pulse) reach plate moves a single pulse cannot.
+
+    Every one- and two-step pulse of the settled set and every doublet is applied to the nominal
+    plant resting at its 40 rad/s operating point, then the plate is held (the stick-band centre)
+    for 0.2 s; the smallest non-zero move of a doublet is below a quarter of the smallest single
+    pulse's (measured: 0.008 against 0.62 mrad; the armature's 7 ms lag makes single 5 ms pulses
+    coarse). A settled set without counter-pulses fails this.
+    """
+    from hydro_gym.dynamics import State, integrate_inplace
+    from hydro_gym.equilibrium import holding_voltage
+
+    cfg = TaskConfig()
+    ctrl = mpc.SampledMPC(cfg, variant="oracle")
+    rows, x_ref = _settled_nominal()
+    moves = {"single": [], "doublet": []}
+    for k_row, v_row, flag_row in zip(ctrl.s_kind, ctrl.s_v, ctrl.s_flag, strict=True):
+        n_open = int(np.sum(flag_row == 2))
+        if n_open == 0:
+            continue
+        kind = "doublet" if n_open == 2 and np.sign(v_row[0]) != np.sign(v_row[1]) else "single"
+        x = x_ref.copy()
+        for k in range(40):
+            hold = holding_voltage(rows, x[:, State.SWASH_ANGLE], x[:, State.PRESSURE])[0]
+            u = np.array([[hold + (v_row[k] if k < n_open else 0.0), 0.0]])
+            integrate_inplace(x, u, rows, cfg.dt, cfg.substeps)
+        d = abs(x[0, State.SWASH_ANGLE] - x_ref[0, State.SWASH_ANGLE])
+        if d > 0.0:
+            moves[kind].append(d)
+    assert moves["single"] and moves["doublet"], moves
+    assert min(moves["doublet"]) < 0.25 * min(moves["single"]), (min(moves["doublet"]), min(moves["single"]))
+
+
+def test_settled_plants_search_the_settled_set_and_mixed_batches_match_single():
+    """A plant resting at its set value rolls out the settled set; a mixed batch gives each plant its own action."""
+    from hydro_gym.envs.spec import OBS_SIZE
+
+    rows, x_ref = _settled_nominal()
+    base = TaskConfig().base_params
+    env = make("HydroSpeed-v0", domain_randomization=False)
+    common = {"pump_speed": base.pump_speed_rad_s, "bulk_modulus": base.bulk_modulus_pa, "load_torque": 0.0}
+    settled, _ = env.reset(seed=0, options={**common, "reference": 40.0, "initial_state": x_ref[0].tolist()})
+    moving, _ = env.reset(seed=0, options={**common, "reference": 40.0, "initial_state": [0.0] * 5})
+    assert settled.shape == (OBS_SIZE,)
+    out = {}
+    for name, obs in (("settled", settled), ("moving", moving)):
+        ctrl = mpc.mpc_oracle()
+        ctrl.set_plants(np.array([base.pump_speed_rad_s]), np.array([base.bulk_modulus_pa]))
+        out[name] = ctrl.predict(obs)[0]
+        assert ctrl.last_cost.shape == (1, ctrl.n_settled_cand if name == "settled" else ctrl.n_cand)
+    assert mpc.SampledMPC().n_settled_cand < mpc.SampledMPC().n_cand
+    ctrl = mpc.mpc_oracle()
+    ctrl.set_plants(np.full(2, base.pump_speed_rad_s), np.full(2, base.bulk_modulus_pa))
+    both = ctrl.predict(np.stack([settled, moving]))[0]
+    np.testing.assert_array_equal(both[:, 0], [out["settled"][0], out["moving"][0]])
+
+
+def test_robust_hypotheses_only_while_the_pump_speed_is_uncertain():
+    """The adaptive MPC scores plans on the estimate and -+ z sd of the pump speed until the sd falls below robust_sd."""
+    ctrl = mpc.mpc_adaptive()
+    hyp = ctrl._hypotheses()
+    assert hyp is not None and hyp.shape[:2] == (1, 3)
+    from hydro_gym.dynamics import Coef
+
+    sd = float(np.sqrt(ctrl.ident.cov[0, 0, 0]))
+    kflow = hyp[0, :, Coef.KFLOW]
+    # the flow gain is proportional to the pump speed
+    p0 = ctrl.ident.theta[0, 0]
+    z = ctrl.tuning.robust_z
+    np.testing.assert_allclose(kflow / kflow[0], [1.0, (p0 - z * sd) / p0, (p0 + z * sd) / p0], rtol=1e-12)
+    ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2
+    assert ctrl._hypotheses() is None
+    assert mpc.mpc_oracle()._hypotheses() is None
 
 
 def test_entry_point_rebuilds_the_reports_heldout_plants():
