@@ -169,14 +169,15 @@ def _write_run(out: Path, cfg: Any, extra: dict[str, Any]) -> None:
 
 
 def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float = 1e-3, batch: int = 512,
-        log_std: float = math.log(0.05), init: str | None = None) -> Path:
+        log_std: float = math.log(0.05), init: str | None = None, net_arch: tuple[int, ...] = (64, 64),
+        weight_decay: float = 0.0) -> Path:
     """Regress the PPO actor's mean on the MPC labels (MSE); VecNormalize's obs statistics from the data."""
     torch.set_num_threads(1)
     torch.manual_seed(seed)
     parts = [np.load(p) for p in data]
     obs = np.concatenate([p["obs"] for p in parts])
     act = np.concatenate([p["act"] for p in parts])
-    cfg = config_for("ppo")
+    cfg = config_for("ppo", net_arch=tuple(net_arch))
     venv = _train_venv(cfg, 8, seed)  # the wrapper stack of train.py (8 envs: only the spaces and stats matter)
     model = make_model("ppo", venv, seed, cfg)
     vn = model.get_vec_normalize_env()
@@ -192,7 +193,7 @@ def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float =
 
         policy.load_state_dict(load_model(Path(init) / "model.zip", algo="ppo").policy.state_dict())
     params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
-    opt = torch.optim.Adam(params, lr=lr)
+    opt = torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
     n = len(x)
     perm_gen = torch.Generator().manual_seed(seed)
@@ -222,7 +223,7 @@ def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float =
     out.mkdir(parents=True, exist_ok=True)
     save_agent(model, out / "model.zip")
     _write_run(out, cfg, {"bc": {"data": data, "samples": n, "epochs": epochs, "lr": lr, "log_std": log_std,
-                                 "val_mse": vl, "fit_seconds": time.time() - t0, "init": init,
+                                 "val_mse": vl, "net_arch": list(net_arch), "fit_seconds": time.time() - t0, "init": init,
                                  "mpc_tuning": MPC_TUNING}})
     venv.close()
     print(f"fit: saved {out} ({n} samples)", file=sys.stderr)
@@ -257,7 +258,10 @@ def finetune(init: str, out: Path, timesteps: int, seed: int = 0, std0: float = 
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
     set_random_seed(seed)
-    overrides = {"learning_rate": lr} if lr is not None else {}
+    recorded = json.loads((Path(init) / "run.json").read_text())["config"]
+    overrides: dict[str, Any] = {"net_arch": tuple(recorded["net_arch"])}  # the BC actor's size
+    if lr is not None:
+        overrides["learning_rate"] = lr
     cfg = config_for("ppo", **overrides)
     venv = _train_venv(cfg, n_envs, seed)
     model = make_model("ppo", venv, seed, cfg)
@@ -296,6 +300,8 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--lr", type=float, default=1e-3)
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--init", default=None)
+    f.add_argument("--net-arch", type=int, nargs="+", default=[64, 64])
+    f.add_argument("--batch", type=int, default=512)
     t = sub.add_parser("finetune")
     t.add_argument("--init", required=True)
     t.add_argument("--out", required=True)
@@ -315,7 +321,8 @@ def main(argv: list[str] | None = None) -> int:
               f"mean episode return {np.mean(d['returns']) if len(d['returns']) else float('nan'):.1f} -> {a.out}",
               file=sys.stderr)
     elif a.cmd == "fit":
-        fit(a.data, Path(a.out), seed=a.seed, epochs=a.epochs, lr=a.lr, init=a.init)
+        fit(a.data, Path(a.out), seed=a.seed, epochs=a.epochs, lr=a.lr, init=a.init, net_arch=tuple(a.net_arch),
+            batch=a.batch)
     else:
         finetune(a.init, Path(a.out), a.timesteps, a.seed, a.std0, a.std1, a.critic_warmup, a.lr)
     return 0
