@@ -22,6 +22,7 @@ Every run folder written here loads with ``python -m report.design_eval <folder>
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import os
@@ -37,13 +38,24 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import hydro_gym  # noqa: F401
+from agents.checkpoint import atomic_json, atomic_write_bytes
 from agents.config import as_dict, config_for
 from agents.factory import make_model, make_vec_env, save_agent
 from agents.features import FeatureSpec
 from agents.schedules import StdSchedule
 
 ENV_ID = "HydroSpeed-v1"
-MPC_TUNING = {"overshoot_sq_weight": 100.0}
+#: The pilot's teacher: baselines/mpc.py as it stood at 113e7bd with overshoot_sq_weight 100 (the
+#: later features switched off; same actions bit for bit, checked on 3 plants x 100 steps)
+MPC_TUNING = {
+    "overshoot_sq_weight": 100.0,
+    "fine_band": 0.0,
+    "coast_levels": (),
+    "posicast_shares": (),
+    "peak_overshoot_weight": 0.0,
+    "time_weight_floor_s": 0.1,
+    "robust_z": 0.0,
+}
 FORBIDDEN_SEEDS = (20_091_000, 20_092_000, 31_000_000, 32_000_000)
 
 
@@ -153,6 +165,13 @@ def _actor_mean(policy: Any, obs_t: torch.Tensor) -> torch.Tensor:
     return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
+def _refuse_existing(out: str | Path) -> None:
+    """One-line refusal (exit 2) of an output that exists: nothing is overwritten."""
+    p = Path(out)
+    if p.exists() and (p.is_file() or any(p.iterdir())):
+        raise SystemExit(f"bc: --out {p} exists; choose another path (nothing is overwritten)")
+
+
 def _write_run(out: Path, cfg: Any, extra: dict[str, Any]) -> None:
     run = {
         "algo": "ppo",
@@ -165,15 +184,19 @@ def _write_run(out: Path, cfg: Any, extra: dict[str, Any]) -> None:
         "command": " ".join(["python", "-m", "agents.bc", *sys.argv[1:]]),
         **extra,
     }
-    (out / "run.json").write_text(json.dumps(run, indent=1, default=str))
+    atomic_json(out / "run.json", run)
 
 
 def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float = 1e-3, batch: int = 512,
         log_std: float = math.log(0.05), init: str | None = None, net_arch: tuple[int, ...] = (64, 64),
         weight_decay: float = 0.0) -> Path:
     """Regress the PPO actor's mean on the MPC labels (MSE); VecNormalize's obs statistics from the data."""
+    _refuse_existing(out)
     torch.set_num_threads(1)
     torch.manual_seed(seed)
+    for p in data:
+        if not Path(p).is_file():
+            raise SystemExit(f"bc: --data {p} not found")
     parts = [np.load(p) for p in data]
     obs = np.concatenate([p["obs"] for p in parts])
     act = np.concatenate([p["act"] for p in parts])
@@ -181,7 +204,8 @@ def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float =
     venv = _train_venv(cfg, 8, seed)  # the wrapper stack of train.py (8 envs: only the spaces and stats matter)
     model = make_model("ppo", venv, seed, cfg)
     vn = model.get_vec_normalize_env()
-    assert vn is not None
+    if vn is None:
+        raise RuntimeError("bc: the PPO config must normalise observations (the actor is fitted on normalised inputs)")
     vn.obs_rms.mean = obs.astype(np.float64).mean(axis=0)
     vn.obs_rms.var = obs.astype(np.float64).var(axis=0)
     vn.obs_rms.count = float(len(obs))
@@ -255,6 +279,7 @@ def finetune(init: str, out: Path, timesteps: int, seed: int = 0, std0: float = 
 
     from agents.factory import load_model, load_vecnormalize
 
+    _refuse_existing(out)
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
     set_random_seed(seed)
@@ -314,9 +339,14 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     if a.cmd == "collect":
+        if not a.out.endswith(".npz"):
+            raise SystemExit(f"bc: --out {a.out} must end in .npz")
+        _refuse_existing(a.out)
         d = collect(a.n_envs, a.steps, a.seed, a.policy, a.beta, a.noise)
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(a.out, **d)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **d)
+        atomic_write_bytes(Path(a.out), buf.getvalue())
         print(f"collect: {len(d['obs'])} samples in {float(d['seconds']):.0f} s, "
               f"mean episode return {np.mean(d['returns']) if len(d['returns']) else float('nan'):.1f} -> {a.out}",
               file=sys.stderr)
