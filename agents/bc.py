@@ -47,7 +47,7 @@ from agents.schedules import StdSchedule
 ENV_ID = "HydroSpeed-v1"
 #: The pilot's teacher: baselines/mpc.py as it stood at 113e7bd with overshoot_sq_weight 100 (the
 #: later features switched off; same actions bit for bit, checked on 3 plants x 100 steps)
-MPC_TUNING = {
+MPC_TUNING: dict[str, Any] = {
     "overshoot_sq_weight": 100.0,
     "fine_band": 0.0,
     "coast_levels": (),
@@ -67,8 +67,10 @@ def _spec() -> FeatureSpec:
 
 def _check_seed(seed: int, n: int) -> None:
     if not (0 <= seed and seed + n <= 100_000):
-        raise SystemExit(f"bc: training seeds must lie below 100000 (got {seed}..{seed + n}); "
-                         f"the report/design seeds {FORBIDDEN_SEEDS} stay unseen")
+        raise SystemExit(
+            f"bc: training seeds must lie below 100000 (got {seed}..{seed + n}); "
+            f"the report/design seeds {FORBIDDEN_SEEDS} stay unseen"
+        )
 
 
 def make_mpc() -> Any:
@@ -93,8 +95,9 @@ class PolicyActor:
         return np.asarray(a, dtype=np.float32).reshape(-1, 1)
 
 
-def collect(n_envs: int, steps: int, seed: int, policy: str | None = None, beta: float = 0.0,
-            noise: float = 0.0) -> dict[str, np.ndarray]:
+def collect(
+    n_envs: int, steps: int, seed: int, policy: str | None = None, beta: float = 0.0, noise: float = 0.0
+) -> dict[str, np.ndarray]:
     """Run ``steps`` steps of ``n_envs`` training-distribution plants; the MPC labels every state.
 
     ``policy`` None: the MPC drives (demonstrations). Else the BC policy drives (DAgger); with probability
@@ -107,10 +110,13 @@ def collect(n_envs: int, steps: int, seed: int, policy: str | None = None, beta:
     actor = PolicyActor(policy) if policy else None
     mpc = make_mpc()
     rng = np.random.default_rng(seed)
-    obs = venv.reset()
+    obs: Any = venv.reset()
     start = np.ones(n_envs, dtype=bool)
     mpc_drives = rng.random(n_envs) < beta if actor is not None else np.ones(n_envs, dtype=bool)
-    O, A, D, E = [], [], [], []
+    obs_l: list[np.ndarray] = []
+    act_l: list[np.ndarray] = []
+    app_l: list[np.ndarray] = []
+    start_l: list[np.ndarray] = []
     ep_ret = np.zeros(n_envs)
     returns = []
     t0 = time.time()
@@ -124,10 +130,10 @@ def collect(n_envs: int, steps: int, seed: int, policy: str | None = None, beta:
         if noise > 0:
             act = act + noise * rng.standard_normal(act.shape).astype(np.float32)
         act = np.clip(act, -1.0, 1.0)
-        O.append(obs.copy())
-        A.append(label[:, 0])
-        D.append(act[:, 0])
-        E.append(start.copy())
+        obs_l.append(obs.copy())
+        act_l.append(label[:, 0])
+        app_l.append(act[:, 0])
+        start_l.append(start.copy())
         obs, rew, dones, infos = venv.step(act)
         ep_ret += rew
         start = np.asarray(dones, dtype=bool)
@@ -137,15 +143,18 @@ def collect(n_envs: int, steps: int, seed: int, policy: str | None = None, beta:
             if actor is not None:
                 mpc_drives[start] = rng.random(int(start.sum())) < beta
         if (k + 1) % 100 == 0:
-            print(f"collect: {k + 1}/{steps} steps, {time.time() - t0:.0f} s, "
-                  f"mean |label - applied| {np.mean(np.abs(np.array(A[-100:]) - np.array(D[-100:]))):.3f}",
-                  file=sys.stderr, flush=True)
+            print(
+                f"collect: {k + 1}/{steps} steps, {time.time() - t0:.0f} s, "
+                f"mean |label - applied| {np.mean(np.abs(np.array(act_l[-100:]) - np.array(app_l[-100:]))):.3f}",
+                file=sys.stderr,
+                flush=True,
+            )
     venv.close()
     return {
-        "obs": np.concatenate(O).astype(np.float32),
-        "act": np.concatenate(A).astype(np.float32),
-        "applied": np.concatenate(D).astype(np.float32),
-        "episode_start": np.concatenate(E),
+        "obs": np.concatenate(obs_l).astype(np.float32),
+        "act": np.concatenate(act_l).astype(np.float32),
+        "applied": np.concatenate(app_l).astype(np.float32),
+        "episode_start": np.concatenate(start_l),
         "returns": np.array(returns),
         "seconds": np.array(time.time() - t0),
     }
@@ -154,8 +163,15 @@ def collect(n_envs: int, steps: int, seed: int, policy: str | None = None, beta:
 def _train_venv(cfg: Any, n_envs: int, seed: int) -> Any:
     """The training env exactly as train.py builds it for PPO on HydroSpeed-v1."""
     return make_vec_env(
-        ENV_ID, n_envs, seed, normalize_obs=cfg.normalize_obs, normalize_reward=cfg.normalize_reward,
-        gamma=cfg.gamma, env_kwargs=dict(cfg.env_kwargs), itae_weight=cfg.itae_weight, vec="native",
+        ENV_ID,
+        n_envs,
+        seed,
+        normalize_obs=cfg.normalize_obs,
+        normalize_reward=cfg.normalize_reward,
+        gamma=cfg.gamma,
+        env_kwargs=dict(cfg.env_kwargs),
+        itae_weight=cfg.itae_weight,
+        vec="native",
         features=_spec().to_dict(),
     )
 
@@ -187,9 +203,18 @@ def _write_run(out: Path, cfg: Any, extra: dict[str, Any]) -> None:
     atomic_json(out / "run.json", run)
 
 
-def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float = 1e-3, batch: int = 512,
-        log_std: float = math.log(0.05), init: str | None = None, net_arch: tuple[int, ...] = (64, 64),
-        weight_decay: float = 0.0) -> Path:
+def fit(
+    data: list[str],
+    out: Path,
+    seed: int = 0,
+    epochs: int = 60,
+    lr: float = 1e-3,
+    batch: int = 512,
+    log_std: float = math.log(0.05),
+    init: str | None = None,
+    net_arch: tuple[int, ...] = (64, 64),
+    weight_decay: float = 0.0,
+) -> Path:
     """Regress the PPO actor's mean on the MPC labels (MSE); VecNormalize's obs statistics from the data."""
     _refuse_existing(out)
     torch.set_num_threads(1)
@@ -203,7 +228,7 @@ def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float =
     cfg = config_for("ppo", net_arch=tuple(net_arch))
     venv = _train_venv(cfg, 8, seed)  # the wrapper stack of train.py (8 envs: only the spaces and stats matter)
     model = make_model("ppo", venv, seed, cfg)
-    vn = model.get_vec_normalize_env()
+    vn: Any = model.get_vec_normalize_env()
     if vn is None:
         raise RuntimeError("bc: the PPO config must normalise observations (the actor is fitted on normalised inputs)")
     vn.obs_rms.mean = obs.astype(np.float64).mean(axis=0)
@@ -211,7 +236,7 @@ def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float =
     vn.obs_rms.count = float(len(obs))
     x = torch.as_tensor(np.asarray(vn.normalize_obs(obs), dtype=np.float32))
     y = torch.as_tensor(act.reshape(-1, 1))
-    policy = model.policy
+    policy: Any = model.policy
     if init:
         from agents.factory import load_model
 
@@ -240,15 +265,29 @@ def fit(data: list[str], out: Path, seed: int = 0, epochs: int = 60, lr: float =
         if ep % 10 == 9 or ep == epochs - 1:
             with torch.no_grad():
                 vl = float(torch.mean((_actor_mean(policy, x[val]).clamp(-1, 1) - y[val]) ** 2))
-            print(f"fit: epoch {ep + 1}/{epochs} train mse {tot / len(tr):.4f} val mse (clipped) {vl:.4f} "
-                  f"{time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+            print(
+                f"fit: epoch {ep + 1}/{epochs} train mse {tot / len(tr):.4f} val mse (clipped) {vl:.4f} "
+                f"{time.time() - t0:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
     with torch.no_grad():
         policy.log_std.fill_(log_std)
     out.mkdir(parents=True, exist_ok=True)
     save_agent(model, out / "model.zip")
-    _write_run(out, cfg, {"bc": {"data": data, "samples": n, "epochs": epochs, "lr": lr, "log_std": log_std,
-                                 "val_mse": vl, "net_arch": list(net_arch), "fit_seconds": time.time() - t0, "init": init,
-                                 "mpc_tuning": MPC_TUNING}})
+    record = {
+        "data": data,
+        "samples": n,
+        "epochs": epochs,
+        "lr": lr,
+        "log_std": log_std,
+        "val_mse": vl,
+        "net_arch": list(net_arch),
+        "fit_seconds": time.time() - t0,
+        "init": init,
+        "mpc_tuning": MPC_TUNING,
+    }
+    _write_run(out, cfg, {"bc": record})
     venv.close()
     print(f"fit: saved {out} ({n} samples)", file=sys.stderr)
     return out
@@ -263,7 +302,7 @@ class FreezeActor(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         frozen = self.num_timesteps < self.steps
-        p = self.model.policy
+        p: Any = self.model.policy
         for m in (p.mlp_extractor.policy_net, p.action_net):
             for q in m.parameters():
                 q.requires_grad_(not frozen)
@@ -272,8 +311,17 @@ class FreezeActor(BaseCallback):
         return True
 
 
-def finetune(init: str, out: Path, timesteps: int, seed: int = 0, std0: float = 0.05, std1: float = 0.01,
-             critic_warmup: int = 500_000, lr: float | None = None, n_envs: int = 256) -> Path:
+def finetune(
+    init: str,
+    out: Path,
+    timesteps: int,
+    seed: int = 0,
+    std0: float = 0.05,
+    std1: float = 0.01,
+    critic_warmup: int = 500_000,
+    lr: float | None = None,
+    n_envs: int = 256,
+) -> Path:
     """PPO with the shipped recipe (train.py's env stack and config) from the BC weights and obs statistics."""
     from stable_baselines3.common.utils import set_random_seed
 
@@ -291,7 +339,7 @@ def finetune(init: str, out: Path, timesteps: int, seed: int = 0, std0: float = 
     venv = _train_venv(cfg, n_envs, seed)
     model = make_model("ppo", venv, seed, cfg)
     model.policy.load_state_dict(load_model(Path(init) / "model.zip", algo="ppo").policy.state_dict())
-    stats = load_vecnormalize(Path(init) / "model.zip")
+    stats: Any = load_vecnormalize(Path(init) / "model.zip")
     venv.obs_rms = stats.obs_rms  # the statistics the actor was fitted with (they keep updating in training)
     cbs = [FreezeActor(critic_warmup), StdSchedule(std0, std1, timesteps)]
     t0 = time.time()
@@ -299,9 +347,22 @@ def finetune(init: str, out: Path, timesteps: int, seed: int = 0, std0: float = 
     wall = time.time() - t0
     out.mkdir(parents=True, exist_ok=True)
     save_agent(model, out / "model.zip")
-    _write_run(out, cfg, {"finetune": {"init": init, "timesteps": timesteps, "seed": seed, "std0": std0,
-                                       "std1": std1, "critic_warmup": critic_warmup, "seconds": wall,
-                                       "n_envs": n_envs}})
+    _write_run(
+        out,
+        cfg,
+        {
+            "finetune": {
+                "init": init,
+                "timesteps": timesteps,
+                "seed": seed,
+                "std0": std0,
+                "std1": std1,
+                "critic_warmup": critic_warmup,
+                "seconds": wall,
+                "n_envs": n_envs,
+            }
+        },
+    )
     venv.close()
     print(f"finetune: saved {out} after {timesteps} steps in {wall:.0f} s", file=sys.stderr)
     return out
@@ -342,17 +403,27 @@ def main(argv: list[str] | None = None) -> int:
         if not a.out.endswith(".npz"):
             raise SystemExit(f"bc: --out {a.out} must end in .npz")
         _refuse_existing(a.out)
-        d = collect(a.n_envs, a.steps, a.seed, a.policy, a.beta, a.noise)
+        d: dict[str, Any] = collect(a.n_envs, a.steps, a.seed, a.policy, a.beta, a.noise)
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
         np.savez_compressed(buf, **d)
         atomic_write_bytes(Path(a.out), buf.getvalue())
-        print(f"collect: {len(d['obs'])} samples in {float(d['seconds']):.0f} s, "
-              f"mean episode return {np.mean(d['returns']) if len(d['returns']) else float('nan'):.1f} -> {a.out}",
-              file=sys.stderr)
+        print(
+            f"collect: {len(d['obs'])} samples in {float(d['seconds']):.0f} s, "
+            f"mean episode return {np.mean(d['returns']) if len(d['returns']) else float('nan'):.1f} -> {a.out}",
+            file=sys.stderr,
+        )
     elif a.cmd == "fit":
-        fit(a.data, Path(a.out), seed=a.seed, epochs=a.epochs, lr=a.lr, init=a.init, net_arch=tuple(a.net_arch),
-            batch=a.batch)
+        fit(
+            a.data,
+            Path(a.out),
+            seed=a.seed,
+            epochs=a.epochs,
+            lr=a.lr,
+            init=a.init,
+            net_arch=tuple(a.net_arch),
+            batch=a.batch,
+        )
     else:
         finetune(a.init, Path(a.out), a.timesteps, a.seed, a.std0, a.std1, a.critic_warmup, a.lr)
     return 0

@@ -493,12 +493,13 @@ class SampledMPC:
             def pulse(self, a: float, width: int) -> None:
                 for s in (1.0, -1.0):
                     k = [_OPEN] * width + [_LAW] * (h - width)
-                    self.add(k, [s * a] * width + [0.0] * (h - width), zeros, [2] * width + [0] * (h - width), zeros, zeros)
+                    v = [s * a] * width + [0.0] * (h - width)
+                    self.add(k, v, zeros, [2] * width + [0] * (h - width), zeros, zeros)
 
             def arrays(self) -> tuple[np.ndarray, ...]:
-                cols = list(zip(*self.rows))
+                cols = list(zip(*self.rows, strict=True))
                 dtypes = (np.int8, np.float64, np.float64, np.int8, np.float64, np.float64)
-                return tuple(np.array(c, dtype=d) for c, d in zip(cols, dtypes))
+                return tuple(np.array(c, dtype=d) for c, d in zip(cols, dtypes, strict=True))
 
         tr, st = _Set(), _Set()
         for c in (tr, st):
@@ -567,7 +568,9 @@ class SampledMPC:
                         zeros,
                     )
         if len(st.rows) > len(tr.rows):
-            raise ValueError(f"the settled candidate set ({len(st.rows)}) must not exceed the transient one ({len(tr.rows)})")
+            raise ValueError(
+                f"the settled candidate set ({len(st.rows)}) must not exceed the transient one ({len(tr.rows)})"
+            )
         self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = tr.arrays()
         self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = st.arrays()
         self.flat_idx = np.flatnonzero(self.t_flag[:, 0] == 3)
@@ -577,7 +580,9 @@ class SampledMPC:
         hold_row = tuple(a[:1] for a in (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from))
         self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = (
             np.concatenate([a, np.repeat(r, pad, axis=0)])
-            for a, r in zip((self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from), hold_row)
+            for a, r in zip(
+                (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from), hold_row, strict=True
+            )
         )
         self.n_settled_cand = self.s_kind.shape[0] + 1
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
@@ -717,6 +722,7 @@ class SampledMPC:
                 for p, q in zip(
                     (self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from),
                     (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from),
+                    strict=True,
                 )
             )
         # per-plant candidate arrays (n, k_c, h): template rows, then the warm start last

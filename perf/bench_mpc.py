@@ -5,10 +5,11 @@ Run: ``nice -n 10 python perf/bench_mpc.py`` (``--steps N`` decisions per varian
 Each variant (adaptive, oracle, nominal) controls one HydroSpeed-v0 env through a step from rest
 (nominal plant, 0 -> 60 rad/s); every ``predict`` call is timed, and the median, the 90th
 percentile and the maximum are printed (candidates: plans per decision in a transient / near the
-set value with the plate at rest, where most decisions fall), with the median time of one ``env.step`` of the same run for reference
-(the ratio is what carries over between machines: the target is a decision within the 5 ms
-control period on one core, the goal 1 ms). The rollouts run on the serial kernel (one core).
-The load average is printed too: on a shared machine the absolute numbers inflate with it.
+set value with the plate at rest, where most decisions fall), with the median time of one
+``env.step`` of the same run for reference (the ratio is what carries over between machines: the
+target is a decision within the 5 ms control period on one core, the goal 1 ms). The rollouts run
+on the serial kernel (one core). The load average is printed too: on a shared machine the absolute
+numbers inflate with it.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from hydro_gym.envs.config import TaskConfig  # noqa: E402
 
 
 def time_variant(variant: str, steps: int) -> tuple[float, float, float, float, str]:
-    """Median, p90 and max decision time [ms], median env-step time [ms], the candidate counts (transient/settled)."""
+    """Median, p90 and max decision time [ms], median env-step time [ms], candidate counts (transient/settled)."""
     cfg = TaskConfig()
     ctrl = mpc.SampledMPC(cfg, variant=variant, seed=0)
     env = make("HydroSpeed-v0", domain_randomization=False)

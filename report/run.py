@@ -14,6 +14,7 @@ trained agent against the baselines (what ``train.py`` writes after training).
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import hashlib
 import inspect
@@ -66,7 +67,7 @@ RENAME = {
 }
 #: Metrics whose worst episode is reported beside the mean (``row["worst"]``).
 WORST_OF = ("itae", "overshoot_pct", "max_dip", "recovery_time_s", "rms_action_change", "final_peak_to_peak")
-_CACHE_VERSION = 1
+_CACHE_VERSION = 2
 Series = dict[str, np.ndarray]
 
 
@@ -159,6 +160,41 @@ def _file_digest(paths: list[Path]) -> str:
     return h.hexdigest()
 
 
+def _module_closure(path: Path) -> list[Path]:
+    """``path`` and every module of its package that it imports, transitively (read from the source, not run).
+
+    The controller part of a cache key: the MPC's rows depend on ``baselines/mpc.py`` and what it imports
+    from ``baselines``, not on the PID or LQI modules beside it.
+    """
+    pkg_dir = path.parent
+    pkg = pkg_dir.name
+    seen: set[Path] = set()
+    todo = [path]
+    while todo:
+        p = todo.pop()
+        if p in seen or not p.is_file():
+            continue
+        seen.add(p)
+        for node in ast.walk(ast.parse(p.read_text(), filename=str(p))):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:  # relative: from . import x / from .x import y
+                    base = node.module or ""
+                    names = [base] if base else [a.name for a in node.names]
+                    names = [f"{pkg}.{n}" for n in names]
+                elif node.module:
+                    names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == pkg and len(parts) > 1:
+                    mod = pkg_dir / f"{parts[1]}.py"
+                    # a name that is no module of the package comes from its __init__
+                    todo.append(mod if mod.is_file() else pkg_dir / "__init__.py")
+    return sorted(seen)
+
+
 def _plant_code_digest() -> str:
     """The plant and env code: every module of the installed ``hydro_gym`` package."""
     pkg = Path(hydro_gym.__file__).parent
@@ -220,8 +256,8 @@ def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: A
         "controller": {
             "name": entry.name,
             "seed": seed,
-            # the factory's module and its package (baselines/ for the MPC: helpers it imports)
-            "source": _file_digest(sorted(Path(src).parent.glob("*.py"))) if src else entry.make.__qualname__,
+            # the factory's module and the modules of its package it imports (baselines/mpc.py for the MPC)
+            "source": _file_digest(_module_closure(Path(src))) if src else entry.make.__qualname__,
         },
         "scoring": _scoring_digest(),
         "scenario": _scenario_definition(scenario, reference_override),

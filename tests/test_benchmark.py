@@ -104,6 +104,26 @@ def test_ceiling_ratios_and_the_families_best(monkeypatch: pytest.MonkeyPatch) -
     assert any(line.startswith("- **Best rl** (`ppo`") and "50 x the ceiling" in line for line in lines)
 
 
+def test_cache_key_reads_only_the_modules_a_controller_imports(tmp_path: Path) -> None:
+    """The controller part of a cache key: its module and the package modules it imports, transitively."""
+    pkg = tmp_path / "pkgx"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from pkgx.b import B\n")
+    (pkg / "a.py").write_text("import math\nfrom pkgx import b\nfrom . import c\n")
+    (pkg / "b.py").write_text("from pkgx.d import x\nB = 1\n")
+    (pkg / "c.py").write_text("")
+    (pkg / "d.py").write_text("x = 1\n")
+    (pkg / "e.py").write_text("from pkgx import B\n")  # a name of the package: its __init__
+    (pkg / "other.py").write_text("")
+    names = [p.name for p in R._module_closure(pkg / "a.py")]
+    assert names == ["a.py", "b.py", "c.py", "d.py"]
+    assert [p.name for p in R._module_closure(pkg / "e.py")] == ["__init__.py", "b.py", "d.py", "e.py"]
+    # the MPC's rows depend on baselines/mpc.py alone (it imports nothing else from baselines)
+    from baselines import mpc
+
+    assert [p.name for p in R._module_closure(Path(mpc.__file__))] == ["mpc.py"]
+
+
 def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     slow = dataclasses.replace(REGISTRY["tuned_pid"], name="slow_pid", family="mpc", cached=True)
     sc = build_scenarios(2, 0)["heldout_random"]

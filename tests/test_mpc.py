@@ -200,7 +200,7 @@ def test_doublets_move_a_resting_plate_far_less_than_any_single_pulse():
     ctrl = mpc.SampledMPC(cfg, variant="oracle")
     rows, x_ref = _settled_nominal()
     moves = {"single": [], "doublet": []}
-    for k_row, v_row, flag_row in zip(ctrl.s_kind, ctrl.s_v, ctrl.s_flag, strict=True):
+    for v_row, flag_row in zip(ctrl.s_v, ctrl.s_flag, strict=True):
         n_open = int(np.sum(flag_row == 2))
         if n_open == 0:
             continue
@@ -242,7 +242,7 @@ def test_settled_plants_search_the_settled_set_and_mixed_batches_match_single():
 
 
 def test_robust_hypotheses_only_while_the_pump_speed_is_uncertain():
-    """The adaptive MPC scores plans on the estimate and -+ z sd of the pump speed until the sd falls below robust_sd."""
+    """The adaptive MPC scores plans on the estimate and -+ z sd of the pump speed until that sd is below robust_sd."""
     ctrl = mpc.mpc_adaptive()
     hyp = ctrl._hypotheses()
     assert hyp is not None and hyp.shape[:2] == (1, 3)
