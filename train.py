@@ -490,7 +490,11 @@ def train(p: Plan, args: Args) -> Path:
 
         # the precision features (config.features); their dt is the env's control period. A resumed run
         # keeps the spec it started with.
-        features = FeatureSpec(dt=_env_dt(s["env_id"], env_kwargs)).to_dict()
+        try:
+            spec = FeatureSpec(dt=_env_dt(s["env_id"], env_kwargs), history=getattr(cfg, "feature_history", 0))
+        except ValueError as exc:
+            raise UsageError(f"--hp feature_history: {exc}") from None
+        features = spec.to_dict()
     if previous is not None:
         features = previous.get("features")  # a resumed run keeps what it trained with (none before features)
     env_args = dict(

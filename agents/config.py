@@ -61,6 +61,10 @@ class PPOConfig:
     features: bool = True
     """Append the precision features of :mod:`agents.features` (the error zoomed to 0.5 rad/s, a leaky error
     integral) to the policy's observation: in the env's scaling a 0.1 rad/s error is 8e-4 (README)."""
+    feature_history: int = 0
+    """With ``features``: the steps of history the features also carry (``agents.features.FeatureSpec.history``:
+    one-step changes of motor speed and pressure, earlier actions), for identifying the plant; 0: none, the
+    shipped agents (issue 11 pilot, ``agents/HIST_PILOT.md``)."""
     normalize_reward: bool = True
     """VecNormalize the reward for training only; the evaluation reward stays raw."""
     n_envs: int = 256

@@ -11,6 +11,18 @@ on it. These features magnify the small errors and keep a short memory of them:
   speed that sits 0.1 rad/s off for 0.2 s reads about 0.7. Unlike the env's integral (which carries
   the whole transient), it forgets a reference step within about a second.
 
+Optionally (``history = k > 0``; default 0, off) a short history for identifying the plant (pump speed,
+the flow gain; bulk modulus, the pressure stiffness), which a memoryless policy cannot tell apart:
+
+* for the last ``k`` steps ``j = 0..k-1`` (``j = 0`` the current one), the one-step changes of motor speed
+  and pump pressure, ``tanh(dw_{t-j} / speed_diff_scale)`` (1 rad/s per step) and
+  ``tanh(dp_{t-j} / pressure_diff_scale)`` (0.2 MPa per step); then
+* the ``k - 1`` actions before the one already in the observation, ``a_{t-2} .. a_{t-k}``.
+
+All are 0 where the episode has no such step yet (its first observation has no change), and the history
+is reset with the integral. ``history = 0`` appends nothing more: the observation is exactly the 11
+numbers it always was, and ``to_dict`` omits the history settings, so ``run.json`` is unchanged.
+
 The same transform runs in training (:class:`VecPrecisionFeatures` on a batched VecEnv,
 :class:`PrecisionFeatures` on a single env) and in evaluation (:class:`FeatureController`, around the
 loaded policy), and its settings are recorded in the run's ``run.json`` (``"features"``), so they cannot
@@ -26,17 +38,21 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from hydro_gym.envs.spec import OBS_SIZE, SPEED_SCALE, Obs
+from hydro_gym.envs.spec import OBS_SIZE, PRESSURE_SCALE, SPEED_SCALE, Obs
 
 __all__ = [
     "FeatureSpec",
+    "n_features",
     "PrecisionFeatures",
     "VecPrecisionFeatures",
     "FeatureController",
     "N_FEATURES",
 ]
 
+#: The features without history (the error zoomed, the leaky integral); :attr:`FeatureSpec.n_features` adds the history's.
 N_FEATURES = 2
+_FLOATS = ("error_scale", "leak_tau", "leak_scale", "dt")
+_HISTORY_FLOATS = ("speed_diff_scale", "pressure_diff_scale")
 
 
 @dataclass(frozen=True)
@@ -47,59 +63,136 @@ class FeatureSpec:
     leak_tau: float = 0.25  # s
     leak_scale: float = 0.02  # rad
     dt: float = 0.005  # s, the env's control period
+    history: int = 0  # steps of speed/pressure changes (and actions) appended; 0: none
+    speed_diff_scale: float = 1.0  # rad/s per step
+    pressure_diff_scale: float = 2.0e5  # Pa per step
 
     def __post_init__(self) -> None:
-        for name in ("error_scale", "leak_tau", "leak_scale", "dt"):
+        for name in _FLOATS + _HISTORY_FLOATS:
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise ValueError(f"features: {name} must be a positive number, got {v!r}")
+        h = self.history
+        if not (isinstance(h, int) and not isinstance(h, bool) and 0 <= h <= 64):
+            raise ValueError(f"features: history must be an integer in 0..64, got {h!r}")
 
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
+    @property
+    def n_features(self) -> int:
+        """How many numbers the features append to the env's observation."""
+        return N_FEATURES + (3 * self.history - 1 if self.history else 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        if not self.history:  # the settings of a spec without history, as they were before it existed
+            for k in ("history", *_HISTORY_FLOATS):
+                del d[k]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> FeatureSpec:
         if not d:
             return cls()
-        unknown = set(d) - {"error_scale", "leak_tau", "leak_scale", "dt"}
+        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, "history"}
         if unknown:
             raise ValueError(f"features: unknown setting(s) {sorted(unknown)}")
-        return cls(**{k: float(v) for k, v in d.items()})
+        kw: dict[str, Any] = {k: float(v) for k, v in d.items() if k != "history"}
+        if "history" in d:
+            h = d["history"]
+            if isinstance(h, float) and h.is_integer():
+                h = int(h)
+            kw["history"] = h
+        return cls(**kw)
+
+
+def n_features(features: FeatureSpec | dict[str, Any] | None) -> int:
+    """The number of feature entries of a run's ``"features"`` record (0 without features)."""
+    if not features:
+        return 0
+    spec = features if isinstance(features, FeatureSpec) else FeatureSpec.from_dict(features)
+    return spec.n_features
 
 
 class _Transform:
-    """The batched transform with its memory: ``obs (n, 9) -> (n, 11)``."""
+    """The batched transform with its memory: ``obs (n, 9) -> (n, 9 + spec.n_features)``.
+
+    The memory (``state``) is a dict of row arrays: ``leak`` (the leaky integral), and with history ``last``
+    (the previous observation's speed [rad/s] and pressure [Pa]), ``have`` (whether there is one), ``diffs``
+    (``(n, k, 2)``, the last ``k`` scaled changes, newest first) and ``acts`` (``(n, k)``, the last ``k``
+    observations' previous actions, newest first).
+    """
 
     def __init__(self, spec: FeatureSpec) -> None:
         self.spec = spec
         self.decay = math.exp(-spec.dt / spec.leak_tau)
-        self.leak: np.ndarray | None = None
+        self.state: dict[str, np.ndarray] | None = None
+
+    @property
+    def leak(self) -> np.ndarray | None:
+        return None if self.state is None else self.state["leak"]
+
+    def fresh(self, n: int) -> dict[str, np.ndarray]:
+        """The memory of ``n`` rows at an episode start."""
+        state = {"leak": np.zeros(n)}
+        k = self.spec.history
+        if k:
+            state |= {
+                "last": np.zeros((n, 2)),
+                "have": np.zeros(n, dtype=bool),
+                "diffs": np.zeros((n, k, 2)),
+                "acts": np.zeros((n, k)),
+            }
+        return state
 
     def reset(self, mask: Any = None) -> None:
-        if mask is None or self.leak is None:
-            self.leak = None
+        if mask is None or self.state is None:
+            self.state = None
         else:
-            self.leak[np.asarray(mask, dtype=bool).reshape(-1)] = 0.0
+            m = np.asarray(mask, dtype=bool).reshape(-1)
+            for v in self.state.values():
+                v[m] = 0
 
-    def extend(self, obs: np.ndarray, leak: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Observations ``(n, 9)`` with their features appended, and the updated leaky integrals (no memory kept)."""
+    def rows(self, idx: Any) -> dict[str, np.ndarray]:
+        """A copy of the memory of the rows ``idx``."""
+        assert self.state is not None
+        return {k: v[idx] for k, v in self.state.items()}
+
+    def extend(self, obs: np.ndarray, state: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Observations ``(n, 9)`` with their features appended, and the updated memory (``state`` is not changed)."""
+        sp = self.spec
         e = obs[:, Obs.ERROR].astype(np.float64) * SPEED_SCALE
-        leak = self.decay * leak + e * self.spec.dt
-        f = np.stack([np.tanh(e / self.spec.error_scale), np.tanh(leak / self.spec.leak_scale)], axis=1)
-        return np.concatenate([obs, f.astype(np.float32)], axis=1), leak
+        leak = self.decay * state["leak"] + e * sp.dt
+        f = [np.tanh(e / sp.error_scale), np.tanh(leak / sp.leak_scale)]
+        new = {"leak": leak}
+        k = sp.history
+        if k:
+            now = np.stack(
+                [obs[:, Obs.MOTOR_SPEED].astype(np.float64) * SPEED_SCALE,
+                 obs[:, Obs.PRESSURE].astype(np.float64) * PRESSURE_SCALE],
+                axis=1,
+            )  # fmt: skip
+            have = state["have"]
+            d = np.where(have[:, None], now - state["last"], 0.0)
+            d = np.tanh(d / np.array([sp.speed_diff_scale, sp.pressure_diff_scale]))
+            diffs = np.concatenate([d[:, None, :], state["diffs"][:, :-1, :]], axis=1)
+            acts = np.concatenate([obs[:, Obs.PREV_ACTION, None].astype(np.float64), state["acts"][:, :-1]], axis=1)
+            new |= {"last": now, "have": np.ones_like(have), "diffs": diffs, "acts": acts}
+            f += [diffs[:, j, i] for j in range(k) for i in range(2)]
+            f += [acts[:, j] for j in range(1, k)]
+        feats = np.stack(f, axis=1)
+        return np.concatenate([obs, feats.astype(np.float32)], axis=1), new
 
     def __call__(self, obs: Any) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
         o2 = o.reshape(-1, OBS_SIZE)
-        if self.leak is None or self.leak.shape[0] != o2.shape[0]:
-            self.leak = np.zeros(o2.shape[0])
-        out, self.leak = self.extend(o2, self.leak)
+        if self.state is None or self.state["leak"].shape[0] != o2.shape[0]:
+            self.state = self.fresh(o2.shape[0])
+        out, self.state = self.extend(o2, self.state)
         return out[0] if o.ndim == 1 else out
 
 
-def _space(base: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
-    low = np.concatenate([base.low, -np.ones(N_FEATURES, dtype=base.dtype)])
-    high = np.concatenate([base.high, np.ones(N_FEATURES, dtype=base.dtype)])
+def _space(base: gymnasium.spaces.Box, spec: FeatureSpec) -> gymnasium.spaces.Box:
+    low = np.concatenate([base.low, -np.ones(spec.n_features, dtype=base.dtype)])
+    high = np.concatenate([base.high, np.ones(spec.n_features, dtype=base.dtype)])
     return gymnasium.spaces.Box(low, high, dtype=base.dtype)
 
 
@@ -110,7 +203,7 @@ class PrecisionFeatures(gymnasium.ObservationWrapper):
         super().__init__(env)
         # a dict: the settings as rl-zoo3's env_wrapper gives them (agents/rl_zoo3.yml)
         self.transform = _Transform(spec if isinstance(spec, FeatureSpec) else FeatureSpec.from_dict(spec))
-        self.observation_space = _space(env.observation_space)  # type: ignore[arg-type]
+        self.observation_space = _space(env.observation_space, self.transform.spec)  # type: ignore[arg-type]
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self.transform.reset()
@@ -134,8 +227,9 @@ class VecPrecisionFeatures(_VecEnvWrapper):  # type: ignore[misc,valid-type]
     """
 
     def __init__(self, venv: Any, spec: FeatureSpec | None = None) -> None:
-        super().__init__(venv, observation_space=_space(venv.observation_space))
-        self.transform = _Transform(spec or FeatureSpec())
+        spec = spec or FeatureSpec()
+        super().__init__(venv, observation_space=_space(venv.observation_space, spec))
+        self.transform = _Transform(spec)
 
     def reset(self) -> Any:
         self.transform.reset()
@@ -146,11 +240,11 @@ class VecPrecisionFeatures(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         dones_b = np.asarray(dones, dtype=bool)
         if dones_b.any():
             # the finished episodes' last observations continue their memory
-            assert self.transform.leak is not None
+            assert self.transform.state is not None
             rows = [i for i in np.flatnonzero(dones_b) if infos[i].get("terminal_observation") is not None]
             if rows:
                 terms = np.stack([np.asarray(infos[i]["terminal_observation"], dtype=np.float32) for i in rows])
-                extended, _ = self.transform.extend(terms, self.transform.leak[rows])
+                extended, _ = self.transform.extend(terms, self.transform.rows(rows))
                 for i, t in zip(rows, extended, strict=True):
                     infos[i]["terminal_observation"] = t
             self.transform.reset(dones_b)
@@ -178,7 +272,7 @@ class FeatureController:
         return getattr(self.policy, "model", None)
 
     def reset(self, mask: Any = None) -> None:
-        """Forget the leaky integral (of the rows in ``mask``)."""
+        """Forget the leaky integral and the history (of the rows in ``mask``)."""
         self.transform.reset(mask)
         if hasattr(self.policy, "reset"):
             self.policy.reset(mask)

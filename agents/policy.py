@@ -34,7 +34,7 @@ from agents.factory import (
     read_vecnormalize,
     vecnormalize_path,
 )
-from agents.features import N_FEATURES, FeatureController, FeatureSpec
+from agents.features import FeatureController, FeatureSpec, n_features
 from agents.residual import ResidualActionWrapper, ResidualController, VecResidualAction, make_base
 from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
@@ -388,7 +388,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
     features = files.features
-    n_obs = OBS_SIZE + (N_FEATURES if features else 0)
+    n_obs = OBS_SIZE + n_features(features)
     model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(1,))
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
     if features:

@@ -8,7 +8,7 @@ import pytest
 from agents.residual import ResidualActionWrapper, ResidualController, make_base
 from agents.shaping import TimeWeightedError
 from hydro_gym.envs import HydroSpeedEnv
-from hydro_gym.envs.spec import SPEED_SCALE
+from hydro_gym.envs.spec import PRESSURE_SCALE, SPEED_SCALE
 
 KW = {"domain_randomization": False, "load_prob": 0.0, "reference_change_prob": 0.0, "moving_start_prob": 0.0}
 
@@ -160,6 +160,104 @@ def test_precision_features_native_equal_single_env_wrappers_and_the_controller(
     f.predict(o[None])
     e = float(o[0]) * SPEED_SCALE
     np.testing.assert_allclose(seen[-1][0, 9:], [np.tanh(e / 0.5), np.tanh(e * 0.005 / 0.02)], rtol=1e-6)
+
+
+@pytest.mark.parametrize("history", [2, 4])
+def test_history_features_native_equal_single_env_wrappers_and_the_controller(history):
+    """With history: VecPrecisionFeatures (native) = PrecisionFeatures (dummy) = FeatureController, step for
+    step, terminal observations included, across episode restarts; the history is 0 at every episode start."""
+    from agents.factory import make_vec_env
+    from agents.features import FeatureController, FeatureSpec
+
+    spec = FeatureSpec(history=history)
+    assert spec.n_features == 2 + 3 * history - 1
+    assert FeatureSpec.from_dict(spec.to_dict()) == spec
+    assert FeatureSpec.from_dict(__import__("json").loads(__import__("json").dumps(spec.to_dict()))) == spec
+    kw = {"episode_seconds": 0.3}
+    a = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native", features=spec.to_dict())
+    b = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="dummy", features=spec.to_dict())
+    raw = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native")
+    n = 9 + spec.n_features
+    assert a.observation_space.shape == b.observation_space.shape == (n,)
+    seen = []
+
+    class Spy:
+        def predict(self, obs, deterministic=True):
+            seen.append(np.array(obs))
+            return np.zeros((len(obs), 1), np.float32), None
+
+    ctrl = FeatureController(Spy(), FeatureSpec.from_dict(spec.to_dict()))  # as rebuilt from run.json
+    oa, ob, orw = a.reset(), b.reset(), raw.reset()
+    assert not oa[:, 11:].any()  # nothing to remember at the first observation
+    ctrl.reset()
+    rng = np.random.default_rng(2)
+    dones = 0
+    prev_raw = orw.copy()
+    for t in range(200):
+        ctrl.predict(orw)
+        assert np.array_equal(seen[-1], oa), t
+        assert oa.shape == (3, n)
+        act = rng.uniform(-0.3, 0.3, (3, 1)).astype(np.float32)
+        oa, _, da, ia = a.step(act)
+        ob, _, db, ib = b.step(act)
+        orw, _, dr, _ = raw.step(act)
+        assert np.array_equal(oa, ob), t
+        for k in np.flatnonzero(da):
+            ta, tb = ia[k]["terminal_observation"], ib[k]["terminal_observation"]
+            assert np.array_equal(ta, tb), (t, k)
+            assert ta.shape == (n,) and ta[11:].any()  # the finished episode's history
+        for k in range(3):
+            if da[k]:
+                assert not oa[k, 11:].any(), (t, k)  # the new episode starts with an empty history
+            else:  # the newest change is the one between the last two raw observations
+                d = np.tanh(
+                    np.array([(orw[k, 2] - prev_raw[k, 2]) * SPEED_SCALE / spec.speed_diff_scale,
+                              (orw[k, 5] - prev_raw[k, 5]) * PRESSURE_SCALE / spec.pressure_diff_scale])
+                )  # fmt: skip
+                np.testing.assert_allclose(oa[k, 11:13], d, rtol=1e-4, atol=1e-6)
+        if dr.any():
+            ctrl.reset(dr)
+        prev_raw = orw.copy()
+        dones += int(da.sum())
+    assert dones >= 6
+
+
+def test_history_zero_leaves_the_features_unchanged():
+    """history=0 (the default): the 11 observations of the shipped agents, bit for bit, and the same run.json."""
+    from agents.features import FeatureController, FeatureSpec, n_features
+
+    old = {"error_scale": 0.5, "leak_tau": 0.25, "leak_scale": 0.02, "dt": 0.005}  # a run.json before history
+    assert FeatureSpec().to_dict() == old
+    assert FeatureSpec.from_dict(old) == FeatureSpec() == FeatureSpec(history=0)
+    assert n_features(old) == 2 and n_features(None) == 0 and n_features({**old, "history": 3}) == 10
+    with pytest.raises(ValueError, match="history"):
+        FeatureSpec(history=-1)
+    with pytest.raises(ValueError, match="history"):
+        FeatureSpec.from_dict({"history": 1.5})
+    seen = []
+
+    class Spy:
+        def predict(self, obs, deterministic=True):
+            seen.append(np.array(obs))
+            return np.zeros((len(obs), 1), np.float32), None
+
+    env = __import__("gymnasium").make("HydroSpeed-v1")
+    o, _ = env.reset(seed=3)
+    f0 = FeatureController(Spy(), FeatureSpec.from_dict(old))
+    f4 = FeatureController(Spy(), FeatureSpec(history=4))
+    leak = 0.0
+    for _ in range(50):
+        f0.predict(o[None])
+        x0 = seen[-1]
+        f4.predict(o[None])
+        x4 = seen[-1]
+        assert x0.shape == (1, 11) and x4.shape == (1, 22)
+        assert np.array_equal(x4[:, :11], x0)  # the history only appends
+        e = float(o[0]) * SPEED_SCALE
+        leak = np.exp(-0.005 / 0.25) * leak + e * 0.005
+        expect = np.concatenate([o, np.array([np.tanh(e / 0.5), np.tanh(leak / 0.02)], dtype=np.float32)])
+        assert np.array_equal(x0[0], expect)
+        o, *_ = env.step(np.array([0.2], np.float32))
 
 
 def test_std_schedule_anneals_log_linearly_and_freezes_the_std():
