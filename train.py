@@ -491,7 +491,11 @@ def train(p: Plan, args: Args) -> Path:
         # the precision features (config.features); their dt is the env's control period. A resumed run
         # keeps the spec it started with.
         try:
-            spec = FeatureSpec(dt=_env_dt(s["env_id"], env_kwargs), history=getattr(cfg, "feature_history", 0))
+            spec = FeatureSpec(
+                dt=_env_dt(s["env_id"], env_kwargs),
+                history=getattr(cfg, "feature_history", 0),
+                history_actions=getattr(cfg, "feature_history_actions", True),
+            )
         except ValueError as exc:
             raise UsageError(f"--hp feature_history: {exc}") from None
         features = spec.to_dict()

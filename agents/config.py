@@ -65,6 +65,8 @@ class PPOConfig:
     """With ``features``: the steps of history the features also carry (``agents.features.FeatureSpec.history``:
     one-step changes of motor speed and pressure, earlier actions), for identifying the plant; 0: none, the
     shipped agents (issue 11 pilot, ``agents/HIST_PILOT.md``)."""
+    feature_history_actions: bool = True
+    """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     normalize_reward: bool = True
     """VecNormalize the reward for training only; the evaluation reward stays raw."""
     n_envs: int = 256

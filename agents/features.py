@@ -17,7 +17,8 @@ the flow gain; bulk modulus, the pressure stiffness), which a memoryless policy 
 * for the last ``k`` steps ``j = 0..k-1`` (``j = 0`` the current one), the one-step changes of motor speed
   and pump pressure, ``tanh(dw_{t-j} / speed_diff_scale)`` (1 rad/s per step) and
   ``tanh(dp_{t-j} / pressure_diff_scale)`` (0.2 MPa per step); then
-* the ``k - 1`` actions before the one already in the observation, ``a_{t-2} .. a_{t-k}``.
+* the ``k - 1`` actions before the one already in the observation, ``a_{t-2} .. a_{t-k}``
+  (unless ``history_actions`` is false).
 
 All are 0 where the episode has no such step yet (its first observation has no change), and the history
 is reset with the integral. ``history = 0`` appends nothing more: the observation is exactly the 11
@@ -66,6 +67,7 @@ class FeatureSpec:
     history: int = 0  # steps of speed/pressure changes (and actions) appended; 0: none
     speed_diff_scale: float = 1.0  # rad/s per step
     pressure_diff_scale: float = 2.0e5  # Pa per step
+    history_actions: bool = True  # with history: also the k-1 earlier actions
 
     def __post_init__(self) -> None:
         for name in _FLOATS + _HISTORY_FLOATS:
@@ -75,16 +77,19 @@ class FeatureSpec:
         h = self.history
         if not (isinstance(h, int) and not isinstance(h, bool) and 0 <= h <= 64):
             raise ValueError(f"features: history must be an integer in 0..64, got {h!r}")
+        if not isinstance(self.history_actions, bool):
+            raise ValueError(f"features: history_actions must be true or false, got {self.history_actions!r}")
 
     @property
     def n_features(self) -> int:
         """How many numbers the features append to the env's observation."""
-        return N_FEATURES + (3 * self.history - 1 if self.history else 0)
+        k = self.history
+        return N_FEATURES + (2 * k + (k - 1 if self.history_actions else 0) if k else 0)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         if not self.history:  # the settings of a spec without history, as they were before it existed
-            for k in ("history", *_HISTORY_FLOATS):
+            for k in ("history", "history_actions", *_HISTORY_FLOATS):
                 del d[k]
         return d
 
@@ -92,10 +97,12 @@ class FeatureSpec:
     def from_dict(cls, d: dict[str, Any] | None) -> FeatureSpec:
         if not d:
             return cls()
-        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, "history"}
+        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, "history", "history_actions"}
         if unknown:
             raise ValueError(f"features: unknown setting(s) {sorted(unknown)}")
-        kw: dict[str, Any] = {k: float(v) for k, v in d.items() if k != "history"}
+        kw: dict[str, Any] = {k: float(v) for k, v in d.items() if k not in ("history", "history_actions")}
+        if "history_actions" in d:
+            kw["history_actions"] = d["history_actions"]
         if "history" in d:
             h = d["history"]
             if isinstance(h, float) and h.is_integer():
@@ -177,7 +184,8 @@ class _Transform:
             acts = np.concatenate([obs[:, Obs.PREV_ACTION, None].astype(np.float64), state["acts"][:, :-1]], axis=1)
             new |= {"last": now, "have": np.ones_like(have), "diffs": diffs, "acts": acts}
             f += [diffs[:, j, i] for j in range(k) for i in range(2)]
-            f += [acts[:, j] for j in range(1, k)]
+            if sp.history_actions:
+                f += [acts[:, j] for j in range(1, k)]
         feats = np.stack(f, axis=1)
         return np.concatenate([obs, feats.astype(np.float32)], axis=1), new
 

@@ -162,15 +162,15 @@ def test_precision_features_native_equal_single_env_wrappers_and_the_controller(
     np.testing.assert_allclose(seen[-1][0, 9:], [np.tanh(e / 0.5), np.tanh(e * 0.005 / 0.02)], rtol=1e-6)
 
 
-@pytest.mark.parametrize("history", [2, 4])
-def test_history_features_native_equal_single_env_wrappers_and_the_controller(history):
+@pytest.mark.parametrize(("history", "actions"), [(2, True), (4, True), (3, False)])
+def test_history_features_native_equal_single_env_wrappers_and_the_controller(history, actions):
     """With history: VecPrecisionFeatures (native) = PrecisionFeatures (dummy) = FeatureController, step for
     step, terminal observations included, across episode restarts; the history is 0 at every episode start."""
     from agents.factory import make_vec_env
     from agents.features import FeatureController, FeatureSpec
 
-    spec = FeatureSpec(history=history)
-    assert spec.n_features == 2 + 3 * history - 1
+    spec = FeatureSpec(history=history, history_actions=actions)
+    assert spec.n_features == 2 + 2 * history + (history - 1 if actions else 0)
     assert FeatureSpec.from_dict(spec.to_dict()) == spec
     assert FeatureSpec.from_dict(__import__("json").loads(__import__("json").dumps(spec.to_dict()))) == spec
     kw = {"episode_seconds": 0.3}
