@@ -50,7 +50,8 @@ __all__ = [
     "N_FEATURES",
 ]
 
-#: The features without history (the error zoomed, the leaky integral); :attr:`FeatureSpec.n_features` adds the history's.
+#: The features without history (the error zoomed, the leaky integral); :attr:`FeatureSpec.n_features`
+#: adds the history's.
 N_FEATURES = 2
 _FLOATS = ("error_scale", "leak_tau", "leak_scale", "dt")
 _HISTORY_FLOATS = ("speed_diff_scale", "pressure_diff_scale")
