@@ -81,18 +81,22 @@ def make_mpc() -> Any:
 
 
 class PolicyActor:
-    """A saved BC/PPO run folder as a batched actor on feature observations (N, 11) -> (N, 1)."""
+    """A saved BC/PPO run folder as a batched actor on feature observations (N, 11) -> (N, 1).
+
+    The run's policy as :class:`agents.policy.SB3Controller` sees it (its VecNormalize statistics applied),
+    without the :class:`agents.features.FeatureController` around it: the observations here already carry
+    the features.
+    """
 
     def __init__(self, folder: str | Path) -> None:
         from agents.factory import load_model, load_vecnormalize
+        from agents.policy import SB3Controller
 
-        self.model = load_model(Path(folder) / "model.zip", algo="ppo")
-        self.vn = load_vecnormalize(Path(folder) / "model.zip")
+        model = Path(folder) / "model.zip"
+        self.controller = SB3Controller(load_model(model, algo="ppo"), load_vecnormalize(model))
 
     def __call__(self, obs11: np.ndarray) -> np.ndarray:
-        o = self.vn.normalize_obs(obs11) if self.vn is not None else obs11
-        a, _ = self.model.predict(np.asarray(o, dtype=np.float32), deterministic=True)
-        return np.asarray(a, dtype=np.float32).reshape(-1, 1)
+        return self.controller.predict(obs11)[0].reshape(-1, 1)
 
 
 def collect(

@@ -116,95 +116,91 @@ def test_friction_compensation_reaches_the_residual_base():
     assert fc == 1.0
 
 
-def test_precision_features_native_equal_single_env_wrappers_and_the_controller():
-    """VecPrecisionFeatures (native) = PrecisionFeatures over single envs, step for step, terminal obs included;
-    FeatureController fed the raw observations reproduces the features the policy was trained on."""
+class _Spy:
+    """A policy that records the observations it is given and answers zeros."""
+
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+
+    def predict(self, obs, deterministic=True):
+        self.seen.append(np.array(obs))
+        return np.zeros((len(obs), 1), np.float32), None
+
+
+def _feature_paths(spec, seed, amp, steps=200):
+    """Step the three feature paths with the same random actions (uniform in +-amp), 3 HydroSpeed-v1 envs of 0.3 s.
+
+    Native VecPrecisionFeatures, PrecisionFeatures over single envs (DummyVecEnv) and a FeatureController
+    (rebuilt from the spec's dict, as from run.json) fed the raw native observations. Asserts at every step
+    that the three agree, terminal observations included, and that the first observation carries no history;
+    yields ``(t, oa, da, ia, orw, prev_raw)``: step, featured observations, dones and infos of the native path,
+    the raw observations after and before the step.
+    """
     from agents.factory import make_vec_env
     from agents.features import FeatureController, FeatureSpec
 
-    spec = FeatureSpec().to_dict()
-    kw = {"episode_seconds": 0.3}
-    a = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native", features=spec)
-    b = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="dummy", features=spec)
-    raw = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native")
-    assert a.observation_space.shape == (11,)
-    seen = []
-
-    class Spy:
-        def predict(self, obs, deterministic=True):
-            seen.append(np.array(obs))
-            return np.zeros((len(obs), 1), np.float32), None
-
-    ctrl = FeatureController(Spy(), FeatureSpec())
-    oa, ob, orw = a.reset(), b.reset(), raw.reset()
-    ctrl.reset()
-    rng = np.random.default_rng(1)
-    dones = 0
-    for t in range(200):
-        ctrl.predict(orw)
-        assert np.array_equal(seen[-1], oa), t  # the controller sees what training saw
-        act = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
-        oa, _, da, ia = a.step(act)
-        ob, _, db, ib = b.step(act)
-        orw, _, dr, _ = raw.step(act)
-        assert np.array_equal(oa, ob), t
-        for k in np.flatnonzero(da):
-            assert np.array_equal(ia[k]["terminal_observation"], ib[k]["terminal_observation"]), (t, k)
-        if dr.any():
-            ctrl.reset(dr)
-        dones += int(da.sum())
-    assert dones >= 6
-    # the features by hand at the first step of an episode: tanh(e / 0.5), tanh(e dt / 0.02)
-    o, _ = __import__("gymnasium").make("HydroSpeed-v1").reset(seed=0)
-    f = FeatureController(Spy(), FeatureSpec())
-    f.predict(o[None])
-    e = float(o[0]) * SPEED_SCALE
-    np.testing.assert_allclose(seen[-1][0, 9:], [np.tanh(e / 0.5), np.tanh(e * 0.005 / 0.02)], rtol=1e-6)
-
-
-@pytest.mark.parametrize(("history", "actions"), [(2, True), (4, True), (3, False)])
-def test_history_features_native_equal_single_env_wrappers_and_the_controller(history, actions):
-    """With history: VecPrecisionFeatures (native) = PrecisionFeatures (dummy) = FeatureController, step for
-    step, terminal observations included, across episode restarts; the history is 0 at every episode start."""
-    from agents.factory import make_vec_env
-    from agents.features import FeatureController, FeatureSpec
-
-    spec = FeatureSpec(history=history, history_actions=actions)
-    assert spec.n_features == 2 + 2 * history + (history - 1 if actions else 0)
-    assert FeatureSpec.from_dict(spec.to_dict()) == spec
-    assert FeatureSpec.from_dict(__import__("json").loads(__import__("json").dumps(spec.to_dict()))) == spec
     kw = {"episode_seconds": 0.3}
     a = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native", features=spec.to_dict())
     b = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="dummy", features=spec.to_dict())
     raw = make_vec_env("HydroSpeed-v1", 3, 5, env_kwargs=kw, vec="native")
     n = 9 + spec.n_features
     assert a.observation_space.shape == b.observation_space.shape == (n,)
-    seen = []
-
-    class Spy:
-        def predict(self, obs, deterministic=True):
-            seen.append(np.array(obs))
-            return np.zeros((len(obs), 1), np.float32), None
-
-    ctrl = FeatureController(Spy(), FeatureSpec.from_dict(spec.to_dict()))  # as rebuilt from run.json
+    spy = _Spy()
+    ctrl = FeatureController(spy, FeatureSpec.from_dict(spec.to_dict()))
     oa, ob, orw = a.reset(), b.reset(), raw.reset()
     assert not oa[:, 11:].any()  # nothing to remember at the first observation
     ctrl.reset()
-    rng = np.random.default_rng(2)
-    dones = 0
+    rng = np.random.default_rng(seed)
     prev_raw = orw.copy()
-    for t in range(200):
+    for t in range(steps):
         ctrl.predict(orw)
-        assert np.array_equal(seen[-1], oa), t
+        assert np.array_equal(spy.seen[-1], oa), t  # the controller sees what training saw
         assert oa.shape == (3, n)
-        act = rng.uniform(-0.3, 0.3, (3, 1)).astype(np.float32)
+        act = rng.uniform(-amp, amp, (3, 1)).astype(np.float32)
         oa, _, da, ia = a.step(act)
         ob, _, db, ib = b.step(act)
         orw, _, dr, _ = raw.step(act)
         assert np.array_equal(oa, ob), t
         for k in np.flatnonzero(da):
-            ta, tb = ia[k]["terminal_observation"], ib[k]["terminal_observation"]
-            assert np.array_equal(ta, tb), (t, k)
+            assert np.array_equal(ia[k]["terminal_observation"], ib[k]["terminal_observation"]), (t, k)
+        yield t, oa, da, ia, orw, prev_raw
+        if dr.any():
+            ctrl.reset(dr)
+        prev_raw = orw.copy()
+
+
+def test_precision_features_native_equal_single_env_wrappers_and_the_controller():
+    """VecPrecisionFeatures (native) = PrecisionFeatures over single envs, step for step, terminal obs included;
+    FeatureController fed the raw observations reproduces the features the policy was trained on."""
+    from agents.features import FeatureController, FeatureSpec
+
+    spec = FeatureSpec()
+    assert 9 + spec.n_features == 11
+    dones = sum(int(da.sum()) for _, _, da, _, _, _ in _feature_paths(spec, 1, 1.0))
+    assert dones >= 6
+    # the features by hand at the first step of an episode: tanh(e / 0.5), tanh(e dt / 0.02)
+    o, _ = __import__("gymnasium").make("HydroSpeed-v1").reset(seed=0)
+    spy = _Spy()
+    FeatureController(spy, FeatureSpec()).predict(o[None])
+    e = float(o[0]) * SPEED_SCALE
+    np.testing.assert_allclose(spy.seen[-1][0, 9:], [np.tanh(e / 0.5), np.tanh(e * 0.005 / 0.02)], rtol=1e-6)
+
+
+@pytest.mark.parametrize(("history", "actions"), [(2, True), (4, True), (3, False)])
+def test_history_features_native_equal_single_env_wrappers_and_the_controller(history, actions):
+    """With history: VecPrecisionFeatures (native) = PrecisionFeatures (dummy) = FeatureController, step for
+    step, terminal observations included, across episode restarts; the history is 0 at every episode start."""
+    from agents.features import FeatureSpec
+
+    spec = FeatureSpec(history=history, history_actions=actions)
+    assert spec.n_features == 2 + 2 * history + (history - 1 if actions else 0)
+    assert FeatureSpec.from_dict(spec.to_dict()) == spec
+    assert FeatureSpec.from_dict(__import__("json").loads(__import__("json").dumps(spec.to_dict()))) == spec
+    n = 9 + spec.n_features
+    dones = 0
+    for t, oa, da, ia, orw, prev_raw in _feature_paths(spec, 2, 0.3):
+        for k in np.flatnonzero(da):
+            ta = ia[k]["terminal_observation"]
             assert ta.shape == (n,) and ta[11:].any()  # the finished episode's history
         for k in range(3):
             if da[k]:
@@ -215,9 +211,6 @@ def test_history_features_native_equal_single_env_wrappers_and_the_controller(hi
                               (orw[k, 5] - prev_raw[k, 5]) * PRESSURE_SCALE / spec.pressure_diff_scale])
                 )  # fmt: skip
                 np.testing.assert_allclose(oa[k, 11:13], d, rtol=1e-4, atol=1e-6)
-        if dr.any():
-            ctrl.reset(dr)
-        prev_raw = orw.copy()
         dones += int(da.sum())
     assert dones >= 6
 

@@ -175,14 +175,7 @@ def test_rl_zoo3_v1_run_loads_with_its_precision_features(tmp_path):
     """A tiny zoo PPO run on HydroSpeed-v1 with the v1 entry; report.load_controller puts the features back."""
     pytest.importorskip("rl_zoo3")
     logs = tmp_path / "logs"
-    train = _zoo(
-        "rl_zoo3.train", "--algo", "ppo", "--env", "HydroSpeed-v1", "--gym-packages", "hydro_gym",
-        "--conf-file", str(CONF), "-n", "512", "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
-        "--log-interval", "-1", "--hyperparams", "n_envs:4", "batch_size:64",
-        cwd=ROOT,
-    )  # fmt: skip
-    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
-    (run,) = (logs / "ppo").glob("HydroSpeed-v1_*")
+    run = _zoo_train(logs, "HydroSpeed-v1", CONF, 512, "--hyperparams", "n_envs:4", "batch_size:64")
     assert (run / "HydroSpeed-v1.zip").is_file() and (run / "HydroSpeed-v1" / "vecnormalize.pkl").is_file()
     from agents.features import FeatureController
     from agents.policy import find_agent
@@ -221,18 +214,24 @@ def _zoo(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", *argv], cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
 
 
+def _zoo_train(logs: Path, env_id: str, conf: Path, steps: int, *extra: str) -> Path:
+    """A tiny rl-zoo3 PPO run (seed 0, no evaluation) into ``logs``; its run folder."""
+    train = _zoo(
+        "rl_zoo3.train", "--algo", "ppo", "--env", env_id, "--gym-packages", "hydro_gym",
+        "--conf-file", str(conf), "-n", str(steps), "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
+        "--log-interval", "-1", *extra,
+        cwd=ROOT,
+    )  # fmt: skip
+    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
+    (run,) = (logs / "ppo").glob(f"{env_id}_*")
+    return run
+
+
 @pytest.mark.slow
 def test_rl_zoo3_train_enjoy_and_score(tmp_path):
     pytest.importorskip("rl_zoo3")
     logs = tmp_path / "logs"
-    train = _zoo(
-        "rl_zoo3.train", "--algo", "ppo", "--env", "HydroSpeed-v0", "--gym-packages", "hydro_gym",
-        "--conf-file", str(CONF), "-n", "4096", "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
-        "--log-interval", "-1",
-        cwd=ROOT,
-    )  # fmt: skip
-    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
-    (run,) = (logs / "ppo").glob("HydroSpeed-v0_*")
+    run = _zoo_train(logs, "HydroSpeed-v0", CONF, 4096)
     assert (run / "HydroSpeed-v0.zip").is_file()
     stats = run / "HydroSpeed-v0" / "vecnormalize.pkl"
     assert stats.is_file()  # normalize: from the yml, saved where rl-zoo3 keeps it
@@ -435,14 +434,7 @@ def test_rl_zoo3_residual_run_loads_with_its_base(tmp_path):
     from report import load_controller
 
     logs = tmp_path / "logs"
-    train = _zoo(
-        "rl_zoo3.train", "--algo", "ppo", "--env", "HydroSpeed-v0", "--gym-packages", "hydro_gym",
-        "--conf-file", str(RESIDUAL_CONF), "-n", "2048", "-f", str(logs), "--seed", "0", "--eval-freq", "-1",
-        "--log-interval", "-1",
-        cwd=ROOT,
-    )  # fmt: skip
-    assert train.returncode == 0, train.stdout[-3000:] + train.stderr[-3000:]
-    (run,) = (logs / "ppo").glob("HydroSpeed-v0_*")
+    run = _zoo_train(logs, "HydroSpeed-v0", RESIDUAL_CONF, 2048)
     assert "agents.residual.ResidualActionWrapper" in (run / "HydroSpeed-v0" / "config.yml").read_text()
     kwargs = _residual_wrapper_kwargs()
     ctrl = load_controller(str(run))
