@@ -16,18 +16,21 @@ are outside any linearisation, which is what limits it here (``reports/benchmark
 
 from __future__ import annotations
 
+import functools
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from baselines.mpc import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
 from hydro_gym.dynamics import Input, State, linearize
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.equilibrium import operating_point
 from hydro_gym.params import PlantParams
 
-__all__ = ["LQI", "lqi_gains", "lqi"]
+__all__ = ["LQI", "AdaptiveLQI", "lqi_gains", "gain_table", "lqi", "lqi_adaptive"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -81,6 +84,65 @@ def lqi_gains(
     return np.array(gains), np.asarray(xs, dtype=np.float64), np.asarray(es, dtype=np.float64)
 
 
+#: a set value counts as reachable on a plant while its operating angle stays within this fraction of the
+#: stop (beyond it the linearisation would sit on the stop's branch, where the plate does not move)
+REACH = 0.95
+
+
+@functools.lru_cache(maxsize=8)
+def _gain_table(
+    base: PlantParams,
+    pump: tuple[float, ...],
+    bulk: tuple[float, ...],
+    refs: tuple[float, ...],
+    dt: float,
+    bryson: tuple[tuple[str, float], ...],
+) -> FloatArray:
+    table = np.empty((len(pump), len(bulk), len(refs), 6))
+    r = np.asarray(refs)
+    for i, w in enumerate(pump):
+        for j, b in enumerate(bulk):
+            # the plant KernelIdentifier's estimate stands for (coefficient_rows of base, pump, bulk)
+            p = replace(base, pump_speed_rad_s=w, bulk_modulus_pa=b)
+            x, _ = operating_point(p, r, 0.0, clip=False)
+            ok = np.abs(x[:, State.SWASH_ANGLE]) <= REACH * p.swash_stop_rad
+            if not ok[0]:
+                raise ValueError(f"set value {r[0]} rad/s is beyond the reach of the plant (pump {w}, bulk {b})")
+            k, _, _ = lqi_gains(p, r[ok], dt, dict(bryson))
+            table[i, j, ok] = k
+            # beyond the plant's reach (full stroke): the gain of its fastest reachable set value
+            table[i, j, ~ok] = k[-1]
+    table.flags.writeable = False
+    return table
+
+
+def gain_table(
+    base: PlantParams,
+    pump: npt.ArrayLike,
+    bulk: npt.ArrayLike,
+    refs: npt.ArrayLike,
+    dt: float,
+    bryson: dict[str, float] | None = None,
+) -> FloatArray:
+    """LQI gains ``(n_pump, n_bulk, n_ref, 6)`` of ``base`` over a grid of pump speeds, bulk moduli and set values.
+
+    Each node is :func:`lqi_gains` on ``replace(base, pump_speed_rad_s=w, bulk_modulus_pa=b)`` at set
+    value ``r`` (ascending, positive: the plant is odd, so the gain of ``-r`` is that of ``r``). A set
+    value the plant cannot reach off the stop gets the gain of its fastest reachable one. Cached per
+    process (the report builds the controller once per scenario); the array is read-only.
+    """
+    key = tuple(sorted({**BRYSON, **(bryson or {})}.items()))
+    as_tuple = lambda a: tuple(float(v) for v in np.atleast_1d(np.asarray(a, dtype=np.float64)))  # noqa: E731
+    return _gain_table(base, as_tuple(pump), as_tuple(bulk), as_tuple(refs), float(dt), key)
+
+
+def _bracket(nodes: FloatArray, v: FloatArray) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    """Lower node index and weight of the upper node for linear interpolation, clamped to the grid."""
+    v = np.clip(v, nodes[0], nodes[-1])
+    i = np.clip(np.searchsorted(nodes, v, side="right") - 1, 0, nodes.size - 2)
+    return i, (v - nodes[i]) / (nodes[i + 1] - nodes[i])
+
+
 class LQI(PhysicalController):
     """The scheduled LQI (see the module docstring); batched over plants like the PIDs."""
 
@@ -100,12 +162,21 @@ class LQI(PhysicalController):
         self.max_voltage = env.max_voltage if max_voltage is None else float(max_voltage)
         # set values off the stop (the nominal plant reaches about 110 rad/s at full stroke)
         g = np.linspace(5.0, 95.0, 19) if grid is None else np.asarray(grid, dtype=np.float64)
-        self.grid = np.concatenate([-g[::-1], g])
-        self.k, self.x_op, self.e_op = lqi_gains(self.params, self.grid, self.dt, bryson)
+        self._design(g, bryson)
         self._z: Any = 0.0
         # a first-order set-value prefilter (as the cascade PID's), started at the measured speed
         self._prefilter_gain = -np.expm1(-self.dt / reference_tf) if reference_tf > 0 else 1.0
         self._ref: Any = np.nan
+
+    def _design(self, grid: FloatArray, bryson: dict[str, float] | None) -> None:
+        """The gain table: one gain and operating point per set value of ``+-grid``, on :attr:`params`."""
+        self.grid = np.concatenate([-grid[::-1], grid])
+        self.k, self.x_op, self.e_op = lqi_gains(self.params, self.grid, self.dt, bryson)
+
+    def _schedule(self, ref: FloatArray, x: FloatArray, signals: Signals) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Gains ``(n, 6)``, operating states ``(n, 5)`` and voltages ``(n,)`` for the filtered set values."""
+        j = np.abs(self.grid[None, :] - ref[:, None]).argmin(axis=1)
+        return self.k[j], self.x_op[j], self.e_op[j]
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Zero the integrators (of the plants in ``mask``)."""
@@ -129,18 +200,138 @@ class LQI(PhysicalController):
         prev = np.where(np.isnan(prev), x[:, State.MOTOR_SPEED], prev)
         ref = prev + self._prefilter_gain * (raw - prev)
         self._ref = ref
-        j = np.abs(self.grid[None, :] - ref[:, None]).argmin(axis=1)
+        k, x_op, e_op = self._schedule(ref, x, signals)
         z = np.broadcast_to(np.asarray(self._z, dtype=np.float64), ref.shape).copy()
-        dev = np.concatenate([x - self.x_op[j], z[:, None]], axis=1)
-        u = self.e_op[j] - np.einsum("ij,ij->i", self.k[j], dev)
+        dev = np.concatenate([x - x_op, z[:, None]], axis=1)
+        u = e_op - np.einsum("ij,ij->i", k, dev)
         v = np.clip(u, -self.max_voltage, self.max_voltage)
         e = ref - x[:, State.MOTOR_SPEED]
         # conditional anti-windup: integrate unless the output saturates and the error pushes further
-        pushing = (u != v) & (np.sign(e) == np.sign(u - self.e_op[j]))
+        pushing = (u != v) & (np.sign(e) == np.sign(u - e_op))
         self._z = np.where(pushing, z, z + self.dt * e)
         return v
+
+
+class AdaptiveLQI(LQI):
+    """The LQI scheduled on the identified plant: pump speed, bulk modulus, load torque and set value.
+
+    A :class:`baselines.mpc.KernelIdentifier` (the adaptive MPC's) estimates the pump speed, the bulk
+    modulus and the load torque of each plant from consecutive observations and the applied voltage
+    (the observation's previous action), starting at the centre of the env's box. Each step the gain
+    is interpolated (trilinear) in :func:`gain_table` at the estimate and the filtered set value, and the
+    operating point is :func:`hydro_gym.equilibrium.operating_point` of the estimated plant at the set
+    value under the estimated load (the load's feedforward). The prefilter, the control law and the
+    anti-windup are :class:`LQI`'s.
+
+    Args:
+        cfg: the env configuration (base plant, period, voltage limit, randomisation box).
+        pump_grid: pump speeds [rad/s] of the table (default: 5 over the box widened by 20 % each side).
+        bulk_grid: bulk moduli [Pa] of the table (default: 4, geometric, over 0.8x-1.2x the box).
+        grid: positive set values [rad/s] of the table (default: 10 over 5-95 rad/s; the gains change by
+            a few % over the range, so 10 rad/s between nodes loses nothing to the interpolation).
+        bryson: Bryson weights overriding :data:`BRYSON`.
+        reference_tf: the set-value prefilter's time constant [s].
+        schedule_band: deadband of the scheduled estimate: pump [rad/s], bulk [GPa], load [N m]; the
+            schedule follows the identifier only where it moved further than this (:attr:`plant`).
+        schedule_std: ... and where the identifier's standard deviation is below this (same units).
+    """
+
+    def __init__(
+        self,
+        cfg: TaskConfig | None = None,
+        *,
+        pump_grid: npt.ArrayLike | None = None,
+        bulk_grid: npt.ArrayLike | None = None,
+        grid: npt.ArrayLike | None = None,
+        bryson: dict[str, float] | None = None,
+        reference_tf: float = 0.07,
+        schedule_band: tuple[float, float, float] = (0.5, 0.02, 0.05),
+        schedule_std: tuple[float, float, float] = (1.0, 0.1, 0.05),
+    ) -> None:
+        self.cfg = TaskConfig() if cfg is None else cfg
+        lo, hi = self.cfg.pump_speed_range
+        self.pump_grid = (
+            np.linspace(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), 5)
+            if pump_grid is None
+            else np.asarray(pump_grid, dtype=np.float64)
+        )
+        blo, bhi = self.cfg.bulk_modulus_range
+        self.bulk_grid = (
+            np.geomspace(0.8 * blo, 1.2 * bhi, 4) if bulk_grid is None else np.asarray(bulk_grid, dtype=np.float64)
+        )
+        grid = np.linspace(5.0, 95.0, 10) if grid is None else grid
+        self.schedule_band = np.asarray(schedule_band, dtype=np.float64)
+        self.schedule_std = np.asarray(schedule_std, dtype=np.float64)
+        self.ident = KernelIdentifier(self.cfg, 1)
+        self._resize(1)
+        super().__init__(
+            self.cfg.base_params,
+            dt=self.cfg.dt,
+            max_voltage=self.cfg.max_voltage,
+            grid=grid,
+            bryson=bryson,
+            reference_tf=reference_tf,
+        )
+
+    def _design(self, grid: FloatArray, bryson: dict[str, float] | None) -> None:
+        self.grid = np.asarray(grid, dtype=np.float64)
+        self.table = gain_table(self.params, self.pump_grid, self.bulk_grid, self.grid, self.dt, bryson)
+
+    def _resize(self, n: int) -> None:
+        self.ident.resize(n)
+        self.plant = self.ident.theta.copy()
+        self.prev_x = np.zeros((n, State.SIZE))
+        self.has_prev = np.zeros(n, dtype=bool)
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Zero the integrators and forget the plant estimates (of the plants in ``mask``)."""
+        super().reset(mask)
+        m = np.ones(self.ident.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(-1)
+        if m.size != self.ident.n:
+            self._resize(m.size)
+        self.ident.reset(m)
+        self.plant[m] = self.ident.theta0
+        self.has_prev[m] = False
+
+    def gains(self, ref: npt.ArrayLike, plant: FloatArray | None = None) -> FloatArray:
+        """Gains ``(n, 6)`` at set values ``ref`` and plants ``(n, 3)`` (default: the scheduled estimate), trilinear."""
+        th = self.plant if plant is None else np.atleast_2d(plant)
+        (i, a), (j, b), (k, c) = (
+            _bracket(self.pump_grid, th[:, 0]),
+            _bracket(self.bulk_grid, th[:, 1] * 1e9),
+            _bracket(self.grid, np.abs(np.asarray(ref, dtype=np.float64))),
+        )
+        out = np.zeros((th.shape[0], 6))
+        for di, wa in ((0, 1.0 - a), (1, a)):
+            for dj, wb in ((0, 1.0 - b), (1, b)):
+                for dk, wc in ((0, 1.0 - c), (1, c)):
+                    out += (wa * wb * wc)[:, None] * self.table[i + di, j + dj, k + dk]
+        return out
+
+    def _schedule(self, ref: FloatArray, x: FloatArray, signals: Signals) -> tuple[FloatArray, FloatArray, FloatArray]:
+        n = ref.shape[0]
+        if self.ident.n != n:
+            self._resize(n)
+        applied = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), (n,)) * self.max_voltage
+        self.ident.update(self.prev_x, applied, x, self.has_prev)
+        self.prev_x = x.copy()
+        self.has_prev[:] = True
+        # the schedule follows the estimate only where it is identified (its standard deviation below
+        # schedule_std: at a steady speed the bulk modulus is unobservable and its estimate wanders) and
+        # moved beyond a deadband: the settled loop rests at the edge of the swashplate's stick band,
+        # where the estimate's jitter (1e-4 V through the gains) would start a slip
+        std = np.sqrt(np.diagonal(self.ident.cov, axis1=1, axis2=2))
+        moved = (std < self.schedule_std) & (np.abs(self.ident.theta - self.plant) > self.schedule_band)
+        self.plant = np.where(moved, self.ident.theta, self.plant)
+        x_op, e_op = operating_point(self.ident.rows(self.plant), ref, self.plant[:, 2])
+        return self.gains(ref), x_op, e_op
 
 
 def lqi(cfg: TaskConfig, seed: int = 0) -> LQI:
     """The report's ``lqi`` row: the scheduled LQI at ``cfg``'s period and voltage limit."""
     return LQI(dt=cfg.dt, max_voltage=cfg.max_voltage)
+
+
+def lqi_adaptive(cfg: TaskConfig, seed: int = 0) -> AdaptiveLQI:
+    """The report's ``lqi_adaptive`` row: the LQI scheduled on the identified plant, for ``cfg``."""
+    return AdaptiveLQI(cfg)

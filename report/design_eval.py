@@ -6,7 +6,8 @@ The report's held-out plants (``report.scenarios.HELDOUT_SEED``, ``LOAD_SEED``) 
 every choice of reward, hyperparameter or budget, so the agents were compared here instead: the
 report's ``nominal``, ``heldout_random`` and ``load_random`` scenarios built from other seeds
 (``DESIGN_SEED``, ``DESIGN_LOAD_SEED``; training uses env seeds below 100 000). One markdown row per
-controller: nominal ITAE; random-plant ITAE, overshoot and ``rms_action_change``; the load
+controller: nominal ITAE; random-plant ITAE, overshoot (mean and worst), settled fraction and
+``rms_action_change``; the load
 scenario's recovered fraction and limit-cycle fraction.
 """
 
@@ -38,7 +39,7 @@ def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20) 
             continue
         sc = scenarios[name]
         rows = [score(x, sc, i) for i, x in enumerate(run_scenario(controller, sc))]
-        for key in ("itae", "overshoot_pct", "rms_action_change", "recovered", "limit_cycle"):
+        for key in ("itae", "overshoot_pct", "settled", "rms_action_change", "recovered", "limit_cycle"):
             vals = [r[key] for r in rows if key in r]
             if vals:
                 out[f"{name}.{key}"] = float(np.mean(vals))
@@ -56,10 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     torch.set_num_threads(1)
     print(
-        "| controller | nominal ITAE | random ITAE | random OS % | worst OS % | rms du | "
+        "| controller | nominal ITAE | random ITAE | random OS % | worst OS % | random settled | rms du | "
         "load recovered | load limit cycle |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in a.controllers:
         try:
             ctrl = load_controller(name)
@@ -70,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"| {name} | {m['nominal.itae']:.3f} | {m['heldout_random.itae']:.3f} | "
             f"{m['heldout_random.overshoot_pct']:.2f} | {m['heldout_random.worst_overshoot_pct']:.1f} | "
-            f"{m['heldout_random.rms_action_change']:.4f} | {m.get('load_random.recovered', float('nan')):.2f} | "
+            f"{m['heldout_random.settled']:.2f} | {m['heldout_random.rms_action_change']:.4f} | "
+            f"{m.get('load_random.recovered', float('nan')):.2f} | "
             f"{m.get('load_random.limit_cycle', float('nan')):.2f} |",
             flush=True,
         )

@@ -166,6 +166,22 @@ register(
         "the classical linear baselines)",
     )
 )
+
+
+def _lqi_adaptive(cfg: TaskConfig, seed: int) -> Any:
+    from baselines import lqi
+
+    return lqi.lqi_adaptive(cfg, seed)
+
+
+register(
+    Entry(
+        "lqi_adaptive",
+        "pid",
+        _lqi_adaptive,
+        "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
+    )
+)
 if _mpc is not None:
     register(Entry("mpc_adaptive", "mpc", _mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
     register(
