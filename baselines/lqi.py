@@ -30,7 +30,7 @@ from hydro_gym.envs.config import TaskConfig
 from hydro_gym.equilibrium import operating_point
 from hydro_gym.params import PlantParams
 
-__all__ = ["LQI", "AdaptiveLQI", "lqi_gains", "gain_table", "lqi", "lqi_adaptive"]
+__all__ = ["BRYSON", "ADAPTIVE_BRYSON", "LQI", "AdaptiveLQI", "lqi_gains", "gain_table", "lqi", "lqi_adaptive"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -47,6 +47,10 @@ BRYSON = {
     "integral": 0.5,  # rad (speed error integrated over time)
     "voltage": 3.0,  # V
 }
+#: the adaptive LQI's changes to BRYSON, on the same design plants: with the plant identified, an integral
+#: weight of 0.25 rad gives random-plant ITAE 0.34 (0.5 rad: 1.04; 0.25 rad with motor speed 2.5 rad/s: 0.79),
+#: where the nominal LQI gets worse with it (1.03 -> 1.23, settled 0.95 -> 0.75): see docs/MPC.md
+ADAPTIVE_BRYSON = {"integral": 0.25}
 _ORDER = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
 assert [getattr(State, n.upper()) for n in _ORDER] == list(range(State.SIZE))  # the state's own order
 
@@ -229,7 +233,7 @@ class AdaptiveLQI(LQI):
         bulk_grid: bulk moduli [Pa] of the table (default: 4, geometric, over 0.8x-1.2x the box).
         grid: positive set values [rad/s] of the table (default: 10 over 5-95 rad/s; the gains change by
             a few % over the range, so 10 rad/s between nodes loses nothing to the interpolation).
-        bryson: Bryson weights overriding :data:`BRYSON`.
+        bryson: Bryson weights overriding :data:`BRYSON` (default :data:`ADAPTIVE_BRYSON`).
         reference_tf: the set-value prefilter's time constant [s].
         schedule_band: deadband of the scheduled estimate: pump [rad/s], bulk [GPa], load [N m]; the
             schedule follows the identifier only where it moved further than this (:attr:`plant`).
@@ -260,6 +264,7 @@ class AdaptiveLQI(LQI):
             np.geomspace(0.8 * blo, 1.2 * bhi, 4) if bulk_grid is None else np.asarray(bulk_grid, dtype=np.float64)
         )
         grid = np.linspace(5.0, 95.0, 10) if grid is None else grid
+        bryson = ADAPTIVE_BRYSON if bryson is None else bryson
         self.schedule_band = np.asarray(schedule_band, dtype=np.float64)
         self.schedule_std = np.asarray(schedule_std, dtype=np.float64)
         self.ident = KernelIdentifier(self.cfg, 1)
@@ -298,7 +303,7 @@ class AdaptiveLQI(LQI):
         th = self.plant if plant is None else np.atleast_2d(plant)
         (i, a), (j, b), (k, c) = (
             _bracket(self.pump_grid, th[:, 0]),
-            _bracket(self.bulk_grid, th[:, 1] * 1e9),
+            _bracket(self.bulk_grid / 1e9, th[:, 1]),  # in GPa, as the identifier holds it
             _bracket(self.grid, np.abs(np.asarray(ref, dtype=np.float64))),
         )
         out = np.zeros((th.shape[0], 6))

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from baselines.lqi import LQI
-from hydro_gym.dynamics import State
+from baselines.lqi import ADAPTIVE_BRYSON, LQI, AdaptiveLQI, lqi_gains
+from hydro_gym.dynamics import State, coefficient_rows
 from hydro_gym.envs import TaskConfig
+from hydro_gym.envs.spec import OBS_SIZE, SPEED_SCALE, Obs
+from hydro_gym.equilibrium import operating_point
 from report.registry import load_controller
 from report.run import run_scenario, score
-from report.scenarios import build_scenarios
+from report.scenarios import Scenario, build_scenarios
 
 
 def test_gains_are_finite_and_odd_in_the_set_value():
@@ -39,3 +43,82 @@ def test_reset_forgets_the_integrator_and_prefilter_per_row():
     assert (np.abs(c._z) > 0).all()
     c.reset(np.array([True, False]))
     assert c._z[0] == 0.0 and c._z[1] != 0.0 and np.isnan(c._ref[0]) and np.isfinite(c._ref[1])
+
+
+# --- the adaptive LQI (scheduled on the identified plant) ------------------------------------------
+_SMALL = {"pump_grid": [180.0, 260.0], "bulk_grid": [2.0e9, 5.0e9], "grid": [10.0, 30.0, 50.0, 70.0]}
+
+
+def test_adaptive_gain_at_a_node_is_lqi_gains_there():
+    c = AdaptiveLQI(**_SMALL)
+    w, b, r = 260.0, 2.0e9, 30.0
+    c.ident.set(np.array([w]), np.array([b]))  # the identifier fed the true plant
+    k_node, x_node, _ = lqi_gains(
+        replace(TaskConfig().base_params, pump_speed_rad_s=w, bulk_modulus_pa=b), [r, -r], c.dt, ADAPTIVE_BRYSON
+    )
+    theta = np.repeat(c.ident.theta, 2, axis=0)
+    k = c.gains(np.array([r, -r]), plant=theta)
+    np.testing.assert_array_equal(k[0], k_node[0])  # exact: interpolation weights 1 and 0
+    np.testing.assert_allclose(k[1], k_node[1], rtol=1e-6, atol=1e-9)  # the odd plant: K(-r) = K(r)
+    # between nodes it interpolates: the gain at the middle set value lies between its neighbours'
+    mid = c.gains(np.array([40.0]), plant=theta[:1])[0]
+    lo, hi = c.table[1, 0, 1], c.table[1, 0, 2]
+    assert np.all((mid >= np.minimum(lo, hi) - 1e-12) & (mid <= np.maximum(lo, hi) + 1e-12))
+
+
+def _off_nominal_step(ctrl):
+    sc = Scenario(
+        "off_nominal", "a 50 rad/s step on pump 240 rad/s, bulk 4 GPa, 1 s",
+        {"domain_randomization": False, "episode_seconds": 1.0},
+        [{"reference": 50.0, "pump_speed": 240.0, "bulk_modulus": 4.0e9, "load_torque": 0.0,
+          "initial_state": [0.0] * State.SIZE}],
+    )  # fmt: skip
+    sc.seeds = [0]
+    (s,) = run_scenario(ctrl, sc)
+    return s
+
+
+def test_adaptive_identifies_an_off_nominal_plant_and_tracks_it():
+    ctrl = load_controller("lqi_adaptive")
+    assert isinstance(ctrl, AdaptiveLQI)
+    s = _off_nominal_step(ctrl)
+    # the schedule (not only the identifier) moved from the box centre (200 rad/s, 3 GPa) to the plant
+    np.testing.assert_allclose(ctrl.plant[0, :2], [240.0, 4.0], rtol=0.03)
+    np.testing.assert_allclose(ctrl.ident.theta[0, :2], [240.0, 4.0], rtol=0.03)
+    assert abs(ctrl.plant[0, 2]) < 0.05  # no load, none identified (N m)
+    # its operating point is the true plant's at the set value (the table holds no physics of its own)
+    true = coefficient_rows(TaskConfig().base_params, 240.0, 4.0e9)
+    x_true, _ = operating_point(true, 50.0, 0.0)
+    x_est, _ = operating_point(ctrl.ident.rows(ctrl.plant), 50.0, ctrl.plant[:, 2])
+    np.testing.assert_allclose(x_est[0, State.SWASH_ANGLE], x_true[0, State.SWASH_ANGLE], rtol=0.03)
+    # the last 0.2 s within 0.1 rad/s (measured: 6e-5; 1.9 with the identifier switched off, the
+    # schedule left at the box centre), where the nominal lqi is still 0.6 rad/s off
+    err = np.abs(s["reference"] - s["motor_speed"])
+    assert err[-40:].max() < 0.1
+    s_nominal = _off_nominal_step(load_controller("lqi"))
+    assert np.abs(s_nominal["reference"] - s_nominal["motor_speed"])[-40:].max() > 0.3
+
+
+def test_adaptive_reset_forgets_only_the_masked_plants():
+    c = AdaptiveLQI(**_SMALL)
+    obs = np.zeros((2, OBS_SIZE), dtype=np.float32)
+    obs[:, Obs.REFERENCE] = 50.0 / SPEED_SCALE
+    for _ in range(10):
+        act, _ = c.predict(obs)
+        obs[:, Obs.PREV_ACTION] = act[:, 0]
+        obs[:, Obs.SWASH_SPEED] += 0.05  # some motion for the identifier to see
+        obs[:, Obs.PRESSURE] += 0.01
+    c.ident.theta[:, 0] = [210.0, 190.0]  # as if identified
+    c.plant[:] = c.ident.theta
+    before = (c.ident.theta.copy(), c.ident.cov.copy(), c.plant.copy(), np.array(c._z), np.array(c._ref))
+    assert np.all(np.abs(before[3]) > 0) and c.has_prev.all()
+    c.reset(np.array([True, False]))
+    np.testing.assert_array_equal(c.ident.theta[0], c.ident.theta0)
+    np.testing.assert_array_equal(c.ident.cov[0], c.ident.cov0)
+    np.testing.assert_array_equal(c.plant[0], c.ident.theta0)
+    assert c._z[0] == 0.0 and np.isnan(c._ref[0]) and not c.has_prev[0]
+    # the other plant keeps its estimate, covariance, schedule, integrator and prefilter
+    np.testing.assert_array_equal(c.ident.theta[1], before[0][1])
+    np.testing.assert_array_equal(c.ident.cov[1], before[1][1])
+    np.testing.assert_array_equal(c.plant[1], before[2][1])
+    assert c._z[1] == before[3][1] and c._ref[1] == before[4][1] and c.has_prev[1]
