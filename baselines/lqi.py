@@ -1,17 +1,26 @@
-"""LQI: a linear-quadratic regulator with integral action on ``hydro_gym.linearize``, scheduled on the set value.
+"""LQI: a linear-quadratic regulator with integral action on ``hydro_gym.linearize``, gain-scheduled.
 
 For a grid of set values ``r`` (both signs), the plant is linearised at its operating point
-(:func:`hydro_gym.equilibrium.operating_point`, nominal plant, no load; the swashplate taken as just
-slipping, so the linear model is that of the moving plate, not of the stuck branch), discretised with a
-zero-order hold at the env's period, and augmented with the integral of the speed error. The gain
-``K = dlqr(Ad, Bd, Q, R)`` (python-control) weighs each state by Bryson's rule. At run time the nearest
-grid point's gain and operating point give ``E = E*(r) - K [x - x*(r); z]``, clipped to the voltage
-limit, with the integrator frozen while the output saturates and pushes further (conditional
-anti-windup). It sees only the decoded observation, like the PIDs.
+(:func:`hydro_gym.equilibrium.operating_point`, no load; the swashplate taken as just slipping, so the
+linear model is that of the moving plate, not of the stuck branch), discretised with a zero-order hold
+at the env's period, and augmented with the integral of the speed error. The gain
+``K = dlqr(Ad, Bd, Q, R)`` (python-control) weighs each state by Bryson's rule. At run time
+``E = E*(r) - K [x - x*(r); z]``, clipped to the voltage limit, with the integrator frozen while the
+output saturates and pushes further (conditional anti-windup), behind a first-order set-value
+prefilter. Both controllers see only the decoded observation, like the PIDs.
 
-What it assumes: the nominal plant (no identification; the report's "scheduled on the identified
-plant" variant is not built) and a smooth plant: Coulomb friction and the stick band of the swashplate
-are outside any linearisation, which is what limits it here (``reports/benchmark.md``, ``lqi``).
+* :class:`LQI` (report row ``lqi``): the nominal plant; the nearest set value's gain and operating point.
+* :class:`AdaptiveLQI` (``lqi_adaptive``): the adaptive MPC's :class:`baselines.mpc.KernelIdentifier`
+  estimates pump speed, bulk modulus and load torque online; the gain is interpolated in a table of
+  :func:`lqi_gains` over (pump speed, bulk modulus, set value) built once per process
+  (:func:`gain_table`), and the operating point is ``operating_point`` of the estimated plant at the
+  filtered set value under the estimated load (the load's feedforward).
+
+What they assume: a smooth plant. Coulomb friction and the stick band of the swashplate are outside
+any linearisation, and no breakaway compensation is added: the settled loop rests at the edge of the
+stick band (``docs/MPC.md``, "The linear-quadratic baseline"). :class:`LQI` assumes the nominal plant,
+:class:`AdaptiveLQI` a plant whose pump speed, bulk modulus and load are what changes (the rest is the
+env's base plant), identifiable from the transients it sees.
 """
 
 from __future__ import annotations

@@ -216,7 +216,8 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 0, name
     rep = json.loads((tmp_path / "benchmark.json").read_text())
     rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
-    for ctrl in ("paper_pid", "tuned_pid", "tuned_pid_robust", "tuned_pid_fc", "lqi", "ppo", "sac", "ppo_residual"):
+    pids = ("paper_pid", "tuned_pid", "tuned_pid_robust", "tuned_pid_fc", "lqi", "lqi_adaptive")
+    for ctrl in (*pids, "ppo", "sac", "ppo_residual"):
         for sc in SCENARIOS:
             r = rows[(ctrl, sc)]
             assert set(REQUIRED_METRICS) <= set(r["metrics"]) and set(EFFORT) <= set(r["metrics"]), (ctrl, sc)
@@ -234,6 +235,7 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
         "tuned_pid_robust",
         "tuned_pid_fc",
         "lqi",
+        "lqi_adaptive",
         "ppo",
         "sac",
         "ppo_residual",
@@ -242,7 +244,8 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
     assert md.startswith(
-        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc, lqi) against RL (ppo, sac, "
+        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc, lqi, lqi_adaptive) against "
+        "RL (ppo, sac, "
         "ppo_residual)"
     )
     assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md
