@@ -334,7 +334,8 @@ class AdaptiveLQI(LQI):
         # schedule_std: at a steady speed the bulk modulus is unobservable and its estimate wanders) and
         # moved beyond a deadband: the settled loop rests at the edge of the swashplate's stick band,
         # where the estimate's jitter (1e-4 V through the gains) would start a slip
-        std = np.sqrt(np.diagonal(self.ident.cov, axis1=1, axis2=2))
+        # (a collapsed variance can come out a rounding error below zero: that is certainty, not NaN)
+        std = np.sqrt(np.maximum(np.diagonal(self.ident.cov, axis1=1, axis2=2), 0.0))
         moved = (std < self.schedule_std) & (np.abs(self.ident.theta - self.plant) > self.schedule_band)
         self.plant = np.where(moved, self.ident.theta, self.plant)
         x_op, e_op = operating_point(self.ident.rows(self.plant), ref, self.plant[:, 2])
