@@ -55,6 +55,11 @@ MPC_TUNING: dict[str, Any] = {
     "peak_overshoot_weight": 0.0,
     "time_weight_floor_s": 0.1,
     "robust_z": 0.0,
+    # the defaults changed after the pilot (docs/MPC.md, third round); the teacher keeps its values
+    "terminal_weight_steps": 60.0,
+    "settled_terminal_weight_steps": 60.0,
+    "robust_jump_z": 0.0,
+    "robust_box_margin": None,
 }
 FORBIDDEN_SEEDS = (20_091_000, 20_092_000, 31_000_000, 32_000_000)
 

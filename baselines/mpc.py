@@ -47,6 +47,7 @@ from hydro_gym.equilibrium import holding_voltage, operating_point
 
 __all__ = [
     "MPCConfig",
+    "default_tuning",
     "KernelIdentifier",
     "SampledMPC",
     "mpc_adaptive",
@@ -108,6 +109,7 @@ def _rollout_kernel(
     v_prev: FloatArray,
     p_prev: FloatArray,
     peak_prev: FloatArray,
+    term_steps: FloatArray,
     w: FloatArray,
     v_max: float,
     dt: float,
@@ -125,8 +127,8 @@ def _rollout_kernel(
     action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
     """
     n_rows, h = kind.shape
-    floor, w_over, w_du, w_term, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
-    w_over2, w_peak = w[9], w[10]
+    floor, w_over, w_du, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
+    w_over2, w_peak = w[8], w[9]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -186,7 +188,7 @@ def _rollout_kernel(
         omega = math.sqrt(p[_BETA] * p[_DM] * p[_DM] / (p[_VT] * p[_JM]))
         dp = (x[3] - p_ref[q]) * p[_DM] / (p[_JM] * omega)
         ring = math.sqrt((x[4] - r) ** 2 + dp * dp)
-        cost[b] = c + wt * (w_term * ss_err + w_osc * ring) + w_sw * abs(x[1])
+        cost[b] = c + wt * (term_steps[q] * ss_err + w_osc * ring) + w_sw * abs(x[1])
 
 
 @dataclass(frozen=True)
@@ -212,7 +214,8 @@ class MPCConfig:
     pressure_anticipation: float = 0.0  # the hold uses P + a (P - P_prev step); 0: off (it cost ITAE on seed 2)
     friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
-    terminal_weight_steps: float = 60.0  # the steady error after the horizon counts this many steps
+    terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps
+    settled_terminal_weight_steps: float = 1500.0  # the same for a settled plant (within fine_band, plate at rest)
     terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
     time_weight_floor_s: float = 0.2  # errors weigh max(t, floor): ITAE's time weight, floored
     overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
@@ -226,14 +229,27 @@ class MPCConfig:
     coast_brake_level: float = 24.0  # V of the braking steps after a coasting burst
     robust_z: float = 1.0  # while the pump speed is uncertain, score plans at the estimate -+ z sd (0: off)
     robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
+    robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
+    robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
+    robust_box_margin: float | None = 0.0  # hypotheses within the pump-speed box widened by this share (None: anywhere)
     model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
     settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
     settled_pulse_min: float = 1.1  # V: one-step pulses of the settled set from this amplitude
     fine_band: float = 0.5  # rad/s: within this of the reference, with the plate at rest, search doublets (0: never)
     doublet_amplitudes: tuple[float, ...] = (1.6, 2.0, 2.6, 3.4)  # V beyond the hold, first step
     doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1)  # counter-pulse / pulse
-    peak_overshoot_weight: float = 1000.0  # per rad/s by which a plan raises the episode's overshoot peak
+    peak_overshoot_weight: float = 2000.0  # per rad/s by which a plan raises the episode's overshoot peak
     peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
+
+
+#: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):
+#: the oracle, with no robust scoring to slow its first moves, overshoots less with a heavier peak term.
+VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight": 3000.0}}
+
+
+def default_tuning(variant: str) -> MPCConfig:
+    """The default :class:`MPCConfig` of a variant (``MPCConfig()`` plus :data:`VARIANT_TUNING`)."""
+    return MPCConfig(**VARIANT_TUNING.get(variant, {}))
 
 
 class KernelIdentifier:
@@ -396,7 +412,7 @@ class SampledMPC:
         self.cfg = TaskConfig() if cfg is None else cfg
         self.variant = variant
         self.seed = seed
-        self.tuning = MPCConfig() if tuning is None else tuning
+        self.tuning = default_tuning(variant) if tuning is None else tuning
         self.v_max = self.cfg.max_voltage
         self.dt = self.cfg.dt
         # the prediction model's RK4 sub-steps per control step (the env's unless the tuning says)
@@ -434,6 +450,7 @@ class SampledMPC:
         self.direction = np.zeros(n)
         self.peak_over = np.zeros(n)
         self.peak_free = np.zeros(n)
+        self.pump_jump = np.zeros(n)
         self.decision_seconds: list[float] = []
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
@@ -444,6 +461,7 @@ class SampledMPC:
         self.has_plan[m] = False
         self.last_ref[m] = np.nan
         self.n_decisions[m] = 0
+        self.pump_jump[m] = 0.0
 
     def set_plants(self, pump_speed: npt.ArrayLike, bulk_modulus: npt.ArrayLike) -> None:
         """The true pump speeds [rad/s] and bulk moduli [Pa] of the current episodes (used by ``oracle`` only)."""
@@ -667,6 +685,7 @@ class SampledMPC:
         self.has_plan[start] = False
         self.last_ref[start] = np.nan
         self.n_decisions[start] = 0
+        self.pump_jump[start] = 0.0
 
     # ------------------------------------------------------------------ the decision
     def _decide(self, obs: FloatArray) -> FloatArray:
@@ -680,7 +699,12 @@ class SampledMPC:
         x[:, State.MOTOR_SPEED] = sig["motor_speed"]
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
+        pump_before = self.ident.theta[:, 0].copy()
         self.ident.update(self.prev_x, v_prev, x, self.has_prev)
+        # how far the pump-speed estimate still jumps (decaying memory): an early linearised update can
+        # be confident and wrong, so the robust spread is at least the recent jump
+        jump = np.where(self.has_prev, np.abs(self.ident.theta[:, 0] - pump_before), 0.0)
+        self.pump_jump = np.maximum(jump, self.tuning.robust_jump_decay * self.pump_jump)
         p_prev = np.where(self.has_prev, self.prev_x[:, State.PRESSURE], x[:, State.PRESSURE])
         self.prev_x[:] = x
         self.has_prev[:] = True
@@ -782,6 +806,8 @@ class SampledMPC:
             self.since_change,
             self.direction,
             self.peak_free,
+            # the steady error after the horizon: settled plants weigh it more (it is all that is left)
+            np.where(settled, t.settled_terminal_weight_steps, t.terminal_weight_steps),
         )
         hyp = self._hypotheses()
         if hyp is None:
@@ -846,13 +872,22 @@ class SampledMPC:
         if t.robust_z <= 0.0 or not self.ident.free[0]:
             return None
         sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
-        if not np.any(sd > t.robust_sd):
+        spread = np.maximum(t.robust_z * sd, t.robust_jump_z * self.pump_jump)
+        uncertain = (sd > t.robust_sd) | (t.robust_jump_z * self.pump_jump > t.robust_sd)
+        if not np.any(uncertain):
             return None
         th = np.repeat(self.ident.theta[:, None, :], 3, axis=1)
-        dz = np.where(sd > t.robust_sd, t.robust_z * sd, 0.0)
+        dz = np.where(uncertain, spread, 0.0)
         th[:, 1, 0] -= dz
         th[:, 2, 0] += dz
-        th[:, :, 0] = np.clip(th[:, :, 0], self.ident._LO[0], self.ident._HI[0])
+        lo, hi = self.ident._LO[0], self.ident._HI[0]
+        if t.robust_box_margin is not None:
+            # the hypotheses stay within the env's randomisation box (widened by the margin): the prior's
+            # sd of a box width would otherwise make the first moves robust to pump speeds far outside it
+            b_lo, b_hi = self.cfg.pump_speed_range
+            m = t.robust_box_margin * (b_hi - b_lo)
+            lo, hi = max(lo, b_lo - m), min(hi, b_hi + m)
+        th[:, :, 0] = np.clip(th[:, :, 0], lo, hi)
         return self.ident.rows(th.reshape(-1, 3)).reshape(self.n, 3, -1)
 
     def _score(
@@ -865,7 +900,7 @@ class SampledMPC:
         per_plant: int,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev, since, direction, peak_free = ctx
+        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev, since, direction, peak_free, term_steps = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -875,7 +910,6 @@ class SampledMPC:
                 t.time_weight_floor_s,
                 t.overshoot_weight,
                 t.action_change_weight,
-                t.terminal_weight_steps,
                 t.swash_speed_weight,
                 t.friction_comp_rad,
                 t.law_damping_s,
@@ -901,6 +935,7 @@ class SampledMPC:
             v_prev,
             p_prev,
             peak_free,
+            term_steps,
             weights,
             self.v_max,
             self.dt,
