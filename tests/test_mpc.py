@@ -50,18 +50,24 @@ def _run(ctrl, envs, obs, steps):
 
 
 @pytest.mark.parametrize(
-    ("plants", "beta_rtol"), [(PLANTS_IN, 0.02), (PLANTS_OUT, 0.15)], ids=["inside_box", "outside_box"]
+    ("plants", "pump_rtol", "beta_rtol"),
+    [(PLANTS_IN, 0.01, 0.02), (PLANTS_OUT, 0.025, 0.15)],
+    ids=["inside_box", "outside_box"],
 )
-def test_identification_recovers_pump_speed_and_bulk_modulus(plants, beta_rtol):
-    """After 0.15 s of a step from rest: pump speed within 1 %, bulk modulus within 2 % (inside the box)
-    or 15 % (outside; the worst is the stiff, slow 130 rad/s / 7 GPa plant at about -10 %)."""
+def test_identification_recovers_pump_speed_and_bulk_modulus(plants, pump_rtol, beta_rtol):
+    """After 0.15 s of a step from rest: pump speed within 1 % and bulk modulus within 2 % inside the box.
+
+    Outside it: pump speed within 2.5 %, bulk modulus within 15 %. The worst pump is the slow 120 rad/s
+    one at +2.0 % (exact by 0.3 s): the robust first moves assume pump speeds inside the box, which
+    excite it less. The worst bulk is the stiff, slow 130 rad/s / 7 GPa plant at about -7 %.
+    """
     ctrl = mpc.mpc_adaptive(TaskConfig())
     envs, obs = _envs(plants, 50.0)
     _run(ctrl, envs, obs, 30)
     pump = np.array([p for p, _ in plants])
     beta = np.array([b for _, b in plants])
     est = ctrl.ident.theta
-    np.testing.assert_allclose(est[:, 0], pump, rtol=0.01)
+    np.testing.assert_allclose(est[:, 0], pump, rtol=pump_rtol)
     np.testing.assert_allclose(est[:, 1] * 1e9, beta, rtol=beta_rtol)
     assert np.all(np.abs(est[:, 2]) < 0.1)  # no load applied: |T_L| estimate below 0.1 N m
 
@@ -149,18 +155,19 @@ def test_set_plants_is_used_by_the_oracle_only():
 def test_closed_loop_step_itae_bound():
     """0.6 s steps on two plants away from the nominal: ITAE below a bound that PID is far above.
 
-    Bounds per plant (rad s, over 0.6 s): adaptive <= 0.05, oracle <= 0.04, overshoot <= 1.5 %
-    (measured at this commit: adaptive 0.032 / 0.026, oracle 0.020 / 0.029, overshoot <= 0.83 %;
-    without the peak-overshoot term the oracle overshoots 9.5 % on the first plant, without the
-    robust scoring of the first decisions the adaptive MPC 4.8 %; with identification switched off
-    the adaptive MPC gets ITAE 1.6, the nominal-model MPC 3.1 / 1.6 and the report's tuned PIDs
-    1-2 rad s).
+    Bounds per plant (rad s, over 0.6 s): ITAE <= 0.04; overshoot <= 3 % (adaptive) and 8 % (oracle).
+    Measured at this commit: adaptive 0.019 / 0.029 with 2.5 / 0.06 % overshoot, oracle 0.015 / 0.031
+    with 5.9 / 0.5 % (the oracle trades overshoot for ITAE on the first plant, docs/MPC.md). Without
+    the peak-overshoot term both overshoot 19 % on the first plant; without the robust scoring of the
+    first decisions the adaptive MPC gets ITAE 0.059 on the second and 7 % overshoot on the first;
+    with identification switched off the adaptive MPC gets ITAE 1.6, the nominal-model MPC 3.1 / 1.6
+    and the report's tuned PIDs 1-2 rad s.
     """
     from hydro_gym import metrics
 
     plants = [(220.0, 3.5e9), (165.0, 1.8e9)]
     refs = [45.0, -60.0]
-    for factory, bound in ((mpc.mpc_adaptive, 0.05), (mpc.mpc_oracle, 0.04)):
+    for factory, over_bound in ((mpc.mpc_adaptive, 3.0), (mpc.mpc_oracle, 8.0)):
         ctrl = factory()
         eps = [
             {"pump_speed": p, "bulk_modulus": b, "reference": r, "load_torque": 0.0, "initial_state": [0.0] * 5}
@@ -169,8 +176,8 @@ def test_closed_loop_step_itae_bound():
         series = mpc.run_closed_loop(ctrl, eps, seed0=0, env_kwargs={"episode_seconds": 0.6})
         for s in series:
             m = metrics.episode_metrics(s, t_step=0.0)
-            assert m["itae"] <= bound, (factory.__name__, m["itae"])
-            assert m["overshoot"] <= 1.5, (factory.__name__, m["overshoot"])
+            assert m["itae"] <= 0.04, (factory.__name__, m["itae"])
+            assert m["overshoot"] <= over_bound, (factory.__name__, m["overshoot"])
 
 
 def _settled_nominal(ref=40.0):
@@ -242,21 +249,88 @@ def test_settled_plants_search_the_settled_set_and_mixed_batches_match_single():
 
 
 def test_robust_hypotheses_only_while_the_pump_speed_is_uncertain():
-    """The adaptive MPC scores plans on the estimate and -+ z sd of the pump speed until that sd is below robust_sd."""
-    ctrl = mpc.mpc_adaptive()
-    hyp = ctrl._hypotheses()
-    assert hyp is not None and hyp.shape[:2] == (1, 3)
+    """The adaptive MPC scores plans on the estimate and -+ z sd of the pump speed until that sd is below robust_sd.
+
+    The hypotheses stay inside the env's pump-speed box (``robust_box_margin=0``): at the start the
+    prior's sd is a box width, and without the clip they would lie at 100 and 300 rad/s.
+    """
+    import dataclasses
+
     from hydro_gym.dynamics import Coef
 
+    def ratios(ctrl):
+        hyp = ctrl._hypotheses()
+        assert hyp is not None and hyp.shape[:2] == (1, 3)
+        kflow = hyp[0, :, Coef.KFLOW]  # the flow gain is proportional to the pump speed
+        return kflow / kflow[0]
+
+    ctrl = mpc.mpc_adaptive()
     sd = float(np.sqrt(ctrl.ident.cov[0, 0, 0]))
-    kflow = hyp[0, :, Coef.KFLOW]
-    # the flow gain is proportional to the pump speed
     p0 = ctrl.ident.theta[0, 0]
     z = ctrl.tuning.robust_z
-    np.testing.assert_allclose(kflow / kflow[0], [1.0, (p0 - z * sd) / p0, (p0 + z * sd) / p0], rtol=1e-12)
+    lo, hi = TaskConfig().pump_speed_range
+    np.testing.assert_allclose(ratios(ctrl), [1.0, lo / p0, hi / p0], rtol=1e-12)
+    free = mpc.SampledMPC(variant="adaptive", tuning=dataclasses.replace(ctrl.tuning, robust_box_margin=None))
+    np.testing.assert_allclose(ratios(free), [1.0, (p0 - z * sd) / p0, (p0 + z * sd) / p0], rtol=1e-12)
     ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2
     assert ctrl._hypotheses() is None
     assert mpc.mpc_oracle()._hypotheses() is None
+
+
+def test_a_confident_estimate_that_still_jumps_is_scored_robustly():
+    """An early linearised update can be confident and wrong: the spread is at least the estimate's recent jump."""
+    import dataclasses
+
+    from hydro_gym.dynamics import Coef
+
+    ctrl = mpc.mpc_adaptive()
+    ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2  # confident
+    ctrl.pump_jump[:] = 10.0  # but it moved 10 rad/s in the last step
+    hyp = ctrl._hypotheses()
+    assert hyp is not None
+    p0 = ctrl.ident.theta[0, 0]
+    kflow = hyp[0, :, Coef.KFLOW]
+    jz = ctrl.tuning.robust_jump_z
+    np.testing.assert_allclose(kflow / kflow[0], [1.0, (p0 - 10.0 * jz) / p0, (p0 + 10.0 * jz) / p0], rtol=1e-12)
+    off = mpc.SampledMPC(variant="adaptive", tuning=dataclasses.replace(ctrl.tuning, robust_jump_z=0.0))
+    off.ident.cov[:, 0, 0] = ctrl.ident.cov[:, 0, 0]
+    off.pump_jump[:] = 10.0
+    assert off._hypotheses() is None
+
+
+def test_a_settled_plant_trims_a_small_steady_error():
+    """A plate at rest 8 mrad/s off its set value is trimmed by the settled set's pulses.
+
+    The settled terminal weight (the steady error after the horizon counts 1500 steps) makes a
+    small lasting error worth the transient of a pulse (measured: 8 -> 0.3 mrad/s in 0.6 s); with
+    the previous weight of 60 steps the oracle stops at 3.6 mrad/s.
+    """
+    import dataclasses
+
+    from hydro_gym.dynamics import coefficient_rows
+    from hydro_gym.equilibrium import operating_point
+
+    base = TaskConfig().base_params
+    rows = coefficient_rows(base, np.array([base.pump_speed_rad_s]), np.array([base.bulk_modulus_pa]))
+    ref, off = 40.0, 0.008
+    x0, _ = operating_point(rows, np.array([ref + off]), np.array([0.0]))  # resting, 8 mrad/s fast
+    opts = {
+        "pump_speed": base.pump_speed_rad_s,
+        "bulk_modulus": base.bulk_modulus_pa,
+        "load_torque": 0.0,
+        "reference": ref,
+        "initial_state": x0[0].tolist(),
+    }
+    final = {}
+    for name, w in (("default", None), ("light", 60.0)):
+        tun = mpc.default_tuning("oracle")
+        if w is not None:
+            tun = dataclasses.replace(tun, settled_terminal_weight_steps=w)
+        ctrl = mpc.SampledMPC(variant="oracle", tuning=tun)
+        series = mpc.run_closed_loop(ctrl, [opts], env_kwargs={"episode_seconds": 0.6})[0]
+        final[name] = abs(ref - series["motor_speed"][-1])
+    assert final["light"] > 0.25 * off, final
+    assert final["default"] < 0.1 * off, final
 
 
 def test_entry_point_rebuilds_the_reports_heldout_plants():
