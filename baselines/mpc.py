@@ -231,6 +231,7 @@ class MPCConfig:
     robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
     robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
     robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
+    robust_still_share: float = 0.1  # until the motor covers this share of the step, spread >= half the box
     robust_box_margin: float | None = 0.0  # hypotheses within the pump-speed box widened by this share (None: anywhere)
     model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
     settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
@@ -451,6 +452,8 @@ class SampledMPC:
         self.peak_over = np.zeros(n)
         self.peak_free = np.zeros(n)
         self.pump_jump = np.zeros(n)
+        self.w_at_change = np.zeros(n)
+        self.still = np.zeros(n, dtype=bool)
         self.decision_seconds: list[float] = []
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
@@ -714,6 +717,10 @@ class SampledMPC:
         self.since_change = np.where(changed, 0.0, self.since_change + self.dt)
         # overshoot is motion beyond the reference in the direction of the last change (as the env scores it)
         self.direction = np.where(changed, np.sign(ref - x[:, State.MOTOR_SPEED]), self.direction)
+        self.w_at_change = np.where(changed, x[:, State.MOTOR_SPEED], self.w_at_change)
+        # the motor has not yet covered this share of the step: its flow gain is not observed yet
+        step = np.abs(ref - self.w_at_change)
+        self.still = np.abs(x[:, State.MOTOR_SPEED] - self.w_at_change) < self.tuning.robust_still_share * step
         self.last_ref = ref.copy()
         # the overshoot peak since the last reference change, as observed
         over_now = np.maximum(-self.direction * (ref - x[:, State.MOTOR_SPEED]), 0.0)
@@ -873,7 +880,13 @@ class SampledMPC:
             return None
         sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
         spread = np.maximum(t.robust_z * sd, t.robust_jump_z * self.pump_jump)
-        uncertain = (sd > t.robust_sd) | (t.robust_jump_z * self.pump_jump > t.robust_sd)
+        if t.robust_still_share > 0.0:
+            # before the motor moves, the pressure only shows bulk modulus x pump speed: the pump-speed
+            # estimate is a guess along that ridge however small its sd, so the spread is half the box
+            b_lo, b_hi = self.cfg.pump_speed_range
+            early = self.still & (sd > 0.5 * t.robust_sd)
+            spread = np.where(early, np.maximum(spread, 0.5 * (b_hi - b_lo)), spread)
+        uncertain = (spread > t.robust_sd) | (sd > t.robust_sd)
         if not np.any(uncertain):
             return None
         th = np.repeat(self.ident.theta[:, None, :], 3, axis=1)
