@@ -232,6 +232,7 @@ class MPCConfig:
     robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
     robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
     robust_still_share: float = 0.1  # until the motor covers this share of the step, spread >= half the box
+    robust_known_spread: float = 0.0  # rad/s: a known pump speed's first moves scored robust to -+ this (0: off)
     robust_box_margin: float | None = 0.0  # hypotheses within the pump-speed box widened by this share (None: anywhere)
     model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
     settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
@@ -244,8 +245,10 @@ class MPCConfig:
 
 
 #: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):
-#: the oracle, with no robust scoring to slow its first moves, overshoots less with a heavier peak term.
-VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight": 3000.0}}
+#: the oracle takes a heavier peak term, and scores its first moves (before the motor has covered a tenth
+#: of the step) robust to a -+25 rad/s pump-speed error it does not have: the cost's short horizon
+#: otherwise buys fast, ringing rises (design plants: ITAE 0.0226 -> 0.0214, worst overshoot 5.2 -> 3.4 %).
+VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight": 3000.0, "robust_known_spread": 25.0}}
 
 
 def default_tuning(variant: str) -> MPCConfig:
@@ -876,11 +879,18 @@ class SampledMPC:
         None when no plant's pump-speed sd exceeds ``robust_sd`` (rad/s) or robust scoring is off.
         """
         t = self.tuning
-        if t.robust_z <= 0.0 or not self.ident.free[0]:
+        if not self.ident.free[0]:
+            # a known pump speed (oracle, nominal): robust first moves only if the tuning asks for them
+            if t.robust_known_spread <= 0.0 or not np.any(self.still):
+                return None
+            spread = np.where(self.still, t.robust_known_spread, 0.0)
+            sd = np.zeros(self.n)
+        elif t.robust_z <= 0.0:
             return None
-        sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
-        spread = np.maximum(t.robust_z * sd, t.robust_jump_z * self.pump_jump)
-        if t.robust_still_share > 0.0:
+        else:
+            sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
+            spread = np.maximum(t.robust_z * sd, t.robust_jump_z * self.pump_jump)
+        if t.robust_still_share > 0.0 and self.ident.free[0]:
             # before the motor moves, the pressure only shows bulk modulus x pump speed: the pump-speed
             # estimate is a guess along that ridge however small its sd, so the spread is half the box
             b_lo, b_hi = self.cfg.pump_speed_range
