@@ -274,7 +274,17 @@ def test_robust_hypotheses_only_while_the_pump_speed_is_uncertain():
     np.testing.assert_allclose(ratios(free), [1.0, (p0 - z * sd) / p0, (p0 + z * sd) / p0], rtol=1e-12)
     ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2
     assert ctrl._hypotheses() is None
-    assert mpc.mpc_oracle()._hypotheses() is None
+    # the oracle knows its pump; it scores only its first moves (the motor still) robust to -+ a fixed spread
+    oracle = mpc.mpc_oracle()
+    assert oracle._hypotheses() is None
+    oracle.still[:] = True
+    p0 = oracle.ident.theta[0, 0]
+    d = oracle.tuning.robust_known_spread
+    assert d > 0.0
+    np.testing.assert_allclose(ratios(oracle), [1.0, (p0 - d) / p0, (p0 + d) / p0], rtol=1e-12)
+    nominal = mpc.mpc_nominal()
+    nominal.still[:] = True
+    assert nominal._hypotheses() is None
 
 
 def test_a_confident_estimate_that_still_jumps_is_scored_robustly():
