@@ -151,34 +151,32 @@ register(
 )
 
 
-def _lqi(cfg: TaskConfig, seed: int) -> Any:
-    from baselines import lqi
+def _lqi_factory(name: str) -> Any:
+    """A factory of ``baselines.lqi.<name>`` that imports the module when called (it builds gain tables)."""
 
-    return lqi.lqi(cfg, seed)
+    def factory(cfg: TaskConfig, seed: int) -> Any:
+        from baselines import lqi
+
+        return getattr(lqi, name)(cfg, seed)
+
+    factory.__name__ = f"_{name}"
+    return factory
 
 
 register(
     Entry(
         "lqi",
         "pid",
-        _lqi,
+        _lqi_factory("lqi"),
         "LQI on hydro_gym.linearize at the nominal operating point, scheduled on the set value (family pid: "
         "the classical linear baselines)",
     )
 )
-
-
-def _lqi_adaptive(cfg: TaskConfig, seed: int) -> Any:
-    from baselines import lqi
-
-    return lqi.lqi_adaptive(cfg, seed)
-
-
 register(
     Entry(
         "lqi_adaptive",
         "pid",
-        _lqi_adaptive,
+        _lqi_factory("lqi_adaptive"),
         "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
     )
 )
