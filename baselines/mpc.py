@@ -214,7 +214,9 @@ class MPCConfig:
     pressure_anticipation: float = 0.0  # the hold uses P + a (P - P_prev step); 0: off (it cost ITAE on seed 2)
     friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
-    terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps
+    terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps ...
+    terminal_window_s: float = 0.2  # ... within this time of a reference change; after it (a disturbance) ...
+    late_terminal_weight_steps: float = 60.0  # ... this many (a fresh load estimate makes the target angle uncertain)
     settled_terminal_weight_steps: float = 1500.0  # the same for a settled plant (within fine_band, plate at rest)
     terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
     time_weight_floor_s: float = 0.2  # errors weigh max(t, floor): ITAE's time weight, floored
@@ -817,7 +819,13 @@ class SampledMPC:
             self.direction,
             self.peak_free,
             # the steady error after the horizon: settled plants weigh it more (it is all that is left)
-            np.where(settled, t.settled_terminal_weight_steps, t.terminal_weight_steps),
+            np.where(
+                settled,
+                t.settled_terminal_weight_steps,
+                np.where(
+                    self.since_change < t.terminal_window_s, t.terminal_weight_steps, t.late_terminal_weight_steps
+                ),
+            ),
         )
         hyp = self._hypotheses()
         if hyp is None:
