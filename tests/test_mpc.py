@@ -352,3 +352,31 @@ def test_entry_point_rebuilds_the_reports_heldout_plants():
     ours = mpc.scenario_episodes("heldout_random", 100)
     theirs = benchmark.build_scenarios(100)["heldout_random"].episodes
     assert ours == theirs
+
+
+def test_a_load_pulse_after_the_rise_is_rejected_without_a_deep_dip():
+    """The heavy terminal weight of the rise does not outlive it: a later load pulse is fought, not followed.
+
+    A design load plant (``report.design_eval``'s seed, episode 12; the report's plants stay unseen):
+    with the 400-step terminal weight also after 0.2 s, the oracle chased the target angle of each fresh
+    load estimate and the speed dipped by 192 rad/s (reversing); with 60 steps after the rise it dips
+    37 rad/s and recovers.
+    """
+    import dataclasses
+
+    from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED
+    from report.run import run_scenario, score
+    from report.scenarios import build_scenarios
+
+    sc = build_scenarios(1, 13, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)["load_random"]
+    one = dataclasses.replace(sc, episodes=sc.episodes[12:], seeds=sc.seeds[12:], load_windows=sc.load_windows[12:])
+    dips = {}
+    for name, late in (("default", None), ("late 400", 400.0)):
+        tun = mpc.default_tuning("oracle")
+        if late is not None:
+            tun = dataclasses.replace(tun, late_terminal_weight_steps=late)
+        row = score(run_scenario(mpc.SampledMPC(variant="oracle", tuning=tun), one)[0], one, 0)
+        dips[name] = row["max_dip"]
+        if late is None:
+            assert row["recovered"] == 1.0 and row["limit_cycle"] == 0.0, row
+    assert dips["default"] < 60.0 < dips["late 400"], dips
