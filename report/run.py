@@ -492,6 +492,10 @@ def _run(
     lines += rl_lines
     if rl_goal:
         goal = {**goal, "rl_targets": rl_goal}
+    mpc_lines, mpc_goal = V.mpc_target_lines(results)
+    lines += mpc_lines
+    if mpc_goal:
+        goal = {**goal, "mpc_targets": mpc_goal}
     wall["total"] = round(time.time() - t_start, 1)
 
     task = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "params"}

@@ -249,3 +249,64 @@ def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str,
     out["controller"] = name
     out["all_met"] = all(v[2] for v in checks.values())
     return lines, out
+
+
+#: The MPC targets (issue 10) on :data:`HEADLINE_SCENARIO`: the adaptive MPC's ITAE, mean and worst-plant
+#: overshoot and settled share, and the oracle's ITAE.
+MPC_TARGETS = {
+    "adaptive_itae": 0.025,
+    "adaptive_overshoot_pct": 1.0,
+    "adaptive_worst_overshoot_pct": 5.0,
+    "oracle_itae": 0.02,
+}
+
+
+def mpc_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
+    """Whether ``mpc_adaptive`` and ``mpc_oracle`` meet the MPC targets on :data:`HEADLINE_SCENARIO`; from ``results``.
+
+    Empty when either row is missing. The decision time per plant is the report's batched
+    ``controller_ms_per_step``; the one-plant, one-core median is ``perf/bench_mpc.py``'s.
+    """
+    by = {(r["controller"], r["scenario"]): r for r in results}
+    ad, orc = by.get(("mpc_adaptive", HEADLINE_SCENARIO)), by.get(("mpc_oracle", HEADLINE_SCENARIO))
+    if ad is None or orc is None:
+        return [], {}
+    m, w = ad["metrics"], ad.get("worst") or {}
+    t = MPC_TARGETS
+    checks = {
+        "adaptive_itae": (m["itae"], t["adaptive_itae"], m["itae"] <= t["adaptive_itae"]),
+        "adaptive_overshoot_pct": (
+            m["overshoot_pct"],
+            t["adaptive_overshoot_pct"],
+            m["overshoot_pct"] <= t["adaptive_overshoot_pct"],
+        ),
+        "adaptive_worst_overshoot_pct": (
+            w.get("overshoot_pct", math.nan),
+            t["adaptive_worst_overshoot_pct"],
+            w.get("overshoot_pct", math.nan) <= t["adaptive_worst_overshoot_pct"],
+        ),
+        "adaptive_settled": (m.get("settled", math.nan), 1.0, m.get("settled", math.nan) >= 1.0),
+        "oracle_itae": (orc["metrics"]["itae"], t["oracle_itae"], orc["metrics"]["itae"] <= t["oracle_itae"]),
+    }
+
+    def mark(ok: bool) -> str:
+        return "met" if ok else "NOT met"
+
+    def part(label: str, key: str, unit: str = "", op: str = "<=") -> str:
+        value, target, ok = checks[key]
+        return f"{label} {fmt(value)}{unit} against {op} {fmt(target)}{unit}: {mark(ok)}"
+
+    settled = checks["adaptive_settled"]
+    parts = [
+        part("`mpc_adaptive` ITAE", "adaptive_itae"),
+        part("mean overshoot", "adaptive_overshoot_pct", " %"),
+        part("worst plant", "adaptive_worst_overshoot_pct", " %"),
+        f"settled {100 * settled[0]:.0f} % against 100 %: {mark(settled[2])}",
+        part("`mpc_oracle` ITAE", "oracle_itae"),
+    ]
+    ms = m.get("controller_ms_per_step")
+    tail = f" (decision time per plant in the report's batches: {fmt(ms)} ms; one plant, one core: `perf/bench_mpc.py`)"
+    lines = [f"- **MPC targets** (issue 10, on {HEADLINE_SCENARIO}): " + "; ".join(parts) + (tail if ms else "") + "."]
+    out: dict[str, Any] = {k: {"value": v[0], "target": v[1], "met": bool(v[2])} for k, v in checks.items()}
+    out["all_met"] = all(v[2] for v in checks.values())
+    return lines, out

@@ -325,3 +325,25 @@ def test_rl_target_lines_by_hand() -> None:
     rows[4]["metrics"]["itae"] = 0.21  # above 0.5 x 0.4
     assert V.rl_target_lines(rows)[1]["itae"]["met"] is False
     assert V.rl_target_lines([r for r in rows if r["family"] != "rl"]) == ([], {})
+
+
+def test_mpc_target_lines_by_hand() -> None:
+    def row(c, sc, worst=None, **m):
+        return {"controller": c, "family": "mpc", "scenario": sc, "n": 100, "metrics": m, "worst": worst or {}}
+
+    rows = [
+        row("mpc_adaptive", "heldout_random", {"overshoot_pct": 4.0}, itae=0.024, overshoot_pct=0.5, settled=1.0),
+        row("mpc_oracle", "heldout_random", {"overshoot_pct": 3.0}, itae=0.0199, overshoot_pct=0.9, settled=1.0),
+    ]
+    lines, goal = V.mpc_target_lines(rows)
+    assert goal["all_met"] is True and len(lines) == 1
+    assert "`mpc_oracle` ITAE 0.0199 against <= 0.02: met" in lines[0]
+    rows[0]["worst"]["overshoot_pct"] = 6.1
+    rows[1]["metrics"]["itae"] = 0.0201
+    lines, goal = V.mpc_target_lines(rows)
+    assert goal["all_met"] is False and not goal["oracle_itae"]["met"]
+    assert not goal["adaptive_worst_overshoot_pct"]["met"]
+    assert goal["adaptive_itae"]["met"] and goal["adaptive_settled"]["met"]
+    assert "worst plant 6.1 % against <= 5 %: NOT met" in lines[0]
+    assert "`mpc_oracle` ITAE 0.0201 against <= 0.02: NOT met" in lines[0]
+    assert V.mpc_target_lines(rows[:1]) == ([], {})
