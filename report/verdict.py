@@ -180,6 +180,11 @@ def effort_and_ceiling_lines(results: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def mark(ok: bool) -> str:
+    """``met`` or ``NOT met``: how the target lines word a check."""
+    return "met" if ok else "NOT met"
+
+
 #: The RL targets (issue 11), checked on :data:`HEADLINE_SCENARIO` for the RL family's best by mean ITAE.
 RL_TARGETS = {"itae_vs_best_pid": 0.5, "overshoot_pct": 2.0, "rms_action_change": 0.05, "goal_vs_mpc_adaptive": 3.0}
 
@@ -222,9 +227,6 @@ def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str,
     if mpc is not None:
         ratio = m["itae"] / mpc["metrics"]["itae"]
         goal = (ratio, RL_TARGETS["goal_vs_mpc_adaptive"], ratio <= RL_TARGETS["goal_vs_mpc_adaptive"])
-
-    def mark(ok: bool) -> str:
-        return "met" if ok else "NOT met"
 
     parts = [
         f"ITAE {fmt(checks['itae'][0])} against <= {fmt(limit)} (0.5 x `{best_pid['controller']}`'s "
@@ -288,9 +290,6 @@ def mpc_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str
         "adaptive_settled": (m.get("settled", math.nan), 1.0, m.get("settled", math.nan) >= 1.0),
         "oracle_itae": (orc["metrics"]["itae"], t["oracle_itae"], orc["metrics"]["itae"] <= t["oracle_itae"]),
     }
-
-    def mark(ok: bool) -> str:
-        return "met" if ok else "NOT met"
 
     def part(label: str, key: str, unit: str = "", op: str = "<=") -> str:
         value, target, ok = checks[key]
