@@ -50,7 +50,7 @@ from agents.config import ALGOS, PPOConfig, as_dict, config_for
 from agents.config import from_dict as config_from_dict
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
 from agents.schedules import StdSchedule
-from hydro_gym.envs.config import VERSIONS
+from hydro_gym.envs.config import VERSIONS, version_kwargs
 
 ROOT = Path(__file__).resolve().parent
 
@@ -100,7 +100,8 @@ class Args:
     env_kwargs: str | None = None
     """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
     residual: str | None = None
-    """residual RL: the PID base the agent corrects (tuned_pid | tuned_pid_robust | default_pid); default none"""
+    """residual RL: the base the agent corrects (a PID: tuned_pid | tuned_pid_robust | tuned_pid_fc | default_pid;
+    or lqi_adaptive); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
@@ -305,10 +306,10 @@ def plan(args: Args) -> Plan:
     _parse_env_kwargs(s["env_kwargs"])
     _parse_hp(s["algo"], s["hp"])
     if s["residual"]:
-        from agents.residual import BASES
+        from agents.residual import base_names
 
-        if s["residual"] not in BASES:
-            raise UsageError(f"--residual {s['residual']!r} is not a base; valid: {', '.join(sorted(BASES))}")
+        if s["residual"] not in base_names():
+            raise UsageError(f"--residual {s['residual']!r} is not a base; valid: {', '.join(base_names())}")
     if out is None:
         name = f"{s['env_id'].split(':')[-1]}__{s['algo']}__{s['seed']}__{int(time.time())}"
         out = ROOT / "runs" / name
@@ -476,7 +477,7 @@ def train(p: Plan, args: Args) -> Path:
     # ---- envs: training plants seed+i, evaluation plants seed+10000+i (never the report's) ----
     residual = None
     if s["residual"]:
-        from agents.residual import base_friction_compensation, base_gains
+        from agents.residual import MODEL_BASES, base_friction_compensation, base_gains
 
         residual = (previous or {}).get("residual") or {  # a resumed run keeps the gains it started with
             "base": s["residual"],
@@ -484,6 +485,11 @@ def train(p: Plan, args: Args) -> Path:
             "gains": base_gains(s["residual"]),
             "friction_compensation": base_friction_compensation(s["residual"]),
         }
+        if s["residual"] in MODEL_BASES and "task" not in residual:
+            if s["env_id"].split(":")[-1] not in VERSIONS:
+                raise UsageError(f"--residual {s['residual']} runs on the HydroSpeed ids {sorted(VERSIONS)}")
+            # a model-based base is built for the task it trains on (its identifier's box, period, limits)
+            residual["task"] = {**version_kwargs(s["env_id"]), **env_kwargs}
     features = None
     if getattr(cfg, "features", False) and s["env_id"].split(":")[-1] in VERSIONS:
         from agents.features import FeatureSpec
@@ -686,7 +692,7 @@ def _env_dt(env_id: str, env_kwargs: dict[str, Any]) -> float:
     """
     if env_id.split(":")[-1] not in VERSIONS:
         return 0.005
-    from hydro_gym.envs.config import TaskConfig, version_kwargs
+    from hydro_gym.envs.config import TaskConfig
 
     try:
         return TaskConfig.from_kwargs({**version_kwargs(env_id), **env_kwargs}).dt

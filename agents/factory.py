@@ -71,7 +71,12 @@ def make_env_fn(
             from agents.residual import ResidualActionWrapper
 
             env = ResidualActionWrapper(
-                env, residual["base"], residual["scale"], residual.get("gains"), residual.get("friction_compensation")
+                env,
+                residual["base"],
+                residual["scale"],
+                residual.get("gains"),
+                residual.get("friction_compensation"),
+                residual.get("task"),
             )
         if itae_weight > 0.0:
             from agents.shaping import TimeWeightedError
@@ -144,7 +149,12 @@ def make_vec_env(
             from agents.residual import VecResidualAction
 
             venv = VecResidualAction(
-                venv, residual["base"], residual["scale"], residual.get("gains"), residual.get("friction_compensation")
+                venv,
+                residual["base"],
+                residual["scale"],
+                residual.get("gains"),
+                residual.get("friction_compensation"),
+                residual.get("task"),
             )
         if features:
             from agents.features import FeatureSpec, VecPrecisionFeatures

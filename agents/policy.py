@@ -395,7 +395,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
         ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
     if files.residual:
         res = files.residual
-        base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"))
+        base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"), res.get("task"))
         ctrl = ResidualController(base, ctrl, res["scale"], name=label)
     ctrl.files = files
     return ctrl

@@ -8,7 +8,10 @@ an env wrapper) and for evaluation (:class:`ResidualController`), so they cannot
 Bases (by name, so a saved agent can rebuild its base): ``tuned_pid`` (``CascadePID`` with
 ``baselines/tuned_gains.json``), ``tuned_pid_robust`` (``baselines/tuned_gains_robust.json``),
 ``tuned_pid_fc`` (``baselines/tuned_gains_fc.json``, with its friction compensation) and
-``default_pid`` (``CascadePID`` with its default gains).
+``default_pid`` (``CascadePID`` with its default gains); and the model-based ``lqi_adaptive``
+(:class:`baselines.lqi.AdaptiveLQI`: the LQI scheduled on the plant it identifies online), which has
+no gains file: it is built from the task it runs on (``task``, the env keywords the agent trained with,
+recorded in ``run.json``'s ``residual``), so its identifier starts at the centre of that task's box.
 
 Training on the native batched VecEnv uses :class:`VecResidualAction`, the same composition over a
 batch (one batched PID for all plants, reset per finished episode).
@@ -24,6 +27,8 @@ import numpy as np
 
 __all__ = [
     "BASES",
+    "MODEL_BASES",
+    "base_names",
     "base_gains",
     "base_friction_compensation",
     "make_base",
@@ -66,14 +71,27 @@ BASES: dict[str, Callable[[], dict[str, float]]] = {
     "default_pid": _default,
 }
 
+#: Bases built from the task configuration (no gains): name -> the ``baselines`` factory ``(cfg) -> controller``.
+MODEL_BASES: tuple[str, ...] = ("lqi_adaptive",)
+
+
+def base_names() -> list[str]:
+    """Every residual base, sorted: the PIDs of :data:`BASES` and the model-based :data:`MODEL_BASES`."""
+    return sorted([*BASES, *MODEL_BASES])
+
+
+def _check(name: str) -> None:
+    if name not in BASES and name not in MODEL_BASES:
+        raise ValueError(f"unknown residual base {name!r}; choose one of {base_names()}")
+
+
 #: Bases tuned with friction compensation, and the gains file that records its fraction.
 _FC_FILES = {"tuned_pid_fc": "tuned_gains_fc.json"}
 
 
 def base_friction_compensation(name: str) -> float:
     """The friction-compensation fraction base ``name`` was tuned with (0 for the bases without)."""
-    if name not in BASES:
-        raise ValueError(f"unknown residual base {name!r}; choose one of {sorted(BASES)}")
+    _check(name)
     if name not in _FC_FILES:
         return 0.0
     import json
@@ -84,21 +102,35 @@ def base_friction_compensation(name: str) -> float:
     return float(record.get("friction_compensation", 0.0))
 
 
-def base_gains(name: str) -> dict[str, float]:
-    """The current gains of base ``name``."""
-    try:
-        return BASES[name]()
-    except KeyError:
-        raise ValueError(f"unknown residual base {name!r}; choose one of {sorted(BASES)}") from None
+def base_gains(name: str) -> dict[str, float] | None:
+    """The current gains of base ``name`` (None for a model-based base, which has none)."""
+    _check(name)
+    return None if name in MODEL_BASES else BASES[name]()
 
 
-def make_base(name: str, gains: dict[str, float] | None = None, friction_compensation: float | None = None) -> Any:
-    """A fresh ``CascadePID`` base: the recorded gains and friction compensation, or base ``name``'s current ones."""
+def make_base(
+    name: str,
+    gains: dict[str, float] | None = None,
+    friction_compensation: float | None = None,
+    task: dict[str, Any] | None = None,
+) -> Any:
+    """A fresh base: a ``CascadePID`` with the recorded gains and friction compensation (or base ``name``'s
+    current ones), or a model-based base built for ``task`` (``TaskConfig`` keywords; None: the defaults)."""
     from baselines import pid
 
+    _check(name)
+    if name in MODEL_BASES:
+        from baselines import lqi
+        from hydro_gym.envs.config import TaskConfig
+
+        try:
+            cfg = TaskConfig.from_kwargs(dict(task or {}))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"residual base {name!r}: task {task!r}: {exc}") from None
+        return lqi.AdaptiveLQI(cfg)
     fc = base_friction_compensation(name) if friction_compensation is None else float(friction_compensation)
     return pid.CascadePID(
-        pid.CascadeGains.from_dict(gains if gains is not None else base_gains(name)), friction_compensation=fc
+        pid.CascadeGains.from_dict(gains if gains is not None else BASES[name]()), friction_compensation=fc
     )
 
 
@@ -116,11 +148,12 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         scale: float = 0.3,
         gains: dict[str, float] | None = None,
         friction_compensation: float | None = None,
+        task: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
-        self.base = make_base(base, gains, friction_compensation)
+        self.base = make_base(base, gains, friction_compensation, task)
         self._obs: np.ndarray | None = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
@@ -196,11 +229,12 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         scale: float = 0.3,
         gains: dict[str, float] | None = None,
         friction_compensation: float | None = None,
+        task: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(venv)
         self.base_name = base
         self.scale = float(scale)
-        self.base = make_base(base, gains, friction_compensation)
+        self.base = make_base(base, gains, friction_compensation, task)
         self._obs: Any = None
 
     def reset(self) -> Any:

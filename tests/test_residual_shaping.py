@@ -75,20 +75,27 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
             assert r1 < r0  # the motor is off its reference: the term costs
 
 
-@pytest.mark.parametrize("env_id", ["HydroSpeed-v0", "HydroSpeed-v1"])
-def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id):
-    """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32."""
+@pytest.mark.parametrize(
+    "env_id, base",
+    [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive")],
+)
+def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
+    """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32.
+
+    For ``lqi_adaptive`` this also checks that its batched identifier and integrators reset row by row
+    (a finished episode's row only), as one base per single env does."""
     from agents.factory import make_vec_env
     from agents.residual import VecResidualAction, base_friction_compensation, base_gains
 
-    res = {
-        "base": "tuned_pid_fc",
-        "scale": 0.3,
-        "gains": base_gains("tuned_pid_fc"),
-        "friction_compensation": base_friction_compensation("tuned_pid_fc"),
-    }
-    assert res["friction_compensation"] > 0.0
     kw = {"episode_seconds": 0.5}
+    res = {
+        "base": base,
+        "scale": 0.3,
+        "gains": base_gains(base),
+        "friction_compensation": base_friction_compensation(base),
+        "task": kw,
+    }
+    assert (res["friction_compensation"] > 0.0) == (base == "tuned_pid_fc")
     a = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="native", itae_weight=10.0)
     b = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="dummy", itae_weight=10.0)
     assert isinstance(a, VecResidualAction)
@@ -104,6 +111,37 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id):
         assert np.array_equal(da, db)
         dones += int(da.sum())
     assert dones >= 6  # every row restarted (and its PID row reset) at least twice
+
+
+def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_report_row():
+    """``lqi_adaptive`` as a base: its identifier starts at the centre of the recorded task's box, a bad
+    task is refused naming the base, and with a zero correction the residual is the report's row exactly."""
+    from agents.residual import make_base
+    from baselines.lqi import lqi_adaptive
+    from hydro_gym.envs.config import TaskConfig
+
+    task = {"pump_speed_range": (160.0, 200.0), "episode_seconds": 0.5}
+    base = make_base("lqi_adaptive", task=task)
+    assert base.ident.theta0[0] == pytest.approx(180.0)
+    assert make_base("lqi_adaptive").ident.theta0[0] == pytest.approx(200.0)  # the default box 150-250
+    with pytest.raises(ValueError, match="residual base 'lqi_adaptive'.*pump_speed_range"):
+        make_base("lqi_adaptive", task={"pump_speed_range": (1.0,)})
+    with pytest.raises(ValueError, match="unknown residual base 'lqi'"):
+        make_base("lqi")
+    env = HydroSpeedEnv(**task)
+    ref_env = HydroSpeedEnv(**task)
+    ctrl = ResidualController(base, _Const(0.0), scale=0.3)
+    row = lqi_adaptive(TaskConfig(**task))
+    obs, _ = env.reset(seed=4)
+    ref_obs, _ = ref_env.reset(seed=4)
+    ctrl.reset()
+    row.reset()
+    for _ in range(100):
+        a, _ = ctrl.predict(obs[None])
+        b, _ = row.predict(ref_obs[None])
+        assert np.array_equal(a, b)
+        obs, *_ = env.step(a[0])
+        ref_obs, *_ = ref_env.step(b[0])
 
 
 def test_friction_compensation_reaches_the_residual_base():

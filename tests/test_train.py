@@ -107,7 +107,7 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--hp", "lerning_rate=1e-3"], "valid: anneal_lr, batch_size"),
         (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
         (["--hp", "gamma"], "--hp expects KEY=VALUE"),
-        (["--residual", "pid_of_my_own"], "valid: default_pid, tuned_pid, tuned_pid_fc, tuned_pid_robust"),
+        (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned_pid_fc"),
     ],
 )
 def test_argument_errors_are_one_line_exit_2_and_write_nothing(
@@ -187,6 +187,24 @@ def test_tiny_run_writes_every_file(ppo_run: Path) -> None:
     assert not list(ppo_run.rglob("*.tmp")), "atomic writes must not leave temporary files"
     with np.load(ppo_run / "evaluations.npz") as d:
         assert d["timesteps"].tolist() == [128, 256, 384, 512]
+
+
+def test_a_residual_run_on_the_adaptive_lqi_records_its_task_and_loads_it_back(tmp_path: Path) -> None:
+    """``--residual lqi_adaptive``: run.json's residual holds the task (the v1 defaults and --env-kwargs), and
+    the loaded agent's base is an AdaptiveLQI built for it (its identifier starts at that box's centre)."""
+    from agents.policy import load_agent
+    from baselines.lqi import AdaptiveLQI
+
+    out = tmp_path / "run"
+    kw = '{"pump_speed_range": [160.0, 200.0], "episode_seconds": 0.5}'
+    assert _main("--out", str(out), "--timesteps", "128", "--eval-freq", "0", "--residual", "lqi_adaptive",
+                 "--residual-scale", "0.15", "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0  # fmt: skip
+    res = json.loads((out / "run.json").read_text())["residual"]
+    assert (res["base"], res["scale"], res["gains"]) == ("lqi_adaptive", 0.15, None)
+    assert res["task"]["w_precision"] == 1.0 and res["task"]["pump_speed_range"] == [160.0, 200.0]
+    ctrl = load_agent(out)
+    assert isinstance(ctrl.base, AdaptiveLQI) and ctrl.base.ident.theta0[0] == pytest.approx(180.0)
+    assert ctrl.scale == 0.15 and ctrl.name == "ppo_residual"
 
 
 def test_checkpoints_are_pruned_by_step_count_keeping_the_newest(ppo_run: Path) -> None:
