@@ -501,9 +501,10 @@ def train(p: Plan, args: Args) -> Path:
                 dt=_env_dt(s["env_id"], env_kwargs),
                 history=getattr(cfg, "feature_history", 0),
                 history_actions=getattr(cfg, "feature_history_actions", True),
+                settle_band=getattr(cfg, "feature_settle_band", 0.0),
             )
         except ValueError as exc:
-            raise UsageError(f"--hp feature_history: {exc}") from None
+            raise UsageError(f"--hp feature_history / feature_settle_band: {exc}") from None
         features = spec.to_dict()
     if previous is not None:
         features = previous.get("features")  # a resumed run keeps what it trained with (none before features)

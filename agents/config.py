@@ -67,6 +67,8 @@ class PPOConfig:
     shipped agents (issue 11 pilot, ``agents/HIST_PILOT.md``)."""
     feature_history_actions: bool = True
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
+    feature_settle_band: float = 0.0
+    """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
     normalize_reward: bool = True
     """VecNormalize the reward for training only; the evaluation reward stays raw."""
     n_envs: int = 256

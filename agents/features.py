@@ -20,6 +20,16 @@ the flow gain; bulk modulus, the pressure stiffness), which a memoryless policy 
 * the ``k - 1`` actions before the one already in the observation, ``a_{t-2} .. a_{t-k}``
   (unless ``history_actions`` is false).
 
+Optionally (``settle_band = b > 0``; default 0, off) a true integral of the settled error, the one memory
+that keeps growing while a stuck swashplate leaves an offset:
+
+* ``S / settle_limit`` with ``S_k = clip(S_{k-1} + e_k dt, -settle_limit, settle_limit)`` while
+  ``|e_k| < b``, and ``S_k = 0`` while ``|e_k| >= b`` (so a transient never winds it up, and a new
+  set value starts it afresh). Constant observations map to a constant action, and a constant voltage
+  below the swashplate's breakaway leaves a constant offset: the leaky integral settles at ``e leak_tau``
+  and so do the other features, a fixed point. ``S`` ramps instead, as a PI controller's integral does,
+  until the plate moves (``settle_limit`` 0.02 rad: an offset of 0.05 rad/s saturates it in 0.4 s).
+
 All are 0 where the episode has no such step yet (its first observation has no change), and the history
 is reset with the integral. ``history = 0`` appends nothing more: the observation is exactly the 11
 numbers it always was, and ``to_dict`` omits the history settings, so ``run.json`` is unchanged.
@@ -55,6 +65,7 @@ __all__ = [
 N_FEATURES = 2
 _FLOATS = ("error_scale", "leak_tau", "leak_scale", "dt")
 _HISTORY_FLOATS = ("speed_diff_scale", "pressure_diff_scale")
+_SETTLE_FLOATS = ("settle_band", "settle_limit")
 
 
 @dataclass(frozen=True)
@@ -69,12 +80,16 @@ class FeatureSpec:
     speed_diff_scale: float = 1.0  # rad/s per step
     pressure_diff_scale: float = 2.0e5  # Pa per step
     history_actions: bool = True  # with history: also the k-1 earlier actions
+    settle_band: float = 0.0  # rad/s, the settled-error integral integrates while |e| < this; 0: off
+    settle_limit: float = 0.02  # rad, its clamp and scale
 
     def __post_init__(self) -> None:
-        for name in _FLOATS + _HISTORY_FLOATS:
+        for name in _FLOATS + _HISTORY_FLOATS + _SETTLE_FLOATS:
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise ValueError(f"features: {name} must be a positive number, got {v!r}")
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            if not (ok and (v >= 0 if name == "settle_band" else v > 0)):
+                kind = "a non-negative" if name == "settle_band" else "a positive"
+                raise ValueError(f"features: {name} must be {kind} number, got {v!r}")
         h = self.history
         if not (isinstance(h, int) and not isinstance(h, bool) and 0 <= h <= 64):
             raise ValueError(f"features: history must be an integer in 0..64, got {h!r}")
@@ -85,12 +100,15 @@ class FeatureSpec:
     def n_features(self) -> int:
         """How many numbers the features append to the env's observation."""
         k = self.history
-        return N_FEATURES + (2 * k + (k - 1 if self.history_actions else 0) if k else 0)
+        return N_FEATURES + (2 * k + (k - 1 if self.history_actions else 0) if k else 0) + (self.settle_band > 0)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         if not self.history:  # the settings of a spec without history, as they were before it existed
             for k in ("history", "history_actions", *_HISTORY_FLOATS):
+                del d[k]
+        if not self.settle_band:  # ... and without the settled-error integral
+            for k in _SETTLE_FLOATS:
                 del d[k]
         return d
 
@@ -98,7 +116,7 @@ class FeatureSpec:
     def from_dict(cls, d: dict[str, Any] | None) -> FeatureSpec:
         if not d:
             return cls()
-        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, "history", "history_actions"}
+        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, *_SETTLE_FLOATS, "history", "history_actions"}
         if unknown:
             raise ValueError(f"features: unknown setting(s) {sorted(unknown)}")
         kw: dict[str, Any] = {k: float(v) for k, v in d.items() if k not in ("history", "history_actions")}
@@ -126,7 +144,7 @@ class _Transform:
     The memory (``state``) is a dict of row arrays: ``leak`` (the leaky integral), and with history ``last``
     (the previous observation's speed [rad/s] and pressure [Pa]), ``have`` (whether there is one), ``diffs``
     (``(n, k, 2)``, the last ``k`` scaled changes, newest first) and ``acts`` (``(n, k)``, the last ``k``
-    observations' previous actions, newest first).
+    observations' previous actions, newest first); with ``settle_band`` ``settle`` (the settled-error integral).
     """
 
     def __init__(self, spec: FeatureSpec) -> None:
@@ -141,6 +159,8 @@ class _Transform:
     def fresh(self, n: int) -> dict[str, np.ndarray]:
         """The memory of ``n`` rows at an episode start."""
         state = {"leak": np.zeros(n)}
+        if self.spec.settle_band:
+            state["settle"] = np.zeros(n)
         k = self.spec.history
         if k:
             state |= {
@@ -187,6 +207,11 @@ class _Transform:
             f += [diffs[:, j, i] for j in range(k) for i in range(2)]
             if sp.history_actions:
                 f += [acts[:, j] for j in range(1, k)]
+        if sp.settle_band:
+            lim = sp.settle_limit
+            settle = np.where(np.abs(e) < sp.settle_band, np.clip(state["settle"] + e * sp.dt, -lim, lim), 0.0)
+            new["settle"] = settle
+            f.append(settle / lim)
         feats = np.stack(f, axis=1)
         return np.concatenate([obs, feats.astype(np.float32)], axis=1), new
 

@@ -253,6 +253,41 @@ def test_history_features_native_equal_single_env_wrappers_and_the_controller(hi
     assert dones >= 6
 
 
+def test_the_settled_error_integral_ramps_inside_its_band_and_restarts_outside_it():
+    """settle_band > 0: one more feature, S / settle_limit, a clamped integral of the error while |e| < band and
+    0 outside it, computed by hand on a scripted error; the three feature paths agree on it; off leaves the
+    spec's dict without its settings (old run.json files read back the same)."""
+    from agents.features import FeatureController, FeatureSpec
+
+    spec = FeatureSpec(history=2, settle_band=0.5, settle_limit=0.02)
+    assert spec.n_features == FeatureSpec(history=2).n_features + 1
+    assert FeatureSpec.from_dict(spec.to_dict()) == spec
+    assert "settle_band" not in FeatureSpec(history=2).to_dict()
+    with pytest.raises(ValueError, match="settle_band must be a non-negative number"):
+        FeatureSpec(settle_band=-1.0)
+    with pytest.raises(ValueError, match="settle_limit must be a positive number"):
+        FeatureSpec(settle_band=0.5, settle_limit=0.0)
+    # a scripted error [rad/s]: a stuck offset of 0.05 for 300 steps, a transient of 2, then -0.1
+    errors = [0.05] * 300 + [2.0] * 5 + [-0.1] * 10
+    spy = _Spy()
+    ctrl = FeatureController(spy, spec)
+    obs = np.zeros((1, 9), np.float32)
+    want, s_ = [], 0.0
+    for e in errors:
+        obs[0, 0] = np.float32(e / SPEED_SCALE)
+        ctrl.predict(obs)
+        e32 = float(obs[0, 0]) * SPEED_SCALE
+        s_ = min(max(s_ + e32 * 0.005, -0.02), 0.02) if abs(e32) < 0.5 else 0.0
+        want.append(s_ / 0.02)
+    got = [o[0, -1] for o in spy.seen]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7)
+    assert got[10] == pytest.approx(11 * 0.05 * 0.005 / 0.02, rel=1e-5)  # it ramps: 11 steps of 0.05 rad/s
+    assert got[299] == pytest.approx(1.0) and got[302] == 0.0  # clamped, then the transient restarts it
+    assert got[-1] == pytest.approx(-10 * 0.1 * 0.005 / 0.02, rel=1e-5)
+    for _, oa, _da, _, _, _ in _feature_paths(spec, 3, 0.05, steps=120):
+        assert np.all(np.abs(oa[:, -1]) <= 1.0)
+
+
 def test_history_zero_leaves_the_features_unchanged():
     """history=0 (the default): the 11 observations of the shipped agents, bit for bit, and the same run.json."""
     from agents.features import FeatureController, FeatureSpec, n_features
