@@ -27,7 +27,10 @@ from report.scenarios import build_scenarios
 DESIGN_SEED = 31_000_000
 DESIGN_LOAD_SEED = 32_000_000
 
-__all__ = ["DESIGN_SEED", "DESIGN_LOAD_SEED", "design_scores", "main"]
+__all__ = ["DESIGN_SEED", "DESIGN_LOAD_SEED", "WINDOWS", "design_scores", "itae_windows", "main"]
+
+#: Edges [s] of the time windows of :func:`itae_windows`.
+WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 
 def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20) -> dict[str, float]:
@@ -48,14 +51,62 @@ def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20) 
     return out
 
 
+def itae_windows(controller: Any, n_plants: int = 40) -> dict[str, float]:
+    """Where the ITAE accrues on the design random plants, and how the episodes end (means over plants).
+
+    ``"a-b"``: ``sum t |e| dt`` over ``a <= t < b`` [rad s] for the edges of :data:`WINDOWS` (the last window
+    takes the episode's end); their sum is close to, not exactly, the report's ITAE (a rectangle rule over the
+    logged steps). ``end_error``: ``|e|`` over the last 0.2 s [rad/s]; ``end_offset``: ``|mean e|`` over the
+    last 0.5 s (a constant offset) and ``end_dv``: the mean ``|dV|`` a step there [V] (dither).
+    """
+    sc = build_scenarios(n_plants, 0, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)["heldout_random"]
+    keys = [f"{a:g}-{b:g}" for a, b in zip(WINDOWS[:-1], WINDOWS[1:], strict=True)]
+    acc = dict.fromkeys([*keys, "end_error", "end_offset", "end_dv"], 0.0)
+    series = run_scenario(controller, sc)
+    for s in series:
+        t = np.asarray(s["time"], dtype=float)
+        e = np.asarray(s["reference"], dtype=float) - np.asarray(s["motor_speed"], dtype=float)
+        v = np.asarray(s["voltage"], dtype=float)
+        dt = t[1] - t[0]
+        for k, a, b in zip(keys, WINDOWS[:-1], WINDOWS[1:], strict=True):
+            m = (t >= a) & ((t < b) if b < WINDOWS[-1] else np.ones_like(t, dtype=bool))
+            acc[k] += float(np.sum(t[m] * np.abs(e[m])) * dt)
+        n_end, n_off = max(1, round(0.2 / dt)), max(2, round(0.5 / dt))
+        acc["end_error"] += float(np.mean(np.abs(e[-n_end:])))
+        acc["end_offset"] += float(abs(np.mean(e[-n_off:])))
+        acc["end_dv"] += float(np.mean(np.abs(np.diff(v[-n_off:]))))
+    return {k: v / len(series) for k, v in acc.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the table; exit code 2 with a one-line error for a controller that cannot be loaded."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("controllers", nargs="+", help="agent folders / model zips, or registered names")
     parser.add_argument("--plants", type=int, default=40, help="design random plants (default 40)")
     parser.add_argument("--load-plants", type=int, default=20, help="design load-pulse plants (default 20; 0: skip)")
+    parser.add_argument(
+        "--windows",
+        action="store_true",
+        help="instead: where the ITAE accrues over time, and the end's offset / dither",
+    )
     a = parser.parse_args(argv)
     torch.set_num_threads(1)
+    if a.windows:
+        keys = [f"{x:g}-{y:g}" for x, y in zip(WINDOWS[:-1], WINDOWS[1:], strict=True)]
+        print("| controller | " + " | ".join(f"{k} s" for k in keys) + " | total | |e| last 0.2 s | "
+              "|offset| last 0.5 s | |dV|/step last 0.5 s |")  # fmt: skip
+        print("|---" * (len(keys) + 5) + "|")
+        for name in a.controllers:
+            try:
+                ctrl = load_controller(name)
+            except ValueError as exc:
+                print(f"design_eval: error: {exc}", file=sys.stderr)
+                return 2
+            w = itae_windows(ctrl, a.plants)
+            cells = [f"{w[k]:.3f}" for k in keys] + [f"{sum(w[k] for k in keys):.3f}"]
+            cells += [f"{w['end_error']:.3f}", f"{w['end_offset']:.3f}", f"{w['end_dv']:.3f}"]
+            print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+        return 0
     print(
         "| controller | nominal ITAE | random ITAE | random OS % | worst OS % | random settled | rms du | "
         "load recovered | load limit cycle |"

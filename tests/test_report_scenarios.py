@@ -151,3 +151,32 @@ def test_design_plants_are_not_the_report_plants():
         "load_random.recovered",
     } <= set(m)
     assert all(np.isfinite(v) for v in m.values())
+
+
+def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():
+    """design_eval --windows: the windows' sum is the design ITAE to within the integration rule (1 %); a
+    controller holding a constant voltage shows no dither, one alternating +-1 V shows 2 V a step."""
+    from report.design_eval import WINDOWS, design_scores, itae_windows
+    from report.registry import load_controller
+
+    w = itae_windows(load_controller("lqi_adaptive"), 3)
+    total = sum(w[f"{a:g}-{b:g}"] for a, b in zip(WINDOWS[:-1], WINDOWS[1:], strict=True))
+    assert total == pytest.approx(design_scores(load_controller("lqi_adaptive"), 3, 0)["heldout_random.itae"], rel=0.01)
+
+    class Alternate:
+        batched = True
+
+        def __init__(self, amp):
+            self.amp, self.k = amp, 0
+
+        def reset(self, mask=None):
+            pass
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            self.k += 1
+            a = self.amp * (1 if self.k % 2 else -1) / 24.0
+            return np.full((np.atleast_2d(obs).shape[0], 1), a, np.float32), state
+
+    assert itae_windows(Alternate(0.0), 2)["end_dv"] == 0.0
+    assert itae_windows(Alternate(1.0), 2)["end_dv"] == pytest.approx(2.0, rel=0.02)  # one logged pair repeats
+    assert itae_windows(Alternate(0.0), 2)["end_offset"] > 1.0  # 0 V: the motor never reaches its set value
