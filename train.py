@@ -104,6 +104,9 @@ class Args:
     or lqi_adaptive); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
+    residual_mode: Literal["add", "blend"] | None = None
+    """residual RL: add (a_base + scale a) or blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2);
+    default add"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
@@ -125,8 +128,10 @@ class Args:
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (
     "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
-    "residual", "residual_scale", "hp",
+    "residual", "residual_scale", "residual_mode", "hp",
 )  # fmt: skip
+#: Settings added after runs were recorded without them, with the value those runs had.
+_SETTING_DEFAULTS = {"residual_mode": "add"}
 
 
 class UsageError(Exception):
@@ -271,12 +276,12 @@ def plan(args: Args) -> Plan:
             )
         for key in RUN_SETTINGS:
             mine = list(given[key]) if key == "hp" else given[key]
-            theirs = recorded[key]
+            theirs = recorded.get(key, _SETTING_DEFAULTS.get(key))
             if mine not in (None, []) and mine != theirs:
                 flag = "--" + key.replace("_", "-")
                 raise UsageError(f"{flag} {mine!r} differs from the run's {theirs!r} ({out / 'run.json'}); "
                                  "a resumed run keeps its settings")  # fmt: skip
-        s = dict(recorded)
+        s = {**_SETTING_DEFAULTS, **recorded}
         s["timesteps"] = args.timesteps if args.timesteps is not None else recorded["timesteps"]
     else:
         algo = given["algo"] or "ppo"
@@ -295,6 +300,7 @@ def plan(args: Args) -> Plan:
             "env_kwargs": given["env_kwargs"] or "{}",
             "residual": given["residual"] or "",
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
+            "residual_mode": given["residual_mode"] or "add",
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
@@ -305,6 +311,8 @@ def plan(args: Args) -> Plan:
     _check_ranges(s, args)
     _parse_env_kwargs(s["env_kwargs"])
     _parse_hp(s["algo"], s["hp"])
+    if s["residual_mode"] != "add" and not s["residual"]:
+        raise UsageError(f"--residual-mode {s['residual_mode']} needs --residual (the base it blends with)")
     if s["residual"]:
         from agents.residual import base_names
 
@@ -485,6 +493,8 @@ def train(p: Plan, args: Args) -> Path:
             "gains": base_gains(s["residual"]),
             "friction_compensation": base_friction_compensation(s["residual"]),
         }
+        if s["residual_mode"] != "add" and "mode" not in residual:
+            residual["mode"] = s["residual_mode"]
         if s["residual"] in MODEL_BASES and "task" not in residual:
             if s["env_id"].split(":")[-1] not in VERSIONS:
                 raise UsageError(f"--residual {s['residual']} runs on the HydroSpeed ids {sorted(VERSIONS)}")

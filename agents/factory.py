@@ -77,6 +77,7 @@ def make_env_fn(
                 residual.get("gains"),
                 residual.get("friction_compensation"),
                 residual.get("task"),
+                residual.get("mode", "add"),
             )
         if itae_weight > 0.0:
             from agents.shaping import TimeWeightedError
@@ -155,6 +156,7 @@ def make_vec_env(
                 residual.get("gains"),
                 residual.get("friction_compensation"),
                 residual.get("task"),
+                residual.get("mode", "add"),
             )
         if features:
             from agents.features import FeatureSpec, VecPrecisionFeatures

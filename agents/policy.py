@@ -35,7 +35,7 @@ from agents.factory import (
     vecnormalize_path,
 )
 from agents.features import FeatureController, FeatureSpec, n_features
-from agents.residual import ResidualActionWrapper, ResidualController, VecResidualAction, make_base
+from agents.residual import ResidualActionWrapper, ResidualController, VecResidualAction, action_size, make_base
 from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
 
@@ -389,14 +389,15 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     label = name or files.label
     features = files.features
     n_obs = OBS_SIZE + n_features(features)
-    model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(1,))
+    res_mode = (files.residual or {}).get("mode", "add")
+    model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(action_size(res_mode),))
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
     if features:
         ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
     if files.residual:
         res = files.residual
         base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"), res.get("task"))
-        ctrl = ResidualController(base, ctrl, res["scale"], name=label)
+        ctrl = ResidualController(base, ctrl, res["scale"], name=label, mode=res_mode)
     ctrl.files = files
     return ctrl
 

@@ -2,8 +2,16 @@
 
 ``action = clip(a_pid(obs) + scale * a_policy(obs), -1, 1)``. The policy starts near zero, so the
 agent starts at the PID's performance and only has to learn what the PID gets wrong (the hydraulic
-resonance, the plant spread). The same composition is used for training (:class:`ResidualActionWrapper`,
-an env wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
+resonance, the plant spread).
+
+``mode="blend"`` instead gives the policy two actions ``(u, g)`` and applies
+``clip((1 - w) a_base + w u, -1, 1)`` with ``w = (clip(g, -1, 1) + 1) / 2``: a learned hand-over between
+the base and the policy's own action (``w = 1`` is the pure policy, ``w = 0`` the base; ``scale`` is unused).
+Where the base rises gently and the policy can rise at full voltage, a residual of bounded scale cannot
+undo the base; the blend can, and can leave the settled loop to the base (agents/PILOT3.md).
+
+The same composition (:func:`_compose`) is used for training (:class:`ResidualActionWrapper`, an env
+wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
 
 Bases (by name, so a saved agent can rebuild its base): ``tuned_pid`` (``CascadePID`` with
 ``baselines/tuned_gains.json``), ``tuned_pid_robust`` (``baselines/tuned_gains_robust.json``),
@@ -28,6 +36,8 @@ import numpy as np
 __all__ = [
     "BASES",
     "MODEL_BASES",
+    "MODES",
+    "action_size",
     "base_names",
     "base_gains",
     "base_friction_compensation",
@@ -70,6 +80,21 @@ BASES: dict[str, Callable[[], dict[str, float]]] = {
     "tuned_pid_fc": _tuned_fc,
     "default_pid": _default,
 }
+
+#: How the policy's action combines with the base's: ``add`` (``a_base + scale a``) or ``blend`` (see the module).
+MODES = ("add", "blend")
+
+
+def action_size(mode: str = "add") -> int:
+    """The policy's action size in residual ``mode``: 1 for ``add``, 2 (``u``, ``g``) for ``blend``."""
+    if mode not in MODES:
+        raise ValueError(f"unknown residual mode {mode!r}; choose one of {list(MODES)}")
+    return 2 if mode == "blend" else 1
+
+
+def _policy_space(mode: str) -> gymnasium.spaces.Box:
+    return gymnasium.spaces.Box(-1.0, 1.0, (action_size(mode),), dtype=np.float32)
+
 
 #: Bases built from the task configuration (no gains): name -> the ``baselines`` factory ``(cfg) -> controller``.
 MODEL_BASES: tuple[str, ...] = ("lqi_adaptive",)
@@ -149,10 +174,13 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         gains: dict[str, float] | None = None,
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
+        mode: str = "add",
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
+        self.mode = mode
+        self.action_space = _policy_space(mode)
         self.base = make_base(base, gains, friction_compensation, task)
         self._obs: np.ndarray | None = None
 
@@ -164,13 +192,8 @@ class ResidualActionWrapper(gymnasium.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         base_action, _ = self.base.predict(self._obs, deterministic=True)
-        total = np.clip(
-            np.asarray(base_action, dtype=np.float32).reshape(-1)
-            + self.scale * np.asarray(action, dtype=np.float32).reshape(-1),
-            -1.0,
-            1.0,
-        )
-        obs, reward, terminated, truncated, info = self.env.step(total.astype(np.float32))
+        total = _compose(np.reshape(base_action, (1, 1)), np.reshape(action, (1, -1)), self.scale, self.mode)
+        obs, reward, terminated, truncated, info = self.env.step(total.reshape(-1))
         self._obs = obs
         return obs, float(reward), terminated, truncated, info
 
@@ -180,11 +203,13 @@ class ResidualController:
 
     batched = True
 
-    def __init__(self, base: Any, policy: Any, scale: float, name: str = "residual") -> None:
+    def __init__(self, base: Any, policy: Any, scale: float, name: str = "residual", mode: str = "add") -> None:
         self.base = base
         self.policy = policy
         self.scale = float(scale)
         self.name = name
+        action_size(mode)
+        self.mode = mode
 
     def reset(self, mask: Any = None) -> None:
         """Reset the base controller's memory, and the policy's if it has one (precision features)."""
@@ -193,18 +218,30 @@ class ResidualController:
             self.policy.reset(mask)
 
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        """``clip(a_base + scale a_policy, -1, 1)``."""
+        """``clip(a_base + scale a_policy, -1, 1)`` (or the blend, ``mode="blend"``)."""
         a_base, _ = self.base.predict(obs, state=None, episode_start=episode_start, deterministic=True)
         a_pol, _ = self.policy.predict(obs, deterministic=deterministic)
-        a = np.clip(np.asarray(a_base, dtype=np.float32) + self.scale * np.asarray(a_pol, dtype=np.float32), -1, 1)
-        return a.astype(np.float32), state
+        a_base = np.asarray(a_base, dtype=np.float32)
+        n = a_base.reshape(-1).shape[0]
+        a = _compose(a_base.reshape(n, 1), np.reshape(a_pol, (n, -1)), self.scale, self.mode)
+        return a.reshape(a_base.shape), state
 
 
-def _compose(base_action: Any, action: Any, scale: float) -> np.ndarray:
-    """``clip(a_base + scale a, -1, 1)`` in float32, the arithmetic of :class:`ResidualActionWrapper`."""
-    return np.clip(
-        np.asarray(base_action, dtype=np.float32) + scale * np.asarray(action, dtype=np.float32), -1.0, 1.0
-    ).astype(np.float32)
+def _compose(base_action: Any, action: Any, scale: float, mode: str = "add") -> np.ndarray:
+    """The applied action ``(n, 1)`` in float32 from the base's ``(n, 1)`` and the policy's ``(n, k)``.
+
+    ``add``: ``clip(a_base + scale a, -1, 1)``; ``blend``: ``clip((1 - w) a_base + w u, -1, 1)`` with
+    ``(u, g) = clip(a, -1, 1)`` and ``w = (g + 1) / 2``. The one arithmetic of every wrapper and the controller.
+    """
+    b = np.asarray(base_action, dtype=np.float32)
+    a = np.asarray(action, dtype=np.float32)
+    if mode == "blend":
+        if a.shape[-1] != 2:
+            raise ValueError(f"a residual blend needs two actions (u, g) per plant, got shape {a.shape}")
+        u, g = np.clip(a[:, 0:1], -1.0, 1.0), np.clip(a[:, 1:2], -1.0, 1.0)
+        w = (g + np.float32(1.0)) * np.float32(0.5)
+        return np.clip((np.float32(1.0) - w) * b + w * u, -1.0, 1.0).astype(np.float32)
+    return np.clip(b + scale * a, -1.0, 1.0).astype(np.float32)
 
 
 try:
@@ -230,10 +267,12 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         gains: dict[str, float] | None = None,
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
+        mode: str = "add",
     ) -> None:
-        super().__init__(venv)
+        super().__init__(venv, action_space=_policy_space(mode))
         self.base_name = base
         self.scale = float(scale)
+        self.mode = mode
         self.base = make_base(base, gains, friction_compensation, task)
         self._obs: Any = None
 
@@ -247,7 +286,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
             raise RuntimeError("VecResidualAction: call reset() before step()")
         base_action, _ = self.base.predict(self._obs, deterministic=True)
         n = self.num_envs
-        total = _compose(np.reshape(base_action, (n, 1)), np.reshape(actions, (n, 1)), self.scale)
+        total = _compose(np.reshape(base_action, (n, 1)), np.reshape(actions, (n, -1)), self.scale, self.mode)
         self.venv.step_async(total)
 
     def step_wait(self) -> Any:

@@ -242,7 +242,9 @@ def rollout(
         action, state = controller.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
         t_ctrl.append(1e3 * (time.perf_counter() - t0) / n)
         episode_start = np.zeros((n,), dtype=np.bool_)
-        a = np.asarray(action, dtype=np.float64).reshape(n)
+        # the logged action: the env's own (one per episode); a wrapper with a wider action (a residual blend's
+        # (u, g)) is stepped with all of it and logged by its first column
+        a = np.asarray(action, dtype=np.float64).reshape(n, -1)[:, 0]
         obs, reward, terminated, truncated, info = venv.step(action)
         rows.append(np.stack([np.asarray(info[k], dtype=np.float64) for k in _INFO_KEYS]))
         actions.append(np.clip(a, -1.0, 1.0))

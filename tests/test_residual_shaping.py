@@ -77,8 +77,9 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
 
 @pytest.mark.parametrize(
     "env_id, base",
-    [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive")],
-)
+    [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive"),
+     ("HydroSpeed-v1", "lqi_adaptive/blend")],
+)  # fmt: skip
 def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32.
 
@@ -88,14 +89,17 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     from agents.residual import VecResidualAction, base_friction_compensation, base_gains
 
     kw = {"episode_seconds": 0.5}
+    base, _, mode = base.partition("/")
     res = {
         "base": base,
         "scale": 0.3,
         "gains": base_gains(base),
         "friction_compensation": base_friction_compensation(base),
         "task": kw,
+        "mode": mode or "add",
     }
     assert (res["friction_compensation"] > 0.0) == (base == "tuned_pid_fc")
+    k = 2 if mode == "blend" else 1
     a = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="native", itae_weight=10.0)
     b = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="dummy", itae_weight=10.0)
     assert isinstance(a, VecResidualAction)
@@ -103,7 +107,7 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     rng = np.random.default_rng(0)
     dones = 0
     for t in range(400):
-        act = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        act = rng.uniform(-1, 1, (3, k)).astype(np.float32)
         oa, ra, da, _ = a.step(act)
         ob, rb, db, _ = b.step(act)
         assert np.array_equal(oa, ob), t
@@ -142,6 +146,43 @@ def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_r
         assert np.array_equal(a, b)
         obs, *_ = env.step(a[0])
         ref_obs, *_ = ref_env.step(b[0])
+
+
+def test_the_blend_hands_over_between_base_and_policy_by_its_second_action():
+    """mode blend: (u, g) -> clip((1 - w) a_base + w u, -1, 1), w = (g + 1) / 2, by hand; g = -1 is the base,
+    g = 1 the policy's u; the wrapper's action space is 2-wide and the voltage applied is the blend's."""
+    from agents.residual import _compose, action_size
+
+    base = np.array([[0.4], [-0.2], [0.9]], np.float32)
+    act = np.array([[-1.0, -1.0], [0.7, 1.0], [1.0, 0.0]], np.float32)
+    np.testing.assert_array_equal(_compose(base, act, 0.3, "blend"), np.float32([[0.4], [0.7], [0.95]]))
+    assert np.array_equal(_compose(base, np.zeros((3, 1), np.float32), 0.3), base)  # add: a zero correction
+    assert action_size("add") == 1 and action_size("blend") == 2
+    with pytest.raises(ValueError, match="unknown residual mode 'mix'"):
+        action_size("mix")
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="blend")
+    twin = make_base("tuned_pid_robust")
+    assert env.action_space.shape == (2,)
+    obs, _ = env.reset(seed=1, options={"reference": 50.0})
+    twin.reset()
+    for k in range(20):
+        a_base, _ = twin.predict(obs, deterministic=True)
+        u, g = (0.5, 1.0) if k % 2 else (-0.3, -0.5)
+        w = (g + 1) / 2
+        obs, _, _, _, info = env.step(np.array([u, g], np.float32))
+        assert info["voltage"] == pytest.approx(
+            24.0 * float(np.clip((1 - w) * float(np.ravel(a_base)[0]) + w * u, -1, 1)), abs=1e-5
+        )
+
+    class Both(_Const):
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.full((np.atleast_2d(obs).shape[0], 2), self.value, np.float32), state
+
+    ctrl = ResidualController(make_base("tuned_pid_robust"), Both(1.0), scale=0.3, mode="blend")
+    a, _ = ctrl.predict(np.stack([obs, obs]))
+    assert a.shape == (2, 1) and np.all(a == 1.0)  # g = 1: the policy's u = 1 alone
+    with pytest.raises(ValueError, match="two actions"):
+        ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="blend").predict(obs[None])
 
 
 def test_friction_compensation_reaches_the_residual_base():

@@ -107,6 +107,7 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--hp", "lerning_rate=1e-3"], "valid: anneal_lr, batch_size"),
         (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
         (["--hp", "gamma"], "--hp expects KEY=VALUE"),
+        (["--residual-mode", "blend"], "--residual-mode blend needs --residual"),
         (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned_pid_fc"),
     ],
 )
@@ -204,7 +205,17 @@ def test_a_residual_run_on_the_adaptive_lqi_records_its_task_and_loads_it_back(t
     assert res["task"]["w_precision"] == 1.0 and res["task"]["pump_speed_range"] == [160.0, 200.0]
     ctrl = load_agent(out)
     assert isinstance(ctrl.base, AdaptiveLQI) and ctrl.base.ident.theta0[0] == pytest.approx(180.0)
-    assert ctrl.scale == 0.15 and ctrl.name == "ppo_residual"
+    assert ctrl.scale == 0.15 and ctrl.name == "ppo_residual" and ctrl.mode == "add"
+    # the blend: a 2-action policy, recorded and loaded back as one
+    blend = tmp_path / "blend"
+    argv = ["--timesteps", "128", "--eval-freq", "64", "--n-eval-episodes", "1", "--residual", "lqi_adaptive"]
+    assert _main("--out", str(blend), *argv, "--residual-mode", "blend", "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0
+    run = json.loads((blend / "run.json").read_text())
+    assert run["residual"]["mode"] == "blend" and run["settings"]["residual_mode"] == "blend"
+    ctrl = load_agent(blend)
+    assert ctrl.mode == "blend" and ctrl.policy.model.action_space.shape == (2,)
+    a, _ = ctrl.predict(np.zeros((3, 9), np.float32))
+    assert a.shape == (3, 1)
 
 
 def test_checkpoints_are_pruned_by_step_count_keeping_the_newest(ppo_run: Path) -> None:
