@@ -8,7 +8,9 @@ resonance, the plant spread).
 ``clip((1 - w) a_base + w u, -1, 1)`` with ``w = (clip(g, -1, 1) + 1) / 2``: a learned hand-over between
 the base and the policy's own action (``w = 1`` is the pure policy, ``w = 0`` the base; ``scale`` is unused).
 Where the base rises gently and the policy can rise at full voltage, a residual of bounded scale cannot
-undo the base; the blend can, and can leave the settled loop to the base (agents/PILOT3.md).
+undo the base; the blend can, and can leave the settled loop to the base (agents/PILOT3.md). A base that
+can track (the LQIs: ``baselines.lqi.LQI.track``) is told the applied action and the policy's weight after
+every step, so its integrators follow the policy while it is in charge (bumpless transfer).
 
 The same composition (:func:`_compose`) is used for training (:class:`ResidualActionWrapper`, an env
 wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
@@ -193,6 +195,7 @@ class ResidualActionWrapper(gymnasium.Wrapper):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         base_action, _ = self.base.predict(self._obs, deterministic=True)
         total = _compose(np.reshape(base_action, (1, 1)), np.reshape(action, (1, -1)), self.scale, self.mode)
+        _track(self.base, total, action, self.mode)
         obs, reward, terminated, truncated, info = self.env.step(total.reshape(-1))
         self._obs = obs
         return obs, float(reward), terminated, truncated, info
@@ -224,7 +227,17 @@ class ResidualController:
         a_base = np.asarray(a_base, dtype=np.float32)
         n = a_base.reshape(-1).shape[0]
         a = _compose(a_base.reshape(n, 1), np.reshape(a_pol, (n, -1)), self.scale, self.mode)
+        _track(self.base, a, a_pol, self.mode)
         return a.reshape(a_base.shape), state
+
+
+def _track(base: Any, total: np.ndarray, action: Any, mode: str) -> None:
+    """Blend mode: tell a base that can track (``baselines.lqi.LQI.track``) the applied action and the weight
+    ``w`` the policy had in it, so its integrators follow while the policy is in charge (bumpless transfer)."""
+    track = getattr(base, "track", None)
+    if mode == "blend" and callable(track):
+        a = np.asarray(action, dtype=np.float32).reshape(total.shape[0], -1)
+        track(total.reshape(-1), (np.clip(a[:, 1], -1.0, 1.0) + 1.0) * 0.5)
 
 
 def _compose(base_action: Any, action: Any, scale: float, mode: str = "add") -> np.ndarray:
@@ -287,6 +300,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         base_action, _ = self.base.predict(self._obs, deterministic=True)
         n = self.num_envs
         total = _compose(np.reshape(base_action, (n, 1)), np.reshape(actions, (n, -1)), self.scale, self.mode)
+        _track(self.base, total, actions, self.mode)
         self.venv.step_async(total)
 
     def step_wait(self) -> Any:
