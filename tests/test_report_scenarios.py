@@ -190,3 +190,19 @@ def test_stick_band_pulses_inside_the_band_move_nothing_and_outside_it_move_the_
     assert abs(hold) < 24.0 and abs(before) < 0.5
     assert after[0] == after[1]  # +0.5 V for one step: the motor shaft sticks, the same as no pulse
     assert abs(after[2] - after[0]) > 1.0  # +6 V breaks away and moves the plate
+
+
+def test_the_readme_tables_are_the_shipped_reports_numbers():
+    """README.md's result tables are ``python -m report.readme_tables`` of reports/benchmark.json, line for line."""
+    import json
+    from pathlib import Path
+
+    from report.readme_tables import tables
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text().splitlines()
+    lines = tables(json.loads((root / "reports" / "benchmark.json").read_text())).splitlines()
+    missing = [line for line in lines if line and line not in readme]
+    assert not missing, (
+        f"README.md is out of date with reports/benchmark.json (python -m report.readme_tables): {missing[:3]}"
+    )
