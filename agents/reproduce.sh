@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-train the shipped agents in agents/pretrained/ exactly as they were produced, then regenerate the report.
 #   bash agents/reproduce.sh                 # the HydroSpeed-v1 agents: PPO, PPO with history (2, 8), SAC, seeds 0 1 2 (~75 CPU-minutes)
-#   bash agents/reproduce.sh ppo 1           # one v1 agent (ppo | ppo_hist | ppo_hist8 | sac)
+#   bash agents/reproduce.sh ppo 1           # one v1 agent (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | sac)
 #   bash agents/reproduce.sh ppo_v0 0        # one of the earlier HydroSpeed-v0 agents (ppo_v0 | sac_v0 | ppo_residual)
 #   bash agents/reproduce.sh v0              # all nine v0 agents (about 40 CPU-minutes)
 # Each run writes agents/pretrained/<folder>/{model.zip, model.vecnormalize.pkl (PPO), run.json, evaluations.npz};
@@ -33,11 +33,14 @@ train_one() {
     ppo_hist) out=agents/pretrained/ppo_hist_seed$seed; args=(--hp feature_history=2) ;;
     # eight steps of history and a 4x overshoot weight in the training reward (agents/PILOT2.md)
     ppo_hist8) out=agents/pretrained/ppo_hist8_seed$seed; args=(--hp feature_history=8 --env-kwargs '{"w_overshoot": 40.0}') ;;
+    # the ppo_hist8 recipe as a correction (scale 0.15) on the adaptive LQI (agents/PILOT3.md)
+    ppo_residual_lqi) out=agents/pretrained/ppo_residual_lqi_seed$seed
+      args=(--residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8 --env-kwargs '{"w_overshoot": 40.0}') ;;
     ppo_v0) out=agents/pretrained/ppo_seed$seed; args=("${V0_PPO[@]}") ;;
     sac_v0) out=agents/pretrained/sac_seed$seed; args=("${V0_SAC[@]}") ;;
     # PPO correcting the robust-tuned cascade PID: action = clip(a_pid + 0.3 a_agent, -1, 1)
     ppo_residual) out=agents/pretrained/ppo_residual_seed$seed; args=("${V0_PPO[@]}" --residual tuned_pid_robust) ;;
-    *) echo "reproduce.sh: unknown agent $kind (ppo | ppo_hist | ppo_hist8 | sac | ppo_v0 | sac_v0 | ppo_residual)" >&2; exit 2 ;;
+    *) echo "reproduce.sh: unknown agent $kind (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | sac | ppo_v0 | sac_v0 | ppo_residual)" >&2; exit 2 ;;
   esac
   rm -rf "$out"
   nice -n 10 python train.py --seed "$seed" "${args[@]}" --out "$out" --no-report --no-progress
@@ -52,6 +55,6 @@ elif [[ $# -eq 1 && $1 == v0 ]]; then
   for kind in ppo_v0 sac_v0 ppo_residual; do for seed in 0 1 2; do train_one $kind $seed; done; done
   nice -n 10 python -m report
 else
-  for kind in ppo ppo_hist ppo_hist8 sac; do for seed in 0 1 2; do train_one $kind $seed; done; done
+  for kind in ppo ppo_hist ppo_hist8 ppo_residual_lqi sac; do for seed in 0 1 2; do train_one $kind $seed; done; done
   nice -n 10 python -m report
 fi
