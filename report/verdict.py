@@ -189,27 +189,10 @@ def mark(ok: bool) -> str:
 RL_TARGETS = {"itae_vs_best_pid": 0.5, "overshoot_pct": 2.0, "rms_action_change": 0.05, "goal_vs_mpc_adaptive": 3.0}
 
 
-def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
-    """Whether the RL family's best meets the RL targets; every number from ``results``.
-
-    The best RL row on :data:`HEADLINE_SCENARIO` is the one of lowest mean ITAE (means over its seeds and
-    plants). Targets: ITAE at most ``RL_TARGETS["itae_vs_best_pid"]`` x the best PID's on the same
-    scenario, mean overshoot <= 2 %, ``rms_action_change`` <= 0.05; nominal ITAE no worse than
-    ``tuned_pid_robust``'s; every ``load_random`` episode recovered; the goal, within 3x of ``mpc_adaptive``.
-    """
-    by = {(r["controller"], r["scenario"]): r for r in results}
-    head = [
-        r for r in results if r["scenario"] == HEADLINE_SCENARIO and np.isfinite(r["metrics"].get("itae", math.nan))
-    ]
-    rl = [r for r in head if r.get("family") == "rl"]
-    pid = [r for r in head if r.get("family") == "pid"]
-    if not rl or not pid:
-        return [], {}
-    best = min(rl, key=lambda r: r["metrics"]["itae"])
-    best_pid = min(pid, key=lambda r: r["metrics"]["itae"])
-    name, m = best["controller"], best["metrics"]
+def _rl_checks(name: str, by: dict[tuple[str, str], dict[str, Any]], limit: float) -> dict[str, Any]:
+    """The RL target checks of one RL row: ``{key: (value, target, met)}`` (see :func:`rl_target_lines`)."""
+    m = by[(name, HEADLINE_SCENARIO)]["metrics"]
     checks: dict[str, Any] = {}
-    limit = RL_TARGETS["itae_vs_best_pid"] * best_pid["metrics"]["itae"]
     checks["itae"] = (m["itae"], limit, m["itae"] <= limit)
     checks["overshoot_pct"] = (m["overshoot_pct"], 2.0, m["overshoot_pct"] <= 2.0)
     du = m.get("rms_action_change", math.nan)
@@ -222,6 +205,42 @@ def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str,
     if load is not None and "recovered" in load["metrics"]:
         rec = load["metrics"]["recovered"]
         checks["load_recovered"] = (rec, 1.0, rec >= 1.0)
+    return checks
+
+
+#: How the per-set line names a missed target.
+_CHECK_LABELS = {
+    "itae": "ITAE",
+    "overshoot_pct": "overshoot",
+    "rms_action_change": "rms_action_change",
+    "nominal_itae": "nominal ITAE",
+    "load_recovered": "load recovery",
+}
+
+
+def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
+    """Whether the RL family's best meets the RL targets; every number from ``results``.
+
+    The best RL row on :data:`HEADLINE_SCENARIO` is the one of lowest mean ITAE (means over its seeds and
+    plants). Targets: ITAE at most ``RL_TARGETS["itae_vs_best_pid"]`` x the best PID's on the same
+    scenario, mean overshoot <= 2 %, ``rms_action_change`` <= 0.05; nominal ITAE no worse than
+    ``tuned_pid_robust``'s; every ``load_random`` episode recovered; the goal, within 3x of ``mpc_adaptive``.
+    A second line checks every RL row the same way, most targets met first, and names what each misses.
+    """
+    by = {(r["controller"], r["scenario"]): r for r in results}
+    head = [
+        r for r in results if r["scenario"] == HEADLINE_SCENARIO and np.isfinite(r["metrics"].get("itae", math.nan))
+    ]
+    rl = [r for r in head if r.get("family") == "rl"]
+    pid = [r for r in head if r.get("family") == "pid"]
+    if not rl or not pid:
+        return [], {}
+    best = min(rl, key=lambda r: r["metrics"]["itae"])
+    best_pid = min(pid, key=lambda r: r["metrics"]["itae"])
+    name, m = best["controller"], best["metrics"]
+    limit = RL_TARGETS["itae_vs_best_pid"] * best_pid["metrics"]["itae"]
+    checks = _rl_checks(name, by, limit)
+    du = checks["rms_action_change"][0]
     mpc = by.get(("mpc_adaptive", HEADLINE_SCENARIO))
     goal = None
     if mpc is not None:
@@ -247,9 +266,21 @@ def rl_target_lines(results: list[dict[str, Any]]) -> tuple[list[str], dict[str,
         + "; ".join(parts)
         + "."
     ]
+    every = []
+    for r in rl:
+        c = _rl_checks(r["controller"], by, limit)
+        missed = [k for k, v in c.items() if not v[2]]
+        every.append((len(c) - len(missed), -r["metrics"]["itae"], r["controller"], len(c), missed, c))
+    every.sort(reverse=True)
+    per = []
+    for n_met, _, ctrl, n, missed, c in every:
+        why = ", ".join(f"{_CHECK_LABELS[k]} {fmt(c[k][0])}" for k in missed)
+        per.append(f"`{ctrl}` {n_met} of {n}" + (f" (not: {why})" if missed else " (all)"))
+    lines.append("- **RL targets, every RL row** (the same checks; most met first): " + "; ".join(per) + ".")
     out: dict[str, Any] = {k: {"value": v[0], "target": v[1], "met": bool(v[2])} for k, v in checks.items()}
     out["controller"] = name
     out["all_met"] = all(v[2] for v in checks.values())
+    out["per_controller"] = {e[2]: {"met": e[0], "of": e[3], "missed": e[4]} for e in every}
     return lines, out
 
 

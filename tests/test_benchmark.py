@@ -317,11 +317,15 @@ def test_rl_target_lines_by_hand() -> None:
     assert goal["controller"] == "ppo" and goal["all_met"] is True
     assert goal["itae"] == {"value": 0.19, "target": pytest.approx(0.2), "met": True}
     assert "3.8x, NOT met" in lines[0]  # the goal beyond the targets: 0.19 / 0.05
+    # every RL row, most targets met first, with what it misses
+    assert lines[1].endswith("`ppo` 5 of 5 (all); `sac` 1 of 3 (not: ITAE 0.9, rms_action_change 0.2).")
+    assert goal["per_controller"]["sac"] == {"met": 1, "of": 3, "missed": ["itae", "rms_action_change"]}
     rows[4]["metrics"]["overshoot_pct"] = 2.5
     rows[6]["metrics"]["recovered"] = 0.98
     lines, goal = V.rl_target_lines(rows)
     assert goal["all_met"] is False and not goal["overshoot_pct"]["met"] and not goal["load_recovered"]["met"]
     assert "mean overshoot 2.5 % against <= 2 %: NOT met" in lines[0]
+    assert "`ppo` 3 of 5 (not: overshoot 2.5, load recovery 0.98)" in lines[1]
     rows[4]["metrics"]["itae"] = 0.21  # above 0.5 x 0.4
     assert V.rl_target_lines(rows)[1]["itae"]["met"] is False
     assert V.rl_target_lines([r for r in rows if r["family"] != "rl"]) == ([], {})
