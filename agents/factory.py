@@ -68,17 +68,9 @@ def make_env_fn(
     def thunk() -> Any:
         env = _make_single(env_id, kwargs)
         if residual:
-            from agents.residual import ResidualActionWrapper
+            from agents.residual import ResidualActionWrapper, wrapper_kwargs
 
-            env = ResidualActionWrapper(
-                env,
-                residual["base"],
-                residual["scale"],
-                residual.get("gains"),
-                residual.get("friction_compensation"),
-                residual.get("task"),
-                residual.get("mode", "add"),
-            )
+            env = ResidualActionWrapper(env, **wrapper_kwargs(residual))
         if itae_weight > 0.0:
             from agents.shaping import TimeWeightedError
 
@@ -147,17 +139,9 @@ def make_vec_env(
 
             venv = VecTimeWeightedError(venv, itae_weight, float((env_kwargs or {}).get("episode_seconds", 2.0)))
         if residual:
-            from agents.residual import VecResidualAction
+            from agents.residual import VecResidualAction, wrapper_kwargs
 
-            venv = VecResidualAction(
-                venv,
-                residual["base"],
-                residual["scale"],
-                residual.get("gains"),
-                residual.get("friction_compensation"),
-                residual.get("task"),
-                residual.get("mode", "add"),
-            )
+            venv = VecResidualAction(venv, **wrapper_kwargs(residual))
         if features:
             from agents.features import FeatureSpec, VecPrecisionFeatures
 

@@ -40,6 +40,7 @@ __all__ = [
     "MODEL_BASES",
     "MODES",
     "action_size",
+    "wrapper_kwargs",
     "base_names",
     "base_gains",
     "base_friction_compensation",
@@ -159,6 +160,19 @@ def make_base(
     return pid.CascadePID(
         pid.CascadeGains.from_dict(gains if gains is not None else BASES[name]()), friction_compensation=fc
     )
+
+
+def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of :class:`ResidualActionWrapper` / :class:`VecResidualAction` from a run's
+    ``residual`` record (``run.json``: base, scale, and where recorded gains, friction compensation, task, mode)."""
+    return {
+        "base": residual["base"],
+        "scale": residual["scale"],
+        "gains": residual.get("gains"),
+        "friction_compensation": residual.get("friction_compensation"),
+        "task": residual.get("task"),
+        "mode": residual.get("mode", "add"),
+    }
 
 
 class ResidualActionWrapper(gymnasium.Wrapper):

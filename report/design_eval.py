@@ -93,40 +93,38 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     if a.windows:
         keys = [f"{x:g}-{y:g}" for x, y in zip(WINDOWS[:-1], WINDOWS[1:], strict=True)]
-        print("| controller | " + " | ".join(f"{k} s" for k in keys) + " | total | |e| last 0.2 s | "
-              "|offset| last 0.5 s | |dV|/step last 0.5 s |")  # fmt: skip
-        print("|---" * (len(keys) + 5) + "|")
-        for name in a.controllers:
-            try:
-                ctrl = load_controller(name)
-            except ValueError as exc:
-                print(f"design_eval: error: {exc}", file=sys.stderr)
-                return 2
+        header = ("| controller | " + " | ".join(f"{k} s" for k in keys) + " | total | abs(e) last 0.2 s | "
+                  "abs(offset) last 0.5 s | abs(dV)/step last 0.5 s |")  # fmt: skip
+        n_cols = len(keys) + 5
+
+        def row(ctrl: Any) -> list[str]:
             w = itae_windows(ctrl, a.plants)
             cells = [f"{w[k]:.3f}" for k in keys] + [f"{sum(w[k] for k in keys):.3f}"]
-            cells += [f"{w['end_error']:.3f}", f"{w['end_offset']:.3f}", f"{w['end_dv']:.3f}"]
-            print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
-        return 0
-    print(
-        "| controller | nominal ITAE | random ITAE | random OS % | worst OS % | random settled | rms du | "
-        "load recovered | load limit cycle |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
+            return cells + [f"{w['end_error']:.3f}", f"{w['end_offset']:.3f}", f"{w['end_dv']:.3f}"]
+    else:
+        header = ("| controller | nominal ITAE | random ITAE | random OS % | worst OS % | random settled | rms du | "
+                  "load recovered | load limit cycle |")  # fmt: skip
+        n_cols = 9
+
+        def row(ctrl: Any) -> list[str]:
+            m = design_scores(ctrl, a.plants, a.load_plants)
+            return [
+                f"{m['nominal.itae']:.3f}", f"{m['heldout_random.itae']:.3f}",
+                f"{m['heldout_random.overshoot_pct']:.2f}", f"{m['heldout_random.worst_overshoot_pct']:.1f}",
+                f"{m['heldout_random.settled']:.2f}", f"{m['heldout_random.rms_action_change']:.4f}",
+                f"{m.get('load_random.recovered', float('nan')):.2f}",
+                f"{m.get('load_random.limit_cycle', float('nan')):.2f}",
+            ]  # fmt: skip
+
+    print(header)
+    print("|---" * n_cols + "|")
     for name in a.controllers:
         try:
             ctrl = load_controller(name)
         except ValueError as exc:
             print(f"design_eval: error: {exc}", file=sys.stderr)
             return 2
-        m = design_scores(ctrl, a.plants, a.load_plants)
-        print(
-            f"| {name} | {m['nominal.itae']:.3f} | {m['heldout_random.itae']:.3f} | "
-            f"{m['heldout_random.overshoot_pct']:.2f} | {m['heldout_random.worst_overshoot_pct']:.1f} | "
-            f"{m['heldout_random.settled']:.2f} | {m['heldout_random.rms_action_change']:.4f} | "
-            f"{m.get('load_random.recovered', float('nan')):.2f} | "
-            f"{m.get('load_random.limit_cycle', float('nan')):.2f} |",
-            flush=True,
-        )
+        print(f"| {name} | " + " | ".join(row(ctrl)) + " |", flush=True)
     return 0
 
 
