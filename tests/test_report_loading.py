@@ -121,7 +121,16 @@ def test_a_partial_seed_set_is_refused_unless_allowed(tmp_path: Path) -> None:
 
 def test_the_shipped_manifest_lists_what_is_shipped() -> None:
     manifest = read_manifest()
-    assert set(manifest) == {"ppo", "ppo_hist", "ppo_hist8", "sac", "ppo_v0", "sac_v0", "ppo_residual"}
+    assert set(manifest) == {
+        "ppo",
+        "ppo_hist",
+        "ppo_hist8",
+        "ppo_residual_lqi",
+        "sac",
+        "ppo_v0",
+        "sac_v0",
+        "ppo_residual",
+    }
     entries, info = manifest_entries()  # refuses if any listed seed were missing
     assert all(len(e.seeds) == 3 for e in entries)
 
