@@ -371,7 +371,8 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
     files = find_agent(run)
     assert files.run_file is None and files.zoo_config == run / "HydroSpeed-v0" / "config.yml"
     assert files.label == "ppo_residual"
-    assert files.residual == {**kwargs, "friction_compensation": None}  # the wrapper's default: the base's own (0)
+    # the wrapper's defaults: the base's own friction compensation (0), no task (a PID needs none), mode add
+    assert files.residual == {**kwargs, "friction_compensation": None, "task": None, "mode": "add"}
     ctrl = load_controller(str(run))
     assert isinstance(ctrl, ResidualController) and ctrl.name == "ppo_residual" and ctrl.scale == 0.3
     expected, a_pol = _expected_residual_action(
@@ -405,7 +406,9 @@ def test_zoo_residual_config_forms_and_refusals(tmp_path, monkeypatch):
     pytest.importorskip("yaml")
     # the bare-name form: the wrapper's defaults (tuned_pid, 0.3, the base's current gains)
     run = _fake_zoo_run(tmp_path / "a", _zoo_config_text("    - agents.residual.ResidualActionWrapper\n"))
-    assert find_agent(run).residual == {"base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None}
+    assert find_agent(run).residual == {
+        "base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None, "task": None, "mode": "add"
+    }  # fmt: skip
     # the VecEnv form, rl-zoo3's vec_env_wrapper (applied inside VecNormalize)
     vec = _zoo_config_text("    - []\n").replace(
         "  - - n_envs",
