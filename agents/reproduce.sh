@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Re-train the shipped agents in agents/pretrained/ exactly as they were produced, then regenerate the report.
-#   bash agents/reproduce.sh                 # the HydroSpeed-v1 agents: PPO, PPO with history (2, 8), SAC, seeds 0 1 2 (~75 CPU-minutes)
+#   bash agents/reproduce.sh                 # the HydroSpeed-v1 agents: PPO, PPO with history (2, 8), the residual on the adaptive LQI, SAC, seeds 0 1 2 (~100 CPU-minutes)
 #   bash agents/reproduce.sh ppo 1           # one v1 agent (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | sac)
 #   bash agents/reproduce.sh ppo_v0 0        # one of the earlier HydroSpeed-v0 agents (ppo_v0 | sac_v0 | ppo_residual)
 #   bash agents/reproduce.sh v0              # all nine v0 agents (about 40 CPU-minutes)
@@ -23,7 +23,7 @@ V0_SAC=(--algo sac --env-id HydroSpeed-v0 --vec dummy --n-envs 1 --timesteps 500
 # Budgets of the v1 agents: 6 M (PPO) / 1.5 M (SAC) steps, then, while the last fifth of training still improved
 # the evaluation ITAE by 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M
 # (SAC 0.5 M) more: each resume re-stretches the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=([ppo:1]="8000000 10000000" [ppo:2]="8000000" [sac:1]="2000000 2500000")
+declare -A EXTEND=([ppo:1]="8000000 10000000" [ppo:2]="8000000" [sac:1]="2000000 2500000 3000000 3500000 4000000 4500000")
 train_one() {
   local kind=$1 seed=$2 out args=()
   case $kind in
