@@ -119,7 +119,14 @@ class FeatureSpec:
         unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, *_SETTLE_FLOATS, "history", "history_actions"}
         if unknown:
             raise ValueError(f"features: unknown setting(s) {sorted(unknown)}")
-        kw: dict[str, Any] = {k: float(v) for k, v in d.items() if k not in ("history", "history_actions")}
+        kw: dict[str, Any] = {}
+        for k, v in d.items():
+            if k in ("history", "history_actions"):
+                continue
+            try:
+                kw[k] = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"features: {k} must be a number, got {v!r}") from None
         if "history_actions" in d:
             kw["history_actions"] = d["history_actions"]
         if "history" in d:

@@ -182,6 +182,10 @@ class ResidualActionWrapper(gymnasium.Wrapper):
     at every episode start.
     """
 
+    #: how the policy's action combines with the base's (a class default: a wrapper pickled in a checkpoint
+    #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
+    mode: str = "add"
+
     def __init__(
         self,
         env: gymnasium.Env,
@@ -217,6 +221,10 @@ class ResidualActionWrapper(gymnasium.Wrapper):
 
 class ResidualController:
     """Controller protocol: a base controller plus ``scale`` times a learned policy (batched like both)."""
+
+    #: how the policy's action combines with the base's (a class default: a wrapper pickled in a checkpoint
+    #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
+    mode: str = "add"
 
     batched = True
 
@@ -285,6 +293,10 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
     row of the PID's memory, as the single-env wrapper resets its PID at every ``reset``. The PID's
     memory is an attribute, so a checkpoint (``agents.checkpoint``) pickles it with the wrapper.
     """
+
+    #: how the policy's action combines with the base's (a class default: a wrapper pickled in a checkpoint
+    #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
+    mode: str = "add"
 
     def __init__(
         self,

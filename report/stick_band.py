@@ -68,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--after", type=float, default=0.4, help="seconds held after each pulse")
     p.add_argument("--pulses", type=float, nargs="+", default=[0.5, 1.0, 1.5, 2.0, 4.0, -0.5, -1.0, -1.5, -2.0, -4.0])
     a = p.parse_args(argv)
+    for flag, v in (("--settle", a.settle), ("--after", a.after)):
+        if not v > 0:
+            p.error(f"{flag} must be > 0 seconds, got {v}")
     torch.set_num_threads(1)
     try:
         ctrl = load_controller(a.controller)

@@ -415,3 +415,23 @@ def test_a_recorded_config_resumes_as_it_was_trained():
     sac = as_dict(V0_CONFIGS["sac"])
     del sac["features"]
     assert from_dict("sac", sac) == V0_CONFIGS["sac"] and isinstance(from_dict("sac", sac), SACConfig)
+
+
+def test_a_wrapper_pickled_before_the_blend_resumes_as_add_and_bad_feature_values_are_named():
+    """A checkpoint's ResidualActionWrapper from before ``mode`` existed unpickles and steps as ``add``; a
+    hand-edited run.json with a non-number feature setting is refused naming it."""
+    import pickle
+
+    from agents.features import FeatureSpec
+
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
+    twin = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
+    for w in (env, twin):
+        w.reset(seed=2, options={"reference": 40.0})
+    del env.__dict__["mode"]  # as pickled by an older agents.residual
+    old = pickle.loads(pickle.dumps(env))
+    for _ in range(5):
+        a = np.array([0.2], np.float32)
+        assert old.step(a)[4]["voltage"] == twin.step(a)[4]["voltage"]
+    with pytest.raises(ValueError, match="features: settle_band must be a number, got None"):
+        FeatureSpec.from_dict({"settle_band": None})
