@@ -206,3 +206,12 @@ def test_the_readme_tables_are_the_shipped_reports_numbers():
     assert not missing, (
         f"README.md is out of date with reports/benchmark.json (python -m report.readme_tables): {missing[:3]}"
     )
+
+
+def test_stick_band_refuses_a_non_positive_settle_or_hold_time(capsys):
+    from report.stick_band import main
+
+    for flag in ("--settle", "--after"):
+        with pytest.raises(SystemExit) as exc:
+            main(["tuned_pid_fc", flag, "0"])
+        assert exc.value.code == 2 and f"{flag} must be > 0 seconds" in capsys.readouterr().err
