@@ -99,8 +99,14 @@ def _policy_space(mode: str) -> gymnasium.spaces.Box:
     return gymnasium.spaces.Box(-1.0, 1.0, (action_size(mode),), dtype=np.float32)
 
 
+def _lqi_adaptive(cfg: Any) -> Any:
+    from baselines import lqi
+
+    return lqi.lqi_adaptive(cfg)  # the report's ``lqi_adaptive`` row, as the registry builds it
+
+
 #: Bases built from the task configuration (no gains): name -> the ``baselines`` factory ``(cfg) -> controller``.
-MODEL_BASES: tuple[str, ...] = ("lqi_adaptive",)
+MODEL_BASES: dict[str, Callable[[Any], Any]] = {"lqi_adaptive": _lqi_adaptive}
 
 
 def base_names() -> list[str]:
@@ -148,14 +154,13 @@ def make_base(
 
     _check(name)
     if name in MODEL_BASES:
-        from baselines import lqi
         from hydro_gym.envs.config import TaskConfig
 
         try:
             cfg = TaskConfig.from_kwargs(dict(task or {}))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"residual base {name!r}: task {task!r}: {exc}") from None
-        return lqi.AdaptiveLQI(cfg)
+        return MODEL_BASES[name](cfg)
     fc = base_friction_compensation(name) if friction_compensation is None else float(friction_compensation)
     return pid.CascadePID(
         pid.CascadeGains.from_dict(gains if gains is not None else BASES[name]()), friction_compensation=fc
@@ -222,10 +227,6 @@ class ResidualActionWrapper(gymnasium.Wrapper):
 class ResidualController:
     """Controller protocol: a base controller plus ``scale`` times a learned policy (batched like both)."""
 
-    #: how the policy's action combines with the base's (a class default: a wrapper pickled in a checkpoint
-    #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
-    mode: str = "add"
-
     batched = True
 
     def __init__(self, base: Any, policy: Any, scale: float, name: str = "residual", mode: str = "add") -> None:
@@ -259,7 +260,12 @@ def _track(base: Any, total: np.ndarray, action: Any, mode: str) -> None:
     track = getattr(base, "track", None)
     if mode == "blend" and callable(track):
         a = np.asarray(action, dtype=np.float32).reshape(total.shape[0], -1)
-        track(total.reshape(-1), (np.clip(a[:, 1], -1.0, 1.0) + 1.0) * 0.5)
+        track(total.reshape(-1), _blend_weight(a).reshape(-1))
+
+
+def _blend_weight(action: np.ndarray) -> np.ndarray:
+    """The policy's weight ``w = (clip(g, -1, 1) + 1) / 2`` ``(n, 1)`` from its actions ``(n, 2)`` = ``(u, g)``."""
+    return (np.clip(action[:, 1:2], -1.0, 1.0) + np.float32(1.0)) * np.float32(0.5)
 
 
 def _compose(base_action: Any, action: Any, scale: float, mode: str = "add") -> np.ndarray:
@@ -273,8 +279,7 @@ def _compose(base_action: Any, action: Any, scale: float, mode: str = "add") -> 
     if mode == "blend":
         if a.shape[-1] != 2:
             raise ValueError(f"a residual blend needs two actions (u, g) per plant, got shape {a.shape}")
-        u, g = np.clip(a[:, 0:1], -1.0, 1.0), np.clip(a[:, 1:2], -1.0, 1.0)
-        w = (g + np.float32(1.0)) * np.float32(0.5)
+        u, w = np.clip(a[:, 0:1], -1.0, 1.0), _blend_weight(a)
         return np.clip((np.float32(1.0) - w) * b + w * u, -1.0, 1.0).astype(np.float32)
     return np.clip(b + scale * a, -1.0, 1.0).astype(np.float32)
 
