@@ -104,9 +104,12 @@ class Args:
     or lqi_adaptive); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
-    residual_mode: Literal["add", "blend"] | None = None
-    """residual RL: add (a_base + scale a) or blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2);
+    residual_mode: Literal["add", "blend", "gate"] | None = None
+    """residual RL: add (a_base + scale a), blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2) or
+    gate ((1 - w) (a_base + scale a) + w a, w = min(|e| / band, 1): the pure policy far from the set value);
     default add"""
+    residual_band: float | None = None
+    """residual RL, gate mode: the speed error [rad/s] beyond which the policy alone acts; > 0, default 10"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
@@ -128,10 +131,10 @@ class Args:
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (
     "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
-    "residual", "residual_scale", "residual_mode", "hp",
+    "residual", "residual_scale", "residual_mode", "residual_band", "hp",
 )  # fmt: skip
 #: Settings added after runs were recorded without them, with the value those runs had.
-_SETTING_DEFAULTS = {"residual_mode": "add"}
+_SETTING_DEFAULTS = {"residual_mode": "add", "residual_band": 10.0}
 
 
 class UsageError(Exception):
@@ -197,6 +200,7 @@ def _check_ranges(s: dict[str, Any], args: Args) -> None:
         ("n-eval-episodes", s["n_eval_episodes"], s["n_eval_episodes"] >= 1, ">= 1"),
         ("checkpoint-freq", s["checkpoint_freq"], s["checkpoint_freq"] >= 1, ">= 1"),
         ("residual-scale", s["residual_scale"], math.isfinite(s["residual_scale"]) and s["residual_scale"] > 0, "> 0"),
+        ("residual-band", s["residual_band"], math.isfinite(s["residual_band"]) and s["residual_band"] > 0, "> 0"),
         ("keep-checkpoints", args.keep_checkpoints, args.keep_checkpoints >= 1, ">= 1"),
         ("report-plants", args.report_plants, args.report_plants >= 1, ">= 1"),
         ("torch-threads", args.torch_threads, args.torch_threads >= 1, ">= 1"),
@@ -301,6 +305,7 @@ def plan(args: Args) -> Plan:
             "residual": given["residual"] or "",
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
             "residual_mode": given["residual_mode"] or "add",
+            "residual_band": 10.0 if given["residual_band"] is None else given["residual_band"],
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
@@ -313,6 +318,8 @@ def plan(args: Args) -> Plan:
     _parse_hp(s["algo"], s["hp"])
     if s["residual_mode"] != "add" and not s["residual"]:
         raise UsageError(f"--residual-mode {s['residual_mode']} needs --residual (the base it blends with)")
+    if given["residual_band"] is not None and s["residual_mode"] != "gate":
+        raise UsageError("--residual-band needs --residual-mode gate (the band of its hand-over)")
     if s["residual"]:
         from agents.residual import base_names
 
@@ -495,6 +502,8 @@ def train(p: Plan, args: Args) -> Path:
         }
         if s["residual_mode"] != "add" and "mode" not in residual:
             residual["mode"] = s["residual_mode"]
+        if s["residual_mode"] == "gate" and "band" not in residual:
+            residual["band"] = s["residual_band"]
         if s["residual"] in MODEL_BASES and "task" not in residual:
             if s["env_id"].split(":")[-1] not in VERSIONS:
                 raise UsageError(f"--residual {s['residual']} runs on the HydroSpeed ids {sorted(VERSIONS)}")

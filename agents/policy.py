@@ -35,7 +35,14 @@ from agents.factory import (
     vecnormalize_path,
 )
 from agents.features import FeatureController, FeatureSpec, n_features
-from agents.residual import ResidualActionWrapper, ResidualController, VecResidualAction, action_size, make_base
+from agents.residual import (
+    DEFAULT_BAND,
+    ResidualActionWrapper,
+    ResidualController,
+    VecResidualAction,
+    action_size,
+    make_base,
+)
 from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
 
@@ -397,7 +404,9 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     if files.residual:
         res = files.residual
         base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"), res.get("task"))
-        ctrl = ResidualController(base, ctrl, res["scale"], name=label, mode=res_mode)
+        ctrl = ResidualController(
+            base, ctrl, res["scale"], name=label, mode=res_mode, band=res.get("band", DEFAULT_BAND)
+        )
     ctrl.files = files
     return ctrl
 

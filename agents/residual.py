@@ -7,6 +7,13 @@ resonance, the plant spread).
 ``mode="blend"`` instead gives the policy two actions ``(u, g)`` and applies
 ``clip((1 - w) a_base + w u, -1, 1)`` with ``w = (clip(g, -1, 1) + 1) / 2``: a learned hand-over between
 the base and the policy's own action (``w = 1`` is the pure policy, ``w = 0`` the base; ``scale`` is unused).
+
+``mode="gate"`` hands over on the speed error instead of a learned weight: with one action ``u`` and
+``w = clip(|e| / band, 0, 1)`` (``e`` the observation's speed error in rad/s), it applies
+``clip((1 - w) (a_base + scale u) + w u, -1, 1)``: the pure policy far from the set value (the rise at
+full voltage and the braking, which a residual of bounded scale cannot learn on a base that rises
+gently), the residual within ``band`` of it (the base's integral action, the small correction). The
+schedule is a function of the observation, so the policy knows its authority.
 Where the base rises gently and the policy can rise at full voltage, a residual of bounded scale cannot
 undo the base; the blend can, and can leave the settled loop to the base (agents/PILOT3.md). A base that
 can track (the LQIs: ``baselines.lqi.LQI.track``) is told the applied action and the policy's weight after
@@ -39,6 +46,7 @@ __all__ = [
     "BASES",
     "MODEL_BASES",
     "MODES",
+    "DEFAULT_BAND",
     "action_size",
     "wrapper_kwargs",
     "base_names",
@@ -84,8 +92,12 @@ BASES: dict[str, Callable[[], dict[str, float]]] = {
     "default_pid": _default,
 }
 
-#: How the policy's action combines with the base's: ``add`` (``a_base + scale a``) or ``blend`` (see the module).
-MODES = ("add", "blend")
+#: How the policy's action combines with the base's: ``add`` (``a_base + scale a``), ``blend`` or ``gate``
+#: (see the module).
+MODES = ("add", "blend", "gate")
+
+#: The gate mode's default hand-over band [rad/s] (see the module).
+DEFAULT_BAND = 10.0
 
 
 def action_size(mode: str = "add") -> int:
@@ -177,6 +189,7 @@ def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
         "friction_compensation": residual.get("friction_compensation"),
         "task": residual.get("task"),
         "mode": residual.get("mode", "add"),
+        "band": residual.get("band", DEFAULT_BAND),
     }
 
 
@@ -190,6 +203,7 @@ class ResidualActionWrapper(gymnasium.Wrapper):
     #: how the policy's action combines with the base's (a class default: a wrapper pickled in a checkpoint
     #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
     mode: str = "add"
+    band: float = DEFAULT_BAND
 
     def __init__(
         self,
@@ -200,11 +214,13 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
         mode: str = "add",
+        band: float = DEFAULT_BAND,
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
         self.mode = mode
+        self.band = _check_band(band)
         self.action_space = _policy_space(mode)
         self.base = make_base(base, gains, friction_compensation, task)
         self._obs: np.ndarray | None = None
@@ -217,8 +233,11 @@ class ResidualActionWrapper(gymnasium.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         base_action, _ = self.base.predict(self._obs, deterministic=True)
-        total = _compose(np.reshape(base_action, (1, 1)), np.reshape(action, (1, -1)), self.scale, self.mode)
-        _track(self.base, total, action, self.mode)
+        e = _error(self._obs, 1)
+        total = _compose(
+            np.reshape(base_action, (1, 1)), np.reshape(action, (1, -1)), self.scale, self.mode, e, self.band
+        )
+        _track(self.base, total, action, self.mode, e, self.band)
         obs, reward, terminated, truncated, info = self.env.step(total.reshape(-1))
         self._obs = obs
         return obs, float(reward), terminated, truncated, info
@@ -229,13 +248,22 @@ class ResidualController:
 
     batched = True
 
-    def __init__(self, base: Any, policy: Any, scale: float, name: str = "residual", mode: str = "add") -> None:
+    def __init__(
+        self,
+        base: Any,
+        policy: Any,
+        scale: float,
+        name: str = "residual",
+        mode: str = "add",
+        band: float = DEFAULT_BAND,
+    ) -> None:
         self.base = base
         self.policy = policy
         self.scale = float(scale)
         self.name = name
         action_size(mode)
         self.mode = mode
+        self.band = _check_band(band)
 
     def reset(self, mask: Any = None) -> None:
         """Reset the base controller's memory, and the policy's if it has one (precision features)."""
@@ -249,18 +277,44 @@ class ResidualController:
         a_pol, _ = self.policy.predict(obs, deterministic=deterministic)
         a_base = np.asarray(a_base, dtype=np.float32)
         n = a_base.reshape(-1).shape[0]
-        a = _compose(a_base.reshape(n, 1), np.reshape(a_pol, (n, -1)), self.scale, self.mode)
-        _track(self.base, a, a_pol, self.mode)
+        e = _error(obs, n)
+        a = _compose(a_base.reshape(n, 1), np.reshape(a_pol, (n, -1)), self.scale, self.mode, e, self.band)
+        _track(self.base, a, a_pol, self.mode, e, self.band)
         return a.reshape(a_base.shape), state
 
 
-def _track(base: Any, total: np.ndarray, action: Any, mode: str) -> None:
-    """Blend mode: tell a base that can track (``baselines.lqi.LQI.track``) the applied action and the weight
-    ``w`` the policy had in it, so its integrators follow while the policy is in charge (bumpless transfer)."""
+def _check_band(band: Any) -> float:
+    b = float(band)
+    if not (np.isfinite(b) and b > 0):
+        raise ValueError(f"residual band must be a finite number > 0 (rad/s), got {band!r}")
+    return b
+
+
+def _error(obs: Any, n: int) -> np.ndarray:
+    """The speed error [rad/s] ``(n, 1)`` from raw observations (their first column, ``Obs.ERROR``)."""
+    from hydro_gym.envs.spec import SPEED_SCALE, Obs
+
+    o = np.asarray(obs, dtype=np.float32).reshape(n, -1)
+    return o[:, Obs.ERROR : Obs.ERROR + 1] * np.float32(SPEED_SCALE)
+
+
+def _gate_weight(error: np.ndarray, band: float) -> np.ndarray:
+    """The gate's policy weight ``w = clip(|e| / band, 0, 1)`` ``(n, 1)``."""
+    return np.minimum(np.abs(np.asarray(error, dtype=np.float32)) / np.float32(band), np.float32(1.0))
+
+
+def _track(base: Any, total: np.ndarray, action: Any, mode: str, error: Any = None, band: float = DEFAULT_BAND) -> None:
+    """Blend and gate modes: tell a base that can track (``baselines.lqi.LQI.track``) the applied action and
+    the weight ``w`` the policy had in it, so its integrators follow while the policy is in charge (bumpless
+    transfer)."""
     track = getattr(base, "track", None)
-    if mode == "blend" and callable(track):
-        a = np.asarray(action, dtype=np.float32).reshape(total.shape[0], -1)
-        track(total.reshape(-1), _blend_weight(a).reshape(-1))
+    if mode == "add" or not callable(track):
+        return
+    if mode == "blend":
+        w = _blend_weight(np.asarray(action, dtype=np.float32).reshape(total.shape[0], -1))
+    else:
+        w = _gate_weight(error, band)
+    track(total.reshape(-1), w.reshape(-1))
 
 
 def _blend_weight(action: np.ndarray) -> np.ndarray:
@@ -268,14 +322,23 @@ def _blend_weight(action: np.ndarray) -> np.ndarray:
     return (np.clip(action[:, 1:2], -1.0, 1.0) + np.float32(1.0)) * np.float32(0.5)
 
 
-def _compose(base_action: Any, action: Any, scale: float, mode: str = "add") -> np.ndarray:
+def _compose(
+    base_action: Any, action: Any, scale: float, mode: str = "add", error: Any = None, band: float = DEFAULT_BAND
+) -> np.ndarray:
     """The applied action ``(n, 1)`` in float32 from the base's ``(n, 1)`` and the policy's ``(n, k)``.
 
     ``add``: ``clip(a_base + scale a, -1, 1)``; ``blend``: ``clip((1 - w) a_base + w u, -1, 1)`` with
-    ``(u, g) = clip(a, -1, 1)`` and ``w = (g + 1) / 2``. The one arithmetic of every wrapper and the controller.
+    ``(u, g) = clip(a, -1, 1)`` and ``w = (g + 1) / 2``; ``gate``: ``clip((1 - w) (a_base + scale a) + w a, -1, 1)``
+    with ``a`` clipped to [-1, 1] and ``w = clip(|error| / band, 0, 1)`` (``error`` ``(n, 1)`` in rad/s). The one
+    arithmetic of every wrapper and the controller.
     """
     b = np.asarray(base_action, dtype=np.float32)
     a = np.asarray(action, dtype=np.float32)
+    if mode == "gate":
+        if error is None:
+            raise ValueError("a residual gate needs the speed error of each plant")
+        u, w = np.clip(a[:, 0:1], -1.0, 1.0), _gate_weight(error, band)
+        return np.clip((np.float32(1.0) - w) * (b + np.float32(scale) * u) + w * u, -1.0, 1.0).astype(np.float32)
     if mode == "blend":
         if a.shape[-1] != 2:
             raise ValueError(f"a residual blend needs two actions (u, g) per plant, got shape {a.shape}")
@@ -302,6 +365,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
     #: how the policy's action combines with the base's (a class default: a wrapper pickled in a checkpoint
     #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
     mode: str = "add"
+    band: float = DEFAULT_BAND
 
     def __init__(
         self,
@@ -312,11 +376,13 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
         mode: str = "add",
+        band: float = DEFAULT_BAND,
     ) -> None:
         super().__init__(venv, action_space=_policy_space(mode))
         self.base_name = base
         self.scale = float(scale)
         self.mode = mode
+        self.band = _check_band(band)
         self.base = make_base(base, gains, friction_compensation, task)
         self._obs: Any = None
 
@@ -330,8 +396,11 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
             raise RuntimeError("VecResidualAction: call reset() before step()")
         base_action, _ = self.base.predict(self._obs, deterministic=True)
         n = self.num_envs
-        total = _compose(np.reshape(base_action, (n, 1)), np.reshape(actions, (n, -1)), self.scale, self.mode)
-        _track(self.base, total, actions, self.mode)
+        e = _error(self._obs, n)
+        total = _compose(
+            np.reshape(base_action, (n, 1)), np.reshape(actions, (n, -1)), self.scale, self.mode, e, self.band
+        )
+        _track(self.base, total, actions, self.mode, e, self.band)
         self.venv.step_async(total)
 
     def step_wait(self) -> Any:

@@ -78,7 +78,7 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
 @pytest.mark.parametrize(
     "env_id, base",
     [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive"),
-     ("HydroSpeed-v1", "lqi_adaptive/blend")],
+     ("HydroSpeed-v1", "lqi_adaptive/blend"), ("HydroSpeed-v1", "lqi_adaptive/gate")],
 )  # fmt: skip
 def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32.
@@ -97,6 +97,7 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
         "friction_compensation": base_friction_compensation(base),
         "task": kw,
         "mode": mode or "add",
+        "band": 20.0,
     }
     assert (res["friction_compensation"] > 0.0) == (base == "tuned_pid_fc")
     k = 2 if mode == "blend" else 1
@@ -183,6 +184,47 @@ def test_the_blend_hands_over_between_base_and_policy_by_its_second_action():
     assert a.shape == (2, 1) and np.all(a == 1.0)  # g = 1: the policy's u = 1 alone
     with pytest.raises(ValueError, match="two actions"):
         ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="blend").predict(obs[None])
+
+
+def test_the_gate_hands_over_on_the_speed_error():
+    """mode gate: u -> clip((1 - w) (a_base + scale u) + w u, -1, 1), w = min(|e| / band, 1), by hand; far from
+    the set value the policy alone acts, at it the residual; the wrapper applies it, tracking the LQI's
+    integrator with w; the controller is the same arithmetic; a bad band is refused naming it."""
+    from agents.residual import _compose, wrapper_kwargs
+
+    base = np.array([[0.4], [-0.2], [0.9], [0.1]], np.float32)
+    act = np.array([[-1.0], [0.5], [2.0], [0.6]], np.float32)
+    err = np.array([[0.0], [-30.0], [5.0], [2.5]], np.float32)  # rad/s
+    want = [[0.4 - 0.3], [0.5], [min(1.0, 0.5 * (0.9 + 0.3) + 0.5)], [0.75 * (0.1 + 0.18) + 0.25 * 0.6]]
+    np.testing.assert_allclose(_compose(base, act, 0.3, "gate", err, 10.0), np.float32(want), rtol=1e-6)
+    with pytest.raises(ValueError, match="speed error"):
+        _compose(base, act, 0.3, "gate")
+    with pytest.raises(ValueError, match="residual band"):
+        ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="gate", band=0.0)
+    assert wrapper_kwargs({"base": "tuned_pid", "scale": 0.3})["band"] == 10.0
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode="gate", band=10.0, task=KW)
+    twin = make_base("lqi_adaptive", task=KW)
+    assert env.action_space.shape == (1,)
+    obs, _ = env.reset(seed=1, options={"reference": 50.0})
+    twin.reset()
+    weights = []
+    for k in range(60):
+        a_base, _ = twin.predict(obs, deterministic=True)
+        u = 0.8 if k % 3 else -0.4
+        e = float(obs[0]) * 120.0
+        w = min(abs(e) / 10.0, 1.0)
+        weights.append(w)
+        want = float(np.clip((1 - w) * (float(np.ravel(a_base)[0]) + 0.15 * u) + w * u, -1, 1))
+        twin.track(np.float32([want]), np.float32([w]))
+        obs, _, _, _, info = env.step(np.array([u], np.float32))
+        assert info["voltage"] == pytest.approx(24.0 * want, abs=1e-4), k
+    assert max(weights) == 1.0 and min(weights) < 0.5  # both ends of the hand-over were run
+    ctrl = ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="gate", band=10.0)
+    o = np.stack([obs, obs])
+    o[0, 0], o[1, 0] = 0.5, 0.0  # 60 rad/s off: the policy alone; on the set value: the residual
+    a, _ = ctrl.predict(o)
+    b, _ = make_base("tuned_pid_robust").predict(o, deterministic=True)
+    np.testing.assert_allclose(a.ravel(), [1.0, min(1.0, float(np.ravel(b)[1]) + 0.3)], rtol=1e-6)
 
 
 def test_friction_compensation_reaches_the_residual_base():

@@ -108,6 +108,8 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
         (["--hp", "gamma"], "--hp expects KEY=VALUE"),
         (["--residual-mode", "blend"], "--residual-mode blend needs --residual"),
+        (["--residual-band", "0"], "--residual-band must be > 0"),
+        (["--residual", "tuned_pid", "--residual-band", "5"], "--residual-band needs --residual-mode gate"),
         (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned_pid_fc"),
     ],
 )
@@ -216,6 +218,14 @@ def test_a_residual_run_on_the_adaptive_lqi_records_its_task_and_loads_it_back(t
     assert ctrl.mode == "blend" and ctrl.policy.model.action_space.shape == (2,)
     a, _ = ctrl.predict(np.zeros((3, 9), np.float32))
     assert a.shape == (3, 1)
+    # the gate: its band recorded and loaded back
+    gate = tmp_path / "gate"
+    argv += ["--residual-mode", "gate", "--residual-band", "4.5"]
+    assert _main("--out", str(gate), *argv, "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0
+    run = json.loads((gate / "run.json").read_text())
+    assert (run["residual"]["mode"], run["residual"]["band"], run["settings"]["residual_band"]) == ("gate", 4.5, 4.5)
+    ctrl = load_agent(gate)
+    assert (ctrl.mode, ctrl.band) == ("gate", 4.5) and ctrl.policy.model.action_space.shape == (1,)
 
 
 def test_checkpoints_are_pruned_by_step_count_keeping_the_newest(ppo_run: Path) -> None:
