@@ -108,6 +108,9 @@ class Args:
     """residual RL: add (a_base + scale a), blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2) or
     gate ((1 - w) (a_base + scale a) + w a, w = min(|e| / band, 1): the pure policy far from the set value);
     default add"""
+    residual_observe: bool = False
+    """residual RL: append what the base does (its action; lqi_adaptive: its plant estimates) to the policy's
+    observation (--residual-observe); default off"""
     residual_band: float | None = None
     """residual RL, gate mode: the speed error [rad/s] beyond which the policy alone acts; > 0, default 10"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
@@ -131,10 +134,10 @@ class Args:
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (
     "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
-    "residual", "residual_scale", "residual_mode", "residual_band", "hp",
+    "residual", "residual_scale", "residual_mode", "residual_band", "residual_observe", "hp",
 )  # fmt: skip
 #: Settings added after runs were recorded without them, with the value those runs had.
-_SETTING_DEFAULTS = {"residual_mode": "add", "residual_band": 10.0}
+_SETTING_DEFAULTS = {"residual_mode": "add", "residual_band": 10.0, "residual_observe": False}
 
 
 class UsageError(Exception):
@@ -232,6 +235,7 @@ def _run_json(out: Path) -> dict[str, Any]:
 def plan(args: Args) -> Plan:
     """Resolve the settings, check them and the output folder; raises :class:`UsageError`, writes nothing."""
     given = {k: getattr(args, k) for k in RUN_SETTINGS}
+    given["residual_observe"] = given["residual_observe"] or None  # a flag: off is "not given" (a resume keeps it)
     out = Path(args.out).expanduser().resolve() if args.out else None
     notes: list[str] = []
     occupied = out is not None and out.exists() and (not out.is_dir() or any(out.iterdir()))
@@ -306,6 +310,7 @@ def plan(args: Args) -> Plan:
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
             "residual_mode": given["residual_mode"] or "add",
             "residual_band": 10.0 if given["residual_band"] is None else given["residual_band"],
+            "residual_observe": bool(given["residual_observe"]),
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
@@ -318,6 +323,8 @@ def plan(args: Args) -> Plan:
     _parse_hp(s["algo"], s["hp"])
     if s["residual_mode"] != "add" and not s["residual"]:
         raise UsageError(f"--residual-mode {s['residual_mode']} needs --residual (the base it blends with)")
+    if given["residual_observe"] and not s["residual"]:
+        raise UsageError("--residual-observe needs --residual (the base whose action the policy sees)")
     if given["residual_band"] is not None and s["residual_mode"] != "gate":
         raise UsageError("--residual-band needs --residual-mode gate (the band of its hand-over)")
     if s["residual"]:
@@ -504,6 +511,8 @@ def train(p: Plan, args: Args) -> Path:
             residual["mode"] = s["residual_mode"]
         if s["residual_mode"] == "gate" and "band" not in residual:
             residual["band"] = s["residual_band"]
+        if s["residual_observe"] and "observe" not in residual:
+            residual["observe"] = True
         if s["residual"] in MODEL_BASES and "task" not in residual:
             if s["env_id"].split(":")[-1] not in VERSIONS:
                 raise UsageError(f"--residual {s['residual']} runs on the HydroSpeed ids {sorted(VERSIONS)}")

@@ -146,7 +146,8 @@ def n_features(features: FeatureSpec | dict[str, Any] | None) -> int:
 
 
 class _Transform:
-    """The batched transform with its memory: ``obs (n, 9) -> (n, 9 + spec.n_features)``.
+    """The batched transform with its memory: ``obs (n, m) -> (n, m + spec.n_features)``, ``m >= 9`` (the env's
+    9, then any base features of a residual, :func:`agents.residual.base_features`).
 
     The memory (``state``) is a dict of row arrays: ``leak`` (the leaky integral), and with history ``last``
     (the previous observation's speed [rad/s] and pressure [Pa]), ``have`` (whether there is one), ``diffs``
@@ -224,7 +225,9 @@ class _Transform:
 
     def __call__(self, obs: Any) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
-        o2 = o.reshape(-1, OBS_SIZE)
+        o2 = o[None] if o.ndim == 1 else o  # rows may be wider than 9: a residual's base features follow
+        if o2.ndim != 2 or o2.shape[1] < OBS_SIZE:
+            raise ValueError(f"precision features: observations need {OBS_SIZE} columns or more, got shape {o.shape}")
         if self.state is None or self.state["leak"].shape[0] != o2.shape[0]:
             self.state = self.fresh(o2.shape[0])
         out, self.state = self.extend(o2, self.state)

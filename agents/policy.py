@@ -42,6 +42,7 @@ from agents.residual import (
     VecResidualAction,
     action_size,
     make_base,
+    n_base_features,
 )
 from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
@@ -395,7 +396,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
     features = files.features
-    n_obs = OBS_SIZE + n_features(features)
+    n_obs = OBS_SIZE + n_base_features(files.residual) + n_features(features)
     res_mode = (files.residual or {}).get("mode", "add")
     model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(action_size(res_mode),))
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
@@ -405,7 +406,13 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
         res = files.residual
         base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"), res.get("task"))
         ctrl = ResidualController(
-            base, ctrl, res["scale"], name=label, mode=res_mode, band=res.get("band", DEFAULT_BAND)
+            base,
+            ctrl,
+            res["scale"],
+            name=label,
+            mode=res_mode,
+            band=res.get("band", DEFAULT_BAND),
+            observe=bool(res.get("observe", False)),
         )
     ctrl.files = files
     return ctrl

@@ -19,6 +19,12 @@ undo the base; the blend can, and can leave the settled loop to the base (agents
 can track (the LQIs: ``baselines.lqi.LQI.track``) is told the applied action and the policy's weight after
 every step, so its integrators follow the policy while it is in charge (bumpless transfer).
 
+``observe=True`` (``--residual-observe``) appends what the base is doing to the policy's observation, as in
+residual policy learning (Silver et al. 2018, ``pi(s) = pi_0(s) + f(s, pi_0(s))``): the base's action this
+step and, for a base that identifies its plant (``lqi_adaptive``), its estimates of pump speed, bulk modulus
+and load torque (:func:`base_features`). Without it the policy sees only the applied voltage of the last
+step and cannot tell the base's part from its own.
+
 The same composition (:func:`_compose`) is used for training (:class:`ResidualActionWrapper`, an env
 wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
 
@@ -48,6 +54,8 @@ __all__ = [
     "MODES",
     "DEFAULT_BAND",
     "action_size",
+    "base_features",
+    "n_base_features",
     "wrapper_kwargs",
     "base_names",
     "base_gains",
@@ -109,6 +117,33 @@ def action_size(mode: str = "add") -> int:
 
 def _policy_space(mode: str) -> gymnasium.spaces.Box:
     return gymnasium.spaces.Box(-1.0, 1.0, (action_size(mode),), dtype=np.float32)
+
+
+def n_base_features(residual: dict[str, Any] | None) -> int:
+    """How many numbers a run's ``residual`` record appends to the observation (0 unless ``observe``)."""
+    if not residual or not residual.get("observe"):
+        return 0
+    return 1 + (3 if residual["base"] in MODEL_BASES else 0)
+
+
+def base_features(base: Any, base_action: Any) -> np.ndarray:
+    """What the base is doing, ``(n, k)`` float32 in [-1, 1]: its action, and for a base with an identifier
+    (``base.ident``) its estimates of pump speed, bulk modulus and load, centred on the identifier's start
+    and scaled by its prior's standard deviation (two half-widths of the task's box)."""
+    a = np.asarray(base_action, dtype=np.float32).reshape(-1, 1)
+    cols = [np.clip(a, -1.0, 1.0)]
+    ident = getattr(base, "ident", None)
+    if ident is not None:
+        sd = np.sqrt(np.diagonal(ident.cov0))
+        z = (ident.theta - ident.theta0) / np.where(sd > 0, sd, 1.0)
+        cols.append(np.clip(z, -1.0, 1.0).astype(np.float32).reshape(a.shape[0], -1))
+    return np.concatenate(cols, axis=1).astype(np.float32)
+
+
+def _observed_space(space: Any, k: int) -> gymnasium.spaces.Box:
+    low = np.concatenate([space.low, -np.ones(k, dtype=space.dtype)])
+    high = np.concatenate([space.high, np.ones(k, dtype=space.dtype)])
+    return gymnasium.spaces.Box(low, high, dtype=space.dtype)
 
 
 def _lqi_adaptive(cfg: Any) -> Any:
@@ -190,6 +225,7 @@ def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
         "task": residual.get("task"),
         "mode": residual.get("mode", "add"),
         "band": residual.get("band", DEFAULT_BAND),
+        "observe": bool(residual.get("observe", False)),
     }
 
 
@@ -204,6 +240,8 @@ class ResidualActionWrapper(gymnasium.Wrapper):
     #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
     mode: str = "add"
     band: float = DEFAULT_BAND
+    observe: bool = False
+    _a_base: Any = None
 
     def __init__(
         self,
@@ -215,32 +253,47 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         task: dict[str, Any] | None = None,
         mode: str = "add",
         band: float = DEFAULT_BAND,
+        observe: bool = False,
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
         self.mode = mode
         self.band = _check_band(band)
+        self.observe = bool(observe)
         self.action_space = _policy_space(mode)
         self.base = make_base(base, gains, friction_compensation, task)
+        if self.observe:
+            k = n_base_features({"base": base, "observe": True})
+            self.observation_space = _observed_space(env.observation_space, k)
         self._obs: np.ndarray | None = None
+
+    def _arrive(self, obs: Any) -> Any:
+        """A new observation: the base acts on it now (its action is kept for :meth:`step`)."""
+        self._obs = obs
+        self._a_base, _ = self.base.predict(obs, deterministic=True)
+        if not self.observe:
+            return obs
+        f = base_features(self.base, self._a_base)[0]
+        return np.concatenate([np.asarray(obs, dtype=np.float32), f])
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self.base.reset()
         obs, info = self.env.reset(**kwargs)
-        self._obs = obs
-        return obs, info
+        return self._arrive(obs), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        base_action, _ = self.base.predict(self._obs, deterministic=True)
+        base_action = self._a_base
+        if base_action is None:  # a wrapper pickled before the base acted on arrival
+            base_action, _ = self.base.predict(self._obs, deterministic=True)
+        self._a_base = None
         e = _error(self._obs, 1)
         total = _compose(
             np.reshape(base_action, (1, 1)), np.reshape(action, (1, -1)), self.scale, self.mode, e, self.band
         )
         _track(self.base, total, action, self.mode, e, self.band)
         obs, reward, terminated, truncated, info = self.env.step(total.reshape(-1))
-        self._obs = obs
-        return obs, float(reward), terminated, truncated, info
+        return self._arrive(obs), float(reward), terminated, truncated, info
 
 
 class ResidualController:
@@ -256,6 +309,7 @@ class ResidualController:
         name: str = "residual",
         mode: str = "add",
         band: float = DEFAULT_BAND,
+        observe: bool = False,
     ) -> None:
         self.base = base
         self.policy = policy
@@ -264,6 +318,7 @@ class ResidualController:
         action_size(mode)
         self.mode = mode
         self.band = _check_band(band)
+        self.observe = bool(observe)
 
     def reset(self, mask: Any = None) -> None:
         """Reset the base controller's memory, and the policy's if it has one (precision features)."""
@@ -274,9 +329,15 @@ class ResidualController:
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
         """``clip(a_base + scale a_policy, -1, 1)`` (or the blend, ``mode="blend"``)."""
         a_base, _ = self.base.predict(obs, state=None, episode_start=episode_start, deterministic=True)
-        a_pol, _ = self.policy.predict(obs, deterministic=deterministic)
         a_base = np.asarray(a_base, dtype=np.float32)
         n = a_base.reshape(-1).shape[0]
+        seen = obs
+        if self.observe:
+            o = np.asarray(obs, dtype=np.float32)
+            seen = np.concatenate([o.reshape(n, -1), base_features(self.base, a_base)], axis=1).reshape(
+                *o.shape[:-1], -1
+            )
+        a_pol, _ = self.policy.predict(seen, deterministic=deterministic)
         e = _error(obs, n)
         a = _compose(a_base.reshape(n, 1), np.reshape(a_pol, (n, -1)), self.scale, self.mode, e, self.band)
         _track(self.base, a, a_pol, self.mode, e, self.band)
@@ -366,6 +427,8 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
     #: before the blend existed has no ``mode`` of its own, and resumes as ``add``)
     mode: str = "add"
     band: float = DEFAULT_BAND
+    observe: bool = False
+    _a_base: Any = None
 
     def __init__(
         self,
@@ -377,24 +440,38 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         task: dict[str, Any] | None = None,
         mode: str = "add",
         band: float = DEFAULT_BAND,
+        observe: bool = False,
     ) -> None:
-        super().__init__(venv, action_space=_policy_space(mode))
+        k = n_base_features({"base": base, "observe": True}) if observe else 0
+        space = _observed_space(venv.observation_space, k) if k else None
+        super().__init__(venv, observation_space=space, action_space=_policy_space(mode))
         self.base_name = base
         self.scale = float(scale)
         self.mode = mode
         self.band = _check_band(band)
+        self.observe = bool(observe)
         self.base = make_base(base, gains, friction_compensation, task)
         self._obs: Any = None
 
+    def _arrive(self, obs: Any) -> Any:
+        """New observations: the base acts on them now (its actions are kept for :meth:`step_async`)."""
+        self._obs = obs
+        self._a_base, _ = self.base.predict(obs, deterministic=True)
+        if not self.observe:
+            return obs
+        return np.concatenate([np.asarray(obs, dtype=np.float32), base_features(self.base, self._a_base)], axis=1)
+
     def reset(self) -> Any:
         self.base.reset()
-        self._obs = self.venv.reset()
-        return self._obs
+        return self._arrive(self.venv.reset())
 
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError("VecResidualAction: call reset() before step()")
-        base_action, _ = self.base.predict(self._obs, deterministic=True)
+        base_action = self._a_base
+        if base_action is None:  # a wrapper pickled before the base acted on arrival
+            base_action, _ = self.base.predict(self._obs, deterministic=True)
+        self._a_base = None
         n = self.num_envs
         e = _error(self._obs, n)
         total = _compose(
@@ -405,7 +482,26 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
 
     def step_wait(self) -> Any:
         obs, rewards, dones, infos = self.venv.step_wait()
-        if np.any(dones):
-            self.base.reset(np.asarray(dones, dtype=bool))
-        self._obs = obs
-        return obs, rewards, dones, infos
+        done = np.asarray(dones, dtype=bool)
+        if done.any():
+            if self.observe:
+                self._observe_terminal(obs, done, infos)
+            self.base.reset(done)
+        return self._arrive(obs), rewards, dones, infos
+
+    def _observe_terminal(self, obs: Any, done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """The finished episodes' last observations get their base features too (for the value bootstrap),
+        from a copy of the base that acts on them (the base itself acts on the new episodes' first ones)."""
+        import copy
+
+        rows = [i for i in np.flatnonzero(done) if infos[i].get("terminal_observation") is not None]
+        if not rows:
+            return
+        last = np.array(obs, dtype=np.float32, copy=True)
+        for i in rows:
+            last[i] = infos[i]["terminal_observation"]
+        twin = copy.deepcopy(self.base)
+        a, _ = twin.predict(last, deterministic=True)
+        f = base_features(twin, a)
+        for i in rows:
+            infos[i]["terminal_observation"] = np.concatenate([last[i], f[i]])

@@ -227,6 +227,61 @@ def test_the_gate_hands_over_on_the_speed_error():
     np.testing.assert_allclose(a.ravel(), [1.0, min(1.0, float(np.ravel(b)[1]) + 0.3)], rtol=1e-6)
 
 
+def test_observed_base_features_are_the_same_in_training_and_evaluation():
+    """``observe``: the policy sees the base's action and its plant estimates, appended after the 9 and before
+    the precision features; native = dummy step for step, terminal observations included; and a policy that
+    reads them acts the same through the training wrapper as through the evaluation controller."""
+    from agents.factory import make_vec_env
+    from agents.features import FeatureController, FeatureSpec
+    from agents.residual import base_features, n_base_features
+
+    kw = {"episode_seconds": 0.5}
+    res = {"base": "lqi_adaptive", "scale": 0.15, "task": kw, "observe": True}
+    assert n_base_features(res) == 4 and n_base_features({**res, "base": "tuned_pid"}) == 1
+    assert n_base_features({**res, "observe": False}) == 0
+    spec = FeatureSpec(history=2)
+    a = make_vec_env("HydroSpeed-v1", 3, 7, env_kwargs=kw, residual=res, vec="native", features=spec.to_dict())
+    b = make_vec_env("HydroSpeed-v1", 3, 7, env_kwargs=kw, residual=res, vec="dummy", features=spec.to_dict())
+    assert a.observation_space.shape == b.observation_space.shape == (9 + 4 + spec.n_features,)
+    assert np.array_equal(a.reset(), b.reset())
+    rng = np.random.default_rng(0)
+    ends = 0
+    for t in range(250):
+        act = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        oa, _, da, ia = a.step(act)
+        ob, _, _, ib = b.step(act)
+        assert np.array_equal(oa, ob), t
+        for i in np.flatnonzero(da):
+            assert ia[i]["terminal_observation"].shape == oa[i].shape
+            assert np.array_equal(ia[i]["terminal_observation"], ib[i]["terminal_observation"]), t
+            ends += 1
+    assert ends >= 6
+    assert np.any(np.abs(oa[:, 10:13]) > 1e-3)  # the estimates moved off the box's centre
+
+    class Reads:  # a policy that uses every base feature
+        def predict(self, obs, state=None, deterministic=True):
+            o = np.atleast_2d(obs)
+            return np.tanh(3.0 * o[:, 9:13].sum(axis=1, keepdims=True) - 40.0 * o[:, 0:1]).astype(np.float32), state
+
+    env = ResidualActionWrapper(HydroSpeedEnv(**kw), base="lqi_adaptive", scale=0.15, task=kw, observe=True)
+    twin_env = HydroSpeedEnv(**kw)
+    ctrl = ResidualController(make_base("lqi_adaptive", task=kw), Reads(), scale=0.15, observe=True)
+    obs, _ = env.reset(seed=3)
+    raw, _ = twin_env.reset(seed=3)
+    ctrl.reset()
+    assert obs.shape == (13,) and np.array_equal(obs[:9], raw) and np.all(obs[10:13] == 0.0)
+    np.testing.assert_array_equal(obs[9:], base_features(env.base, env._a_base)[0])
+    for t in range(99):
+        u, _ = Reads().predict(obs)
+        obs, _, _, _, info = env.step(u[0])
+        v, _ = ctrl.predict(raw[None])
+        raw, _, _, _, info2 = twin_env.step(v[0])
+        assert info["voltage"] == info2["voltage"], t
+    # the features wrapper in front of such a policy passes the wider rows through
+    fc = FeatureController(Reads(), spec)
+    assert fc.transform(np.zeros((2, 13), np.float32)).shape == (2, 13 + spec.n_features)
+
+
 def test_friction_compensation_reaches_the_residual_base():
     from agents.residual import base_friction_compensation, make_base
 

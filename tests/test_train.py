@@ -110,6 +110,7 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--residual-mode", "blend"], "--residual-mode blend needs --residual"),
         (["--residual-band", "0"], "--residual-band must be > 0"),
         (["--residual", "tuned_pid", "--residual-band", "5"], "--residual-band needs --residual-mode gate"),
+        (["--residual-observe"], "--residual-observe needs --residual"),
         (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned_pid_fc"),
     ],
 )
@@ -226,6 +227,18 @@ def test_a_residual_run_on_the_adaptive_lqi_records_its_task_and_loads_it_back(t
     assert (run["residual"]["mode"], run["residual"]["band"], run["settings"]["residual_band"]) == ("gate", 4.5, 4.5)
     ctrl = load_agent(gate)
     assert (ctrl.mode, ctrl.band) == ("gate", 4.5) and ctrl.policy.model.action_space.shape == (1,)
+    # the observed base: recorded, and the policy loads with the 4 base features in its observation
+    seen = tmp_path / "observe"
+    from agents.features import n_features
+
+    assert _main("--out", str(seen), *argv[:8], "--residual-observe", "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0
+    run = json.loads((seen / "run.json").read_text())
+    assert run["residual"]["observe"] is True and run["settings"]["residual_observe"] is True
+    ctrl = load_agent(seen)
+    assert ctrl.observe and ctrl.mode == "add"
+    assert ctrl.policy.model.observation_space.shape[0] == 9 + 4 + n_features(run["features"])
+    a, _ = ctrl.predict(np.zeros((3, 9), np.float32))
+    assert a.shape == (3, 1)
 
 
 def test_checkpoints_are_pruned_by_step_count_keeping_the_newest(ppo_run: Path) -> None:
