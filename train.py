@@ -108,9 +108,9 @@ class Args:
     """residual RL: add (a_base + scale a), blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2) or
     gate ((1 - w) (a_base + scale a) + w a, w = min(|e| / band, 1): the pure policy far from the set value);
     default add"""
-    residual_observe: bool = False
+    residual_observe: Annotated[bool, tyro.conf.FlagCreatePairsOff] = False
     """residual RL: append what the base does (its action; lqi_adaptive: its plant estimates) to the policy's
-    observation (--residual-observe); default off"""
+    observation; a flag with no --no- form (a resumed run keeps what it recorded); default off"""
     residual_band: float | None = None
     """residual RL, gate mode: the speed error [rad/s] beyond which the policy alone acts; > 0, default 10"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()

@@ -248,7 +248,7 @@ def _zoo_parsed(config: Path, needle: str, label: str, why: str) -> dict[str, An
 def _zoo_residual(config: Path) -> dict[str, Any] | None:
     """The residual setting of an rl-zoo3 run, from the ``agents.residual`` wrapper its ``config.yml`` names.
 
-    Returns ``{"base", "scale", "gains", "friction_compensation", "task", "mode"}`` (``run.json``'s
+    Returns ``{"base", "scale", "gains", "friction_compensation", "task", "mode", "band", "observe"}`` (``run.json``'s
     ``residual`` layout; what the config leaves out is the wrapper's default, as rl-zoo3 built it), or None: no
     ``config.yml``, or no residual wrapper in it.
 
@@ -412,7 +412,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
             name=label,
             mode=res_mode,
             band=res.get("band", DEFAULT_BAND),
-            observe=bool(res.get("observe", False)),
+            observe=res.get("observe", False),
         )
     ctrl.files = files
     return ctrl

@@ -109,7 +109,7 @@ DEFAULT_BAND = 10.0
 
 
 def action_size(mode: str = "add") -> int:
-    """The policy's action size in residual ``mode``: 1 for ``add``, 2 (``u``, ``g``) for ``blend``."""
+    """The policy's action size in residual ``mode``: 1 for ``add`` and ``gate``, 2 (``u``, ``g``) for ``blend``."""
     if mode not in MODES:
         raise ValueError(f"unknown residual mode {mode!r}; choose one of {list(MODES)}")
     return 2 if mode == "blend" else 1
@@ -225,7 +225,7 @@ def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
         "task": residual.get("task"),
         "mode": residual.get("mode", "add"),
         "band": residual.get("band", DEFAULT_BAND),
-        "observe": bool(residual.get("observe", False)),
+        "observe": residual.get("observe", False),
     }
 
 
@@ -260,7 +260,7 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         self.scale = float(scale)
         self.mode = mode
         self.band = _check_band(band)
-        self.observe = bool(observe)
+        self.observe = _check_observe(observe)
         self.action_space = _policy_space(mode)
         self.base = make_base(base, gains, friction_compensation, task)
         if self.observe:
@@ -318,7 +318,7 @@ class ResidualController:
         action_size(mode)
         self.mode = mode
         self.band = _check_band(band)
-        self.observe = bool(observe)
+        self.observe = _check_observe(observe)
 
     def reset(self, mask: Any = None) -> None:
         """Reset the base controller's memory, and the policy's if it has one (precision features)."""
@@ -327,7 +327,8 @@ class ResidualController:
             self.policy.reset(mask)
 
     def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        """``clip(a_base + scale a_policy, -1, 1)`` (or the blend, ``mode="blend"``)."""
+        """``clip(a_base + scale a_policy, -1, 1)`` (or the blend or the gate, ``mode``); with ``observe`` the
+        policy sees the observation with :func:`base_features` appended."""
         a_base, _ = self.base.predict(obs, state=None, episode_start=episode_start, deterministic=True)
         a_base = np.asarray(a_base, dtype=np.float32)
         n = a_base.reshape(-1).shape[0]
@@ -344,8 +345,17 @@ class ResidualController:
         return a.reshape(a_base.shape), state
 
 
+def _check_observe(observe: Any) -> bool:
+    if not isinstance(observe, (bool, np.bool_)):
+        raise ValueError(f"residual observe must be true or false, got {observe!r}")
+    return bool(observe)
+
+
 def _check_band(band: Any) -> float:
-    b = float(band)
+    try:
+        b = float(band)
+    except (TypeError, ValueError):
+        b = float("nan")
     if not (np.isfinite(b) and b > 0):
         raise ValueError(f"residual band must be a finite number > 0 (rad/s), got {band!r}")
     return b
@@ -449,7 +459,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         self.scale = float(scale)
         self.mode = mode
         self.band = _check_band(band)
-        self.observe = bool(observe)
+        self.observe = _check_observe(observe)
         self.base = make_base(base, gains, friction_compensation, task)
         self._obs: Any = None
 

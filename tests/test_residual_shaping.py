@@ -201,6 +201,11 @@ def test_the_gate_hands_over_on_the_speed_error():
         _compose(base, act, 0.3, "gate")
     with pytest.raises(ValueError, match="residual band"):
         ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="gate", band=0.0)
+    for bad in (None, "abc", float("nan")):  # as a hand-edited rl-zoo3 config may give it
+        with pytest.raises(ValueError, match="residual band must be a finite number > 0"):
+            ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="gate", band=bad)
+    with pytest.raises(ValueError, match="residual observe must be true or false, got 'false'"):
+        ResidualController(make_base("tuned_pid_robust"), _Const(0.0), scale=0.3, observe="false")
     assert wrapper_kwargs({"base": "tuned_pid", "scale": 0.3})["band"] == 10.0
     env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode="gate", band=10.0, task=KW)
     twin = make_base("lqi_adaptive", task=KW)
@@ -233,7 +238,7 @@ def test_observed_base_features_are_the_same_in_training_and_evaluation():
     reads them acts the same through the training wrapper as through the evaluation controller."""
     from agents.factory import make_vec_env
     from agents.features import FeatureController, FeatureSpec
-    from agents.residual import base_features, n_base_features
+    from agents.residual import n_base_features
 
     kw = {"episode_seconds": 0.5}
     res = {"base": "lqi_adaptive", "scale": 0.15, "task": kw, "observe": True}
@@ -270,13 +275,19 @@ def test_observed_base_features_are_the_same_in_training_and_evaluation():
     raw, _ = twin_env.reset(seed=3)
     ctrl.reset()
     assert obs.shape == (13,) and np.array_equal(obs[:9], raw) and np.all(obs[10:13] == 0.0)
-    np.testing.assert_array_equal(obs[9:], base_features(env.base, env._a_base)[0])
-    for t in range(99):
+    episodes = 1
+    for t in range(250):  # across two episode ends: wrapper and controller reset alike
         u, _ = Reads().predict(obs)
-        obs, _, _, _, info = env.step(u[0])
+        obs, _, term, trunc, info = env.step(u[0])
         v, _ = ctrl.predict(raw[None])
         raw, _, _, _, info2 = twin_env.step(v[0])
         assert info["voltage"] == info2["voltage"], t
+        if term or trunc:
+            obs, _ = env.reset(seed=3 + episodes)
+            raw, _ = twin_env.reset(seed=3 + episodes)
+            ctrl.reset()
+            episodes += 1
+    assert episodes == 3
     # the features wrapper in front of such a policy passes the wider rows through
     fc = FeatureController(Reads(), spec)
     assert fc.transform(np.zeros((2, 13), np.float32)).shape == (2, 13 + spec.n_features)
@@ -519,16 +530,35 @@ def test_a_wrapper_pickled_before_the_blend_resumes_as_add_and_bad_feature_value
     hand-edited run.json with a non-number feature setting is refused naming it."""
     import pickle
 
+    from agents.factory import make_vec_env
     from agents.features import FeatureSpec
 
     env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
     twin = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
-    for w in (env, twin):
-        w.reset(seed=2, options={"reference": 40.0})
-    del env.__dict__["mode"]  # as pickled by an older agents.residual
+    twin.reset(seed=2, options={"reference": 40.0})
+    # as pickled by an older agents.residual: no mode, band, observe; the base had not acted on the observation
+    env.base.reset()
+    env._obs, _ = env.env.reset(seed=2, options={"reference": 40.0})
+    for k in ("mode", "band", "observe"):
+        del env.__dict__[k]
+    assert "_a_base" not in env.__dict__
     old = pickle.loads(pickle.dumps(env))
     for _ in range(5):
         a = np.array([0.2], np.float32)
         assert old.step(a)[4]["voltage"] == twin.step(a)[4]["voltage"]
+    # the native VecEnv form likewise (its attributes as an older pickle restores them)
+    res = {"base": "lqi_adaptive", "scale": 0.3, "task": {"episode_seconds": 0.5}}
+    kw = {"episode_seconds": 0.5}
+    ref = make_vec_env("HydroSpeed-v1", 2, 5, env_kwargs=kw, residual=res, vec="native")
+    venv = make_vec_env("HydroSpeed-v1", 2, 5, env_kwargs=kw, residual=res, vec="native")
+    ref.reset()
+    venv.base.reset()  # the old reset: the base acted on the observation only at the first step
+    venv._obs = venv.venv.reset()
+    for k in ("mode", "band", "observe"):
+        del venv.__dict__[k]
+    assert "_a_base" not in venv.__dict__
+    for _ in range(120):  # past an episode end: the rows reset as before
+        a = np.full((2, 1), 0.3, np.float32)
+        assert np.array_equal(venv.step(a)[0], ref.step(a)[0])
     with pytest.raises(ValueError, match="features: settle_band must be a number, got None"):
         FeatureSpec.from_dict({"settle_band": None})

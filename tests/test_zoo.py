@@ -373,7 +373,14 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
     assert files.label == "ppo_residual"
     # the wrapper's defaults: the base's own friction compensation (0), no task (a PID needs none), mode add
     # (and the gate's band, unused in add mode)
-    assert files.residual == {**kwargs, "friction_compensation": None, "task": None, "mode": "add", "band": 10.0}
+    assert files.residual == {
+        **kwargs,
+        "friction_compensation": None,
+        "task": None,
+        "mode": "add",
+        "band": 10.0,
+        "observe": False,
+    }
     ctrl = load_controller(str(run))
     assert isinstance(ctrl, ResidualController) and ctrl.name == "ppo_residual" and ctrl.scale == 0.3
     expected, a_pol = _expected_residual_action(
@@ -409,7 +416,7 @@ def test_zoo_residual_config_forms_and_refusals(tmp_path, monkeypatch):
     run = _fake_zoo_run(tmp_path / "a", _zoo_config_text("    - agents.residual.ResidualActionWrapper\n"))
     assert find_agent(run).residual == {
         "base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None, "task": None, "mode": "add",
-        "band": 10.0,
+        "band": 10.0, "observe": False,
     }  # fmt: skip
     # the VecEnv form, rl-zoo3's vec_env_wrapper (applied inside VecNormalize)
     vec = _zoo_config_text("    - []\n").replace(
