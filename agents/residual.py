@@ -152,8 +152,14 @@ def _lqi_adaptive(cfg: Any) -> Any:
     return lqi.lqi_adaptive(cfg)  # the report's ``lqi_adaptive`` row, as the registry builds it
 
 
+def _lqi_adaptive_fast(cfg: Any) -> Any:
+    from baselines import lqi
+
+    return lqi.lqi_adaptive_fast(cfg)  # the report's ``lqi_adaptive_fast`` row
+
+
 #: Bases built from the task configuration (no gains): name -> the ``baselines`` factory ``(cfg) -> controller``.
-MODEL_BASES: dict[str, Callable[[Any], Any]] = {"lqi_adaptive": _lqi_adaptive}
+MODEL_BASES: dict[str, Callable[[Any], Any]] = {"lqi_adaptive": _lqi_adaptive, "lqi_adaptive_fast": _lqi_adaptive_fast}
 
 
 def base_names() -> list[str]:

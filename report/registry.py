@@ -180,6 +180,16 @@ register(
         "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
     )
 )
+register(
+    Entry(
+        "lqi_adaptive_fast",
+        "pid",
+        _lqi_factory("lqi_adaptive_fast"),
+        "lqi_adaptive with a 40 ms set-value prefilter instead of 70 ms: a faster rise and more overshoot "
+        "(the base of ppo_residual_fast)",
+        in_grid=False,
+    )
+)
 if _mpc is not None:
     register(Entry("mpc_adaptive", "mpc", _mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
     register(

@@ -216,7 +216,7 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 0, name
     rep = json.loads((tmp_path / "benchmark.json").read_text())
     rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
-    pids = ("paper_pid", "tuned_pid", "tuned_pid_robust", "tuned_pid_fc", "lqi", "lqi_adaptive")
+    pids = ("paper_pid", "tuned_pid", "tuned_pid_robust", "tuned_pid_fc", "lqi", "lqi_adaptive", "lqi_adaptive_fast")
     for ctrl in (*pids, "ppo", "sac", "ppo_residual"):
         for sc in SCENARIOS:
             r = rows[(ctrl, sc)]
@@ -244,7 +244,8 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
     assert md.startswith(
-        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc, lqi, lqi_adaptive) against "
+        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc, lqi, lqi_adaptive, "
+        "lqi_adaptive_fast) against "
         "RL (ppo, sac, "
         "ppo_residual)"
     )

@@ -118,25 +118,30 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     assert dones >= 6  # every row restarted (and its PID row reset) at least twice
 
 
-def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_report_row():
-    """``lqi_adaptive`` as a base: its identifier starts at the centre of the recorded task's box, a bad
-    task is refused naming the base, and with a zero correction the residual is the report's row exactly."""
+@pytest.mark.parametrize("name", ["lqi_adaptive", "lqi_adaptive_fast"])
+def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_report_row(name):
+    """``lqi_adaptive`` (and its fast-prefilter variant) as a base: its identifier starts at the centre of the
+    recorded task's box, a bad task is refused naming the base, and with a zero correction the residual is the
+    report's row exactly."""
     from agents.residual import make_base
-    from baselines.lqi import lqi_adaptive
+    from baselines import lqi
     from hydro_gym.envs.config import TaskConfig
+    from report.registry import REGISTRY
 
     task = {"pump_speed_range": (160.0, 200.0), "episode_seconds": 0.5}
-    base = make_base("lqi_adaptive", task=task)
+    base = make_base(name, task=task)
+    tf = lqi.FAST_REFERENCE_TF if name.endswith("_fast") else 0.07
+    assert base._prefilter_gain == pytest.approx(-np.expm1(-0.005 / tf))
     assert base.ident.theta0[0] == pytest.approx(180.0)
     assert make_base("lqi_adaptive").ident.theta0[0] == pytest.approx(200.0)  # the default box 150-250
-    with pytest.raises(ValueError, match="residual base 'lqi_adaptive'.*pump_speed_range"):
-        make_base("lqi_adaptive", task={"pump_speed_range": (1.0,)})
+    with pytest.raises(ValueError, match=f"residual base '{name}'.*pump_speed_range"):
+        make_base(name, task={"pump_speed_range": (1.0,)})
     with pytest.raises(ValueError, match="unknown residual base 'lqi'"):
         make_base("lqi")
     env = HydroSpeedEnv(**task)
     ref_env = HydroSpeedEnv(**task)
     ctrl = ResidualController(base, _Const(0.0), scale=0.3)
-    row = lqi_adaptive(TaskConfig(**task))
+    row = REGISTRY[name].make(TaskConfig(**task), 0)
     obs, _ = env.reset(seed=4)
     ref_obs, _ = ref_env.reset(seed=4)
     ctrl.reset()
