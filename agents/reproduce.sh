@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-train the shipped agents in agents/pretrained/ exactly as they were produced, then regenerate the report.
 #   bash agents/reproduce.sh                 # the HydroSpeed-v1 agents: PPO, PPO with history (2, 8), the residual on the adaptive LQI, SAC, seeds 0 1 2 (~100 CPU-minutes)
-#   bash agents/reproduce.sh ppo 1           # one v1 agent (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | sac)
+#   bash agents/reproduce.sh ppo 1           # one v1 agent (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | ppo_residual_fast | sac)
 #   bash agents/reproduce.sh ppo_v0 0        # one of the earlier HydroSpeed-v0 agents (ppo_v0 | sac_v0 | ppo_residual)
 #   bash agents/reproduce.sh v0              # all nine v0 agents (about 40 CPU-minutes)
 # Each run writes agents/pretrained/<folder>/{model.zip, model.vecnormalize.pkl (PPO), run.json, evaluations.npz};
@@ -23,7 +23,7 @@ V0_SAC=(--algo sac --env-id HydroSpeed-v0 --vec dummy --n-envs 1 --timesteps 500
 # Budgets of the v1 agents: 6 M (PPO) / 1.5 M (SAC) steps, then, while the last fifth of training still improved
 # the evaluation ITAE by 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M
 # (SAC 0.5 M) more: each resume re-stretches the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=([ppo:1]="8000000 10000000" [ppo:2]="8000000" [sac:1]="2000000 2500000 3000000 3500000 4000000 4500000")
+declare -A EXTEND=([ppo:1]="8000000 10000000" [ppo:2]="8000000" [ppo_residual_fast:0]="8000000" [sac:1]="2000000 2500000 3000000 3500000 4000000 4500000 5000000 5500000 6000000 6500000 7000000 7500000 8000000 8500000 9000000 9500000 10000000")
 train_one() {
   local kind=$1 seed=$2 out args=()
   case $kind in
@@ -36,11 +36,14 @@ train_one() {
     # the ppo_hist8 recipe as a correction (scale 0.15) on the adaptive LQI (agents/PILOT3.md)
     ppo_residual_lqi) out=agents/pretrained/ppo_residual_lqi_seed$seed
       args=(--residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8 --env-kwargs '{"w_overshoot": 40.0}') ;;
+    # the same correction on the LQI with the faster (40 ms) set-value prefilter (agents/PILOT4.md)
+    ppo_residual_fast) out=agents/pretrained/ppo_residual_fast_seed$seed
+      args=(--residual lqi_adaptive_fast --residual-scale 0.15 --hp feature_history=8 --env-kwargs '{"w_overshoot": 40.0}') ;;
     ppo_v0) out=agents/pretrained/ppo_seed$seed; args=("${V0_PPO[@]}") ;;
     sac_v0) out=agents/pretrained/sac_seed$seed; args=("${V0_SAC[@]}") ;;
     # PPO correcting the robust-tuned cascade PID: action = clip(a_pid + 0.3 a_agent, -1, 1)
     ppo_residual) out=agents/pretrained/ppo_residual_seed$seed; args=("${V0_PPO[@]}" --residual tuned_pid_robust) ;;
-    *) echo "reproduce.sh: unknown agent $kind (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | sac | ppo_v0 | sac_v0 | ppo_residual)" >&2; exit 2 ;;
+    *) echo "reproduce.sh: unknown agent $kind (ppo | ppo_hist | ppo_hist8 | ppo_residual_lqi | ppo_residual_fast | sac | ppo_v0 | sac_v0 | ppo_residual)" >&2; exit 2 ;;
   esac
   rm -rf "$out"
   nice -n 10 python train.py --seed "$seed" "${args[@]}" --out "$out" --no-report --no-progress
@@ -55,6 +58,6 @@ elif [[ $# -eq 1 && $1 == v0 ]]; then
   for kind in ppo_v0 sac_v0 ppo_residual; do for seed in 0 1 2; do train_one $kind $seed; done; done
   nice -n 10 python -m report
 else
-  for kind in ppo ppo_hist ppo_hist8 ppo_residual_lqi sac; do for seed in 0 1 2; do train_one $kind $seed; done; done
+  for kind in ppo ppo_hist ppo_hist8 ppo_residual_lqi ppo_residual_fast sac; do for seed in 0 1 2; do train_one $kind $seed; done; done
   nice -n 10 python -m report
 fi
