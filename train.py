@@ -101,7 +101,7 @@ class Args:
     """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
     residual: str | None = None
     """residual RL: the base the agent corrects (a PID: tuned_pid | tuned_pid_robust | tuned_pid_fc | default_pid;
-    or lqi_adaptive); default none"""
+    or lqi_adaptive | lqi_adaptive_fast); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
     residual_mode: Literal["add", "blend", "gate"] | None = None
