@@ -49,6 +49,7 @@ from agents import checkpoint as ckpt_lib
 from agents.config import ALGOS, PPOConfig, as_dict, config_for
 from agents.config import from_dict as config_from_dict
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
+from agents.residual import DEFAULT_BAND
 from agents.schedules import StdSchedule
 from hydro_gym.envs.config import VERSIONS, version_kwargs
 
@@ -137,7 +138,7 @@ RUN_SETTINGS = (
     "residual", "residual_scale", "residual_mode", "residual_band", "residual_observe", "hp",
 )  # fmt: skip
 #: Settings added after runs were recorded without them, with the value those runs had.
-_SETTING_DEFAULTS = {"residual_mode": "add", "residual_band": 10.0, "residual_observe": False}
+_SETTING_DEFAULTS = {"residual_mode": "add", "residual_band": DEFAULT_BAND, "residual_observe": False}
 
 
 class UsageError(Exception):
@@ -309,7 +310,7 @@ def plan(args: Args) -> Plan:
             "residual": given["residual"] or "",
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
             "residual_mode": given["residual_mode"] or "add",
-            "residual_band": 10.0 if given["residual_band"] is None else given["residual_band"],
+            "residual_band": DEFAULT_BAND if given["residual_band"] is None else given["residual_band"],
             "residual_observe": bool(given["residual_observe"]),
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],

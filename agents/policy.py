@@ -36,13 +36,13 @@ from agents.factory import (
 )
 from agents.features import FeatureController, FeatureSpec, n_features
 from agents.residual import (
-    DEFAULT_BAND,
     ResidualActionWrapper,
     ResidualController,
     VecResidualAction,
     action_size,
     make_base,
     n_base_features,
+    wrapper_kwargs,
 )
 from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
@@ -397,22 +397,16 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     label = name or files.label
     features = files.features
     n_obs = OBS_SIZE + n_base_features(files.residual) + n_features(features)
-    res_mode = (files.residual or {}).get("mode", "add")
-    model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(action_size(res_mode),))
+    res = wrapper_kwargs(files.residual) if files.residual else None
+    n_act = action_size(res["mode"]) if res else 1
+    model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(n_act,))
     ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
     if features:
         ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
-    if files.residual:
-        res = files.residual
-        base = make_base(res["base"], res.get("gains"), res.get("friction_compensation"), res.get("task"))
+    if res:
+        base = make_base(res["base"], res["gains"], res["friction_compensation"], res["task"])
         ctrl = ResidualController(
-            base,
-            ctrl,
-            res["scale"],
-            name=label,
-            mode=res_mode,
-            band=res.get("band", DEFAULT_BAND),
-            observe=res.get("observe", False),
+            base, ctrl, res["scale"], name=label, mode=res["mode"], band=res["band"], observe=res["observe"]
         )
     ctrl.files = files
     return ctrl

@@ -48,6 +48,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from hydro_gym.envs.spec import SPEED_SCALE, Obs
+
 __all__ = [
     "BASES",
     "MODEL_BASES",
@@ -140,7 +142,9 @@ def base_features(base: Any, base_action: Any) -> np.ndarray:
     return np.concatenate(cols, axis=1).astype(np.float32)
 
 
-def _observed_space(space: Any, k: int) -> gymnasium.spaces.Box:
+def _observed_space(space: Any, base: str) -> gymnasium.spaces.Box:
+    """``space`` with base ``base``'s features (:func:`base_features`, in [-1, 1]) appended."""
+    k = n_base_features({"base": base, "observe": True})
     low = np.concatenate([space.low, -np.ones(k, dtype=space.dtype)])
     high = np.concatenate([space.high, np.ones(k, dtype=space.dtype)])
     return gymnasium.spaces.Box(low, high, dtype=space.dtype)
@@ -270,18 +274,14 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         self.action_space = _policy_space(mode)
         self.base = make_base(base, gains, friction_compensation, task)
         if self.observe:
-            k = n_base_features({"base": base, "observe": True})
-            self.observation_space = _observed_space(env.observation_space, k)
+            self.observation_space = _observed_space(env.observation_space, base)
         self._obs: np.ndarray | None = None
 
     def _arrive(self, obs: Any) -> Any:
         """A new observation: the base acts on it now (its action is kept for :meth:`step`)."""
         self._obs = obs
         self._a_base, _ = self.base.predict(obs, deterministic=True)
-        if not self.observe:
-            return obs
-        f = base_features(self.base, self._a_base)[0]
-        return np.concatenate([np.asarray(obs, dtype=np.float32), f])
+        return _with_base_features(self.base, obs, self._a_base) if self.observe else obs
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self.base.reset()
@@ -289,15 +289,7 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         return self._arrive(obs), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        base_action = self._a_base
-        if base_action is None:  # a wrapper pickled before the base acted on arrival
-            base_action, _ = self.base.predict(self._obs, deterministic=True)
-        self._a_base = None
-        e = _error(self._obs, 1)
-        total = _compose(
-            np.reshape(base_action, (1, 1)), np.reshape(action, (1, -1)), self.scale, self.mode, e, self.band
-        )
-        _track(self.base, total, action, self.mode, e, self.band)
+        total = _act(self, _take_base_action(self), action, 1)
         obs, reward, terminated, truncated, info = self.env.step(total.reshape(-1))
         return self._arrive(obs), float(reward), terminated, truncated, info
 
@@ -338,17 +330,38 @@ class ResidualController:
         a_base, _ = self.base.predict(obs, state=None, episode_start=episode_start, deterministic=True)
         a_base = np.asarray(a_base, dtype=np.float32)
         n = a_base.reshape(-1).shape[0]
-        seen = obs
-        if self.observe:
-            o = np.asarray(obs, dtype=np.float32)
-            seen = np.concatenate([o.reshape(n, -1), base_features(self.base, a_base)], axis=1).reshape(
-                *o.shape[:-1], -1
-            )
+        seen = _with_base_features(self.base, obs, a_base) if self.observe else obs
         a_pol, _ = self.policy.predict(seen, deterministic=deterministic)
-        e = _error(obs, n)
-        a = _compose(a_base.reshape(n, 1), np.reshape(a_pol, (n, -1)), self.scale, self.mode, e, self.band)
-        _track(self.base, a, a_pol, self.mode, e, self.band)
+        a = _act(self, a_base, a_pol, n, obs)
         return a.reshape(a_base.shape), state
+
+
+def _with_base_features(base: Any, obs: Any, base_action: Any) -> np.ndarray:
+    """The observation(s) ``obs`` (one row or a batch) with :func:`base_features` appended to each row."""
+    o = np.asarray(obs, dtype=np.float32)
+    f = base_features(base, base_action)
+    return np.concatenate([o.reshape(f.shape[0], -1), f], axis=1).reshape(*o.shape[:-1], -1)
+
+
+def _take_base_action(wrapper: Any) -> Any:
+    """A wrapper's base action for its last observation (taken on arrival; a wrapper pickled before the base
+    acted on arrival has none, and its base acts now)."""
+    a = wrapper._a_base
+    if a is None:
+        a, _ = wrapper.base.predict(wrapper._obs, deterministic=True)
+    wrapper._a_base = None
+    return a
+
+
+def _act(holder: Any, base_action: Any, action: Any, n: int, obs: Any = None) -> np.ndarray:
+    """The applied action ``(n, 1)`` of ``holder`` (a wrapper or the controller: its ``base``, ``scale``, ``mode``,
+    ``band``) for its base's and its policy's actions on ``obs`` (default: the wrapper's last, ``holder._obs``);
+    a base that can track is told it (:func:`_track`)."""
+    e = _error(holder._obs if obs is None else obs, n)
+    b = np.reshape(base_action, (n, 1))
+    total = _compose(b, np.reshape(action, (n, -1)), holder.scale, holder.mode, e, holder.band)
+    _track(holder.base, total, action, holder.mode, e, holder.band)
+    return total
 
 
 def _check_observe(observe: Any) -> bool:
@@ -369,8 +382,6 @@ def _check_band(band: Any) -> float:
 
 def _error(obs: Any, n: int) -> np.ndarray:
     """The speed error [rad/s] ``(n, 1)`` from raw observations (their first column, ``Obs.ERROR``)."""
-    from hydro_gym.envs.spec import SPEED_SCALE, Obs
-
     o = np.asarray(obs, dtype=np.float32).reshape(n, -1)
     return o[:, Obs.ERROR : Obs.ERROR + 1] * np.float32(SPEED_SCALE)
 
@@ -458,8 +469,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         band: float = DEFAULT_BAND,
         observe: bool = False,
     ) -> None:
-        k = n_base_features({"base": base, "observe": True}) if observe else 0
-        space = _observed_space(venv.observation_space, k) if k else None
+        space = _observed_space(venv.observation_space, base) if observe else None
         super().__init__(venv, observation_space=space, action_space=_policy_space(mode))
         self.base_name = base
         self.scale = float(scale)
@@ -473,9 +483,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         """New observations: the base acts on them now (its actions are kept for :meth:`step_async`)."""
         self._obs = obs
         self._a_base, _ = self.base.predict(obs, deterministic=True)
-        if not self.observe:
-            return obs
-        return np.concatenate([np.asarray(obs, dtype=np.float32), base_features(self.base, self._a_base)], axis=1)
+        return _with_base_features(self.base, obs, self._a_base) if self.observe else obs
 
     def reset(self) -> Any:
         self.base.reset()
@@ -484,17 +492,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError("VecResidualAction: call reset() before step()")
-        base_action = self._a_base
-        if base_action is None:  # a wrapper pickled before the base acted on arrival
-            base_action, _ = self.base.predict(self._obs, deterministic=True)
-        self._a_base = None
-        n = self.num_envs
-        e = _error(self._obs, n)
-        total = _compose(
-            np.reshape(base_action, (n, 1)), np.reshape(actions, (n, -1)), self.scale, self.mode, e, self.band
-        )
-        _track(self.base, total, actions, self.mode, e, self.band)
-        self.venv.step_async(total)
+        self.venv.step_async(_act(self, _take_base_action(self), actions, self.num_envs))
 
     def step_wait(self) -> Any:
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -518,6 +516,6 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
             last[i] = infos[i]["terminal_observation"]
         twin = copy.deepcopy(self.base)
         a, _ = twin.predict(last, deterministic=True)
-        f = base_features(twin, a)
+        seen = _with_base_features(twin, last, a)
         for i in rows:
-            infos[i]["terminal_observation"] = np.concatenate([last[i], f[i]])
+            infos[i]["terminal_observation"] = seen[i]
