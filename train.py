@@ -105,15 +105,16 @@ class Args:
     or lqi_adaptive | lqi_adaptive_fast); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
-    residual_mode: Literal["add", "blend", "gate"] | None = None
+    residual_mode: Literal["add", "blend", "gate", "fade"] | None = None
     """residual RL: add (a_base + scale a), blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2) or
-    gate ((1 - w) (a_base + scale a) + w a, w = min(|e| / band, 1): the pure policy far from the set value);
-    default add"""
+    gate ((1 - w) (a_base + scale a) + w a, w = min(|e| / band, 1): the pure policy far from the set value) or fade
+    (a_base + scale w a: the base alone lands the plate within band of the set value); default add"""
     residual_observe: Annotated[bool, tyro.conf.FlagCreatePairsOff] = False
     """residual RL: append what the base does (its action; lqi_adaptive: its plant estimates) to the policy's
     observation; a flag with no --no- form (a resumed run keeps what it recorded); default off"""
     residual_band: float | None = None
-    """residual RL, gate mode: the speed error [rad/s] beyond which the policy alone acts; > 0, default 10"""
+    """residual RL, gate and fade modes: the speed error [rad/s] where the policy's weight w reaches 1; > 0,
+    default 10"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
@@ -326,8 +327,8 @@ def plan(args: Args) -> Plan:
         raise UsageError(f"--residual-mode {s['residual_mode']} needs --residual (the base it blends with)")
     if given["residual_observe"] and not s["residual"]:
         raise UsageError("--residual-observe needs --residual (the base whose action the policy sees)")
-    if given["residual_band"] is not None and s["residual_mode"] != "gate":
-        raise UsageError("--residual-band needs --residual-mode gate (the band of its hand-over)")
+    if given["residual_band"] is not None and s["residual_mode"] not in ("gate", "fade"):
+        raise UsageError("--residual-band needs --residual-mode gate or fade (the band of its hand-over)")
     if s["residual"]:
         from agents.residual import base_names
 
@@ -510,7 +511,7 @@ def train(p: Plan, args: Args) -> Path:
         }
         if s["residual_mode"] != "add" and "mode" not in residual:
             residual["mode"] = s["residual_mode"]
-        if s["residual_mode"] == "gate" and "band" not in residual:
+        if s["residual_mode"] in ("gate", "fade") and "band" not in residual:
             residual["band"] = s["residual_band"]
         if s["residual_observe"] and "observe" not in residual:
             residual["observe"] = True

@@ -14,6 +14,12 @@ the base and the policy's own action (``w = 1`` is the pure policy, ``w = 0`` th
 full voltage and the braking, which a residual of bounded scale cannot learn on a base that rises
 gently), the residual within ``band`` of it (the base's integral action, the small correction). The
 schedule is a function of the observation, so the policy knows its authority.
+
+``mode="fade"`` is ``add`` with the residual's authority faded out near the set value:
+``clip(a_base + scale w u, -1, 1)`` with the same ``w = clip(|e| / band, 0, 1)``: the policy shapes the rise
+and the braking, and within ``band`` of the set value the base lands the plate on its own. (Tried in
+agents/PILOT5.md: the base alone lands ``lqi_adaptive_fast``'s own approach exactly, but not the policy's, and
+the late error grew 3-6x.)
 Where the base rises gently and the policy can rise at full voltage, a residual of bounded scale cannot
 undo the base; the blend can, and can leave the settled loop to the base (agents/PILOT3.md). A base that
 can track (the LQIs: ``baselines.lqi.LQI.track``) is told the applied action and the policy's weight after
@@ -102,16 +108,16 @@ BASES: dict[str, Callable[[], dict[str, float]]] = {
     "default_pid": _default,
 }
 
-#: How the policy's action combines with the base's: ``add`` (``a_base + scale a``), ``blend`` or ``gate``
-#: (see the module).
-MODES = ("add", "blend", "gate")
+#: How the policy's action combines with the base's: ``add`` (``a_base + scale a``), ``blend``, ``gate`` or
+#: ``fade`` (see the module).
+MODES = ("add", "blend", "gate", "fade")
 
-#: The gate mode's default hand-over band [rad/s] (see the module).
+#: The default band [rad/s] of the gate and fade modes (see the module).
 DEFAULT_BAND = 10.0
 
 
 def action_size(mode: str = "add") -> int:
-    """The policy's action size in residual ``mode``: 1 for ``add`` and ``gate``, 2 (``u``, ``g``) for ``blend``."""
+    """The policy's action size in residual ``mode``: 2 (``u``, ``g``) for ``blend``, else 1."""
     if mode not in MODES:
         raise ValueError(f"unknown residual mode {mode!r}; choose one of {list(MODES)}")
     return 2 if mode == "blend" else 1
@@ -396,7 +402,7 @@ def _track(base: Any, total: np.ndarray, action: Any, mode: str, error: Any = No
     the weight ``w`` the policy had in it, so its integrators follow while the policy is in charge (bumpless
     transfer)."""
     track = getattr(base, "track", None)
-    if mode == "add" or not callable(track):
+    if mode in ("add", "fade") or not callable(track):
         return
     if mode == "blend":
         w = _blend_weight(np.asarray(action, dtype=np.float32).reshape(total.shape[0], -1))
@@ -417,14 +423,17 @@ def _compose(
 
     ``add``: ``clip(a_base + scale a, -1, 1)``; ``blend``: ``clip((1 - w) a_base + w u, -1, 1)`` with
     ``(u, g) = clip(a, -1, 1)`` and ``w = (g + 1) / 2``; ``gate``: ``clip((1 - w) (a_base + scale a) + w a, -1, 1)``
-    with ``a`` clipped to [-1, 1] and ``w = clip(|error| / band, 0, 1)`` (``error`` ``(n, 1)`` in rad/s). The one
-    arithmetic of every wrapper and the controller.
+    with ``a`` clipped to [-1, 1] and ``w = clip(|error| / band, 0, 1)`` (``error`` ``(n, 1)`` in rad/s); ``fade``:
+    ``clip(a_base + scale w a, -1, 1)`` with the same ``w``. The one arithmetic of every wrapper and the controller.
     """
     b = np.asarray(base_action, dtype=np.float32)
     a = np.asarray(action, dtype=np.float32)
-    if mode == "gate":
+    if mode in ("gate", "fade"):
         if error is None:
-            raise ValueError("a residual gate needs the speed error of each plant")
+            raise ValueError(f"a residual {mode} needs the speed error of each plant")
+    if mode == "fade":
+        return np.clip(b + np.float32(scale) * _gate_weight(error, band) * a[:, 0:1], -1.0, 1.0).astype(np.float32)
+    if mode == "gate":
         u, w = np.clip(a[:, 0:1], -1.0, 1.0), _gate_weight(error, band)
         return np.clip((np.float32(1.0) - w) * (b + np.float32(scale) * u) + w * u, -1.0, 1.0).astype(np.float32)
     if mode == "blend":

@@ -78,7 +78,8 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
 @pytest.mark.parametrize(
     "env_id, base",
     [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive"),
-     ("HydroSpeed-v1", "lqi_adaptive/blend"), ("HydroSpeed-v1", "lqi_adaptive/gate")],
+     ("HydroSpeed-v1", "lqi_adaptive/blend"), ("HydroSpeed-v1", "lqi_adaptive/gate"),
+     ("HydroSpeed-v1", "lqi_adaptive_fast/fade")],
 )  # fmt: skip
 def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32.
@@ -235,6 +236,41 @@ def test_the_gate_hands_over_on_the_speed_error():
     a, _ = ctrl.predict(o)
     b, _ = make_base("tuned_pid_robust").predict(o, deterministic=True)
     np.testing.assert_allclose(a.ravel(), [1.0, min(1.0, float(np.ravel(b)[1]) + 0.3)], rtol=1e-6)
+
+
+def test_the_fade_scales_the_residual_by_the_speed_error():
+    """mode fade: u -> clip(a_base + scale w u, -1, 1), w = min(|e| / band, 1), by hand; at the set value the base
+    alone acts (and is not told to track: its integrators are its own); the wrapper and the controller apply it."""
+    from agents.residual import _compose
+
+    base = np.array([[0.4], [-0.2], [0.9], [0.1]], np.float32)
+    act = np.array([[-1.0], [0.5], [1.0], [0.6]], np.float32)
+    err = np.array([[0.0], [-30.0], [1.0], [0.5]], np.float32)  # rad/s
+    want = [[0.4], [-0.2 + 0.3 * 0.5], [min(1.0, 0.9 + 0.3 * 0.5)], [0.1 + 0.3 * 0.25 * 0.6]]
+    np.testing.assert_allclose(_compose(base, act, 0.3, "fade", err, 2.0), np.float32(want), rtol=1e-6)
+    with pytest.raises(ValueError, match="residual fade needs the speed error"):
+        _compose(base, act, 0.3, "fade")
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode="fade", band=2.0, task=KW)
+    twin = make_base("lqi_adaptive", task=KW)
+    assert env.action_space.shape == (1,)
+    obs, _ = env.reset(seed=1, options={"reference": 50.0})
+    twin.reset()
+    weights = []
+    for k in range(120):
+        a_base, _ = twin.predict(obs, deterministic=True)
+        u = 0.8 if k % 3 else -0.4
+        w = min(abs(float(obs[0]) * 120.0) / 2.0, 1.0)
+        weights.append(w)
+        want = float(np.clip(float(np.ravel(a_base)[0]) + 0.15 * w * u, -1, 1))
+        obs, _, _, _, info = env.step(np.array([u], np.float32))
+        assert info["voltage"] == pytest.approx(24.0 * want, abs=1e-4), k
+    assert max(weights) == 1.0 and min(weights) < 0.5  # both ends of the fade were run
+    ctrl = ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="fade", band=2.0)
+    o = np.stack([obs, obs])
+    o[0, 0], o[1, 0] = 0.5, 0.0  # 60 rad/s off: the full residual; on the set value: the base alone
+    a, _ = ctrl.predict(o)
+    b, _ = make_base("tuned_pid_robust").predict(o, deterministic=True)
+    np.testing.assert_allclose(a.ravel(), [min(1.0, float(np.ravel(b)[0]) + 0.3), float(np.ravel(b)[1])], rtol=1e-6)
 
 
 def test_observed_base_features_are_the_same_in_training_and_evaluation():

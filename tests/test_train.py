@@ -227,6 +227,13 @@ def test_a_residual_run_on_the_adaptive_lqi_records_its_task_and_loads_it_back(t
     assert (run["residual"]["mode"], run["residual"]["band"], run["settings"]["residual_band"]) == ("gate", 4.5, 4.5)
     ctrl = load_agent(gate)
     assert (ctrl.mode, ctrl.band) == ("gate", 4.5) and ctrl.policy.model.action_space.shape == (1,)
+    # the fade: its band recorded and loaded back too
+    fade = tmp_path / "fade"
+    assert _main("--out", str(fade), *argv[:8], "--residual-mode", "fade", "--residual-band", "2",
+                 "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0  # fmt: skip
+    run = json.loads((fade / "run.json").read_text())
+    assert (run["residual"]["mode"], run["residual"]["band"]) == ("fade", 2.0)
+    assert (load_agent(fade).mode, load_agent(fade).band) == ("fade", 2.0)
     # the observed base: recorded, and the policy loads with the 4 base features in its observation
     seen = tmp_path / "observe"
     from agents.features import n_features

@@ -105,3 +105,92 @@ def test_v1_fields_are_validated(field):
         HydroSpeedEnv(**{field: -1.0})
     with pytest.raises(ValueError, match=field):
         HydroSpeedEnv(**{field: math.nan})
+
+
+# ---- the peak-overshoot term (an env keyword, 0 in v0 and v1) ----
+
+
+_PEAK_PLANT = {"pump_speed": 160.0, "bulk_modulus": 1.2e9, "reference": 40.0, "initial_state": [0.0] * 5}
+
+
+def _peak_run(w_peak: float, actions=None, reference: float = 40.0):
+    """Rewards and speeds of a step 0 -> 40 rad/s; ``actions=None``: ``lqi_adaptive_fast`` acts (it overshoots
+    this compliant plant by about 16 %), and its actions are returned to replay."""
+    from baselines.lqi import lqi_adaptive_fast
+
+    env = HydroSpeedEnv(w_peak_overshoot=w_peak, reference_change_prob=0.0, load_prob=0.0)
+    obs, _ = env.reset(seed=4, options={**_PEAK_PLANT, "load_torque": 0.0, "reference": reference})
+    ctrl = lqi_adaptive_fast(TaskConfig()) if actions is None else None
+    rewards, speeds, taken = [], [], []
+    for k in range(200):
+        if ctrl is not None:
+            a = np.asarray(ctrl.predict(obs[None], deterministic=True)[0], dtype=np.float32).reshape(1)
+        else:
+            a = np.array([actions[k]], dtype=np.float32)
+        obs, r, _, _, info = env.step(a)
+        rewards.append(r)
+        speeds.append(info["motor_speed"])
+        taken.append(float(a[0]))
+    return np.array(rewards), np.array(speeds), taken
+
+
+def test_peak_overshoot_term_sums_to_the_overshoot_metric():
+    """Summed over a step response from rest the term is w * overshoot_pct / 100, paid once at the peak's growth."""
+    from hydro_gym.metrics import overshoot_pct
+
+    r0, y, actions = _peak_run(0.0)
+    r1, y1, _ = _peak_run(50.0, actions)
+    assert np.array_equal(y, y1)
+    want = overshoot_pct(y, 0.0, 40.0)
+    assert 5.0 < want < 100.0  # the test needs an overshoot below the cap
+    assert np.sum(r0 - r1) == pytest.approx(50.0 * want / 100.0, rel=1e-9)
+    # paid only while the peak grows: not on the steps where the speed falls back
+    grows = np.diff(np.maximum.accumulate(np.maximum(y - 40.0, 0.0)), prepend=0.0) > 0
+    assert np.all((r0 - r1)[~grows] == 0.0) and np.all((r0 - r1)[grows] > 0.0)
+    # no overshoot, no term: the same speeds scored against a set value they never reach
+    r0, y0, _ = _peak_run(0.0, actions, reference=100.0)
+    r1, _, _ = _peak_run(50.0, actions, reference=100.0)
+    assert np.array_equal(y0, y) and np.array_equal(r0, r1)
+
+
+def test_peak_overshoot_term_restarts_at_a_set_value_change():
+    """A second step has its own peak, as a fraction of its own step (the distance when the set value changed)."""
+    _, y, actions = _peak_run(0.0, reference=lambda t: 40.0 if t < 0.5 else 25.0)
+    r0, _, _ = _peak_run(0.0, actions, reference=lambda t: 40.0 if t < 0.5 else 25.0)
+    r1, y1, _ = _peak_run(20.0, actions, reference=lambda t: 40.0 if t < 0.5 else 25.0)
+    assert np.array_equal(y, y1)
+    k = 99  # the step ending at 0.5 s: the last one scored against 40 rad/s, whose end speed starts step two
+    first = max(0.0, float(np.max(y[: k + 1] - 40.0))) / 40.0
+    second = max(0.0, float(np.max(25.0 - y[k + 1 :]))) / abs(25.0 - y[k])
+    assert first > 0.05 and second > 0.0
+    assert np.sum(r0 - r1) == pytest.approx(20.0 * (first + second), rel=1e-9)
+    assert np.sum((r0 - r1)[: k + 1]) == pytest.approx(20.0 * first, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 5, 7])
+def test_peak_overshoot_single_env_equals_vector_env_bit_for_bit(seed):
+    """The float path and the batched path of the term, across a set-value change (every episode has one)."""
+    kw = {**V1, "w_peak_overshoot": 30.0, "reference_change_prob": 1.0}
+    vec = HydroSpeedVectorEnv(num_envs=1, **kw)
+    single = HydroSpeedEnv(**kw)
+    obs_v, _ = vec.reset(seed=seed)
+    assert np.array_equal(obs_v[0], single.reset(seed=seed)[0])
+    plain = HydroSpeedEnv(**{**kw, "w_peak_overshoot": 0.0})
+    plain.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    paid = 0.0
+    for _ in range(399):
+        a = rng.uniform(-1, 1, (1, 1)).astype(np.float32)
+        ov, rv, _, _, _ = vec.step(a)
+        o, r, *_ = single.step(a[0])
+        assert np.array_equal(o, ov[0]) and r == rv[0]
+        assert -single.config.reward_bound <= r <= 0.0
+        paid += plain.step(a[0])[1] - r
+    assert paid > 0.0  # random actions overshoot: the term was evaluated
+    assert TaskConfig(**kw).reward_bound == pytest.approx(TaskConfig(**V1).reward_bound + 2 * 30.0)
+
+
+def test_peak_overshoot_weight_is_validated():
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="w_peak_overshoot"):
+            HydroSpeedEnv(w_peak_overshoot=bad)

@@ -81,6 +81,7 @@ class TaskConfig:
     w_precision: float = 0.0  # weight of |e| / (|e| + precision_scale) (v1: 1.0)
     precision_scale: float = 1.0  # rad/s, width of the precision term (v1: 0.1)
     w_action_rate: float = 0.0  # weight of |a - a_prev| (v1: 0.05)
+    w_peak_overshoot: float = 0.0  # weight of the growth of the peak overshoot / step (v0, v1: 0)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field."""
@@ -111,7 +112,15 @@ class TaskConfig:
                 raise ValueError(f"{name} must lie in [0, 1], got {v!r}")
             s(self, name, v)
         s(self, "max_load_torque", check_finite("max_load_torque", self.max_load_torque, non_negative=True))
-        for name in ("w_error", "w_overshoot", "w_action", "w_action_change", "w_precision", "w_action_rate"):
+        for name in (
+            "w_error",
+            "w_overshoot",
+            "w_action",
+            "w_action_change",
+            "w_precision",
+            "w_action_rate",
+            "w_peak_overshoot",
+        ):
             s(self, name, check_finite(name, getattr(self, name), non_negative=True))
         s(self, "precision_scale", check_finite("precision_scale", self.precision_scale, positive=True))
 
@@ -140,7 +149,13 @@ class TaskConfig:
     def reward_bound(self) -> float:
         """Largest possible per-step penalty; rewards lie in ``[-reward_bound, 0]``."""
         return reward_bound(
-            self.w_error, self.w_overshoot, self.w_action, self.w_action_change, self.w_precision, self.w_action_rate
+            self.w_error,
+            self.w_overshoot,
+            self.w_action,
+            self.w_action_change,
+            self.w_precision,
+            self.w_action_rate,
+            self.w_peak_overshoot,
         )
 
     @classmethod

@@ -19,7 +19,7 @@ import numpy.typing as npt
 from hydro_gym.dynamics import N_COEF, Input, State, coefficient_rows, coefficients, integrate_inplace
 from hydro_gym.envs.config import TaskConfig, check_finite
 from hydro_gym.envs.episodes import Profile, draw_episodes
-from hydro_gym.envs.reward import SCALAR_OPS, reward
+from hydro_gym.envs.reward import PEAK_STEP_FLOOR, SCALAR_OPS, peak_growth, reward
 from hydro_gym.envs.spec import (
     ANGLE_SCALE,
     CURRENT_SCALE,
@@ -104,6 +104,9 @@ class TaskBatch:
         self._make_views()
         self._action_shape = (1,) if n == 1 else (n, 1)
         self.direction = np.zeros(n)
+        # the peak-overshoot term's memory: the peak so far and the step, as set at the last set-value change
+        self.peak = np.zeros(n)
+        self.step_size = np.full(n, PEAK_STEP_FLOOR)
         self.pump_speed = np.full(n, cfg.base_params.pump_speed_rad_s)
         self.bulk_modulus = np.full(n, cfg.base_params.bulk_modulus_pa)
         self.ref0 = np.zeros(n)
@@ -136,6 +139,17 @@ class TaskBatch:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._make_views()
+        if "peak" not in state:  # pickled before the peak-overshoot term (which it cannot have used)
+            self.peak = np.zeros(self.n)
+            self.step_size = np.full(self.n, PEAK_STEP_FLOOR)
+
+    def _start_steps(self, rows: npt.NDArray[np.intp], changed: Any = True) -> None:
+        """A new set value in ``rows`` (where ``changed``): the peak overshoot restarts, the step is measured."""
+        if not self.cfg.w_peak_overshoot:
+            return
+        step = np.maximum(np.abs(self.ref_now[rows] - self.x[rows, State.MOTOR_SPEED]), PEAK_STEP_FLOOR)
+        self.peak[rows] = np.where(changed, 0.0, self.peak[rows])
+        self.step_size[rows] = np.where(changed, step, self.step_size[rows])
 
     # ---- profiles ----
     def _profiles(self, rows: npt.NDArray[np.intp], t: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -172,6 +186,7 @@ class TaskBatch:
         # a new reference sets the direction of travel for the overshoot term
         self.direction[rows] = np.where(ref_new != ref_old, np.sign(ref_new - ref_old), self.direction[rows])
         self.ref_now[rows] = ref_new
+        self._start_steps(rows, ref_new != ref_old)
         self.u[rows, Input.LOAD_TORQUE] = load_new
         self.next_event_tick[rows] = self._next_event_ticks(rows, t)
         self._next_tick = int(self.next_event_tick.min())
@@ -218,6 +233,7 @@ class TaskBatch:
         self.ref_now[idx] = ref
         d = np.sign(ref - ep.x0[:, State.MOTOR_SPEED])
         self.direction[idx] = np.where(d == 0.0, np.sign(ref), d)
+        self._start_steps(idx)
         self.u[idx, Input.VOLTAGE] = ep.prev_action * self.cfg.max_voltage
         self.u[idx, Input.LOAD_TORQUE] = load
         self.next_event_tick[idx] = self._next_event_ticks(idx, t0)
@@ -252,6 +268,9 @@ class TaskBatch:
         speed = self.x[:, State.MOTOR_SPEED]
         error = self.ref_now - speed
         r = reward(error, self.direction, a, self.prev_action, self.cfg)
+        if self.cfg.w_peak_overshoot:
+            growth, self.peak = peak_growth(error, self.direction, self.peak, self.step_size)
+            r = r - self.cfg.w_peak_overshoot * growth
         if self._fns or self._tick >= self._next_tick:
             self._advance_profiles()
             error = self.ref_now - speed
@@ -293,6 +312,11 @@ class TaskBatch:
         z = self._z[0]
         # the reward scores the end of the step against the reference held during it
         r = reward(float(z[Obs.REFERENCE]) - w_m, self.direction.item(), v, float(z[Obs.PREV_ACTION]), cfg, SCALAR_OPS)
+        if cfg.w_peak_overshoot:
+            e, peak = float(z[Obs.REFERENCE]) - w_m, self.peak.item()
+            growth, new = peak_growth(e, self.direction.item(), peak, self.step_size.item(), SCALAR_OPS)
+            self.peak[0] = new
+            r = r - cfg.w_peak_overshoot * growth
         if self._fns or self._tick >= self._next_tick:
             self._advance_profiles()
         ref_now = float(z[Obs.REFERENCE])

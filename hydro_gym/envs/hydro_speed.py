@@ -86,6 +86,13 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     ``w_precision + 2 w_action_rate``. v1's weights are in
     :data:`hydro_gym.envs.config.VERSIONS` (``[-23.15, 0]``).
 
+    One more, zero in v0 and v1 (a keyword for reward design, not a version's default), is
+    ``w_peak_overshoot`` times the growth of the peak overshoot as a fraction of the step
+    (:func:`hydro_gym.envs.reward.peak_growth`: the step is the distance from the speed to the set
+    value when it was set, at least 10 rad/s): a step response pays ``w_peak_overshoot`` times its
+    overshoot metric (``overshoot_pct / 100``, at most 2) once, while the plain overshoot term pays
+    for every step beyond the set value. The bound grows by ``2 w_peak_overshoot``.
+
     ## Starting State
 
     Each reset draws, from ``self.np_random``:
@@ -177,6 +184,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         w_precision: weight of the precision term ``|e| / (|e| + precision_scale)`` (v0: 0).
         precision_scale: width of the precision term [rad/s].
         w_action_rate: weight of the L1 action-rate term ``|a - a'|`` (v0: 0).
+        w_peak_overshoot: weight of the growth of the peak overshoot as a fraction of the step
+            (v0, v1: 0; see Rewards).
         render_mode: ``None``, ``"rgb_array"`` (a 640x480 image of the episode so far: speed
             against reference, swashplate angle, pressure, voltage; a few ms per frame) or
             ``"human"`` (the same picture in a window, paced to real time).

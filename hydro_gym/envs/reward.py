@@ -2,6 +2,9 @@
 
 v1 adds two terms to v0's formula, both zero-weighted in v0 (so v0's rewards are bit for bit
 what they were): a precision term that stays steep near zero error, and an L1 action-rate term.
+A third, zero-weighted in v0 and v1 (an env keyword, ``w_peak_overshoot``), pays the growth of the peak
+overshoot as a fraction of the step (:func:`peak_growth`): summed over a step response it is the
+peak overshoot metric itself, ``hydro_gym.metrics.overshoot_pct`` / 100.
 """
 
 from __future__ import annotations
@@ -15,7 +18,14 @@ from hydro_gym.envs.spec import SPEED_SCALE
 if TYPE_CHECKING:
     from hydro_gym.envs.config import TaskConfig
 
-__all__ = ["reward", "reward_bound", "SCALAR_OPS", "NUMPY_OPS"]
+__all__ = ["reward", "reward_bound", "peak_growth", "PEAK_STEP_FLOOR", "PEAK_CAP", "SCALAR_OPS", "NUMPY_OPS"]
+
+#: The smallest step [rad/s] the peak-overshoot term divides by: a settled start or a load pulse can
+#: leave the set value within a few rad/s of the speed, where a fraction of the step means nothing.
+PEAK_STEP_FLOOR = 10.0
+
+#: The largest peak-overshoot fraction the term counts (so one step's penalty is at most ``2 w``).
+PEAK_CAP = 2.0
 
 
 def reward_bound(
@@ -25,9 +35,11 @@ def reward_bound(
     w_action_change: float,
     w_precision: float = 0.0,
     w_action_rate: float = 0.0,
+    w_peak_overshoot: float = 0.0,
 ) -> float:
-    """Largest per-step penalty: 2 w_err + 2 w_over + w_u + 4 w_du + w_prec + 2 w_rate."""
-    return 2.0 * w_error + 2.0 * w_overshoot + w_action + 4.0 * w_action_change + w_precision + 2.0 * w_action_rate
+    """Largest per-step penalty: 2 w_err + 2 w_over + w_u + 4 w_du + w_prec + 2 w_rate + PEAK_CAP w_peak."""
+    bound = 2.0 * w_error + 2.0 * w_overshoot + w_action + 4.0 * w_action_change + w_precision + 2.0 * w_action_rate
+    return bound + PEAK_CAP * w_peak_overshoot if w_peak_overshoot else bound
 
 
 class _ScalarOps:
@@ -45,6 +57,21 @@ class _ScalarOps:
 
 SCALAR_OPS: Any = _ScalarOps
 NUMPY_OPS: Any = np
+
+
+def peak_growth(error: Any, direction: Any, peak: Any, step: Any, ops: Any = NUMPY_OPS) -> tuple[Any, Any]:
+    """How much the peak overshoot grew this step, and the new peak, both as fractions of the step.
+
+    ``f = min(max(0, -d e) / A, PEAK_CAP)`` is this step's overshoot as a fraction of the step ``A`` (the
+    distance from the speed to the set value when the set value was last set, at least
+    ``PEAK_STEP_FLOOR``); the peak is ``max(peak, f)`` and the growth ``max(peak, f) - peak``. The env
+    subtracts ``w_peak_overshoot`` times the growth from the reward, so a step response pays
+    ``w_peak_overshoot * peak / A`` in all, once, however long the speed stays beyond the set value (the
+    plain overshoot term pays for every step there). Arrays or floats (``ops``), like :func:`reward`.
+    """
+    f = ops.minimum(ops.maximum(-(direction * error), 0.0) / step, PEAK_CAP)
+    new = ops.maximum(peak, f)
+    return new - peak, new
 
 
 def reward(error: Any, direction: Any, action: Any, prev_action: Any, cfg: TaskConfig, ops: Any = NUMPY_OPS) -> Any:
