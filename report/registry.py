@@ -190,6 +190,24 @@ register(
         in_grid=False,
     )
 )
+
+
+def _lqi_adaptive_trim(cfg: TaskConfig, seed: int) -> Any:
+    from baselines import trim
+
+    return trim.lqi_adaptive_trim(cfg, seed)
+
+
+register(
+    Entry(
+        "lqi_adaptive_trim",
+        "mpc",
+        _lqi_adaptive_trim,
+        "lqi_adaptive with baselines.trim.StictionTrim: after the swashplate sticks off the set value, a two-step "
+        "pulse planned on the identified plant's kernel (family mpc: an event-triggered sampled MPC)",
+        in_grid=False,
+    )
+)
 if _mpc is not None:
     register(Entry("mpc_adaptive", "mpc", _mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
     register(
@@ -212,13 +230,19 @@ if _mpc is not None:
 _LOADED: dict[str, Any] = {}
 
 
-def _agent_factory(paths: dict[int, str], label: str) -> Factory:
-    """``make(cfg, seed)`` for an agent set: each seed's model, loaded once (the policy is stateless)."""
+def _agent_factory(paths: dict[int, str], label: str, trim: bool = False) -> Factory:
+    """``make(cfg, seed)`` for an agent set: each seed's model, loaded once (the policy is stateless); with
+    ``trim``, inside :class:`baselines.trim.StictionTrim` (on the plant its base identifies)."""
 
     def make(cfg: TaskConfig, seed: int) -> Any:
         key = f"{Path(paths[seed]).resolve()}::{label}"
         if key not in _LOADED:
-            _LOADED[key] = load_agent(paths[seed], name=label)
+            agent = load_agent(paths[seed], name=label)
+            if trim:
+                from baselines.trim import StictionTrim
+
+                agent = StictionTrim(agent, cfg)
+            _LOADED[key] = agent
         return _LOADED[key]
 
     return make
@@ -340,12 +364,13 @@ def manifest_entries(
         entry = agent_entry([str(d) for _, d in present], name=str(manifest[name].get("kind", name)))
         # the manifest's seed numbers, whatever run.json says
         by_seed = dict(zip([s for s, _ in present], entry.paths, strict=True))
+        trim = bool(manifest[name].get("trim", False))
         entries.append(
             Entry(
                 name,
                 "rl",
-                _agent_factory(by_seed, name),
-                entry.description,
+                _agent_factory(by_seed, name, trim),
+                entry.description + (" inside baselines.trim.StictionTrim" if trim else ""),
                 seeds=tuple(by_seed),
                 paths=tuple(by_seed.values()),
             )

@@ -1,0 +1,228 @@
+"""Stiction trim: a planned two-step voltage pulse when the swashplate has stuck off the set value.
+
+The swashplate sticks inside a band of drive torque, so a loop that lands it a little off the angle
+that holds the set value leaves a constant speed offset: the integral action ramps the voltage slowly
+through the stick band, and a PID, an LQI or a residual agent sits 0.03-0.2 rad/s off for most of the
+episode (``agents/PILOT5.md``). The sampled MPC lands with no offset because it plans the pulse that moves
+the plate by the right amount. :class:`StictionTrim` adds that one plan to any batched controller, as an
+event-triggered sampled MPC with a two-step input:
+
+* it passes the inner controller's action through, and watches each plant's swashplate;
+* when the plate has been stuck (its speed exactly zero: the kernel's stick band) and the motor speed has
+  settled (it changed by less than ``settle_tol`` a step for ``settle_steps`` steps) while the error is more
+  than ``tol``, it plans. From the observed state, on the plant the controller identified (the ``ident`` of
+  the inner controller or of its ``base``, as :class:`baselines.lqi.AdaptiveLQI` has; else the nominal
+  plant), it simulates every candidate pulse: ``v_hold + d1`` for one step, ``v_hold + d2`` for the next,
+  then ``v_hold`` (the voltage applied last step) for the rest of ``horizon``, with
+  :func:`hydro_gym.dynamics.integrate`. A coarse grid of ``(d1, d2)`` (:data:`FIRST` x :data:`SECOND`) is
+  refined around its best;
+* the prediction it trusts is the *change* a pulse makes to the settled speed, ``y(d) - y(0)``, added to the
+  measured error, so an error in the identified plant's steady-state gain cancels. The candidate with the
+  smallest predicted settled error wins if the plate ends stuck and the error at least halves;
+* it applies the two steps (``trimming`` marks the plants on those steps), then waits ``cooldown`` steps
+  before it plans again (also after a plan that was not worth applying).
+
+One step alone often cannot move a stuck plate by less than its breakaway quantum (0.03-0.06 rad/s of
+speed); a push and a brake can. The physics is the package's kernel (nothing restated). Batched over plants
+like the controllers it wraps; :meth:`reset` with a mask forgets the rows of finished episodes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hydro_gym.dynamics import Input, State, coefficient_rows, integrate
+from hydro_gym.envs import TaskConfig
+from hydro_gym.envs.spec import decode
+
+__all__ = ["StictionTrim", "FIRST", "SECOND", "lqi_adaptive_trim"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Candidate heights [V] over the holding voltage of the pulse's first and second step: a coarse grid of
+#: pairs (0.2 V x 0.4 V), refined around its best (0.02 V x 0.04 V).
+FIRST = np.linspace(-4.0, 4.0, 41)
+SECOND = np.linspace(-4.0, 4.0, 21)
+
+
+class StictionTrim:
+    """``inner``'s actions, plus a planned pulse after the swashplate sticks off the set value (see the module).
+
+    Args:
+        inner: a batched protocol controller (``predict``, ``reset``); its ``ident`` (if any) gives the plant.
+        cfg: the env configuration (period, voltage limit, base plant).
+        tol: the speed error [rad/s] below which no pulse is planned.
+        settle_steps: steps of settled speed (and stuck plate) before a plan.
+        settle_tol: the largest speed change [rad/s] a step that counts as settled.
+        horizon: how long [s] each candidate is simulated (the settled speed is the mean of its last 10 steps).
+        cooldown: steps after a pulse before the next plan.
+    """
+
+    def __init__(
+        self,
+        inner: Any,
+        cfg: TaskConfig | None = None,
+        *,
+        tol: float = 0.01,
+        settle_steps: int = 4,
+        settle_tol: float = 0.005,
+        horizon: float = 0.3,
+        cooldown: int = 20,
+    ) -> None:
+        self.inner = inner
+        self.cfg = TaskConfig() if cfg is None else cfg
+        self.tol, self.settle_steps, self.settle_tol = float(tol), int(settle_steps), float(settle_tol)
+        self.n_horizon = max(11, round(horizon / self.cfg.dt))
+        self.cooldown = int(cooldown)
+        self.dt, self.max_voltage = self.cfg.dt, self.cfg.max_voltage
+        self._resize(0)
+
+    # the wrapped controller's attributes (its identifier, its tracking) stay reachable
+    def __getattr__(self, name: str) -> Any:
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def _resize(self, n: int) -> None:
+        self._settled = np.zeros(n, dtype=np.int64)
+        self._wait = np.zeros(n, dtype=np.int64)
+        self._last_speed = np.full(n, np.nan)
+        self._queued = np.full(n, np.nan)
+        self.trimming = np.zeros(n, dtype=bool)
+        self.pulses = 0
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Reset the inner controller and the trim's counters (of the plants in ``mask``)."""
+        self.inner.reset(mask)
+        if mask is None:
+            self._resize(self._settled.size)
+            return
+        m = np.asarray(mask, dtype=bool).reshape(-1)
+        if m.size != self._settled.size:
+            self._resize(m.size)
+            return
+        self._settled[m] = 0
+        self._wait[m] = 0
+        self._last_speed[m] = np.nan
+        self._queued[m] = np.nan
+        self.trimming[m] = False
+
+    def _plant_rows(self, rows: npt.NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+        """Coefficient rows and load torques of the plants ``rows``: the inner controller's estimate, or nominal."""
+        ident = getattr(self.inner, "ident", None)
+        if ident is None:
+            ident = getattr(getattr(self.inner, "base", None), "ident", None)  # a residual agent's base
+        if ident is not None and getattr(ident, "theta", None) is not None and ident.theta.shape[0] > rows.max():
+            th = ident.theta[rows]
+            return coefficient_rows(self.cfg.base_params, th[:, 0], th[:, 1] * 1e9), th[:, 2].copy()
+        p = self.cfg.base_params
+        n = rows.size
+        return coefficient_rows(p, np.full(n, p.pump_speed_rad_s), np.full(n, p.bulk_modulus_pa)), np.zeros(n)
+
+    def _simulate(self, x: FloatArray, v_hold: FloatArray, load: FloatArray, p: FloatArray, d: FloatArray) -> Any:
+        """Settled speed and end-stuck flag of each plant (rows) under each two-step pulse ``d[..., 0:2]`` (columns)."""
+        m, k = x.shape[0], d.shape[1]
+        xs = np.repeat(x, k, axis=0)
+        ps = np.repeat(p, k, axis=0)
+        u = np.zeros((m * k, Input.SIZE))
+        u[:, Input.LOAD_TORQUE] = np.repeat(load, k)
+        hold = np.repeat(v_hold, k)
+        tail = []
+        for j in range(self.n_horizon):
+            u[:, Input.VOLTAGE] = (
+                np.clip(hold + d[:, :, j].reshape(-1), -self.max_voltage, self.max_voltage) if j < 2 else hold
+            )
+            xs = integrate(xs, u, ps, dt=self.dt)
+            if j >= self.n_horizon - 10:
+                tail.append(xs[:, State.MOTOR_SPEED].copy())
+        settled = np.mean(tail, axis=0).reshape(m, k)
+        stuck = (xs[:, State.SWASH_SPEED] == 0.0).reshape(m, k)
+        return settled, stuck
+
+    def _best(
+        self, x: FloatArray, v_hold: FloatArray, load: FloatArray, p: FloatArray, e_now: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The candidate of ``d`` ``(m, k, 2)`` with the smallest predicted settled error, and that error."""
+        m = x.shape[0]
+        y, stuck = self._simulate(x, v_hold, load, p, np.concatenate([np.zeros((m, 1, 2)), d], axis=1))
+        # the change a pulse makes, added to the measured error: the identified plant's gain error cancels
+        pred = np.where(stuck[:, 1:], np.abs(e_now[:, None] - (y[:, 1:] - y[:, :1])), np.inf)
+        j = np.argmin(pred, axis=1)
+        return d[np.arange(m), j], pred[np.arange(m), j]
+
+    def _plan(self, rows: npt.NDArray[np.intp], sig: dict[str, FloatArray]) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """The two-step pulse [V] over the holding voltage ``(m, 2)`` for plants ``rows``, and where it is worth it."""
+        x = np.stack(
+            [sig["current"][rows], sig["swash_speed"][rows], sig["swash_angle"][rows], sig["pressure"][rows],
+             sig["motor_speed"][rows]],
+            axis=1,
+        )  # fmt: skip
+        v_hold = sig["prev_action"][rows] * self.max_voltage
+        e_now = sig["reference"][rows] - sig["motor_speed"][rows]
+        p, load = self._plant_rows(rows)
+        m = rows.size
+        g1, g2 = np.meshgrid(FIRST, SECOND, indexing="ij")
+        coarse = np.broadcast_to(np.stack([g1.ravel(), g2.ravel()], axis=1), (m, g1.size, 2))
+        best, _ = self._best(x, v_hold, load, p, e_now, coarse)
+        s1, s2 = FIRST[1] - FIRST[0], SECOND[1] - SECOND[0]
+        f1, f2 = np.meshgrid(np.linspace(-s1, s1, 11), np.linspace(-s2, s2, 11), indexing="ij")
+        fine = best[:, None, :] + np.stack([f1.ravel(), f2.ravel()], axis=1)[None]
+        best, err = self._best(x, v_hold, load, p, e_now, fine)
+        worth = np.isfinite(err) & (err < 0.5 * np.abs(e_now))
+        return best, worth
+
+    def predict(
+        self,
+        observation: npt.ArrayLike,
+        state: Any = None,
+        episode_start: npt.ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[npt.NDArray[np.float32], Any]:
+        """The inner controller's action, with a planned pulse where a plant's plate stuck off the set value."""
+        obs = np.asarray(observation, dtype=np.float32)
+        action, state = self.inner.predict(obs, state, episode_start, deterministic)
+        batch = obs.reshape(-1, obs.shape[-1])
+        n = batch.shape[0]
+        if self._settled.size != n:
+            self._resize(n)
+        if episode_start is not None and obs.ndim == 2:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            self._settled[starts], self._wait[starts], self._last_speed[starts] = 0, 0, np.nan
+            self._queued[starts] = np.nan
+        sig = decode(batch)
+        speed = sig["motor_speed"]
+        calm = (sig["swash_speed"] == 0.0) & (np.abs(speed - self._last_speed) < self.settle_tol)
+        self._last_speed = speed.copy()
+        self._settled = np.where(calm, self._settled + 1, 0)
+        self._wait = np.maximum(self._wait - 1, 0)
+        out = np.array(action, dtype=np.float32).reshape(n, -1)
+        volts = np.full(n, np.nan)
+        second = np.isfinite(self._queued)  # the second step of last step's pulse
+        volts[second] = self._queued[second]
+        self._queued[second] = np.nan
+        due = (self._settled >= self.settle_steps) & (self._wait == 0) & (np.abs(sig["error"]) > self.tol) & ~second
+        if due.any():
+            rows = np.flatnonzero(due)
+            pulse, worth = self._plan(rows, sig)
+            self._wait[rows] = self.cooldown
+            rows, pulse = rows[worth], pulse[worth]
+            hold = sig["prev_action"][rows] * self.max_voltage
+            volts[rows] = hold + pulse[:, 0]
+            self._queued[rows] = hold + pulse[:, 1]
+            self._settled[rows] = 0
+            self.pulses += rows.size
+        self.trimming = np.isfinite(volts)
+        if not self.trimming.any():
+            return action, state
+        out[self.trimming, 0] = np.clip(volts[self.trimming] / self.max_voltage, -1.0, 1.0)
+        return out.reshape(np.shape(action)), state
+
+
+def lqi_adaptive_trim(cfg: TaskConfig, seed: int = 0) -> StictionTrim:
+    """The report's ``lqi_adaptive_trim`` row: ``lqi_adaptive`` with :class:`StictionTrim` on its identified plant."""
+    from baselines.lqi import lqi_adaptive
+
+    return StictionTrim(lqi_adaptive(cfg), cfg)

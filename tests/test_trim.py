@@ -1,0 +1,111 @@
+"""baselines.trim.StictionTrim: a planned two-step pulse after the swashplate sticks off the set value."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.lqi import lqi_adaptive
+from baselines.trim import StictionTrim, lqi_adaptive_trim
+from hydro_gym.controllers import rollout
+from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
+
+CFG = TaskConfig()
+# plants and set values from rest on which _HoldWhenStuck ends 0.5-1.8 rad/s off (report.scenarios.heldout_plants,
+# seed 4242, rounded)
+PLANTS = [
+    {"pump_speed": 184.7, "bulk_modulus": 1.6e9, "reference": 38.7},
+    {"pump_speed": 204.4, "bulk_modulus": 4.7e9, "reference": -46.7},
+    {"pump_speed": 207.5, "bulk_modulus": 3.0e9, "reference": -59.4},
+    {"pump_speed": 241.5, "bulk_modulus": 3.9e9, "reference": -27.4},
+    {"pump_speed": 153.6, "bulk_modulus": 2.5e9, "reference": 28.5},
+]
+
+
+class _HoldWhenStuck:
+    """``lqi_adaptive`` until the plate first sticks more than 0.05 rad/s off the set value (after 0.1 s), then
+    that voltage for ever: a loop that lands off and stays there."""
+
+    def __init__(self) -> None:
+        self.inner = lqi_adaptive(CFG)
+        self.ident = self.inner.ident
+        self.held = None
+        self.t = 0
+
+    def reset(self, mask=None) -> None:
+        self.inner.reset(mask)
+        self.held, self.t = None, 0
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        a, _ = self.inner.predict(obs, state, episode_start, deterministic)
+        a = np.array(a, dtype=np.float32).reshape(-1, 1)
+        if self.held is None:
+            self.held = np.full(a.shape, np.nan, np.float32)
+        self.t += 1
+        err = np.abs(obs[:, 0]) * 120.0
+        stick = (obs[:, 4] == 0.0) & (err > 0.05) & (self.t > 20) & np.isnan(self.held[:, 0])
+        self.held[stick] = np.asarray(obs[stick, 8:9], np.float32)  # the voltage it applied last
+        return np.where(np.isnan(self.held), a, self.held), state
+
+
+def _run(controller, plants=PLANTS):
+    opts = [{**p, "load_torque": 0.0, "initial_state": [0.0] * 5} for p in plants]
+    env = HydroSpeedVectorEnv(num_envs=len(plants), domain_randomization=False)
+    try:
+        return rollout(env, controller, seed=list(range(len(plants))), options=opts)
+    finally:
+        env.close()
+
+
+def _end_error(series) -> np.ndarray:
+    return np.array([np.mean(np.abs(s["reference"][-40:] - s["motor_speed"][-40:])) for s in series])
+
+
+def test_the_trim_lands_what_a_loop_leaves_off_and_passes_it_through_until_then():
+    base = _run(_HoldWhenStuck())
+    trim = StictionTrim(_HoldWhenStuck(), CFG)
+    trimmed = _run(trim)
+    before, after = _end_error(base), _end_error(trimmed)
+    assert (before > 0.5).all()  # the test needs offsets to remove
+    assert trim.pulses >= len(PLANTS)
+    assert (after < 0.01).all(), (before, after)
+    for b, t in zip(base, trimmed, strict=True):
+        # the same voltages until the first pulse: the trim only ever acts on a stuck, settled plate
+        differs = np.flatnonzero(b["voltage"] != t["voltage"])
+        first = int(differs[0]) if differs.size else len(b["voltage"])
+        assert first > 20
+        assert np.array_equal(b["voltage"][:first], t["voltage"][:first])
+        assert np.all(t["swash_speed"][first - 4 : first] == 0.0) or first == len(b["voltage"])
+
+
+def test_a_batch_is_trimmed_as_each_plant_alone():
+    together = _run(lqi_adaptive_trim(CFG))
+    for k, p in enumerate(PLANTS[:2]):
+        alone = _run(lqi_adaptive_trim(CFG), [p])[0]
+        # seeds differ (k vs 0) but every episode draw is overridden by the options: the same plant and start
+        np.testing.assert_array_equal(alone["voltage"], together[k]["voltage"])
+
+
+def test_reset_with_a_mask_forgets_only_those_rows():
+    trim = StictionTrim(lqi_adaptive(CFG), CFG)
+    obs = np.zeros((3, 9), np.float32)
+    trim.predict(obs)
+    trim._queued[:] = 1.0
+    trim._settled[:] = 5
+    trim.reset(np.array([True, False, True]))
+    assert np.isnan(trim._queued[[0, 2]]).all() and trim._queued[1] == 1.0
+    assert list(trim._settled) == [0, 5, 0]
+    with pytest.raises(AttributeError):
+        StictionTrim.__getattr__(trim, "inner")
+
+
+def test_the_trimmed_agent_set_and_the_baseline_row_are_registered():
+    from baselines.trim import StictionTrim as T
+    from report.registry import REGISTRY, load_controller, read_manifest
+
+    assert REGISTRY["lqi_adaptive_trim"].family == "mpc"  # it plans on the kernel: not a PID-family bar
+    entry = read_manifest()["ppo_residual_trim"]
+    assert entry["trim"] is True and entry["folder"] == read_manifest()["ppo_residual_lqi"]["folder"]
+    ctrl = load_controller("ppo_residual_trim")
+    assert isinstance(ctrl, T) and ctrl.inner.base.ident is not None
+    assert not isinstance(load_controller("ppo_residual_lqi"), T)
