@@ -7,6 +7,8 @@
 # Each run writes agents/pretrained/<folder>/{model.zip, model.vecnormalize.pkl (PPO), run.json, evaluations.npz};
 # the checkpoints, best_model.* and tb/ are training by-products and are removed (not shipped). run.json records
 # the budget (total_timesteps, num_timesteps) and the wall time of every session.
+# ppo_residual_trim is not trained: it is the ppo_residual_lqi run folders inside baselines.trim.StictionTrim
+# (the manifest's "trim": true), so reproducing ppo_residual_lqi reproduces it.
 #
 # v1 agents: train.py's defaults (HydroSpeed-v1, the native batched VecEnv, PPO 6 M steps on 256 envs, SAC 1.5 M
 # steps on 32 envs, precision features, PPO's annealed exploration std; agents/config.py).

@@ -22,9 +22,10 @@ event-triggered sampled MPC with a two-step input:
 * it applies the two steps (``trimming`` marks the plants on those steps), then waits ``cooldown`` steps
   before it plans again (also after a plan that was not worth applying).
 
-One step alone often cannot move a stuck plate by less than its breakaway quantum (0.03-0.06 rad/s of
-speed); a push and a brake can. The physics is the package's kernel (nothing restated). Batched over plants
-like the controllers it wraps; :meth:`reset` with a mask forgets the rows of finished episodes.
+One step alone often cannot land a stuck plate: no height lies between "the plate does not move" and "it
+jumps past" (``agents/PILOT5.md``); a push and a brake can. The physics is the package's kernel (nothing
+restated). Batched over plants like the controllers it wraps; :meth:`reset` with a mask forgets the rows of
+finished episodes.
 """
 
 from __future__ import annotations

@@ -127,6 +127,7 @@ def test_the_shipped_manifest_lists_what_is_shipped() -> None:
         "ppo_hist8",
         "ppo_residual_lqi",
         "ppo_residual_fast",
+        "ppo_residual_trim",
         "sac",
         "ppo_v0",
         "sac_v0",
