@@ -79,11 +79,13 @@ class StictionTrim:
         self.n_horizon = max(11, round(horizon / self.cfg.dt))
         self.cooldown = int(cooldown)
         self.dt, self.max_voltage = self.cfg.dt, self.cfg.max_voltage
+        self.pulses = 0  # pulses applied so far (all plants, all episodes)
         self._resize(0)
 
-    # the wrapped controller's attributes (its identifier, its tracking) stay reachable
+    # the wrapped controller's public attributes (its identifier, its base, its name) stay reachable; private
+    # and special names do not (pickle, copy and the rollout's hooks must see the trim's own, or none)
     def __getattr__(self, name: str) -> Any:
-        if name == "inner":
+        if name.startswith("_") or name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)
 
@@ -93,7 +95,6 @@ class StictionTrim:
         self._last_speed = np.full(n, np.nan)
         self._queued = np.full(n, np.nan)
         self.trimming = np.zeros(n, dtype=bool)
-        self.pulses = 0
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Reset the inner controller and the trim's counters (of the plants in ``mask``)."""
@@ -112,13 +113,14 @@ class StictionTrim:
         self.trimming[m] = False
 
     def _plant_rows(self, rows: npt.NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
-        """Coefficient rows and load torques of the plants ``rows``: the inner controller's estimate, or nominal."""
+        """Coefficient rows and load torques of the plants ``rows``: the inner controller's estimate (on the model
+        its identifier assumes), or the nominal plant of ``cfg`` with no load."""
         ident = getattr(self.inner, "ident", None)
         if ident is None:
             ident = getattr(getattr(self.inner, "base", None), "ident", None)  # a residual agent's base
-        if ident is not None and getattr(ident, "theta", None) is not None and ident.theta.shape[0] > rows.max():
+        if ident is not None and getattr(ident, "n", -1) == self._settled.size:
             th = ident.theta[rows]
-            return coefficient_rows(self.cfg.base_params, th[:, 0], th[:, 1] * 1e9), th[:, 2].copy()
+            return ident.rows(th), th[:, 2].copy()
         p = self.cfg.base_params
         n = rows.size
         return coefficient_rows(p, np.full(n, p.pump_speed_rad_s), np.full(n, p.bulk_modulus_pa)), np.zeros(n)
@@ -189,8 +191,8 @@ class StictionTrim:
         n = batch.shape[0]
         if self._settled.size != n:
             self._resize(n)
-        if episode_start is not None and obs.ndim == 2:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+        if episode_start is not None:
+            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
             self._settled[starts], self._wait[starts], self._last_speed[starts] = 0, 0, np.nan
             self._queued[starts] = np.nan
         sig = decode(batch)

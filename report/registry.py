@@ -67,6 +67,7 @@ class Entry:
         in_grid: whether it is run over the robustness grid.
         paths: agents only: the model file of each seed.
         ceiling: the privileged controller every row's ``ceiling_ratio`` divides by.
+        trim: agents only: the set runs inside :class:`baselines.trim.StictionTrim` (the manifest's ``"trim"``).
     """
 
     name: str
@@ -79,6 +80,7 @@ class Entry:
     in_grid: bool = True
     paths: tuple[str, ...] = ()
     ceiling: bool = False
+    trim: bool = False
 
     def __post_init__(self) -> None:
         """Check the family."""
@@ -232,17 +234,16 @@ _LOADED: dict[str, Any] = {}
 
 def _agent_factory(paths: dict[int, str], label: str, trim: bool = False) -> Factory:
     """``make(cfg, seed)`` for an agent set: each seed's model, loaded once (the policy is stateless); with
-    ``trim``, inside :class:`baselines.trim.StictionTrim` (on the plant its base identifies)."""
+    ``trim``, inside a :class:`baselines.trim.StictionTrim` built for each ``cfg`` (its period and voltage)."""
 
     def make(cfg: TaskConfig, seed: int) -> Any:
         key = f"{Path(paths[seed]).resolve()}::{label}"
         if key not in _LOADED:
-            agent = load_agent(paths[seed], name=label)
-            if trim:
-                from baselines.trim import StictionTrim
+            _LOADED[key] = load_agent(paths[seed], name=label)
+        if trim:
+            from baselines.trim import StictionTrim
 
-                agent = StictionTrim(agent, cfg)
-            _LOADED[key] = agent
+            return StictionTrim(_LOADED[key], cfg)
         return _LOADED[key]
 
     return make
@@ -364,7 +365,9 @@ def manifest_entries(
         entry = agent_entry([str(d) for _, d in present], name=str(manifest[name].get("kind", name)))
         # the manifest's seed numbers, whatever run.json says
         by_seed = dict(zip([s for s, _ in present], entry.paths, strict=True))
-        trim = bool(manifest[name].get("trim", False))
+        trim = manifest[name].get("trim", False)
+        if not isinstance(trim, bool):
+            raise ReportError(f'agent set {name}: "trim" must be true or false, got {trim!r}')
         entries.append(
             Entry(
                 name,
@@ -373,6 +376,7 @@ def manifest_entries(
                 entry.description + (" inside baselines.trim.StictionTrim" if trim else ""),
                 seeds=tuple(by_seed),
                 paths=tuple(by_seed.values()),
+                trim=trim,
             )
         )
         seeds_info[name] = {"seeds": list(by_seed), "manifest_seeds": listed, "missing": [s for s, _ in missing]}

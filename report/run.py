@@ -512,6 +512,7 @@ def _run(
                 "itae_weight": cfg.get("itae_weight"),
                 "num_timesteps": run_info.get("num_timesteps"),
                 "residual": run_info.get("residual"),
+                **({"trim": "baselines.trim.StictionTrim (added after training)"} if e.trim else {}),
             }
     families = {f: [e.name for e in entries if e.family == f] for f in ("open_loop", "pid", "mpc", "rl")}
     report = {

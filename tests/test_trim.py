@@ -78,12 +78,26 @@ def test_the_trim_lands_what_a_loop_leaves_off_and_passes_it_through_until_then(
         assert np.all(t["swash_speed"][first - 4 : first] == 0.0) or first == len(b["voltage"])
 
 
+def test_the_trim_lands_a_feedback_loop_that_reacts_to_its_pulse():
+    """The plan assumes the holding voltage after the pulse; a real inner loop keeps acting. lqi_adaptive lands
+    this plant 0.024 rad/s off; inside the trim, under 0.01."""
+    plant = [{"pump_speed": 155.8, "bulk_modulus": 1.9e9, "reference": -68.2}]
+    base = _end_error(_run(lqi_adaptive(CFG), plant))
+    trim = lqi_adaptive_trim(CFG)
+    after = _end_error(_run(trim, plant))
+    assert base[0] > 0.02 and trim.pulses >= 1 and after[0] < 0.01, (base, after)
+
+
 def test_a_batch_is_trimmed_as_each_plant_alone():
-    together = _run(lqi_adaptive_trim(CFG))
-    for k, p in enumerate(PLANTS[:2]):
-        alone = _run(lqi_adaptive_trim(CFG), [p])[0]
+    trim = StictionTrim(_HoldWhenStuck(), CFG)
+    together = _run(trim)
+    assert trim.pulses >= len(PLANTS)
+    untrimmed = _run(_HoldWhenStuck())
+    for k, p in enumerate(PLANTS[:3]):
+        alone = _run(StictionTrim(_HoldWhenStuck(), CFG), [p])[0]
         # seeds differ (k vs 0) but every episode draw is overridden by the options: the same plant and start
         np.testing.assert_array_equal(alone["voltage"], together[k]["voltage"])
+        assert not np.array_equal(alone["voltage"], untrimmed[k]["voltage"])  # it was trimmed
 
 
 def test_reset_with_a_mask_forgets_only_those_rows():
@@ -92,11 +106,36 @@ def test_reset_with_a_mask_forgets_only_those_rows():
     trim.predict(obs)
     trim._queued[:] = 1.0
     trim._settled[:] = 5
+    trim._wait[:] = 3
+    trim._last_speed[:] = 7.0
+    trim.trimming[:] = True
     trim.reset(np.array([True, False, True]))
     assert np.isnan(trim._queued[[0, 2]]).all() and trim._queued[1] == 1.0
-    assert list(trim._settled) == [0, 5, 0]
+    assert list(trim._settled) == [0, 5, 0] and list(trim._wait) == [0, 3, 0]
+    assert np.isnan(trim._last_speed[[0, 2]]).all() and trim._last_speed[1] == 7.0
+    assert list(trim.trimming) == [False, True, False]
+    # a single env's episode start (1-D observation) also forgets the row
+    one = StictionTrim(lqi_adaptive(CFG), CFG)
+    one.predict(np.zeros(9, np.float32))
+    one._settled[:], one._queued[:] = 5, 1.0
+    one.predict(np.zeros(9, np.float32), episode_start=np.array([True]))
+    assert one._settled[0] <= 1 and np.isnan(one._queued[0])
     with pytest.raises(AttributeError):
         StictionTrim.__getattr__(trim, "inner")
+    with pytest.raises(AttributeError):
+        StictionTrim.__getattr__(trim, "__deepcopy__")  # special names are the trim's own, not forwarded
+    assert trim.ident is trim.inner.ident  # public names are forwarded
+
+
+def test_a_trim_pickles_and_copies_with_its_memory():
+    import copy
+    import pickle
+
+    trim = StictionTrim(_HoldWhenStuck(), CFG)
+    _run(trim)
+    for clone in (pickle.loads(pickle.dumps(trim)), copy.deepcopy(trim)):
+        assert isinstance(clone, StictionTrim) and clone.pulses == trim.pulses
+        assert np.array_equal(clone._settled, trim._settled) and clone.inner is not trim.inner
 
 
 def test_the_trimmed_agent_set_and_the_baseline_row_are_registered():
@@ -109,3 +148,24 @@ def test_the_trimmed_agent_set_and_the_baseline_row_are_registered():
     ctrl = load_controller("ppo_residual_trim")
     assert isinstance(ctrl, T) and ctrl.inner.base.ident is not None
     assert not isinstance(load_controller("ppo_residual_lqi"), T)
+    # one trim per scenario configuration (its period, limits, plant model), around the one loaded agent
+    other = TaskConfig(plant_model="listing")
+    again = load_controller("ppo_residual_trim", cfg=other)
+    assert again.cfg is other and ctrl.cfg is not other and again.inner is ctrl.inner
+
+
+def test_a_manifest_trim_flag_must_be_a_bool(tmp_path):
+    import json
+    import shutil
+
+    from report.registry import PRETRAINED, ReportError, manifest_entries
+
+    for s in range(3):
+        shutil.copytree(PRETRAINED / f"ppo_residual_lqi_seed{s}", tmp_path / f"r{s}")
+    entry = {"seeds": [0, 1, 2], "folder": "r{seed}", "kind": "ppo_residual"}
+    (tmp_path / "manifest.json").write_text(json.dumps({"agents": {"t": {**entry, "trim": "false"}}}))
+    with pytest.raises(ReportError, match='"trim" must be true or false'):
+        manifest_entries(pretrained=tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"agents": {"t": {**entry, "trim": True}}}))
+    entries, _ = manifest_entries(pretrained=tmp_path)
+    assert entries[0].trim and "StictionTrim" in entries[0].description

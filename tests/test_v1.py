@@ -11,7 +11,7 @@ import pytest
 import hydro_gym  # noqa: F401  (registers the ids)
 from hydro_gym.envs import HydroSpeedEnv, HydroSpeedVectorEnv, TaskConfig
 from hydro_gym.envs.config import VERSIONS, version_kwargs
-from hydro_gym.envs.reward import SCALAR_OPS, reward
+from hydro_gym.envs.reward import SCALAR_OPS, peak_growth, reward
 from hydro_gym.envs.spec import SPEED_SCALE
 
 V1 = VERSIONS["HydroSpeed-v1"]
@@ -194,3 +194,27 @@ def test_peak_overshoot_weight_is_validated():
     for bad in (-1.0, math.nan):
         with pytest.raises(ValueError, match="w_peak_overshoot"):
             HydroSpeedEnv(w_peak_overshoot=bad)
+
+
+def test_peak_overshoot_step_has_a_floor_and_old_pickles_get_the_memory():
+    """A set value within PEAK_STEP_FLOOR of the speed divides by the floor; a TaskBatch pickled before the term
+    existed loads with an empty memory (and the term off, as it was)."""
+    import pickle
+
+    from hydro_gym.envs.core import TaskBatch
+    from hydro_gym.envs.reward import PEAK_CAP, PEAK_STEP_FLOOR
+
+    env = HydroSpeedEnv(w_peak_overshoot=1.0, reference_change_prob=0.0, load_prob=0.0)
+    env.reset(seed=0, options={"reference": 4.0, "initial_state": [0.0] * 5})
+    assert env.unwrapped._task.step_size[0] == PEAK_STEP_FLOOR
+    env.reset(seed=0, options={"reference": 40.0, "initial_state": [0.0] * 5})
+    assert env.unwrapped._task.step_size[0] == 40.0
+    g, new = peak_growth(-1e9, 1.0, 0.0, 40.0, SCALAR_OPS)
+    assert g == new == PEAK_CAP  # capped: one step pays at most PEAK_CAP w
+    task = TaskBatch(TaskConfig(), 2)
+    state = task.__getstate__()
+    del state["peak"], state["step_size"]
+    old = TaskBatch.__new__(TaskBatch)
+    old.__setstate__(state)
+    assert np.array_equal(old.peak, np.zeros(2)) and np.array_equal(old.step_size, np.full(2, PEAK_STEP_FLOOR))
+    assert isinstance(pickle.loads(pickle.dumps(old)), TaskBatch)
