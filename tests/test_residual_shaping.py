@@ -192,6 +192,29 @@ def test_the_blend_hands_over_between_base_and_policy_by_its_second_action():
         ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="blend").predict(obs[None])
 
 
+def _wrapper_against_a_twin(mode: str, band: float, steps: int, want, track: bool):
+    """Step a scale-0.15 ``lqi_adaptive`` residual wrapper in ``mode`` and check each applied voltage against
+    ``clip(want(a_base, u, w))`` from a twin base (told to track with ``w`` if ``track``); returns the last obs."""
+    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode=mode, band=band, task=KW)
+    twin = make_base("lqi_adaptive", task=KW)
+    assert env.action_space.shape == (1,)
+    obs, _ = env.reset(seed=1, options={"reference": 50.0})
+    twin.reset()
+    weights = []
+    for k in range(steps):
+        a_base, _ = twin.predict(obs, deterministic=True)
+        u = 0.8 if k % 3 else -0.4
+        w = min(abs(float(obs[0]) * 120.0) / band, 1.0)
+        weights.append(w)
+        v = float(np.clip(want(float(np.ravel(a_base)[0]), u, w), -1, 1))
+        if track:
+            twin.track(np.float32([v]), np.float32([w]))
+        obs, _, _, _, info = env.step(np.array([u], np.float32))
+        assert info["voltage"] == pytest.approx(24.0 * v, abs=1e-4), k
+    assert max(weights) == 1.0 and min(weights) < 0.5  # both ends of the hand-over were run
+    return obs
+
+
 def test_the_gate_hands_over_on_the_speed_error():
     """mode gate: u -> clip((1 - w) (a_base + scale u) + w u, -1, 1), w = min(|e| / band, 1), by hand; far from
     the set value the policy alone acts, at it the residual; the wrapper applies it, tracking the LQI's
@@ -213,23 +236,7 @@ def test_the_gate_hands_over_on_the_speed_error():
     with pytest.raises(ValueError, match="residual observe must be true or false, got 'false'"):
         ResidualController(make_base("tuned_pid_robust"), _Const(0.0), scale=0.3, observe="false")
     assert wrapper_kwargs({"base": "tuned_pid", "scale": 0.3})["band"] == 10.0
-    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode="gate", band=10.0, task=KW)
-    twin = make_base("lqi_adaptive", task=KW)
-    assert env.action_space.shape == (1,)
-    obs, _ = env.reset(seed=1, options={"reference": 50.0})
-    twin.reset()
-    weights = []
-    for k in range(60):
-        a_base, _ = twin.predict(obs, deterministic=True)
-        u = 0.8 if k % 3 else -0.4
-        e = float(obs[0]) * 120.0
-        w = min(abs(e) / 10.0, 1.0)
-        weights.append(w)
-        want = float(np.clip((1 - w) * (float(np.ravel(a_base)[0]) + 0.15 * u) + w * u, -1, 1))
-        twin.track(np.float32([want]), np.float32([w]))
-        obs, _, _, _, info = env.step(np.array([u], np.float32))
-        assert info["voltage"] == pytest.approx(24.0 * want, abs=1e-4), k
-    assert max(weights) == 1.0 and min(weights) < 0.5  # both ends of the hand-over were run
+    obs = _wrapper_against_a_twin("gate", 10.0, 60, lambda b, u, w: (1 - w) * (b + 0.15 * u) + w * u, track=True)
     ctrl = ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="gate", band=10.0)
     o = np.stack([obs, obs])
     o[0, 0], o[1, 0] = 0.5, 0.0  # 60 rad/s off: the policy alone; on the set value: the residual
@@ -250,21 +257,7 @@ def test_the_fade_scales_the_residual_by_the_speed_error():
     np.testing.assert_allclose(_compose(base, act, 0.3, "fade", err, 2.0), np.float32(want), rtol=1e-6)
     with pytest.raises(ValueError, match="residual fade needs the speed error"):
         _compose(base, act, 0.3, "fade")
-    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode="fade", band=2.0, task=KW)
-    twin = make_base("lqi_adaptive", task=KW)
-    assert env.action_space.shape == (1,)
-    obs, _ = env.reset(seed=1, options={"reference": 50.0})
-    twin.reset()
-    weights = []
-    for k in range(120):
-        a_base, _ = twin.predict(obs, deterministic=True)
-        u = 0.8 if k % 3 else -0.4
-        w = min(abs(float(obs[0]) * 120.0) / 2.0, 1.0)
-        weights.append(w)
-        want = float(np.clip(float(np.ravel(a_base)[0]) + 0.15 * w * u, -1, 1))
-        obs, _, _, _, info = env.step(np.array([u], np.float32))
-        assert info["voltage"] == pytest.approx(24.0 * want, abs=1e-4), k
-    assert max(weights) == 1.0 and min(weights) < 0.5  # both ends of the fade were run
+    obs = _wrapper_against_a_twin("fade", 2.0, 120, lambda b, u, w: b + 0.15 * w * u, track=False)
     ctrl = ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="fade", band=2.0)
     o = np.stack([obs, obs])
     o[0, 0], o[1, 0] = 0.5, 0.0  # 60 rad/s off: the full residual; on the set value: the base alone
