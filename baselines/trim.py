@@ -106,11 +106,12 @@ class StictionTrim:
         if m.size != self._settled.size:
             self._resize(m.size)
             return
-        self._settled[m] = 0
-        self._wait[m] = 0
-        self._last_speed[m] = np.nan
-        self._queued[m] = np.nan
+        self._forget(m)
         self.trimming[m] = False
+
+    def _forget(self, m: npt.NDArray[np.bool_]) -> None:
+        """A new episode in the rows ``m``: no settled count, no wait, no last speed, no queued second step."""
+        self._settled[m], self._wait[m], self._last_speed[m], self._queued[m] = 0, 0, np.nan, np.nan
 
     def _plant_rows(self, rows: npt.NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
         """Coefficient rows and load torques of the plants ``rows``: the inner controller's estimate (on the model
@@ -192,16 +193,13 @@ class StictionTrim:
         if self._settled.size != n:
             self._resize(n)
         if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,))
-            self._settled[starts], self._wait[starts], self._last_speed[starts] = 0, 0, np.nan
-            self._queued[starts] = np.nan
+            self._forget(np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,)))
         sig = decode(batch)
         speed = sig["motor_speed"]
         calm = (sig["swash_speed"] == 0.0) & (np.abs(speed - self._last_speed) < self.settle_tol)
         self._last_speed = speed.copy()
         self._settled = np.where(calm, self._settled + 1, 0)
         self._wait = np.maximum(self._wait - 1, 0)
-        out = np.array(action, dtype=np.float32).reshape(n, -1)
         volts = np.full(n, np.nan)
         second = np.isfinite(self._queued)  # the second step of last step's pulse
         volts[second] = self._queued[second]
@@ -220,6 +218,7 @@ class StictionTrim:
         self.trimming = np.isfinite(volts)
         if not self.trimming.any():
             return action, state
+        out = np.array(action, dtype=np.float32).reshape(n, -1)
         out[self.trimming, 0] = np.clip(volts[self.trimming] / self.max_voltage, -1.0, 1.0)
         return out.reshape(np.shape(action)), state
 
