@@ -55,14 +55,14 @@ from hydro_gym.envs.config import VERSIONS, version_kwargs
 
 ROOT = Path(__file__).resolve().parent
 
-#: Default budgets: each trains in about 6-7 minutes on one core of the 2-core machine (PPO on 256 native
-#: envs at 25-30 k steps/s, SAC on 32 at about 4 k; agents/README.md), so ``python train.py`` with its
-#: report stays within 10 minutes.
-DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "sac": 1_500_000}
+#: Default budgets: PPO trains in about 6-7 minutes on one core of the 2-core machine (256 native envs at
+#: 25-30 k steps/s), so ``python train.py`` with its report stays within 10 minutes; SAC (32 envs at about
+#: 3-4 k steps/s) takes 12-15 minutes for the budget its annealed learning rate flattens in (agents/README.md).
+DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "sac": 3_000_000}
 #: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
 #: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).
-DEFAULT_EVAL_FREQ = {"ppo": 500_000, "sac": 75_000}
-DEFAULT_CHECKPOINT_FREQ = {"ppo": 1_000_000, "sac": 150_000}
+DEFAULT_EVAL_FREQ = {"ppo": 500_000, "sac": 150_000}
+DEFAULT_CHECKPOINT_FREQ = {"ppo": 1_000_000, "sac": 300_000}
 
 
 @dataclass
@@ -72,7 +72,7 @@ class Args:
     algo: Literal["ppo", "sac"] | None = None
     """algorithm (default ppo; on --resume the run's, and another one is refused)"""
     timesteps: int | None = None
-    """total env steps to reach, >= 1 (default 6000000 for PPO, 1500000 for SAC; on --resume the run's total)"""
+    """total env steps to reach, >= 1 (default 6000000 for PPO, 3000000 for SAC; on --resume the run's total)"""
     seed: int | None = None
     """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000); default 0"""
     n_envs: int | None = None
@@ -87,12 +87,12 @@ class Args:
     """move a non-empty --out aside to <out>.old-<time> and start a new run there (nothing is deleted)"""
     eval_freq: int | None = None
     """evaluate the deterministic policy every this many env steps (summed over envs); 0: off;
-    default 500000 (PPO), 75000 (SAC)"""
+    default 500000 (PPO), 150000 (SAC)"""
     n_eval_episodes: int | None = None
     """episodes per evaluation, >= 1 (each on its own randomised plant); default 10"""
     checkpoint_freq: int | None = None
     """env steps between checkpoints, >= 1 (PPO: rounded up to a rollout boundary);
-    default 1000000 (PPO), 150000 (SAC)"""
+    default 1000000 (PPO), 300000 (SAC)"""
     keep_checkpoints: int = 2
     """complete checkpoints kept, by step count (the newest is never removed)"""
     env_id: str | None = None

@@ -111,6 +111,11 @@ class SACConfig:
 
     learning_rate: float = 3e-4
     """Adam step for actor, critics and temperature (SB3 default)."""
+    anneal_lr: bool = True
+    """Decay the step linearly to 0 over the run, as PPO does (rl-zoo3's ``lin_3e-4``). At a constant step the
+    evaluation ITAE of seed 1 kept falling by 8 % per fifth up to 10 M steps (power-law-like, never flat) while
+    seeds 0 and 2 sat on a plateau; the decay lets every seed settle within its budget (``agents/README.md``).
+    Runs recorded before this field train at a constant step (``from_dict``)."""
     buffer_size: int = 1_000_000
     """Replay capacity; as large as the budget, so nothing is forgotten (v0's agents: 100 000)."""
     learning_starts: int = 10_000
@@ -148,8 +153,11 @@ class SACConfig:
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :class:`stable_baselines3.SAC`."""
+        from stable_baselines3.common.utils import LinearSchedule
+
+        lr = LinearSchedule(self.learning_rate, 0.0, 1.0) if self.anneal_lr else self.learning_rate
         return {
-            "learning_rate": self.learning_rate,
+            "learning_rate": lr,
             "buffer_size": self.buffer_size,
             "learning_starts": self.learning_starts,
             "batch_size": self.batch_size,
@@ -173,7 +181,8 @@ V0_CONFIGS: dict[str, PPOConfig | SACConfig] = {
         env_kwargs=(("w_overshoot", 3.0),),
     ),
     "sac": SACConfig(
-        buffer_size=100_000, learning_starts=2_000, n_envs=1, features=False, env_kwargs=(("w_overshoot", 3.0),)
+        anneal_lr=False, buffer_size=100_000, learning_starts=2_000, n_envs=1, features=False,
+        env_kwargs=(("w_overshoot", 3.0),),
     ),
 }  # fmt: skip
 
@@ -197,7 +206,7 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
 
     A resumed run continues with the settings it started with, even after a default changed. A field the
     record lacks takes the default that held when it was added, ``False`` for on/off switches added later
-    (``features``) and 0 for ``final_std``, so an old run resumes as it was trained.
+    (``features``; SAC's ``anneal_lr``) and 0 for ``final_std``, so an old run resumes as it was trained.
     """
     cls = ALGOS[algo.lower()]
     names = {f.name for f in dataclasses.fields(cls)}
@@ -205,6 +214,8 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
     kept.setdefault("features", False)
     if cls is PPOConfig:
         kept.setdefault("final_std", 0.0)
+    else:
+        kept.setdefault("anneal_lr", False)
     if "env_kwargs" in kept:
         kept["env_kwargs"] = tuple(dict(kept["env_kwargs"]).items())
     defaults = dataclasses.asdict(cls())

@@ -28,10 +28,10 @@ HydroSpeed-v0:
 
 # The HydroSpeed-v1 SAC agents (agents/pretrained/sac_v1_seed*): agents/config.py's SACConfig defaults.
 HydroSpeed-v1:
-  n_timesteps: !!float 1.5e6       # train.py DEFAULT_TIMESTEPS["sac"]
+  n_timesteps: !!float 3e6         # train.py DEFAULT_TIMESTEPS["sac"]
   policy: 'MlpPolicy'
   n_envs: 32
-  learning_rate: !!float 3e-4
+  learning_rate: lin_3e-4          # SACConfig.anneal_lr: linear decay to 0
   buffer_size: 1000000
   learning_starts: 10000
   batch_size: 256

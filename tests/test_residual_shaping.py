@@ -555,8 +555,32 @@ def test_a_recorded_config_resumes_as_it_was_trained():
     )
     assert from_dict("ppo", as_dict(PPOConfig())) == PPOConfig()
     sac = as_dict(V0_CONFIGS["sac"])
-    del sac["features"]
+    del sac["features"], sac["anneal_lr"]
     assert from_dict("sac", sac) == V0_CONFIGS["sac"] and isinstance(from_dict("sac", sac), SACConfig)
+    # the first v1 SAC agents (sac_const) predate anneal_lr: they resume at a constant step; new runs anneal
+    const = as_dict(SACConfig())
+    del const["anneal_lr"]
+    assert from_dict("sac", const).anneal_lr is False and from_dict("sac", const).sb3_kwargs()["learning_rate"] == 3e-4
+    lr = SACConfig().sb3_kwargs()["learning_rate"]
+    assert SACConfig().anneal_lr and lr(1.0) == pytest.approx(3e-4) and lr(0.2) == pytest.approx(6e-5)
+    assert lr(0.0) == 0.0
+
+
+def test_sac_decays_its_learning_rate_over_the_run_and_the_constant_config_does_not():
+    """SACConfig.anneal_lr reaches SB3: every optimiser's step after a short run is the schedule's value there."""
+    from agents.config import SACConfig
+    from agents.factory import make_model, make_vec_env
+
+    small = {"buffer_size": 1_000, "learning_starts": 0, "batch_size": 16, "n_envs": 2}
+    for anneal in (True, False):
+        venv = make_vec_env("HydroSpeed-v1", 2, 0)
+        model = make_model("sac", venv, 0, SACConfig(anneal_lr=anneal, **small))
+        model.learn(200)
+        want = 3e-4 * model._current_progress_remaining if anneal else 3e-4
+        assert (model._current_progress_remaining < 0.05) is True
+        for opt in (model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer):
+            assert opt.param_groups[0]["lr"] == pytest.approx(want, rel=1e-3 if anneal else 1e-9)
+        venv.close()
 
 
 def test_a_wrapper_pickled_before_the_blend_resumes_as_add_and_bad_feature_values_are_named():

@@ -115,8 +115,9 @@ def test_zoo_file_matches_agents_config():
         {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}}
     ]
     sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v0"], V0_CONFIGS["sac"]
-    for key in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
+    for key in ("buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
         assert sac[key] == getattr(scfg, key), key
+    assert sac["learning_rate"] == scfg.learning_rate and not scfg.anneal_lr  # constant
     assert sac["gradient_steps"] == scfg.gradient_steps and sac["ent_coef"] == scfg.ent_coef
     assert sac["n_envs"] == scfg.n_envs and "normalize" not in sac  # SAC reads the raw observation
     assert sac["policy_kwargs"] == f"dict(net_arch={list(scfg.net_arch)})"
@@ -160,8 +161,9 @@ def test_zoo_v1_entries_match_the_current_config():
         "total": DEFAULT_TIMESTEPS["ppo"],
     }
     sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v1"], SACConfig()
-    for key in ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
+    for key in ("buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
         assert sac[key] == getattr(scfg, key), key
+    assert sac["learning_rate"] == "lin_3e-4" and scfg.learning_rate == 3e-4 and scfg.anneal_lr
     assert sac["gradient_steps"] == scfg.gradient_steps and sac["n_envs"] == scfg.n_envs
     assert sac["n_timesteps"] == DEFAULT_TIMESTEPS["sac"] and "normalize" not in sac and not scfg.normalize_obs
     assert scfg.features and sac["env_wrapper"] == [
