@@ -1,7 +1,7 @@
-"""Train a PPO or SAC agent on HydroSpeed-v0 (CleanRL-style: read it top to bottom).
+"""Train a PPO or SAC agent on HydroSpeed-v1 (or v0; CleanRL-style: read it top to bottom).
 
     python train.py                                   # PPO, defaults, then the report of this agent
-    python train.py --algo sac --seed 1               # SAC, 50 000 steps
+    python train.py --algo sac --seed 1               # SAC, 3 M steps (about 15 minutes)
     python train.py --out agents/trained/ppo_seed0    # an explicit output folder
     python train.py --out agents/trained/ppo_seed0 --resume   # continue its newest complete checkpoint
 
@@ -57,7 +57,7 @@ ROOT = Path(__file__).resolve().parent
 
 #: Default budgets: PPO trains in about 6-7 minutes on one core of the 2-core machine (256 native envs at
 #: 25-30 k steps/s), so ``python train.py`` with its report stays within 10 minutes; SAC (32 envs at about
-#: 3-4 k steps/s) takes 12-15 minutes for the budget its annealed learning rate flattens in (agents/README.md).
+#: 3-4 k steps/s) takes about 15 minutes for its 3 M steps (agents/README.md).
 DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "sac": 3_000_000}
 #: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
 #: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).

@@ -47,6 +47,7 @@ COLORS = {
     "ppo": "tab:blue",
     "ppo_residual": "tab:purple",
     "sac": "tab:red",
+    "sac_const": "salmon",
     "ppo_v0": "tab:gray",
     "sac_v0": "tab:pink",
     "tuned_pid_fc": "tab:green",

@@ -129,6 +129,7 @@ def test_the_shipped_manifest_lists_what_is_shipped() -> None:
         "ppo_residual_fast",
         "ppo_residual_trim",
         "sac",
+        "sac_const",
         "ppo_v0",
         "sac_v0",
         "ppo_residual",

@@ -567,20 +567,43 @@ def test_a_recorded_config_resumes_as_it_was_trained():
 
 
 def test_sac_decays_its_learning_rate_over_the_run_and_the_constant_config_does_not():
-    """SACConfig.anneal_lr reaches SB3: every optimiser's step after a short run is the schedule's value there."""
+    """SACConfig.anneal_lr reaches SB3: at every gradient step each optimiser's step is 3e-4 x the fraction of
+    the run left (linear, not only 0 at the end); with the decay off it stays 3e-4."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
     from agents.config import SACConfig
     from agents.factory import make_model, make_vec_env
 
-    small = {"buffer_size": 1_000, "learning_starts": 0, "batch_size": 16, "n_envs": 2}
-    for anneal in (True, False):
-        venv = make_vec_env("HydroSpeed-v1", 2, 0)
-        model = make_model("sac", venv, 0, SACConfig(anneal_lr=anneal, **small))
-        model.learn(200)
-        want = 3e-4 * model._current_progress_remaining if anneal else 3e-4
-        assert (model._current_progress_remaining < 0.05) is True
-        for opt in (model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer):
-            assert opt.param_groups[0]["lr"] == pytest.approx(want, rel=1e-3 if anneal else 1e-9)
-        venv.close()
+    class Steps(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.seen: list[tuple[float, list[float]]] = []
+
+        def _on_step(self) -> bool:
+            m = self.model
+            if m.num_timesteps > m.learning_starts:  # one gradient step per call after the warm-up
+                opts = (m.actor.optimizer, m.critic.optimizer, m.ent_coef_optimizer)
+                self.seen.append((m._current_progress_remaining, [o.param_groups[0]["lr"] for o in opts]))
+            return True
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        small = {"buffer_size": 1_000, "learning_starts": 0, "batch_size": 16, "n_envs": 2}
+        for anneal in (True, False):
+            venv = make_vec_env("HydroSpeed-v1", 2, 0)
+            model = make_model("sac", venv, 0, SACConfig(anneal_lr=anneal, **small))
+            cb = Steps()
+            model.learn(200, callback=cb)
+            venv.close()
+            assert len(cb.seen) >= 90 and any(0.4 < p < 0.6 for p, _ in cb.seen)
+            # at a callback the fraction left is still the one the last update set its step from
+            for p, lrs in cb.seen[1:]:
+                want = 3e-4 * p if anneal else 3e-4
+                assert lrs == pytest.approx([want] * 3, rel=1e-6), (p, lrs)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_a_wrapper_pickled_before_the_blend_resumes_as_add_and_bad_feature_values_are_named():
