@@ -36,6 +36,7 @@ from baselines.mpc import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
 from hydro_gym.dynamics import Input, State, linearize
 from hydro_gym.envs.config import TaskConfig
+from hydro_gym.envs.spec import STATE_SIGNALS, observed_state
 from hydro_gym.equilibrium import operating_point
 from hydro_gym.params import PlantParams
 
@@ -71,8 +72,6 @@ BRYSON = {
 #: weight of 0.25 rad gives random-plant ITAE 0.34 (0.5 rad: 1.04; 0.25 rad with motor speed 2.5 rad/s: 0.79),
 #: where the nominal LQI gets worse with it (1.03 -> 1.23, settled 0.95 -> 0.75): see docs/MPC.md
 ADAPTIVE_BRYSON = {"integral": 0.25}
-_ORDER = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
-assert [getattr(State, n.upper()) for n in _ORDER] == list(range(State.SIZE))  # the state's own order
 
 
 def lqi_gains(
@@ -87,7 +86,7 @@ def lqi_gains(
     xs, es = operating_point(params, refs, 0.0)
     # Bryson's rule as a change of units (x = S x^, u = s_u u^, Q^ = I, R^ = 1): the pressure is 1e6 times
     # the current in SI, which the Riccati solver does not survive unscaled
-    sx = np.array([b[k] for k in (*_ORDER, "integral")])
+    sx = np.array([b[k] for k in (*STATE_SIGNALS, "integral")])
     su = b["voltage"]
     gains = []
     for x, e, ref in zip(xs, es, refs, strict=True):
@@ -217,9 +216,7 @@ class LQI(PhysicalController):
     def voltage(self, signals: Signals) -> FloatArray:
         """DC-motor voltage [V] from the set value and the measured state."""
         raw = np.atleast_1d(np.asarray(signals["reference"], dtype=np.float64))
-        x = np.stack(
-            [np.atleast_1d(np.asarray(signals[k], dtype=np.float64)) for k in _ORDER], axis=-1
-        )  # (n, 5) in State order
+        x = observed_state(signals)  # (n, 5) in State order
         prev = np.broadcast_to(np.asarray(self._ref, dtype=np.float64), raw.shape)
         prev = np.where(np.isnan(prev), x[:, State.MOTOR_SPEED], prev)
         ref = prev + self._prefilter_gain * (raw - prev)

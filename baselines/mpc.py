@@ -42,7 +42,7 @@ from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
 from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
 from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
 from hydro_gym.envs.config import TaskConfig
-from hydro_gym.envs.spec import OBS_SIZE, decode
+from hydro_gym.envs.spec import OBS_SIZE, decode, observed_state
 from hydro_gym.equilibrium import holding_voltage, operating_point
 
 __all__ = [
@@ -699,12 +699,7 @@ class SampledMPC:
     def _decide(self, obs: FloatArray) -> FloatArray:
         sig = decode(obs)
         n = obs.shape[0]
-        x = np.empty((n, State.SIZE))
-        x[:, State.CURRENT] = sig["current"]
-        x[:, State.SWASH_SPEED] = sig["swash_speed"]
-        x[:, State.SWASH_ANGLE] = sig["swash_angle"]
-        x[:, State.PRESSURE] = sig["pressure"]
-        x[:, State.MOTOR_SPEED] = sig["motor_speed"]
+        x = observed_state(sig)
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
         pump_before = self.ident.theta[:, 0].copy()

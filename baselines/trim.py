@@ -37,7 +37,7 @@ import numpy.typing as npt
 
 from hydro_gym.dynamics import Input, State, coefficient_rows, integrate
 from hydro_gym.envs import TaskConfig
-from hydro_gym.envs.spec import decode
+from hydro_gym.envs.spec import decode, observed_state
 
 __all__ = ["StictionTrim", "FIRST", "SECOND", "lqi_adaptive_trim"]
 
@@ -159,11 +159,7 @@ class StictionTrim:
 
     def _plan(self, rows: npt.NDArray[np.intp], sig: dict[str, FloatArray]) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
         """The two-step pulse [V] over the holding voltage ``(m, 2)`` for plants ``rows``, and where it is worth it."""
-        x = np.stack(
-            [sig["current"][rows], sig["swash_speed"][rows], sig["swash_angle"][rows], sig["pressure"][rows],
-             sig["motor_speed"][rows]],
-            axis=1,
-        )  # fmt: skip
+        x = observed_state(sig)[rows]
         v_hold = sig["prev_action"][rows] * self.max_voltage
         e_now = sig["reference"][rows] - sig["motor_speed"][rows]
         p, load = self._plant_rows(rows)

@@ -20,7 +20,7 @@ from hydro_gym.envs import HydroSpeedEnv
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.core import INFO_KEYS
 from hydro_gym.envs.reward import reward
-from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE, SPEED_SCALE, Obs, decode
+from hydro_gym.envs.spec import OBS_BOUND, OBS_SIZE, SPEED_SCALE, Obs, decode, observed_state
 from hydro_gym.equilibrium import on_stop, operating_point
 from hydro_gym.params import PlantParams
 
@@ -390,6 +390,25 @@ def test_info_and_observation_agree():
             if abs(obs[OBS_NAMES_IDX[key]]) < OBS_BOUND:  # not clipped
                 assert d[key] == pytest.approx(info[key], rel=1e-6, abs=1e-6)  # float32 rounding
         assert d["error"] == pytest.approx(info["reference"] - info["motor_speed"], rel=1e-5, abs=1e-4)
+
+
+def test_observed_state_is_the_plant_state_in_its_own_order():
+    """spec.observed_state of decoded observations is the env's state vector (to float32 rounding): one
+    observation gives a (1, 5) row, a batch (n, 5); the controllers (LQI, MPC, trim) read the state this way."""
+    from hydro_gym.dynamics import State
+
+    env = HydroSpeedEnv()
+    obs, _ = env.reset(seed=4)
+    rng = np.random.default_rng(4)
+    rows = []
+    for _ in range(60):
+        obs, *_ = env.step(rng.uniform(-1, 1, 1).astype(np.float32))
+        x = observed_state(decode(obs))
+        assert x.shape == (1, State.SIZE) and x.dtype == np.float64
+        np.testing.assert_allclose(x[0], env._task.x[0], rtol=1e-6, atol=1e-6)
+        rows.append(obs)
+    batch = observed_state(decode(np.stack(rows)))
+    assert batch.shape == (60, State.SIZE) and np.array_equal(batch[-1], x[0])
 
 
 OBS_NAMES_IDX = {

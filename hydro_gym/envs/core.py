@@ -28,6 +28,7 @@ from hydro_gym.envs.spec import (
     OBS_SIZE,
     PRESSURE_SCALE,
     SPEED_SCALE,
+    STATE_SIGNALS,
     SWASH_SPEED_SCALE,
     Obs,
 )
@@ -52,7 +53,7 @@ INFO_KEYS = (
 )
 
 
-assert INFO_KEYS[: State.SIZE] == ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
+assert INFO_KEYS[: State.SIZE] == STATE_SIGNALS
 assert INFO_KEYS[5:8] == ("reference", "voltage", "load_torque") and (Input.VOLTAGE, Input.LOAD_TORQUE) == (0, 1)
 
 # observation columns 2..6 are state entries divided by their scales
@@ -311,10 +312,10 @@ class TaskBatch:
         i, w_sw, th, pp, w_m = self.x[0].tolist()
         z = self._z[0]
         # the reward scores the end of the step against the reference held during it
-        r = reward(float(z[Obs.REFERENCE]) - w_m, self.direction.item(), v, float(z[Obs.PREV_ACTION]), cfg, SCALAR_OPS)
+        e = float(z[Obs.REFERENCE]) - w_m
+        r = reward(e, self.direction.item(), v, float(z[Obs.PREV_ACTION]), cfg, SCALAR_OPS)
         if cfg.w_peak_overshoot:
-            e, peak = float(z[Obs.REFERENCE]) - w_m, self.peak.item()
-            growth, new = peak_growth(e, self.direction.item(), peak, self.step_size.item(), SCALAR_OPS)
+            growth, new = peak_growth(e, self.direction.item(), self.peak.item(), self.step_size.item(), SCALAR_OPS)
             self.peak[0] = new
             r = r - cfg.w_peak_overshoot * growth
         if self._fns or self._tick >= self._next_tick:

@@ -7,9 +7,12 @@ Controllers that work in physical units (the PID baselines) decode the observati
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import numpy.typing as npt
+
+from hydro_gym.dynamics import State
 
 __all__ = [
     "Obs",
@@ -23,6 +26,8 @@ __all__ = [
     "CURRENT_SCALE",
     "INTEGRAL_SCALE",
     "decode",
+    "STATE_SIGNALS",
+    "observed_state",
 ]
 
 
@@ -79,3 +84,13 @@ def decode(obs: npt.ArrayLike) -> dict[str, npt.NDArray[np.float64]]:
         "error_integral": o[..., Obs.ERROR_INTEGRAL] * INTEGRAL_SCALE,
         "prev_action": o[..., Obs.PREV_ACTION],
     }
+
+
+#: The signals of :func:`decode` that are the plant's state, in :class:`hydro_gym.dynamics.State` order.
+STATE_SIGNALS = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
+assert [getattr(State, k.upper()) for k in STATE_SIGNALS] == list(range(State.SIZE))
+
+
+def observed_state(signals: Mapping[str, npt.ArrayLike]) -> npt.NDArray[np.float64]:
+    """The plant state ``(n, State.SIZE)`` that decoded signals (:func:`decode`) hold; one observation: n = 1."""
+    return np.stack([np.atleast_1d(np.asarray(signals[k], dtype=np.float64)) for k in STATE_SIGNALS], axis=-1)
