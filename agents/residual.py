@@ -162,14 +162,8 @@ def _lqi_adaptive(cfg: Any) -> Any:
     return lqi.lqi_adaptive(cfg)  # the report's ``lqi_adaptive`` row, as the registry builds it
 
 
-def _lqi_adaptive_fast(cfg: Any) -> Any:
-    from baselines import lqi
-
-    return lqi.lqi_adaptive_fast(cfg)  # the report's ``lqi_adaptive_fast`` row
-
-
 #: Bases built from the task configuration (no gains): name -> the ``baselines`` factory ``(cfg) -> controller``.
-MODEL_BASES: dict[str, Callable[[Any], Any]] = {"lqi_adaptive": _lqi_adaptive, "lqi_adaptive_fast": _lqi_adaptive_fast}
+MODEL_BASES: dict[str, Callable[[Any], Any]] = {"lqi_adaptive": _lqi_adaptive}
 
 
 def base_names() -> list[str]:
@@ -205,28 +199,51 @@ def base_gains(name: str) -> dict[str, float] | None:
     return None if name in MODEL_BASES else BASES[name]()
 
 
+def _task_config(name: str, task: dict[str, Any] | None, cfg: Any = None) -> Any:
+    """The task a base is built for: ``cfg`` (the env it acts on) if given, else ``task``'s keywords."""
+    if cfg is not None:
+        return cfg
+    from hydro_gym.envs.config import TaskConfig
+
+    try:
+        return TaskConfig.from_kwargs(dict(task or {}))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"residual base {name!r}: task {task!r}: {exc}") from None
+
+
+def _env_config(env: Any) -> Any:
+    """The ``TaskConfig`` of the env a wrapper wraps (a gym env or an SB3 VecEnv), or None if it has none."""
+    try:
+        if hasattr(env, "get_attr"):  # an SB3 VecEnv: the sub-envs share one task
+            return env.get_attr("config", [0])[0]
+        return getattr(env.unwrapped, "config", None)
+    except (AttributeError, IndexError, TypeError):
+        return None
+
+
 def make_base(
     name: str,
     gains: dict[str, float] | None = None,
     friction_compensation: float | None = None,
     task: dict[str, Any] | None = None,
+    cfg: Any = None,
 ) -> Any:
-    """A fresh base: a ``CascadePID`` with the recorded gains and friction compensation (or base ``name``'s
-    current ones), or a model-based base built for ``task`` (``TaskConfig`` keywords; None: the defaults)."""
+    """A fresh base built for a task: ``cfg`` (a ``TaskConfig``, the env the base acts on) or, without one,
+    ``task`` (``TaskConfig`` keywords; None: the defaults). A PID base is a ``CascadePID`` at the task's period
+    and voltage limit with the recorded gains and friction compensation (or base ``name``'s current ones); a
+    model-based base is built from the task (its identifier starts at the centre of the task's box)."""
     from baselines import pid
 
     _check(name)
+    c = _task_config(name, task, cfg)
     if name in MODEL_BASES:
-        from hydro_gym.envs.config import TaskConfig
-
-        try:
-            cfg = TaskConfig.from_kwargs(dict(task or {}))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"residual base {name!r}: task {task!r}: {exc}") from None
-        return MODEL_BASES[name](cfg)
+        return MODEL_BASES[name](c)
     fc = base_friction_compensation(name) if friction_compensation is None else float(friction_compensation)
     return pid.CascadePID(
-        pid.CascadeGains.from_dict(gains if gains is not None else BASES[name]()), friction_compensation=fc
+        pid.CascadeGains.from_dict(gains if gains is not None else BASES[name]()),
+        dt=c.dt,
+        max_voltage=c.max_voltage,
+        friction_compensation=fc,
     )
 
 
@@ -278,7 +295,7 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         self.band = _check_band(band)
         self.observe = _check_observe(observe)
         self.action_space = _policy_space(mode)
-        self.base = make_base(base, gains, friction_compensation, task)
+        self.base = make_base(base, gains, friction_compensation, task, cfg=_env_config(env))
         if self.observe:
             self.observation_space = _observed_space(env.observation_space, base)
         self._obs: np.ndarray | None = None
@@ -485,7 +502,7 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         self.mode = mode
         self.band = _check_band(band)
         self.observe = _check_observe(observe)
-        self.base = make_base(base, gains, friction_compensation, task)
+        self.base = make_base(base, gains, friction_compensation, task, cfg=_env_config(venv))
         self._obs: Any = None
 
     def _arrive(self, obs: Any) -> Any:

@@ -1,16 +1,16 @@
-# rl-zoo3 hyperparameters of the project's PPO agent (agents/pretrained/ppo_seed*), rl-zoo3's format.
+# rl-zoo3 hyperparameters of the project's PPO agents, rl-zoo3's format.
 #
 #   pip install -e ".[zoo]"
 #   python -m rl_zoo3.train --algo ppo --env HydroSpeed-v0 --gym-packages hydro_gym \
 #       --conf-file agents/rl_zoo3.yml -f logs --seed 0 --eval-freq 10000 --eval-episodes 5
 #
-# Two entries: HydroSpeed-v0 (the v0 agents: ppo_v0, agents/pretrained/ppo_seed*) and HydroSpeed-v1 (the current
-# agents: ppo, agents/pretrained/ppo_v1_seed*); pass --env HydroSpeed-v1 for the latter.
+# Two entries: HydroSpeed-v0 (the earlier v0 agents, ppo_v0 in docs/HISTORY.md) and HydroSpeed-v1 (the shipped
+# agents: ppo, agents/pretrained/ppo_seed*); pass --env HydroSpeed-v1 for the latter.
 # Run from the repository root: env_wrapper names agents.shaping, which is not part of the installed package.
 # rl-zoo3 keys a file by env id only, so each algorithm has its own file, as in rl-zoo3's hyperparams/<algo>.yml:
 #   agents/rl_zoo3.yml              --algo ppo   (this file)
 #   agents/rl_zoo3_sac.yml          --algo sac   (agents/pretrained/sac_seed*)
-#   agents/rl_zoo3_ppo_residual.yml --algo ppo   (agents/pretrained/ppo_residual_seed*)
+#   agents/rl_zoo3_ppo_residual.yml --algo ppo   (the v0 residual PPO, ppo_residual in docs/HISTORY.md)
 # Every value is agents/config.py's V0_CONFIGS["ppo"] (the HydroSpeed-v0 agents, the manifest's ppo_v0 set; the v1
 # agents' recipe needs train.py: see agents/README.md); tests/test_zoo.py fails when the two drift apart.
 HydroSpeed-v0:
@@ -37,7 +37,7 @@ HydroSpeed-v0:
         weight: 10.0
         episode_seconds: 2.0
 
-# The HydroSpeed-v1 PPO agents (agents/pretrained/ppo_v1_seed*, the manifest's ppo set): agents/config.py's
+# The HydroSpeed-v1 PPO agents (agents/pretrained/ppo_seed*, the manifest's ppo set): agents/config.py's
 # PPOConfig defaults (tests/test_zoo.py checks them). rl-zoo3 steps the 256 envs as a DummyVecEnv of single envs
 # (about 3 k steps/s here, so the 6 M steps take about half an hour; train.py's native batch takes 4-7 minutes) and
 # resumes differently from train.py, so a zoo run is the same recipe, not the same weights.

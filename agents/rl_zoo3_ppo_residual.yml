@@ -1,4 +1,4 @@
-# rl-zoo3 hyperparameters of the project's residual PPO agent (agents/pretrained/ppo_residual_seed*):
+# rl-zoo3 hyperparameters of the v0 residual PPO agent (ppo_residual in docs/HISTORY.md; seed 0 in tests/fixtures):
 # the agent's action is a correction on top of the robust tuned cascade PID,
 # action = clip(a_pid + 0.3 a_agent, -1, 1) (agents/residual.py, train.py --residual tuned_pid_robust).
 #

@@ -26,7 +26,7 @@ HydroSpeed-v0:
         weight: 10.0
         episode_seconds: 2.0
 
-# The HydroSpeed-v1 SAC agents (agents/pretrained/sac_lin_seed*): agents/config.py's SACConfig defaults.
+# The HydroSpeed-v1 SAC agents (agents/pretrained/sac_seed*): agents/config.py's SACConfig defaults.
 HydroSpeed-v1:
   n_timesteps: !!float 3e6         # train.py DEFAULT_TIMESTEPS["sac"]
   policy: 'MlpPolicy'

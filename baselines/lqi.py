@@ -43,14 +43,12 @@ from hydro_gym.params import PlantParams
 __all__ = [
     "BRYSON",
     "ADAPTIVE_BRYSON",
-    "FAST_REFERENCE_TF",
     "LQI",
     "AdaptiveLQI",
     "lqi_gains",
     "gain_table",
     "lqi",
     "lqi_adaptive",
-    "lqi_adaptive_fast",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -382,15 +380,3 @@ def lqi(cfg: TaskConfig, seed: int = 0) -> LQI:
 def lqi_adaptive(cfg: TaskConfig, seed: int = 0) -> AdaptiveLQI:
     """The report's ``lqi_adaptive`` row: the LQI scheduled on the identified plant, for ``cfg``."""
     return AdaptiveLQI(cfg)
-
-
-#: The set-value prefilter [s] of :func:`lqi_adaptive_fast` (``lqi_adaptive``'s is 0.07 s). On the design plants
-#: (``report.design_eval``, 40 + 20) the faster prefilter rises twice as fast (the first 0.1 s costs 0.059 rad s
-#: against 0.109) and overshoots five times as much (6.7 % against 1.3 %; random ITAE 0.465 against 0.339): a
-#: worse controller alone, and the base a residual policy brakes (``agents/PILOT4.md``).
-FAST_REFERENCE_TF = 0.04
-
-
-def lqi_adaptive_fast(cfg: TaskConfig, seed: int = 0) -> AdaptiveLQI:
-    """The report's ``lqi_adaptive_fast`` row: ``lqi_adaptive`` with the faster prefilter :data:`FAST_REFERENCE_TF`."""
-    return AdaptiveLQI(cfg, reference_tf=FAST_REFERENCE_TF)

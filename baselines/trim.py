@@ -3,7 +3,7 @@
 The swashplate sticks inside a band of drive torque, so a loop that lands it a little off the angle
 that holds the set value leaves a constant speed offset: the integral action ramps the voltage slowly
 through the stick band, and a PID, an LQI or a residual agent sits 0.03-0.2 rad/s off for most of the
-episode (``agents/PILOT5.md``). The sampled MPC lands with no offset because it plans the pulse that moves
+episode (``docs/HISTORY.md``). The sampled MPC lands with no offset because it plans the pulse that moves
 the plate by the right amount. :class:`StictionTrim` adds that one plan to any batched controller, as an
 event-triggered sampled MPC with a two-step input:
 
@@ -23,7 +23,7 @@ event-triggered sampled MPC with a two-step input:
   before it plans again (also after a plan that was not worth applying).
 
 One step alone often cannot land a stuck plate: no height lies between "the plate does not move" and "it
-jumps past" (``agents/PILOT5.md``); a push and a brake can. The physics is the package's kernel (nothing
+jumps past" (``docs/HISTORY.md``); a push and a brake can. The physics is the package's kernel (nothing
 restated). Batched over plants like the controllers it wraps; :meth:`reset` with a mask forgets the rows of
 finished episodes.
 """
@@ -39,7 +39,7 @@ from hydro_gym.dynamics import Input, State, coefficient_rows, integrate
 from hydro_gym.envs import TaskConfig
 from hydro_gym.envs.spec import decode, observed_state
 
-__all__ = ["StictionTrim", "FIRST", "SECOND", "lqi_adaptive_trim"]
+__all__ = ["StictionTrim", "FIRST", "SECOND"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -217,10 +217,3 @@ class StictionTrim:
         out = np.array(action, dtype=np.float32).reshape(n, -1)
         out[self.trimming, 0] = np.clip(volts[self.trimming] / self.max_voltage, -1.0, 1.0)
         return out.reshape(np.shape(action)), state
-
-
-def lqi_adaptive_trim(cfg: TaskConfig, seed: int = 0) -> StictionTrim:
-    """The report's ``lqi_adaptive_trim`` row: ``lqi_adaptive`` with :class:`StictionTrim` on its identified plant."""
-    from baselines.lqi import lqi_adaptive
-
-    return StictionTrim(lqi_adaptive(cfg), cfg)

@@ -1,9 +1,9 @@
 """The report's controllers: ``{name: Entry}``, the one place to add one, and ``load_controller``.
 
-A controller is added with one :func:`register` line: a name, its family (``open_loop``, ``pid``,
-``mpc`` or ``rl``) and a factory ``make(cfg, seed) -> controller`` that builds it for the env
-configuration a scenario runs on (``cfg``, a :class:`hydro_gym.envs.TaskConfig`). Trained agents
-are not listed here but in ``agents/pretrained/manifest.json`` (name, seeds, run folders); an
+A controller is added with one :func:`register` line: a name, its family (``pid``, ``mpc``, ``rl``
+or ``hybrid``: a policy inside a model-based planner) and a factory ``make(cfg, seed) -> controller``
+that builds it for the env configuration a scenario runs on (``cfg``, a :class:`hydro_gym.envs.TaskConfig`).
+Trained agents are not listed here but in ``agents/pretrained/manifest.json`` (name, seeds, run folders); an
 agent given on the command line or to :func:`report.run.report_for_agent` becomes an entry
 through :func:`agent_entry`.
 
@@ -20,15 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.policy import find_agent, load_agent
-from baselines import paper, pid, tune
+from baselines import mpc, paper, pid, tune
 from hydro_gym.envs import TaskConfig
-from report.scenarios import OPEN_LOOP_VOLTAGE
-
-_mpc: Any
-try:  # the model-based baselines (issue 10); the report runs without them until they land
-    from baselines import mpc as _mpc  # type: ignore[attr-defined,no-redef]
-except ImportError:
-    _mpc = None
 
 __all__ = [
     "FAMILIES",
@@ -44,7 +37,7 @@ __all__ = [
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-FAMILIES = ("open_loop", "pid", "mpc", "rl")
+FAMILIES = ("pid", "mpc", "rl", "hybrid")
 Factory = Callable[[TaskConfig, int], Any]
 
 
@@ -58,7 +51,7 @@ class Entry:
 
     Attributes:
         name: its label in every table, figure and JSON row.
-        family: "open_loop" | "pid" | "mpc" | "rl".
+        family: "pid" | "mpc" | "rl" | "hybrid" (a learned policy inside a model-based planner).
         make: ``make(cfg, seed)`` builds the controller for the env configuration ``cfg``.
         description: one line for the report.
         seeds: the seeds run and averaged (agents: the training seeds; others: one).
@@ -99,10 +92,6 @@ def register(entry: Entry) -> Entry:
     return entry
 
 
-def _open_loop(cfg: TaskConfig, seed: int) -> Any:
-    return paper.OpenLoop(OPEN_LOOP_VOLTAGE, dt=cfg.dt, max_voltage=cfg.max_voltage)
-
-
 def _paper_pid(cfg: TaskConfig, seed: int) -> Any:
     return paper.PaperCascade(dt=cfg.dt, max_voltage=cfg.max_voltage)
 
@@ -116,18 +105,7 @@ def _tuned_pid(gains_file: str) -> Factory:
     return make
 
 
-register(
-    Entry(
-        "open_loop",
-        "open_loop",
-        _open_loop,
-        f"the paper's open-loop {OPEN_LOOP_VOLTAGE:g} V step (Fig 7)",
-        scenarios=("nominal", "load_pulses"),
-        in_grid=False,
-    )
-)
 register(Entry("paper_pid", "pid", _paper_pid, "the paper's cascade PID (Kp=0.1, KI=1 around the angle P loop)"))
-register(Entry("tuned_pid", "pid", _tuned_pid("tuned_gains.json"), "cascade PID tuned on the nominal plant"))
 register(
     Entry(
         "tuned_pid_robust",
@@ -167,65 +145,25 @@ def _lqi_factory(name: str) -> Any:
 
 register(
     Entry(
-        "lqi",
-        "pid",
-        _lqi_factory("lqi"),
-        "LQI on hydro_gym.linearize at the nominal operating point, scheduled on the set value (family pid: "
-        "the classical linear baselines)",
-    )
-)
-register(
-    Entry(
         "lqi_adaptive",
         "pid",
         _lqi_factory("lqi_adaptive"),
         "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
     )
 )
+register(Entry("mpc_adaptive", "mpc", mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
 register(
     Entry(
-        "lqi_adaptive_fast",
-        "pid",
-        _lqi_factory("lqi_adaptive_fast"),
-        "lqi_adaptive with a 40 ms set-value prefilter instead of 70 ms: a faster rise and more overshoot "
-        "(the base of ppo_residual_fast)",
-        in_grid=False,
-    )
-)
-
-
-def _lqi_adaptive_trim(cfg: TaskConfig, seed: int) -> Any:
-    from baselines import trim
-
-    return trim.lqi_adaptive_trim(cfg, seed)
-
-
-register(
-    Entry(
-        "lqi_adaptive_trim",
+        "mpc_oracle",
         "mpc",
-        _lqi_adaptive_trim,
-        "lqi_adaptive with baselines.trim.StictionTrim: after the swashplate sticks off the set value, a two-step "
-        "pulse planned on the identified plant's kernel (family mpc: an event-triggered sampled MPC)",
+        mpc.mpc_oracle,
+        "sampled MPC told the true plant (the ceiling)",
+        cached=True,
         in_grid=False,
+        ceiling=True,
     )
 )
-if _mpc is not None:
-    register(Entry("mpc_adaptive", "mpc", _mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
-    register(
-        Entry(
-            "mpc_oracle",
-            "mpc",
-            _mpc.mpc_oracle,
-            "sampled MPC told the true plant (the ceiling)",
-            cached=True,
-            in_grid=False,
-            ceiling=True,
-        )
-    )
-    register(
-        Entry("mpc_nominal", "mpc", _mpc.mpc_nominal, "sampled MPC on the nominal model", cached=True, in_grid=False)
-    )
+register(Entry("mpc_nominal", "mpc", mpc.mpc_nominal, "sampled MPC on the nominal model", cached=True, in_grid=False))
 
 
 # --------------------------------------------------------------------------- agents
@@ -368,10 +306,13 @@ def manifest_entries(
         trim = manifest[name].get("trim", False)
         if not isinstance(trim, bool):
             raise ReportError(f'agent set {name}: "trim" must be true or false, got {trim!r}')
+        family = manifest[name].get("family", "rl")
+        if family not in ("rl", "hybrid"):
+            raise ReportError(f'agent set {name}: "family" must be "rl" or "hybrid", got {family!r}')
         entries.append(
             Entry(
                 name,
-                "rl",
+                family,
                 _agent_factory(by_seed, name, trim),
                 entry.description + (" inside baselines.trim.StictionTrim" if trim else ""),
                 seeds=tuple(by_seed),
@@ -387,9 +328,9 @@ def load_controller(name_or_path: str | Path, seed: int | None = None, cfg: Task
     """A protocol controller for a registered name, a shipped agent name, or an agent folder / ``model.zip``.
 
     Args:
-        name_or_path: ``open_loop``, ``paper_pid``, ``tuned_pid``, ``tuned_pid_robust`` (and the
-            ``mpc_*`` names once ``baselines.mpc`` exists); ``ppo``, ``sac``, ``ppo_residual`` (the
-            manifest's sets; ``seed`` picks one, default the first); or a path.
+        name_or_path: a registered baseline (``paper_pid``, ``tuned_pid_robust``, ``tuned_pid_fc``,
+            ``lqi_adaptive``, ``mpc_adaptive``, ``mpc_oracle``, ``mpc_nominal``); a shipped agent set
+            (``ppo``, ``sac``, ``ppo_residual_trim``; ``seed`` picks one, default the first); or a path.
         seed: the seed (agents: the training seed of the set; others: the controller's seed).
         cfg: the env configuration to build for (default ``TaskConfig()``).
 

@@ -37,7 +37,7 @@ from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
 from hydro_gym.provenance import versions
 from report import verdict as V
 from report import write
-from report.registry import REGISTRY, Entry, ReportError, agent_entry
+from report.registry import FAMILIES, REGISTRY, Entry, ReportError, agent_entry
 from report.scenarios import (
     ENV_ID,
     GRIDS,
@@ -50,7 +50,6 @@ from report.scenarios import (
     build_scenarios,
     grid_scenario,
     in_training_box,
-    open_loop_speed,
 )
 
 __all__ = ["run", "report_for_agent", "run_scenario", "score", "aggregate", "cache_key", "RENAME"]
@@ -431,16 +430,14 @@ def _run(
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
     traces: dict[str, dict[str, Series]] = {}
-    r_ol = open_loop_speed()
     for e in entries:
         t0 = time.time()
         for sc in scenarios.values():
             if e.scenarios is not None and sc.name not in e.scenarios:
                 continue
-            override = r_ol if e.family == "open_loop" else None
             per_seed = []
             for k, seed in enumerate(e.seeds):
-                ms, first = _rows(e, seed, sc, override, cdir)
+                ms, first = _rows(e, seed, sc, None, cdir)
                 per_seed.append(ms)
                 if k == 0 and sc.name not in ("heldout_random", "load_random"):
                     traces.setdefault(sc.name, {})[e.name] = first
@@ -480,28 +477,18 @@ def _run(
         }
     wall["robustness"] = round(time.time() - t0, 1)
 
-    rl = [e for e in entries if e.family == "rl"]
-    curves = learning_curves(rl)
-    lines, goal = V.verdict(results, [e.name for e in rl])
-    if any(e.name == "tuned_pid_robust" for e in entries) and rl:
-        lines_r, goal_r = V.verdict(results, [e.name for e in rl], baseline="tuned_pid_robust")
-        lines += lines_r
-        goal = {**goal, **{f"{k}_vs_tuned_pid_robust": v for k, v in goal_r.items()}}
-    lines += V.effort_and_ceiling_lines(results)
-    rl_lines, rl_goal = V.rl_target_lines(results)
-    lines += rl_lines
-    if rl_goal:
-        goal = {**goal, "rl_targets": rl_goal}
-    mpc_lines, mpc_goal = V.mpc_target_lines(results)
-    lines += mpc_lines
-    if mpc_goal:
-        goal = {**goal, "mpc_targets": mpc_goal}
+    curves = learning_curves([e for e in entries if e.family in ("rl", "hybrid")])
+    checks = V.check(results)
+    lines = [*V.verdict_table(checks), "", *V.effort_lines(results), *V.ceiling_lines(results)]
+    goal = {"targets": checks, "all_met": all(c["met"] for c in checks)}
     wall["total"] = round(time.time() - t_start, 1)
 
     task = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "params"}
     agents_info: dict[str, list[str]] = {}
     training: dict[str, Any] = {}
-    for e in rl:
+    for e in entries:
+        if not e.paths:
+            continue
         agents_info[e.name] = [_rel(p) for p in e.paths]
         run_file = Path(e.paths[0]).parent / "run.json"
         if run_file.is_file():
@@ -514,7 +501,7 @@ def _run(
                 "residual": run_info.get("residual"),
                 **({"trim": "baselines.trim.StictionTrim (added after training)"} if e.trim else {}),
             }
-    families = {f: [e.name for e in entries if e.family == f] for f in ("open_loop", "pid", "mpc", "rl")}
+    families = {f: [e.name for e in entries if e.family == f] for f in FAMILIES}
     report = {
         "title": title or write.title_for(families),
         "scope": scope,
@@ -539,7 +526,6 @@ def _run(
             for n, s in scenarios.items()
         },
         "nominal_reference": NOMINAL_REFERENCE,
-        "open_loop_reference": r_ol,
         "heldout_seed": HELDOUT_SEED,
         "load_seed": LOAD_SEED,
         "families": families,

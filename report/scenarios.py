@@ -38,12 +38,10 @@ import numpy as np
 from baselines.paper import fig9_load
 from hydro_gym.dynamics import State
 from hydro_gym.envs import TaskConfig
-from hydro_gym.equilibrium import on_stop
 
 __all__ = [
     "ENV_ID",
     "NOMINAL_REFERENCE",
-    "OPEN_LOOP_VOLTAGE",
     "HELDOUT_SEED",
     "LOAD_SEED",
     "GRIDS",
@@ -54,13 +52,11 @@ __all__ = [
     "heldout_plants",
     "load_plants",
     "in_training_box",
-    "open_loop_speed",
     "reversal_reference",
 ]
 
 ENV_ID = "HydroSpeed-v0"
 NOMINAL_REFERENCE = 60.0  # rad/s, mid-range of the training references (20-80 rad/s)
-OPEN_LOOP_VOLTAGE = 10.0  # V, the paper's open-loop step (Fig 7)
 HELDOUT_SEED = 20_091_000  # seeds of the held-out plants; training never uses seeds this large
 LOAD_SEED = 20_092_000  # seeds of the load_random plants (disjoint from the held-out ones)
 LOAD_REFERENCE_RANGE = (30.0, 70.0)  # rad/s, |reference| of load_random
@@ -137,12 +133,6 @@ def _rest() -> list[float]:
 def _nominal_plant() -> dict[str, float]:
     p = TaskConfig().base_params
     return {"pump_speed": p.pump_speed_rad_s, "bulk_modulus": p.bulk_modulus_pa}
-
-
-def open_loop_speed(load_torque: float = 0.0) -> float:
-    """Operating-point motor speed [rad/s] of the nominal plant under OPEN_LOOP_VOLTAGE (swashplate on its stop)."""
-    p = TaskConfig().base_params  # the env's plant with its drive current limit
-    return float(on_stop(p, OPEN_LOOP_VOLTAGE, load_torque)[State.MOTOR_SPEED])
 
 
 def in_training_box(pump_speed: float, bulk_modulus: float, cfg: TaskConfig | None = None) -> bool:

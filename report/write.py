@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from hydro_gym.envs import TaskConfig
-from report.scenarios import HELDOUT_SEED, LOAD_SEED, OPEN_LOOP_VOLTAGE
+from report.scenarios import HELDOUT_SEED, LOAD_SEED
 from report.verdict import fmt as _fmt
 
 __all__ = [
@@ -40,22 +40,18 @@ EFFORT_METRICS = (
     "controller_ms_per_step",
 )
 COLORS = {
-    "open_loop": "0.6",
     "paper_pid": "tab:orange",
-    "tuned_pid": "darkseagreen",
     "tuned_pid_robust": "tab:olive",
-    "ppo": "tab:blue",
-    "ppo_residual": "tab:purple",
-    "sac": "tab:red",
-    "sac_const": "salmon",
-    "ppo_v0": "tab:gray",
-    "sac_v0": "tab:pink",
     "tuned_pid_fc": "tab:green",
+    "lqi_adaptive": "darkseagreen",
+    "ppo": "tab:blue",
+    "sac": "tab:red",
+    "ppo_residual_trim": "tab:purple",
     "mpc_adaptive": "tab:cyan",
     "mpc_oracle": "k",
     "mpc_nominal": "tab:brown",
 }
-_FAMILY_WORDS = {"open_loop": "open loop", "pid": "PID", "mpc": "MPC", "rl": "RL"}
+_FAMILY_WORDS = {"pid": "PID", "mpc": "MPC", "rl": "RL", "hybrid": "hybrid"}
 
 
 def _plt() -> Any:
@@ -69,7 +65,7 @@ def _plt() -> Any:
 
 def title_for(families: dict[str, list[str]]) -> str:
     """The report's title, naming what is in it: ``HydroSpeed benchmark: PID (...) against RL (...)``."""
-    groups = [f"{_FAMILY_WORDS[f]} ({', '.join(n)})" for f, n in families.items() if n and f != "open_loop"]
+    groups = [f"{_FAMILY_WORDS[f]} ({', '.join(n)})" for f, n in families.items() if n]
     head = "HydroSpeed benchmark"
     if not groups:
         return head
@@ -114,7 +110,7 @@ def plot_traces(
             ax.tick_params(labelsize=6)
             if j == 0:
                 ax.set_ylabel(f"{ctrl}\n[V]", fontsize=7)
-        closed = [c for c in traces[sc] if families.get(c) != "open_loop"] or list(traces[sc])
+        closed = list(traces[sc])
         ref = traces[sc][closed[0]]
         axes[0, j].plot(ref["time"], ref["reference"], "k--", lw=0.8, label="reference")
         # Zoom on the set value: an unstable controller's limit cycle would otherwise flatten the others.
@@ -146,7 +142,7 @@ def best_per_family(grid: dict[str, Any], families: dict[str, str]) -> dict[str,
             continue
         if fam not in best or score < grid["summary"][best[fam]]["inside"]:
             best[fam] = name
-    order = ("open_loop", "pid", "mpc", "rl", "other")
+    order = ("pid", "mpc", "rl", "hybrid", "other")
     return {f: best[f] for f in order if f in best}
 
 
@@ -303,8 +299,7 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         + ". "
         "RL rows are the mean over agent seeds (and plants); `±` is the standard deviation over every "
         "episode (seeds x plants); `seed sd` is the standard deviation of the per-seed means. "
-        f"`open_loop` is the constant {OPEN_LOOP_VOLTAGE:g} V step scored against its own steady-state "
-        f"speed ({report['open_loop_reference']:.1f} rad/s). Units: ITAE [rad s], IAE [rad], overshoot [%], "
+        "Units: ITAE [rad s], IAE [rad], overshoot [%], "
         "rise (10-90 %) and 2 % settling times [s], |steady-state error| [rad/s]; settling time averages the "
         "settled episodes only, `settled` is the fraction that settled.",
         "",
@@ -427,7 +422,9 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         "",
         "## Provenance",
         "",
-        f"- Env: `{report['env']['id']}` (hydro_gym {report['versions']['hydro_gym']}), settings "
+        f"- Plant and episodes: `{report['env']['id']}`'s (hydro_gym {report['versions']['hydro_gym']}; every "
+        "version shares them, and the reward plays no part in scoring; each agent's training env is under "
+        "Agent training below), settings "
         f"`{json.dumps(report['env']['task_defaults'])}`.",
         f"- Held-out plants: seed {HELDOUT_SEED} (numpy `default_rng`), env seeds {HELDOUT_SEED}..; training "
         f"uses seeds < 100 000. load_random plants: seed {LOAD_SEED}, env seeds {LOAD_SEED}...",

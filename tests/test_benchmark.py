@@ -48,21 +48,43 @@ def _row(ctrl: str, sc: str, itae: float, os_: float, family: str = "", **extra:
     }
 
 
-def test_verdict_follows_the_numbers() -> None:
-    rows = []
-    for sc in ("nominal", "heldout_random", "pump_250", "bulk_5e9"):
-        rows += [_row("tuned_pid", sc, 1.0, 5.0), _row("ppo", sc, 0.5, 1.0), _row("sac", sc, 2.0, 1.0)]
-    lines, goal = V.verdict(rows, ["ppo", "sac"])
-    assert goal["ppo"]["met"] is True
-    assert goal["sac"]["met"] is False and any("itae" in r for r in goal["sac"]["reasons"])
-    assert any("PPO" in line and "MET" in line for line in lines)
-    # Losing on nominal alone (ITAE 10 % worse, tolerance 5 %) breaks the goal; 4 % worse does not.
-    rows = [r for r in rows if not (r["controller"] == "ppo" and r["scenario"] == "nominal")]
-    _, goal = V.verdict([*rows, _row("ppo", "nominal", 1.04, 1.0)], ["ppo"])
-    assert goal["ppo"]["met"] is True
-    _, goal = V.verdict([*rows, _row("ppo", "nominal", 1.1, 1.0)], ["ppo"])
-    assert goal["ppo"]["met"] is False and "nominal" in goal["ppo"]["reasons"][0]
-    assert V.NOMINAL_ITAE_TOLERANCE == 1.05 and V.NOMINAL_OVERSHOOT_TOLERANCE_PP == 1.0
+def test_targets_are_checked_from_the_numbers() -> None:
+    """Each target resolves its row (a name, or a family's best on the headline scenario), its bound (a number
+    or a factor of another row's value) and compares; a target whose rows are missing is left out."""
+    rows = [
+        _row("tuned_pid_robust", "heldout_random", 1.7, 19.0, "pid", rms_action_change=0.002),
+        _row("mpc_adaptive", "heldout_random", 0.024, 0.4, "mpc", settled=1.0),
+        _row("ppo", "heldout_random", 0.07, 0.9, "rl", rms_action_change=0.01),
+        _row("sac", "heldout_random", 0.15, 0.5, "rl", rms_action_change=0.04),
+        _row("ppo", "nominal", 0.5, 0.0, "rl"),
+        _row("tuned_pid_robust", "nominal", 1.8, 8.0, "pid"),
+    ]
+    rows[1]["worst"] = {"overshoot_pct": 2.0}
+    checks = V.check(rows)
+    by = {(c["who"], c["scenario"], c["metric"]): c for c in checks}
+    rl_itae = [
+        c for c in checks if c["who"] == "best:rl" and c["metric"] == "itae" and c["scenario"] == "heldout_random"
+    ]
+    assert [c["controller"] for c in rl_itae] == ["ppo", "ppo"]  # the best pure policy: ppo, not sac
+    beat_pid, near_mpc = rl_itae
+    assert beat_pid["bound"] == pytest.approx(1.7) and beat_pid["met"]
+    assert near_mpc["bound"] == pytest.approx(0.072) and near_mpc["met"]  # 0.07 <= 3 x 0.024
+    assert by[("best:rl", "nominal", "itae")]["met"]
+    assert by[("mpc_adaptive", "heldout_random", "worst:overshoot_pct")]["value"] == 2.0
+    sac = by[("sac", "heldout_random", "itae")]
+    assert sac["bound"] == pytest.approx(0.14) and not sac["met"]  # 0.15 > 2 x 0.07
+    assert not by[("sac", "heldout_random", "rms_action_change")]["met"]
+    assert ("mpc_oracle", "heldout_random", "itae") not in by  # no oracle row: no oracle target
+    assert ("best:hybrid", "heldout_random", "itae") not in by
+    assert ("sac", "load_random", "recovered") not in by
+    rows[2]["metrics"]["itae"] = 0.073  # just above 3 x mpc_adaptive (ppo stays the best policy)
+    again = [c for c in V.check(rows) if c["who"] == "best:rl" and c["metric"] == "itae"]
+    assert [c["met"] for c in again] == [True, True, False]  # beats the PID here and on nominal, not near the MPC
+    table = V.verdict_table(V.check(rows))
+    assert table[0].startswith("| target |") and len(table) == 2 + len(V.check(rows))
+    assert any("**NOT met**" in line and "`ppo`" in line for line in table)
+    with pytest.raises(ValueError, match="op must be"):
+        V.Target("x", "nominal", "itae", "==", 1.0)
 
 
 def test_verdict_names_chatter_and_limit_cycles() -> None:
@@ -72,7 +94,7 @@ def test_verdict_names_chatter_and_limit_cycles() -> None:
         _row("calm", "load_random", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.0),
         _row("cycler", "load_random", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.25),
     ]
-    lines = V.effort_and_ceiling_lines(rows)
+    lines = V.effort_lines(rows) + V.ceiling_lines(rows)
     chatter = next(line for line in lines if "Chattering" in line)
     cycles = next(line for line in lines if "Limit cycles" in line)
     assert "`dither` on heldout_random (0.051)" in chatter and "calm" not in chatter
@@ -81,7 +103,7 @@ def test_verdict_names_chatter_and_limit_cycles() -> None:
 
 
 def test_ceiling_ratios_and_the_families_best(monkeypatch: pytest.MonkeyPatch) -> None:
-    pid = REGISTRY["tuned_pid"]
+    pid = REGISTRY["tuned_pid_robust"]
     monkeypatch.setitem(REGISTRY, "mpc_oracle", dataclasses.replace(pid, name="mpc_oracle", family="mpc", ceiling=True))
     monkeypatch.setitem(REGISTRY, "mpc_adaptive", dataclasses.replace(pid, name="mpc_adaptive", family="mpc"))
     rows = []
@@ -89,18 +111,18 @@ def test_ceiling_ratios_and_the_families_best(monkeypatch: pytest.MonkeyPatch) -
         rows += [
             _row("mpc_oracle", sc, 0.02 * k, 0.0, "mpc"),
             _row("mpc_adaptive", sc, 0.04 * k, 0.0, "mpc"),
-            _row("tuned_pid", sc, 2.0 * k, 1.0, "pid"),
+            _row("tuned_pid_robust", sc, 2.0 * k, 1.0, "pid"),
             _row("paper_pid", sc, 9.0 * k, 1.0, "pid"),
             _row("ppo", sc, 1.0 * k, 1.0, "rl"),
         ]
     R._add_ratios(rows)
     by = {(r["controller"], r["scenario"]): r for r in rows}
-    assert by[("tuned_pid", "heldout_random")]["ceiling_ratio"] == pytest.approx(100.0, rel=1e-12)
-    assert by[("tuned_pid", "load_random")]["ratio_to_mpc_adaptive"] == pytest.approx(50.0, rel=1e-12)
+    assert by[("tuned_pid_robust", "heldout_random")]["ceiling_ratio"] == pytest.approx(100.0, rel=1e-12)
+    assert by[("tuned_pid_robust", "load_random")]["ratio_to_mpc_adaptive"] == pytest.approx(50.0, rel=1e-12)
     assert by[("mpc_oracle", "load_random")]["ceiling_ratio"] == pytest.approx(1.0, rel=1e-12)
-    lines = V.effort_and_ceiling_lines(rows)
+    lines = V.ceiling_lines(rows)
     best_pid = next(line for line in lines if line.startswith("- **Best pid**"))
-    assert "`tuned_pid`" in best_pid and "100 x the ceiling" in best_pid and "50 x mpc_adaptive" in best_pid
+    assert "`tuned_pid_robust`" in best_pid and "100 x the ceiling" in best_pid and "50 x mpc_adaptive" in best_pid
     assert any(line.startswith("- **Best rl** (`ppo`") and "50 x the ceiling" in line for line in lines)
 
 
@@ -125,7 +147,7 @@ def test_cache_key_reads_only_the_modules_a_controller_imports(tmp_path: Path) -
 
 
 def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    slow = dataclasses.replace(REGISTRY["tuned_pid"], name="slow_pid", family="mpc", cached=True)
+    slow = dataclasses.replace(REGISTRY["tuned_pid_robust"], name="slow_pid", family="mpc", cached=True)
     sc = build_scenarios(2, 0)["heldout_random"]
     first, s0 = R._rows(slow, 0, sc, None, tmp_path)
     assert len(list(tmp_path.glob("*.pkl"))) == 1
@@ -188,7 +210,7 @@ def test_traces_figure_has_a_voltage_panel_per_controller(tmp_path: Path) -> Non
 
 
 def test_title_names_what_is_in_the_report() -> None:
-    t = W.title_for({"open_loop": ["open_loop"], "pid": ["tuned_pid"], "mpc": [], "rl": ["ppo", "sac"]})
+    t = W.title_for({"pid": ["tuned_pid"], "mpc": [], "rl": ["ppo", "sac"], "hybrid": []})
     assert t == "HydroSpeed benchmark: PID (tuned_pid) against RL (ppo, sac)"
     assert "SAC" not in W.title_for({"pid": ["tuned_pid"], "rl": ["ppo"]}).upper().replace("(PPO)", "")
     assert W.title_for({"pid": ["tuned_pid"], "mpc": ["mpc_oracle"], "rl": ["ppo"]}).endswith(
@@ -201,7 +223,7 @@ def test_effort_metrics_on_every_row() -> None:
         "tiny", "a 0.2 s step", {"domain_randomization": False, "episode_seconds": 0.2}, [{"reference": 30.0}]
     )
     sc.seeds = [1]
-    ms, _ = R._rows(REGISTRY["tuned_pid"], 0, sc, None, None)
+    ms, _ = R._rows(REGISTRY["tuned_pid_robust"], 0, sc, None, None)
     for k in EFFORT:
         assert np.isfinite(ms[0][k]), k
 
@@ -209,54 +231,41 @@ def test_effort_metrics_on_every_row() -> None:
 @pytest.mark.slow
 def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     # every registered controller but the MPCs (their end-to-end test is below, on its own budget)
-    ctrls = [n for n in REGISTRY if REGISTRY[n].family != "mpc"] + ["ppo", "sac", "ppo_residual"]
+    agents = ("ppo", "sac", "ppo_residual_trim")
+    ctrls = [n for n in REGISTRY if REGISTRY[n].family != "mpc"] + list(agents)
     argv = ["--n-plants", "3", "--n-load-plants", "2", "--grid", "small", "--out", str(tmp_path), "--no-cache"]
     assert main([*argv, "--controllers", *ctrls]) == 0
     for name in ("benchmark.md", "benchmark.json", "traces.png", "robustness.png", "learning_curves.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     rep = json.loads((tmp_path / "benchmark.json").read_text())
     rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
-    pids = ("paper_pid", "tuned_pid", "tuned_pid_robust", "tuned_pid_fc", "lqi", "lqi_adaptive", "lqi_adaptive_fast")
-    for ctrl in (*pids, "ppo", "sac", "ppo_residual"):
+    pids = ("paper_pid", "tuned_pid_robust", "tuned_pid_fc", "lqi_adaptive")
+    family = {"ppo": "rl", "sac": "rl", "ppo_residual_trim": "hybrid"}
+    for ctrl in (*pids, *agents):
         for sc in SCENARIOS:
             r = rows[(ctrl, sc)]
             assert set(REQUIRED_METRICS) <= set(r["metrics"]) and set(EFFORT) <= set(r["metrics"]), (ctrl, sc)
             assert np.isfinite(r["metrics"]["itae"]) and r["metrics"]["itae"] >= 0.0
-            assert r["family"] == ("rl" if ctrl in ("ppo", "sac", "ppo_residual") else "pid")
+            assert r["family"] == family.get(ctrl, "pid")
         assert {"max_dip", "recovery_time_s", "recovered", "limit_cycle"} <= set(rows[(ctrl, "load_random")]["metrics"])
-    assert rows[("open_loop", "nominal")]["family"] == "open_loop"
     assert rows[("ppo", "heldout_random")]["n"] == 3 * 3  # seeds x plants
     assert rows[("ppo", "nominal")]["n_seeds"] == 3
-    assert rows[("tuned_pid", "heldout_random")]["n"] == 3
-    assert ("open_loop", "nominal") in rows and ("open_loop", "reversal") not in rows
-    assert set(rep["robustness"]["itae"]) == {
-        "paper_pid",
-        "tuned_pid",
-        "tuned_pid_robust",
-        "tuned_pid_fc",
-        "lqi",
-        "lqi_adaptive",
-        "ppo",
-        "sac",
-        "ppo_residual",
-    }
+    assert rows[("tuned_pid_robust", "heldout_random")]["n"] == 3
+    assert set(rep["robustness"]["itae"]) == {*pids, "ppo", "sac"}  # the trim set is not in the grid
     assert np.array(rep["robustness"]["itae"]["ppo"]).shape == (3, 3)
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
     assert md.startswith(
-        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid, tuned_pid_robust, tuned_pid_fc, lqi, lqi_adaptive, "
-        "lqi_adaptive_fast) against "
-        "RL (ppo, sac, "
-        "ppo_residual)"
+        "# HydroSpeed benchmark: PID (paper_pid, tuned_pid_robust, tuned_pid_fc, lqi_adaptive) against "
+        "RL (ppo, sac) and hybrid (ppo_residual_trim)"
     )
-    assert "## Verdict" in md and "PPO vs tuned_pid**" in md and "SAC vs tuned_pid**" in md
-    assert "PPO vs tuned_pid_robust**" in md and "SAC vs tuned_pid_robust**" in md and "**Chattering**" in md
+    assert "## Verdict" in md
 
 
 @pytest.mark.slow
 def test_report_for_one_agent_holds_that_agent_and_the_baselines_only(tmp_path: Path) -> None:
     run = tmp_path / "my_run"
-    shutil.copytree(PRETRAINED / "ppo_residual_seed1", run)
+    shutil.copytree(Path(__file__).parent / "fixtures" / "ppo_residual_v0", run)
     pids = [n for n in REGISTRY if REGISTRY[n].family == "pid"]
     rep = R.report_for_agent(run, tmp_path / "out", n_plants=2, grid="small", n_load_plants=1, baselines=pids)
     ctrls = {r["controller"] for r in rep["results"]}
@@ -300,39 +309,7 @@ def test_report_with_the_mpc_rows_and_the_ceiling(tmp_path: Path) -> None:
     assert "mpc_adaptive" in rep["robustness"]["itae"] and "mpc_oracle" not in rep["robustness"]["itae"]
 
 
-def test_rl_target_lines_by_hand() -> None:
-    def row(c, fam, sc, **m):
-        return {"controller": c, "family": fam, "scenario": sc, "n": 10, "metrics": m}
-
-    rows = [
-        row("tuned_pid_fc", "pid", "heldout_random", itae=0.4, overshoot_pct=7.0, rms_action_change=0.01),
-        row("tuned_pid_robust", "pid", "heldout_random", itae=1.7, overshoot_pct=19.0, rms_action_change=0.002),
-        row("tuned_pid_robust", "pid", "nominal", itae=1.8),
-        row("mpc_adaptive", "mpc", "heldout_random", itae=0.05),
-        row("ppo", "rl", "heldout_random", itae=0.19, overshoot_pct=1.5, rms_action_change=0.02),
-        row("ppo", "rl", "nominal", itae=0.3),
-        row("ppo", "rl", "load_random", itae=1.0, recovered=1.0),
-        row("sac", "rl", "heldout_random", itae=0.9, overshoot_pct=0.5, rms_action_change=0.2),
-    ]
-    lines, goal = V.rl_target_lines(rows)
-    assert goal["controller"] == "ppo" and goal["all_met"] is True
-    assert goal["itae"] == {"value": 0.19, "target": pytest.approx(0.2), "met": True}
-    assert "3.8x, NOT met" in lines[0]  # the goal beyond the targets: 0.19 / 0.05
-    # every RL row, most targets met first, with what it misses
-    assert lines[1].endswith("`ppo` 5 of 5 (all); `sac` 1 of 3 (not: ITAE 0.9, rms_action_change 0.2).")
-    assert goal["per_controller"]["sac"] == {"met": 1, "of": 3, "missed": ["itae", "rms_action_change"]}
-    rows[4]["metrics"]["overshoot_pct"] = 2.5
-    rows[6]["metrics"]["recovered"] = 0.98
-    lines, goal = V.rl_target_lines(rows)
-    assert goal["all_met"] is False and not goal["overshoot_pct"]["met"] and not goal["load_recovered"]["met"]
-    assert "mean overshoot 2.5 % against <= 2 %: NOT met" in lines[0]
-    assert "`ppo` 3 of 5 (not: overshoot 2.5, load recovery 0.98)" in lines[1]
-    rows[4]["metrics"]["itae"] = 0.21  # above 0.5 x 0.4
-    assert V.rl_target_lines(rows)[1]["itae"]["met"] is False
-    assert V.rl_target_lines([r for r in rows if r["family"] != "rl"]) == ([], {})
-
-
-def test_mpc_target_lines_by_hand() -> None:
+def test_the_mpc_targets_by_hand() -> None:
     def row(c, sc, worst=None, **m):
         return {"controller": c, "family": "mpc", "scenario": sc, "n": 100, "metrics": m, "worst": worst or {}}
 
@@ -340,15 +317,9 @@ def test_mpc_target_lines_by_hand() -> None:
         row("mpc_adaptive", "heldout_random", {"overshoot_pct": 4.0}, itae=0.024, overshoot_pct=0.5, settled=1.0),
         row("mpc_oracle", "heldout_random", {"overshoot_pct": 3.0}, itae=0.0199, overshoot_pct=0.9, settled=1.0),
     ]
-    lines, goal = V.mpc_target_lines(rows)
-    assert goal["all_met"] is True and len(lines) == 1
-    assert "`mpc_oracle` ITAE 0.0199 against <= 0.02: met" in lines[0]
+    checks = V.check(rows)
+    assert len(checks) == 5 and all(c["met"] for c in checks)
     rows[0]["worst"]["overshoot_pct"] = 6.1
     rows[1]["metrics"]["itae"] = 0.0201
-    lines, goal = V.mpc_target_lines(rows)
-    assert goal["all_met"] is False and not goal["oracle_itae"]["met"]
-    assert not goal["adaptive_worst_overshoot_pct"]["met"]
-    assert goal["adaptive_itae"]["met"] and goal["adaptive_settled"]["met"]
-    assert "worst plant 6.1 % against <= 5 %: NOT met" in lines[0]
-    assert "`mpc_oracle` ITAE 0.0201 against <= 0.02: NOT met" in lines[0]
-    assert V.mpc_target_lines(rows[:1]) == ([], {})
+    missed = {(c["controller"], c["metric"]) for c in V.check(rows) if not c["met"]}
+    assert missed == {("mpc_adaptive", "worst:overshoot_pct"), ("mpc_oracle", "itae")}

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from baselines.lqi import ADAPTIVE_BRYSON, LQI, AdaptiveLQI, lqi_gains
+from baselines.lqi import ADAPTIVE_BRYSON, LQI, AdaptiveLQI, lqi, lqi_gains
 from hydro_gym.dynamics import State, coefficient_rows
 from hydro_gym.envs import TaskConfig
 from hydro_gym.envs.spec import OBS_SIZE, SPEED_SCALE, Obs
@@ -25,8 +25,8 @@ def test_gains_are_finite_and_odd_in_the_set_value():
     assert c.x_op[-1, State.MOTOR_SPEED] == c.grid[-1]
 
 
-def test_nominal_step_settles_and_the_row_is_registered():
-    ctrl = load_controller("lqi", cfg=TaskConfig())
+def test_nominal_step_settles():
+    ctrl = lqi(TaskConfig())
     assert isinstance(ctrl, LQI)
     sc = build_scenarios(1, 0)["nominal"]
     (m,) = [score(x, sc, i) for i, x in enumerate(run_scenario(ctrl, sc))]
@@ -95,7 +95,7 @@ def test_adaptive_identifies_an_off_nominal_plant_and_tracks_it():
     # schedule left at the box centre), where the nominal lqi is still 0.6 rad/s off
     err = np.abs(s["reference"] - s["motor_speed"])
     assert err[-40:].max() < 0.1
-    s_nominal = _off_nominal_step(load_controller("lqi"))
+    s_nominal = _off_nominal_step(lqi(TaskConfig()))
     assert np.abs(s_nominal["reference"] - s_nominal["motor_speed"])[-40:].max() > 0.3
 
 

@@ -1,4 +1,4 @@
-"""Loading controllers and agents (issue 9 items 4-5): every shipped name, run folders, refusals."""
+"""Loading controllers and agents: every shipped name, run folders, refusals."""
 
 from __future__ import annotations
 
@@ -14,7 +14,15 @@ from report import load_controller
 from report.__main__ import main
 from report.registry import PRETRAINED, REGISTRY, ReportError, agent_entry, manifest_entries, read_manifest
 
-SHIPPED = ("open_loop", "paper_pid", "tuned_pid", "tuned_pid_robust", "ppo", "sac", "ppo_residual")
+SHIPPED = (
+    "paper_pid",
+    "tuned_pid_robust",
+    "tuned_pid_fc",
+    "lqi_adaptive",
+    "ppo",
+    "sac",
+    "ppo_residual_trim",
+)
 OBS = np.zeros((3, 9), dtype=np.float32)
 OBS[:, 0] = [0.5, -0.5, 0.0]  # speed errors (scaled)
 OBS[:, 1] = [0.5, -0.5, 0.2]  # references (scaled)
@@ -34,9 +42,8 @@ def test_every_shipped_name_loads_a_protocol_controller(name: str) -> None:
     a, _ = ctrl.predict(OBS, state=None, episode_start=np.ones(3, bool), deterministic=True)
     a = np.asarray(a)
     assert a.shape == (3, 1) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
-    if name != "open_loop":
-        # feedback: a positive speed error asks for more voltage than a negative one
-        assert a[0, 0] > a[1, 0], name
+    # feedback: a positive speed error asks for more voltage than a negative one
+    assert a[0, 0] > a[1, 0], name
 
 
 def test_agent_paths_folder_and_zip_load_the_same_policy() -> None:
@@ -44,7 +51,7 @@ def test_agent_paths_folder_and_zip_load_the_same_policy() -> None:
     b = load_controller(PRETRAINED / "ppo_seed1" / "model.zip")
     assert a.name == b.name == "ppo" and a.files.stats == b.files.stats is not None
     np.testing.assert_array_equal(a.predict(OBS)[0], b.predict(OBS)[0])
-    assert load_controller(PRETRAINED / "ppo_residual_seed0").name == "ppo_residual"  # labelled from run.json
+    assert load_controller(PRETRAINED / "ppo_residual_trim_seed0").name == "ppo_residual"  # labelled from run.json
     with pytest.raises(ValueError, match="unknown controller 'nope'"):
         load_controller("nope")
 
@@ -63,19 +70,38 @@ def test_missing_normalisation_stats_are_refused_naming_the_file(tmp_path: Path)
     assert find_agent(sac).stats is None and load_agent(sac).vecnormalize is None
 
 
+def _plain_ppo(folder: Path) -> Path:
+    """An untrained PPO on HydroSpeed-v0's bare observation, saved with VecNormalize statistics (train.py's layout)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import hydro_gym  # noqa: F401  (registers the ids)
+
+    venv = VecNormalize(make_vec_env("HydroSpeed-v0", n_envs=1, seed=0))
+    venv.reset()
+    venv.step(np.zeros((1, 1), dtype=np.float32))  # statistics that are not the identity
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu")
+    folder.mkdir(parents=True)
+    model.save(folder / "model.zip")
+    venv.save(str(folder / "model.vecnormalize.pkl"))
+    return folder
+
+
 def test_rl_zoo3_run_folder_finds_its_stats(tmp_path: Path) -> None:
+    plain = _plain_ppo(tmp_path / "plain")
     run = tmp_path / "logs" / "ppo" / "HydroSpeed-v0_1"
     (run / "HydroSpeed-v0").mkdir(parents=True)
-    shutil.copy(PRETRAINED / "ppo_seed0" / "model.zip", run / "HydroSpeed-v0.zip")
+    shutil.copy(plain / "model.zip", run / "HydroSpeed-v0.zip")
     (run / "HydroSpeed-v0" / "config.yml").write_text(
         "!!python/object/apply:collections.OrderedDict\n- - - normalize\n    - true\n"
     )
     with pytest.raises(ValueError, match=r"rl-zoo3 run normalised.*HydroSpeed-v0/vecnormalize\.pkl is missing"):
         load_agent(run)
-    shutil.copy(PRETRAINED / "ppo_seed0" / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl")
+    shutil.copy(plain / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl")
     ctrl = load_agent(run)
     assert ctrl.files.stats == run / "HydroSpeed-v0" / "vecnormalize.pkl"
-    ref = load_agent(PRETRAINED / "ppo_seed0")
+    ref = load_agent(plain)
     np.testing.assert_array_equal(ctrl.predict(OBS)[0], ref.predict(OBS)[0])  # same stats, same actions
 
 
@@ -86,7 +112,7 @@ def test_algorithm_is_read_from_the_file_and_a_mismatch_refused(tmp_path: Path) 
     with pytest.raises(ReportError, match="is a SAC model, given as ppo"):
         agent_entry([str(sac)], name="ppo", algo="ppo")
     with pytest.raises(ReportError, match="is a ppo_residual agent.*given as ppo"):
-        agent_entry([str(PRETRAINED / "ppo_residual_seed0")], name="ppo", algo="ppo")
+        agent_entry([str(PRETRAINED / "ppo_residual_trim_seed0")], name="ppo", algo="ppo")
     run = _copy_run("sac_seed1", tmp_path)
     info = json.loads((run / "run.json").read_text())
     (run / "run.json").write_text(json.dumps({**info, "algo": "ppo"}))
@@ -121,21 +147,13 @@ def test_a_partial_seed_set_is_refused_unless_allowed(tmp_path: Path) -> None:
 
 def test_the_shipped_manifest_lists_what_is_shipped() -> None:
     manifest = read_manifest()
-    assert set(manifest) == {
-        "ppo",
-        "ppo_hist",
-        "ppo_hist8",
-        "ppo_residual_lqi",
-        "ppo_residual_fast",
-        "ppo_residual_trim",
-        "sac",
-        "sac_const",
-        "ppo_v0",
-        "sac_v0",
-        "ppo_residual",
-    }
+    assert set(manifest) == {"ppo", "sac", "ppo_residual_trim"}
     entries, info = manifest_entries()  # refuses if any listed seed were missing
     assert all(len(e.seeds) == 3 for e in entries)
+    # folder names equal the leaderboard's names, and nothing unlisted is shipped
+    assert all(spec["folder"] == name + "_seed{seed}" for name, spec in manifest.items())
+    listed = {spec["folder"].format(seed=s) for spec in manifest.values() for s in spec["seeds"]}
+    assert {p.name for p in PRETRAINED.iterdir() if p.is_dir()} == listed
 
 
 def test_cli_errors_are_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -156,14 +174,20 @@ def test_cli_errors_are_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Captu
 
 def test_registry_entries_are_well_formed() -> None:
     for name, e in REGISTRY.items():
-        assert e.name == name and e.family in ("open_loop", "pid", "mpc", "rl")
-    assert {n for n, e in REGISTRY.items() if e.family == "pid"} >= {"paper_pid", "tuned_pid", "tuned_pid_robust"}
+        assert e.name == name and e.family in ("pid", "mpc", "rl", "hybrid")
+    assert {n for n, e in REGISTRY.items() if e.family == "pid"} == {
+        "paper_pid",
+        "tuned_pid_robust",
+        "tuned_pid_fc",
+        "lqi_adaptive",
+    }
+    assert {n for n, e in REGISTRY.items() if e.family == "mpc"} == {"mpc_adaptive", "mpc_oracle", "mpc_nominal"}
 
 
 def test_evaluate_prints_a_row_per_controller(capsys: pytest.CaptureFixture[str]) -> None:
     from report.evaluate import main as evaluate
 
-    assert evaluate(["tuned_pid", str(PRETRAINED / "sac_seed0"), "--episodes", "2", "--plants", "2"]) == 0
+    assert evaluate(["tuned_pid_robust", str(PRETRAINED / "sac_seed0"), "--episodes", "2", "--plants", "2"]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
-    assert len(rows) == 3 and rows[1].startswith("| tuned_pid | -") and "sac_seed0" in rows[2]
+    assert len(rows) == 3 and rows[1].startswith("| tuned_pid_robust | -") and "sac_seed0" in rows[2]
     assert evaluate(["no_such_controller"]) == 2

@@ -182,16 +182,6 @@ def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():
     assert itae_windows(Alternate(0.0), 2)["end_offset"] > 1.0  # 0 V: the motor never reaches its set value
 
 
-def test_stick_band_pulses_inside_the_band_move_nothing_and_outside_it_move_the_speed():
-    from report.registry import load_controller
-    from report.stick_band import pulse_responses
-
-    hold, before, after = pulse_responses(load_controller("agents/pretrained/ppo_hist8_seed0"), [0.0, 0.5, 6.0])
-    assert abs(hold) < 24.0 and abs(before) < 0.5
-    assert after[0] == after[1]  # +0.5 V for one step: the motor shaft sticks, the same as no pulse
-    assert abs(after[2] - after[0]) > 1.0  # +6 V breaks away and moves the plate
-
-
 def test_the_readme_tables_are_the_shipped_reports_numbers():
     """README.md's result tables are ``python -m report.readme_tables`` of reports/benchmark.json, line for line."""
     import json
@@ -206,12 +196,3 @@ def test_the_readme_tables_are_the_shipped_reports_numbers():
     assert not missing, (
         f"README.md is out of date with reports/benchmark.json (python -m report.readme_tables): {missing[:3]}"
     )
-
-
-def test_stick_band_refuses_a_non_positive_settle_or_hold_time(capsys):
-    from report.stick_band import main
-
-    for flag in ("--settle", "--after"):
-        with pytest.raises(SystemExit) as exc:
-            main(["tuned_pid_fc", flag, "0"])
-        assert exc.value.code == 2 and f"{flag} must be > 0 seconds" in capsys.readouterr().err

@@ -79,7 +79,7 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
     "env_id, base",
     [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive"),
      ("HydroSpeed-v1", "lqi_adaptive/blend"), ("HydroSpeed-v1", "lqi_adaptive/gate"),
-     ("HydroSpeed-v1", "lqi_adaptive_fast/fade")],
+     ("HydroSpeed-v1", "lqi_adaptive/fade")],
 )  # fmt: skip
 def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32.
@@ -119,19 +119,17 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     assert dones >= 6  # every row restarted (and its PID row reset) at least twice
 
 
-@pytest.mark.parametrize("name", ["lqi_adaptive", "lqi_adaptive_fast"])
+@pytest.mark.parametrize("name", ["lqi_adaptive"])
 def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_report_row(name):
-    """``lqi_adaptive`` (and its fast-prefilter variant) as a base: its identifier starts at the centre of the
-    recorded task's box, a bad task is refused naming the base, and with a zero correction the residual is the
-    report's row exactly."""
+    """``lqi_adaptive`` as a base: its identifier starts at the centre of the recorded task's box, a bad task
+    is refused naming the base, and with a zero correction the residual is the report's row exactly."""
     from agents.residual import make_base
-    from baselines import lqi
     from hydro_gym.envs.config import TaskConfig
     from report.registry import REGISTRY
 
     task = {"pump_speed_range": (160.0, 200.0), "episode_seconds": 0.5}
     base = make_base(name, task=task)
-    tf = lqi.FAST_REFERENCE_TF if name.endswith("_fast") else 0.07
+    tf = 0.07
     assert base._prefilter_gain == pytest.approx(-np.expm1(-0.005 / tf))
     assert base.ident.theta0[0] == pytest.approx(180.0)
     assert make_base("lqi_adaptive").ident.theta0[0] == pytest.approx(200.0)  # the default box 150-250
@@ -153,6 +151,19 @@ def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_r
         assert np.array_equal(a, b)
         obs, *_ = env.step(a[0])
         ref_obs, *_ = ref_env.step(b[0])
+
+
+@pytest.mark.parametrize("base", ["tuned_pid", "tuned_pid_fc", "lqi_adaptive"])
+def test_a_residual_base_acts_at_the_period_and_voltage_of_the_env_it_wraps(base):
+    """A base built inside a wrapper runs at its env's period and voltage limit (it ran at 5 ms and 24 V on an
+    env of 10 ms and 12 V), in the single-env wrapper and the native vector wrapper alike."""
+    from agents.factory import make_vec_env
+
+    task = {"dt": 0.01, "max_voltage": 12.0}
+    wrapped = ResidualActionWrapper(HydroSpeedEnv(**task), base=base, scale=0.3)
+    venv = make_vec_env("HydroSpeed-v1", 2, 0, env_kwargs=task, residual={"base": base, "scale": 0.3}, vec="native")
+    for b in (wrapped.base, venv.base):
+        assert b.dt == 0.01 and b.max_voltage == 12.0, (base, b.dt, b.max_voltage)
 
 
 def test_the_blend_hands_over_between_base_and_policy_by_its_second_action():

@@ -111,7 +111,7 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--residual-band", "0"], "--residual-band must be > 0"),
         (["--residual", "tuned_pid", "--residual-band", "5"], "--residual-band needs --residual-mode gate"),
         (["--residual-observe"], "--residual-observe needs --residual"),
-        (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, lqi_adaptive_fast, tuned_pid, tuned"),
+        (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned"),
     ],
 )
 def test_argument_errors_are_one_line_exit_2_and_write_nothing(

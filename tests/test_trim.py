@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from baselines.lqi import lqi_adaptive
-from baselines.trim import StictionTrim, lqi_adaptive_trim
+from baselines.trim import StictionTrim
 from hydro_gym.controllers import rollout
 from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
 
@@ -83,7 +83,7 @@ def test_the_trim_lands_a_feedback_loop_that_reacts_to_its_pulse():
     this plant 0.024 rad/s off; inside the trim, under 0.01."""
     plant = [{"pump_speed": 155.8, "bulk_modulus": 1.9e9, "reference": -68.2}]
     base = _end_error(_run(lqi_adaptive(CFG), plant))
-    trim = lqi_adaptive_trim(CFG)
+    trim = StictionTrim(lqi_adaptive(CFG), CFG)
     after = _end_error(_run(trim, plant))
     assert base[0] > 0.02 and trim.pulses >= 1 and after[0] < 0.01, (base, after)
 
@@ -138,16 +138,17 @@ def test_a_trim_pickles_and_copies_with_its_memory():
         assert np.array_equal(clone._settled, trim._settled) and clone.inner is not trim.inner
 
 
-def test_the_trimmed_agent_set_and_the_baseline_row_are_registered():
+def test_the_trimmed_agent_set_is_registered_as_hybrid():
     from baselines.trim import StictionTrim as T
-    from report.registry import REGISTRY, load_controller, read_manifest
+    from report.registry import PRETRAINED, load_agent, load_controller, manifest_entries, read_manifest
 
-    assert REGISTRY["lqi_adaptive_trim"].family == "mpc"  # it plans on the kernel: not a PID-family bar
     entry = read_manifest()["ppo_residual_trim"]
-    assert entry["trim"] is True and entry["folder"] == read_manifest()["ppo_residual_lqi"]["folder"]
+    assert entry["trim"] is True and entry["family"] == "hybrid"  # a policy inside a planner is not rl
+    (e,), _ = manifest_entries(["ppo_residual_trim"])
+    assert e.family == "hybrid"
     ctrl = load_controller("ppo_residual_trim")
     assert isinstance(ctrl, T) and ctrl.inner.base.ident is not None
-    assert not isinstance(load_controller("ppo_residual_lqi"), T)
+    assert not isinstance(load_agent(PRETRAINED / "ppo_residual_trim_seed0"), T)  # the folder alone: untrimmed
     # one trim per scenario configuration (its period, limits, plant model), around the one loaded agent
     other = TaskConfig(plant_model="listing")
     again = load_controller("ppo_residual_trim", cfg=other)
@@ -161,7 +162,7 @@ def test_a_manifest_trim_flag_must_be_a_bool(tmp_path):
     from report.registry import PRETRAINED, ReportError, manifest_entries
 
     for s in range(3):
-        shutil.copytree(PRETRAINED / f"ppo_residual_lqi_seed{s}", tmp_path / f"r{s}")
+        shutil.copytree(PRETRAINED / f"ppo_residual_trim_seed{s}", tmp_path / f"r{s}")
     entry = {"seeds": [0, 1, 2], "folder": "r{seed}", "kind": "ppo_residual"}
     (tmp_path / "manifest.json").write_text(json.dumps({"agents": {"t": {**entry, "trim": "false"}}}))
     with pytest.raises(ReportError, match='"trim" must be true or false'):

@@ -114,13 +114,13 @@ _PEAK_PLANT = {"pump_speed": 160.0, "bulk_modulus": 1.2e9, "reference": 40.0, "i
 
 
 def _peak_run(w_peak: float, actions=None, reference: float = 40.0):
-    """Rewards and speeds of a step 0 -> 40 rad/s; ``actions=None``: ``lqi_adaptive_fast`` acts (it overshoots
-    this compliant plant by about 16 %), and its actions are returned to replay."""
-    from baselines.lqi import lqi_adaptive_fast
+    """Rewards and speeds of a step 0 -> 40 rad/s; ``actions=None``: the adaptive LQI with a fast 40 ms prefilter
+    acts (it overshoots this compliant plant by about 16 %), and its actions are returned to replay."""
+    from baselines.lqi import AdaptiveLQI
 
     env = HydroSpeedEnv(w_peak_overshoot=w_peak, reference_change_prob=0.0, load_prob=0.0)
     obs, _ = env.reset(seed=4, options={**_PEAK_PLANT, "load_torque": 0.0, "reference": reference})
-    ctrl = lqi_adaptive_fast(TaskConfig()) if actions is None else None
+    ctrl = AdaptiveLQI(TaskConfig(), reference_tf=0.04) if actions is None else None
     rewards, speeds, taken = [], [], []
     for k in range(200):
         if ctrl is not None:

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+FIXTURE = ROOT / "tests" / "fixtures" / "ppo_residual_v0"  # the v0 residual PPO on the tuned PID (seed 0)
 CONF = ROOT / "agents" / "rl_zoo3.yml"
 
 
@@ -199,13 +200,13 @@ def _conf_files() -> list[Path]:
 
 
 def test_zoo_residual_gains_are_the_pretrained_agents():
-    """The residual entry pins the base gains agents/pretrained/ppo_residual_seed* were trained with."""
+    """The residual entry pins the base gains the v0 residual agents were trained with (tests/fixtures)."""
     import json
 
     yaml = pytest.importorskip("yaml")
     res = yaml.safe_load((ROOT / "agents" / "rl_zoo3_ppo_residual.yml").read_text())["HydroSpeed-v0"]
     gains = res["env_wrapper"][0]["agents.residual.ResidualActionWrapper"]["gains"]
-    run = json.loads((ROOT / "agents" / "pretrained" / "ppo_residual_seed0" / "run.json").read_text())
+    run = json.loads((ROOT / "tests" / "fixtures" / "ppo_residual_v0" / "run.json").read_text())
     assert gains == pytest.approx(run["residual"]["gains"], rel=1e-12)
 
 
@@ -346,17 +347,13 @@ def _residual_wrappers_text(kwargs: dict) -> str:
 
 
 def _fake_zoo_run(tmp_path: Path, config: str) -> Path:
-    """An rl-zoo3 run folder around the shipped residual PPO's network and statistics (no training)."""
+    """An rl-zoo3 run folder around the v0 residual PPO's network and statistics (no training)."""
     import shutil
-
-    from report.registry import PRETRAINED
 
     run = tmp_path / "logs" / "ppo" / "HydroSpeed-v0_1"
     (run / "HydroSpeed-v0").mkdir(parents=True)
-    shutil.copy(PRETRAINED / "ppo_residual_seed0" / "model.zip", run / "HydroSpeed-v0.zip")
-    shutil.copy(
-        PRETRAINED / "ppo_residual_seed0" / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl"
-    )
+    shutil.copy(FIXTURE / "model.zip", run / "HydroSpeed-v0.zip")
+    shutil.copy(FIXTURE / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl")
     (run / "HydroSpeed-v0" / "config.yml").write_text(config)
     return run
 
@@ -366,7 +363,7 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
     from agents.policy import find_agent
     from agents.residual import ResidualController
     from report import load_controller
-    from report.registry import PRETRAINED, ReportError, agent_entry
+    from report.registry import ReportError, agent_entry
 
     kwargs = _residual_wrapper_kwargs()
     run = _fake_zoo_run(tmp_path, _zoo_config_text(_residual_wrappers_text(kwargs)))
@@ -392,7 +389,7 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
     np.testing.assert_array_equal(ctrl.predict(OBS)[0], expected)  # a fresh base, as the expected one
     # same network, statistics and base gains as the shipped agent: the same actions (both bases fresh)
     ctrl.reset()
-    shipped = load_controller(PRETRAINED / "ppo_residual_seed0")
+    shipped = load_controller(FIXTURE)
     shipped.reset()
     np.testing.assert_array_equal(ctrl.predict(OBS)[0], shipped.predict(OBS)[0])
     with pytest.raises(ReportError, match="is a ppo_residual agent.*given as ppo"):
