@@ -1,71 +1,108 @@
-"""README's two result tables, printed from a report's ``benchmark.json``.
+"""README's leaderboard, generated from a report's ``benchmark.json`` into README.md between markers.
 
-    python -m report.readme_tables                       # reports/benchmark.json
-    python -m report.readme_tables /tmp/report/benchmark.json
+    python -m report.readme_tables            # rewrite the block in README.md from reports/benchmark.json
+    python -m report.readme_tables --check    # exit 1 if README.md's block is not what the report gives
+    python -m report.readme_tables --print    # print the block
 
-Table 1: ITAE / mean overshoot per controller and scenario, held-out rms action change and ceiling ratio;
-table 2: the ``load_random`` recovery. Every number is read from the file, none is computed here.
+One row per controller, best held-out ITAE first: family, held-out ITAE (mean ± seed sd for agents),
+mean overshoot, rms action change, the ceiling ratio, nominal ITAE, load pulses recovered and limit cycles.
+Every number is read from the file, none is computed here.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SCENARIOS", "tables", "main"]
+__all__ = ["BEGIN", "END", "tables", "render_into", "main"]
 
-#: The scenarios of table 1, in its column order.
-SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "listing_nominal", "heldout_random")
+ROOT = Path(__file__).resolve().parents[1]
+BEGIN = "<!-- leaderboard: python -m report.readme_tables -->"
+END = "<!-- /leaderboard -->"
 
 
 def _g(x: Any) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "nan"
+        return "-"
     return f"{x:.3g}"
 
 
 def tables(d: dict[str, Any]) -> str:
-    """Both tables (markdown) from a loaded ``benchmark.json``."""
+    """The leaderboard (markdown) from a loaded ``benchmark.json``."""
     res = {(r["controller"], r["scenario"]): r for r in d["results"]}
-    order = [c for fam in d["families"].values() for c in fam]
     fam_of = {c: f for f, cs in d["families"].items() for c in cs}
-    out = ["| controller | family | " + " | ".join(SCENARIOS) + " | heldout rms Δa | ceiling ratio (heldout) |"]
-    out.append("|" + "---|" * (len(SCENARIOS) + 4))
-    for c in order:
-        cells = []
-        for s in SCENARIOS:
-            r = res.get((c, s))
-            cells.append(f"{_g(r['metrics']['itae'])} / {_g(r['metrics']['overshoot_pct'])}" if r else "")
-        h = res.get((c, "heldout_random"))
-        cells.append(_g(h["metrics"]["rms_action_change"]) if h else "")
-        cells.append(_g(h["ceiling_ratio"]) if h and h.get("ceiling_ratio") is not None else "")
-        out.append(f"| `{c}` | {fam_of[c]} | " + " | ".join(cells) + " |")
-    out += ["", "| controller | load_random: recovered | limit cycles | worst dip [rad/s] | recovery [s] |"]
-    out.append("|---|---|---|---|---|")
-    for c in order:
-        r = res.get((c, "load_random"))
-        if not r:
+
+    def itae(c: str) -> float:
+        r = res.get((c, "heldout_random"))
+        return r["metrics"]["itae"] if r else math.inf
+
+    out = [
+        "| controller | family | held-out ITAE [rad s] | overshoot [%] | rms Δa | × ceiling | nominal ITAE "
+        "| load recovered | limit cycles |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in sorted(fam_of, key=itae):
+        h, n, ld = res.get((c, "heldout_random")), res.get((c, "nominal")), res.get((c, "load_random"))
+        if h is None:
             continue
-        m = r["metrics"]
-        out.append(
-            f"| `{c}` | {_g(m['recovered'])} | {_g(m['limit_cycle'])} | {_g(r['worst']['max_dip'])} | "
-            f"{_g(m['recovery_time_s'])} |"
-        )
+        m = h["metrics"]
+        sd = h.get("std_over_seeds", {}).get("itae") if h.get("n_seeds", 1) > 1 else None
+        cells = [
+            _g(m["itae"]) + (f" ± {_g(sd)}" if sd is not None else ""),
+            _g(m["overshoot_pct"]),
+            _g(m.get("rms_action_change")),
+            _g(h.get("ceiling_ratio")),
+            _g(n["metrics"]["itae"]) if n else "-",
+            _g(ld["metrics"].get("recovered")) if ld else "-",
+            _g(ld["metrics"].get("limit_cycle")) if ld else "-",
+        ]
+        out.append(f"| `{c}` | {fam_of[c]} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
+def render_into(text: str, block: str) -> str:
+    """``text`` with the lines between :data:`BEGIN` and :data:`END` replaced by ``block``."""
+    if BEGIN not in text or END not in text:
+        raise ValueError(f"README.md has no {BEGIN} ... {END} block")
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n{block}\n{END}{tail}"
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    path = Path(args[0] if args else "reports/benchmark.json")
+    p = argparse.ArgumentParser(prog="python -m report.readme_tables", description=__doc__.splitlines()[0])
+    p.add_argument("report", nargs="?", default=str(ROOT / "reports" / "benchmark.json"), help="benchmark.json")
+    p.add_argument("--readme", default=str(ROOT / "README.md"), help="the README to rewrite or check")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--check", action="store_true", help="exit 1 if the README's block is out of date")
+    g.add_argument("--print", action="store_true", help="print the block instead of writing it")
+    args = p.parse_args(argv)
+    path, readme = Path(args.report), Path(args.readme)
     try:
-        d = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        print(f"readme_tables: error: {path}: {exc}", file=sys.stderr)
+        block = tables(json.loads(path.read_text()))
+        if args.print:
+            print(block)
+            return 0
+        text = readme.read_text()
+        new = render_into(text, block)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"readme_tables: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
-    print(tables(d))
+    if args.check:
+        if new != text:
+            print(f"readme_tables: {readme} is out of date with {path}: run python -m report.readme_tables")
+            return 1
+        return 0
+    fd, tmp = tempfile.mkstemp(dir=readme.parent, prefix=".README.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(new)
+    os.replace(tmp, readme)
     return 0
 
 

@@ -182,17 +182,16 @@ def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():
     assert itae_windows(Alternate(0.0), 2)["end_offset"] > 1.0  # 0 V: the motor never reaches its set value
 
 
-def test_the_readme_tables_are_the_shipped_reports_numbers():
-    """README.md's result tables are ``python -m report.readme_tables`` of reports/benchmark.json, line for line."""
-    import json
+def test_the_readme_leaderboard_is_the_shipped_reports_numbers(tmp_path):
+    """README.md's leaderboard block is ``python -m report.readme_tables`` of reports/benchmark.json; the command
+    rewrites a stale block and --check catches one."""
     from pathlib import Path
 
-    from report.readme_tables import tables
+    from report.readme_tables import main
 
     root = Path(__file__).resolve().parents[1]
-    readme = (root / "README.md").read_text().splitlines()
-    lines = tables(json.loads((root / "reports" / "benchmark.json").read_text())).splitlines()
-    missing = [line for line in lines if line and line not in readme]
-    assert not missing, (
-        f"README.md is out of date with reports/benchmark.json (python -m report.readme_tables): {missing[:3]}"
-    )
+    assert main(["--check"]) == 0, "README.md is out of date with reports/benchmark.json: python -m report.readme_tables"
+    stale = tmp_path / "README.md"
+    stale.write_text((root / "README.md").read_text().replace("| `mpc_oracle` | mpc |", "| `mpc_oracle` | pid |"))
+    assert main(["--readme", str(stale), "--check"]) == 1
+    assert main(["--readme", str(stale)]) == 0 and stale.read_text() == (root / "README.md").read_text()
