@@ -135,17 +135,17 @@ def step_response_metrics(
     Definitions (all over the window ``t_step <= t <= t_end``, times measured from ``t_step``,
     the step size is ``A = reference - y0``):
 
-    * ``rise_time`` [s]: time from the first crossing of ``y0 + 0.1 A`` to the first crossing of
+    * ``rise_time_s`` [s]: time from the first crossing of ``y0 + 0.1 A`` to the first crossing of
       ``y0 + 0.9 A`` (10-90 %); NaN if 90 % is never reached.
-    * ``overshoot`` [%]: ``100 max(0, max(sign(A) (y - reference))) / |A|``, the peak excursion
+    * ``overshoot_pct`` [%]: ``100 max(0, max(sign(A) (y - reference))) / |A|``, the peak excursion
       past the set value relative to the step size.
-    * ``settling_time`` [s]: the time after which ``|y - reference|`` stays below
+    * ``settling_time_s`` [s]: the time after which ``|y - reference|`` stays below
       ``settling_band |A|`` (2 % band) to the end of the window; NaN if the response is outside
       the band at the end of the window (not settled).
     * ``iae`` [rad], ``ise`` [rad^2/s], ``itae`` [rad s]: integrals of ``|e|``, ``e^2`` and
       ``(t - t_step)|e|`` over the window (see :func:`iae`, :func:`ise`, :func:`itae`).
     * ``steady_state_error`` [rad/s]: mean of ``e`` over the last 10 % of the window.
-    * ``peak_time`` [s]: time of the largest ``sign(A)(y - y0)``.
+    * ``peak_time_s`` [s]: time of the largest ``sign(A)(y - y0)``.
 
     Rise time, overshoot and settling time are computed by :func:`control.step_info` on the
     response ``y - y0`` against the final value ``A``.
@@ -175,23 +175,23 @@ def step_response_metrics(
         "steady_state_error": steady_state_error(tw, e),
     }
     if amplitude == 0.0 or not np.all(np.isfinite(yw)):
-        out.update(rise_time=math.nan, overshoot=math.nan, settling_time=math.nan, peak_time=math.nan)
+        out.update(rise_time_s=math.nan, overshoot_pct=math.nan, settling_time_s=math.nan, peak_time_s=math.nan)
         return out
     rel = yw - start
     sgn = math.copysign(1.0, amplitude)
-    out["peak_time"] = float(tw[int(np.argmax(sgn * rel))])
-    out["overshoot"] = overshoot_pct(yw, start, r_final)
+    out["peak_time_s"] = float(tw[int(np.argmax(sgn * rel))])
+    out["overshoot_pct"] = overshoot_pct(yw, start, r_final)
     if not np.any(sgn * (rel - 0.9 * amplitude) >= 0.0):
         # control.step_info indexes the first 90 % crossing and cannot handle its absence.
-        out["rise_time"] = math.nan
-        out["settling_time"] = math.nan
+        out["rise_time_s"] = math.nan
+        out["settling_time_s"] = math.nan
         return out
     info = control.step_info(rel, tw, yfinal=amplitude, SettlingTimeThreshold=settling_band, RiseTimeLimits=(0.1, 0.9))
-    out["rise_time"] = float(info["RiseTime"])
+    out["rise_time_s"] = float(info["RiseTime"])
     # step_info reports a "settling" at the very last sample when only that sample is inside the band;
     # a response counts as settled only if the band holds over at least the last two samples.
     outside = np.abs(rel / amplitude - 1.0) >= settling_band
-    out["settling_time"] = float(info["SettlingTime"]) if not outside[-2:].any() else math.nan
+    out["settling_time_s"] = float(info["SettlingTime"]) if not outside[-2:].any() else math.nan
     return out
 
 
@@ -212,8 +212,8 @@ def load_disturbance_metrics(
 
     * ``max_dip`` [rad/s]: the largest ``|e|`` in the window (the speed lost, or gained for a
       negative load, at the worst instant).
-    * ``dip_time`` [s]: time of ``max_dip`` after ``t_on``.
-    * ``recovery_time`` [s]: time after ``t_on`` from which ``|e| <= tol`` holds to the end of
+    * ``dip_time_s`` [s]: time of ``max_dip`` after ``t_on``.
+    * ``recovery_time_s`` [s]: time after ``t_on`` from which ``|e| <= tol`` holds to the end of
       the window; 0 if it holds throughout, NaN if it does not hold at the end of the window.
 
     Args:
@@ -239,7 +239,7 @@ def load_disturbance_metrics(
         recovery = math.nan
     else:
         recovery = float(tw[outside[-1] + 1])
-    return {"max_dip": float(e[k]), "dip_time": float(tw[k]), "recovery_time": recovery}
+    return {"max_dip": float(e[k]), "dip_time_s": float(tw[k]), "recovery_time_s": recovery}
 
 
 def effort_metrics(
@@ -336,7 +336,7 @@ def episode_metrics(
     given the :func:`load_disturbance_metrics` of a load starting then (ending at ``load_end``) are
     added; the effort metrics of :func:`effort_metrics` and :func:`voltage_total_variation` cover
     the whole run; :func:`rms_action_change` covers the actions after the 2 % settling instant
-    (``t_step + settling_time``), or the last half of the run if the response never settles.
+    (``t_step + settling_time_s``), or the last half of the run if the response never settles.
     """
     t = np.asarray(series["time"], dtype=np.float64)
     y = np.asarray(series["motor_speed"], dtype=np.float64)
@@ -348,7 +348,7 @@ def episode_metrics(
         out.update(effort_metrics(series["voltage"], series.get("current"), series.get("pressure")))
         out["voltage_total_variation"] = voltage_total_variation(series["voltage"])
     if "action" in series:
-        settle = out.get("settling_time", math.nan)
+        settle = out.get("settling_time_s", math.nan)
         t_from = None if math.isnan(settle) else t_step + settle
         out["rms_action_change"] = rms_action_change(t, series["action"], t_from)
     return out

@@ -34,10 +34,10 @@ def first_order(a: float = A, y0: float = 0.0) -> np.ndarray:
 def test_first_order_step_known_answers():
     m = step_response_metrics(T, first_order(), A)
     # Rise 10-90 % of a first-order lag: tau ln 9; sampled at DT, so within one sample (+ rounding).
-    assert m["rise_time"] == pytest.approx(TAU * math.log(9.0), abs=2 * DT)
+    assert m["rise_time_s"] == pytest.approx(TAU * math.log(9.0), abs=2 * DT)
     # 2 % settling: tau ln 50.
-    assert m["settling_time"] == pytest.approx(TAU * math.log(50.0), abs=2 * DT)
-    assert m["overshoot"] == 0.0
+    assert m["settling_time_s"] == pytest.approx(TAU * math.log(50.0), abs=2 * DT)
+    assert m["overshoot_pct"] == 0.0
     # IAE = A tau, ISE = A^2 tau / 2, ITAE = A tau^2 (window 40 tau: tails below 1e-15 relative).
     assert m["iae"] == pytest.approx(A * TAU, rel=1e-4)
     assert m["ise"] == pytest.approx(A**2 * TAU / 2.0, rel=1e-4)
@@ -48,7 +48,7 @@ def test_first_order_step_known_answers():
 def test_downward_step_from_nonzero_start_is_symmetric():
     up = step_response_metrics(T, first_order(60.0, 20.0), 80.0)
     down = step_response_metrics(T, first_order(-60.0, 80.0), 20.0)
-    for key in ("rise_time", "settling_time", "overshoot", "iae", "itae"):
+    for key in ("rise_time_s", "settling_time_s", "overshoot_pct", "iae", "itae"):
         assert down[key] == pytest.approx(up[key], rel=1e-9, abs=1e-12), key
 
 
@@ -61,26 +61,26 @@ def test_second_order_overshoot(zeta):
     m = step_response_metrics(T, y, A)
     expected = 100.0 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     # Peak sampled at DT: error below (wn DT)^2-ish; 1e-3 % absolute.
-    assert m["overshoot"] == pytest.approx(expected, abs=1e-3)
-    assert m["peak_time"] == pytest.approx(math.pi / wd, abs=2 * DT)
+    assert m["overshoot_pct"] == pytest.approx(expected, abs=1e-3)
+    assert m["peak_time_s"] == pytest.approx(math.pi / wd, abs=2 * DT)
 
 
 def test_step_at_t_step_and_window():
     t_step = 0.5
     y = np.where(T < t_step, 10.0, 10.0 + 40.0 * (1 - np.exp(-(T - t_step) / TAU)))
     m = step_response_metrics(T, y, 50.0, t_step=t_step)
-    assert m["rise_time"] == pytest.approx(TAU * math.log(9.0), abs=2 * DT)
+    assert m["rise_time_s"] == pytest.approx(TAU * math.log(9.0), abs=2 * DT)
     assert m["itae"] == pytest.approx(40.0 * TAU**2, rel=1e-3)
 
 
 def test_unsettled_is_nan_and_unreached_rise_is_nan():
     oscillating = A * (1.0 + 0.1 * np.sin(20 * T))
     m = step_response_metrics(T, oscillating, A, y0=0.0)
-    assert math.isnan(m["settling_time"])
+    assert math.isnan(m["settling_time_s"])
     short = 0.5 * first_order()
     m2 = step_response_metrics(T, short, A)
-    assert math.isnan(m2["rise_time"]) and math.isnan(m2["settling_time"])
-    assert m2["overshoot"] == 0.0
+    assert math.isnan(m2["rise_time_s"]) and math.isnan(m2["settling_time_s"])
+    assert m2["overshoot_pct"] == 0.0
     # Mean error over the last 10 %: A/2 to 1e-9 relative.
     assert m2["steady_state_error"] == pytest.approx(A / 2, rel=1e-9)
 
@@ -102,12 +102,12 @@ def test_load_disturbance_triangle():
     dip = np.interp(t, [0.0, 1.0, 1.1, 1.5, 2.0], [0.0, 0.0, 10.0, 0.0, 0.0])
     m = load_disturbance_metrics(t, r - dip, r, t_on=1.0, band=0.02)
     assert m["max_dip"] == pytest.approx(10.0, abs=1e-9)
-    assert m["dip_time"] == pytest.approx(0.1, abs=1e-9)
+    assert m["dip_time_s"] == pytest.approx(0.1, abs=1e-9)
     # Tolerance 2 % of 50 = 1 rad/s: the dip falls below it at 1.5 - 0.4/10 = 1.46 s, 0.46 s after the
     # onset (tolerance 1.5 samples of 1 ms).
-    assert m["recovery_time"] == pytest.approx(0.46, abs=1.5e-3)
+    assert m["recovery_time_s"] == pytest.approx(0.46, abs=1.5e-3)
     never = load_disturbance_metrics(t, np.full_like(t, 40.0), r, t_on=1.0)
-    assert math.isnan(never["recovery_time"])
+    assert math.isnan(never["recovery_time_s"])
 
 
 def test_effort_metrics():
@@ -128,21 +128,21 @@ def test_episode_metrics_combines_all():
     }
     m = episode_metrics(series, load_on=1.0)
     for key in (
-        "rise_time",
-        "overshoot",
-        "settling_time",
+        "rise_time_s",
+        "overshoot_pct",
+        "settling_time_s",
         "iae",
         "ise",
         "itae",
         "steady_state_error",
         "max_dip",
-        "recovery_time",
+        "recovery_time_s",
         "rms_voltage",
         "peak_current",
         "peak_pressure",
     ):
         assert key in m
-    assert m["recovery_time"] == 0.0
+    assert m["recovery_time_s"] == 0.0
 
 
 def test_rms_action_change_hand_computed():
@@ -189,14 +189,14 @@ def test_episode_metrics_effort_after_settling():
     m = episode_metrics(
         {"time": t, "motor_speed": y, "reference": np.full_like(t, 60.0), "action": a, "voltage": 24.0 * a}
     )
-    assert m["settling_time"] == pytest.approx(0.1, abs=1e-9)
+    assert m["settling_time_s"] == pytest.approx(0.1, abs=1e-9)
     # actions from 0.10 s to 1.99 s: 190, so 189 changes: one of 0.1 (0.3 -> 0.4 at 1.00 s),
     # then 99 of 0.2 (1.00 -> 1.99 s), the rest 0
     assert m["rms_action_change"] == pytest.approx(math.sqrt((0.1**2 + 99 * 0.2**2) / 189), rel=1e-12)
     assert m["voltage_total_variation"] == pytest.approx(24.0 * (0.1 + 99 * 0.2), rel=1e-12)
     # never settled: the last half (actions from 1.0 s: 0.4, 0.2, ... 100 actions, 99 changes of 0.2)
     m = episode_metrics({"time": t, "motor_speed": 0.5 * y, "reference": np.full_like(t, 60.0), "action": a})
-    assert math.isnan(m["settling_time"])
+    assert math.isnan(m["settling_time_s"])
     assert m["rms_action_change"] == pytest.approx(0.2, rel=1e-12)
 
 

@@ -190,7 +190,9 @@ def test_the_readme_leaderboard_is_the_shipped_reports_numbers(tmp_path):
     from report.readme_tables import main
 
     root = Path(__file__).resolve().parents[1]
-    assert main(["--check"]) == 0, "README.md is out of date with reports/benchmark.json: python -m report.readme_tables"
+    assert main(["--check"]) == 0, (
+        "README.md is out of date with reports/benchmark.json (python -m report.readme_tables)"
+    )
     stale = tmp_path / "README.md"
     stale.write_text((root / "README.md").read_text().replace("| `mpc_oracle` | mpc |", "| `mpc_oracle` | pid |"))
     assert main(["--readme", str(stale), "--check"]) == 1

@@ -259,7 +259,8 @@ def test_rl_zoo3_train_enjoy_and_score(tmp_path):
     m = episode_metrics(series)
     assert series["time"].size == 401  # 2 s at 5 ms: the env's own truncation, no TimeLimit needed
     assert np.isfinite(m["itae"]) and m["itae"] > 0.0
-    print(f"zoo PPO after 4096 steps, nominal step to 60 rad/s: ITAE {m['itae']:.3g} rad s, OS {m['overshoot']:.3g} %")
+    itae, over = m["itae"], m["overshoot_pct"]
+    print(f"zoo PPO after 4096 steps, nominal step to 60 rad/s: ITAE {itae:.3g} rad s, OS {over:.3g} %")
 
 
 def _load_zoo_controller(run: Path):
