@@ -357,3 +357,12 @@ def load_controller(name_or_path: str | Path, seed: int | None = None, cfg: Task
         known = sorted(REGISTRY) + sorted(manifest)
         raise ValueError(f"unknown controller {key!r}: not a file or folder, and not one of {known}")
     return load_agent(path)
+
+
+def make_shipped(name: str, seed: int = 0, cfg: TaskConfig | None = None) -> Any:
+    """A leaderboard row's controller built for ``cfg``: the entry point the shipped leaderboard names.
+
+    ``python -m hydro_gym.benchmark NAME`` builds a shipped row through this (``report.registry:make_shipped``
+    in ``hydro_gym/benchmark/leaderboard.json``), as Gymnasium builds an env from its ``entry_point``.
+    """
+    return load_controller(name, seed=seed, cfg=cfg)
