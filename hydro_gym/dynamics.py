@@ -29,15 +29,17 @@ drive's current limit and the held angle put on the stop it crossed. It needs no
 the equations' own (``Tsc = TC_SW + TMC``; the listing only ever uses ``Jd + Jsw``, ``J``);
 ``odd_reversal`` and the stick window do not apply.
 
-The kernels are compiled with numba (serial for small batches, threaded with ``prange`` for
-large ones, from the same source): a 5-state RK4 is far too small for NumPy's per-call overhead
+The kernels are compiled with numba (serial, and threaded with ``prange`` for large batches when asked:
+:func:`set_threads`; both from the same source): a 5-state RK4 is far too small for NumPy's per-call overhead
 to amortise, and a hand-written loop is what makes 10^6 env-steps per second possible.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from enum import IntEnum
+from typing import Any
 
 import numba
 import numpy as np
@@ -61,6 +63,8 @@ __all__ = [
     "integrate",
     "as_param_array",
     "drive_torques",
+    "set_threads",
+    "threads",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -507,6 +511,44 @@ _torques_serial = numba.njit(cache=True, nogil=True)(_torques_kernel)
 _PARALLEL_MIN_BATCH = 512
 
 
+def _threads_from_env() -> int:
+    raw = os.environ.get("HYDRO_GYM_THREADS", "1")
+    try:
+        n = int(raw)
+    except ValueError:
+        raise ValueError(f"HYDRO_GYM_THREADS must be a positive integer, got {raw!r}") from None
+    if n < 1:
+        raise ValueError(f"HYDRO_GYM_THREADS must be a positive integer, got {raw!r}")
+    return n
+
+
+#: Threads of the batched kernel. Serial by default: on a shared 2-core machine numba's threads lose to the
+#: serial loop whenever another process runs (``perf/bench_threads.py`` measures both); a batch of
+#: ``_PARALLEL_MIN_BATCH`` or more plants uses ``threads()`` threads when set above 1 (``set_threads`` or the
+#: ``HYDRO_GYM_THREADS`` environment variable). Results are the same bit for bit: each plant is its own row.
+_THREADS = _threads_from_env()
+
+
+def set_threads(n: int) -> None:
+    """Step large batches on ``n`` threads (1: serial, the default); at most numba's thread pool size."""
+    global _THREADS
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"threads must be a positive integer, got {n!r}")
+    _THREADS = min(n, int(numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+
+
+def threads() -> int:
+    """The threads large batches are stepped on (see :func:`set_threads`)."""
+    return _THREADS
+
+
+def _kernel_for(batch: int) -> Any:
+    if _THREADS > 1 and batch >= _PARALLEL_MIN_BATCH:
+        numba.set_num_threads(_THREADS)
+        return _integrate_parallel
+    return _integrate_serial
+
+
 def as_param_array(params: PlantParams | npt.ArrayLike | None, batch: int | None = None) -> FloatArray:
     """Coefficient rows of shape ``(1 or batch, N_COEF)`` from a ``PlantParams`` or an array."""
     if params is None:
@@ -594,15 +636,14 @@ def integrate(
     if int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
     xb, ub, pb, scalar = _prepare(x, u, params)
-    kernel = _integrate_parallel if xb.shape[0] >= _PARALLEL_MIN_BATCH else _integrate_serial
+    kernel = _kernel_for(xb.shape[0])
     kernel(xb, ub, pb, dt / int(substeps), int(substeps))
     return xb[0] if scalar else xb
 
 
 def integrate_inplace(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, substeps: int) -> None:
     """Fast path for the envs: arrays already C-contiguous float64 of shapes (B,5), (B,2), (1|B,NP)."""
-    kernel = _integrate_parallel if x.shape[0] >= _PARALLEL_MIN_BATCH else _integrate_serial
-    kernel(x, u, p, dt / substeps, substeps)
+    _kernel_for(x.shape[0])(x, u, p, dt / substeps, substeps)
 
 
 def linearize(

@@ -85,7 +85,7 @@ def throughput(min_time: float) -> None:
             integrate_inplace(xb, ub, prow, ENV_DT, SUBSTEPS)
 
         r = _rate(batched, min_time)
-        kernel = "parallel" if b >= dynamics._PARALLEL_MIN_BATCH else "serial"
+        kernel = "parallel" if b >= dynamics._PARALLEL_MIN_BATCH and dynamics.threads() > 1 else "serial"
         label = f"{b} plants, integrate_inplace ({kernel} kernel)"
         print(f"{label:58s} {r * b * SUBSTEPS:14.3e} {r * b:14.3e}")
 

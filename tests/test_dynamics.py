@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numba
 import numpy as np
 import pytest
 
@@ -608,3 +609,25 @@ def test_coefficient_rows_equal_dataclass_replace() -> None:
         np.testing.assert_allclose(rows[k], ref, rtol=1e-15)
     with pytest.raises(ValueError, match="pump_speed"):
         coefficient_rows(NOMINAL, np.array([-1.0]), np.array([1e9]))
+
+
+def test_the_kernel_is_serial_by_default_and_threads_give_the_same_bits():
+    from hydro_gym import dynamics
+
+    assert dynamics.threads() == 1  # the default: numba's threads lose to the serial loop on a loaded machine
+    rng = np.random.default_rng(3)
+    x0 = np.ascontiguousarray(rng.normal(0.0, 0.1, (1024, 5)))
+    u = np.ascontiguousarray(np.tile([10.0, 0.0], (1024, 1)))
+    p = np.ascontiguousarray(dynamics.coefficient_rows(PlantParams(), rng.uniform(150, 250, 1024), np.full(1024, 2e9)))
+    a, b = x0.copy(), x0.copy()
+    dynamics.integrate_inplace(a, u, p, 0.005, 5)
+    try:
+        dynamics.set_threads(2)
+        assert dynamics.threads() == min(2, numba.config.NUMBA_NUM_THREADS)
+        dynamics.integrate_inplace(b, u, p, 0.005, 5)
+    finally:
+        dynamics.set_threads(1)
+    assert np.array_equal(a, b)
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="threads must be a positive integer"):
+            dynamics.set_threads(bad)
