@@ -3,11 +3,15 @@
     python -m report                                   # the registered baselines and the shipped agents
     python -m report --n-plants 5 --grid small --out /tmp/report     # a quick look
     python -m report --ppo runs/my_ppo_run --sac path/to/model.zip   # your own agents
-    python -m report --controllers tuned_pid tuned_pid_robust        # only some rows
+    python -m report --controllers tuned_pid tuned_pid_robust --out /tmp/pids   # only some rows
+    python -m report --verify-cache 3                  # recompute the 3 cheapest cached rows, compare
 
 The shipped agents are the sets of ``agents/pretrained/manifest.json``; a set with a seed missing
-is refused unless ``--allow-partial`` (the report then names the seeds it used). Errors are one
-line on stderr and exit code 2.
+is refused unless ``--allow-partial`` (the report then names the seeds it used). Only the full
+default report is written into the committed reports/ by default: any other selection (controllers,
+agents, plants, grid) needs ``--out DIR`` (``--out reports`` to overwrite the committed report on
+purpose). The files appear together or not at all. Errors are one line on stderr and exit code 2;
+``--verify-cache`` exits 1 on a cached row that differs from its recomputation.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from report.registry import PRETRAINED, REGISTRY, ReportError, agent_entry, manifest_entries, read_manifest
-from report.run import ROOT, run
+from report.run import ROOT, CacheMismatch, baseline_entries, run, verify_cache
 from report.scenarios import DEFAULT_LOAD_PLANTS, GRIDS
 
 #: command-line agent options and the algorithm and label each accepts
@@ -38,7 +42,11 @@ def main(argv: list[str] | None = None) -> int:
             metavar="RUN",
             help=f"{name} agents: run folders or model.zip files (default: the manifest's {name} set)",
         )
-    parser.add_argument("--out", default=str(ROOT / "reports"), help="output directory (default: reports/)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="output directory (default: reports/, for the full default report only; a subset needs --out)",
+    )
     parser.add_argument("--n-plants", type=int, default=100, help="heldout_random plants (default: 100)")
     parser.add_argument(
         "--n-load-plants", type=int, default=DEFAULT_LOAD_PLANTS, help="load_random plants (default: 50; 0: skip)"
@@ -47,6 +55,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controllers", nargs="*", default=None, help="only these controllers")
     parser.add_argument("--allow-partial", action="store_true", help="report agent sets with seeds missing")
     parser.add_argument("--no-cache", action="store_true", help="recompute the cached (MPC) rows")
+    parser.add_argument(
+        "--verify-cache",
+        type=int,
+        nargs="?",
+        const=1,
+        default=None,
+        metavar="N",
+        help="recompute the N (default 1) cheapest cached rows and compare them with the cache; writes no report",
+    )
     parser.add_argument("--pretrained", default=str(PRETRAINED), help=argparse.SUPPRESS)
     a = parser.parse_args(argv)
     cmd = "python -m report " + " ".join(sys.argv[1:] if argv is None else argv)
@@ -65,6 +82,23 @@ def main(argv: list[str] | None = None) -> int:
             unknown = [c for c in wanted if c not in known]
             if unknown:
                 raise ReportError(f"unknown controller(s) {unknown}; known: {known}")
+        if a.verify_cache is not None:
+            line = verify_cache(
+                baseline_entries([n for n in REGISTRY if wanted is None or n in wanted]),
+                a.verify_cache,
+                n_plants=a.n_plants,
+                grid=a.grid,
+                n_load_plants=a.n_load_plants,
+            )
+            print(line)
+            return 0
+        subset = _subset(a, parser, wanted, set(REGISTRY) | set(manifest), given)
+        if subset and a.out is None:
+            raise ReportError(
+                f"a partial report ({subset}) is not written into the committed reports/: "
+                "pass --out DIR (--out reports to overwrite it)"
+            )
+        out = Path(a.out) if a.out is not None else ROOT / "reports"
         entries = [e for n, e in REGISTRY.items() if wanted is None or n in wanted]
         agents = []
         for name, paths in given.items():
@@ -78,9 +112,15 @@ def main(argv: list[str] | None = None) -> int:
                 shipped, allow_partial=a.allow_partial, pretrained=pretrained
             )
             agents += shipped_entries
+        dropped = sorted(k for k, v in seeds_info.items() if v.get("missing"))
+        if dropped and a.out is None:
+            raise ReportError(
+                f"a partial report (agent sets {dropped} with seeds missing) is not written into the committed "
+                "reports/: pass --out DIR (--out reports to overwrite it)"
+            )
         rep = run(
             entries + agents,
-            Path(a.out),
+            out,
             n_plants=a.n_plants,
             grid=a.grid,
             command=cmd.strip(),
@@ -89,12 +129,36 @@ def main(argv: list[str] | None = None) -> int:
             agent_seeds=seeds_info,
             progress=lambda line: print(line, file=sys.stderr, flush=True),
         )
+    except CacheMismatch as exc:
+        print(f"report: error: {exc}", file=sys.stderr)
+        return 1
     except ReportError as exc:
         print(f"report: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a write that failed half way: the old report is untouched (report.write.staged)
+        print(f"report: error: {exc} (the report folder is unchanged)", file=sys.stderr)
+        return 2
     print("\n".join(rep["verdict"]))
-    print(f"wrote {Path(a.out) / 'benchmark.md'} in {rep['wall_time_s']['total']:.0f} s", file=sys.stderr)
+    print(f"wrote {out / 'benchmark.md'} in {rep['wall_time_s']['total']:.0f} s", file=sys.stderr)
     return 0
+
+
+def _subset(
+    a: argparse.Namespace,
+    parser: argparse.ArgumentParser,
+    wanted: list[str] | None,
+    default_rows: set[str],
+    given: dict[str, list[str]],
+) -> str:
+    """What makes this run other than the full default report (``""`` if nothing): the rows or settings."""
+    why = []
+    if wanted is not None and set(wanted) != default_rows:
+        why.append("--controllers")
+    why += [f"--{n.replace('_', '-')}" for n in given]
+    for name in ("n_plants", "n_load_plants", "grid", "pretrained"):
+        if getattr(a, name) != parser.get_default(name):
+            why.append(f"--{name.replace('_', '-')}")
+    return ", ".join(why)
 
 
 if __name__ == "__main__":

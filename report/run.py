@@ -3,10 +3,12 @@
 One rollout serves everything: :func:`hydro_gym.controllers.rollout` on a
 :class:`~hydro_gym.envs.HydroSpeedVectorEnv` with one sub-env per episode of a scenario (per-env
 seeds and reset options), so one ``predict`` call per step serves every plant of a scenario.
-Rows of slow controllers (``Entry.cached``: the MPC) are cached under a content hash of the
-plant and env code, the controller's source and seed, and the scenario as the env will see it
-(every option, every profile sampled at every control instant, the metric windows); any change
-recomputes them, ``use_cache=False`` forces it.
+Rows of slow controllers (``Entry.cached``: the MPC) are cached as JSON text (:mod:`report.cache`)
+keyed on the plant and env code, the controller's source and seed, the scoring code, the scenario as
+the env will see it (every option, every profile sampled at every control instant, the metric
+windows) and the versions of numpy, numba and hydro_gym; any change recomputes them,
+``use_cache=False`` forces it, :func:`verify_cache` recomputes some and compares. The report's files
+are written into a staging folder and moved into place together (:func:`report.write.staged`).
 
 :func:`run` makes the report of a list of entries; :func:`report_for_agent` the report of one
 trained agent against the baselines (what ``train.py`` writes after training).
@@ -16,12 +18,12 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import hashlib
 import inspect
 import json
 import math
 import os
-import pickle
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -37,6 +39,7 @@ from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
 from hydro_gym.provenance import versions
 from report import verdict as V
 from report import write
+from report.cache import Cache, same_metrics
 from report.registry import REGISTRY, Entry, ReportError, agent_entry
 from report.scenarios import (
     ENV_ID,
@@ -53,7 +56,7 @@ from report.scenarios import (
     open_loop_speed,
 )
 
-__all__ = ["run", "report_for_agent", "run_scenario", "score", "aggregate", "cache_key", "RENAME"]
+__all__ = ["run", "report_for_agent", "run_scenario", "score", "aggregate", "cache_key", "verify_cache", "RENAME"]
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Metric keys of the report, renamed from :func:`hydro_gym.metrics.episode_metrics`.
@@ -67,14 +70,18 @@ RENAME = {
 }
 #: Metrics whose worst episode is reported beside the mean (``row["worst"]``).
 WORST_OF = ("itae", "overshoot_pct", "max_dip", "recovery_time_s", "rms_action_change", "final_peak_to_peak")
-_CACHE_VERSION = 2
+#: The cache entry format (part of every key: a new format recomputes every row).
+_CACHE_VERSION = 3
+#: The package versions a cached row is keyed on (beside the code digests).
+CACHE_VERSIONS = ("numpy", "numba", "hydro_gym")
 Series = dict[str, np.ndarray]
 
 
 def default_cache_dir() -> Path:
     """``reports/cache`` in the checkout (committed, so a fresh clone's reports reuse the MPC rows), or
-    ``$HYDRO_GYM_REPORT_CACHE``. An entry is used only when its content hash matches (plant code,
-    controller source, scenario, scoring); ``python -m report --no-cache`` recomputes every row."""
+    ``$HYDRO_GYM_REPORT_CACHE``. An entry is used only when its key parts match (plant code, controller
+    source, scoring, scenario, versions) and it passes the checks of :class:`report.cache.Cache`;
+    ``python -m report --no-cache`` recomputes every row."""
     env = os.environ.get("HYDRO_GYM_REPORT_CACHE")
     return Path(env) if env else ROOT / "reports" / "cache"
 
@@ -242,53 +249,145 @@ def _scoring_digest() -> str:
     return h.hexdigest()
 
 
-def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: Any = None) -> str:
-    """Content hash of a row: plant code, controller source and seed, the scenario definition, the scoring.
+def _digest(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=repr).encode()).hexdigest()
 
-    The controller's source is every module of the package its factory lives in; the plant code
-    is every module of ``hydro_gym``; the scenario is what the env will see
-    (:func:`_scenario_definition`); the scoring is :func:`_scoring_digest`.
-    """
+
+def _controller_digest(entry: Entry) -> str:
+    """The factory's module and the modules of its package it imports (``baselines/mpc.py`` for the MPC)."""
     src = inspect.getsourcefile(entry.make)
-    definition = {
-        "version": _CACHE_VERSION,
-        "plant_code": _plant_code_digest(),
-        "controller": {
-            "name": entry.name,
-            "seed": seed,
-            # the factory's module and the modules of its package it imports (baselines/mpc.py for the MPC)
-            "source": _file_digest(_module_closure(Path(src))) if src else entry.make.__qualname__,
-        },
-        "scoring": _scoring_digest(),
-        "scenario": _scenario_definition(scenario, reference_override),
+    return _file_digest(_module_closure(Path(src))) if src else entry.make.__qualname__
+
+
+def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: Any = None) -> dict[str, Any]:
+    """The key parts of a row: controller and seed, the scenario's definition, the code, the versions.
+
+    The code is three digests: the plant (every module of ``hydro_gym``), the controller (its factory's
+    module and the package modules it imports) and the scoring (:func:`_scoring_digest`); the scenario
+    is what the env will see (:func:`_scenario_definition`); the versions are those of numpy, numba
+    and hydro_gym. Any change of one is a different entry (:func:`report.cache.entry_name`).
+    """
+    v = versions()
+    return {
+        "format": _CACHE_VERSION,
+        "controller": entry.name,
+        "seed": int(seed),
+        "scenario": scenario.name,
+        "scenario_digest": _digest(_scenario_definition(scenario, reference_override)),
+        "code": {"plant": _plant_code_digest(), "controller": _controller_digest(entry), "scoring": _scoring_digest()},
+        "versions": {k: v[k] for k in CACHE_VERSIONS},
     }
-    blob = json.dumps(definition, sort_keys=True, default=repr).encode()
-    return hashlib.sha256(blob).hexdigest()
+
+
+def _compute(
+    entry: Entry, seed: int, scenario: Scenario, reference_override: Any
+) -> tuple[list[dict[str, float]], Series]:
+    series = run_scenario(entry.make(scenario.config, seed), scenario, reference_override)
+    return [score(s, scenario, i) for i, s in enumerate(series)], series[0]
 
 
 def _rows(
-    entry: Entry, seed: int, scenario: Scenario, reference_override: Any, cache_dir: Path | None
+    entry: Entry, seed: int, scenario: Scenario, reference_override: Any, cache: Cache | Path | None
 ) -> tuple[list[dict[str, float]], Series]:
-    """Per-episode metrics and the first episode's series of one seed on one scenario (cached if asked)."""
-    path = None
-    if entry.cached and cache_dir is not None:
-        path = cache_dir / f"{cache_key(entry, seed, scenario, reference_override)}.pkl"
-        if path.is_file():
-            try:
-                with path.open("rb") as fh:
-                    hit = pickle.load(fh)
-                return hit["metrics"], hit["first"]
-            except Exception:  # a corrupt entry is recomputed
-                pass
-    series = run_scenario(entry.make(scenario.config, seed), scenario, reference_override)
-    ms = [score(s, scenario, i) for i, s in enumerate(series)]
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        with tmp.open("wb") as fh:
-            pickle.dump({"metrics": ms, "first": series[0]}, fh)
-        tmp.replace(path)
-    return ms, series[0]
+    """Per-episode metrics and the first episode's series of one seed on one scenario (cached if asked).
+
+    An entry is used only if it passes every check of :meth:`report.cache.Cache.read` (the first
+    episode's metrics rescored from its series); else the row is computed and the entry replaced.
+    """
+    if not entry.cached or cache is None:
+        return _compute(entry, seed, scenario, reference_override)
+    if not isinstance(cache, Cache):
+        cache = Cache(cache)
+    key = cache_key(entry, seed, scenario, reference_override)
+    hit = cache.read(key, len(scenario.episodes), functools.partial(_score_first, scenario=scenario))
+    if hit is not None:
+        return hit
+    ms, first = _compute(entry, seed, scenario, reference_override)
+    cache.write(key, ms, first)
+    return ms, first
+
+
+class CacheMismatch(ReportError):
+    """A cached row that is invalid or differs from its recomputation (``python -m report --verify-cache``)."""
+
+
+#: What wall time decides: not compared by :func:`verify_cache` (the series' per-step controller time
+#: and its median, a metric).
+TIMING = ("controller_ms", "controller_ms_per_step")
+
+
+def _score_first(series: Series, scenario: Scenario) -> dict[str, float]:
+    return score(series, scenario, 0)
+
+
+def _scenarios_of(e: Entry, scenarios: dict[str, Scenario]) -> list[tuple[Scenario, Any]]:
+    """The scenarios an entry runs, each with its reference override (open loop: its own steady speed)."""
+    override = open_loop_speed() if e.family == "open_loop" else None
+    return [(sc, override) for sc in scenarios.values() if e.scenarios is None or sc.name in e.scenarios]
+
+
+def verify_cache(
+    entries: list[Entry],
+    n: int = 1,
+    cache_dir: Path | None = None,
+    n_plants: int = 100,
+    grid: str = "full",
+    n_load_plants: int | None = None,
+) -> str:
+    """Recompute ``n`` cached rows of the report these arguments make and compare them with their entries.
+
+    Every entry the report would read is checked as a read checks it (parse, key parts, episodes, the
+    first episode rescored); then the ``n`` cheapest (episodes x steps, then by file name: the same
+    rows on every call) are recomputed and must equal their entries bit for bit, but for the wall
+    times (:data:`TIMING`).
+
+    Returns:
+        A one-line summary.
+
+    Raises:
+        CacheMismatch: naming the first entry that is invalid or differs (and how), or no row is cached.
+    """
+    if n < 1:
+        raise ReportError(f"--verify-cache takes a number of rows >= 1, got {n}")
+    cache = Cache(cache_dir or default_cache_dir(), write=False)
+    scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
+    grid_sc = grid_scenario(grid)
+    present: list[tuple[int, str, Entry, int, Scenario, Any, tuple[list[dict[str, float]], Series]]] = []
+    asked = 0
+    for e in entries:
+        if not e.cached:
+            continue
+        for sc, override in _scenarios_of(e, scenarios) + ([(grid_sc, None)] if e.in_grid else []):
+            for seed in e.seeds:
+                asked += 1
+                key = cache_key(e, seed, sc, override)
+                got = cache.problem(key, len(sc.episodes), functools.partial(_score_first, scenario=sc))
+                if isinstance(got, str):
+                    raise CacheMismatch(f"cache entry {cache.path(key)} {got}")
+                if got is not None:
+                    cost = len(sc.episodes) * sc.config.n_steps
+                    present.append((cost, cache.path(key).name, e, seed, sc, override, got))
+    if not present:
+        raise CacheMismatch(
+            f"no cached row in {cache.folder} matches the current code and versions ({asked} row(s) asked): "
+            "run python -m report to refresh the cache"
+        )
+    present.sort(key=lambda p: (p[0], p[1]))
+    done = []
+    for _, name, e, seed, sc, override, (ms, first) in present[:n]:
+        new_ms, new_first = _compute(e, seed, sc, override)
+        for i, (a, b) in enumerate(zip(ms, new_ms, strict=True)):
+            diff = same_metrics(a, b, skip=TIMING)
+            if diff is not None:
+                raise CacheMismatch(f"cache entry {cache.folder / name}: episode {i}: cached {diff} recomputed")
+        for k in sorted((set(first) | set(new_first)) - set(TIMING)):
+            if k not in first or k not in new_first or not np.array_equal(first[k], new_first[k], equal_nan=True):
+                raise CacheMismatch(f"cache entry {cache.folder / name}: the first episode's {k!r} differs recomputed")
+        done.append(name)
+    return (
+        f"cache verified: {len(done)} row(s) recomputed and equal ({', '.join(done)}); "
+        f"{len(present)} of {asked} row(s) cached, each read and rescored"
+    )
 
 
 # --------------------------------------------------------------------------- the report
@@ -374,17 +473,24 @@ def _add_ratios(results: list[dict[str, Any]]) -> None:
             r[key] = float(a / b) if np.isfinite(a) and np.isfinite(b) and b > 0 else None
 
 
-def run(*args: Any, **kwargs: Any) -> dict[str, Any]:
-    """Run ``entries`` through the scenarios and write the report; see :func:`_run` for the arguments.
+def run(entries: list[Entry], out: str | Path, *args: Any, **kwargs: Any) -> dict[str, Any]:
+    """Run ``entries`` through the scenarios and write the report into ``out``; see :func:`_run` for the arguments.
+
+    The files are written into a temporary folder inside ``out`` and moved into place only when all of
+    them are written (:func:`report.write.staged`): a failure leaves the old report untouched. A
+    destination that cannot be written is a ``ReportError`` before any row is computed.
 
     Torch runs single-threaded meanwhile (restored after): the policies see at most a few hundred
     observations per call, where one thread is fastest, and torch's default (one per core) spins
     against every other process on a shared machine (9x slower measured on a loaded 2-core box).
     """
+    if not entries:
+        raise ReportError("no controllers to report on")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _run(*args, **kwargs)
+        with write.staged(Path(out)) as stage:
+            return _run(entries, stage, *args, **kwargs)
     finally:
         torch.set_num_threads(threads)
 
@@ -407,12 +513,12 @@ def _run(
 
     Args:
         entries: the controllers (see :mod:`report.registry`).
-        out: the output folder.
+        out: the folder the files are written into (:func:`run` passes its staging folder).
         n_plants: plants of ``heldout_random``.
         grid: the robustness grid, "full" (6 x 6) or "small" (3 x 3).
         command: the command line recorded in the report.
         n_load_plants: plants of ``load_random`` (default 50; 0 leaves the scenario out).
-        use_cache: read and write cached rows of slow controllers.
+        use_cache: read and write cached rows of slow controllers (:mod:`report.cache`).
         cache_dir: where (default :func:`default_cache_dir`).
         agent_seeds: per agent set, the seeds used and those its manifest lists.
         title: the report's title (default: from the entries).
@@ -425,8 +531,7 @@ def _run(
     if not entries:
         raise ReportError("no controllers to report on")
     t_start = time.time()
-    out.mkdir(parents=True, exist_ok=True)
-    cdir = (cache_dir or default_cache_dir()) if use_cache else None
+    cache = Cache(cache_dir or default_cache_dir()) if use_cache else None
     scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
@@ -434,13 +539,10 @@ def _run(
     r_ol = open_loop_speed()
     for e in entries:
         t0 = time.time()
-        for sc in scenarios.values():
-            if e.scenarios is not None and sc.name not in e.scenarios:
-                continue
-            override = r_ol if e.family == "open_loop" else None
+        for sc, override in _scenarios_of(e, scenarios):
             per_seed = []
             for k, seed in enumerate(e.seeds):
-                ms, first = _rows(e, seed, sc, override, cdir)
+                ms, first = _rows(e, seed, sc, override, cache)
                 per_seed.append(ms)
                 if k == 0 and sc.name not in ("heldout_random", "load_random"):
                     traces.setdefault(sc.name, {})[e.name] = first
@@ -467,7 +569,7 @@ def _run(
             continue
         mats, overs = [], []
         for seed in e.seeds:
-            ms, _ = _rows(e, seed, grid_sc, None, cdir)
+            ms, _ = _rows(e, seed, grid_sc, None, cache)
             mats.append(np.array([m["itae"] for m in ms]).reshape(len(pumps), len(betas)))
             overs.append(np.array([m["overshoot_pct"] for m in ms]).reshape(len(pumps), len(betas)))
         itae = np.mean(mats, axis=0)
@@ -554,7 +656,7 @@ def _run(
         "learning_curves": curves,
         "verdict": lines,
         "goal": goal,
-        "cache": {"used": cdir is not None, "dir": str(cdir) if cdir is not None else None},
+        "cache": {"used": cache is not None, "dir": str(cache.folder) if cache is not None else None},
         "versions": versions(),
         "wall_time_s": wall,
     }

@@ -3,19 +3,25 @@
 The markdown holds the verdict, one table per scenario (quality), an effort and load table per
 scenario, the load_random pulse table, the robustness summary and the provenance; the figures
 are the traces (speed, then one voltage panel per controller), the robustness map and the
-learning curves.
+learning curves. :func:`staged` makes the set of files appear together or not at all.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hydro_gym.envs import TaskConfig
+from report.registry import ReportError
 from report.scenarios import HELDOUT_SEED, LOAD_SEED, OPEN_LOOP_VOLTAGE
 from report.verdict import fmt as _fmt
 
@@ -28,7 +34,15 @@ __all__ = [
     "plot_robustness",
     "plot_learning_curves",
     "write_markdown",
+    "OUTPUTS",
+    "staged",
 ]
+
+#: The files a report writes (the figures only when they have something to show); :func:`staged`
+#: removes an old one the new report did not write, so no stale figure sits beside the new markdown.
+OUTPUTS = ("benchmark.json", "benchmark.md", "traces.png", "robustness.png", "learning_curves.png")
+#: Free space a report needs in its folder before any work (the full report writes about 2 MB).
+MIN_FREE_BYTES = 16 * 2**20
 
 TABLE_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
 #: Effort and load columns (issue 10): action units (1 = 24 V), V, A, ms.
@@ -441,3 +455,41 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         "",
     ]
     (out / "benchmark.md").write_text("\n".join(L))
+
+
+@contextlib.contextmanager
+def staged(out: Path) -> Iterator[Path]:
+    """A temporary folder inside ``out`` to write a report into; its files replace ``out``'s at the end.
+
+    As Git updates a file (write a temporary file beside it, then rename): every file is written into
+    ``out/.report-XXXX``; when the block ends without an exception each is renamed over its old
+    version (a rename within one folder writes no data, so a full disk cannot stop it half way), an
+    old file of :data:`OUTPUTS` that the new report did not write is removed, and the folder goes.
+    On an exception the folder is removed and ``out`` is as it was. Nothing else in ``out`` (such as
+    ``reports/cache``) is touched.
+
+    Raises:
+        ReportError: before the block runs, if ``out`` cannot be created or written or has less than
+            :data:`MIN_FREE_BYTES` free.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
+    except OSError as exc:
+        raise ReportError(f"cannot write the report into {out}: {exc.strerror or exc}") from None
+    try:
+        free = shutil.disk_usage(stage).free
+        if free < MIN_FREE_BYTES:
+            raise ReportError(
+                f"cannot write the report into {out}: {free / 2**20:.1f} MiB free of the "
+                f"{MIN_FREE_BYTES / 2**20:.0f} MiB it needs"
+            )
+        yield stage
+        written = sorted(p.name for p in stage.iterdir())
+        for name in written:
+            os.replace(stage / name, out / name)
+        for name in OUTPUTS:
+            if name not in written:
+                (out / name).unlink(missing_ok=True)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

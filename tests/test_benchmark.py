@@ -128,7 +128,7 @@ def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     slow = dataclasses.replace(REGISTRY["tuned_pid"], name="slow_pid", family="mpc", cached=True)
     sc = build_scenarios(2, 0)["heldout_random"]
     first, s0 = R._rows(slow, 0, sc, None, tmp_path)
-    assert len(list(tmp_path.glob("*.pkl"))) == 1
+    assert len(list(tmp_path.glob("*.json"))) == 1
 
     def no_rollout(*args: object, **kwargs: object) -> None:
         raise AssertionError("the cached row was recomputed")
