@@ -192,7 +192,7 @@ class Cache:
         path = self.path(key)
         try:
             raw = path.read_bytes()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # no entry, or no cache folder at all
             return None
         except OSError as exc:
             return f"cannot be read ({exc.strerror or exc})"
