@@ -250,13 +250,21 @@ def test_verify_takes_the_cheapest_rows_and_compares_the_series(tmp_path: Path, 
     assert rollouts == ["nominal", "reversal"] and "3 of 7 row(s) cached" in line
     # a series edited with its first-episode metrics rescored passes a read; the recomputation finds it
     path = C.Cache(tmp_path).path(R.cache_key(SLOW, 0, scenarios["nominal"]))
-    d = json.loads(path.read_text())
-    d["first_episode"]["motor_speed"][-1] += 1e-9
-    s = {k: np.array(v) for k, v in d["first_episode"].items()}
-    d["metrics"][0] = R.score(s, scenarios["nominal"], 0)
-    path.write_text(json.dumps(d))
-    with pytest.raises(R.CacheMismatch, match=r"nominal\.seed0\.[0-9a-f]{64}\.json: episode 0: cached "):
-        R.verify_cache([SLOW], 1, tmp_path, n_plants=2, grid="small", n_load_plants=0)
+    original = path.read_text()
+    for signal, delta, found in (
+        ("motor_speed", 1e-9, "episode 0: cached "),
+        ("reward", 1.0, "the first episode's 'reward'"),
+    ):
+        # the reward is read by no metric: every metric agrees and only the series comparison finds it
+        d = json.loads(original)
+        d["first_episode"][signal][-1] += delta
+        d["metrics"][0] = R.score({k: np.array(v) for k, v in d["first_episode"].items()}, scenarios["nominal"], 0)
+        path.write_text(json.dumps(d))
+        assert C.Cache(tmp_path).read(
+            R.cache_key(SLOW, 0, scenarios["nominal"]), 1, lambda s: R.score(s, scenarios["nominal"], 0)
+        )
+        with pytest.raises(R.CacheMismatch, match=r"nominal\.seed0\.[0-9a-f]{64}\.json: " + re.escape(found)):
+            R.verify_cache([SLOW], 1, tmp_path, n_plants=2, grid="small", n_load_plants=0)
     with pytest.raises(R.CacheMismatch, match=r"no cached row in .* matches the current code and versions \(7 row"):
         R.verify_cache([SLOW], 1, tmp_path / "empty", n_plants=2, grid="small", n_load_plants=0)
 
