@@ -3,8 +3,9 @@
 The only package that imports both ``baselines`` and ``agents``. ``python -m report`` writes
 ``reports/benchmark.{md,json}`` and the figures. Modules, each importing only those before it:
 ``scenarios`` (the plants, references and loads), ``registry`` (``{name: Entry}`` and
-:func:`load_controller`), ``verdict``, ``write`` (markdown and figures), ``run`` (the rollouts,
-the cache, :func:`report.run.run` and :func:`report.run.report_for_agent`), ``__main__`` (the CLI)
+:func:`load_controller`), ``verdict``, ``write`` (markdown, figures, staged writes), ``cache`` (cached
+rows as JSON text), ``run`` (the rollouts, the cache keys, :func:`report.run.run`,
+:func:`report.run.report_for_agent` and :func:`report.run.verify_cache`), ``__main__`` (the CLI)
 and ``evaluate`` (a quick evidence table).
 """
 
