@@ -342,7 +342,8 @@ def verify_cache(
     times (:data:`TIMING`).
 
     Returns:
-        A one-line summary.
+        A one-line summary: the rows recomputed, the rows cached, and the entries in the folder for no row
+        asked (stale ones after a change of the code, or rows of other settings).
 
     Raises:
         CacheMismatch: naming the first entry that is invalid or differs (and how), or no row is cached.
@@ -353,14 +354,14 @@ def verify_cache(
     scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
     grid_sc = grid_scenario(grid)
     present: list[tuple[int, str, Entry, int, Scenario, Any, tuple[list[dict[str, float]], Series]]] = []
-    asked = 0
+    asked: set[str] = set()
     for e in entries:
         if not e.cached:
             continue
         for sc, override in _scenarios_of(e, scenarios) + ([(grid_sc, None)] if e.in_grid else []):
             for seed in e.seeds:
-                asked += 1
                 key = cache_key(e, seed, sc, override)
+                asked.add(cache.path(key).name)
                 got = cache.problem(key, len(sc.episodes), functools.partial(_score_first, scenario=sc))
                 if isinstance(got, str):
                     raise CacheMismatch(f"cache entry {cache.path(key)} {got}")
@@ -369,7 +370,7 @@ def verify_cache(
                     present.append((cost, cache.path(key).name, e, seed, sc, override, got))
     if not present:
         raise CacheMismatch(
-            f"no cached row in {cache.folder} matches the current code and versions ({asked} row(s) asked): "
+            f"no cached row in {cache.folder} matches the current code and versions ({len(asked)} row(s) asked): "
             "run python -m report to refresh the cache"
         )
     present.sort(key=lambda p: (p[0], p[1]))
@@ -384,9 +385,11 @@ def verify_cache(
             if k not in first or k not in new_first or not np.array_equal(first[k], new_first[k], equal_nan=True):
                 raise CacheMismatch(f"cache entry {cache.folder / name}: the first episode's {k!r} differs recomputed")
         done.append(name)
+    others = len({p.name for p in cache.folder.glob("*.json")} - asked)
     return (
         f"cache verified: {len(done)} row(s) recomputed and equal ({', '.join(done)}); "
-        f"{len(present)} of {asked} row(s) cached, each read and rescored"
+        f"{len(present)} of {len(asked)} row(s) cached, each read and rescored"
+        + (f"; {others} other entr{'y' if others == 1 else 'ies'} in the folder, for no row asked" if others else "")
     )
 
 
@@ -531,7 +534,9 @@ def _run(
     if not entries:
         raise ReportError("no controllers to report on")
     t_start = time.time()
-    cache = Cache(cache_dir or default_cache_dir()) if use_cache else None
+    cdir = (cache_dir or default_cache_dir()) if use_cache else None
+    # probed (a one-line warning if it cannot be written) only when a row would be cached
+    cache = Cache(cdir) if cdir is not None and any(e.cached for e in entries) else None
     scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
@@ -656,7 +661,7 @@ def _run(
         "learning_curves": curves,
         "verdict": lines,
         "goal": goal,
-        "cache": {"used": cache is not None, "dir": str(cache.folder) if cache is not None else None},
+        "cache": {"used": cdir is not None, "dir": str(cdir) if cdir is not None else None},
         "versions": versions(),
         "wall_time_s": wall,
     }

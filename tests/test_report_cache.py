@@ -244,10 +244,12 @@ def test_verify_takes_the_cheapest_rows_and_compares_the_series(tmp_path: Path, 
     scenarios = build_scenarios(2, 0)
     for name in ("heldout_random", "nominal", "reversal"):
         R._rows(SLOW, 0, scenarios[name], None, tmp_path)
+    (tmp_path / f"slow_pid.nominal.seed0.{'0' * 64}.json").write_text("stale")  # of another code: not read
     rollouts.clear()
     line = R.verify_cache([SLOW], 2, tmp_path, n_plants=2, grid="small", n_load_plants=0)
     # one-episode scenarios before the two plants, equal costs by file name
     assert rollouts == ["nominal", "reversal"] and "3 of 7 row(s) cached" in line
+    assert line.endswith("; 1 other entry in the folder, for no row asked")
     # a series edited with its first-episode metrics rescored passes a read; the recomputation finds it
     path = C.Cache(tmp_path).path(R.cache_key(SLOW, 0, scenarios["nominal"]))
     original = path.read_text()
