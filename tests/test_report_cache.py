@@ -318,7 +318,6 @@ def test_a_cache_folder_that_cannot_be_written(
     assert list((tmp_path / "cache").iterdir()) == []  # no temp file left behind
 
 
-@pytest.mark.slow
 def test_a_report_publishes_no_bad_entry_and_survives_a_read_only_cache(tmp_path: Path) -> None:
     """End to end, with an edited first episode in the cache (recomputed), then with a cache that cannot be written."""
     path, d = _entry(tmp_path / "cache")
@@ -348,3 +347,24 @@ def test_verify_a_copy_of_the_committed_cache(tmp_path: Path, monkeypatch: pytes
     path.write_text(json.dumps(d))
     with pytest.raises(R.CacheMismatch, match=re.escape(f"cache entry {path} has first-episode metrics that differ")):
         R.verify_cache(entries, 1, copy)
+
+
+@pytest.mark.slow
+def test_the_edited_mpc_entry_is_not_published(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The reproduction: mpc_nominal's nominal ITAE 0.0329 edited to 0.00123 and its overshoot to 0 in a copy of
+    the committed cache; the report recomputes that row (the first episode rescored differs) and publishes 0.0329."""
+    copy = tmp_path / "cache"
+    shutil.copytree(R.default_cache_dir(), copy)
+    (path,) = copy.glob("mpc_nominal.nominal.seed0.*.json")
+    d = json.loads(path.read_text())
+    true_itae = d["metrics"][0]["itae"]
+    assert round(true_itae, 4) == 0.0329
+    d["metrics"][0] = {**d["metrics"][0], "itae": 0.00123, "overshoot_pct": 0.0}
+    path.write_text(json.dumps(d))
+    monkeypatch.setenv("HYDRO_GYM_REPORT_CACHE", str(copy))
+    assert main(["--controllers", "mpc_nominal", "--out", str(tmp_path / "out")]) == 0
+    rep = json.loads((tmp_path / "out" / "benchmark.json").read_text())
+    row = next(r for r in rep["results"] if r["controller"] == "mpc_nominal" and r["scenario"] == "nominal")
+    assert row["metrics"]["itae"] == true_itae and row["metrics"]["overshoot_pct"] > 0.0
+    assert "0.00123" not in (tmp_path / "out" / "benchmark.md").read_text()
+    assert json.loads(path.read_text())["metrics"][0]["itae"] == true_itae  # the entry is whole again
