@@ -60,7 +60,8 @@ def main() -> int:
     for e in REGISTRY.values():
         if not e.cached:
             continue
-        for sc, override in R._scenarios_of(e, scenarios) + ([(grid, None)] if e.in_grid else []):
+        for sc in R._scenarios_of(e, scenarios) + ([grid] if e.in_grid else []):
+            override = None
             for seed in e.seeds:
                 pkl = folder / f"{old_key(e, seed, sc, override)}.pkl"
                 if not pkl.is_file():

@@ -40,7 +40,7 @@ from hydro_gym.provenance import versions
 from report import verdict as V
 from report import write
 from report.cache import Cache, same_metrics
-from report.registry import REGISTRY, Entry, ReportError, agent_entry
+from report.registry import FAMILIES, REGISTRY, Entry, ReportError, agent_entry
 from report.scenarios import (
     ENV_ID,
     GRIDS,
@@ -53,7 +53,6 @@ from report.scenarios import (
     build_scenarios,
     grid_scenario,
     in_training_box,
-    open_loop_speed,
 )
 
 __all__ = ["run", "report_for_agent", "run_scenario", "score", "aggregate", "cache_key", "verify_cache", "RENAME"]
@@ -320,10 +319,9 @@ def _score_first(series: Series, scenario: Scenario) -> dict[str, float]:
     return score(series, scenario, 0)
 
 
-def _scenarios_of(e: Entry, scenarios: dict[str, Scenario]) -> list[tuple[Scenario, Any]]:
-    """The scenarios an entry runs, each with its reference override (open loop: its own steady speed)."""
-    override = open_loop_speed() if e.family == "open_loop" else None
-    return [(sc, override) for sc in scenarios.values() if e.scenarios is None or sc.name in e.scenarios]
+def _scenarios_of(e: Entry, scenarios: dict[str, Scenario]) -> list[Scenario]:
+    """The scenarios an entry runs (all, or those it names)."""
+    return [sc for sc in scenarios.values() if e.scenarios is None or sc.name in e.scenarios]
 
 
 def verify_cache(
@@ -353,21 +351,21 @@ def verify_cache(
     cache = Cache(cache_dir or default_cache_dir(), write=False)
     scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
     grid_sc = grid_scenario(grid)
-    present: list[tuple[int, str, Entry, int, Scenario, Any, tuple[list[dict[str, float]], Series]]] = []
+    present: list[tuple[int, str, Entry, int, Scenario, tuple[list[dict[str, float]], Series]]] = []
     asked: set[str] = set()
     for e in entries:
         if not e.cached:
             continue
-        for sc, override in _scenarios_of(e, scenarios) + ([(grid_sc, None)] if e.in_grid else []):
+        for sc in _scenarios_of(e, scenarios) + ([grid_sc] if e.in_grid else []):
             for seed in e.seeds:
-                key = cache_key(e, seed, sc, override)
+                key = cache_key(e, seed, sc)
                 asked.add(cache.path(key).name)
                 got = cache.problem(key, len(sc.episodes), functools.partial(_score_first, scenario=sc))
                 if isinstance(got, str):
                     raise CacheMismatch(f"cache entry {cache.path(key)} {got}")
                 if got is not None:
                     cost = len(sc.episodes) * sc.config.n_steps
-                    present.append((cost, cache.path(key).name, e, seed, sc, override, got))
+                    present.append((cost, cache.path(key).name, e, seed, sc, got))
     if not present:
         raise CacheMismatch(
             f"no cached row in {cache.folder} matches the current code and versions ({len(asked)} row(s) asked): "
@@ -375,8 +373,8 @@ def verify_cache(
         )
     present.sort(key=lambda p: (p[0], p[1]))
     done = []
-    for _, name, e, seed, sc, override, (ms, first) in present[:n]:
-        new_ms, new_first = _compute(e, seed, sc, override)
+    for _, name, e, seed, sc, (ms, first) in present[:n]:
+        new_ms, new_first = _compute(e, seed, sc, None)
         for i, (a, b) in enumerate(zip(ms, new_ms, strict=True)):
             diff = same_metrics(a, b, skip=TIMING)
             if diff is not None:
@@ -541,13 +539,12 @@ def _run(
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
     traces: dict[str, dict[str, Series]] = {}
-    r_ol = open_loop_speed()
     for e in entries:
         t0 = time.time()
-        for sc, override in _scenarios_of(e, scenarios):
+        for sc in _scenarios_of(e, scenarios):
             per_seed = []
             for k, seed in enumerate(e.seeds):
-                ms, first = _rows(e, seed, sc, override, cache)
+                ms, first = _rows(e, seed, sc, None, cache)
                 per_seed.append(ms)
                 if k == 0 and sc.name not in ("heldout_random", "load_random"):
                     traces.setdefault(sc.name, {})[e.name] = first
@@ -587,28 +584,18 @@ def _run(
         }
     wall["robustness"] = round(time.time() - t0, 1)
 
-    rl = [e for e in entries if e.family == "rl"]
-    curves = learning_curves(rl)
-    lines, goal = V.verdict(results, [e.name for e in rl])
-    if any(e.name == "tuned_pid_robust" for e in entries) and rl:
-        lines_r, goal_r = V.verdict(results, [e.name for e in rl], baseline="tuned_pid_robust")
-        lines += lines_r
-        goal = {**goal, **{f"{k}_vs_tuned_pid_robust": v for k, v in goal_r.items()}}
-    lines += V.effort_and_ceiling_lines(results)
-    rl_lines, rl_goal = V.rl_target_lines(results)
-    lines += rl_lines
-    if rl_goal:
-        goal = {**goal, "rl_targets": rl_goal}
-    mpc_lines, mpc_goal = V.mpc_target_lines(results)
-    lines += mpc_lines
-    if mpc_goal:
-        goal = {**goal, "mpc_targets": mpc_goal}
+    curves = learning_curves([e for e in entries if e.family in ("rl", "hybrid")])
+    checks = V.check(results)
+    lines = [*V.verdict_table(checks), "", *V.effort_lines(results), *V.ceiling_lines(results)]
+    goal = {"targets": checks, "all_met": all(c["met"] for c in checks)}
     wall["total"] = round(time.time() - t_start, 1)
 
     task = {k: v for k, v in dataclasses.asdict(TaskConfig()).items() if k != "params"}
     agents_info: dict[str, list[str]] = {}
     training: dict[str, Any] = {}
-    for e in rl:
+    for e in entries:
+        if not e.paths:
+            continue
         agents_info[e.name] = [_rel(p) for p in e.paths]
         run_file = Path(e.paths[0]).parent / "run.json"
         if run_file.is_file():
@@ -621,7 +608,7 @@ def _run(
                 "residual": run_info.get("residual"),
                 **({"trim": "baselines.trim.StictionTrim (added after training)"} if e.trim else {}),
             }
-    families = {f: [e.name for e in entries if e.family == f] for f in ("open_loop", "pid", "mpc", "rl")}
+    families = {f: [e.name for e in entries if e.family == f] for f in FAMILIES}
     report = {
         "title": title or write.title_for(families),
         "scope": scope,
@@ -646,7 +633,6 @@ def _run(
             for n, s in scenarios.items()
         },
         "nominal_reference": NOMINAL_REFERENCE,
-        "open_loop_reference": r_ol,
         "heldout_seed": HELDOUT_SEED,
         "load_seed": LOAD_SEED,
         "families": families,

@@ -14,7 +14,7 @@ from report import run as R
 from report import write as W
 from report.registry import REGISTRY, ReportError, read_manifest
 
-PID = REGISTRY["tuned_pid"]
+PID = REGISTRY["tuned_pid_robust"]
 SMALL = {"n_plants": 1, "n_load_plants": 0, "grid": "small", "use_cache": False}
 
 
@@ -80,10 +80,10 @@ def test_a_failure_on_the_command_line_is_one_line(
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(W, "write_markdown", full)
-    argv = ["--controllers", "tuned_pid", "--n-plants", "1", "--n-load-plants", "0", "--grid", "small"]
+    argv = ["--controllers", "tuned_pid_robust", "--n-plants", "1", "--n-load-plants", "0", "--grid", "small"]
     assert M.main([*argv, "--no-cache", "--out", str(out)]) == 2
     progress, err = capsys.readouterr().err.splitlines()
-    assert progress.startswith("tuned_pid: ")
+    assert progress.startswith("tuned_pid_robust: ")
     assert err == "report: error: [Errno 28] No space left on device (the report folder is unchanged)"
     assert _snapshot(out) == before
 
@@ -104,7 +104,7 @@ def test_a_destination_that_cannot_be_written_is_refused_before_any_work(
 
     with monkeypatch.context() as m:
         m.setattr(W.tempfile, "mkdtemp", denied)
-        assert M.main(["--controllers", "tuned_pid", "--out", str(out)]) == 2
+        assert M.main(["--controllers", "tuned_pid_robust", "--out", str(out)]) == 2
     assert capsys.readouterr().err == f"report: error: cannot write the report into {out}: Permission denied\n"
     assert _snapshot(out) == before
     # too little space: refused as well, before the rollouts
@@ -133,7 +133,7 @@ def calls(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
 @pytest.mark.parametrize(
     "argv",
     [
-        ["--controllers", "tuned_pid"],
+        ["--controllers", "tuned_pid_robust"],
         ["--n-plants", "5"],
         ["--n-load-plants", "0"],
         ["--grid", "small"],
@@ -159,7 +159,7 @@ def test_the_full_report_and_an_explicit_out_write_reports(
     assert M.main([]) == 0
     everything = [*REGISTRY, *read_manifest(M.PRETRAINED)]
     assert M.main(["--controllers", *reversed(everything)]) == 0  # every row, in another order: the full report
-    assert M.main(["--controllers", "tuned_pid", "--out", "reports"]) == 0
+    assert M.main(["--controllers", "tuned_pid_robust", "--out", "reports"]) == 0
     assert M.main(["--no-cache"]) == 0  # the same rows, recomputed
     assert calls == [R.ROOT / "reports", R.ROOT / "reports", Path("reports"), R.ROOT / "reports"]
     # a shipped set with a seed missing (--allow-partial) is a partial report too
