@@ -3,7 +3,7 @@
     python -m report                                   # the registered baselines and the shipped agents
     python -m report --n-plants 5 --grid small --out /tmp/report     # a quick look
     python -m report --ppo runs/my_ppo_run --sac path/to/model.zip   # your own agents
-    python -m report --controllers tuned_pid tuned_pid_robust --out /tmp/pids   # only some rows
+    python -m report --controllers tuned_pid_robust tuned_pid_fc --out /tmp/pids   # only some rows
     python -m report --verify-cache 3                  # recompute the 3 cheapest cached rows, compare
 
 The shipped agents are the sets of ``agents/pretrained/manifest.json``; a set with a seed missing
