@@ -23,11 +23,11 @@ import sys
 
 import numpy as np
 
+from hydro_gym.benchmark.suites import DEFAULT_SIZES, build_suites, grid_suite
 from hydro_gym.provenance import versions
 from report import run as R
 from report.cache import Cache
 from report.registry import REGISTRY
-from report.scenarios import DEFAULT_LOAD_PLANTS, build_scenarios, grid_scenario
 
 OLD_VERSION = 2
 
@@ -53,8 +53,8 @@ def main() -> int:
         if recorded[k] != now[k]:
             print(f"refused: {k} {now[k]} installed, the pickles were computed with {recorded[k]}", file=sys.stderr)
             return 1
-    scenarios = build_scenarios(100, DEFAULT_LOAD_PLANTS)
-    grid = grid_scenario("full")
+    scenarios = build_suites({"heldout": 100, "load": DEFAULT_SIZES["load"]})
+    grid = grid_suite("full")
     cache = Cache(folder)
     used = set()
     for e in REGISTRY.values():

@@ -21,9 +21,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from hydro_gym.benchmark.suites import DEFAULT_SIZES, GRIDS
+from report.leaderboard import leaderboard_data, write_leaderboard
 from report.registry import PRETRAINED, REGISTRY, ReportError, agent_entry, manifest_entries, read_manifest
 from report.run import ROOT, CacheMismatch, baseline_entries, run, verify_cache
-from report.scenarios import DEFAULT_LOAD_PLANTS, GRIDS
 
 #: command-line agent options and the algorithm and label each accepts
 AGENT_OPTIONS = {"ppo": ("ppo", "ppo"), "sac": ("sac", "sac"), "ppo_residual": ("ppo", "ppo_residual")}
@@ -47,9 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="output directory (default: reports/, for the full default report only; a subset needs --out)",
     )
-    parser.add_argument("--n-plants", type=int, default=100, help="heldout_random plants (default: 100)")
+    parser.add_argument("--n-plants", type=int, default=100, help="heldout plants (default: 100)")
     parser.add_argument(
-        "--n-load-plants", type=int, default=DEFAULT_LOAD_PLANTS, help="load_random plants (default: 50; 0: skip)"
+        "--n-load-plants", type=int, default=DEFAULT_SIZES["load"], help="load plants (default: 50; 0: skip)"
     )
     parser.add_argument("--grid", choices=sorted(GRIDS), default="full", help="robustness grid (default: full 6x6)")
     parser.add_argument("--controllers", nargs="*", default=None, help="only these controllers")
@@ -138,6 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a write that failed half way: the old report is untouched (report.write.staged)
         print(f"report: error: {exc} (the report folder is unchanged)", file=sys.stderr)
         return 2
+    committed = out.resolve() == (ROOT / "reports").resolve()
+    if committed and not subset and not dropped and "quick_results" in rep:
+        # the full committed report: its rows are the benchmark's shipped leaderboard (package data)
+        ceiling = next((e.name for e in entries if e.ceiling), "mpc_oracle")
+        families = {c: f for f, names in rep["families"].items() for c in names}
+        path = write_leaderboard(leaderboard_data(rep["results"], rep["quick_results"], families, ceiling))
+        print(f"wrote {path}", file=sys.stderr)
     print("\n".join(rep["verdict"]))
     print(f"wrote {out / 'benchmark.md'} in {rep['wall_time_s']['total']:.0f} s", file=sys.stderr)
     return 0

@@ -2,9 +2,9 @@
 
     python -m report.design_eval runs/my_run tuned_pid_fc --plants 40 --load-plants 20
 
-The report's held-out plants (``report.scenarios.HELDOUT_SEED``, ``LOAD_SEED``) must stay unseen by
+The report's held-out plants (``hydro_gym.benchmark.suites.HELDOUT_SEED``, ``LOAD_SEED``) must stay unseen by
 every choice of reward, hyperparameter or budget, so the agents were compared here instead: the
-report's ``nominal``, ``heldout_random`` and ``load_random`` scenarios built from other seeds
+benchmark's ``nominal``, ``heldout`` and ``load`` suites built from other seeds
 (``DESIGN_SEED``, ``DESIGN_LOAD_SEED``; training uses env seeds below 100 000). One markdown row per
 controller: nominal ITAE; random-plant ITAE, overshoot (mean and worst), settled fraction and
 ``rms_action_change``; the load
@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from hydro_gym.benchmark.scoring import run_suite, score
+from hydro_gym.benchmark.suites import build_suites
 from report.registry import load_controller
-from report.run import run_scenario, score
-from report.scenarios import build_scenarios
 
 DESIGN_SEED = 31_000_000
 DESIGN_LOAD_SEED = 32_000_000
@@ -35,18 +35,19 @@ WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20) -> dict[str, float]:
     """The design metrics of one controller (means over the design plants)."""
-    scenarios = build_scenarios(n_plants, n_load_plants, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": 0, "out_of_box": 0}
+    scenarios = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
     out: dict[str, float] = {}
-    for name in ("nominal", "heldout_random", "load_random"):
+    for name in ("nominal", "heldout", "load"):
         if name not in scenarios:
             continue
         sc = scenarios[name]
-        rows = [score(x, sc, i) for i, x in enumerate(run_scenario(controller, sc))]
+        rows = [score(x, sc, i) for i, x in enumerate(run_suite(controller, sc))]
         for key in ("itae", "overshoot_pct", "settled", "rms_action_change", "recovered", "limit_cycle"):
             vals = [r[key] for r in rows if key in r]
             if vals:
                 out[f"{name}.{key}"] = float(np.mean(vals))
-        if name == "heldout_random":
+        if name == "heldout":
             out[f"{name}.worst_overshoot_pct"] = float(np.max([r["overshoot_pct"] for r in rows]))
     return out
 
@@ -59,10 +60,11 @@ def itae_windows(controller: Any, n_plants: int = 40) -> dict[str, float]:
     logged steps). ``end_error``: ``|e|`` over the last 0.2 s [rad/s]; ``end_offset``: ``|mean e|`` over the
     last 0.5 s (a constant offset) and ``end_dv``: the mean ``|dV|`` a step there [V] (dither).
     """
-    sc = build_scenarios(n_plants, 0, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)["heldout_random"]
+    sizes = {"heldout": n_plants, "load": 0, "tracking": 0, "out_of_box": 0}
+    sc = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)["heldout"]
     keys = [f"{a:g}-{b:g}" for a, b in zip(WINDOWS[:-1], WINDOWS[1:], strict=True)]
     acc = dict.fromkeys([*keys, "end_error", "end_offset", "end_dv"], 0.0)
-    series = run_scenario(controller, sc)
+    series = run_suite(controller, sc)
     for s in series:
         t = np.asarray(s["time"], dtype=float)
         e = np.asarray(s["reference"], dtype=float) - np.asarray(s["motor_speed"], dtype=float)
@@ -109,11 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         def row(ctrl: Any) -> list[str]:
             m = design_scores(ctrl, a.plants, a.load_plants)
             return [
-                f"{m['nominal.itae']:.3f}", f"{m['heldout_random.itae']:.3f}",
-                f"{m['heldout_random.overshoot_pct']:.2f}", f"{m['heldout_random.worst_overshoot_pct']:.1f}",
-                f"{m['heldout_random.settled']:.2f}", f"{m['heldout_random.rms_action_change']:.4f}",
-                f"{m.get('load_random.recovered', float('nan')):.2f}",
-                f"{m.get('load_random.limit_cycle', float('nan')):.2f}",
+                f"{m['nominal.itae']:.3f}", f"{m['heldout.itae']:.3f}",
+                f"{m['heldout.overshoot_pct']:.2f}", f"{m['heldout.worst_overshoot_pct']:.1f}",
+                f"{m['heldout.settled']:.2f}", f"{m['heldout.rms_action_change']:.4f}",
+                f"{m.get('load.recovered', float('nan')):.2f}",
+                f"{m.get('load.limit_cycle', float('nan')):.2f}",
             ]  # fmt: skip
 
     print(header)

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from hydro_gym.benchmark import suites
+from hydro_gym.benchmark import suite_set
 
 __all__ = ["LEADERBOARD_PATH", "ENTRY_POINT", "leaderboard_data", "write_leaderboard"]
 
@@ -49,7 +49,7 @@ def leaderboard_data(
     results: list[dict[str, Any]], quick: list[dict[str, Any]], families: dict[str, str], ceiling: str
 ) -> dict[str, Any]:
     """The leaderboard file's content from the report's standard ``results`` and ``quick`` rows."""
-    digests = {variant: {n: s.digest() for n, s in suites(variant).items()} for variant in ("standard", "quick")}
+    digests = {v: {n: s.digest() for n, s in suite_set(v).items()} for v in ("standard", "quick")}
     rows = []
     for variant, source in (("standard", results), ("quick", quick)):
         for r in source:

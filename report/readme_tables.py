@@ -39,7 +39,7 @@ def tables(d: dict[str, Any]) -> str:
     fam_of = {c: f for f, cs in d["families"].items() for c in cs}
 
     def itae(c: str) -> float:
-        r = res.get((c, "heldout_random"))
+        r = res.get((c, "heldout"))
         return r["metrics"]["itae"] if r else math.inf
 
     out = [
@@ -48,7 +48,7 @@ def tables(d: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for c in sorted(fam_of, key=itae):
-        h, n, ld = res.get((c, "heldout_random")), res.get((c, "nominal")), res.get((c, "load_random"))
+        h, n, ld = res.get((c, "heldout")), res.get((c, "nominal")), res.get((c, "load"))
         if h is None:
             continue
         m = h["metrics"]

@@ -34,41 +34,31 @@ import torch
 
 import hydro_gym
 from hydro_gym import metrics
-from hydro_gym.controllers import rollout
-from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
+from hydro_gym.benchmark import scoring
+from hydro_gym.benchmark.scoring import aggregate, run_suite, score
+from hydro_gym.benchmark.suites import (
+    GRIDS,
+    HELDOUT_SEED,
+    LOAD_SEED,
+    NOMINAL_REFERENCE,
+    QUICK_EPISODES,
+    Suite,
+    build_suites,
+    grid_suite,
+    in_training_box,
+)
+from hydro_gym.envs import TaskConfig
 from hydro_gym.provenance import versions
 from report import verdict as V
 from report import write
 from report.cache import Cache, same_metrics
 from report.registry import FAMILIES, REGISTRY, Entry, ReportError, agent_entry
-from report.scenarios import (
-    ENV_ID,
-    GRIDS,
-    HELDOUT_SEED,
-    LIMIT_CYCLE_FRACTION,
-    LIMIT_CYCLE_WINDOW_S,
-    LOAD_SEED,
-    NOMINAL_REFERENCE,
-    Scenario,
-    build_scenarios,
-    grid_scenario,
-    in_training_box,
-)
 
-__all__ = ["run", "report_for_agent", "run_scenario", "score", "aggregate", "cache_key", "verify_cache", "RENAME"]
+__all__ = ["run", "report_for_agent", "cache_key", "verify_cache"]
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Metric keys of the report, renamed from :func:`hydro_gym.metrics.episode_metrics`.
-RENAME = {
-    "overshoot": "overshoot_pct",
-    "rise_time": "rise_time_s",
-    "settling_time": "settling_time_s",
-    "peak_time": "peak_time_s",
-    "recovery_time": "recovery_time_s",
-    "dip_time": "dip_time_s",
-}
-#: Metrics whose worst episode is reported beside the mean (``row["worst"]``).
-WORST_OF = ("itae", "overshoot_pct", "max_dip", "recovery_time_s", "rms_action_change", "final_peak_to_peak")
+#: The env whose plant and episodes the suites run (every HydroSpeed version shares them; the reward plays no part).
+ENV_ID = "HydroSpeed-v0"
 #: The cache entry format (part of every key: a new format recomputes every row).
 _CACHE_VERSION = 3
 #: The package versions a cached row is keyed on (beside the code digests).
@@ -86,77 +76,6 @@ def default_cache_dir() -> Path:
 
 
 # --------------------------------------------------------------------------- rollouts and scores
-def run_scenario(
-    controller: Any, scenario: Scenario, reference_override: float | Callable[[float], float] | None = None
-) -> list[Series]:
-    """Every episode of ``scenario`` through one controller instance, one sub-env per episode."""
-    episodes = scenario.episodes
-    if reference_override is not None:
-        episodes = [{**e, "reference": reference_override} for e in episodes]
-    env = HydroSpeedVectorEnv(num_envs=len(episodes), **scenario.env_kwargs)
-    try:
-        return rollout(env, controller, seed=scenario.seeds, options=episodes)
-    finally:
-        env.close()
-
-
-def score(s: Series, scenario: Scenario, i: int = 0) -> dict[str, float]:
-    """Metrics of episode ``i`` (``hydro_gym.metrics.episode_metrics``, renamed; |steady-state error|).
-
-    A pulse scenario (``load_random``) adds ``recovered`` (1 if the speed is back in the 2 % band
-    at the end) and the ``limit_cycle`` flag over the last ``LIMIT_CYCLE_WINDOW_S`` (after the
-    pulse; on a step scenario a slow creep to the set value would look the same).
-    """
-    m = metrics.episode_metrics(s, **scenario.windows(i))
-    out = {RENAME.get(k, k): float(v) for k, v in m.items()}
-    out["steady_state_error"] = abs(out["steady_state_error"])
-    out["settled"] = 0.0 if math.isnan(out.get("settling_time_s", math.nan)) else 1.0
-    if scenario.pulse_metrics:
-        out["recovered"] = 0.0 if math.isnan(out.get("recovery_time_s", math.nan)) else 1.0
-        out.update(
-            metrics.limit_cycle(
-                s["time"], s["motor_speed"], s["reference"], window=LIMIT_CYCLE_WINDOW_S, threshold=LIMIT_CYCLE_FRACTION
-            )
-        )
-    if "controller_ms" in s:
-        # the median over steps: one slow first call (lazy initialisation) does not count
-        out["controller_ms_per_step"] = float(
-            np.median(s["controller_ms"][:-1] if s["controller_ms"].size > 1 else s["controller_ms"])
-        )
-    return out
-
-
-def aggregate(per_seed: list[list[dict[str, float]]]) -> dict[str, Any]:
-    """Mean, std over every episode (seeds x plants), std of the per-seed means, worst episode, counts."""
-    rows = [m for seed_rows in per_seed for m in seed_rows]
-    keys = sorted({k for m in rows for k in m})
-    mean, std, seed_std, worst = {}, {}, {}, {}
-    for k in keys:
-        v = np.array([m.get(k, math.nan) for m in rows], dtype=float)
-        finite = v[np.isfinite(v)]
-        mean[k] = float(finite.mean()) if finite.size else math.nan
-        std[k] = float(finite.std()) if finite.size else math.nan
-        seed_means = [
-            np.nanmean([m.get(k, math.nan) for m in sr])
-            if any(np.isfinite(m.get(k, math.nan)) for m in sr)
-            else math.nan
-            for sr in per_seed
-        ]
-        sm = np.array(seed_means, dtype=float)
-        sm = sm[np.isfinite(sm)]
-        seed_std[k] = float(sm.std()) if sm.size > 1 else 0.0
-        if k in WORST_OF:
-            worst[k] = float(finite.max()) if finite.size else math.nan
-    return {
-        "metrics": mean,
-        "std": std,
-        "std_over_seeds": seed_std,
-        "worst": worst,
-        "n": len(rows),
-        "n_seeds": len(per_seed),
-    }
-
-
 # --------------------------------------------------------------------------- cache
 def _file_digest(paths: list[Path]) -> str:
     h = hashlib.sha256()
@@ -207,7 +126,7 @@ def _plant_code_digest() -> str:
     return _file_digest(list(pkg.rglob("*.py")))
 
 
-def _scenario_definition(scenario: Scenario, reference_override: Any) -> dict[str, Any]:
+def _scenario_definition(scenario: Suite, reference_override: Any) -> dict[str, Any]:
     """The scenario as the env sees it: options with every profile sampled at every control instant."""
     cfg = scenario.config
     t = np.arange(cfg.n_steps + 1) * cfg.dt
@@ -226,24 +145,19 @@ def _scenario_definition(scenario: Scenario, reference_override: Any) -> dict[st
     }
 
 
-def _scoring_source() -> str:
-    return inspect.getsource(run_scenario) + inspect.getsource(score)
-
-
-#: The source of the scoring functions as this file defines them (read once, so a test that replaces
-#: ``run_scenario`` to count rollouts does not change the key).
-_SCORING_SOURCE = _scoring_source()
+#: The source of the scoring module (read once, so a test that replaces ``run_suite`` to count rollouts does
+#: not change the key).
+_SCORING_SOURCE = inspect.getsource(scoring)
 
 
 def _scoring_digest() -> str:
-    """The scoring: the source of :func:`run_scenario` and :func:`score`, what they read, and ``hydro_gym.metrics``.
+    """The scoring: the source of :mod:`hydro_gym.benchmark.scoring` (run, score, aggregate), and ``hydro_gym.metrics``.
 
     Only the code a cached row depends on (not, say, the learning-curve code of this module), so a change
     of the report's figures or text does not throw away the MPC rows, while a change of a metric does.
     """
     h = hashlib.sha256()
     h.update(_SCORING_SOURCE.encode())
-    h.update(repr((sorted(RENAME.items()), LIMIT_CYCLE_WINDOW_S, LIMIT_CYCLE_FRACTION)).encode())
     h.update(Path(metrics.__file__).read_bytes())
     return h.hexdigest()
 
@@ -258,7 +172,7 @@ def _controller_digest(entry: Entry) -> str:
     return _file_digest(_module_closure(Path(src))) if src else entry.make.__qualname__
 
 
-def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: Any = None) -> dict[str, Any]:
+def cache_key(entry: Entry, seed: int, scenario: Suite, reference_override: Any = None) -> dict[str, Any]:
     """The key parts of a row: controller and seed, the scenario's definition, the code, the versions.
 
     The code is three digests: the plant (every module of ``hydro_gym``), the controller (its factory's
@@ -279,14 +193,14 @@ def cache_key(entry: Entry, seed: int, scenario: Scenario, reference_override: A
 
 
 def _compute(
-    entry: Entry, seed: int, scenario: Scenario, reference_override: Any
+    entry: Entry, seed: int, scenario: Suite, reference_override: Any
 ) -> tuple[list[dict[str, float]], Series]:
-    series = run_scenario(entry.make(scenario.config, seed), scenario, reference_override)
+    series = run_suite(entry.make(scenario.config, seed), scenario)
     return [score(s, scenario, i) for i, s in enumerate(series)], series[0]
 
 
 def _rows(
-    entry: Entry, seed: int, scenario: Scenario, reference_override: Any, cache: Cache | Path | None
+    entry: Entry, seed: int, scenario: Suite, reference_override: Any, cache: Cache | Path | None
 ) -> tuple[list[dict[str, float]], Series]:
     """Per-episode metrics and the first episode's series of one seed on one scenario (cached if asked).
 
@@ -315,11 +229,11 @@ class CacheMismatch(ReportError):
 TIMING = ("controller_ms", "controller_ms_per_step")
 
 
-def _score_first(series: Series, scenario: Scenario) -> dict[str, float]:
+def _score_first(series: Series, scenario: Suite) -> dict[str, float]:
     return score(series, scenario, 0)
 
 
-def _scenarios_of(e: Entry, scenarios: dict[str, Scenario]) -> list[Scenario]:
+def _scenarios_of(e: Entry, scenarios: dict[str, Suite]) -> list[Suite]:
     """The scenarios an entry runs (all, or those it names)."""
     return [sc for sc in scenarios.values() if e.scenarios is None or sc.name in e.scenarios]
 
@@ -349,9 +263,9 @@ def verify_cache(
     if n < 1:
         raise ReportError(f"--verify-cache takes a number of rows >= 1, got {n}")
     cache = Cache(cache_dir or default_cache_dir(), write=False)
-    scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
-    grid_sc = grid_scenario(grid)
-    present: list[tuple[int, str, Entry, int, Scenario, tuple[list[dict[str, float]], Series]]] = []
+    scenarios = build_suites({"heldout": n_plants, **({} if n_load_plants is None else {"load": n_load_plants})})
+    grid_sc = grid_suite(grid)
+    present: list[tuple[int, str, Entry, int, Suite, tuple[list[dict[str, float]], Series]]] = []
     asked: set[str] = set()
     for e in entries:
         if not e.cached:
@@ -515,10 +429,10 @@ def _run(
     Args:
         entries: the controllers (see :mod:`report.registry`).
         out: the folder the files are written into (:func:`run` passes its staging folder).
-        n_plants: plants of ``heldout_random``.
+        n_plants: plants of ``heldout``.
         grid: the robustness grid, "full" (6 x 6) or "small" (3 x 3).
         command: the command line recorded in the report.
-        n_load_plants: plants of ``load_random`` (default 50; 0 leaves the scenario out).
+        n_load_plants: plants of ``load`` (default 50; 0 leaves the scenario out).
         use_cache: read and write cached rows of slow controllers (:mod:`report.cache`).
         cache_dir: where (default :func:`default_cache_dir`).
         agent_seeds: per agent set, the seeds used and those its manifest lists.
@@ -535,9 +449,10 @@ def _run(
     cdir = (cache_dir or default_cache_dir()) if use_cache else None
     # probed (a one-line warning if it cannot be written) only when a row would be cached
     cache = Cache(cdir) if cdir is not None and any(e.cached for e in entries) else None
-    scenarios = build_scenarios(n_plants, *(() if n_load_plants is None else (n_load_plants,)))
+    scenarios = build_suites({"heldout": n_plants, **({} if n_load_plants is None else {"load": n_load_plants})})
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
+    quick: list[dict[str, Any]] = []  # the same rows on each suite's first QUICK_EPISODES (the benchmark's quick)
     traces: dict[str, dict[str, Series]] = {}
     for e in entries:
         t0 = time.time()
@@ -546,9 +461,11 @@ def _run(
             for k, seed in enumerate(e.seeds):
                 ms, first = _rows(e, seed, sc, None, cache)
                 per_seed.append(ms)
-                if k == 0 and sc.name not in ("heldout_random", "load_random"):
+                if k == 0 and sc.name not in ("heldout", "load"):
                     traces.setdefault(sc.name, {})[e.name] = first
             results.append({"controller": e.name, "family": e.family, "scenario": sc.name, **aggregate(per_seed)})
+            head = aggregate([ms[:QUICK_EPISODES] for ms in per_seed])
+            quick.append({"controller": e.name, "family": e.family, "scenario": sc.name, **head})
         wall[e.name] = round(time.time() - t0, 1)
         if progress is not None:
             progress(f"{e.name}: {wall[e.name]:.1f} s")
@@ -557,7 +474,7 @@ def _run(
     # robustness map: the nominal step over pump speed x bulk modulus
     t0 = time.time()
     pumps, betas = GRIDS[grid]
-    grid_sc = grid_scenario(grid)
+    grid_sc = grid_suite(grid)
     rob: dict[str, Any] = {
         "pump_speed": list(pumps),
         "bulk_modulus": list(betas),
@@ -643,6 +560,7 @@ def _run(
         "agent_seeds": agent_seeds or {},
         "agent_training": training,
         "results": results,
+        "quick_results": quick,
         "robustness": rob,
         "learning_curves": curves,
         "verdict": lines,
@@ -680,7 +598,7 @@ def report_for_agent(run_dir: str | Path, out_dir: str | Path, n_plants: int = 1
     Args:
         run_dir: the agent's run folder or model ``.zip``.
         out_dir: where benchmark.{md,json} and the figures go.
-        n_plants: plants of ``heldout_random``.
+        n_plants: plants of ``heldout``.
         **kwargs: passed to :func:`run` (``grid``, ``n_load_plants``, ``command``, ...); ``baselines``
             (a list of registered names) limits the baselines.
 

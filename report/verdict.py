@@ -33,9 +33,9 @@ __all__ = [
 #: units per step, 1 = 24 V: 0.05 is a 1.2 V step-to-step dither after settling).
 CHATTER_RMS_ACTION_CHANGE = 0.05
 #: The scenario on which each family's best is chosen (lowest mean ITAE).
-HEADLINE_SCENARIO = "heldout_random"
+HEADLINE_SCENARIO = "heldout"
 #: Scenarios whose ceiling distances the verdict states.
-CEILING_SCENARIOS = ("heldout_random", "load_random")
+CEILING_SCENARIOS = ("heldout", "load")
 
 
 def fmt(v: float | None, digits: int = 3) -> str:
@@ -96,10 +96,10 @@ TARGETS: tuple[Target, ...] = (
     Target("best:rl", _H, "itae", "<=", Relative("mpc_adaptive", 3.0), "a pure policy near the adaptive MPC"),
     Target("best:rl", _H, "overshoot_pct", "<=", 1.0, "pure policy"),
     Target("best:rl", _H, "rms_action_change", "<=", 0.02, "pure policy, no chatter"),
-    Target("best:rl", "load_random", "recovered", ">=", 1.0, "pure policy recovers every load pulse"),
+    Target("best:rl", "load", "recovered", ">=", 1.0, "pure policy recovers every load pulse"),
     Target("sac", _H, "itae", "<=", Relative("ppo", 2.0), "SAC within 2x of PPO"),
     Target("sac", _H, "rms_action_change", "<=", 0.03, "SAC without chatter"),
-    Target("sac", "load_random", "recovered", ">=", 1.0, "SAC recovers every load pulse"),
+    Target("sac", "load", "recovered", ">=", 1.0, "SAC recovers every load pulse"),
     Target("best:hybrid", _H, "itae", "<=", Relative("mpc_adaptive", 3.0), "a policy inside a planner"),
 )
 
@@ -180,7 +180,7 @@ def verdict_table(checks: list[dict[str, Any]]) -> list[str]:
 
 def effort_lines(results: list[dict[str, Any]]) -> list[str]:
     """Who chatters (mean ``rms_action_change`` above :data:`CHATTER_RMS_ACTION_CHANGE` on a scenario) and who
-    limit-cycles (a ``load_random`` episode whose speed's peak-to-peak over the last 0.5 s, after the pulse, is
+    limit-cycles (a ``load`` episode whose speed's peak-to-peak over the last 0.5 s, after the pulse, is
     above 5 % of the reference)."""
     controllers = list(dict.fromkeys(r["controller"] for r in results))
     chatter, cycles = [], []

@@ -1,7 +1,7 @@
 """Write the report: ``benchmark.md`` from the report dict, and the figures (every number from the dict).
 
 The markdown holds the verdict, one table per scenario (quality), an effort and load table per
-scenario, the load_random pulse table, the robustness summary and the provenance; the figures
+scenario, the load pulse table, the robustness summary and the provenance; the figures
 are the traces (speed, then one voltage panel per controller), the robustness map and the
 learning curves. :func:`staged` makes the set of files appear together or not at all.
 """
@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from hydro_gym.benchmark.suites import HELDOUT_SEED, LOAD_SEED
 from hydro_gym.envs import TaskConfig
 from report.registry import ReportError
-from report.scenarios import HELDOUT_SEED, LOAD_SEED
 from report.verdict import fmt as _fmt
 
 __all__ = [
@@ -358,7 +358,7 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
                 )
                 + "."
             )
-        if name == "load_random":
+        if name == "load":
             L += [
                 "",
                 "Pulse: mean / worst speed dip [rad/s], mean / worst recovery to the 2 % band [s] (of the "
@@ -441,7 +441,7 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         "Agent training below), settings "
         f"`{json.dumps(report['env']['task_defaults'])}`.",
         f"- Held-out plants: seed {HELDOUT_SEED} (numpy `default_rng`), env seeds {HELDOUT_SEED}..; training "
-        f"uses seeds < 100 000. load_random plants: seed {LOAD_SEED}, env seeds {LOAD_SEED}...",
+        f"uses seeds < 100 000. load plants: seed {LOAD_SEED}, env seeds {LOAD_SEED}...",
         "- Agents: " + ("; ".join(f"{k}: {', '.join(v)}" for k, v in report["agents"].items()) or "none") + ".",
         "- Agent training (from each first seed's `run.json`; the benchmark itself uses the env defaults): "
         + "; ".join(f"{k}: `{json.dumps(v)}`" for k, v in report.get("agent_training", {}).items())

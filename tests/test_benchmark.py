@@ -12,14 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hydro_gym.benchmark.suites import Suite, build_suites
 from report import run as R
 from report import verdict as V
 from report import write as W
 from report.__main__ import main
 from report.registry import PRETRAINED, REGISTRY
-from report.scenarios import Scenario, build_scenarios
 
-SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout_random", "load_random")
+SCENARIOS = ("nominal", "load_pulses", "reversal", "pump_250", "bulk_5e9", "heldout", "load")
 REQUIRED_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
 EFFORT = ("rms_action_change", "voltage_total_variation", "rms_voltage", "peak_current", "controller_ms_per_step")
 
@@ -52,10 +52,10 @@ def test_targets_are_checked_from_the_numbers() -> None:
     """Each target resolves its row (a name, or a family's best on the headline scenario), its bound (a number
     or a factor of another row's value) and compares; a target whose rows are missing is left out."""
     rows = [
-        _row("tuned_pid_robust", "heldout_random", 1.7, 19.0, "pid", rms_action_change=0.002),
-        _row("mpc_adaptive", "heldout_random", 0.024, 0.4, "mpc", settled=1.0),
-        _row("ppo", "heldout_random", 0.07, 0.9, "rl", rms_action_change=0.01),
-        _row("sac", "heldout_random", 0.15, 0.5, "rl", rms_action_change=0.04),
+        _row("tuned_pid_robust", "heldout", 1.7, 19.0, "pid", rms_action_change=0.002),
+        _row("mpc_adaptive", "heldout", 0.024, 0.4, "mpc", settled=1.0),
+        _row("ppo", "heldout", 0.07, 0.9, "rl", rms_action_change=0.01),
+        _row("sac", "heldout", 0.15, 0.5, "rl", rms_action_change=0.04),
         _row("ppo", "nominal", 0.5, 0.0, "rl"),
         _row("tuned_pid_robust", "nominal", 1.8, 8.0, "pid"),
     ]
@@ -63,20 +63,20 @@ def test_targets_are_checked_from_the_numbers() -> None:
     checks = V.check(rows)
     by = {(c["who"], c["scenario"], c["metric"]): c for c in checks}
     rl_itae = [
-        c for c in checks if c["who"] == "best:rl" and c["metric"] == "itae" and c["scenario"] == "heldout_random"
+        c for c in checks if c["who"] == "best:rl" and c["metric"] == "itae" and c["scenario"] == "heldout"
     ]
     assert [c["controller"] for c in rl_itae] == ["ppo", "ppo"]  # the best pure policy: ppo, not sac
     beat_pid, near_mpc = rl_itae
     assert beat_pid["bound"] == pytest.approx(1.7) and beat_pid["met"]
     assert near_mpc["bound"] == pytest.approx(0.072) and near_mpc["met"]  # 0.07 <= 3 x 0.024
     assert by[("best:rl", "nominal", "itae")]["met"]
-    assert by[("mpc_adaptive", "heldout_random", "worst:overshoot_pct")]["value"] == 2.0
-    sac = by[("sac", "heldout_random", "itae")]
+    assert by[("mpc_adaptive", "heldout", "worst:overshoot_pct")]["value"] == 2.0
+    sac = by[("sac", "heldout", "itae")]
     assert sac["bound"] == pytest.approx(0.14) and not sac["met"]  # 0.15 > 2 x 0.07
-    assert not by[("sac", "heldout_random", "rms_action_change")]["met"]
-    assert ("mpc_oracle", "heldout_random", "itae") not in by  # no oracle row: no oracle target
-    assert ("best:hybrid", "heldout_random", "itae") not in by
-    assert ("sac", "load_random", "recovered") not in by
+    assert not by[("sac", "heldout", "rms_action_change")]["met"]
+    assert ("mpc_oracle", "heldout", "itae") not in by  # no oracle row: no oracle target
+    assert ("best:hybrid", "heldout", "itae") not in by
+    assert ("sac", "load", "recovered") not in by
     rows[2]["metrics"]["itae"] = 0.073  # just above 3 x mpc_adaptive (ppo stays the best policy)
     again = [c for c in V.check(rows) if c["who"] == "best:rl" and c["metric"] == "itae"]
     assert [c["met"] for c in again] == [True, True, False]  # beats the PID here and on nominal, not near the MPC
@@ -89,16 +89,16 @@ def test_targets_are_checked_from_the_numbers() -> None:
 
 def test_verdict_names_chatter_and_limit_cycles() -> None:
     rows = [
-        _row("calm", "heldout_random", 1.0, 1.0, "pid", rms_action_change=0.05),  # at the threshold: not chatter
-        _row("dither", "heldout_random", 1.0, 1.0, "rl", rms_action_change=0.051),
-        _row("calm", "load_random", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.0),
-        _row("cycler", "load_random", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.25),
+        _row("calm", "heldout", 1.0, 1.0, "pid", rms_action_change=0.05),  # at the threshold: not chatter
+        _row("dither", "heldout", 1.0, 1.0, "rl", rms_action_change=0.051),
+        _row("calm", "load", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.0),
+        _row("cycler", "load", 1.0, 1.0, "pid", rms_action_change=0.0, limit_cycle=0.25),
     ]
     lines = V.effort_lines(rows) + V.ceiling_lines(rows)
     chatter = next(line for line in lines if "Chattering" in line)
     cycles = next(line for line in lines if "Limit cycles" in line)
-    assert "`dither` on heldout_random (0.051)" in chatter and "calm" not in chatter
-    assert "`cycler` on load_random (25 % of 4 episodes)" in cycles and "calm" not in cycles
+    assert "`dither` on heldout (0.051)" in chatter and "calm" not in chatter
+    assert "`cycler` on load (25 % of 4 episodes)" in cycles and "calm" not in cycles
     assert any("Ceiling**: not measured" in line for line in lines)
 
 
@@ -107,7 +107,7 @@ def test_ceiling_ratios_and_the_families_best(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setitem(REGISTRY, "mpc_oracle", dataclasses.replace(pid, name="mpc_oracle", family="mpc", ceiling=True))
     monkeypatch.setitem(REGISTRY, "mpc_adaptive", dataclasses.replace(pid, name="mpc_adaptive", family="mpc"))
     rows = []
-    for sc, k in (("heldout_random", 1.0), ("load_random", 2.0)):
+    for sc, k in (("heldout", 1.0), ("load", 2.0)):
         rows += [
             _row("mpc_oracle", sc, 0.02 * k, 0.0, "mpc"),
             _row("mpc_adaptive", sc, 0.04 * k, 0.0, "mpc"),
@@ -117,9 +117,9 @@ def test_ceiling_ratios_and_the_families_best(monkeypatch: pytest.MonkeyPatch) -
         ]
     R._add_ratios(rows)
     by = {(r["controller"], r["scenario"]): r for r in rows}
-    assert by[("tuned_pid_robust", "heldout_random")]["ceiling_ratio"] == pytest.approx(100.0, rel=1e-12)
-    assert by[("tuned_pid_robust", "load_random")]["ratio_to_mpc_adaptive"] == pytest.approx(50.0, rel=1e-12)
-    assert by[("mpc_oracle", "load_random")]["ceiling_ratio"] == pytest.approx(1.0, rel=1e-12)
+    assert by[("tuned_pid_robust", "heldout")]["ceiling_ratio"] == pytest.approx(100.0, rel=1e-12)
+    assert by[("tuned_pid_robust", "load")]["ratio_to_mpc_adaptive"] == pytest.approx(50.0, rel=1e-12)
+    assert by[("mpc_oracle", "load")]["ceiling_ratio"] == pytest.approx(1.0, rel=1e-12)
     lines = V.ceiling_lines(rows)
     best_pid = next(line for line in lines if line.startswith("- **Best pid**"))
     assert "`tuned_pid_robust`" in best_pid and "100 x the ceiling" in best_pid and "50 x mpc_adaptive" in best_pid
@@ -148,7 +148,7 @@ def test_cache_key_reads_only_the_modules_a_controller_imports(tmp_path: Path) -
 
 def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     slow = dataclasses.replace(REGISTRY["tuned_pid_robust"], name="slow_pid", family="mpc", cached=True)
-    sc = build_scenarios(2, 0)["heldout_random"]
+    sc = build_suites({"heldout": 2, "load": 0})["heldout"]
     first, s0 = R._rows(slow, 0, sc, None, tmp_path)
     assert len(list(tmp_path.glob("*.json"))) == 1
 
@@ -156,7 +156,7 @@ def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
         raise AssertionError("the cached row was recomputed")
 
     with monkeypatch.context() as m:
-        m.setattr(R, "run_scenario", no_rollout)
+        m.setattr(R, "run_suite", no_rollout)
         again, s1 = R._rows(slow, 0, sc, None, tmp_path)  # a hit: no rollout
     assert json.dumps(again) == json.dumps(first) and np.array_equal(s0["motor_speed"], s1["motor_speed"])
     # any change of plant, reference, seed, env setting or controller is a different key
@@ -173,27 +173,27 @@ def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     ):
         assert k != key
     assert R.cache_key(slow, 0, sc) == key  # and stable
-    # the scoring is part of the key: a metric threshold, or the scoring functions' source
+    # the scoring is part of the key: the package's code (its metric thresholds), or the scoring functions' source
     with monkeypatch.context() as m:
-        m.setattr(R, "LIMIT_CYCLE_FRACTION", 0.06)
+        m.setattr(R, "_plant_code_digest", lambda: "another hydro_gym")
         assert R.cache_key(slow, 0, sc) != key
     with monkeypatch.context() as m:
         m.setattr(R, "_SCORING_SOURCE", R._SCORING_SOURCE.replace("recovered", "recovered!"))
         assert R.cache_key(slow, 0, sc) != key
-    assert "def score(" in R._SCORING_SOURCE and "def run_scenario(" in R._SCORING_SOURCE
+    assert "def score(" in R._SCORING_SOURCE and "def run_suite(" in R._SCORING_SOURCE
     # code of the module that scores nothing (figures, learning curves) is not
     with monkeypatch.context() as m:
         m.setattr(R, "learning_curves", lambda entries: {})
         assert R.cache_key(slow, 0, sc) == key
     # a callable profile is hashed by its values at the control instants
-    lp = build_scenarios(1, 0)["load_pulses"]
+    lp = build_suites({"heldout": 1, "load": 0})["load_pulses"]
     lp2 = dataclasses.replace(
         lp, episodes=[{**lp.episodes[0], "load_torque": lambda t: 5.0 if 2.0 <= t < 3.0 else 0.0}]
     )
     assert R.cache_key(slow, 0, lp) != R.cache_key(slow, 0, lp2)
     # not cached without a cache folder (--no-cache): recomputed
     with monkeypatch.context() as m:
-        m.setattr(R, "run_scenario", no_rollout)
+        m.setattr(R, "run_suite", no_rollout)
         with pytest.raises(AssertionError, match="recomputed"):
             R._rows(slow, 0, sc, None, None)
 
@@ -219,7 +219,7 @@ def test_title_names_what_is_in_the_report() -> None:
 
 
 def test_effort_metrics_on_every_row() -> None:
-    sc = Scenario(
+    sc = Suite(
         "tiny", "a 0.2 s step", {"domain_randomization": False, "episode_seconds": 0.2}, [{"reference": 30.0}]
     )
     sc.seeds = [1]
@@ -247,10 +247,10 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
             assert set(REQUIRED_METRICS) <= set(r["metrics"]) and set(EFFORT) <= set(r["metrics"]), (ctrl, sc)
             assert np.isfinite(r["metrics"]["itae"]) and r["metrics"]["itae"] >= 0.0
             assert r["family"] == family.get(ctrl, "pid")
-        assert {"max_dip", "recovery_time_s", "recovered", "limit_cycle"} <= set(rows[(ctrl, "load_random")]["metrics"])
-    assert rows[("ppo", "heldout_random")]["n"] == 3 * 3  # seeds x plants
+        assert {"max_dip", "recovery_time_s", "recovered", "limit_cycle"} <= set(rows[(ctrl, "load")]["metrics"])
+    assert rows[("ppo", "heldout")]["n"] == 3 * 3  # seeds x plants
     assert rows[("ppo", "nominal")]["n_seeds"] == 3
-    assert rows[("tuned_pid_robust", "heldout_random")]["n"] == 3
+    assert rows[("tuned_pid_robust", "heldout")]["n"] == 3
     assert set(rep["robustness"]["itae"]) == {*pids, "ppo", "sac"}  # the trim set is not in the grid
     assert np.array(rep["robustness"]["itae"]["ppo"]).shape == (3, 3)
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
@@ -300,11 +300,11 @@ def test_report_with_the_mpc_rows_and_the_ceiling(tmp_path: Path) -> None:
     assert main([*argv, "--controllers", "tuned_pid_robust", "mpc_oracle", "mpc_adaptive"]) == 0
     rep = json.loads((tmp_path / "benchmark.json").read_text())
     rows = {(r["controller"], r["scenario"]): r for r in rep["results"]}
-    assert rows[("mpc_oracle", "heldout_random")]["family"] == "mpc"
-    assert rows[("mpc_oracle", "heldout_random")]["ceiling_ratio"] == pytest.approx(1.0)
-    pid = rows[("tuned_pid_robust", "heldout_random")]
+    assert rows[("mpc_oracle", "heldout")]["family"] == "mpc"
+    assert rows[("mpc_oracle", "heldout")]["ceiling_ratio"] == pytest.approx(1.0)
+    pid = rows[("tuned_pid_robust", "heldout")]
     assert pid["ceiling_ratio"] == pytest.approx(
-        pid["metrics"]["itae"] / rows[("mpc_oracle", "heldout_random")]["metrics"]["itae"], rel=1e-9
+        pid["metrics"]["itae"] / rows[("mpc_oracle", "heldout")]["metrics"]["itae"], rel=1e-9
     )
     assert "mpc_adaptive" in rep["robustness"]["itae"] and "mpc_oracle" not in rep["robustness"]["itae"]
 
@@ -314,8 +314,8 @@ def test_the_mpc_targets_by_hand() -> None:
         return {"controller": c, "family": "mpc", "scenario": sc, "n": 100, "metrics": m, "worst": worst or {}}
 
     rows = [
-        row("mpc_adaptive", "heldout_random", {"overshoot_pct": 4.0}, itae=0.024, overshoot_pct=0.5, settled=1.0),
-        row("mpc_oracle", "heldout_random", {"overshoot_pct": 3.0}, itae=0.0199, overshoot_pct=0.9, settled=1.0),
+        row("mpc_adaptive", "heldout", {"overshoot_pct": 4.0}, itae=0.024, overshoot_pct=0.5, settled=1.0),
+        row("mpc_oracle", "heldout", {"overshoot_pct": 3.0}, itae=0.0199, overshoot_pct=0.9, settled=1.0),
     ]
     checks = V.check(rows)
     assert len(checks) == 5 and all(c["met"] for c in checks)

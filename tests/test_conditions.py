@@ -62,7 +62,7 @@ def test_the_pump_sags_under_load_and_its_walk_stays_bounded():
     st = _state(Conditions(pump_sag=0.02, pump_walk=20.0, pump_walk_bound=3.0), n=64)
     pump0 = np.full(64, 200.0)
     path = []
-    for k in range(2000):
+    for _ in range(2000):
         path.append(st.pump(pump0, np.zeros(64), 0.005) - 200.0)
         st.steps += 1
     walk = np.array(path)

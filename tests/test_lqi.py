@@ -7,13 +7,13 @@ from dataclasses import replace
 import numpy as np
 
 from baselines.lqi import ADAPTIVE_BRYSON, LQI, AdaptiveLQI, lqi, lqi_gains
+from hydro_gym.benchmark.scoring import run_suite, score
+from hydro_gym.benchmark.suites import Suite, build_suites
 from hydro_gym.dynamics import State, coefficient_rows
 from hydro_gym.envs import TaskConfig
 from hydro_gym.envs.spec import OBS_SIZE, SPEED_SCALE, Obs
 from hydro_gym.equilibrium import operating_point
 from report.registry import load_controller
-from report.run import run_scenario, score
-from report.scenarios import Scenario, build_scenarios
 
 
 def test_gains_are_finite_and_odd_in_the_set_value():
@@ -28,8 +28,8 @@ def test_gains_are_finite_and_odd_in_the_set_value():
 def test_nominal_step_settles():
     ctrl = lqi(TaskConfig())
     assert isinstance(ctrl, LQI)
-    sc = build_scenarios(1, 0)["nominal"]
-    (m,) = [score(x, sc, i) for i, x in enumerate(run_scenario(ctrl, sc))]
+    sc = build_suites({"heldout": 1, "load": 0})["nominal"]
+    (m,) = [score(x, sc, i) for i, x in enumerate(run_suite(ctrl, sc))]
     assert m["settled"] == 1.0 and m["itae"] < 1.0 and m["steady_state_error"] < 0.5
     assert m["rms_action_change"] < 0.05
 
@@ -67,14 +67,14 @@ def test_adaptive_gain_at_a_node_is_lqi_gains_there():
 
 
 def _off_nominal_step(ctrl):
-    sc = Scenario(
+    sc = Suite(
         "off_nominal", "a 50 rad/s step on pump 240 rad/s, bulk 4 GPa, 1 s",
         {"domain_randomization": False, "episode_seconds": 1.0},
         [{"reference": 50.0, "pump_speed": 240.0, "bulk_modulus": 4.0e9, "load_torque": 0.0,
           "initial_state": [0.0] * State.SIZE}],
     )  # fmt: skip
     sc.seeds = [0]
-    (s,) = run_scenario(ctrl, sc)
+    (s,) = run_suite(ctrl, sc)
     return s
 
 

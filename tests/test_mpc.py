@@ -345,12 +345,12 @@ def test_a_settled_plant_trims_a_small_steady_error():
 
 def test_entry_point_rebuilds_the_reports_heldout_plants():
     """``python -m baselines.mpc`` draws exactly the report's held-out plants (without importing the report)."""
-    from report import scenarios as benchmark
+    from hydro_gym.benchmark import suites as benchmark
 
     assert mpc.HELDOUT_SEED == benchmark.HELDOUT_SEED
     assert mpc.random_plants(100, mpc.HELDOUT_SEED) == benchmark.heldout_plants(100)
-    ours = mpc.scenario_episodes("heldout_random", 100)
-    theirs = benchmark.build_scenarios(100)["heldout_random"].episodes
+    ours = mpc.scenario_episodes("heldout", 100)
+    theirs = benchmark.build_suites({"heldout": 100})["heldout"].episodes
     assert ours == theirs
 
 
@@ -364,18 +364,18 @@ def test_a_load_pulse_after_the_rise_is_rejected_without_a_deep_dip():
     """
     import dataclasses
 
+    from hydro_gym.benchmark.scoring import run_suite, score
+    from hydro_gym.benchmark.suites import build_suites
     from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED
-    from report.run import run_scenario, score
-    from report.scenarios import build_scenarios
 
-    sc = build_scenarios(1, 13, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)["load_random"]
+    sc = build_suites({"heldout": 1, "load": 13}, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)["load"]
     one = dataclasses.replace(sc, episodes=sc.episodes[12:], seeds=sc.seeds[12:], load_windows=sc.load_windows[12:])
     dips = {}
     for name, late in (("default", None), ("late 400", 400.0)):
         tun = mpc.default_tuning("oracle")
         if late is not None:
             tun = dataclasses.replace(tun, late_terminal_weight_steps=late)
-        row = score(run_scenario(mpc.SampledMPC(variant="oracle", tuning=tun), one)[0], one, 0)
+        row = score(run_suite(mpc.SampledMPC(variant="oracle", tuning=tun), one)[0], one, 0)
         dips[name] = row["max_dip"]
         if late is None:
             assert row["recovered"] == 1.0 and row["limit_cycle"] == 0.0, row

@@ -29,14 +29,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hydro_gym.benchmark.suites import DEFAULT_SIZES, build_suites
 from report import cache as C
 from report import run as R
 from report.__main__ import main
 from report.registry import REGISTRY
-from report.scenarios import DEFAULT_LOAD_PLANTS, build_scenarios
 
 SLOW = dataclasses.replace(REGISTRY["tuned_pid_robust"], name="slow_pid", family="mpc", cached=True, in_grid=False)
-HELDOUT = build_scenarios(2, 0)["heldout_random"]  # two plants: an episode besides the first
+HELDOUT = build_suites({"heldout": 2, "load": 0})["heldout"]  # two plants: an episode besides the first
 
 
 class Payload:
@@ -53,13 +53,13 @@ class Payload:
 def rollouts(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """The scenarios rolled out (a cache hit rolls out nothing)."""
     seen: list[str] = []
-    real = R.run_scenario
+    real = R.run_suite
 
     def counted(controller: object, scenario: object, *args: object) -> object:
         seen.append(scenario.name)  # type: ignore[attr-defined]
         return real(controller, scenario, *args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(R, "run_scenario", counted)
+    monkeypatch.setattr(R, "run_suite", counted)
     return seen
 
 
@@ -83,7 +83,7 @@ def test_an_entry_is_text_that_reads_back_bit_for_bit(tmp_path: Path) -> None:
     ms, first = R._rows(SLOW, 0, HELDOUT, None, tmp_path)
     (path,) = tmp_path.iterdir()
     key = R.cache_key(SLOW, 0, HELDOUT)
-    assert path.name == f"slow_pid.heldout_random.seed0.{C.digest(key)}.json"
+    assert path.name == f"slow_pid.heldout.seed0.{C.digest(key)}.json"
     text = path.read_text()
     assert text.count("\n") == 3 + len(ms) + 2 + len(first) + 2  # a line per episode and per signal
     assert json.loads(text)["key"] == key
@@ -130,13 +130,13 @@ def test_a_pickle_in_the_cache_never_runs(
     with caplog.at_level(logging.WARNING, logger="report"):
         ms, _ = R._rows(SLOW, 0, HELDOUT, None, folder)
     assert not marker.exists()
-    assert rollouts == ["heldout_random"]  # recomputed
+    assert rollouts == ["heldout"]  # recomputed
     (note,) = _notes(caplog)
     assert note == f"report: note: cache entry {name} does not parse (not UTF-8 text): recomputed"
     # the bad entry is replaced by the computed rows; the stray pickles are never opened
     assert json.dumps(json.loads((folder / name).read_text())["metrics"]) == json.dumps(ms)
     R._rows(SLOW, 0, HELDOUT, None, folder)
-    assert rollouts == ["heldout_random"] and not marker.exists()
+    assert rollouts == ["heldout"] and not marker.exists()
 
 
 def _truncated(text: str, d: dict) -> str:
@@ -191,7 +191,7 @@ def test_a_bad_entry_is_recomputed_with_a_note(
     rollouts.clear()
     with caplog.at_level(logging.WARNING, logger="report"):
         ms, _ = R._rows(SLOW, 0, HELDOUT, None, tmp_path)
-    assert rollouts == ["heldout_random"]  # recomputed, not published
+    assert rollouts == ["heldout"]  # recomputed, not published
     assert _untimed(ms) == good
     (note,) = _notes(caplog)
     assert note.startswith(f"report: note: cache entry {path.name} {reason}") and note.endswith(": recomputed")
@@ -214,7 +214,7 @@ def test_another_controllers_entry_under_this_name_is_recomputed(
     rollouts.clear()
     with caplog.at_level(logging.WARNING, logger="report"):
         R._rows(SLOW, 0, HELDOUT, None, tmp_path)
-    assert rollouts == ["heldout_random"]
+    assert rollouts == ["heldout"]
     assert "key parts that differ from its name (controller)" in _notes(caplog)[0]
 
 
@@ -227,7 +227,7 @@ def _edit_second_episode(path: Path) -> None:
 def test_an_edit_under_a_correct_key_is_found_only_by_verify(tmp_path: Path, rollouts: list[str]) -> None:
     path, d = _entry(tmp_path)
     assert R.verify_cache([SLOW], 1, tmp_path, n_plants=2, grid="small", n_load_plants=0).startswith(
-        f"cache verified: 1 row(s) recomputed and equal ({path.name}); 1 of 7 row(s) cached"
+        f"cache verified: 1 row(s) recomputed and equal ({path.name}); 1 of 9 row(s) cached"
     )
     _edit_second_episode(path)
     rollouts.clear()
@@ -241,14 +241,14 @@ def test_an_edit_under_a_correct_key_is_found_only_by_verify(tmp_path: Path, rol
 
 
 def test_verify_takes_the_cheapest_rows_and_compares_the_series(tmp_path: Path, rollouts: list[str]) -> None:
-    scenarios = build_scenarios(2, 0)
-    for name in ("heldout_random", "nominal", "reversal"):
+    scenarios = build_suites({"heldout": 2, "load": 0})
+    for name in ("heldout", "nominal", "reversal"):
         R._rows(SLOW, 0, scenarios[name], None, tmp_path)
     (tmp_path / f"slow_pid.nominal.seed0.{'0' * 64}.json").write_text("stale")  # of another code: not read
     rollouts.clear()
     line = R.verify_cache([SLOW], 2, tmp_path, n_plants=2, grid="small", n_load_plants=0)
     # one-episode scenarios before the two plants, equal costs by file name
-    assert rollouts == ["nominal", "reversal"] and "3 of 7 row(s) cached" in line
+    assert rollouts == ["nominal", "reversal"] and "3 of 9 row(s) cached" in line
     assert line.endswith("; 1 other entry in the folder, for no row asked")
     # a series edited with its first-episode metrics rescored passes a read; the recomputation finds it
     path = C.Cache(tmp_path).path(R.cache_key(SLOW, 0, scenarios["nominal"]))
@@ -267,7 +267,7 @@ def test_verify_takes_the_cheapest_rows_and_compares_the_series(tmp_path: Path, 
         )
         with pytest.raises(R.CacheMismatch, match=r"nominal\.seed0\.[0-9a-f]{64}\.json: " + re.escape(found)):
             R.verify_cache([SLOW], 1, tmp_path, n_plants=2, grid="small", n_load_plants=0)
-    with pytest.raises(R.CacheMismatch, match=r"no cached row in .* matches the current code and versions \(7 row"):
+    with pytest.raises(R.CacheMismatch, match=r"no cached row in .* matches the current code and versions \(9 row"):
         R.verify_cache([SLOW], 1, tmp_path / "empty", n_plants=2, grid="small", n_load_plants=0)
 
 
@@ -281,7 +281,7 @@ def test_verify_on_the_command_line(
     path, _ = _entry(tmp_path)
     argv = ["--verify-cache", "--n-plants", "2", "--n-load-plants", "0", "--grid", "small"]
     assert main(argv) == 0
-    assert capsys.readouterr().out.startswith("cache verified: 1 row(s) recomputed and equal (slow_pid.heldout_random")
+    assert capsys.readouterr().out.startswith("cache verified: 1 row(s) recomputed and equal (slow_pid.heldout")
     _edit_second_episode(path)
     assert main(argv) == 1
     err = capsys.readouterr().err
@@ -299,7 +299,7 @@ def test_a_cache_folder_that_cannot_be_written(
         cache = C.Cache(tmp_path / "file" / "cache")
         ms, _ = R._rows(SLOW, 0, HELDOUT, None, cache)
         R._rows(SLOW, 1, HELDOUT, None, cache)
-    assert len(ms) == 2 and rollouts == ["heldout_random", "heldout_random"]
+    assert len(ms) == 2 and rollouts == ["heldout", "heldout"]
     (note,) = _notes(caplog)
     assert note.startswith(f"report: warning: cache folder {tmp_path / 'file' / 'cache'} is not writable (")
     assert note.endswith("): computed rows are not cached")
@@ -324,10 +324,10 @@ def test_a_report_publishes_no_bad_entry_and_survives_a_read_only_cache(tmp_path
     fresh = R.aggregate([R._compute(SLOW, 0, HELDOUT, None)[0]])["metrics"]["itae"]
     path.write_text(_first_itae(path.read_text(), d))
     rep = R.run([SLOW], tmp_path / "out", n_plants=2, n_load_plants=0, grid="small", cache_dir=tmp_path / "cache")
-    row = next(r for r in rep["results"] if r["scenario"] == "heldout_random")
+    row = next(r for r in rep["results"] if r["scenario"] == "heldout")
     assert row["metrics"]["itae"] == fresh and row["n"] == 2
     published = json.loads((tmp_path / "out" / "benchmark.json").read_text())
-    assert next(r for r in published["results"] if r["scenario"] == "heldout_random")["metrics"]["itae"] == fresh
+    assert next(r for r in published["results"] if r["scenario"] == "heldout")["metrics"]["itae"] == fresh
     (tmp_path / "file").write_text("")
     rep = R.run([SLOW], tmp_path / "out2", n_plants=2, n_load_plants=0, grid="small", cache_dir=tmp_path / "file" / "c")
     assert (tmp_path / "out2" / "benchmark.md").is_file() and rep["cache"]["used"]
@@ -336,7 +336,7 @@ def test_a_report_publishes_no_bad_entry_and_survives_a_read_only_cache(tmp_path
 def _committed_cache_is_current() -> None:
     """Skip (with the reason in pytest's summary) while the committed MPC rows are of other code or versions:
     ``python -m report --verify-cache`` fails then, and ``python -m report`` recomputes them."""
-    nominal = build_scenarios(100, DEFAULT_LOAD_PLANTS)["nominal"]
+    nominal = build_suites({"heldout": 100, "load": DEFAULT_SIZES["load"]})["nominal"]
     if not C.Cache(R.default_cache_dir(), write=False).path(R.cache_key(REGISTRY["mpc_nominal"], 0, nominal)).is_file():
         pytest.skip("reports/cache holds no entry for the current code and versions: run python -m report")
 

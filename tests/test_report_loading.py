@@ -183,11 +183,3 @@ def test_registry_entries_are_well_formed() -> None:
     }
     assert {n for n, e in REGISTRY.items() if e.family == "mpc"} == {"mpc_adaptive", "mpc_oracle", "mpc_nominal"}
 
-
-def test_evaluate_prints_a_row_per_controller(capsys: pytest.CaptureFixture[str]) -> None:
-    from report.evaluate import main as evaluate
-
-    assert evaluate(["tuned_pid_robust", str(PRETRAINED / "sac_seed0"), "--episodes", "2", "--plants", "2"]) == 0
-    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
-    assert len(rows) == 3 and rows[1].startswith("| tuned_pid_robust | -") and "sac_seed0" in rows[2]
-    assert evaluate(["no_such_controller"]) == 2

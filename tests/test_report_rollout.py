@@ -9,9 +9,9 @@ import pytest
 import hydro_gym  # noqa: F401  (registers the env ids)
 from baselines.pid import CascadePID
 from baselines.tune import load_tuned_gains
+from hydro_gym.benchmark.suites import build_suites
 from hydro_gym.controllers import SERIES_INPUT_KEYS, SERIES_STATE_KEYS, reset_controller, rollout
 from hydro_gym.envs import HydroSpeedVectorEnv
-from report.scenarios import build_scenarios
 
 KEYS = ("time", *SERIES_STATE_KEYS, *SERIES_INPUT_KEYS, "action", "reward", "terminated")
 
@@ -44,8 +44,8 @@ class Recorder:
 
 def test_vector_rollout_equals_single_env_rollouts_exactly() -> None:
     """Per-env options (plant, reference, callable load) and seeds: row i is the single env's episode i."""
-    sc = build_scenarios(3, 2)
-    episodes = sc["heldout_random"].episodes + sc["load_random"].episodes
+    sc = build_suites({"heldout": 3, "load": 2})
+    episodes = sc["heldout"].episodes + sc["load"].episodes
     seeds = [11, 12, 13, 14, 15]
     gains = load_tuned_gains()
     venv = HydroSpeedVectorEnv(num_envs=5, episode_seconds=4.0, domain_randomization=False)

@@ -1,4 +1,4 @@
-"""report.scenarios: the held-out and load plants come from TaskConfig's box, the load pulse as specified."""
+"""hydro_gym.benchmark.suites: the held-out and load plants come from TaskConfig's box, the load pulse as specified."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 
 from baselines.pid import CascadePID
 from baselines.tune import GAINS_PATH, load_tuned_gains
+from hydro_gym.benchmark import suites as S
+from hydro_gym.benchmark.scoring import run_suite, score
 from hydro_gym.envs import TaskConfig
-from report import scenarios as S
-from report.run import run_scenario, score
 
 SCENARIOS = (
     "nominal",
@@ -20,8 +20,10 @@ SCENARIOS = (
     "pump_250",
     "bulk_5e9",
     "listing_nominal",
-    "heldout_random",
-    "load_random",
+    "heldout",
+    "load",
+    "tracking",
+    "out_of_box",
 )
 
 
@@ -48,28 +50,36 @@ def test_a_changed_env_box_moves_every_report_plant(monkeypatch: pytest.MonkeyPa
     """No restated box: change TaskConfig's default box and the held-out and load plants follow."""
     box = {"pump_speed_range": (100.0, 110.0), "bulk_modulus_range": (7.0e9, 7.5e9), "reference_range": (33.0, 34.0)}
     monkeypatch.setattr(S, "TaskConfig", lambda **kw: TaskConfig(**{**box, **kw}))
-    sc = S.build_scenarios(20, 20)
-    for name in ("heldout_random", "load_random"):
+    sc = S.build_suites({"heldout": 20, "load": 20})
+    for name in ("heldout", "load"):
         for e in sc[name].episodes:
             assert 100.0 <= e["pump_speed"] <= 110.0 and 7.0e9 <= e["bulk_modulus"] <= 7.5e9, name
-    assert all(33.0 <= abs(e["reference"]) <= 34.0 for e in sc["heldout_random"].episodes)
+    assert all(33.0 <= abs(e["reference"]) <= 34.0 for e in sc["heldout"].episodes)
     assert S.in_training_box(105.0, 7.2e9) and not S.in_training_box(200.0, 2e9)
 
 
 def test_scenario_list_and_seeds() -> None:
-    sc = S.build_scenarios(7)
+    sc = S.build_suites({"heldout": 7})
     assert list(sc) == list(SCENARIOS)
-    assert len(sc["heldout_random"].episodes) == 7
-    assert len(sc["load_random"].episodes) == S.DEFAULT_LOAD_PLANTS >= 50
+    assert len(sc["heldout"].episodes) == 7
+    assert len(sc["load"].episodes) == S.DEFAULT_SIZES["load"] >= 50
     # train.py seeds its plants with seed + i and seed + 10000 + i for small seeds: far below these.
-    assert min(sc["heldout_random"].seeds) >= 100_000 and min(sc["load_random"].seeds) >= 100_000
-    assert not set(sc["heldout_random"].seeds) & set(sc["load_random"].seeds)
-    assert S.fig9_load(2.5) == 5.0 and S.fig9_load(6.5) == -5.0 and S.fig9_load(4.0) == 0.0
-    assert sc["listing_nominal"].env_kwargs["plant_model"] == "listing"  # the paper's own model (issue 13)
+    assert min(sc["heldout"].seeds) >= 100_000 and min(sc["load"].seeds) >= 100_000
+    assert not set(sc["heldout"].seeds) & set(sc["load"].seeds)
+    assert S.FIG9_LOAD(2.5) == 5.0 and S.FIG9_LOAD(6.5) == -5.0 and S.FIG9_LOAD(4.0) == 0.0
+    assert sc["listing_nominal"].env_kwargs["plant_model"] == "listing"  # the paper's own model
+    # the tracking references move (staircase and ramp) and the out-of-box plants lie outside the box
+    cfg = TaskConfig()
+    refs = [e["reference"] for e in sc["tracking"].episodes]
+    assert {type(r).__name__ for r in refs} == {"Staircase", "Ramp"} and all(r(0.0) != r(3.5) for r in refs[1::2])
+    for e in sc["out_of_box"].episodes:
+        assert not S.in_training_box(e["pump_speed"], e["bulk_modulus"], cfg)
+        assert not cfg.pump_speed_range[0] <= e["pump_speed"] <= cfg.pump_speed_range[1]
+        assert not cfg.bulk_modulus_range[0] <= e["bulk_modulus"] <= cfg.bulk_modulus_range[1]
 
 
-def test_load_random_pulse_opposes_the_motion_for_half_a_second() -> None:
-    sc = S.build_scenarios(1, 60)["load_random"]
+def test_load_pulse_opposes_the_motion_for_half_a_second() -> None:
+    sc = S.build_suites({"heldout": 1, "load": 60})["load"]
     cfg = TaskConfig()
     for e, (on, _) in zip(sc.episodes, sc.load_windows or [], strict=True):
         assert cfg.pump_speed_range[0] <= e["pump_speed"] <= cfg.pump_speed_range[1]
@@ -83,9 +93,9 @@ def test_load_random_pulse_opposes_the_motion_for_half_a_second() -> None:
     assert signs == {-1.0, 1.0}
 
 
-def test_load_random_metrics_through_the_env() -> None:
-    sc = S.build_scenarios(1, 2)["load_random"]
-    series = run_scenario(CascadePID(load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))), sc)
+def test_load_metrics_through_the_env() -> None:
+    sc = S.build_suites({"heldout": 1, "load": 2})["load"]
+    series = run_suite(CascadePID(load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))), sc)
     for i, s in enumerate(series):
         on = (sc.load_windows or [])[i][0]
         applied = s["load_torque"][:-1] != 0.0
@@ -137,18 +147,18 @@ def test_design_plants_are_not_the_report_plants():
     from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED, design_scores
     from report.registry import load_controller
 
-    design = S.build_scenarios(3, 2, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
-    report = S.build_scenarios(3, 2)
-    for name in ("heldout_random", "load_random"):
+    design = S.build_suites({"heldout": 3, "load": 2}, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    report = S.build_suites({"heldout": 3, "load": 2})
+    for name in ("heldout", "load"):
         assert not set(design[name].seeds) & set(report[name].seeds)
         plants = {(e["pump_speed"], e["bulk_modulus"]) for e in design[name].episodes}
         assert not plants & {(e["pump_speed"], e["bulk_modulus"]) for e in report[name].episodes}
     m = design_scores(load_controller("tuned_pid_fc"), 2, 1)
     assert {
         "nominal.itae",
-        "heldout_random.itae",
-        "heldout_random.worst_overshoot_pct",
-        "load_random.recovered",
+        "heldout.itae",
+        "heldout.worst_overshoot_pct",
+        "load.recovered",
     } <= set(m)
     assert all(np.isfinite(v) for v in m.values())
 
@@ -161,7 +171,7 @@ def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():
 
     w = itae_windows(load_controller("lqi_adaptive"), 3)
     total = sum(w[f"{a:g}-{b:g}"] for a, b in zip(WINDOWS[:-1], WINDOWS[1:], strict=True))
-    assert total == pytest.approx(design_scores(load_controller("lqi_adaptive"), 3, 0)["heldout_random.itae"], rel=0.01)
+    assert total == pytest.approx(design_scores(load_controller("lqi_adaptive"), 3, 0)["heldout.itae"], rel=0.01)
 
     class Alternate:
         batched = True

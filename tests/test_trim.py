@@ -11,7 +11,7 @@ from hydro_gym.controllers import rollout
 from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
 
 CFG = TaskConfig()
-# plants and set values from rest on which _HoldWhenStuck ends 0.5-1.8 rad/s off (report.scenarios.heldout_plants,
+# plants and set values from rest on which _HoldWhenStuck ends 0.5-1.8 rad/s off (benchmark.suites.heldout_plants,
 # seed 4242, rounded)
 PLANTS = [
     {"pump_speed": 184.7, "bulk_modulus": 1.6e9, "reference": 38.7},

@@ -8,7 +8,7 @@
 From the shell: ``python -m hydro_gym.benchmark my_ctrl.py:make --suite quick --out card.json``.
 """
 
-from hydro_gym.benchmark.evaluate import VARIANTS, Scorecard, SuiteScore, evaluate, leaderboard, suites
+from hydro_gym.benchmark.evaluate import VARIANTS, Scorecard, SuiteScore, evaluate, leaderboard, suite_set
 from hydro_gym.benchmark.scoring import aggregate, run_suite, score, score_suite
 from hydro_gym.benchmark.suites import QUICK_EPISODES, SUITE_NAMES, Suite, build_suites, grid_suite
 
@@ -27,5 +27,5 @@ __all__ = [
     "run_suite",
     "score",
     "score_suite",
-    "suites",
+    "suite_set",
 ]

@@ -23,7 +23,7 @@ from hydro_gym.benchmark.scoring import aggregate, score_suite
 from hydro_gym.benchmark.suites import QUICK_EPISODES, SUITE_NAMES, Suite, build_suites
 from hydro_gym.envs import TaskConfig
 
-__all__ = ["VARIANTS", "SuiteScore", "Scorecard", "suites", "leaderboard", "evaluate"]
+__all__ = ["VARIANTS", "SuiteScore", "Scorecard", "suite_set", "leaderboard", "evaluate"]
 
 #: ``standard``: every suite in full; ``quick``: the first :data:`QUICK_EPISODES` episodes of every suite.
 VARIANTS = ("standard", "quick")
@@ -31,12 +31,12 @@ VARIANTS = ("standard", "quick")
 HEADLINE = ("itae", "overshoot_pct", "settling_time_s", "rms_action_change", "recovered", "limit_cycle")
 
 
-def suites(variant: str = "standard") -> dict[str, Suite]:
-    """The suites of ``variant`` (``standard`` or ``quick``), by name, in the benchmark's order."""
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+def suite_set(name: str = "standard") -> dict[str, Suite]:
+    """The suites of the variant ``name`` (``standard`` or ``quick``), by name, in the benchmark's order."""
+    if name not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {name!r}")
     full = build_suites()
-    return full if variant == "standard" else {n: s.head(QUICK_EPISODES) for n, s in full.items()}
+    return full if name == "standard" else {n: s.head(QUICK_EPISODES) for n, s in full.items()}
 
 
 def leaderboard() -> dict[str, Any]:
@@ -167,7 +167,7 @@ _DIGESTS: dict[tuple[str, str], str] = {}
 def _digest(variant: str, suite: str) -> str | None:
     key = (variant, suite)
     if key not in _DIGESTS:
-        for n, s in suites(variant).items():
+        for n, s in suite_set(variant).items():
             _DIGESTS[(variant, n)] = s.digest()
     return _DIGESTS.get(key)
 
@@ -216,7 +216,7 @@ def evaluate(
     """
     build, default_name = _builder(controller)
     variant = suite if isinstance(suite, str) and suite in VARIANTS else "standard"
-    pool = suites(variant)
+    pool = suite_set(variant)
     if isinstance(suite, str):
         names = list(pool) if suite in VARIANTS else [suite]
     else:
