@@ -62,9 +62,7 @@ def test_targets_are_checked_from_the_numbers() -> None:
     rows[1]["worst"] = {"overshoot_pct": 2.0}
     checks = V.check(rows)
     by = {(c["who"], c["scenario"], c["metric"]): c for c in checks}
-    rl_itae = [
-        c for c in checks if c["who"] == "best:rl" and c["metric"] == "itae" and c["scenario"] == "heldout"
-    ]
+    rl_itae = [c for c in checks if c["who"] == "best:rl" and c["metric"] == "itae" and c["scenario"] == "heldout"]
     assert [c["controller"] for c in rl_itae] == ["ppo", "ppo"]  # the best pure policy: ppo, not sac
     beat_pid, near_mpc = rl_itae
     assert beat_pid["bound"] == pytest.approx(1.7) and beat_pid["met"]
@@ -219,9 +217,7 @@ def test_title_names_what_is_in_the_report() -> None:
 
 
 def test_effort_metrics_on_every_row() -> None:
-    sc = Suite(
-        "tiny", "a 0.2 s step", {"domain_randomization": False, "episode_seconds": 0.2}, [{"reference": 30.0}]
-    )
+    sc = Suite("tiny", "a 0.2 s step", {"domain_randomization": False, "episode_seconds": 0.2}, [{"reference": 30.0}])
     sc.seeds = [1]
     ms, _ = R._rows(REGISTRY["tuned_pid_robust"], 0, sc, None, None)
     for k in EFFORT:

@@ -11,7 +11,7 @@ import pytest
 from hydro_gym.benchmark import QUICK_EPISODES, SUITE_NAMES, evaluate, leaderboard, suite_set
 from hydro_gym.benchmark.cli import main
 
-CTRL = '''
+CTRL = """
 import numpy as np
 
 class P:
@@ -21,7 +21,7 @@ class P:
 
 def make(cfg):
     return P()
-'''
+"""
 
 
 def test_the_quick_variant_is_the_first_episodes_of_every_suite():

@@ -182,4 +182,3 @@ def test_registry_entries_are_well_formed() -> None:
         "lqi_adaptive",
     }
     assert {n for n, e in REGISTRY.items() if e.family == "mpc"} == {"mpc_adaptive", "mpc_oracle", "mpc_nominal"}
-
