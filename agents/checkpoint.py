@@ -8,7 +8,13 @@ A checkpoint is a folder ``<out>/checkpoints/<steps>_steps/`` holding
     state.pkl                 what SB3 does not save: the envs (pickled, with their random generators and
                               wrapper memories such as the residual PID's integrator), VecNormalize's running
                               return, torch/numpy/python/action-space generators, callback counters, wall time
+    model.safetensors         the policy's weights, ``model.vecnormalize.json`` its statistics and
+    model.policy.json         the record that rebuilds it: the safe format of :mod:`agents.safe`, so a checkpoint
+                              is also an agent that ``agents.policy.load_agent`` loads without unpickling
     checkpoint.json           manifest: size and sha256 of each file above; written last
+
+Resuming (``train.py --resume``) unpickles ``model.zip``'s fields, ``replay_buffer.pkl`` and ``state.pkl``: it
+is for the run's own checkpoints only, never for a folder from elsewhere.
 
 The folder is first written as ``.<steps>_steps.tmp`` (each file itself via a temporary name and
 ``os.replace``), then renamed, so a folder named ``<steps>_steps`` with a matching manifest is complete; only
@@ -218,7 +224,7 @@ def find_checkpoint(directory: Path) -> tuple[Path | None, str | None]:
 
 
 def load_state(folder: Path) -> dict[str, Any]:
-    """The ``state.pkl`` of a checkpoint folder."""
+    """The ``state.pkl`` of a checkpoint folder (unpickled: only a run's own checkpoints)."""
     with (folder / "state.pkl").open("rb") as fh:
         return pickle.load(fh)
 
@@ -298,6 +304,11 @@ class CheckpointCallback(BaseCallback):
         vn = self.model.get_vec_normalize_env()
         if vn is not None:
             files["model.vecnormalize.pkl"] = pickle.dumps(vn)
+        from agents.factory import ALGO_CLASSES
+        from agents.safe import safe_files
+
+        algo = next(name for name, cls in ALGO_CLASSES.items() if isinstance(self.model, cls))
+        files.update(safe_files(self.model.policy, algo, vn, "model"))
         if getattr(self.model, "replay_buffer", None) is not None:
             buf = io.BytesIO()
             self.model.save_replay_buffer(buf)  # type: ignore[attr-defined]

@@ -2,9 +2,16 @@
 
 File layout of a saved agent (everything a controller needs sits beside the model)::
 
-    <name>.zip                   the SB3 model (policy weights, spaces, hyperparameters)
-    <name>.vecnormalize.pkl      observation-normalisation statistics (only if the agent used them)
+    <name>.zip                   the SB3 model (policy weights, spaces, hyperparameters; SB3's ``PPO.load``, resume)
+    <name>.vecnormalize.pkl      observation-normalisation statistics (only if the agent used them; SB3's pickle)
+    <name>.safetensors           the policy's weights               } the safe format (:mod:`agents.safe`): what
+    <name>.vecnormalize.json     the statistics (if any), as JSON   } ``agents.policy.load_agent`` reads; nothing
+    <name>.policy.json           the record that rebuilds the net   } in them can run code when loaded
     run.json                     args, plant parameters, versions (written by ``train.py``)
+
+:func:`load_model` and :func:`load_vecnormalize` are SB3's own loaders: they unpickle (the zip's cloudpickled
+fields, the statistics pickle), so they are for files one made; loading an agent from elsewhere goes through
+``agents.policy.load_agent``, which does not.
 """
 
 from __future__ import annotations
@@ -206,10 +213,15 @@ def _zip_path(path: str | Path) -> Path:
 
 
 def save_agent(model: BaseAlgorithm, path: str | Path) -> Path:
-    """Save ``model`` to ``path`` (``.zip``) and its VecNormalize stats beside it, if it has any, atomically."""
+    """Save ``model`` to ``path`` (``.zip``) and its VecNormalize stats beside it, if it has any, atomically.
+
+    Beside them the safe format (:func:`agents.safe.safe_files`): weights, statistics as JSON, and the record,
+    written last (a reader that finds a record finds the files it lists, or refuses naming the one that differs).
+    """
     import io
 
     from agents.checkpoint import atomic_write_bytes
+    from agents.safe import safe_files
 
     zp = _zip_path(path)
     zp.parent.mkdir(parents=True, exist_ok=True)
@@ -219,6 +231,9 @@ def save_agent(model: BaseAlgorithm, path: str | Path) -> Path:
     vn = model.get_vec_normalize_env()
     if vn is not None:
         atomic_write_bytes(vecnormalize_path(zp), pickle.dumps(vn))
+    algo = next(name for name, cls in ALGO_CLASSES.items() if isinstance(model, cls))
+    for name, data in safe_files(model.policy, algo, vn, zp.name[:-4]).items():
+        atomic_write_bytes(zp.with_name(name), data)
     return zp
 
 
@@ -249,6 +264,9 @@ def load_model(
 ) -> BaseAlgorithm:
     """Load an SB3 model; any failure (missing, corrupt, wrong algorithm or spaces) is a ``ValueError`` naming the file.
 
+    SB3's ``load``: it unpickles the zip's cloudpickled fields (a crafted zip runs code), so only for files one
+    made or trusts; ``agents.policy.load_agent`` loads an agent without it.
+
     Args:
         path: the ``.zip`` (the suffix may be omitted).
         algo: "ppo" or "sac"; detected from the file when omitted.
@@ -277,13 +295,20 @@ def load_model(
 
 
 def load_vecnormalize(model_path: str | Path) -> VecNormalize | None:
-    """The VecNormalize statistics saved beside a model (no env attached), or None if there are none."""
+    """The VecNormalize statistics saved beside a model (no env attached), or None if there are none.
+
+    Unpickles ``<stem>.vecnormalize.pkl`` (a crafted file runs code): only for files one made or trusts;
+    :func:`agents.safe.read_stats` reads the JSON statistics without it.
+    """
     vp = vecnormalize_path(_zip_path(model_path))
     return read_vecnormalize(vp) if vp.is_file() else None
 
 
 def read_vecnormalize(path: Path) -> VecNormalize:
-    """VecNormalize statistics from a pickle (no env attached), frozen for inference; ``ValueError`` naming the file."""
+    """VecNormalize statistics from a pickle (no env attached), frozen for inference; ``ValueError`` naming the file.
+
+    Unpickles: only for a file one made or trusts.
+    """
     try:
         with path.open("rb") as fh:
             vn = pickle.load(fh)

@@ -11,6 +11,13 @@ that trained with observation normalisation whose statistics are missing, a mode
 algorithm than the caller asked for, or of another algorithm than its ``run.json`` says. A
 residual run gets its PID base back either way: from ``run.json``'s ``residual`` (train.py) or
 from the ``agents.residual`` wrapper its rl-zoo3 ``config.yml`` names (``agents/rl_zoo3_ppo_residual.yml``).
+
+Loading unpickles nothing unless the caller passes ``trusted=True``: the weights come from the safe format
+(``<stem>.safetensors`` + ``<stem>.policy.json``, statistics ``<stem>.vecnormalize.json``; :mod:`agents.safe`),
+or from the zip's ``policy.pth`` read with ``torch.load(weights_only=True)`` and a network rebuilt from the
+run's record or rl-zoo3 config; a statistics pickle (``*.vecnormalize.pkl``) is refused. A pickle runs whatever
+code its author put in it, and the files of SB3's zip and of VecNormalize are pickles, so a folder from elsewhere
+is safe to load by default and a folder one trusts may be loaded with ``trusted=True`` (SB3's own ``load``).
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from agents.factory import (
     HYDRO_ENV_ID,
     detect_algo,
     load_model,
+    make_env_fn,
     normalize_observation,
     read_vecnormalize,
     vecnormalize_path,
@@ -44,6 +52,16 @@ from agents.residual import (
     n_base_features,
     wrapper_kwargs,
 )
+from agents.safe import (
+    UNSAFE_HINT,
+    SafePolicy,
+    model_stem,
+    read_policy,
+    read_record,
+    read_stats,
+    read_zip_policy,
+    safe_paths,
+)
 from hydro_gym.envs.config import VERSIONS
 from hydro_gym.envs.spec import OBS_SIZE
 
@@ -52,14 +70,16 @@ __all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_cont
 #: Model files looked for in a run folder, in order: train.py's final model, rl-zoo3's final model
 #: (``<run>/<env id>.zip``), the EvalCallback's best model.
 _ZOO_IDS = tuple(VERSIONS)  # rl-zoo3 names a run's files after its env id
-_MODEL_NAMES = ("model.zip", *(f"{i}.zip" for i in _ZOO_IDS), "best_model.zip")
+_MODEL_STEMS = ("model", *_ZOO_IDS, "best_model")
+_MODEL_NAMES = tuple(f"{stem}.zip" for stem in _MODEL_STEMS)
 
 
 class SB3Controller:
     """A trained SB3 policy behind the controller protocol.
 
     Args:
-        model: the SB3 model.
+        model: the SB3 model, or the policy loaded without it (:class:`agents.safe.SafePolicy`): either
+            answers ``predict(obs, deterministic=...)`` the same way.
         vecnormalize: observation statistics the model was trained with (None: raw observations).
         name: label for reports.
     """
@@ -68,7 +88,9 @@ class SB3Controller:
     #: previous action), so one instance can serve a whole batch of plants.
     batched = True
 
-    def __init__(self, model: BaseAlgorithm, vecnormalize: VecNormalize | None = None, name: str = "sb3") -> None:
+    def __init__(
+        self, model: BaseAlgorithm | SafePolicy, vecnormalize: VecNormalize | None = None, name: str = "sb3"
+    ) -> None:
         self.model = model
         self.vecnormalize = vecnormalize
         self.name = name
@@ -94,14 +116,16 @@ class AgentFiles:
     """The files of one saved agent, and what its run recorded.
 
     Attributes:
-        model: the SB3 ``.zip``.
-        algo: "ppo" | "sac", detected from the model file.
-        stats: the VecNormalize statistics to apply (None: the run used none).
+        model: the SB3 ``.zip`` (for a model saved in the safe format only, its ``<stem>.policy.json``).
+        algo: "ppo" | "sac", from the record or detected from the model file.
+        stats: the VecNormalize statistics pickle (None: none; read only with ``trusted=True``).
         run_file: the run's ``run.json`` (None: not a train.py run, e.g. rl-zoo3).
         run: its contents ({} without one).
         zoo_config: an rl-zoo3 run's ``<run>/<env id>/config.yml`` (None: no such file, or a train.py run).
         zoo_residual: the residual setting read from that file's ``agents.residual`` wrapper, in
             ``run.json``'s layout (None: the zoo run has no residual wrapper).
+        record: the safe format's ``<stem>.policy.json`` (None: not written; the zip's ``policy.pth`` is read).
+        stats_json: the statistics as JSON, ``<stem>.vecnormalize.json`` (None: not written).
     """
 
     model: Path
@@ -112,6 +136,8 @@ class AgentFiles:
     zoo_config: Path | None = None
     zoo_residual: dict[str, Any] | None = None
     zoo_features: dict[str, Any] | None = None
+    record: Path | None = None
+    stats_json: Path | None = None
 
     @property
     def features(self) -> dict[str, Any] | None:
@@ -177,7 +203,8 @@ def _zoo_yaml(text: str) -> Any:
 
     rl-zoo3 dumps its hyperparameters as ``!!python/object/apply:collections.OrderedDict`` (a list of
     ``[key, value]`` pairs); a safe loader that reads that tag as a dict, and any other ``python/``
-    tag as its plain YAML content, so a run folder from elsewhere cannot run code when it is loaded.
+    tag as its plain YAML content, so parsing the file builds no object and runs no code (the other files
+    of a folder are another matter: see :func:`load_agent`).
     """
     import yaml
 
@@ -315,49 +342,61 @@ def _zoo_features(config: Path) -> dict[str, Any] | None:
 def find_agent(path: str | Path) -> AgentFiles:
     """Resolve a model file or a run folder into its model, statistics and run record.
 
-    * A folder: its ``model.zip``, else rl-zoo3's ``<env id>.zip``, else ``best_model.zip``.
-    * Statistics: ``<stem>.vecnormalize.pkl`` beside the model (train.py), else rl-zoo3's
-      ``<run>/<env id>/vecnormalize.pkl``, else ``vecnormalize.pkl`` beside the model.
+    * A folder: its ``model``, else rl-zoo3's ``<env id>``, else ``best_model``: each a ``.zip`` or the safe
+      format's ``.policy.json`` record (:mod:`agents.safe`).
+    * Statistics: ``<stem>.vecnormalize.json`` beside the model (the safe format), and the pickles:
+      ``<stem>.vecnormalize.pkl`` beside the model (train.py), else rl-zoo3's ``<run>/<env id>/vecnormalize.pkl``,
+      else ``vecnormalize.pkl`` beside the model.
     * A run that trained with observation normalisation (``run.json`` ``config.normalize_obs``,
       or rl-zoo3's ``config.yml`` ``normalize``) and has no statistics is refused, naming the file
-      expected; so is a model whose algorithm differs from its ``run.json``'s.
+      expected; so is a model whose algorithm differs from its ``run.json``'s (or its record's).
     * An rl-zoo3 run (no ``run.json``) whose ``config.yml`` names ``agents.residual.ResidualActionWrapper``
       (or ``VecResidualAction``) is a residual agent: :attr:`AgentFiles.residual` holds the wrapper's
       base, scale, gains and friction compensation, and :func:`load_agent` puts the base back.
+
+    Reads JSON and YAML (safely) only: nothing here unpickles.
 
     Raises:
         ValueError: with the offending path in the message.
     """
     p = Path(path)
     if p.is_dir():
-        found = [p / n for n in _MODEL_NAMES if (p / n).is_file()]
+        found = [p / n for n in _MODEL_STEMS if (p / f"{n}.zip").is_file() or safe_paths(p / n)[2].is_file()]
         if not found:
-            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)}")
-        model = found[0]
+            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)} (nor their .policy.json)")
+        stem = found[0]
     elif p.is_file() or p.with_name(p.name + ".zip").is_file():
-        model = p if p.is_file() else p.with_name(p.name + ".zip")
+        stem = model_stem(p if p.is_file() else p.with_name(p.name + ".zip"))
     else:
         raise ValueError(f"agent {p} does not exist (give a model .zip or a run folder)")
-    algo = detect_algo(model)
+    zp = stem.with_name(stem.name + ".zip")
+    _, stats_json, record = safe_paths(stem)
+    model = zp if zp.is_file() else record
+    if record.is_file():
+        algo = str(read_record(record)["algo"])
+        if zp.is_file() and detect_algo(zp) != algo:
+            raise ValueError(f"{zp} is a {detect_algo(zp).upper()} model but its {record} says {algo!r}")
+    else:
+        algo = detect_algo(zp)
     run_file, run = _read_run(model)
     run_algo = str(run.get("algo", algo)).lower()
     if run_algo != algo:
         raise ValueError(f"{model} is a {algo.upper()} model but its {run_file} says {run_algo!r}")
 
-    own = vecnormalize_path(model)
+    own = vecnormalize_path(zp)
     # rl-zoo3's <run>/<env id>/ (the model is <run>/<env id>.zip)
-    zoo_dir = model.parent / (model.stem if model.stem in _ZOO_IDS else HYDRO_ENV_ID)
+    zoo_dir = model.parent / (stem.name if stem.name in _ZOO_IDS else HYDRO_ENV_ID)
     if not zoo_dir.is_dir():
         zoo_dir = next((model.parent / i for i in _ZOO_IDS if (model.parent / i).is_dir()), zoo_dir)
     candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
     stats = next((c for c in candidates if c.is_file()), None)
-    if stats is None:
+    if stats is None and not stats_json.is_file():
         if run_file is not None:
             normalized = bool(run.get("config", {}).get("normalize_obs", False))
             if normalized:
                 raise ValueError(
                     f"{model}: its run trained with observation normalisation ({run_file}: normalize_obs) "
-                    f"but the statistics file {own} is missing"
+                    f"but the statistics file {stats_json} (or {own}) is missing"
                 )
         elif _zoo_normalize(zoo_dir / "config.yml"):
             raise ValueError(
@@ -367,29 +406,112 @@ def find_agent(path: str | Path) -> AgentFiles:
     zoo_config = zoo_dir / "config.yml" if run_file is None and (zoo_dir / "config.yml").is_file() else None
     zoo_residual = _zoo_residual(zoo_config) if zoo_config is not None else None
     zoo_features = _zoo_features(zoo_config) if zoo_config is not None else None
-    return AgentFiles(model, algo, stats, run_file, run, zoo_config, zoo_residual, zoo_features)
+    return AgentFiles(
+        model,
+        algo,
+        stats,
+        run_file,
+        run,
+        zoo_config,
+        zoo_residual,
+        zoo_features,
+        record if record.is_file() else None,
+        stats_json if stats_json.is_file() else None,
+    )
 
 
-def _load_stats(path: Path) -> VecNormalize:
-    """VecNormalize statistics from a pickle (no env attached), for inference only."""
+def _load_stats(path: Path, trusted: bool = False) -> VecNormalize:
+    """VecNormalize statistics (no env attached), for inference only: JSON, or with ``trusted`` a pickle."""
+    if path.name.endswith(".json"):
+        return read_stats(path)
+    if not trusted:
+        raise ValueError(f"{path} is a pickle (VecNormalize statistics) and loading it can run code; {UNSAFE_HINT}")
     return read_vecnormalize(path)
 
 
-def load_agent(path: str | Path, algo: str | None = None, name: str | None = None) -> Any:
+def _env_id(files: AgentFiles) -> str:
+    """The env the agent was trained on: its run.json's, its rl-zoo3 folder's, its file's name, else v0."""
+    if files.run.get("env_id"):
+        return str(files.run["env_id"])
+    if files.zoo_config is not None and files.zoo_config.parent.name in _ZOO_IDS:
+        return files.zoo_config.parent.name
+    stem = files.model.name.split(".")[0]
+    return stem if stem in _ZOO_IDS else HYDRO_ENV_ID
+
+
+def _spaces(files: AgentFiles) -> tuple[Any, Any]:
+    """The observation and action spaces the agent trained with, from its env built as training built it."""
+    env_id = _env_id(files)
+    plant = files.run.get("plant")
+    env_kwargs = plant.get("env_kwargs") if isinstance(plant, dict) else None
+    try:
+        env = make_env_fn(env_id, env_kwargs or {}, monitor=False, residual=files.residual, features=files.features)()
+    except Exception as exc:  # the env's own validation of the recorded keywords
+        raise ValueError(f"{files.model}: cannot build its env {env_id} to rebuild the network: {exc}") from None
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+def _zoo_policy_kwargs(files: AgentFiles) -> dict[str, Any] | None:
+    """The ``policy_kwargs`` of an rl-zoo3 run's ``config.yml`` (its Python text read as literals), or None."""
+    from agents.safe import literal_kwargs
+
+    if files.zoo_config is None:
+        return None
+    data = _zoo_parsed(files.zoo_config, "policy_kwargs", "policy_kwargs", "the network cannot be rebuilt")
+    text = (data or {}).get("policy_kwargs")
+    if text is None:
+        return None
+    return literal_kwargs(str(text), files.zoo_config) if isinstance(text, str) else dict(text)
+
+
+def _load_model(files: AgentFiles, n_obs: int, n_act: int, trusted: bool) -> tuple[Any, VecNormalize | None]:
+    """The model (or the policy alone) and its statistics; see :func:`load_agent`."""
+    if trusted and files.model.suffix == ".zip":
+        model: Any = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(n_act,))
+        stats = files.stats or files.stats_json
+        return model, _load_stats(stats, trusted=True) if stats is not None else None
+    if files.record is not None:
+        model, vn = read_policy(files.record)
+    else:
+        stats = files.stats_json or files.stats
+        vn = _load_stats(stats) if stats is not None else None
+        obs_space, act_space = _spaces(files)
+        model = read_zip_policy(files.model, files.algo, obs_space, act_space, _zoo_policy_kwargs(files))
+    for what, want, got in (
+        ("observation", (n_obs,), model.observation_space.shape),
+        ("action", (n_act,), model.action_space.shape),
+    ):
+        if tuple(want) != tuple(got or ()):
+            raise ValueError(f"model {files.model} has {what} shape {got}, expected {want} (trained on another env?)")
+    return model, vn
+
+
+def load_agent(path: str | Path, algo: str | None = None, name: str | None = None, trusted: bool = False) -> Any:
     """Load a saved agent (a model ``.zip`` or a run folder) as a protocol controller.
+
+    Nothing is unpickled unless ``trusted``: the policy comes from the safe format (``<stem>.policy.json``,
+    ``<stem>.safetensors``, ``<stem>.vecnormalize.json``), else from the zip's ``policy.pth`` read as plain
+    tensors (``weights_only``) into a network rebuilt from the run's record (run.json or rl-zoo3 config.yml).
+    Statistics that exist only as a pickle are refused (one line naming the file and ``trusted=True``).
 
     Args:
         path: see :func:`find_agent`.
         algo: the algorithm the caller expects ("ppo" | "sac"); a model of another is refused.
         name: label for reports; default the agent's own (:attr:`AgentFiles.label`).
+        trusted: load with SB3's own ``load`` and unpickle the statistics, as SB3 and rl-zoo3 do. A pickle
+            (the zip's cloudpickled fields, ``*.vecnormalize.pkl``) runs any code its author put in it, even
+            while the agent then loads normally: only for folders one made or trusts.
 
     Returns:
         An :class:`SB3Controller`, or for a residual run an ``agents.residual.ResidualController``
         around its base PID; either has ``files`` (the :class:`AgentFiles`) and ``name``.
 
     Raises:
-        ValueError: missing, corrupt, of another algorithm, missing its statistics, or not a
-            HydroSpeed policy.
+        ValueError: missing, corrupt, of another algorithm, missing its statistics, not a HydroSpeed
+            policy, or (without ``trusted``) only loadable by unpickling.
     """
     files = find_agent(path)
     if algo is not None and algo.lower() != files.algo:
@@ -399,8 +521,8 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     n_obs = OBS_SIZE + n_base_features(files.residual) + n_features(features)
     res = wrapper_kwargs(files.residual) if files.residual else None
     n_act = action_size(res["mode"]) if res else 1
-    model = load_model(files.model, algo=files.algo, observation_shape=(n_obs,), action_shape=(n_act,))
-    ctrl: Any = SB3Controller(model, _load_stats(files.stats) if files.stats else None, name=label)
+    model, vn = _load_model(files, n_obs, n_act, trusted)
+    ctrl: Any = SB3Controller(model, vn, name=label)
     if features:
         ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
     if res:

@@ -383,7 +383,9 @@ def manifest_entries(
     return entries, seeds_info
 
 
-def load_controller(name_or_path: str | Path, seed: int | None = None, cfg: TaskConfig | None = None) -> Any:
+def load_controller(
+    name_or_path: str | Path, seed: int | None = None, cfg: TaskConfig | None = None, trusted: bool = False
+) -> Any:
     """A protocol controller for a registered name, a shipped agent name, or an agent folder / ``model.zip``.
 
     Args:
@@ -392,6 +394,7 @@ def load_controller(name_or_path: str | Path, seed: int | None = None, cfg: Task
             manifest's sets; ``seed`` picks one, default the first); or a path.
         seed: the seed (agents: the training seed of the set; others: the controller's seed).
         cfg: the env configuration to build for (default ``TaskConfig()``).
+        trusted: for a path, ``agents.policy.load_agent``'s: unpickle (only a folder you trust).
 
     Raises:
         ValueError: an unknown name, or an agent that cannot be loaded (see ``agents.policy``).
@@ -415,4 +418,4 @@ def load_controller(name_or_path: str | Path, seed: int | None = None, cfg: Task
             return e.make(c, s)
         known = sorted(REGISTRY) + sorted(manifest)
         raise ValueError(f"unknown controller {key!r}: not a file or folder, and not one of {known}")
-    return load_agent(path)
+    return load_agent(path, trusted=trusted)

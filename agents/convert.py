@@ -1,0 +1,132 @@
+"""Write the safe format beside the models of old agent folders (one time, for folders you made).
+
+    python -m agents.convert agents/pretrained/*_seed*            # every shipped agent folder
+    python -m agents.convert runs/my_run --force                  # rewrite existing safe files
+
+For each model ``<stem>.zip`` in a folder (``model``, rl-zoo3's ``<env id>``, ``best_model``) it loads the model
+with SB3 and its statistics from their pickle, THE UNSAFE WAY (both unpickle: run it only on folders you made),
+and writes beside it ``<stem>.safetensors``, ``<stem>.vecnormalize.json`` (if the agent normalised) and
+``<stem>.policy.json`` (:mod:`agents.safe`), each atomically, the record last. It refuses to overwrite an
+existing safe file unless ``--force``, and checks that the folder then loads without unpickling and gives the
+same actions, bit for bit, as the unsafe load on a batch of observations. The old files stay.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["convert", "main"]
+
+
+def _models(folder: Path) -> list[Path]:
+    from agents.policy import _MODEL_NAMES
+
+    if folder.is_file():
+        return [folder]
+    found = [folder / n for n in _MODEL_NAMES if (folder / n).is_file()]
+    if not found:
+        raise ValueError(f"{folder} holds no model to convert: none of {', '.join(_MODEL_NAMES)}")
+    return found
+
+
+def _read_pickled_stats(path: Path) -> Any:
+    """The VecNormalize of a statistics pickle as it was saved (its reward setting kept); unpickles."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    try:
+        with path.open("rb") as fh:
+            vn = pickle.load(fh)
+    except Exception as exc:
+        raise ValueError(f"cannot load VecNormalize statistics from {path}: {type(exc).__name__}: {exc}") from None
+    if not isinstance(vn, VecNormalize):
+        raise ValueError(f"{path} does not hold VecNormalize statistics (got {type(vn).__name__})")
+    return vn
+
+
+def _check(model: Path, n: int = 256) -> None:
+    """The safe load of ``model`` acts as the trusted one, bit for bit, on ``n`` seeded observations."""
+    from agents.policy import load_agent
+
+    safe, trusted = load_agent(model), load_agent(model, trusted=True)
+    if safe.files.record is None:
+        raise ValueError(f"{model}: the converted files were not found by the loader")
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # a few steps: the features' leaky integrator and a residual base carry state
+        obs = rng.normal(0.0, 0.3, size=(n, 9)).astype(np.float32)
+        a, b = safe.predict(obs)[0], trusted.predict(obs)[0]
+        if not np.array_equal(a, b):
+            raise ValueError(f"{model}: the safe load acts differently from SB3's (max |diff| {np.abs(a - b).max()})")
+
+
+def convert(folder: str | Path, force: bool = False) -> list[Path]:
+    """Write the safe files of every model in ``folder`` (or of the one model file given); the paths written.
+
+    Unpickles the folder's model and statistics: only for folders you made.
+
+    Raises:
+        ValueError: one line naming the file: no model, an existing safe file without ``force``, a model the
+            safe format cannot describe, or a safe load that would act differently.
+    """
+    from agents.checkpoint import atomic_write_bytes
+    from agents.factory import load_model
+    from agents.policy import find_agent
+    from agents.safe import read_stats, safe_files, safe_paths
+
+    plans = []
+    for model in _models(Path(folder)):
+        files = find_agent(model)
+        targets = [p for p in safe_paths(model) if p.exists()]
+        if targets and not force:
+            raise ValueError(f"{targets[0]} exists; pass --force to rewrite the safe files of {model}")
+        sb3 = load_model(model, algo=files.algo)
+        vn = _read_pickled_stats(files.stats) if files.stats is not None else None
+        if vn is None and files.stats_json is not None:
+            vn = read_stats(files.stats_json)
+        plans.append((model, safe_files(sb3.policy, files.algo, vn, model.name[: -len(".zip")])))
+    written = []
+    for model, blobs in plans:  # every model read before any file is written
+        new = [model.with_name(n) for n in blobs if not model.with_name(n).exists()]
+        for name, data in blobs.items():
+            atomic_write_bytes(model.with_name(name), data)
+            written.append(model.with_name(name))
+        try:
+            _check(model)
+        except ValueError:
+            for p in new:  # what this run created, and only that
+                p.unlink(missing_ok=True)
+            raise
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line; exit 0, or 2 with one line on stderr naming the file."""
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.convert",
+        description=(
+            "Write the safe format (<stem>.safetensors, <stem>.vecnormalize.json, <stem>.policy.json) beside the "
+            "SB3 models of agent folders, so that agents.policy.load_agent loads them without unpickling. "
+            "WARNING: this reads the old files by unpickling them (SB3's load and the VecNormalize pickle), "
+            "which runs any code a crafted file holds: run it only on folders you made."
+        ),
+    )
+    parser.add_argument("folders", nargs="+", type=Path, metavar="FOLDER", help="agent folders (or model .zip files)")
+    parser.add_argument("--force", action="store_true", help="rewrite safe files that already exist")
+    args = parser.parse_args(argv)
+    for folder in args.folders:
+        try:
+            written = convert(folder, force=args.force)
+        except ValueError as exc:
+            print(f"agents.convert: {exc}", file=sys.stderr)
+            return 2
+        print(f"{folder}: wrote {', '.join(p.name for p in written)} (safe load checked against SB3's)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
