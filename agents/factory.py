@@ -284,7 +284,8 @@ def load_model(
     try:
         model = ALGO_CLASSES[name].load(zp, env=env, device=device)
     except Exception as exc:  # SB3 raises many types (zip, pickle, torch, space mismatch): one clear error
-        raise ValueError(f"cannot load {name.upper()} model from {zp}: {type(exc).__name__}: {exc}") from exc
+        first = (str(exc).strip().splitlines() or [""])[0]  # torch's weights_only refusal runs to a page
+        raise ValueError(f"cannot load {name.upper()} model from {zp}: {type(exc).__name__}: {first}") from exc
     for what, want, got in (
         ("observation", observation_shape, model.observation_space.shape),
         ("action", action_shape, model.action_space.shape),

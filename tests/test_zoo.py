@@ -185,7 +185,9 @@ def test_rl_zoo3_v1_run_loads_with_its_precision_features(tmp_path):
 
     files = find_agent(run)
     assert files.features is not None and files.stats == run / "HydroSpeed-v1" / "vecnormalize.pkl"
-    ctrl = load_controller(run)
+    with pytest.raises(ValueError, match=r"vecnormalize\.pkl is a pickle.*trusted=True"):
+        load_controller(run)  # rl-zoo3's statistics are a pickle: loaded only when trusted
+    ctrl = load_controller(run, trusted=True)
     assert isinstance(ctrl, FeatureController) and ctrl.vecnormalize is not None
     from hydro_gym.controllers import rollout
     from hydro_gym.envs import HydroSpeedVectorEnv
@@ -273,7 +275,7 @@ def _load_zoo_controller(run: Path):
     except ImportError:
         load_controller = None
     if load_controller is not None:
-        return load_controller(str(run))
+        return load_controller(str(run), trusted=True)  # our own run: its statistics are a pickle
     # ---- fallback: SB3 directly (no report.load_controller in this branch) ----
     import pickle
 
@@ -383,7 +385,7 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
         "band": 10.0,
         "observe": False,
     }
-    ctrl = load_controller(str(run))
+    ctrl = load_controller(str(run), trusted=True)  # the fake run's statistics are a pickle
     assert isinstance(ctrl, ResidualController) and ctrl.name == "ppo_residual" and ctrl.scale == 0.3
     expected, a_pol = _expected_residual_action(
         run / "HydroSpeed-v0.zip", run / "HydroSpeed-v0" / "vecnormalize.pkl", kwargs
@@ -407,7 +409,7 @@ def test_zoo_config_without_residual_wrapper_is_a_plain_policy(tmp_path):
     plain = "    - - agents.shaping.TimeWeightedError:\n          episode_seconds: 2.0\n          weight: 10.0\n"
     run = _fake_zoo_run(tmp_path, _zoo_config_text(plain))
     assert find_agent(run).residual is None and find_agent(run).label == "ppo"
-    assert isinstance(load_agent(run), SB3Controller)
+    assert isinstance(load_agent(run, trusted=True), SB3Controller)
 
 
 def test_zoo_residual_config_forms_and_refusals(tmp_path, monkeypatch):
@@ -451,7 +453,7 @@ def test_rl_zoo3_residual_run_loads_with_its_base(tmp_path):
     run = _zoo_train(logs, "HydroSpeed-v0", RESIDUAL_CONF, 2048)
     assert "agents.residual.ResidualActionWrapper" in (run / "HydroSpeed-v0" / "config.yml").read_text()
     kwargs = _residual_wrapper_kwargs()
-    ctrl = load_controller(str(run))
+    ctrl = load_controller(str(run), trusted=True)
     assert isinstance(ctrl, ResidualController), type(ctrl)
     assert ctrl.name == "ppo_residual" and ctrl.scale == kwargs["scale"]
     assert ctrl.files.residual["gains"] == kwargs["gains"] and ctrl.files.residual["base"] == kwargs["base"]
