@@ -304,11 +304,9 @@ class CheckpointCallback(BaseCallback):
         vn = self.model.get_vec_normalize_env()
         if vn is not None:
             files["model.vecnormalize.pkl"] = pickle.dumps(vn)
-        from agents.factory import ALGO_CLASSES
         from agents.safe import safe_files
 
-        algo = next(name for name, cls in ALGO_CLASSES.items() if isinstance(self.model, cls))
-        files.update(safe_files(self.model.policy, algo, vn, "model"))
+        files.update(safe_files(self.model.policy, vn, "model"))
         if getattr(self.model, "replay_buffer", None) is not None:
             buf = io.BytesIO()
             self.model.save_replay_buffer(buf)  # type: ignore[attr-defined]

@@ -88,7 +88,7 @@ def convert(folder: str | Path, force: bool = False) -> list[Path]:
         vn = _read_pickled_stats(files.stats) if files.stats is not None else None
         if vn is None and files.stats_json is not None:
             vn = read_stats(files.stats_json)
-        plans.append((model, safe_files(sb3.policy, files.algo, vn, model.name[: -len(".zip")])))
+        plans.append((model, safe_files(sb3.policy, vn, model.name[: -len(".zip")])))
     written = []
     for model, blobs in plans:  # every model read before any file is written
         new = [model.with_name(n) for n in blobs if not model.with_name(n).exists()]

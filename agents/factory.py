@@ -231,8 +231,7 @@ def save_agent(model: BaseAlgorithm, path: str | Path) -> Path:
     vn = model.get_vec_normalize_env()
     if vn is not None:
         atomic_write_bytes(vecnormalize_path(zp), pickle.dumps(vn))
-    algo = next(name for name, cls in ALGO_CLASSES.items() if isinstance(model, cls))
-    for name, data in safe_files(model.policy, algo, vn, zp.name[:-4]).items():
+    for name, data in safe_files(model.policy, vn, zp.name[:-4]).items():
         atomic_write_bytes(zp.with_name(name), data)
     return zp
 

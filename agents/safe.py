@@ -211,12 +211,11 @@ def _dumps(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, allow_nan=True) + "\n").encode()
 
 
-def safe_files(policy: BasePolicy, algo: str, vecnormalize: VecNormalize | None, stem: str) -> dict[str, bytes]:
+def safe_files(policy: BasePolicy, vecnormalize: VecNormalize | None, stem: str) -> dict[str, bytes]:
     """The safe files of a model, ``{file name: bytes}``, in the order to write them (the record last).
 
     Args:
-        policy: the model's policy (``model.policy``).
-        algo: "ppo" | "sac".
+        policy: the model's policy (``model.policy``): PPO's or SAC's ``MlpPolicy``, which names the algorithm.
         vecnormalize: its statistics (``model.get_vec_normalize_env()``), or None.
         stem: the model's file name without ``.zip`` (``model``, ``best_model``).
 
@@ -225,10 +224,11 @@ def safe_files(policy: BasePolicy, algo: str, vecnormalize: VecNormalize | None,
     """
     from safetensors.torch import save
 
-    algo = algo.lower()
     cls = type(policy)
-    if _POLICIES.get(algo, {}).get(cls.__name__) is not cls:
-        raise ValueError(f"the safe format stores {algo.upper()}'s MlpPolicy only, not {_qualname(cls)}")
+    algos = [a for a, classes in _POLICIES.items() if classes.get(cls.__name__) is cls]
+    if not algos:
+        raise ValueError(f"the safe format stores PPO's and SAC's MlpPolicy only, not {_qualname(cls)}")
+    algo = algos[0]
     # clones: safetensors refuses tensors that share memory, and a state_dict may hold views
     tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in policy.state_dict().items()}
     weights_name, stats_name, _ = (p.name for p in safe_paths(stem))
