@@ -396,7 +396,7 @@ def find_agent(path: str | Path) -> AgentFiles:
             if normalized:
                 raise ValueError(
                     f"{model}: its run trained with observation normalisation ({run_file}: normalize_obs) "
-                    f"but the statistics file {stats_json} (or {own}) is missing"
+                    f"but the statistics file {own} is missing (and so is {stats_json.name})"
                 )
         elif _zoo_normalize(zoo_dir / "config.yml"):
             raise ValueError(

@@ -52,6 +52,7 @@ def test_agent_paths_folder_and_zip_load_the_same_policy() -> None:
 def test_missing_normalisation_stats_are_refused_naming_the_file(tmp_path: Path) -> None:
     run = _copy_run("ppo_seed0", tmp_path)
     (run / "model.vecnormalize.pkl").unlink()
+    (run / "model.vecnormalize.json").unlink(missing_ok=True)  # the statistics of the safe format too
     with pytest.raises(ValueError, match=r"normalize_obs.*model\.vecnormalize\.pkl is missing"):
         load_agent(run)
     # best_model.zip needs its own stats file too
@@ -73,7 +74,9 @@ def test_rl_zoo3_run_folder_finds_its_stats(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"rl-zoo3 run normalised.*HydroSpeed-v0/vecnormalize\.pkl is missing"):
         load_agent(run)
     shutil.copy(PRETRAINED / "ppo_seed0" / "model.vecnormalize.pkl", run / "HydroSpeed-v0" / "vecnormalize.pkl")
-    ctrl = load_agent(run)
+    with pytest.raises(ValueError, match=r"vecnormalize\.pkl is a pickle.*trusted=True"):
+        load_agent(run)  # rl-zoo3's statistics are a pickle: loaded only when trusted
+    ctrl = load_agent(run, trusted=True)
     assert ctrl.files.stats == run / "HydroSpeed-v0" / "vecnormalize.pkl"
     ref = load_agent(PRETRAINED / "ppo_seed0")
     np.testing.assert_array_equal(ctrl.predict(OBS)[0], ref.predict(OBS)[0])  # same stats, same actions
