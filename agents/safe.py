@@ -48,6 +48,7 @@ __all__ = [
 ]
 
 FORMAT = "hydro_gym.agent/1"
+_TORCH_SAFE = (2, 10)  # the first torch whose weights_only unpickler has no known bypass
 STATS_FORMAT = "hydro_gym.vecnormalize/1"
 
 #: How a refusal ends: the two ways on (both unpickle, so both only for files one trusts).
@@ -477,6 +478,9 @@ def read_zip_policy(
         ValueError: naming the file: unreadable, a ``policy.pth`` that is not plain tensors, keywords that are
             not plain data, weights that do not fit the network.
     """
+    major_minor = tuple(int(x) for x in torch.__version__.split("+")[0].split(".")[:2])
+    if major_minor < _TORCH_SAFE:  # older torch let a crafted file through weights_only
+        raise ValueError(f"{zp}: reading policy.pth safely needs torch >= 2.10 (installed {torch.__version__})")
     data, raw = _zip_json(zp)
     cls = _POLICIES[algo]["ActorCriticPolicy" if algo == "ppo" else "SACPolicy"]
     policy_class = data.get("policy_class")

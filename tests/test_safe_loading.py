@@ -377,3 +377,20 @@ def test_the_converter_writes_refuses_and_forces(converted, reference, tmp_path)
     r = run(str(folder), "--force")
     assert r.returncode == 0, r.stderr
     assert {n: (folder / n).read_bytes() for n in SAFE} == before  # the same bytes again
+
+
+def test_the_zip_fallback_refuses_a_torch_with_known_weights_only_bypasses(converted, tmp_path, monkeypatch):
+    folder = _copy(converted["sac_lin_seed0"], tmp_path, drop=SAFE)
+    monkeypatch.setattr(torch, "__version__", "2.5.1+cpu")
+    with pytest.raises(ValueError) as exc:
+        load_agent(folder)
+    _one_line(exc, str(folder / "model.zip"), "torch >= 2.10", "2.5.1")
+    assert isinstance(_inner(load_agent(converted["sac_lin_seed0"])), SafePolicy)  # the safe format needs no torch.load
+
+
+@pytest.mark.parametrize("name", ["ppo_v1_seed0", "ppo_residual_lqi_seed0"])
+def test_the_safe_format_needs_no_zip_and_no_pickle(name, converted, reference, tmp_path):
+    folder = _copy(converted[name], tmp_path, drop=("model.zip", "model.vecnormalize.pkl"))
+    ctrl = load_agent(folder)
+    assert ctrl.files.model == folder / "model.policy.json" and ctrl.files.stats is None
+    _same(_actions(ctrl), reference[name])
