@@ -45,6 +45,7 @@ __all__ = [
     "read_stats",
     "read_record",
     "UNSAFE_HINT",
+    "SAFE_NAMES",
 ]
 
 FORMAT = "hydro_gym.agent/1"
@@ -131,6 +132,10 @@ def model_stem(model_path: str | Path) -> Path:
         if p.name.endswith(suffix):
             return p.with_name(p.name[: -len(suffix)])
     return p
+
+
+#: The safe files of train.py's ``model.zip``, in the order they are written.
+SAFE_NAMES = ("model.safetensors", "model.vecnormalize.json", "model.policy.json")
 
 
 def safe_paths(model_path: str | Path) -> tuple[Path, Path, Path]:

@@ -184,6 +184,8 @@ def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None
     """
     from ray import tune
 
+    from agents.safe import SAFE_NAMES
+
     ctx = tune.get_context()
     staging = Path(ctx.get_trial_dir())
     trial_dir = Path(experiment_dir) / staging.name if experiment_dir else staging
@@ -196,7 +198,7 @@ def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None
     metrics.update(num_timesteps=float(run.get("num_timesteps") or 0), wall_time_s=time.time() - t0)
     with tempfile.TemporaryDirectory() as tmp:
         # The checkpoint holds the agent as agents/pretrained/* lays it out, not train.py's resume state.
-        for name in ("model.zip", "model.vecnormalize.pkl", "run.json", "evaluations.npz"):
+        for name in ("model.zip", "model.vecnormalize.pkl", *SAFE_NAMES, "run.json", "evaluations.npz"):
             if (model.parent / name).is_file():
                 shutil.copy2(model.parent / name, Path(tmp) / name)
         (Path(tmp) / "sweep_trial.json").write_text(

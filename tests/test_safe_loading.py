@@ -394,3 +394,16 @@ def test_the_safe_format_needs_no_zip_and_no_pickle(name, converted, reference, 
     ctrl = load_agent(folder)
     assert ctrl.files.model == folder / "model.policy.json" and ctrl.files.stats is None
     _same(_actions(ctrl), reference[name])
+
+
+def test_the_converter_makes_ones_own_zoo_run_load_safely(tmp_path):
+    pytest.importorskip("yaml")
+    config = ZOO_SAC + "  - - normalize\n    - true\n"
+    run = _zoo_run(tmp_path, PRETRAINED / "ppo_seed0", config, PRETRAINED / "ppo_seed0" / "model.vecnormalize.pkl")
+    written = convert(run)
+    assert [p.name for p in written] == [
+        "HydroSpeed-v0.safetensors", "HydroSpeed-v0.vecnormalize.json", "HydroSpeed-v0.policy.json",
+    ]  # fmt: skip
+    ctrl = load_agent(run)
+    assert ctrl.files.record == run / "HydroSpeed-v0.policy.json" and isinstance(_inner(ctrl), SafePolicy)
+    _same(_actions(ctrl), _actions(load_agent(run, trusted=True)))
