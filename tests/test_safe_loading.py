@@ -28,6 +28,7 @@ import torch
 from agents.convert import convert
 from agents.policy import load_agent
 from agents.safe import SafePolicy, literal_kwargs, safe_paths
+from report import load_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
@@ -125,8 +126,6 @@ def test_a_zip_only_model_loads_from_policy_pth_as_plain_tensors(name, converted
 
 
 def test_pickled_statistics_alone_are_refused_unless_trusted(converted, reference, tmp_path):
-    from report import load_controller
-
     folder = _copy(converted["ppo_v1_seed0"], tmp_path, drop=SAFE)  # an old-format folder: zip + pickle
     for load in (load_agent, load_controller):
         with pytest.raises(ValueError) as exc:
@@ -143,7 +142,7 @@ def test_a_crafted_statistics_pickle_never_runs(converted, reference, tmp_path):
     # beside the JSON statistics: ignored, the agent acts as before
     folder = _copy(converted["ppo_v1_seed0"], tmp_path / "a")
     (folder / "model.vecnormalize.pkl").write_bytes(stealthy)
-    _same(_actions(load_agent(folder)), reference["ppo_v1_seed0"])
+    _same(_actions(load_controller(folder)), reference["ppo_v1_seed0"])  # the report's loader
     assert not marker.exists()
     # alone (an old-format folder): refused, naming it
     alone = _copy(folder, tmp_path / "b", drop=SAFE)
@@ -179,7 +178,7 @@ def test_a_cloudpickled_field_in_the_zip_never_runs(name, converted, reference, 
     marker = tmp_path / "PWNED"
     folder = _copy(converted[name], tmp_path / "a")
     _zip_with_extra_key(folder / "model.zip", marker)
-    _same(_actions(load_agent(folder)), reference[name])  # the safe format: the zip is not opened for weights
+    _same(_actions(load_controller(folder)), reference[name])  # the safe format: the zip is not opened for weights
     zip_only = _copy(folder, tmp_path / "b", drop=("model.safetensors", "model.policy.json"))
     _same(_actions(load_agent(zip_only)), reference[name])  # policy.pth and the plain fields only
     assert not marker.exists()
