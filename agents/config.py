@@ -12,10 +12,89 @@ value target noisy over the 2 s episode.
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "config_for", "from_dict", "as_dict"]
+__all__ = [
+    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "RANGES", "config_for", "from_dict", "as_dict", "validate",
+    "steps_per_iteration",
+]  # fmt: skip
+
+
+def _real(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _sac_ent_coef(v: Any) -> bool:
+    """SB3's forms: "auto", "auto_<initial value>" (> 0) or a fixed value (> 0)."""
+    text = str(v)
+    if text == "auto":
+        return True
+    try:
+        return float(text.removeprefix("auto_")) > 0.0
+    except ValueError:
+        return False
+
+
+#: The allowed range of every numeric field (both algorithms), as (check, what the message says). A config
+#: outside it is refused when it is built (``__post_init__``), so train.py's ``--hp``, the sweep's ``hp.*``
+#: and a recorded config read back all get the same one-line error.
+RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "learning_rate": (lambda v: _real(v) and v > 0, "> 0"),
+    "n_steps": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
+    "n_epochs": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
+    "gamma": (lambda v: _real(v) and 0 < v <= 1, "in (0, 1]"),
+    "gae_lambda": (lambda v: _real(v) and 0 <= v <= 1, "in [0, 1]"),
+    "clip_range": (lambda v: _real(v) and v > 0, "> 0"),
+    "vf_coef": (lambda v: _real(v) and v >= 0, ">= 0"),
+    "max_grad_norm": (lambda v: _real(v) and v > 0, "> 0"),
+    "log_std_init": (lambda v: _real(v), "a finite number"),
+    "final_std": (lambda v: _real(v) and v >= 0, ">= 0 (0: a learned std)"),
+    "net_arch": (lambda v: all(_count(n) and n >= 1 for n in v), "a list of integers >= 1"),
+    "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
+    "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
+    "n_envs": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
+    "itae_weight": (lambda v: _real(v) and v >= 0, ">= 0"),
+    "buffer_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
+    "learning_starts": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
+    "tau": (lambda v: _real(v) and 0 < v <= 1, "in (0, 1]"),
+    "train_freq": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
+    "gradient_steps": (lambda v: _count(v) and (v >= 1 or v == -1), "an integer >= 1, or -1 (one per env step)"),
+}
+#: Fields whose range depends on the algorithm: PPO normalises advantages over a minibatch (SB3 asserts > 1).
+_ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
+    "PPOConfig": {
+        "batch_size": (lambda v: _count(v) and v >= 2, "an integer >= 2 (PPO normalises advantages over it)"),
+        "ent_coef": (lambda v: _real(v) and v >= 0, ">= 0"),
+    },
+    "SACConfig": {
+        "batch_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
+        "ent_coef": (_sac_ent_coef, '"auto", "auto_<initial value > 0>" or a number > 0'),
+    },
+}
+
+
+def validate(cfg: Any) -> None:
+    """Every field of a config in its range (:data:`RANGES`); raises ``ValueError`` naming the field and the range."""
+    rules = {**RANGES, **_ALGO_RANGES.get(type(cfg).__name__, {})}
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        rule = rules.get(f.name)
+        if rule is not None and not rule[0](value):
+            shown = list(value) if isinstance(value, tuple) else value
+            raise ValueError(f"{f.name} must be {rule[1]}, got {shown!r}")
+
+
+def steps_per_iteration(cfg: PPOConfig | SACConfig, n_envs: int) -> int:
+    """Env steps SB3 takes between two checks of the budget: a PPO rollout, SAC's ``train_freq`` steps of every env."""
+    per_env = cfg.n_steps if isinstance(cfg, PPOConfig) else cfg.train_freq
+    return int(per_env) * n_envs
 
 
 @dataclass(frozen=True)
@@ -81,6 +160,9 @@ class PPOConfig:
     """Weight of the training-only ITAE-like reward term of :mod:`agents.shaping`: the late (settled) speed
     error costs up to 11x the early one. Without it the agents crept up to the set value from below through
     the swashplate's stiction, and their nominal ITAE was 3-5x that with the term (README)."""
+
+    def __post_init__(self) -> None:
+        validate(self)
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :class:`stable_baselines3.PPO`."""
@@ -150,6 +232,9 @@ class SACConfig:
     itae_weight: float = 10.0
     """The same training-only ITAE-like reward term as PPO. For SAC at 50 000 steps it lowered the pump_250
     overshoot (37-44 % against 50-52 % with the env defaults) but not the nominal ITAE (README)."""
+
+    def __post_init__(self) -> None:
+        validate(self)
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :class:`stable_baselines3.SAC`."""

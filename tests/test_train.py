@@ -169,7 +169,7 @@ def test_a_run_failing_before_its_first_checkpoint_leaves_no_folder(
     with pytest.raises(RuntimeError, match="boom"):
         _main("--out", str(out), *TINY_PPO, *QUIET)
     assert not out.exists()
-    out.mkdir()  # an empty folder given by the user stays, empty
+    out.mkdir(parents=True)  # an empty folder given by the user stays, empty (its parents went: the run made them)
     with pytest.raises(RuntimeError, match="boom"):
         _main("--out", str(out), *TINY_PPO, *QUIET)
     assert out.is_dir() and not list(out.iterdir())

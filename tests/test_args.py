@@ -1,0 +1,126 @@
+"""train.py's arguments: every --hp and --env-kwargs value range-checked, unknown env ids, --algo None, and a
+budget SB3 rounds up said on stderr. Each error is one line, exit 2, and writes nothing."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import train
+from agents.config import _ALGO_RANGES, RANGES, PPOConfig, SACConfig, config_for, from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_PPO = ["--hp", "n_steps=64", "--hp", "batch_size=64", "--hp", "n_epochs=1", "--n-envs", "2", "--vec", "dummy"]
+QUIET = ["--no-report", "--no-progress"]
+
+
+def _refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) if "None" in " ".join(argv) else contextlib.nullcontext():
+        rc = train.main(["--out", str(out), "--timesteps", "1", "--eval-freq", "0", *argv, *QUIET])
+        assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("train.py: error: "), err
+    assert not out.exists() and not list(tmp_path.iterdir()), "an argument error writes nothing"
+    return err
+
+
+# --------------------------------------------------------------------------- the reproductions
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--hp", "learning_rate=-1"], "--hp learning_rate must be > 0, got -1.0"),  # was a traceback
+        (["--hp", "batch_size=0"], "--hp batch_size must be an integer >= 2"),  # was a traceback
+        (["--hp", "n_epochs=0"], "--hp n_epochs must be an integer >= 1, got 0"),  # was a traceback
+        (["--hp", "gamma=2"], "--hp gamma must be in (0, 1], got 2.0"),  # trained silently
+        (["--hp", "clip_range=-1"], "--hp clip_range must be > 0, got -1.0"),  # trained silently
+        (["--hp", "net_arch=[0]"], "--hp net_arch must be a list of integers >= 1, got [0]"),  # trained silently
+        (["--hp", "learning_rate=NaN"], "--hp learning_rate must be > 0, got nan"),
+        (["--algo", "sac", "--hp", "tau=0"], "--hp tau must be in (0, 1], got 0.0"),
+        (["--algo", "sac", "--hp", "ent_coef=auto_-1"], "--hp ent_coef must be \"auto\""),
+        (["--env-id", "HydroSpeed-v9"], "--env-id 'HydroSpeed-v9' is not a registered Gymnasium id; the HydroSpeed "
+         "ids: HydroSpeed-v0, HydroSpeed-v1"),  # was a 39-line traceback
+        (["--env-id", "hydro_gym:HydroSpeed-v9"], "the HydroSpeed ids: HydroSpeed-v0, HydroSpeed-v1"),
+        (["--env-id", "no_such_module:Thing-v0"], "is not a registered Gymnasium id"),
+        (["--env-kwargs", '{"dt": -1}'], "--env-kwargs: dt must be positive, got -1"),
+        (["--env-kwargs", '{"load_prob": 2}'], "--env-kwargs: load_prob must lie in [0, 1], got 2"),
+        (["--env-kwargs", '{"reference_range": [80, 20]}'], "--env-kwargs: reference_range must satisfy"),
+        (["--algo", "None"], "--algo None: None is not a value; leave --algo out for its default"),  # was accepted
+        (["--seed=None"], "--seed None: None is not a value"),
+    ],
+)  # fmt: skip
+def test_bad_values_are_one_line_errors_naming_the_field_and_range(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], needle: str
+) -> None:
+    hp = [] if "--algo" in argv else TINY_PPO[:6]  # the tiny PPO's own --hp, overridden by a later one
+    err = _refused(tmp_path, capsys, *hp, *argv)
+    assert needle in err, err
+
+
+def test_algo_none_from_the_command_line(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, str(ROOT / "train.py"), "--out", str(tmp_path / "r"), "--algo", "None"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=120)  # fmt: skip
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "train.py: error: --algo None: None is not a value; leave --algo out for its default"
+    ]
+
+
+# --------------------------------------------------------------------------- every field has a range
+@pytest.mark.parametrize("cls", [PPOConfig, SACConfig])
+def test_every_numeric_field_has_a_range_and_its_default_is_in_it(cls: type) -> None:
+    rules = {**RANGES, **_ALGO_RANGES[cls.__name__]}
+    for f in dataclasses.fields(cls):
+        default = getattr(cls(), f.name)
+        if isinstance(default, bool) or f.name == "env_kwargs":  # switches; the env checks its own keywords
+            continue
+        assert f.name in rules, f"{cls.__name__}.{f.name} has no range in agents.config.RANGES"
+        assert rules[f.name][0](default), (f.name, default)
+
+
+BAD = {
+    "learning_rate": 0.0, "n_steps": 0, "batch_size": 1, "n_epochs": 0, "gamma": 0.0, "gae_lambda": 1.5,
+    "clip_range": 0.0, "ent_coef": -0.1, "vf_coef": -1.0, "max_grad_norm": 0.0, "log_std_init": float("inf"),
+    "final_std": -0.1, "net_arch": (64, -1), "feature_history": -1, "feature_settle_band": -1.0, "n_envs": 0,
+    "itae_weight": -1.0, "buffer_size": 0, "learning_starts": -1, "tau": 1.5, "train_freq": 0, "gradient_steps": 0,
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_each_field_out_of_range_is_refused_by_the_config(algo: str) -> None:
+    names = {f.name for f in dataclasses.fields(config_for(algo))}
+    for name, value in BAD.items():
+        if name not in names or (algo == "sac" and name in ("ent_coef", "batch_size")):
+            continue
+        with pytest.raises(ValueError, match=f"^{name} must be "):
+            config_for(algo, **{name: value})
+    if algo == "sac":
+        with pytest.raises(ValueError, match="^batch_size must be an integer >= 1"):
+            config_for("sac", batch_size=0)
+        for ok in ("auto", "auto_0.1", "0.05"):
+            config_for("sac", ent_coef=ok)
+
+
+def test_the_shipped_records_are_in_range() -> None:
+    for path in sorted((ROOT / "agents" / "pretrained").glob("*/run.json")):
+        run = json.loads(path.read_text())
+        if isinstance(run.get("config"), dict):
+            from_dict(run["algo"], run["config"])  # raises on a field out of range
+
+
+# --------------------------------------------------------------------------- the budget
+def test_a_budget_below_one_rollout_is_rounded_up_and_said(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Reproduction: a budget below one rollout silently became a whole rollout (16 384 steps by default)."""
+    out = tmp_path / "run"
+    assert train.main(["--out", str(out), "--timesteps", "100", "--eval-freq", "0", *TINY_PPO, *QUIET]) == 0
+    err = capsys.readouterr().err
+    assert "train.py: note: ppo takes 128 env steps at a time (2 envs): --timesteps 100 ends at 128" in err, err
+    assert json.loads((out / "run.json").read_text())["num_timesteps"] == 128
+    # a budget of whole rollouts says nothing
+    assert train.main(["--out", str(tmp_path / "b"), "--timesteps", "256", "--eval-freq", "0", *TINY_PPO, *QUIET]) == 0
+    assert "note:" not in capsys.readouterr().err
