@@ -291,6 +291,8 @@ def plan(args: Args) -> Plan:
         s["timesteps"] = args.timesteps if args.timesteps is not None else recorded["timesteps"]
     else:
         algo = given["algo"] or "ppo"
+        if algo not in ALGOS:  # the CLI's choices; a library caller (the sweep) may pass anything
+            raise UsageError(f"--algo {algo!r} is not one of {', '.join(sorted(ALGOS))}")
         cfg = config_for(algo)
         s = {
             "algo": algo,

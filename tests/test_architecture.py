@@ -1,6 +1,7 @@
 """The layering of the repository, read from the source with ``ast``: imports only go downward.
 
-``hydro_gym`` (installed) <- ``baselines`` <- ``agents`` <- ``report`` <- ``train.py``; inside
+``hydro_gym`` (installed) <- ``baselines`` <- ``agents`` <- ``report`` <- ``train.py`` <- ``sweep.py`` (which
+runs train.py's training as a library); no module is excused. Inside
 ``hydro_gym`` the module graph has no cycle and ``params`` imports nothing of the package.
 Every import counts, function-local ones included (a local import must not hide a cycle); only
 ``if TYPE_CHECKING:`` blocks are skipped, since they never run.
@@ -14,9 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYERS = {"hydro_gym": 0, "baselines": 1, "agents": 2, "report": 3, "train": 4}
-#: Drivers that run train.py's training function as a library (``python -m agents.sweep``): they sit above it.
-DRIVERS = {"agents.sweep": 5}
+LAYERS = {"hydro_gym": 0, "baselines": 1, "agents": 2, "report": 3, "train": 4, "sweep": 5}
 
 
 def _module_name(path: Path) -> str:
@@ -65,7 +64,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def _project_files() -> list[Path]:
-    files = [ROOT / "train.py"]
+    files = [ROOT / "train.py", ROOT / "sweep.py"]
     for pkg in ("hydro_gym", "baselines", "agents", "report"):
         files += sorted((ROOT / pkg).rglob("*.py"))
     return files
@@ -88,7 +87,7 @@ def _graph() -> dict[str, set[str]]:
 
 
 def _layer(module: str) -> int:
-    return DRIVERS.get(module, LAYERS[module.split(".")[0]])
+    return LAYERS[module.split(".")[0]]
 
 
 def test_imports_only_go_downward():

@@ -1,23 +1,28 @@
 """Sweeps of ``train.py`` trainings as Ray Tune trials: seeds x algorithms x hyperparameters x env kwargs.
 
-    python -m agents.sweep --grid seed=0,1,2 --grid algo=ppo,sac --set timesteps=20000
-    python -m agents.sweep --grid hp.learning_rate=1e-4,3e-4 --grid env.w_overshoot=2,3 --name lr_wos
-    python -m agents.sweep --sample hp.learning_rate=loguniform:1e-5:1e-3 --num-samples 8 --name lr_search
-    python -m agents.sweep --name lr_wos                                    # re-run after a kill: resumes
-    python -m agents.sweep --name lr_wos --export-best agents/pretrained/ppo_lr_best
-    python -m agents.sweep --address auto --storage-path /shared/sweeps ... # on a running Ray cluster
-    python -m agents.sweep --address ray://head:10001 --storage-path s3://bucket/sweeps ...
+    python sweep.py --name seeds_algos --grid seed=0,1,2 --grid algo=ppo,sac
+    python sweep.py --name lr_wos --grid hp.learning_rate=1e-4,3e-4 --grid env.w_overshoot=2,3 --set timesteps=200000
+    python sweep.py --name lr_search --sample hp.learning_rate=loguniform:1e-5:1e-3 --num-samples 4
+    python sweep.py --name lr_wos                                     # re-run after a kill: resumes
+    python sweep.py --name lr_wos --export-best agents/pretrained/ppo_lr_best
+    python sweep.py --address auto --storage-path /shared/sweeps ...  # on a running Ray cluster
+    python sweep.py --address ray://head:10001 --storage-path s3://bucket/sweeps ...
 
+A script beside ``train.py``, above it in the layering: it runs ``train.py``'s training as a library.
 Keys of ``--grid`` / ``--set`` / ``--sample``: a field of ``train.Args`` (``seed``, ``algo``, ``timesteps``,
 ``residual``, ...), ``hp.<field>`` of ``agents/config.py`` (as ``train.py --hp``) or ``env.<keyword>`` of
 HydroSpeed-v0 (as ``train.py --env-kwargs``). Values are JSON (``[32,32]``, ``true``) or plain strings.
+Without ``algo`` a trial trains PPO, as ``python train.py`` does. Every trial's arguments are checked as
+``train.py`` checks its own before Ray starts: a bad value is one line and exit 2, not an errored trial.
 
 Each trial is one call of ``train.run(train.Args(...))`` -- the function ``python train.py`` runs -- with
-its output folder (model, VecNormalize stats, ``run.json``, ``train.py``'s own atomic checkpoints) in the
-trial's folder. When it ends, the trial scores the deterministic agent on :data:`EVAL_PLANTS` with
-:func:`hydro_gym.controllers.rollout` and :mod:`hydro_gym.metrics`, and reports the means of ``itae``
-[rad s], ``overshoot_pct`` [%] and ``rms_action_change`` [-] (see :func:`rms_action_change`) to Tune with
-the agent as the trial's Tune checkpoint.
+its output folder (model, VecNormalize stats, ``run.json``, ``train.py``'s own atomic checkpoints) in
+``<trial folder>/agent`` and its TensorBoard logs in ``<trial folder>/tb``. When it ends, the trial scores
+the deterministic agent on :data:`EVAL_PLANTS` with :func:`hydro_gym.controllers.rollout` and
+:mod:`hydro_gym.metrics`, and reports the means of ``itae`` [rad s], ``overshoot_pct`` [%] and
+``rms_action_change`` [-] (see :func:`rms_action_change`), ``num_timesteps`` and ``wall_time_s`` (the
+training over all its sessions, from ``run.json``, plus the evaluation) to Tune with the agent as the
+trial's Tune checkpoint.
 
 Where it runs: without ``--address`` Ray starts on this machine with ``--num-cpus`` CPUs (default: all)
 and one trial per CPU; ``--address auto`` / ``ray://host:port`` joins a running cluster and ships this
@@ -35,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import json
 import math
 import os
@@ -48,7 +54,9 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+import train
+
+ROOT = Path(__file__).resolve().parent
 
 #: The fixed evaluation plants of every trial: a step from rest to 60 rad/s (the benchmark's nominal
 #: reference) on the nominal plant and on the two paper variations the report shows (Fig 17 pump at
@@ -129,19 +137,8 @@ def evaluate_agent(model_path: str | Path, env_kwargs: Mapping[str, Any] | None 
 
 
 # --------------------------------------------------------------------------- one trial
-def _import_train() -> Any:
-    # This module is a driver above train.py (it runs trainings), the one module of agents/ that imports it:
-    # tests/test_architecture.py has to place agents.sweep above the train layer.
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    import train
-
-    return train
-
-
-def trial_args(config: Mapping[str, Any], out: Path) -> Any:
+def trial_args(config: Mapping[str, Any], out: Path) -> train.Args:
     """The ``train.Args`` of one trial: Args fields, ``hp.*`` -> ``--hp``, ``env.*`` -> ``--env-kwargs``."""
-    train = _import_train()
     fields = {f.name for f in dataclasses.fields(train.Args)}
     plain: dict[str, Any] = {}
     hp: list[str] = []
@@ -159,9 +156,10 @@ def trial_args(config: Mapping[str, Any], out: Path) -> Any:
         env = {**json.loads(plain.pop("env_kwargs")), **env}
     defaults = {"report": False, "progress": False, "verbose": 0, "torch_threads": 1}
     args = train.Args(**{**defaults, **plain})
-    args.algo = str(args.algo).lower()
+    if args.algo is not None:  # absent: train.py's default (PPO), or the run's own on a resume
+        args.algo = str(args.algo).lower()  # type: ignore[assignment]
     args.out = str(out / "agent")
-    args.runs_dir = str(out / "tb")
+    args.tb_dir = str(out / "tb")
     args.resume = True  # a restored trial continues from train.py's newest checkpoint (fresh when none)
     args.hp = [*list(args.hp), *hp]
     args.env_kwargs = json.dumps(env)
@@ -169,13 +167,50 @@ def trial_args(config: Mapping[str, Any], out: Path) -> Any:
 
 
 def _model_path(returned: Path) -> Path:
-    """``train.train`` returns the model zip today; the tyro rewrite returns the run folder. Accept both."""
+    """``train.run`` returns the model zip; a run folder is accepted too."""
     p = Path(returned)
     return p if p.suffix == ".zip" else p / "model.zip"
 
 
+def check_trials(space: Mapping[str, Any]) -> None:
+    """Every trial of ``space`` as ``train.py`` checks its arguments (``train.plan``, which writes nothing).
+
+    Grid axes are crossed (one value at a time past 256 combinations), a sampler is tried at its bounds or
+    choices. Raises ``train.UsageError`` (or ``ValueError`` for an unknown key) naming the trial's values.
+    """
+    import itertools
+
+    axes: dict[str, list[Any]] = {}
+    for key, value in space.items():
+        if isinstance(value, dict) and "grid_search" in value:
+            axes[key] = list(value["grid_search"])
+        elif hasattr(value, "sample"):  # a Tune sampler: its bounds or categories
+            cats = getattr(value, "categories", None)
+            lo, hi = getattr(value, "lower", None), getattr(value, "upper", None)
+            if cats is not None:
+                axes[key] = list(cats)
+            else:
+                axes[key] = [lo, hi - 1 if type(value).__name__ == "Integer" else hi]
+        else:
+            axes[key] = [value]
+    keys = list(axes)
+    n = math.prod(len(v) for v in axes.values())
+    if n <= 256:
+        combos = [dict(zip(keys, vals, strict=True)) for vals in itertools.product(*axes.values())]
+    else:
+        first = {k: v[0] for k, v in axes.items()}
+        combos = [{**first, k: x} for k, vs in axes.items() for x in vs]
+    with tempfile.TemporaryDirectory() as tmp:
+        for config in combos:
+            try:
+                train.plan(trial_args(config, Path(tmp)))
+            except train.UsageError as exc:
+                shown = ", ".join(f"{k}={v!r}" for k, v in config.items())
+                raise train.UsageError(f"the trial {shown}: {exc}") from None
+
+
 def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None:
-    """The Tune trainable: one ``train.train`` call, then the evaluation, reported with the agent as checkpoint.
+    """The Tune trainable: one ``train.run`` call, then the evaluation, reported with the agent as checkpoint.
 
     ``experiment_dir`` (local storage) is where the trial folder lives for good: ``train.py`` writes there
     directly, so a restored trial finds its checkpoints. Tune's own ``get_trial_dir()`` is a per-session
@@ -188,12 +223,14 @@ def run_trial(config: dict[str, Any], experiment_dir: str | None = None) -> None
     staging = Path(ctx.get_trial_dir())
     trial_dir = Path(experiment_dir) / staging.name if experiment_dir else staging
     trial_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
     args = trial_args(config, trial_dir)
-    model = _model_path(_import_train().run(args))
-    metrics = evaluate_agent(model, json.loads(args.env_kwargs))  # env.* and --set env_kwargs={...} alike
+    model = _model_path(train.run(args))
+    t_eval = time.time()
+    metrics = evaluate_agent(model, json.loads(args.env_kwargs or "{}"))  # env.* and --set env_kwargs={...} alike
     run = json.loads((model.parent / "run.json").read_text())
-    metrics.update(num_timesteps=float(run.get("num_timesteps") or 0), wall_time_s=time.time() - t0)
+    # the training's wall time over all its sessions (run.json: a restored trial's earlier ones too) + this evaluation
+    wall = float(run.get("wall_time_s") or 0.0) + time.time() - t_eval
+    metrics.update(num_timesteps=float(run.get("num_timesteps") or 0), wall_time_s=wall)
     with tempfile.TemporaryDirectory() as tmp:
         # The checkpoint holds the agent as agents/pretrained/* lays it out, not train.py's resume state.
         for name in ("model.zip", "model.vecnormalize.pkl", "run.json", "evaluations.npz"):
@@ -310,7 +347,7 @@ def write_tables(rows: list[dict[str, Any]], folder: Path) -> tuple[Path, Path]:
     ]
     md_path.write_text(
         f"Sweep `{folder.name}`: {len(rows)} trials, mean over the evaluation plants "
-        f"{', '.join(p['name'] for p in EVAL_PLANTS)} (agents/sweep.py); written by `python -m agents.sweep`.\n\n"
+        f"{', '.join(p['name'] for p in EVAL_PLANTS)} (sweep.py); written by `python sweep.py`.\n\n"
         + "\n".join(lines)
         + "\n"
     )
@@ -367,13 +404,13 @@ def make_tuner(ns: argparse.Namespace, exp_dir: Path) -> Any:
     from ray import tune
 
     local = None if "://" in ns.storage_path else str(exp_dir)
-    trainable = tune.with_resources(tune.with_parameters(run_trial, experiment_dir=local), {"cpu": ns.cpus_per_trial})
+    # by reference (sweep.run_trial), not pickled by value from __main__ when run as `python sweep.py`
+    fn = importlib.import_module("sweep").run_trial if __name__ == "__main__" else run_trial
+    trainable = tune.with_resources(tune.with_parameters(fn, experiment_dir=local), {"cpu": ns.cpus_per_trial})
     if tune.Tuner.can_restore(str(exp_dir)):
         note = "; --grid/--set/--sample are ignored, its stored space is used" if ns.grid or ns.set or ns.sample else ""
         print(f"restoring the experiment in {exp_dir} (Tuner.restore){note}", file=sys.stderr)
         return tune.Tuner.restore(str(exp_dir), trainable=trainable, resume_unfinished=True, resume_errored=True)
-    if not (ns.grid or ns.set or ns.sample):
-        raise SystemExit(f"no experiment at {exp_dir} and no --grid/--set/--sample to start one")
     return tune.Tuner(
         trainable,
         param_space=param_space(ns.grid, ns.set, ns.sample),
@@ -393,6 +430,16 @@ def main(argv: list[str] | None = None) -> int:
     if "://" not in ns.storage_path:
         ns.storage_path = str(Path(ns.storage_path).resolve())
     exp_dir = Path(ns.storage_path) / ns.name
+    from ray import tune
+
+    if not tune.Tuner.can_restore(str(exp_dir)):  # a new experiment: every trial's arguments, before Ray starts
+        try:
+            if not (ns.grid or ns.set or ns.sample):
+                raise train.UsageError(f"no experiment at {exp_dir} and no --grid/--set/--sample to start one")
+            check_trials(param_space(ns.grid, ns.set, ns.sample))
+        except (train.UsageError, ValueError, argparse.ArgumentTypeError) as exc:
+            print(f"sweep.py: error: {exc}", file=sys.stderr)
+            return 2
     # Trials import train.py and the repo's packages; a local Ray worker inherits PYTHONPATH.
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
     init_ray(ns.address, ns.num_cpus)
