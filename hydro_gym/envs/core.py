@@ -248,8 +248,9 @@ class TaskBatch:
             if a.size != self.n or a.ndim > 2 or (a.ndim == 2 and a.shape[1] != 1) or (self.n > 1 and a.ndim < 2):
                 raise ValueError(f"action must have shape {self._action_shape}, got {np.shape(actions)}")
         a = a.reshape(self.n)
-        # one reduction: the sum of finite numbers is finite (a sum that overflows is also refused)
-        if not math.isfinite(float(np.add.reduce(a))):
+        # entry by entry (a sum of finite numbers can overflow: 1e308 + 1e308), so a finite huge action is
+        # clipped like any out-of-range one
+        if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {actions!r}")
         return a
 

@@ -17,6 +17,15 @@ import numpy.typing as npt
 
 from hydro_gym.dynamics import State, coefficient_rows
 from hydro_gym.envs.config import TaskConfig, check_finite
+from hydro_gym.envs.spec import (
+    ANGLE_SCALE,
+    CURRENT_SCALE,
+    OBS_BOUND,
+    PRESSURE_SCALE,
+    SPEED_SCALE,
+    STATE_SIGNALS,
+    SWASH_SPEED_SCALE,
+)
 from hydro_gym.equilibrium import operating_point
 
 __all__ = ["Episodes", "RESET_OPTIONS", "draw_episodes", "Profile"]
@@ -155,6 +164,7 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
                 "options['initial_state'] must be 5 finite SI values [i, w_sw, theta, P, w_m], "
                 f"got {opts['initial_state']!r}"
             )
+        _check_initial_state(x0, base.swash_stop_rad)
         x0 = np.repeat(x0[None, :], n, axis=0)
         prev_action = np.zeros(n)
     else:
@@ -163,3 +173,29 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
         x0, e0 = operating_point(rows, w0, load0)
         prev_action = np.clip(e0 / cfg.max_voltage, -1.0, 1.0)
     return Episodes(pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn)
+
+
+#: The observation box of each state signal [SI]: beyond it the observation clips and says nothing more.
+_STATE_BOX = {
+    "current": (OBS_BOUND * CURRENT_SCALE, "A"),
+    "swash_speed": (OBS_BOUND * SWASH_SPEED_SCALE, "rad/s"),
+    "swash_angle": (OBS_BOUND * ANGLE_SCALE, "rad"),
+    "pressure": (OBS_BOUND * PRESSURE_SCALE, "Pa"),
+    "motor_speed": (OBS_BOUND * SPEED_SCALE, "rad/s"),
+}
+
+
+def _check_initial_state(x0: FloatArray, stop: float) -> None:
+    """``ValueError`` naming the signal of ``initial_state`` beyond the swashplate stop or the observation box."""
+    angle = float(x0[State.SWASH_ANGLE])
+    if abs(angle) > stop:
+        raise ValueError(
+            f"options['initial_state'] swash_angle = {angle!r} rad is beyond the swashplate stop +-{stop:.6g} rad"
+        )
+    for k, name in enumerate(STATE_SIGNALS):
+        bound, unit = _STATE_BOX[name]
+        if abs(float(x0[k])) > bound:
+            raise ValueError(
+                f"options['initial_state'] {name} = {float(x0[k])!r} {unit} is outside the observation box "
+                f"+-{bound:.6g} {unit}"
+            )

@@ -36,8 +36,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
 
     ## Action Space
 
-    ``Box(-1, 1, (1,), float32)``; out-of-range actions are clipped, NaN or infinite actions and
-    wrong shapes raise ``ValueError``.
+    ``Box(-1, 1, (1,), float32)``; out-of-range actions are clipped (finite huge ones such as 1e308 too),
+    NaN or infinite actions and wrong shapes raise ``ValueError``.
 
     | Num | Action            | Min | Max | Unit                          |
     |-----|-------------------|-----|-----|-------------------------------|
@@ -113,7 +113,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
 
     ``reset(options=...)`` fixes any of them for scripted evaluation: ``reference`` (rad/s, a
     number or a callable of time [s]), ``load_torque`` (N m, a number or a callable of time),
-    ``initial_state`` (``[i, w_sw, theta, P, w_m]`` in SI; the previous action is then 0),
+    ``initial_state`` (``[i, w_sw, theta, P, w_m]`` in SI, within the swashplate stop and the observation
+    box, else ``ValueError`` naming the signal; the previous action is then 0),
     ``pump_speed`` (rad/s) and ``bulk_modulus`` (Pa). Unknown keys raise ``ValueError``.
 
     ## Episode End
@@ -124,6 +125,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       ``--env-kwargs`` give that episode length for any ``episode_seconds`` and ``dt``.
     * Termination: only on a fault, a non-finite plant state (never observed; the 10^5-step
       test in ``tests/test_vector_env.py`` checks it), with reward ``-reward_bound``.
+    * A ``step()`` after the end without ``reset()`` runs the plant on and warns once per episode
+      (``gymnasium.logger.warn``, as Gymnasium's CartPole does); the vector env resets such rows itself.
 
     ## Information
 
@@ -230,6 +233,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         )
         self._history = None if self._renderer is None else self._renderer.history
         self._needs_reset = True
+        self._ended = False  # the episode returned terminated or truncated
+        self._warned = False  # stepping past the end was warned about, once per episode
 
     @property
     def dt(self) -> float:
@@ -248,6 +253,7 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         super().reset(seed=seed)
         self._task.reset(self.np_random, options)
         self._needs_reset = False
+        self._ended = self._warned = False
         info = self._task.info_row(0)
         if self._renderer is not None:
             self._renderer.reset(info)
@@ -257,8 +263,16 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         """Apply ``action * max_voltage`` for one control period ``dt``."""
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self._ended and not self._warned:  # as Gymnasium's own envs (CartPole) do: once, then carry on
+            gym.logger.warn(
+                "step() called after the episode returned terminated or truncated = True without reset(); "
+                "the plant runs on past the episode's end (call reset() to start a new one)"
+            )
+            self._warned = True
         task = self._task
         r, terminated, truncated = task.step_single(action)
+        if terminated or truncated:
+            self._ended = True
         info = task.info_row(0)
         if self._renderer is not None:
             self._renderer.step(info, terminated or truncated)
