@@ -12,8 +12,10 @@ versions, wall time of every session), ``checkpoints/<steps>_steps/`` (see ``age
 ``tb/`` (TensorBoard, unless ``--tb-dir``). Every file is written to a temporary name and renamed.
 
 A new run refuses a non-empty ``--out`` (``--resume`` continues it, ``--force`` moves it aside to
-``<out>.old-<time>``). ``--resume`` continues exactly: a run killed at any point after its first checkpoint
-and resumed ends with the same weights, bit for bit, as an uninterrupted run (``agents/README.md``, Training).
+``<out>.old-<time>``). One run per folder: a run holds an OS lock on ``<out>.lock`` for its life (its report
+included), and a second run, ``--resume`` or ``--force`` on that folder is refused (``agents/run_dir.py``).
+``--resume`` continues exactly: a run killed at any point after its first checkpoint and resumed ends with
+the same weights, bit for bit, as an uninterrupted run (``agents/README.md``, Training).
 """
 
 from __future__ import annotations
@@ -70,21 +72,24 @@ class Args:
     """Every option of ``train.py``. ``None`` means: the default for a new run, the run's own value on --resume."""
 
     algo: Literal["ppo", "sac"] | None = None
-    """algorithm (default ppo; on --resume the run's, and another one is refused)"""
+    """algorithm (default ppo; on --resume the run's, and another one is refused; the word None is refused)"""
     timesteps: int | None = None
-    """total env steps to reach, >= 1 (default 6000000 for PPO, 3000000 for SAC; on --resume the run's total)"""
+    """total env steps to reach, >= 1, rounded up to whole rollouts as stderr says (default 6000000 (PPO),
+    3000000 (SAC); on --resume the run's total)"""
     seed: int | None = None
     """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000); default 0"""
     n_envs: int | None = None
-    """parallel training envs, >= 1 (default: the algorithm config's n_envs, PPO 256, SAC 32)"""
+    """parallel training envs, >= 1 (default 256 (PPO), 32 (SAC): the algorithm config's n_envs)"""
     vec: Literal["native", "dummy", "subproc"] | None = None
     """VecEnv: native (hydro_gym.sb3, batched), dummy (one process) or subproc; default native if installed"""
     out: str | None = None
     """output folder (default runs/<env>__<algo>__<seed>__<time> under the repository root)"""
     resume: bool = False
-    """continue the newest complete checkpoint in --out (scanning if latest.json is missing or stale)"""
+    """continue the newest complete checkpoint in --out (scanning if latest.json is missing or stale); refused
+    while another run holds --out's lock"""
     force: bool = False
-    """move a non-empty --out aside to <out>.old-<time> and start a new run there (nothing is deleted)"""
+    """move a non-empty --out aside to <out>.old-<time> and start a new run there (nothing is deleted); refused
+    while another run holds --out's lock"""
     eval_freq: int | None = None
     """evaluate the deterministic policy every this many env steps (summed over envs); 0: off;
     default 500000 (PPO), 150000 (SAC)"""
@@ -94,7 +99,7 @@ class Args:
     """env steps between checkpoints, >= 1 (PPO: rounded up to a rollout boundary);
     default 1000000 (PPO), 300000 (SAC)"""
     keep_checkpoints: int = 2
-    """complete checkpoints kept, by step count (the newest is never removed)"""
+    """complete checkpoints kept, by step count (the newest is never removed); default 2"""
     env_id: str | None = None
     """Gymnasium id (default HydroSpeed-v1, the current task; HydroSpeed-v0: the old reward; any Box-action env,
     e.g. Pendulum-v1)"""
