@@ -430,8 +430,11 @@ def main(argv: list[str] | None = None) -> int:
     if "://" not in ns.storage_path:
         ns.storage_path = str(Path(ns.storage_path).resolve())
     exp_dir = Path(ns.storage_path) / ns.name
-    from ray import tune
-
+    try:
+        from ray import tune
+    except ImportError:
+        print('sweep.py: error: Ray Tune is not installed; pip install -e ".[sweep]"', file=sys.stderr)
+        return 2
     if not tune.Tuner.can_restore(str(exp_dir)):  # a new experiment: every trial's arguments, before Ray starts
         try:
             if not (ns.grid or ns.set or ns.sample):
