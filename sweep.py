@@ -77,24 +77,6 @@ REWARD_KEYWORDS = ("w_error", "w_overshoot", "w_action", "w_action_change")
 
 
 # --------------------------------------------------------------------------- metrics
-def rms_action_change(series: Mapping[str, np.ndarray], settling_time: float) -> float:
-    """``sqrt(mean((a[k+1] - a[k])^2))`` over the steps after ``settling_time`` [s] (the last half if NaN).
-
-    ``series`` is a :func:`hydro_gym.controllers.rollout` result: ``action[k]`` is applied over
-    ``[time[k], time[k+1]]`` and its last entry repeats the one before, so it is dropped. The chatter of a
-    settled loop is what this measures: a smooth law holds its voltage, a bang-bang one flips it.
-    """
-    t = np.asarray(series["time"], dtype=np.float64)[:-1]
-    a = np.asarray(series["action"], dtype=np.float64)[:-1]
-    du = np.diff(a)  # du[k] = a[k+1] - a[k], the change at time t[k+1]
-    tk = t[1:]
-    if math.isnan(settling_time):
-        keep = np.arange(du.size) >= du.size // 2
-    else:
-        keep = tk >= t[0] + settling_time
-    return float(np.sqrt(np.mean(du[keep] ** 2))) if keep.any() else 0.0
-
-
 def evaluate_agent(model_path: str | Path, env_kwargs: Mapping[str, Any] | None = None) -> dict[str, float]:
     """Mean metrics of the agent at ``model_path`` over :data:`EVAL_PLANTS`, and one ``<plant>/<metric>`` each.
 
@@ -119,13 +101,8 @@ def evaluate_agent(model_path: str | Path, env_kwargs: Mapping[str, Any] | None 
         options = {k: v for k, v in plant.items() if k != "name"}
         options.update(reference=EVAL_REFERENCE, load_torque=0.0, initial_state=[0.0] * 5)
         series = rollout(env, ctrl, seed=EVAL_SEED + i, options=options)
-        m = episode_metrics(series)
-        row = {
-            "itae": m["itae"],
-            "overshoot_pct": m["overshoot"],
-            "settling_time_s": m["settling_time"],
-            "rms_action_change": rms_action_change(series, m["settling_time"]),
-        }
+        m = episode_metrics(series)  # the report's metrics, with the report's rms_action_change
+        row = {k: m[k] for k in METRICS}
         for k, v in row.items():
             per[k].append(float(v))
             out[f"{plant['name']}/{k}"] = float(v)

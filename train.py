@@ -380,16 +380,9 @@ class AfterEval(BaseCallback):
             rows = []
             for seed in self.seeds:
                 series = rollout(self.metrics_env, policy, seed=seed)
-                m = episode_metrics(series)
-                m["rms_action_change"] = float(np.sqrt(np.mean(np.diff(series["action"][:-1]) ** 2)))
-                rows.append(m)
-            for key, name in (
-                ("itae", "itae"),
-                ("overshoot", "overshoot_pct"),
-                ("settling_time", "settling_time_s"),
-                ("rms_action_change", "rms_action_change"),
-            ):
-                vals = [r[key] for r in rows if key in r and math.isfinite(r[key])]
+                rows.append(episode_metrics(series))  # the report's metrics (rms_action_change after settling)
+            for name in ("itae", "overshoot_pct", "settling_time_s", "rms_action_change"):
+                vals = [r[name] for r in rows if name in r and math.isfinite(r[name])]
                 means[name] = float(np.mean(vals)) if vals else math.nan
                 if vals:
                     self.logger.record(f"eval/{name}", means[name])

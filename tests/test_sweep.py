@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 import signal
 import subprocess
@@ -28,17 +27,6 @@ TINY = [
     "--set", "algo=ppo", "--set", "n_envs=2", "--set", "eval_freq=512", "--set", "n_eval_episodes=1",
     "--set", "hp.n_steps=64", "--set", "hp.batch_size=64", "--set", "hp.n_epochs=1",
 ]  # fmt: skip
-
-
-def test_rms_action_change_after_settling():
-    t = np.arange(11) * 0.1
-    a = np.array([0, 1, 0, 1, 0, 0.5, 0.5, 0.5, 0.7, 0.7, 0.7])  # last entry repeats the one before
-    # du[k] = a[k+1] - a[k] happens at t[k+1] = 0.1 .. 0.9: 1, -1, 1, -1, 0.5, 0, 0, 0.2, 0
-    # settled at 0.65 s: the changes at 0.7, 0.8, 0.9 -> sqrt(0.04 / 3)
-    assert sweep.rms_action_change({"time": t, "action": a}, 0.65) == pytest.approx(math.sqrt(0.04 / 3), abs=1e-12)
-    # never settled: the last half of the 9 changes (from t = 0.5 on) -> sqrt((0.25 + 0.04) / 5)
-    never = sweep.rms_action_change({"time": t, "action": a}, math.nan)
-    assert never == pytest.approx(math.sqrt(0.29 / 5), abs=1e-12)
 
 
 def test_split_values_keeps_lists():
