@@ -49,6 +49,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from hydro_gym.controllers import BatchController, reset_controller
 from hydro_gym.envs.spec import OBS_SIZE, PRESSURE_SCALE, SPEED_SCALE, Obs
 
 __all__ = [
@@ -295,14 +296,21 @@ class VecPrecisionFeatures(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         return self.transform(obs), rewards, dones, infos
 
 
-class FeatureController:
-    """Controller protocol: the precision features in front of a policy that was trained with them (batched)."""
+class FeatureController(BatchController):
+    """Controller protocol: the precision features in front of a policy that was trained with them (batched).
 
-    batched = True
+    Args:
+        policy: the policy (``predict(obs, deterministic=...)``) that sees the observations with the features.
+        spec: the features' settings, as the run recorded them (``run.json``'s ``"features"``).
+        name: a label for reports.
+    """
 
-    def __init__(self, policy: Any, spec: FeatureSpec | None = None, name: str = "features") -> None:
+    #: rows of the env's observation, or wider (a residual's base features follow it)
+    obs_width = None
+
+    def __init__(self, policy: Any, spec: FeatureSpec, name: str = "features") -> None:
         self.policy = policy
-        self.transform = _Transform(spec or FeatureSpec())
+        self.transform = _Transform(spec)
         self.name = name
 
     @property
@@ -315,11 +323,16 @@ class FeatureController:
         """The wrapped policy's SB3 model, if any."""
         return getattr(self.policy, "model", None)
 
-    def reset(self, mask: Any = None) -> None:
-        """Forget the leaky integral and the history (of the rows in ``mask``)."""
-        self.transform.reset(mask)
-        if hasattr(self.policy, "reset"):
-            self.policy.reset(mask)
+    def _resize(self, n: int) -> None:
+        self.transform.reset()
+        reset_controller(self.policy, None)
 
-    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        return self.policy.predict(self.transform(obs), deterministic=deterministic)
+    def _forget(self, mask: Any) -> None:
+        """Forget the leaky integral and the history (of the rows in ``mask``; None: all), and the policy's memory."""
+        self.transform.reset(mask)
+        reset_controller(self.policy, mask)
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> Any:
+        """The policy's actions on the observations with the features appended."""
+        action, _ = self.policy.predict(self.transform(obs), deterministic=deterministic)
+        return action

@@ -54,6 +54,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from hydro_gym.controllers import BatchController, PlantEstimate, reset_controller
 from hydro_gym.envs.spec import SPEED_SCALE, Obs
 
 __all__ = [
@@ -317,10 +318,13 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         return self._arrive(obs), float(reward), terminated, truncated, info
 
 
-class ResidualController:
-    """Controller protocol: a base controller plus ``scale`` times a learned policy (batched like both)."""
+class ResidualController(BatchController):
+    """Controller protocol: a base controller plus ``scale`` times a learned policy (batched like both).
 
-    batched = True
+    ``act`` is ``clip(a_base + scale a_policy, -1, 1)`` (or the blend or the gate, ``mode``); with ``observe`` the
+    policy sees the observation with :func:`base_features` appended. A new episode forgets the rows of both the
+    base and the policy; the base's plant estimate (if it publishes one) is the controller's.
+    """
 
     def __init__(
         self,
@@ -341,22 +345,23 @@ class ResidualController:
         self.band = _check_band(band)
         self.observe = _check_observe(observe)
 
-    def reset(self, mask: Any = None) -> None:
-        """Reset the base controller's memory, and the policy's if it has one (precision features)."""
-        self.base.reset(mask)
-        if hasattr(self.policy, "reset"):
-            self.policy.reset(mask)
+    def _forget(self, mask: Any) -> None:
+        """Forget the base controller's memory, and the policy's if it has one (precision features)."""
+        reset_controller(self.base, mask)
+        reset_controller(self.policy, mask)
 
-    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True):
-        """``clip(a_base + scale a_policy, -1, 1)`` (or the blend or the gate, ``mode``); with ``observe`` the
-        policy sees the observation with :func:`base_features` appended."""
-        a_base, _ = self.base.predict(obs, state=None, episode_start=episode_start, deterministic=True)
+    def estimate(self) -> PlantEstimate | None:
+        """The base's plant estimate (None if it publishes none)."""
+        return self.base.estimate() if isinstance(self.base, BatchController) else None
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The composed actions ``(n, 1)`` for the observation rows ``obs``."""
+        a_base, _ = self.base.predict(obs, deterministic=True)
         a_base = np.asarray(a_base, dtype=np.float32)
-        n = a_base.reshape(-1).shape[0]
+        n = obs.shape[0]
         seen = _with_base_features(self.base, obs, a_base) if self.observe else obs
         a_pol, _ = self.policy.predict(seen, deterministic=deterministic)
-        a = _act(self, a_base, a_pol, n, obs)
-        return a.reshape(a_base.shape), state
+        return _act(self, a_base, a_pol, n, obs)
 
 
 def _with_base_features(base: Any, obs: Any, base_action: Any) -> np.ndarray:

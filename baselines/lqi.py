@@ -34,6 +34,7 @@ import numpy.typing as npt
 
 from baselines.mpc import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
+from hydro_gym.controllers import PlantEstimate
 from hydro_gym.dynamics import Input, State, linearize
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import STATE_SIGNALS, observed_state
@@ -165,22 +166,29 @@ def _bracket(nodes: FloatArray, v: FloatArray) -> tuple[npt.NDArray[np.intp], Fl
 
 
 class LQI(PhysicalController):
-    """The scheduled LQI (see the module docstring); batched over plants like the PIDs."""
+    """The scheduled LQI (see the module docstring); batched over plants like the PIDs.
+
+    Args:
+        params: the plant it is designed on (the task's ``base_params``: :func:`lqi`).
+        dt: the control period [s] of the discretisation and the integrator.
+        max_voltage: the voltage limit and action scale [V].
+        grid: positive set values [rad/s] of the gain table (default 19 over 5-95 rad/s).
+        bryson: Bryson weights overriding :data:`BRYSON`.
+        reference_tf: the set-value prefilter's time constant [s].
+    """
 
     def __init__(
         self,
-        params: PlantParams | None = None,
+        params: PlantParams,
         *,
-        dt: float | None = None,
-        max_voltage: float | None = None,
+        dt: float,
+        max_voltage: float,
         grid: npt.ArrayLike | None = None,
         bryson: dict[str, float] | None = None,
         reference_tf: float = 0.07,
     ) -> None:
-        env = TaskConfig()
-        self.params = PlantParams() if params is None else params
-        self.dt = env.dt if dt is None else float(dt)
-        self.max_voltage = env.max_voltage if max_voltage is None else float(max_voltage)
+        super().__init__(dt=dt, max_voltage=max_voltage)
+        self.params = params
         # set values off the stop (the nominal plant reaches about 110 rad/s at full stroke)
         g = np.linspace(5.0, 95.0, 19) if grid is None else np.asarray(grid, dtype=np.float64)
         self._design(g, bryson)
@@ -199,8 +207,11 @@ class LQI(PhysicalController):
         j = np.abs(self.grid[None, :] - ref[:, None]).argmin(axis=1)
         return self.k[j], self.x_op[j], self.e_op[j]
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Zero the integrators (of the plants in ``mask``)."""
+    def _memory_rows(self) -> int:
+        return int(np.size(self._z))
+
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Zero the integrators and restart the prefilter (of the plants in ``mask``; None: all)."""
         if mask is None or np.ndim(self._z) == 0:
             self._z, self._ref = 0.0, np.nan
         else:
@@ -281,7 +292,7 @@ class AdaptiveLQI(LQI):
 
     def __init__(
         self,
-        cfg: TaskConfig | None = None,
+        cfg: TaskConfig,
         *,
         pump_grid: npt.ArrayLike | None = None,
         bulk_grid: npt.ArrayLike | None = None,
@@ -291,7 +302,7 @@ class AdaptiveLQI(LQI):
         schedule_band: tuple[float, float, float] = (0.5, 0.02, 0.05),
         schedule_std: tuple[float, float, float] = (1.0, 0.1, 0.05),
     ) -> None:
-        self.cfg = TaskConfig() if cfg is None else cfg
+        self.cfg = cfg
         lo, hi = self.cfg.pump_speed_range
         self.pump_grid = (
             np.linspace(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), 5)
@@ -322,14 +333,20 @@ class AdaptiveLQI(LQI):
         self.table = gain_table(self.params, self.pump_grid, self.bulk_grid, self.grid, self.dt, bryson)
 
     def _resize(self, n: int) -> None:
+        """Fresh memory for ``n`` plants: the identifier, the scheduled estimate, the integrators."""
         self.ident.resize(n)
         self.plant = self.ident.theta.copy()
         self.prev_x = np.zeros((n, State.SIZE))
         self.has_prev = np.zeros(n, dtype=bool)
+        LQI._forget(self, None)
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Zero the integrators and forget the plant estimates (of the plants in ``mask``)."""
-        super().reset(mask)
+    def estimate(self) -> PlantEstimate:
+        """The identifier's estimate of the plants (the schedule follows it through a deadband: :attr:`plant`)."""
+        return self.ident.estimate()
+
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Zero the integrators and forget the plant estimates (of the plants in ``mask``; None: all)."""
+        super()._forget(mask)
         m = np.ones(self.ident.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(-1)
         if m.size != self.ident.n:
             self._resize(m.size)
@@ -365,16 +382,17 @@ class AdaptiveLQI(LQI):
         # moved beyond a deadband: the settled loop rests at the edge of the swashplate's stick band,
         # where the estimate's jitter (1e-4 V through the gains) would start a slip
         # (a collapsed variance can come out a rounding error below zero: that is certainty, not NaN)
-        std = np.sqrt(np.maximum(np.diagonal(self.ident.cov, axis1=1, axis2=2), 0.0))
-        moved = (std < self.schedule_std) & (np.abs(self.ident.theta - self.plant) > self.schedule_band)
-        self.plant = np.where(moved, self.ident.theta, self.plant)
+        est = self.ident.estimate()
+        theta = est.theta
+        moved = (est.std < self.schedule_std) & (np.abs(theta - self.plant) > self.schedule_band)
+        self.plant = np.where(moved, theta, self.plant)
         x_op, e_op = operating_point(self.ident.rows(self.plant), ref, self.plant[:, 2])
         return self.gains(ref), x_op, e_op
 
 
 def lqi(cfg: TaskConfig, seed: int = 0) -> LQI:
     """The report's ``lqi`` row: the scheduled LQI at ``cfg``'s period and voltage limit."""
-    return LQI(dt=cfg.dt, max_voltage=cfg.max_voltage)
+    return LQI(cfg.base_params, dt=cfg.dt, max_voltage=cfg.max_voltage)
 
 
 def lqi_adaptive(cfg: TaskConfig, seed: int = 0) -> AdaptiveLQI:

@@ -17,17 +17,13 @@ through the project's own plant step (``hydro_gym.dynamics``; all plants x candi
 compiled call, :func:`_rollout_kernel`), scores them, applies the first action of the best and
 keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and the
 numbers.
-
-Run the report's scenarios with::
-
-    python -m baselines.mpc --scenario heldout_random --variant adaptive [--n-plants N]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +31,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from hydro_gym.controllers import BatchController, PlantEstimate
 from hydro_gym.dynamics import Coef as P  # kernel columns
 
 # --- the plant API, imported in this one place (names may move; fix them here only) -------------
@@ -42,7 +39,7 @@ from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
 from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
 from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
 from hydro_gym.envs.config import TaskConfig
-from hydro_gym.envs.spec import OBS_SIZE, decode, observed_state
+from hydro_gym.envs.spec import observed_state
 from hydro_gym.equilibrium import holding_voltage, operating_point
 
 __all__ = [
@@ -107,7 +104,6 @@ def _rollout_kernel(
     t_since: FloatArray,
     direction: FloatArray,
     v_prev: FloatArray,
-    p_prev: FloatArray,
     peak_prev: FloatArray,
     term_steps: FloatArray,
     w: FloatArray,
@@ -127,8 +123,8 @@ def _rollout_kernel(
     action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
     """
     n_rows, h = kind.shape
-    floor, w_over, w_du, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
-    w_over2, w_peak = w[8], w[9]
+    floor, w_over, w_du, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    w_over2, w_peak = w[7], w[8]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -143,15 +139,11 @@ def _rollout_kernel(
         band = p[_R] * p[_TC_SW] / p[_KT]
         c = 0.0
         vp = v_prev[q]
-        p_last = p_prev[q]
         peak = peak_prev[q]
         for k in range(h):
             if kind[b, k] == _LAW:
                 # centre of the stick band at this state: the current that cancels the torque at rest
-                # at the pressure extrapolated into the step: the pressure torque Kp1 P on the
-                # plate changes within a step as fast as the pressure does
-                p_eff = x[3] + w_ant * (x[3] - p_last)
-                t_sw0 = _plant_torques(0.0, 0.0, x[2], p_eff, 0.0, u[1], p)[0]
+                t_sw0 = _plant_torques(0.0, 0.0, x[2], x[3], 0.0, u[1], p)[0]
                 e_hold = p[_R] * (-t_sw0 / p[_KT])
                 err = th_ref[q] + off[b, k] - x[2]
                 g = gain[b, k]
@@ -169,7 +161,6 @@ def _rollout_kernel(
             if k == 0:
                 first[b] = v
             u[0] = v
-            p_last = x[3]
             _plant_step(x, u, p, hsub, substeps)
             e = r - x[4]
             over = max(-dirn * e, 0.0)
@@ -206,12 +197,6 @@ class MPCConfig:
     ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
     ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
     ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
-    refine_samples: int = 0  # stage-2 perturbations of the best plan per decision
-    refine_tables: int = 16  # perturbation tables, cycled over decisions
-    refine_knots: int = 6  # knots of the smooth perturbation over the horizon
-    refine_sigma_rad: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03)  # target-angle perturbation scales [rad]
-    refine_sigma_v: float = 6.0  # open-voltage perturbation at the largest scale [V]
-    pressure_anticipation: float = 0.0  # the hold uses P + a (P - P_prev step); 0: off (it cost ITAE on seed 2)
     friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
     law_damping_s: float = 0.004  # derivative time of the angle law [s]
     terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps ...
@@ -332,6 +317,21 @@ class KernelIdentifier:
         if bulk_modulus is not None:
             self.theta[:, 1] = np.asarray(bulk_modulus) / 1e9
 
+    def estimate(self) -> PlantEstimate:
+        """The estimates of every plant, published (a snapshot: later updates do not change it)."""
+        th = self.theta
+        # a collapsed variance can come out a rounding error below zero: that is certainty, not NaN
+        std = np.sqrt(np.maximum(np.diagonal(self.cov, axis1=1, axis2=2), 0.0))
+        return PlantEstimate(
+            pump_speed_rad_s=th[:, 0].copy(),
+            bulk_modulus_gpa=th[:, 1].copy(),
+            load_torque_nm=th[:, 2].copy(),
+            std=std,
+            prior=self.theta0.copy(),
+            prior_std=np.sqrt(np.diagonal(self.cov0)).copy(),
+            base_params=self.cfg.base_params,
+        )
+
     def rows(self, theta: FloatArray | None = None) -> FloatArray:
         """Kernel coefficient rows of the estimates."""
         th = self.theta if theta is None else theta
@@ -373,7 +373,7 @@ class KernelIdentifier:
         self.cov[idx] = 0.5 * (cov + cov.transpose(0, 2, 1))
 
 
-class SampledMPC:
+class SampledMPC(BatchController):
     """Sampled receding-horizon control over families of candidate plans, behind the controller protocol.
 
     ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` takes
@@ -405,21 +405,20 @@ class SampledMPC:
     Args:
         cfg: the env configuration (voltage limit, period, sub-steps, base plant, box).
         variant: ``"adaptive"``, ``"oracle"`` or ``"nominal"``.
-        seed: seed of the generator of the stage-2 perturbation table (used only when
-            ``tuning.refine_samples > 0``; the structured candidate sets are deterministic).
+        seed: unused (the candidate sets are deterministic); kept for the factories' ``make(cfg, seed)``.
         tuning: an :class:`MPCConfig`.
     """
 
     def __init__(
-        self, cfg: TaskConfig | None = None, variant: str = "adaptive", seed: int = 0, tuning: MPCConfig | None = None
+        self, cfg: TaskConfig, variant: str = "adaptive", seed: int = 0, tuning: MPCConfig | None = None
     ) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-        self.cfg = TaskConfig() if cfg is None else cfg
+        self.cfg = cfg
         self.variant = variant
         self.seed = seed
         self.tuning = default_tuning(variant) if tuning is None else tuning
-        self.v_max = self.cfg.max_voltage
+        self.v_max = self.max_voltage = self.cfg.max_voltage
         self.dt = self.cfg.dt
         # the prediction model's RK4 sub-steps per control step (the env's unless the tuning says)
         self.substeps = self.tuning.model_substeps or self.cfg.substeps
@@ -430,11 +429,6 @@ class SampledMPC:
             # oracle: the true plant arrives by set_plants; nominal: the base plant, nothing learned
             free = (False, False, variant == "oracle")
             self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
-        # the stage-2 perturbations: a fixed table drawn once from the seed, cycled by each plant's
-        # own decision count, so a plant's actions do not depend on the others in the batch
-        rng = np.random.default_rng(seed)
-        t = self.tuning
-        self.noise = rng.standard_normal((t.refine_tables, t.refine_samples, t.refine_knots))
         self._build_templates()
         self._alloc(1)
 
@@ -461,15 +455,12 @@ class SampledMPC:
         self.still = np.zeros(n, dtype=bool)
         self.decision_seconds: list[float] = []
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Forget the memory of all plants, or of those where ``mask`` is true."""
-        m = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(self.n)
-        self.ident.reset(m)
-        self.has_prev[m] = False
-        self.has_plan[m] = False
-        self.last_ref[m] = np.nan
-        self.n_decisions[m] = 0
-        self.pump_jump[m] = 0.0
+    def _resize(self, n: int) -> None:
+        self._alloc(n)
+
+    def estimate(self) -> PlantEstimate:
+        """The identifier's estimate (the oracle's: the true plant it was told, and the identified load)."""
+        return self.ident.estimate()
 
     def set_plants(self, pump_speed: npt.ArrayLike, bulk_modulus: npt.ArrayLike) -> None:
         """The true pump speeds [rad/s] and bulk moduli [Pa] of the current episodes (used by ``oracle`` only)."""
@@ -659,47 +650,36 @@ class SampledMPC:
         return out
 
     # ------------------------------------------------------------------ protocol
-    def predict(
-        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
-    ) -> tuple[npt.NDArray[np.float32], Any]:
-        """The normalised voltages for a batch of observations (see the class docstring)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
-        if obs.shape[-1] != OBS_SIZE:
-            raise ValueError(f"observation must have shape (N, {OBS_SIZE}) or ({OBS_SIZE},), got {obs.shape}")
-        n = obs.shape[0]
-        if n != self.n:
-            self._alloc(n)
-        if episode_start is not None:
-            start = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if start.size == n and start.any():
-                self._forget_episode(start)
-        t0 = time.perf_counter()
-        volts = self._decide(obs)
-        self.decision_seconds.append(time.perf_counter() - t0)
-        action = np.clip(volts / self.v_max, -1.0, 1.0).astype(np.float32)
-        return (action.reshape(1) if single else action.reshape(n, 1)), state
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Forget the memory of all plants (None), or of the new episodes in ``mask``.
 
-    def _forget_episode(self, start: npt.NDArray[np.bool_]) -> None:
-        # the oracle's plant came by set_plants and stays; only the learned parts go
-        if self.variant == "oracle":
+        A new episode keeps the oracle's plant (it came by :meth:`set_plants`, called after the reset of
+        every plant, before the episodes' first step); a reset of all plants forgets it too.
+        """
+        m = np.ones(self.n, dtype=bool) if mask is None else mask
+        if mask is not None and self.variant == "oracle":
             keep = self.ident.theta[:, :2].copy()
-            self.ident.reset(start)
+            self.ident.reset(m)
             self.ident.theta[:, :2] = keep
         else:
-            self.ident.reset(start)
-        self.has_prev[start] = False
-        self.has_plan[start] = False
-        self.last_ref[start] = np.nan
-        self.n_decisions[start] = 0
-        self.pump_jump[start] = 0.0
+            self.ident.reset(m)
+        self.has_prev[m] = False
+        self.has_plan[m] = False
+        self.last_ref[m] = np.nan
+        self.n_decisions[m] = 0
+        self.pump_jump[m] = 0.0
+
+    def voltage(self, signals: Mapping[str, FloatArray]) -> FloatArray:
+        """The first voltage [V] of each plant's best plan (one decision, timed in :attr:`decision_seconds`)."""
+        t0 = time.perf_counter()
+        volts = self._decide(signals)
+        self.decision_seconds.append(time.perf_counter() - t0)
+        return volts
 
     # ------------------------------------------------------------------ the decision
-    def _decide(self, obs: FloatArray) -> FloatArray:
-        sig = decode(obs)
-        n = obs.shape[0]
+    def _decide(self, sig: Mapping[str, FloatArray]) -> FloatArray:
         x = observed_state(sig)
+        n = x.shape[0]
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
         pump_before = self.ident.theta[:, 0].copy()
@@ -708,7 +688,6 @@ class SampledMPC:
         # be confident and wrong, so the robust spread is at least the recent jump
         jump = np.where(self.has_prev, np.abs(self.ident.theta[:, 0] - pump_before), 0.0)
         self.pump_jump = np.maximum(jump, self.tuning.robust_jump_decay * self.pump_jump)
-        p_prev = np.where(self.has_prev, self.prev_x[:, State.PRESSURE], x[:, State.PRESSURE])
         self.prev_x[:] = x
         self.has_prev[:] = True
         # a reference change invalidates the plan
@@ -809,7 +788,6 @@ class SampledMPC:
             ref,
             load,
             v_prev,
-            p_prev,
             self.since_change,
             self.direction,
             self.peak_free,
@@ -843,31 +821,7 @@ class SampledMPC:
         best = np.argmin(cost, axis=1)
         sel = np.arange(n) * k_c + best
         pk, pv, pg, po = kind_b[sel], v_b[sel], gain_b[sel], off_b[sel]
-        p_cost, p_first = cost[np.arange(n), best], first[sel]
-        # stage 2: random smooth perturbations of the best plan (its target angles and open voltages)
-        m = t.refine_samples
-        if m > 0:
-            rk = np.repeat(pk, m, axis=0)
-            rg = np.repeat(pg, m, axis=0)
-            knots = np.linspace(0.0, h - 1.0, t.refine_knots)
-            # each plant draws from the table of its own decision count: batch-independent
-            z = self.noise[self.n_decisions % self.noise.shape[0]].reshape(n * m, t.refine_knots)
-            smooth = np.stack([np.interp(np.arange(h), knots, zz) for zz in z])
-            scale = np.tile(np.asarray(t.refine_sigma_rad), n * m // len(t.refine_sigma_rad) + 1)[: n * m]
-            ro = np.repeat(po, m, axis=0) + scale[:, None] * smooth * (rk == _LAW)
-            vscale = scale / t.refine_sigma_rad[-1] * t.refine_sigma_v
-            rv = np.repeat(pv, m, axis=0) + vscale[:, None] * smooth * (rk == _OPEN)
-            r_cost, r_first = self._score(ctx, rk, rv, rg, ro, m)
-            r_cost = r_cost.reshape(n, m)
-            r_best = np.argmin(r_cost, axis=1)
-            better = r_cost[np.arange(n), r_best] < p_cost
-            rs = np.arange(n) * m + r_best
-            pk = np.where(better[:, None], rk[rs], pk)
-            pv = np.where(better[:, None], rv[rs], pv)
-            pg = np.where(better[:, None], rg[rs], pg)
-            po = np.where(better[:, None], ro[rs], po)
-            p_first = np.where(better, r_first[rs], p_first)
-            best = np.where(better, -1 - r_best, best)
+        p_first = first[sel]
         # keep the structure of the best plan (its feedback law), not its voltages
         self.plan_kind, self.plan_v, self.plan_gain, self.plan_off = pk.copy(), pv.copy(), pg.copy(), po.copy()
         self.has_plan[:] = True
@@ -926,7 +880,7 @@ class SampledMPC:
         per_plant: int,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev, since, direction, peak_free, term_steps = ctx
+        x, rows_n, th_ref, p_ref, ref, load, v_prev, since, direction, peak_free, term_steps = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -940,7 +894,6 @@ class SampledMPC:
                 t.friction_comp_rad,
                 t.law_damping_s,
                 t.terminal_ring_steps,
-                t.pressure_anticipation,
                 t.overshoot_sq_weight,
                 t.peak_overshoot_weight,
             ]
@@ -959,7 +912,6 @@ class SampledMPC:
             since,
             direction,
             v_prev,
-            p_prev,
             peak_free,
             term_steps,
             weights,
@@ -974,7 +926,7 @@ class SampledMPC:
 
 
 def _variant_factory(variant: str):
-    def factory(cfg: TaskConfig | None = None, seed: int = 0, tuning: MPCConfig | None = None) -> SampledMPC:
+    def factory(cfg: TaskConfig, seed: int = 0, tuning: MPCConfig | None = None) -> SampledMPC:
         return SampledMPC(cfg, variant=variant, seed=seed, tuning=tuning)
 
     factory.__name__ = f"mpc_{variant}"
@@ -985,114 +937,3 @@ def _variant_factory(variant: str):
 mpc_adaptive = _variant_factory("adaptive")
 mpc_oracle = _variant_factory("oracle")
 mpc_nominal = _variant_factory("nominal")
-
-
-# ---------------------------------------------------------------------- evaluation entry point
-#: The report's held-out seed and box (``report/benchmark.py``: HELDOUT_SEED, heldout_plants); rebuilt
-#: here from hydro_gym alone, because baselines must not import the report.
-HELDOUT_SEED = 20_091_000
-NOMINAL_REFERENCE = 60.0
-
-
-def random_plants(n: int, seed: int, cfg: TaskConfig | None = None) -> list[dict[str, float]]:
-    """``n`` plants and references drawn as the report's ``heldout_plants`` draws them (same order of draws)."""
-    cfg = TaskConfig() if cfg is None else cfg
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        pump = rng.uniform(*cfg.pump_speed_range)
-        beta = rng.uniform(*cfg.bulk_modulus_range)
-        ref = rng.uniform(*cfg.reference_range) * (1.0 if rng.uniform() < 0.5 else -1.0)
-        out.append({"pump_speed": float(pump), "bulk_modulus": float(beta), "reference": float(ref)})
-    return out
-
-
-def scenario_episodes(name: str, n_plants: int = 100, seed: int = HELDOUT_SEED) -> list[dict[str, Any]]:
-    """Reset options of the episodes of ``heldout_random`` or ``nominal`` (as the report builds them)."""
-    rest = [0.0] * State.SIZE
-    if name == "nominal":
-        base = TaskConfig().base_params
-        return [
-            {
-                "pump_speed": base.pump_speed_rad_s,
-                "bulk_modulus": base.bulk_modulus_pa,
-                "reference": NOMINAL_REFERENCE,
-                "load_torque": 0.0,
-                "initial_state": rest,
-            }
-        ]
-    if name == "heldout_random":
-        return [{**p, "load_torque": 0.0, "initial_state": rest} for p in random_plants(n_plants, seed)]
-    raise ValueError(f"unknown scenario {name!r}")
-
-
-def run_closed_loop(
-    controller: Any, episodes: list[dict[str, Any]], seed0: int = HELDOUT_SEED, env_kwargs: dict[str, Any] | None = None
-) -> list[dict[str, FloatArray]]:
-    """Every episode at once through one batched controller: :func:`hydro_gym.controllers.rollout` on the vector env.
-
-    Episode ``i`` is reset with seed ``seed0 + i`` and its own options, as the report runs them
-    (the rollout calls ``reset`` and, for the oracle, ``set_plants``).
-    """
-    from hydro_gym.controllers import rollout
-    from hydro_gym.envs import HydroSpeedVectorEnv
-
-    env = HydroSpeedVectorEnv(num_envs=len(episodes), **{"domain_randomization": False, **(env_kwargs or {})})
-    try:
-        seeds = [seed0 + i for i in range(len(episodes))]
-        out = rollout(env, controller, seed=seeds, options=[dict(e) for e in episodes])
-    finally:
-        env.close()
-    return out if isinstance(out, list) else [out]
-
-
-def score_series(s: dict[str, FloatArray]) -> dict[str, float]:
-    """The report's step metrics (``hydro_gym.metrics.episode_metrics`` from t = 0) plus the effort of issue 10."""
-    from hydro_gym import metrics
-
-    m = metrics.episode_metrics(s, t_step=0.0)
-    out = {k: float(v) for k, v in m.items()}
-    out["settled"] = 0.0 if math.isnan(out.get("settling_time", math.nan)) else 1.0
-    # rms action change after the 2 % settling time (the last half if it never settles)
-    ts = out.get("settling_time", math.nan)
-    out["rms_action_change"] = metrics.rms_action_change(s["time"], s["action"], ts if math.isfinite(ts) else None)
-    return out
-
-
-def main(argv: list[str] | None = None) -> dict[str, float]:
-    """Command line: run one variant on one of the report's scenarios and print its summary."""
-    ap = argparse.ArgumentParser(prog="python -m baselines.mpc", description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="heldout_random", choices=("heldout_random", "nominal"))
-    ap.add_argument("--variant", default="adaptive", choices=VARIANTS)
-    ap.add_argument("--n-plants", type=int, default=100)
-    ap.add_argument("--plant-seed", type=int, default=HELDOUT_SEED, help="seed of the plant draws (design on others)")
-    ap.add_argument("--seed", type=int, default=0, help="controller seed")
-    args = ap.parse_args(argv)
-    episodes = scenario_episodes(args.scenario, args.n_plants, args.plant_seed)
-    ctrl = SampledMPC(TaskConfig(), variant=args.variant, seed=args.seed)
-    t0 = time.perf_counter()
-    series = run_closed_loop(ctrl, episodes)
-    wall = time.perf_counter() - t0
-    rows = [score_series(s) for s in series]
-    itae = np.array([r["itae"] for r in rows])
-    over = np.array([r["overshoot"] for r in rows])
-    summary = {
-        "itae": float(itae.mean()),
-        "overshoot_pct": float(np.nanmean(over)),
-        "worst_overshoot_pct": float(np.nanmax(over)),
-        "settled": float(np.mean([r["settled"] for r in rows])),
-        "rms_action_change": float(np.mean([r["rms_action_change"] for r in rows])),
-        "ms_per_decision_batch": 1e3 * float(np.median(ctrl.decision_seconds)),
-        "ms_per_decision_per_plant": 1e3 * float(np.median(ctrl.decision_seconds)) / len(episodes),
-        "wall_s": wall,
-    }
-    print(f"scenario={args.scenario} variant={args.variant} plants={len(episodes)} plant_seed={args.plant_seed}")
-    for k, val in summary.items():
-        print(f"  {k:28s} {val:.5g}")
-    worst = int(np.argmax(itae))
-    print(f"  worst ITAE plant {worst}: {itae[worst]:.4g} ({episodes[worst]})")
-    return summary
-
-
-if __name__ == "__main__":
-    main()

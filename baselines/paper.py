@@ -58,6 +58,7 @@ __all__ = [
     "CASCADE_INNER_GAINS",
     "PAPER_STEP",
     "paper_controllers",
+    "paper_pid",
 ]
 
 #: The height of the paper's step input (10 V in Fig 7; also the inner and outer set values here).
@@ -74,24 +75,18 @@ CASCADE_SPEED_GAINS = (0.1, 1.0, 0.0)
 CASCADE_INNER_GAINS = INNER_GAIN_SETS["fig13"]
 
 
-def _env_period_and_limit(dt: float | None, max_voltage: float | None) -> tuple[float, float]:
-    """The control period and voltage scale, defaulting to the env's (``TaskConfig()``)."""
-    cfg = TaskConfig()
-    return (cfg.dt if dt is None else float(dt)), (cfg.max_voltage if max_voltage is None else float(max_voltage))
-
-
 class OpenLoop(PhysicalController):
     """A constant voltage, ignoring every measurement (Figs 7-8).
 
     Args:
         volts: the applied voltage [V].
-        dt: control period [s]; default the env's (``TaskConfig().dt``).
-        max_voltage: the env's voltage scale [V]; default ``TaskConfig().max_voltage``.
+        dt: control period [s] (the task's ``dt``).
+        max_voltage: the task's voltage scale [V] (the action is ``volts / max_voltage``).
     """
 
-    def __init__(self, volts: float = PAPER_STEP, *, dt: float | None = None, max_voltage: float | None = None) -> None:
+    def __init__(self, volts: float = PAPER_STEP, *, dt: float, max_voltage: float) -> None:
+        super().__init__(dt=dt, max_voltage=max_voltage)
         self.volts = float(volts)
-        self.dt, self.max_voltage = _env_period_and_limit(dt, max_voltage)
 
     def voltage(self, signals: Signals) -> npt.NDArray[np.float64]:
         """The constant voltage, one per batch element."""
@@ -106,8 +101,8 @@ class PaperInnerLoop(PhysicalController):
         kp: proportional gain [V/rad].
         ki: integral gain [V/(rad s)].
         angle_reference: the inner set value (the paper's step of height 10), in the angle unit.
-        dt: control period [s]; default the env's (``TaskConfig().dt``).
-        max_voltage: the env's voltage scale [V]; default ``TaskConfig().max_voltage``.
+        dt: control period [s] (the task's ``dt``).
+        max_voltage: the task's voltage scale [V] (the action is ``volts / max_voltage``).
         angle_scale: measured angle units per rad (1: radians, the default; 180/pi: the degree
             reading, kept to show it does not change the conclusions).
     """
@@ -118,18 +113,20 @@ class PaperInnerLoop(PhysicalController):
         ki: float,
         angle_reference: float = PAPER_STEP,
         *,
-        dt: float | None = None,
-        max_voltage: float | None = None,
+        dt: float,
+        max_voltage: float,
         angle_scale: float = 1.0,
     ) -> None:
+        super().__init__(dt=dt, max_voltage=max_voltage)
         self.angle_scale = float(angle_scale)
-        self.dt, self.max_voltage = _env_period_and_limit(dt, max_voltage)
-        dt = self.dt
         self.angle_reference = float(angle_reference)
         self.pi = PID(kp, ki, 0.0, dt=dt, anti_windup="none")
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Zero the integrator."""
+    def _memory_rows(self) -> int:
+        return int(np.size(self.pi.integral))
+
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Zero the integrator (of the rows in ``mask``; None: all)."""
         self.pi.reset(mask)
 
     def voltage(self, signals: Signals) -> npt.NDArray[np.float64]:
@@ -148,8 +145,8 @@ class PaperCascade(PhysicalController):
     Args:
         speed_gains: (Kp, KI, Kd) of the speed PID.
         inner_gains: (Kp, KI) of the angle PI.
-        dt: control period [s]; default the env's (``TaskConfig().dt``).
-        max_voltage: the env's voltage scale [V]; default ``TaskConfig().max_voltage``.
+        dt: control period [s] (the task's ``dt``).
+        max_voltage: the task's voltage scale [V] (the action is ``volts / max_voltage``).
         angle_scale: angle units per rad of the angle reference and error (1: radians).
     """
 
@@ -158,20 +155,22 @@ class PaperCascade(PhysicalController):
         speed_gains: tuple[float, float, float] = CASCADE_SPEED_GAINS,
         inner_gains: tuple[float, float] = CASCADE_INNER_GAINS,
         *,
-        dt: float | None = None,
-        max_voltage: float | None = None,
+        dt: float,
+        max_voltage: float,
         angle_scale: float = 1.0,
     ) -> None:
+        super().__init__(dt=dt, max_voltage=max_voltage)
         self.angle_scale = float(angle_scale)
-        self.dt, self.max_voltage = _env_period_and_limit(dt, max_voltage)
-        dt = self.dt
         self.speed_gains = tuple(float(g) for g in speed_gains)
         self.inner_gains = tuple(float(g) for g in inner_gains)
         self.speed_pid = PID(*self.speed_gains, dt=dt, anti_windup="none")
         self.angle_pi = PID(self.inner_gains[0], self.inner_gains[1], 0.0, dt=dt, anti_windup="none")
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Zero both integrators."""
+    def _memory_rows(self) -> int:
+        return int(np.size(self.speed_pid.integral))
+
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Zero both integrators (of the rows in ``mask``; None: all)."""
         self.speed_pid.reset(mask)
         self.angle_pi.reset(mask)
 
@@ -183,11 +182,16 @@ class PaperCascade(PhysicalController):
         return self.angle_pi.update(theta_ref - theta)
 
 
-def paper_controllers(dt: float | None = None, max_voltage: float | None = None) -> dict[str, Any]:
-    """Fresh instances of every named paper controller, keyed by name."""
+def paper_controllers(dt: float, max_voltage: float) -> dict[str, Any]:
+    """Fresh instances of every named paper controller at period ``dt`` [s] and voltage scale ``max_voltage`` [V]."""
     out: dict[str, Any] = {"open_loop_10V": OpenLoop(PAPER_STEP, dt=dt, max_voltage=max_voltage)}
     for fig, (kp, ki) in INNER_GAIN_SETS.items():
         name = f"inner_pi_kp{kp:g}_ki{ki:g}_{fig}"
         out[name] = PaperInnerLoop(kp, ki, dt=dt, max_voltage=max_voltage)
     out["paper_cascade"] = PaperCascade(dt=dt, max_voltage=max_voltage)
     return out
+
+
+def paper_pid(cfg: TaskConfig, seed: int = 0) -> PaperCascade:
+    """The report's ``paper_pid`` row: the paper's cascade at ``cfg``'s period and voltage scale (``seed`` unused)."""
+    return PaperCascade(dt=cfg.dt, max_voltage=cfg.max_voltage)

@@ -60,6 +60,8 @@ FIG_DIR = ROOT / "docs" / "figures"
 DOC = ROOT / "docs" / "PAPER_FIGURES.md"
 DURATION = 10.0
 DT = 1e-3
+#: the paper's ideal source: no voltage limit (the figures run in :func:`hydro_gym.simulate.simulate`, unclipped)
+MAX_VOLTAGE = math.inf
 
 
 #: The three readings of the paper's plant, all with eqs (9)-(10) as printed (``odd_reversal=False``;
@@ -78,7 +80,7 @@ PLANT_LABELS = {
 
 
 def _run(controller: PhysicalController, params: PlantParams, reference: float = 0.0, load: Any = 0.0) -> dict:
-    out = simulate(controller, load, DURATION, params, reference=reference, dt=DT)
+    out = simulate(controller, load, DURATION, params, reference=reference, dt=DT, max_voltage=MAX_VOLTAGE)
     run = {k: (v if v.ndim == 1 else v[:, 0]) for k, v in out.items()}
     if params.model == "listing":
         # What the paper plotted: the s-function's outputs (flag==3, sys=[x1,...,x5]) are the
@@ -192,18 +194,24 @@ def run_figures(
     # The paper's equations as printed (odd_reversal=False): identical to the default plant while
     # theta, P >= 0 (Figs 7-14), and the paper's own model when the cascade's limit cycle reverses them.
     runs: dict[str, dict] = {}
-    runs["fig07"] = _run(OpenLoop(PAPER_STEP, dt=DT), nominal)
-    runs["fig08"] = _run(OpenLoop(PAPER_STEP, dt=DT), nominal, load=fig9_load)
+    runs["fig07"] = _run(OpenLoop(PAPER_STEP, dt=DT, max_voltage=MAX_VOLTAGE), nominal)
+    runs["fig08"] = _run(OpenLoop(PAPER_STEP, dt=DT, max_voltage=MAX_VOLTAGE), nominal, load=fig9_load)
     for fig, (kp, ki) in INNER_GAIN_SETS.items():
-        runs[fig] = _run(PaperInnerLoop(kp, ki, PAPER_STEP, dt=DT), nominal)
-    runs["fig15"] = _run(PaperCascade(dt=DT), nominal, cascade_reference)
-    runs["fig16"] = _run(PaperCascade(dt=DT), nominal, cascade_reference, fig9_load)
-    runs["fig17"] = _run(PaperCascade(dt=DT), replace(nominal, pump_speed_rad_s=250.0), cascade_reference)
-    runs["fig18"] = _run(PaperCascade(dt=DT), replace(nominal, bulk_modulus_pa=5.0e9), cascade_reference)
+        runs[fig] = _run(PaperInnerLoop(kp, ki, PAPER_STEP, dt=DT, max_voltage=MAX_VOLTAGE), nominal)
+    runs["fig15"] = _run(PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE), nominal, cascade_reference)
+    runs["fig16"] = _run(PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE), nominal, cascade_reference, fig9_load)
+    runs["fig17"] = _run(
+        PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE), replace(nominal, pump_speed_rad_s=250.0), cascade_reference
+    )
+    runs["fig18"] = _run(
+        PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE), replace(nominal, bulk_modulus_pa=5.0e9), cascade_reference
+    )
     # The degree reading of the angle (not plotted): does it change the conclusions?
     deg = 180.0 / math.pi
-    runs["deg_fig12"] = _run(PaperInnerLoop(10.0, 1.0, PAPER_STEP, dt=DT, angle_scale=deg), nominal)
-    runs["deg_fig15"] = _run(PaperCascade(dt=DT, angle_scale=deg), nominal, cascade_reference)
+    runs["deg_fig12"] = _run(
+        PaperInnerLoop(10.0, 1.0, PAPER_STEP, dt=DT, max_voltage=MAX_VOLTAGE, angle_scale=deg), nominal
+    )
+    runs["deg_fig15"] = _run(PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE, angle_scale=deg), nominal, cascade_reference)
 
     n: dict[str, Any] = {}
     f7, f8 = runs["fig07"], runs["fig08"]
@@ -763,9 +771,9 @@ def ablation(cascade_reference: float = PAPER_STEP) -> dict[str, dict[str, float
     }
     out = {}
     for name, params in variants.items():
-        r = _run(OpenLoop(PAPER_STEP, dt=DT), params)
+        r = _run(OpenLoop(PAPER_STEP, dt=DT, max_voltage=MAX_VOLTAGE), params)
         i_stop = int(np.argmax(r["swash_angle"] >= params.swash_stop_rad - 1e-12))
-        c = _run(PaperCascade(dt=DT), params, cascade_reference)
+        c = _run(PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE), params, cascade_reference)
         tail = _tail(c, "motor_speed")
         out[name] = {
             "fig07_stop_reached_s": float(r["time"][i_stop]),
@@ -780,7 +788,7 @@ def cascade_table(cascade_reference: float = PAPER_STEP) -> dict[str, dict[str, 
     """The paper's cascade (Fig 15) under each plant: motor speed mean, std (5-10 s) and max [rad/s]."""
     out = {}
     for plant, params in PLANTS.items():
-        r = _run(PaperCascade(dt=DT), params, cascade_reference)
+        r = _run(PaperCascade(dt=DT, max_voltage=MAX_VOLTAGE), params, cascade_reference)
         tail = _tail(r, "motor_speed")
         out[plant] = {"mean": float(tail.mean()), "std": float(tail.std()), "max": float(np.max(r["motor_speed"]))}
     return out

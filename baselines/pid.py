@@ -6,9 +6,10 @@
   element, so the same code runs one controller inside ``predict`` and a population of
   candidates inside the tuner (:mod:`baselines.tune`).
 * :class:`PhysicalController`: the boundary between physical units and the env. A subclass
-  computes a voltage from SI signals in :meth:`~PhysicalController.voltage`; ``predict`` decodes
-  the observation with :func:`hydro_gym.envs.spec.decode` (so the PID sees exactly what an agent
-  sees) and maps volts to the normalised action ``volts / max_voltage``.
+  computes a voltage from SI signals in :meth:`~PhysicalController.voltage`; the protocol's base
+  (:class:`hydro_gym.controllers.BatchController`) decodes the observation with
+  :func:`hydro_gym.envs.spec.decode` (so the PID sees exactly what an agent sees) and maps volts to
+  the normalised action ``volts / max_voltage``.
 * :class:`CascadePID`: speed loop around a swashplate-angle loop, with the static feedforwards
   a control engineer derives from the steady state (documented on the class).
 
@@ -27,9 +28,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hydro_gym.controllers import BatchController
 from hydro_gym.dynamics import coefficients
 from hydro_gym.envs.config import TaskConfig
-from hydro_gym.envs.spec import decode
 from hydro_gym.equilibrium import angle_feedforward, holding_voltage
 from hydro_gym.params import PlantParams
 
@@ -39,8 +40,6 @@ __all__ = [
     "CascadeGains",
     "CascadePID",
 ]
-
-_ENV = TaskConfig()  # the env's defaults: a controller is built for an env config, never restates them
 
 FloatArray = npt.NDArray[np.float64]
 Signals = Mapping[str, Any]
@@ -179,47 +178,37 @@ class PID:
         return v
 
 
-class PhysicalController:
+class PhysicalController(BatchController):
     """Base class of the PID baselines: physical units inside, the env's normalised action outside.
 
     Subclasses implement :meth:`voltage` on SI signals (keys of :func:`hydro_gym.envs.spec.decode`:
     ``reference``, ``motor_speed``, ``swash_angle``, ``swash_speed``, ``pressure``, ``current``,
-    ...) and :meth:`reset`. ``predict`` has stable-baselines3's signature, so a benchmark loop
-    cannot tell a PID from a trained agent.
+    ...) and their memory (:meth:`_forget`); :class:`hydro_gym.controllers.BatchController` owns
+    ``predict`` and ``reset``, so a benchmark loop cannot tell a PID from a trained agent. The same
+    :meth:`voltage` runs without the env in :func:`hydro_gym.simulate.simulate`.
 
-    Attributes:
-        dt: the control period the controller was designed for [s] (the env's ``dt``).
-        max_voltage: the env's voltage scale [V]: ``action = volts / max_voltage``.
+    Args:
+        dt: the control period the controller is built for [s] (the task's ``dt``).
+        max_voltage: the task's voltage scale [V]: ``action = volts / max_voltage``.
     """
 
-    dt: float = _ENV.dt
-    max_voltage: float = _ENV.max_voltage
+    def __init__(self, *, dt: float, max_voltage: float) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be positive and finite, got {dt!r}")
+        if not max_voltage > 0.0:
+            raise ValueError(f"max_voltage must be positive, got {max_voltage!r}")
+        self.dt = float(dt)
+        self.max_voltage = float(max_voltage)
 
-    def voltage(self, signals: Signals) -> FloatArray:
-        """The DC-motor voltage [V] for the current signals (one value per batch element)."""
-        raise NotImplementedError
+    def _memory_rows(self) -> int:
+        """How many rows the memory holds (1: fresh, it broadcasts over any batch)."""
+        return 1
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Forget the controller's memory (of the batch elements where ``mask`` is true)."""
-
-    def predict(
-        self,
-        observation: npt.ArrayLike,
-        state: Any = None,
-        episode_start: npt.ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[npt.NDArray[np.float32], Any]:
-        """Normalised action for an observation of shape ``(OBS_SIZE,)`` or ``(batch, OBS_SIZE)``."""
-        obs = np.asarray(observation)
-        if episode_start is not None and obs.ndim == 2:
-            starts = np.asarray(episode_start, dtype=bool)
-            if starts.any():
-                self.reset(starts)
-        volts = np.asarray(self.voltage(decode(obs)), dtype=np.float64)
-        action = np.clip(volts / self.max_voltage, -1.0, 1.0).astype(np.float32)
-        if obs.ndim == 1:
-            return action.reshape(1), state
-        return action.reshape(obs.shape[0], 1), state
+    def _resize(self, n: int) -> None:
+        # a fresh memory broadcasts over any batch, and one already of n rows (built by voltage() calls, as
+        # simulate makes them) is kept; only a memory of another batch starts over
+        if self._memory_rows() not in (1, n):
+            self._forget(None)
 
 
 @dataclass(frozen=True)
@@ -282,13 +271,15 @@ class CascadePID(PhysicalController):
     back-calculation anti-windup against their own output limits.
 
     Args:
-        gains: the eight gains (floats, or arrays of one value per batch element).
-        dt: control period [s]; default the env's (``TaskConfig().dt``). Use :meth:`for_env`.
-        max_voltage: voltage limit of the inner loop and the action scale [V]; default the env's.
+        gains: the eight gains (floats, or arrays of one value per batch element); default
+            :class:`CascadeGains`' (a hand-tuned start, not the task's).
+        dt: control period [s] (the task's ``dt``; :meth:`for_env` reads it from a task).
+        max_voltage: voltage limit of the inner loop and the action scale [V] (the task's).
         angle_limit: limit of the angle reference [rad]; default the nominal stop.
         speed_feedforward: use ``theta_ff``.
         voltage_feedforward: use ``E_ff``.
-        params: the nominal plant the feedforwards are computed from.
+        params: the nominal plant the feedforwards are computed from; default the paper's listing
+            (:class:`hydro_gym.params.PlantParams`, the plant the shipped gains were tuned on).
         anti_windup: passed to both PIDs.
         friction_compensation: breakaway feedforward on the swashplate, as a fraction of the
             voltage ``R Tc_sw / Kt`` that overcomes its Coulomb friction (0: off). The swashplate
@@ -303,8 +294,8 @@ class CascadePID(PhysicalController):
         self,
         gains: CascadeGains | None = None,
         *,
-        dt: float | None = None,
-        max_voltage: float | None = None,
+        dt: float,
+        max_voltage: float,
         angle_limit: float | None = None,
         speed_feedforward: bool = True,
         voltage_feedforward: bool = True,
@@ -313,6 +304,7 @@ class CascadePID(PhysicalController):
         friction_compensation: float = 0.0,
         friction_band: float = 1e-3,
     ) -> None:
+        super().__init__(dt=dt, max_voltage=max_voltage)
         self.gains = CascadeGains() if gains is None else gains
         self.params = PlantParams() if params is None else params
         self._row = coefficients(self.params)
@@ -323,8 +315,6 @@ class CascadePID(PhysicalController):
         p = self.params
         self.friction_voltage = friction_compensation * p.resistance_ohm * p.shaft_coulomb / p.torque_constant_nm_per_a
         self.friction_band = float(friction_band)
-        self.dt = _ENV.dt if dt is None else float(dt)
-        self.max_voltage = _ENV.max_voltage if max_voltage is None else float(max_voltage)
         dt = self.dt
         self.angle_limit = self.params.swash_stop_rad if angle_limit is None else float(angle_limit)
         self.speed_feedforward = speed_feedforward
@@ -357,11 +347,14 @@ class CascadePID(PhysicalController):
 
     @classmethod
     def for_env(cls, config: TaskConfig, gains: CascadeGains | None = None, **kwargs: Any) -> CascadePID:
-        """The cascade for an env config: its control period and voltage limit (``env.unwrapped.config``)."""
+        """The cascade for a task (``env.unwrapped.config``): its control period and voltage limit."""
         return cls(gains, dt=config.dt, max_voltage=config.max_voltage, **kwargs)
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Zero both PIDs' memories and restart the prefilter."""
+    def _memory_rows(self) -> int:
+        return int(np.size(self.speed_pid.integral))
+
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Zero both PIDs' memories and restart the prefilter (of the rows in ``mask``; None: all)."""
         self.speed_pid.reset(mask)
         self.angle_pid.reset(mask)
         if mask is None:

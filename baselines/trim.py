@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hydro_gym.controllers import BatchController, PlantEstimate, reset_controller
 from hydro_gym.dynamics import Input, State, coefficient_rows, integrate
 from hydro_gym.envs import TaskConfig
 from hydro_gym.envs.spec import decode, observed_state
@@ -49,12 +50,13 @@ FIRST = np.linspace(-4.0, 4.0, 41)
 SECOND = np.linspace(-4.0, 4.0, 21)
 
 
-class StictionTrim:
+class StictionTrim(BatchController):
     """``inner``'s actions, plus a planned pulse after the swashplate sticks off the set value (see the module).
 
     Args:
-        inner: a batched protocol controller (``predict``, ``reset``); its ``ident`` (if any) gives the plant.
-        cfg: the env configuration (period, voltage limit, base plant).
+        inner: a batched protocol controller (``predict``, ``reset``); its published plant estimate
+            (:meth:`hydro_gym.controllers.BatchController.estimate`, if it has one) gives the plant.
+        cfg: the task (period, voltage limit, base plant).
         tol: the speed error [rad/s] below which no pulse is planned.
         settle_steps: steps of settled speed (and stuck plate) before a plan.
         settle_tol: the largest speed change [rad/s] a step that counts as settled.
@@ -65,7 +67,7 @@ class StictionTrim:
     def __init__(
         self,
         inner: Any,
-        cfg: TaskConfig | None = None,
+        cfg: TaskConfig,
         *,
         tol: float = 0.01,
         settle_steps: int = 4,
@@ -74,7 +76,7 @@ class StictionTrim:
         cooldown: int = 20,
     ) -> None:
         self.inner = inner
-        self.cfg = TaskConfig() if cfg is None else cfg
+        self.cfg = cfg
         self.tol, self.settle_steps, self.settle_tol = float(tol), int(settle_steps), float(settle_tol)
         self.n_horizon = max(11, round(horizon / self.cfg.dt))
         self.cooldown = int(cooldown)
@@ -96,32 +98,24 @@ class StictionTrim:
         self._queued = np.full(n, np.nan)
         self.trimming = np.zeros(n, dtype=bool)
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Reset the inner controller and the trim's counters (of the plants in ``mask``)."""
-        self.inner.reset(mask)
-        if mask is None:
-            self._resize(self._settled.size)
-            return
-        m = np.asarray(mask, dtype=bool).reshape(-1)
-        if m.size != self._settled.size:
-            self._resize(m.size)
-            return
-        self._forget(m)
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """A new episode in the rows ``mask`` (None: every row): the inner controller forgets them, and the trim has
+        no settled count, no wait, no last speed, no queued second step there."""
+        reset_controller(self.inner, mask)
+        m = slice(None) if mask is None else mask
+        self._settled[m], self._wait[m], self._last_speed[m], self._queued[m] = 0, 0, np.nan, np.nan
         self.trimming[m] = False
 
-    def _forget(self, m: npt.NDArray[np.bool_]) -> None:
-        """A new episode in the rows ``m``: no settled count, no wait, no last speed, no queued second step."""
-        self._settled[m], self._wait[m], self._last_speed[m], self._queued[m] = 0, 0, np.nan, np.nan
+    def estimate(self) -> PlantEstimate | None:
+        """The inner controller's plant estimate (None if it publishes none)."""
+        return self.inner.estimate() if isinstance(self.inner, BatchController) else None
 
     def _plant_rows(self, rows: npt.NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
-        """Coefficient rows and load torques of the plants ``rows``: the inner controller's estimate (on the model
-        its identifier assumes), or the nominal plant of ``cfg`` with no load."""
-        ident = getattr(self.inner, "ident", None)
-        if ident is None:
-            ident = getattr(getattr(self.inner, "base", None), "ident", None)  # a residual agent's base
-        if ident is not None and getattr(ident, "n", -1) == self._settled.size:
-            th = ident.theta[rows]
-            return ident.rows(th), th[:, 2].copy()
+        """Coefficient rows and load torques of the plants ``rows``: the inner controller's published estimate (on
+        the model its identifier assumes), or the nominal plant of ``cfg`` with no load."""
+        est = self.estimate()
+        if est is not None and est.n == self._settled.size:
+            return est.coefficient_rows(rows), est.load_torque_nm[rows].copy()
         p = self.cfg.base_params
         n = rows.size
         return coefficient_rows(p, np.full(n, p.pump_speed_rad_s), np.full(n, p.bulk_modulus_pa)), np.zeros(n)
@@ -174,22 +168,12 @@ class StictionTrim:
         worth = np.isfinite(err) & (err < 0.5 * np.abs(e_now))
         return best, worth
 
-    def predict(
-        self,
-        observation: npt.ArrayLike,
-        state: Any = None,
-        episode_start: npt.ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[npt.NDArray[np.float32], Any]:
+    def act(self, obs: npt.NDArray[Any], deterministic: bool = True) -> FloatArray:
         """The inner controller's action, with a planned pulse where a plant's plate stuck off the set value."""
-        obs = np.asarray(observation, dtype=np.float32)
-        action, state = self.inner.predict(obs, state, episode_start, deterministic)
-        batch = obs.reshape(-1, obs.shape[-1])
+        batch = np.asarray(obs, dtype=np.float32)
+        action, _ = self.inner.predict(batch, deterministic=deterministic)
         n = batch.shape[0]
-        if self._settled.size != n:
-            self._resize(n)
-        if episode_start is not None:
-            self._forget(np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (n,)))
+        out = np.array(action, dtype=np.float64).reshape(n, -1)
         sig = decode(batch)
         speed = sig["motor_speed"]
         calm = (sig["swash_speed"] == 0.0) & (np.abs(speed - self._last_speed) < self.settle_tol)
@@ -212,8 +196,5 @@ class StictionTrim:
             self._settled[rows] = 0
             self.pulses += rows.size
         self.trimming = np.isfinite(volts)
-        if not self.trimming.any():
-            return action, state
-        out = np.array(action, dtype=np.float32).reshape(n, -1)
-        out[self.trimming, 0] = np.clip(volts[self.trimming] / self.max_voltage, -1.0, 1.0)
-        return out.reshape(np.shape(action)), state
+        out[self.trimming, 0] = volts[self.trimming] / self.max_voltage
+        return out

@@ -85,6 +85,8 @@ __all__ = [
     "tune",
     "load_tuned_gains",
     "load_tuned_controller",
+    "tuned_pid_robust",
+    "tuned_pid_fc",
     "GAINS_PATH",
     "main",
 ]
@@ -126,7 +128,9 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "reference_tf": (-3.0, -1.0),
 }
 FIXED = {"angle_tf": 0.005}
-_ENV = TaskConfig()  # the env the gains are tuned for: its period and its voltage and current limits
+#: the task the shipped gains are tuned for (the env's defaults): its period, its voltage and current limits and
+#: its box; the tuner's design point, not a default of any controller (those take their task)
+_ENV = TaskConfig()
 DT = _ENV.dt
 MAX_VOLTAGE = _ENV.max_voltage
 MAX_CURRENT = _ENV.max_current
@@ -321,11 +325,24 @@ def load_tuned_gains(path: Path | str = GAINS_PATH) -> CascadeGains:
     return CascadeGains.from_dict(json.loads(Path(path).read_text())["gains"])
 
 
-def load_tuned_controller(path: Path | str = GAINS_PATH, **kwargs: Any) -> CascadePID:
-    """A :class:`CascadePID` with the gains *and* the options (friction compensation) they were tuned with."""
+def load_tuned_controller(path: Path | str, *, dt: float, max_voltage: float, **kwargs: Any) -> CascadePID:
+    """A :class:`CascadePID` with the gains *and* the options (friction compensation) they were tuned with,
+    at period ``dt`` [s] and voltage scale ``max_voltage`` [V]."""
     record = json.loads(Path(path).read_text())
     fc = float(record.get("friction_compensation", 0.0))
-    return CascadePID(CascadeGains.from_dict(record["gains"]), friction_compensation=fc, **kwargs)
+    gains = CascadeGains.from_dict(record["gains"])
+    return CascadePID(gains, dt=dt, max_voltage=max_voltage, friction_compensation=fc, **kwargs)
+
+
+def tuned_pid_robust(cfg: TaskConfig, seed: int = 0) -> CascadePID:
+    """The report's ``tuned_pid_robust`` row: the box-tuned gains (no friction compensation) for ``cfg``."""
+    gains = load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    return CascadePID.for_env(cfg, gains)
+
+
+def tuned_pid_fc(cfg: TaskConfig, seed: int = 0) -> CascadePID:
+    """The report's ``tuned_pid_fc`` row: the box-tuned gains with their friction compensation, for ``cfg``."""
+    return load_tuned_controller(GAINS_PATH.with_name("tuned_gains_fc.json"), dt=cfg.dt, max_voltage=cfg.max_voltage)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

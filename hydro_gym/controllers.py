@@ -10,6 +10,14 @@ single env); actions are the normalised voltage, ``(N, 1)`` or ``(1,)``. SB3 mod
 ``reset`` (their recurrent state travels through ``state``); :func:`rollout` accepts a controller
 without one, and one whose ``reset`` takes no mask (the older signature).
 
+:class:`BatchController` is the one implementation of that protocol: it owns ``predict`` and
+``reset`` (single and batch shapes, ``episode_start``, volts to the normalised action through the
+task's ``max_voltage``, the clip, float32), and a controller implements only its law
+(:meth:`BatchController.voltage` on decoded signals, or :meth:`BatchController.act` for one that
+composes normalised actions) and its memory (:meth:`BatchController._resize`,
+:meth:`BatchController._forget`). A controller that identifies its plant publishes what it
+believes as a :class:`PlantEstimate` (:meth:`BatchController.estimate`).
+
 A controller that is allowed to know the plant (the model-predictive oracle) may also define
 ``set_plants(pump_speed, bulk_modulus)``: :func:`rollout` calls it after every reset with the
 episodes' true pump speeds [rad/s] and bulk moduli [Pa], arrays of shape ``(N,)``. Nothing else
@@ -24,6 +32,7 @@ from __future__ import annotations
 import inspect
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol, overload, runtime_checkable
 
 import gymnasium as gym
@@ -31,10 +40,15 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv
 
+from hydro_gym.dynamics import coefficient_rows
+from hydro_gym.envs.spec import OBS_SIZE, decode
 from hydro_gym.metrics import episode_metrics
+from hydro_gym.params import PlantParams
 
 __all__ = [
     "Controller",
+    "BatchController",
+    "PlantEstimate",
     "rollout",
     "evaluate",
     "reset_controller",
@@ -70,6 +84,144 @@ class Controller(Protocol):
     def reset(self, mask: Any = None) -> None:
         """Forget the memory of the batch rows where ``mask`` is true (all rows for None)."""
         ...
+
+
+@dataclass(frozen=True, eq=False)
+class PlantEstimate:
+    """What a controller believes about each plant it controls, one row per plant (a snapshot, not a view).
+
+    The estimated plant is ``base_params`` with its pump speed and bulk modulus replaced, under the
+    load torque; ``std`` is the standard deviation of each estimate (same units, same order), and
+    ``prior``/``prior_std`` are where the estimate starts and how far it may move (the identifier's
+    prior), so a consumer can centre and scale it.
+
+    Attributes:
+        pump_speed_rad_s: ``(n,)`` pump speed [rad/s].
+        bulk_modulus_gpa: ``(n,)`` bulk modulus [GPa] (the identifier's unit: it keeps the three of a size).
+        load_torque_nm: ``(n,)`` load torque [N m].
+        std: ``(n, 3)`` standard deviations of (pump speed, bulk modulus, load), same units.
+        prior: ``(3,)`` the estimate at an episode start (same order and units).
+        prior_std: ``(3,)`` the prior's standard deviations (0 for a quantity not estimated).
+        base_params: the plant every other parameter comes from.
+    """
+
+    pump_speed_rad_s: npt.NDArray[np.float64]
+    bulk_modulus_gpa: npt.NDArray[np.float64]
+    load_torque_nm: npt.NDArray[np.float64]
+    std: npt.NDArray[np.float64]
+    prior: npt.NDArray[np.float64]
+    prior_std: npt.NDArray[np.float64]
+    base_params: PlantParams
+
+    @property
+    def n(self) -> int:
+        """How many plants."""
+        return int(self.pump_speed_rad_s.shape[0])
+
+    @property
+    def theta(self) -> npt.NDArray[np.float64]:
+        """``(n, 3)``: pump speed [rad/s], bulk modulus [GPa], load [N m] of each plant."""
+        return np.stack([self.pump_speed_rad_s, self.bulk_modulus_gpa, self.load_torque_nm], axis=1)
+
+    def coefficient_rows(self, rows: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
+        """Kernel coefficient rows (:func:`hydro_gym.dynamics.coefficient_rows`) of the plants ``rows`` (all: None)."""
+        idx = slice(None) if rows is None else np.asarray(rows)
+        return coefficient_rows(self.base_params, self.pump_speed_rad_s[idx], self.bulk_modulus_gpa[idx] * 1e9)
+
+
+class BatchController:
+    """The controller protocol, written once: a subclass implements its law and its memory, nothing else.
+
+    ``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)`` takes
+    one observation ``(OBS_SIZE,)`` or a batch ``(N, OBS_SIZE)`` (wider rows for a controller whose
+    :attr:`obs_width` says so); resizes the memory when ``N`` changes (:meth:`_resize`); forgets the rows
+    where ``episode_start`` is true (:meth:`_forget`); asks the law for the batch's actions
+    (:meth:`act`, by default :meth:`voltage` of the decoded signals divided by :attr:`max_voltage`);
+    clips them to [-1, 1] and returns float32 of shape ``(N, k)`` (``(k,)`` for one observation; ``k``
+    is 1 but for a composite action). ``state`` is passed back unchanged (the memory lives in the
+    controller, one row per plant).
+
+    ``reset(mask=None)`` forgets every row (None) or the rows where ``mask`` is true; a mask of a
+    new length starts that many fresh rows.
+
+    Hooks (override what the controller has):
+        voltage(signals) -> volts ``(N,)``: the law of a voltage controller, on
+            :func:`hydro_gym.envs.spec.decode`'s SI signals; it needs :attr:`max_voltage`.
+        act(obs, deterministic) -> normalised actions ``(N,)`` or ``(N, k)``: the law of a controller
+            that composes actions (a wrapper around another controller, a policy).
+        _resize(n): fresh memory for ``n`` rows (default: ``_forget(None)``).
+        _forget(mask): forget the rows where ``mask`` is true; ``None``: all of them (default: nothing).
+        estimate() -> :class:`PlantEstimate` or None: what the controller believes about the plants.
+
+    Attributes:
+        n: the number of rows the memory holds (0 before the first batch).
+        max_voltage: the task's voltage scale [V], ``action = volts / max_voltage`` (set by a voltage
+            controller from its task; deliberately no default).
+        obs_width: the row width ``predict`` requires (None: at least ``OBS_SIZE``).
+    """
+
+    n: int = 0
+    max_voltage: float
+    obs_width: int | None = OBS_SIZE
+
+    def voltage(self, signals: Mapping[str, npt.NDArray[np.float64]]) -> npt.NDArray[np.float64]:
+        """The DC-motor voltage [V] of each row for the decoded signals (keys of ``decode``)."""
+        raise NotImplementedError(f"{type(self).__name__} implements neither voltage() nor act()")
+
+    def act(self, obs: npt.NDArray[Any], deterministic: bool = True) -> npt.ArrayLike:
+        """Normalised actions for the observation rows ``obs (N, width)``: :meth:`voltage` / :attr:`max_voltage`."""
+        return np.asarray(self.voltage(decode(obs)), dtype=np.float64) / self.max_voltage
+
+    def estimate(self) -> PlantEstimate | None:
+        """The controller's estimate of the plants, or None if it identifies nothing."""
+        return None
+
+    def _resize(self, n: int) -> None:
+        """Fresh memory for ``n`` rows."""
+        self._forget(None)
+
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Forget the rows where ``mask`` is true (None: every row)."""
+
+    def _rows(self, n: int) -> None:
+        if n != self.n:
+            self.n = n
+            self._resize(n)
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Forget the memory of every row (``mask`` None) or of the rows where ``mask`` is true."""
+        if mask is None:
+            self._forget(None)
+            return
+        m = np.asarray(mask, dtype=np.bool_).reshape(-1)
+        self._rows(m.size)  # a batch of another size: every row starts fresh
+        if m.any():
+            self._forget(m)
+
+    def predict(
+        self,
+        observation: npt.ArrayLike,
+        state: Any = None,
+        episode_start: npt.ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[npt.NDArray[np.float32], Any]:
+        """The normalised action(s) for one observation or a batch (see the class docstring)."""
+        obs = np.asarray(observation)
+        width = obs.shape[-1] if obs.ndim else 0
+        ok = width == self.obs_width if self.obs_width is not None else width >= OBS_SIZE
+        if obs.ndim not in (1, 2) or not ok:
+            want = self.obs_width if self.obs_width is not None else f">= {OBS_SIZE}"
+            raise ValueError(f"observation must have shape (N, {want}) or ({want},), got {obs.shape}")
+        batch = obs.reshape(-1, width)
+        n = batch.shape[0]
+        self._rows(n)
+        if episode_start is not None:
+            starts = np.broadcast_to(np.asarray(episode_start, dtype=np.bool_).reshape(-1), (n,))
+            if starts.any():
+                self._forget(np.array(starts))
+        action = np.clip(np.asarray(self.act(batch, deterministic), dtype=np.float64), -1.0, 1.0).astype(np.float32)
+        action = action.reshape(n, -1)
+        return (action.reshape(-1) if obs.ndim == 1 else action), state
 
 
 def reset_controller(controller: Any, mask: npt.NDArray[np.bool_] | None = None) -> None:

@@ -17,7 +17,7 @@ from report.scenarios import Scenario, build_scenarios
 
 
 def test_gains_are_finite_and_odd_in_the_set_value():
-    c = LQI()
+    c = LQI(TaskConfig().base_params, dt=TaskConfig().dt, max_voltage=TaskConfig().max_voltage)
     assert np.isfinite(c.k).all() and c.k.shape == (len(c.grid), 6)
     # the plant is odd-symmetric: a set value and its mirror get the same gains and mirrored operating points
     np.testing.assert_allclose(c.k[0], c.k[-1], rtol=1e-6, atol=1e-9)
@@ -35,7 +35,7 @@ def test_nominal_step_settles():
 
 
 def test_reset_forgets_the_integrator_and_prefilter_per_row():
-    c = LQI()
+    c = LQI(TaskConfig().base_params, dt=TaskConfig().dt, max_voltage=TaskConfig().max_voltage)
     sig = {"reference": np.array([50.0, -50.0]), "current": np.zeros(2), "swash_speed": np.zeros(2),
            "swash_angle": np.zeros(2), "pressure": np.zeros(2), "motor_speed": np.zeros(2)}  # fmt: skip
     for _ in range(20):
@@ -50,7 +50,7 @@ _SMALL = {"pump_grid": [180.0, 260.0], "bulk_grid": [2.0e9, 5.0e9], "grid": [10.
 
 
 def test_adaptive_gain_at_a_node_is_lqi_gains_there():
-    c = AdaptiveLQI(**_SMALL)
+    c = AdaptiveLQI(TaskConfig(), **_SMALL)
     w, b, r = 260.0, 2.0e9, 30.0
     c.ident.set(np.array([w]), np.array([b]))  # the identifier fed the true plant
     k_node, x_node, _ = lqi_gains(
@@ -100,7 +100,7 @@ def test_adaptive_identifies_an_off_nominal_plant_and_tracks_it():
 
 
 def test_adaptive_reset_forgets_only_the_masked_plants():
-    c = AdaptiveLQI(**_SMALL)
+    c = AdaptiveLQI(TaskConfig(), **_SMALL)
     obs = np.zeros((2, OBS_SIZE), dtype=np.float32)
     obs[:, Obs.REFERENCE] = 50.0 / SPEED_SCALE
     for _ in range(10):
@@ -127,7 +127,7 @@ def test_adaptive_reset_forgets_only_the_masked_plants():
 def test_track_puts_the_output_on_the_applied_voltage_with_full_weight_and_leaves_it_with_none():
     """LQI.track (bumpless transfer for agents.residual's blend): with weight 1 the integrator is moved so that
     the step's control law gives the applied action; with weight 0 nothing changes; rows are independent."""
-    c = LQI()
+    c = LQI(TaskConfig().base_params, dt=TaskConfig().dt, max_voltage=TaskConfig().max_voltage)
     sig = {"reference": np.full(2, 50.0), "current": np.zeros(2), "swash_speed": np.zeros(2),
            "swash_angle": np.full(2, 0.05), "pressure": np.full(2, 2e6), "motor_speed": np.full(2, 40.0)}  # fmt: skip
     for _ in range(5):

@@ -90,7 +90,7 @@ def test_identifier_starts_at_box_centre_and_learns_a_load():
 
 
 def test_actions_within_limits_and_shapes():
-    ctrl = mpc.mpc_adaptive()
+    ctrl = mpc.mpc_adaptive(TaskConfig())
     envs, obs = _envs(PLANTS_IN, [60.0, -70.0])
     acts = _run(ctrl, envs, obs, 15)
     assert acts.dtype == np.float32 and acts.shape == (15, 2, 1)
@@ -103,7 +103,7 @@ def test_deterministic_for_a_seed():
     runs = []
     for _ in range(2):
         envs, obs = _envs(PLANTS_IN, 45.0)
-        runs.append(_run(mpc.mpc_adaptive(seed=3), envs, obs, 20))
+        runs.append(_run(mpc.mpc_adaptive(TaskConfig(), seed=3), envs, obs, 20))
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
@@ -112,15 +112,15 @@ def test_batched_equals_single():
     plants = PLANTS_IN + PLANTS_OUT[:1]
     refs = [55.0, -35.0, 70.0]
     envs, obs = _envs(plants, refs)
-    batched = _run(mpc.mpc_adaptive(), envs, obs, 20)[:, :, 0]
+    batched = _run(mpc.mpc_adaptive(TaskConfig()), envs, obs, 20)[:, :, 0]
     for k in range(len(plants)):
         e1, o1 = _envs([plants[k]], [refs[k]])
-        single = _run(mpc.mpc_adaptive(), e1, o1, 20)[:, 0, 0]
+        single = _run(mpc.mpc_adaptive(TaskConfig()), e1, o1, 20)[:, 0, 0]
         np.testing.assert_allclose(batched[:, k], single, atol=1e-6)
 
 
 def test_reset_mask_forgets_only_the_masked_plants():
-    ctrl = mpc.mpc_adaptive()
+    ctrl = mpc.mpc_adaptive(TaskConfig())
     envs, obs = _envs(PLANTS_IN, 50.0)
     _run(ctrl, envs, obs, 20)
     learned = ctrl.ident.theta.copy()
@@ -135,12 +135,12 @@ def test_factories_build_for_the_env_config():
     for factory in (mpc.mpc_adaptive, mpc.mpc_oracle, mpc.mpc_nominal):
         ctrl = factory(cfg)
         assert ctrl.v_max == 12.0 and ctrl.dt == cfg.dt and ctrl.substeps == cfg.substeps
-    assert mpc.mpc_oracle().variant == "oracle" and mpc.mpc_nominal().variant == "nominal"
+    assert mpc.mpc_oracle(TaskConfig()).variant == "oracle" and mpc.mpc_nominal(TaskConfig()).variant == "nominal"
 
 
 def test_set_plants_is_used_by_the_oracle_only():
     pump, beta = np.array([230.0, 170.0]), np.array([4.0e9, 1.2e9])
-    oracle, nominal = mpc.mpc_oracle(), mpc.mpc_nominal()
+    oracle, nominal = mpc.mpc_oracle(TaskConfig()), mpc.mpc_nominal(TaskConfig())
     oracle.set_plants(pump, beta)
     nominal.set_plants(pump, beta)
     np.testing.assert_allclose(oracle.ident.theta[:, 0], pump)
@@ -168,16 +168,28 @@ def test_closed_loop_step_itae_bound():
     plants = [(220.0, 3.5e9), (165.0, 1.8e9)]
     refs = [45.0, -60.0]
     for factory, over_bound in ((mpc.mpc_adaptive, 3.0), (mpc.mpc_oracle, 8.0)):
-        ctrl = factory()
+        ctrl = factory(TaskConfig())
         eps = [
             {"pump_speed": p, "bulk_modulus": b, "reference": r, "load_torque": 0.0, "initial_state": [0.0] * 5}
             for (p, b), r in zip(plants, refs, strict=True)
         ]
-        series = mpc.run_closed_loop(ctrl, eps, seed0=0, env_kwargs={"episode_seconds": 0.6})
+        series = _closed_loop(ctrl, eps)
         for s in series:
             m = metrics.episode_metrics(s, t_step=0.0)
             assert m["itae"] <= 0.04, (factory.__name__, m["itae"])
             assert m["overshoot"] <= over_bound, (factory.__name__, m["overshoot"])
+
+
+def _closed_loop(ctrl, episodes, seconds=0.6):
+    """Every episode at once through one batched controller (episode ``i`` seeded ``i``), 0.6 s each."""
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs import HydroSpeedVectorEnv
+
+    env = HydroSpeedVectorEnv(num_envs=len(episodes), domain_randomization=False, episode_seconds=seconds)
+    try:
+        return rollout(env, ctrl, seed=list(range(len(episodes))), options=[dict(e) for e in episodes])
+    finally:
+        env.close()
 
 
 def _settled_nominal(ref=40.0):
@@ -237,12 +249,12 @@ def test_settled_plants_search_the_settled_set_and_mixed_batches_match_single():
     assert settled.shape == (OBS_SIZE,)
     out = {}
     for name, obs in (("settled", settled), ("moving", moving)):
-        ctrl = mpc.mpc_oracle()
+        ctrl = mpc.mpc_oracle(TaskConfig())
         ctrl.set_plants(np.array([base.pump_speed_rad_s]), np.array([base.bulk_modulus_pa]))
         out[name] = ctrl.predict(obs)[0]
         assert ctrl.last_cost.shape == (1, ctrl.n_settled_cand if name == "settled" else ctrl.n_cand)
-    assert mpc.SampledMPC().n_settled_cand < mpc.SampledMPC().n_cand
-    ctrl = mpc.mpc_oracle()
+    assert mpc.SampledMPC(TaskConfig()).n_settled_cand < mpc.SampledMPC(TaskConfig()).n_cand
+    ctrl = mpc.mpc_oracle(TaskConfig())
     ctrl.set_plants(np.full(2, base.pump_speed_rad_s), np.full(2, base.bulk_modulus_pa))
     both = ctrl.predict(np.stack([settled, moving]))[0]
     np.testing.assert_array_equal(both[:, 0], [out["settled"][0], out["moving"][0]])
@@ -264,25 +276,26 @@ def test_robust_hypotheses_only_while_the_pump_speed_is_uncertain():
         kflow = hyp[0, :, Coef.KFLOW]  # the flow gain is proportional to the pump speed
         return kflow / kflow[0]
 
-    ctrl = mpc.mpc_adaptive()
+    ctrl = mpc.mpc_adaptive(TaskConfig())
     sd = float(np.sqrt(ctrl.ident.cov[0, 0, 0]))
     p0 = ctrl.ident.theta[0, 0]
     z = ctrl.tuning.robust_z
     lo, hi = TaskConfig().pump_speed_range
     np.testing.assert_allclose(ratios(ctrl), [1.0, lo / p0, hi / p0], rtol=1e-12)
-    free = mpc.SampledMPC(variant="adaptive", tuning=dataclasses.replace(ctrl.tuning, robust_box_margin=None))
+    wide = dataclasses.replace(ctrl.tuning, robust_box_margin=None)
+    free = mpc.SampledMPC(TaskConfig(), variant="adaptive", tuning=wide)
     np.testing.assert_allclose(ratios(free), [1.0, (p0 - z * sd) / p0, (p0 + z * sd) / p0], rtol=1e-12)
     ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2
     assert ctrl._hypotheses() is None
     # the oracle knows its pump; it scores only its first moves (the motor still) robust to -+ a fixed spread
-    oracle = mpc.mpc_oracle()
+    oracle = mpc.mpc_oracle(TaskConfig())
     assert oracle._hypotheses() is None
     oracle.still[:] = True
     p0 = oracle.ident.theta[0, 0]
     d = oracle.tuning.robust_known_spread
     assert d > 0.0
     np.testing.assert_allclose(ratios(oracle), [1.0, (p0 - d) / p0, (p0 + d) / p0], rtol=1e-12)
-    nominal = mpc.mpc_nominal()
+    nominal = mpc.mpc_nominal(TaskConfig())
     nominal.still[:] = True
     assert nominal._hypotheses() is None
 
@@ -293,7 +306,7 @@ def test_a_confident_estimate_that_still_jumps_is_scored_robustly():
 
     from hydro_gym.dynamics import Coef
 
-    ctrl = mpc.mpc_adaptive()
+    ctrl = mpc.mpc_adaptive(TaskConfig())
     ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2  # confident
     ctrl.pump_jump[:] = 10.0  # but it moved 10 rad/s in the last step
     hyp = ctrl._hypotheses()
@@ -302,7 +315,7 @@ def test_a_confident_estimate_that_still_jumps_is_scored_robustly():
     kflow = hyp[0, :, Coef.KFLOW]
     jz = ctrl.tuning.robust_jump_z
     np.testing.assert_allclose(kflow / kflow[0], [1.0, (p0 - 10.0 * jz) / p0, (p0 + 10.0 * jz) / p0], rtol=1e-12)
-    off = mpc.SampledMPC(variant="adaptive", tuning=dataclasses.replace(ctrl.tuning, robust_jump_z=0.0))
+    off = mpc.SampledMPC(TaskConfig(), variant="adaptive", tuning=dataclasses.replace(ctrl.tuning, robust_jump_z=0.0))
     off.ident.cov[:, 0, 0] = ctrl.ident.cov[:, 0, 0]
     off.pump_jump[:] = 10.0
     assert off._hypotheses() is None
@@ -336,22 +349,11 @@ def test_a_settled_plant_trims_a_small_steady_error():
         tun = mpc.default_tuning("oracle")
         if w is not None:
             tun = dataclasses.replace(tun, settled_terminal_weight_steps=w)
-        ctrl = mpc.SampledMPC(variant="oracle", tuning=tun)
-        series = mpc.run_closed_loop(ctrl, [opts], env_kwargs={"episode_seconds": 0.6})[0]
+        ctrl = mpc.SampledMPC(TaskConfig(), variant="oracle", tuning=tun)
+        series = _closed_loop(ctrl, [opts])[0]
         final[name] = abs(ref - series["motor_speed"][-1])
     assert final["light"] > 0.25 * off, final
     assert final["default"] < 0.1 * off, final
-
-
-def test_entry_point_rebuilds_the_reports_heldout_plants():
-    """``python -m baselines.mpc`` draws exactly the report's held-out plants (without importing the report)."""
-    from report import scenarios as benchmark
-
-    assert mpc.HELDOUT_SEED == benchmark.HELDOUT_SEED
-    assert mpc.random_plants(100, mpc.HELDOUT_SEED) == benchmark.heldout_plants(100)
-    ours = mpc.scenario_episodes("heldout_random", 100)
-    theirs = benchmark.build_scenarios(100)["heldout_random"].episodes
-    assert ours == theirs
 
 
 def test_a_load_pulse_after_the_rise_is_rejected_without_a_deep_dip():
@@ -375,7 +377,7 @@ def test_a_load_pulse_after_the_rise_is_rejected_without_a_deep_dip():
         tun = mpc.default_tuning("oracle")
         if late is not None:
             tun = dataclasses.replace(tun, late_terminal_weight_steps=late)
-        row = score(run_scenario(mpc.SampledMPC(variant="oracle", tuning=tun), one)[0], one, 0)
+        row = score(run_scenario(mpc.SampledMPC(TaskConfig(), variant="oracle", tuning=tun), one)[0], one, 0)
         dips[name] = row["max_dip"]
         if late is None:
             assert row["recovered"] == 1.0 and row["limit_cycle"] == 0.0, row

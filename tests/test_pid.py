@@ -22,6 +22,8 @@ from hydro_gym.simulate import simulate
 ENV_KW = {"max_voltage": 24.0, "max_current": 3.0, "dt": 0.005, "domain_randomization": False, "episode_seconds": 1.0}
 REST = [0.0] * 5
 STEP80 = {"reference": 80.0, "initial_state": REST, "load_torque": 0.0}
+#: the task the controllers are built for (the env of ENV_KW)
+TASK = {"dt": ENV_KW["dt"], "max_voltage": ENV_KW["max_voltage"]}
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +95,8 @@ class OnlyPredict:
 
 
 def test_controllers_follow_the_protocol_and_run_through_the_env(env):
-    contenders = {**paper_controllers(), "tuned": CascadePID(load_tuned_gains()), "sb3_like": OnlyPredict()}
+    tuned = CascadePID(load_tuned_gains(), **TASK)
+    contenders = {**paper_controllers(**TASK), "tuned": tuned, "sb3_like": OnlyPredict()}
     n = int(round(ENV_KW["episode_seconds"] / ENV_KW["dt"]))
     for name, ctrl in contenders.items():
         series = rollout(env, ctrl, seed=1, options={"reference": 60.0, "initial_state": REST, "load_torque": 0.0})
@@ -102,16 +105,16 @@ def test_controllers_follow_the_protocol_and_run_through_the_env(env):
         assert np.allclose(series["voltage"][:-1], 24.0 * series["action"][:-1], atol=1e-4), name
         assert np.all(np.isfinite(series["motor_speed"])), name
     obs, _ = env.reset(seed=0, options={"reference": 60.0, "initial_state": REST, "load_torque": 0.0})
-    action, state = CascadePID().predict(obs)
+    action, state = CascadePID(**TASK).predict(obs)
     assert action.shape == (1,) and action.dtype == np.float32 and state is None
     # Batched observations give batched actions.
-    batched, _ = CascadePID().predict(np.stack([obs, obs, obs]))
+    batched, _ = CascadePID(**TASK).predict(np.stack([obs, obs, obs]))
     assert batched.shape == (3, 1)
     assert obs.shape == (OBS_SIZE,)
 
 
 def test_open_loop_through_env_is_constant_and_evaluate_returns_metrics(env):
-    series, metrics = evaluate(env, OpenLoop(10.0), seed=0, options=STEP80)
+    series, metrics = evaluate(env, OpenLoop(10.0, **TASK), seed=0, options=STEP80)
     assert np.allclose(series["voltage"], 10.0, atol=1e-5)  # float32 action: 24 V x 2^-24 relative
     for key in ("itae", "overshoot", "rise_time", "rms_voltage", "peak_current", "return"):
         assert key in metrics
@@ -123,10 +126,10 @@ def test_batched_plant_loop_matches_the_env():
     kw = {**ENV_KW, "episode_seconds": 1.0}
     env = make(**kw)
     gains = load_tuned_gains()
-    series = rollout(env, CascadePID(gains), seed=0, options=STEP80)
+    series = rollout(env, CascadePID(gains, **TASK), seed=0, options=STEP80)
     env.close()
     params = PlantParams(max_current_a=3.0)
-    sim = simulate(CascadePID(gains), 0.0, 1.0, params, reference=80.0, max_voltage=24.0)
+    sim = simulate(CascadePID(gains, **TASK), 0.0, 1.0, params, reference=80.0, max_voltage=24.0)
     assert np.max(np.abs(sim["motor_speed"][:, 0] - series["motor_speed"])) < 0.5
 
 
@@ -138,7 +141,7 @@ def test_cascade_integrators_stay_bounded_with_the_angle_on_the_stop():
     # stop (1 rad): the plate sits on the 15 deg stop with a persistent inner error.
     env = make(**{**ENV_KW, "episode_seconds": 2.0})
     gains = CascadeGains(speed_kp=0.01, speed_ki=1.0, angle_kp=20.0, angle_ki=200.0, angle_kd=0.0)
-    ctrl = CascadePID(gains, angle_limit=1.0, voltage_feedforward=False)
+    ctrl = CascadePID(gains, **TASK, angle_limit=1.0, voltage_feedforward=False)
     ctrl.reset()
     obs, _ = env.reset(seed=0, options={"reference": 200.0, "initial_state": REST, "load_torque": 0.0})
     peak_inner = peak_outer = 0.0
@@ -158,7 +161,7 @@ def test_cascade_integrators_stay_bounded_with_the_angle_on_the_stop():
 
 def test_paper_inner_pi_winds_up_in_the_paper_setup():
     # Fig 12's PI with no voltage limit: the current grows by KI (10 - 0.2618)/R = 2.02 A/s.
-    run = simulate(PaperInnerLoop(10.0, 1.0, dt=1e-3), 0.0, 4.0, PlantParams(), dt=1e-3)
+    run = simulate(PaperInnerLoop(10.0, 1.0, dt=1e-3, max_voltage=math.inf), 0.0, 4.0, PlantParams(), dt=1e-3)
     i = run["current"][:, 0]
     t = run["time"]
     slope = np.polyfit(t[t > 2.0], i[t > 2.0], 1)[0]
@@ -171,8 +174,8 @@ def test_paper_inner_pi_winds_up_in_the_paper_setup():
 def test_tuned_cascade_beats_the_paper_cascade_on_itae_and_overshoot():
     env = make(**{**ENV_KW, "episode_seconds": 3.0})
     opts = {"reference": 80.0, "load_torque": 0.0, "initial_state": REST}
-    _, tuned = evaluate(env, CascadePID(load_tuned_gains()), seed=0, options=opts)
-    _, paper = evaluate(env, PaperCascade(), seed=0, options=opts)
+    _, tuned = evaluate(env, CascadePID(load_tuned_gains(), **TASK), seed=0, options=opts)
+    _, paper = evaluate(env, PaperCascade(**TASK), seed=0, options=opts)
     env.close()
     assert tuned["itae"] < paper["itae"]
     assert tuned["overshoot"] < paper["overshoot"]
@@ -193,7 +196,7 @@ def test_tuner_cost_matches_the_metrics_module():
     # Re-run the first scenario's first step and score it with hydro_gym.metrics: equal to 1e-9 relative.
     r1, r2, _ = SCENARIOS[0]
     run = simulate(
-        CascadePID(gains),
+        CascadePID(gains, **TASK),
         0.0,
         3.0,
         PlantParams(max_current_a=3.0),
@@ -239,9 +242,10 @@ def test_friction_compensation_adds_the_breakaway_voltage_only_while_stuck():
         "swash_speed": np.array([0.0, 0.0, 0.5]),  # stuck, stuck, moving
         "pressure": np.array([2e6, 2e6, 2e6]),
     }
-    base = CascadePID(CascadeGains(**{k: np.repeat(v, 3) for k, v in gains.to_arrays().items()}))
+    base = CascadePID(CascadeGains(**{k: np.repeat(v, 3) for k, v in gains.to_arrays().items()}), **TASK)
     fc = CascadePID(
         CascadeGains(**{k: np.repeat(v, 3) for k, v in gains.to_arrays().items()}),
+        **TASK,
         friction_compensation=1.0,
         friction_band=1e-3,
     )
@@ -253,12 +257,12 @@ def test_friction_compensation_adds_the_breakaway_voltage_only_while_stuck():
     assert diff[0] == pytest.approx(breakaway, rel=1e-9) and diff[1] == pytest.approx(-breakaway, rel=1e-9)
     assert diff[2] == 0.0  # a moving plate gets no relay term
     with pytest.raises(ValueError, match="friction_compensation"):
-        CascadePID(gains, friction_compensation=-1.0)
+        CascadePID(gains, **TASK, friction_compensation=-1.0)
 
 
 def test_tuned_controller_files_carry_their_options():
     from baselines.tune import load_tuned_controller
 
-    fc = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_fc.json"))
-    plain = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    fc = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_fc.json"), **TASK)
+    plain = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_robust.json"), **TASK)
     assert fc.friction_voltage > 0.7 and plain.friction_voltage == 0.0

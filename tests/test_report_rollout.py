@@ -10,7 +10,7 @@ import hydro_gym  # noqa: F401  (registers the env ids)
 from baselines.pid import CascadePID
 from baselines.tune import load_tuned_gains
 from hydro_gym.controllers import SERIES_INPUT_KEYS, SERIES_STATE_KEYS, reset_controller, rollout
-from hydro_gym.envs import HydroSpeedVectorEnv
+from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
 from report.scenarios import build_scenarios
 
 KEYS = ("time", *SERIES_STATE_KEYS, *SERIES_INPUT_KEYS, "action", "reward", "terminated")
@@ -49,11 +49,11 @@ def test_vector_rollout_equals_single_env_rollouts_exactly() -> None:
     seeds = [11, 12, 13, 14, 15]
     gains = load_tuned_gains()
     venv = HydroSpeedVectorEnv(num_envs=5, episode_seconds=4.0, domain_randomization=False)
-    batched = rollout(venv, CascadePID(gains), seed=seeds, options=episodes)
+    batched = rollout(venv, CascadePID.for_env(TaskConfig(), gains), seed=seeds, options=episodes)
     assert len(batched) == 5
     for k, (opts, seed) in enumerate(zip(episodes, seeds, strict=True)):
         env = gym.make("HydroSpeed-v0", episode_seconds=4.0, domain_randomization=False, max_episode_steps=800)
-        single = rollout(env, CascadePID(gains), seed=seed, options=opts)
+        single = rollout(env, CascadePID.for_env(TaskConfig(), gains), seed=seed, options=opts)
         for key in KEYS:
             np.testing.assert_array_equal(batched[k][key], single[key], err_msg=f"episode {k} {key}")  # bit for bit
         assert batched[k]["time"].shape == (801,)

@@ -85,7 +85,8 @@ def test_load_random_pulse_opposes_the_motion_for_half_a_second() -> None:
 
 def test_load_random_metrics_through_the_env() -> None:
     sc = S.build_scenarios(1, 2)["load_random"]
-    series = run_scenario(CascadePID(load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))), sc)
+    gains = load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    series = run_scenario(CascadePID.for_env(TaskConfig(), gains), sc)
     for i, s in enumerate(series):
         on = (sc.load_windows or [])[i][0]
         applied = s["load_torque"][:-1] != 0.0

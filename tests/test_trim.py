@@ -7,7 +7,7 @@ import pytest
 
 from baselines.lqi import lqi_adaptive
 from baselines.trim import StictionTrim
-from hydro_gym.controllers import rollout
+from hydro_gym.controllers import BatchController, rollout
 from hydro_gym.envs import HydroSpeedVectorEnv, TaskConfig
 
 CFG = TaskConfig()
@@ -22,22 +22,24 @@ PLANTS = [
 ]
 
 
-class _HoldWhenStuck:
+class _HoldWhenStuck(BatchController):
     """``lqi_adaptive`` until the plate first sticks more than 0.05 rad/s off the set value (after 0.1 s), then
-    that voltage for ever: a loop that lands off and stays there."""
+    that voltage for ever: a loop that lands off and stays there (it publishes the LQI's plant estimate)."""
 
     def __init__(self) -> None:
         self.inner = lqi_adaptive(CFG)
-        self.ident = self.inner.ident
         self.held = None
         self.t = 0
 
-    def reset(self, mask=None) -> None:
+    def _forget(self, mask=None) -> None:
         self.inner.reset(mask)
         self.held, self.t = None, 0
 
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        a, _ = self.inner.predict(obs, state, episode_start, deterministic)
+    def estimate(self):
+        return self.inner.estimate()
+
+    def act(self, obs, deterministic=True):
+        a, _ = self.inner.predict(obs, deterministic=deterministic)
         a = np.array(a, dtype=np.float32).reshape(-1, 1)
         if self.held is None:
             self.held = np.full(a.shape, np.nan, np.float32)
@@ -45,7 +47,7 @@ class _HoldWhenStuck:
         err = np.abs(obs[:, 0]) * 120.0
         stick = (obs[:, 4] == 0.0) & (err > 0.05) & (self.t > 20) & np.isnan(self.held[:, 0])
         self.held[stick] = np.asarray(obs[stick, 8:9], np.float32)  # the voltage it applied last
-        return np.where(np.isnan(self.held), a, self.held), state
+        return np.where(np.isnan(self.held), a, self.held)
 
 
 def _run(controller, plants=PLANTS):
@@ -125,6 +127,8 @@ def test_reset_with_a_mask_forgets_only_those_rows():
     with pytest.raises(AttributeError):
         StictionTrim.__getattr__(trim, "__deepcopy__")  # special names are the trim's own, not forwarded
     assert trim.ident is trim.inner.ident  # public names are forwarded
+    # the plant estimate is published by the inner controller, and the trim passes it on
+    np.testing.assert_array_equal(trim.estimate().theta, trim.inner.ident.theta)
 
 
 def test_a_trim_pickles_and_copies_with_its_memory():
@@ -147,7 +151,7 @@ def test_the_trimmed_agent_set_is_registered_as_hybrid():
     (e,), _ = manifest_entries(["ppo_residual_trim"])
     assert e.family == "hybrid"
     ctrl = load_controller("ppo_residual_trim")
-    assert isinstance(ctrl, T) and ctrl.inner.base.ident is not None
+    assert isinstance(ctrl, T) and ctrl.estimate() is not None  # the residual passes its base's estimate on
     assert not isinstance(load_agent(PRETRAINED / "ppo_residual_trim_seed0"), T)  # the folder alone: untrimmed
     # one trim per scenario configuration (its period, limits, plant model), around the one loaded agent
     other = TaskConfig(plant_model="listing")
