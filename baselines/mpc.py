@@ -55,6 +55,8 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 VARIANTS = ("adaptive", "oracle", "nominal")
+#: candidate plans, one row per (plant, candidate) over the horizon: step kind, open voltage, law gain, angle offset
+Plans = tuple[npt.NDArray[np.int8], FloatArray, FloatArray, FloatArray]
 
 # Kernel calls with fewer rows than this stay on the serial kernel (one core); the threaded one
 # only pays off when cores are free, and the timing claim is "one core".
@@ -678,8 +680,18 @@ class SampledMPC(BatchController):
 
     # ------------------------------------------------------------------ the decision
     def _decide(self, sig: Mapping[str, FloatArray]) -> FloatArray:
+        """One decision: observe, choose the candidate set, assemble the plans, score them, commit to the best."""
+        x, ref, v_prev = self._observe(sig)
+        target = self._target(x, ref)
+        settled, templates = self._choose(x, ref)
+        plans = self._assemble(x, ref, target, settled, templates)
+        cost, first = self._score_plans(x, ref, v_prev, target, settled, plans)
+        return self._commit(plans, cost, first)
+
+    def _observe(self, sig: Mapping[str, FloatArray]) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Update the identifier and the episode bookkeeping from the new observation; the state, set value and
+        the voltage applied last step."""
         x = observed_state(sig)
-        n = x.shape[0]
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
         pump_before = self.ident.theta[:, 0].copy()
@@ -706,36 +718,60 @@ class SampledMPC(BatchController):
         self.peak_over = np.where(changed, over_now, np.maximum(self.peak_over, over_now))
         # overshoot below this is free of the peak term (it would bias the settled error to one side)
         self.peak_free = np.maximum(self.peak_over, self.tuning.peak_tolerance * np.abs(ref))
+        return x, ref, v_prev
 
-        t = self.tuning
-        h, k_c = t.horizon, self.n_cand
+    def _target(self, x: FloatArray, ref: FloatArray) -> dict[str, FloatArray]:
+        """The estimated plant's rows and load, its operating point at the set value, the holding voltage now and
+        the direction toward the set value."""
         rows_n = self.ident.rows()
         load = self.ident.theta[:, 2]
         x_ref, _ = operating_point(rows_n, ref, load)
         th_ref = x_ref[:, State.SWASH_ANGLE]
-        e_hold_now = _holding_voltage(x, rows_n)
         toward = np.where(th_ref >= x[:, State.SWASH_ANGLE], 1.0, -1.0)
         toward = np.where(np.abs(ref - x[:, State.MOTOR_SPEED]) > 1.0, np.sign(ref - x[:, State.MOTOR_SPEED]), toward)
         toward[toward == 0.0] = 1.0
+        return {
+            "rows": rows_n,
+            "load": load,
+            "x_ref": x_ref,
+            "th_ref": th_ref,
+            "e_hold": _holding_voltage(x, rows_n),
+            "toward": toward,
+        }
 
-        # settled plants (within fine_band of the reference, the plate at rest) search the settled
-        # set; a batch of settled plants only (most decisions) rolls that smaller set out alone
-        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < t.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
-        all_settled = bool(settled.all())
-        if all_settled:
-            k_c = self.n_settled_cand
-            tk, tvv, tg, tf, to, tfr = self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from
-        else:
-            sm = settled[:, None, None]
-            tk, tvv, tg, tf, to, tfr = (
-                np.where(sm, p, q)
-                for p, q in zip(
-                    (self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from),
-                    (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from),
-                    strict=True,
-                )
+    def _choose(self, x: FloatArray, ref: FloatArray) -> tuple[npt.NDArray[np.bool_], tuple[Any, ...]]:
+        """Which plants are settled, and the template arrays (kind, v, gain, flag, off, from) they search.
+
+        Settled plants (within ``fine_band`` of the reference, the plate at rest) search the settled set; a batch
+        of settled plants only (most decisions) rolls that smaller set out alone.
+        """
+        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+        if settled.all():
+            return settled, (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from)
+        sm = settled[:, None, None]
+        return settled, tuple(
+            np.where(sm, p, q)
+            for p, q in zip(
+                (self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from),
+                (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from),
+                strict=True,
             )
-        # per-plant candidate arrays (n, k_c, h): template rows, then the warm start last
+        )
+
+    def _assemble(
+        self,
+        x: FloatArray,
+        ref: FloatArray,
+        target: dict[str, FloatArray],
+        settled: npt.NDArray[np.bool_],
+        templates: tuple[Any, ...],
+    ) -> Plans:
+        """Per-plant candidate plans ``(n * k_c, h)`` (kind, v, gain, off): the templates, then the warm start last."""
+        n, h = x.shape[0], self.tuning.horizon
+        all_settled = bool(settled.all())
+        k_c = self.n_settled_cand if all_settled else self.n_cand
+        tk, tv, tg, flag, to, tfr = templates
+        toward, th_ref = target["toward"], target["th_ref"]
         kind = np.empty((n, k_c, h), dtype=np.int8)
         v = np.empty((n, k_c, h))
         gain = np.empty((n, k_c, h))
@@ -745,10 +781,8 @@ class SampledMPC(BatchController):
         to_go = (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
         off[:, :-1] = to * toward[:, None, None] + tfr * to_go
         if not all_settled:
-            flat = self._flat_offsets(x, rows_n, ref, load, th_ref)
+            flat = self._flat_offsets(x, target["rows"], ref, target["load"], th_ref)
             off[:, self.flat_idx] = np.where(settled[:, None, None], off[:, self.flat_idx], flat)
-        flag = tf
-        tv = tvv
         v[:, :-1] = np.where(
             flag == 1,
             toward[:, None, None] * self.v_max,
@@ -757,7 +791,7 @@ class SampledMPC(BatchController):
                 -toward[:, None, None] * self.v_max,
                 np.where(
                     flag == 2,
-                    e_hold_now[:, None, None] + tv,
+                    target["e_hold"][:, None, None] + tv,
                     np.where(flag == 4, toward[:, None, None] * tv, 0.0),
                 ),
             ),
@@ -774,19 +808,29 @@ class SampledMPC(BatchController):
         wo[:, -1] = 0.0
         wo[no] = 0.0
         off[:, -1] = wo
+        return kind.reshape(n * k_c, h), v.reshape(n * k_c, h), gain.reshape(n * k_c, h), off.reshape(n * k_c, h)
 
-        # stage 1: every (plant, candidate) row in one compiled call
-        kind_b = kind.reshape(n * k_c, h)
-        v_b = v.reshape(n * k_c, h)
-        gain_b = gain.reshape(n * k_c, h)
-        off_b = off.reshape(n * k_c, h)
+    def _score_plans(
+        self,
+        x: FloatArray,
+        ref: FloatArray,
+        v_prev: FloatArray,
+        target: dict[str, FloatArray],
+        settled: npt.NDArray[np.bool_],
+        plans: Plans,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cost ``(n, k_c)`` and first voltage ``(n * k_c,)`` of every plan: every (plant, candidate) row in one
+        compiled call, on the estimate, or robustly on the estimate -+ the pump speed's spread."""
+        t = self.tuning
+        n, h = x.shape[0], t.horizon
+        k_c = plans[0].shape[0] // n
         ctx = (
             x,
-            rows_n,
-            th_ref,
-            x_ref[:, State.PRESSURE].copy(),
+            target["rows"],
+            target["th_ref"],
+            target["x_ref"][:, State.PRESSURE].copy(),
             ref,
-            load,
+            target["load"],
             v_prev,
             self.since_change,
             self.direction,
@@ -802,33 +846,35 @@ class SampledMPC(BatchController):
         )
         hyp = self._hypotheses()
         if hyp is None:
-            cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
-            cost = cost.reshape(n, k_c)
-        else:
-            # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
-            # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
-            # plan is what the controller believes), and scored by its worst case
-            n_h = hyp.shape[1]
-            ctx_h = tuple(np.repeat(c, n_h, axis=0) for c in ctx)
-            ctx_h = (ctx_h[0], hyp.reshape(n * n_h, -1)) + ctx_h[2:]
+            cost, first = self._score(ctx, *plans, per_plant=k_c)
+            return cost.reshape(n, k_c), first
+        # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
+        # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
+        # plan is what the controller believes), and scored by its worst case
+        n_h = hyp.shape[1]
+        ctx_h = tuple(np.repeat(c, n_h, axis=0) for c in ctx)
+        ctx_h = (ctx_h[0], hyp.reshape(n * n_h, -1)) + ctx_h[2:]
 
-            def rep(a):
-                return np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(n * n_h * k_c, h)
+        def rep(a: Any) -> Any:
+            return np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(n * n_h * k_c, h)
 
-            cost_h, first_h = self._score(ctx_h, rep(kind_b), rep(v_b), rep(gain_b), rep(off_b), k_c)
-            cost = cost_h.reshape(n, n_h, k_c).max(axis=1)
-            first = first_h.reshape(n, n_h, k_c)[:, 0].reshape(n * k_c)
+        kind_h, v_h, gain_h, off_h = (rep(a) for a in plans)
+        cost_h, first_h = self._score(ctx_h, kind_h, v_h, gain_h, off_h, per_plant=k_c)
+        return cost_h.reshape(n, n_h, k_c).max(axis=1), first_h.reshape(n, n_h, k_c)[:, 0].reshape(n * k_c)
+
+    def _commit(self, plans: Plans, cost: FloatArray, first: FloatArray) -> FloatArray:
+        """Keep each plant's best plan as the next warm start, and return its first voltage [V]."""
+        n, k_c = cost.shape
         best = np.argmin(cost, axis=1)
         sel = np.arange(n) * k_c + best
-        pk, pv, pg, po = kind_b[sel], v_b[sel], gain_b[sel], off_b[sel]
-        p_first = first[sel]
+        pk, pv, pg, po = (a[sel] for a in plans)
         # keep the structure of the best plan (its feedback law), not its voltages
         self.plan_kind, self.plan_v, self.plan_gain, self.plan_off = pk.copy(), pv.copy(), pg.copy(), po.copy()
         self.has_plan[:] = True
         self.n_decisions += 1
         self.last_choice = best
         self.last_cost = cost
-        return np.clip(p_first, -self.v_max, self.v_max)
+        return np.clip(first[sel], -self.v_max, self.v_max)
 
     def _hypotheses(self) -> FloatArray | None:
         """Kernel rows (n, 3, cols) of the estimate and the estimate -+ z sd of the pump speed, or None.
