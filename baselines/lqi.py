@@ -10,7 +10,7 @@ output saturates and pushes further (conditional anti-windup), behind a first-or
 prefilter. Both controllers see only the decoded observation, like the PIDs.
 
 * :class:`LQI` (report row ``lqi``): the nominal plant; the nearest set value's gain and operating point.
-* :class:`AdaptiveLQI` (``lqi_adaptive``): the adaptive MPC's :class:`baselines.mpc.KernelIdentifier`
+* :class:`AdaptiveLQI` (``lqi_adaptive``): the adaptive MPC's :class:`baselines.identifier.KernelIdentifier`
   estimates pump speed, bulk modulus and load torque online; the gain is interpolated in a table of
   :func:`lqi_gains` over (pump speed, bulk modulus, set value) built once per process
   (:func:`gain_table`), and the operating point is ``operating_point`` of the estimated plant at the
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from baselines.mpc import KernelIdentifier
+from baselines.identifier import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
 from hydro_gym.controllers import PlantEstimate
 from hydro_gym.dynamics import Input, State, linearize
@@ -269,7 +269,7 @@ class LQI(PhysicalController):
 class AdaptiveLQI(LQI):
     """The LQI scheduled on the identified plant: pump speed, bulk modulus, load torque and set value.
 
-    A :class:`baselines.mpc.KernelIdentifier` (the adaptive MPC's) estimates the pump speed, the bulk
+    A :class:`baselines.identifier.KernelIdentifier` (the adaptive MPC's) estimates the pump speed, the bulk
     modulus and the load torque of each plant from consecutive observations and the applied voltage
     (the observation's previous action), starting at the centre of the env's box. Each step the gain
     is interpolated (trilinear) in :func:`gain_table` at the estimate and the filtered set value, and the

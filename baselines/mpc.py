@@ -14,33 +14,32 @@ Three variants of one controller (:class:`SampledMPC`), built for an env configu
 
 Each decision rolls about a hundred candidate plans per plant over a receding horizon of 0.15 s
 through the project's own plant step (``hydro_gym.dynamics``; all plants x candidates in one
-compiled call, :func:`_rollout_kernel`), scores them, applies the first action of the best and
+compiled call, :func:`baselines.mpc_cost.rollout_cost`), scores them, applies the first action of the best and
 keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and the
 numbers.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
+from baselines.identifier import KernelIdentifier
+from baselines.mpc_cost import LAW as _LAW
+from baselines.mpc_cost import OPEN as _OPEN
+from baselines.mpc_cost import holding_voltage_at as _holding_voltage
+from baselines.mpc_cost import rollout_cost as _rollout_kernel
 from hydro_gym.controllers import BatchController, PlantEstimate
 from hydro_gym.dynamics import Coef as P  # kernel columns
-
-# --- the plant API, imported in this one place (names may move; fix them here only) -------------
-from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
-from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
-from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
+from hydro_gym.dynamics import State
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import observed_state
-from hydro_gym.equilibrium import holding_voltage, operating_point
+from hydro_gym.equilibrium import operating_point
 
 __all__ = [
     "MPCConfig",
@@ -57,131 +56,6 @@ FloatArray = npt.NDArray[np.float64]
 VARIANTS = ("adaptive", "oracle", "nominal")
 #: candidate plans, one row per (plant, candidate) over the horizon: step kind, open voltage, law gain, angle offset
 Plans = tuple[npt.NDArray[np.int8], FloatArray, FloatArray, FloatArray]
-
-# Kernel calls with fewer rows than this stay on the serial kernel (one core); the threaded one
-# only pays off when cores are free, and the timing claim is "one core".
-_SERIAL_CHUNK = 500
-
-# Coefficient columns as module constants: numba freezes them into the rollout kernel.
-_R, _KT, _KB, _B, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.KB, P.B, P.TC_SW, P.KFLOW, P.DM
-_BETA, _VT, _JM = P.BETA, P.VT, P.JM
-
-# Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
-_OPEN, _LAW = 0, 1
-
-
-def _integrate_rows(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, substeps: int) -> None:
-    """integrate_inplace over row chunks small enough for the serial kernel."""
-    n = x.shape[0]
-    if n <= _SERIAL_CHUNK:
-        integrate_inplace(x, u, p, dt, substeps)
-        return
-    shared = p.shape[0] == 1
-    for a in range(0, n, _SERIAL_CHUNK):
-        b = min(n, a + _SERIAL_CHUNK)
-        integrate_inplace(x[a:b], u[a:b], p if shared else p[a:b], dt, substeps)
-
-
-def _holding_voltage(x: FloatArray, rows: FloatArray) -> FloatArray:
-    """E = R i_hold at the states' angles and pressures (:func:`hydro_gym.equilibrium.holding_voltage`).
-
-    The swashplate sticks for any voltage within R Tc / Kt (about 0.77 V) of this, so it is the
-    centre of the stick band: the voltage that holds the plate where it is.
-    """
-    return holding_voltage(rows, x[:, State.SWASH_ANGLE], x[:, State.PRESSURE])
-
-
-@numba.njit(cache=True, nogil=True)
-def _rollout_kernel(
-    x0: FloatArray,
-    rows: FloatArray,
-    kind: npt.NDArray[np.int8],
-    volt_open: FloatArray,
-    gain: FloatArray,
-    off: FloatArray,
-    th_ref: FloatArray,
-    p_ref: FloatArray,
-    ref: FloatArray,
-    load: FloatArray,
-    t_since: FloatArray,
-    direction: FloatArray,
-    v_prev: FloatArray,
-    peak_prev: FloatArray,
-    term_steps: FloatArray,
-    w: FloatArray,
-    v_max: float,
-    dt: float,
-    substeps: int,
-    k_c: int,
-    cost: FloatArray,
-    first: FloatArray,
-) -> None:
-    """Roll every (plant, candidate) row over the horizon and score it, in place into ``cost``/``first``.
-
-    The plant is advanced by the project's own one-plant step (``hydro_gym.dynamics``), so the
-    rollouts are the env's physics exactly; only the in-plan angle law and the cost are written
-    here. Hand-written in numba because it is the hot loop (a NumPy version spends two thirds of
-    its time in per-step array overhead). ``w`` holds the weights: time floor, overshoot,
-    action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
-    """
-    n_rows, h = kind.shape
-    floor, w_over, w_du, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-    w_over2, w_peak = w[7], w[8]
-    hsub = dt / substeps
-    x = np.empty(5)
-    u = np.empty(2)
-    for b in range(n_rows):
-        q = b // k_c  # the plant of this row
-        p = rows[q]
-        for j in range(5):
-            x[j] = x0[q, j]
-        u[1] = load[q]
-        r = ref[q]
-        dirn = direction[q]
-        band = p[_R] * p[_TC_SW] / p[_KT]
-        c = 0.0
-        vp = v_prev[q]
-        peak = peak_prev[q]
-        for k in range(h):
-            if kind[b, k] == _LAW:
-                # centre of the stick band at this state: the current that cancels the torque at rest
-                t_sw0 = _plant_torques(0.0, 0.0, x[2], x[3], 0.0, u[1], p)[0]
-                e_hold = p[_R] * (-t_sw0 / p[_KT])
-                err = th_ref[q] + off[b, k] - x[2]
-                g = gain[b, k]
-                # the target's rate, fed forward through the back-EMF and viscous drag of the shaft
-                rate = (off[b, k + 1] - off[b, k]) / dt if k + 1 < h else 0.0
-                v = e_hold + g * (err + td * (rate - x[1])) + volt_open[b, k]
-                if g > 0.0:
-                    v += (p[_KB] + p[_R] * p[_B] / p[_KT]) * rate
-                if g > 0.0:
-                    # Coulomb compensation: a law that asks for motion leaves the stick band at once
-                    v += band * min(max(err / fc_rad, -1.0), 1.0)
-            else:
-                v = volt_open[b, k]
-            v = min(max(v, -v_max), v_max)
-            if k == 0:
-                first[b] = v
-            u[0] = v
-            _plant_step(x, u, p, hsub, substeps)
-            e = r - x[4]
-            over = max(-dirn * e, 0.0)
-            if over > peak:
-                # the episode's overshoot is its peak: only a new peak costs, once, by its growth
-                c += w_peak * (over - peak)
-                peak = over
-            du = (v - vp) / v_max
-            vp = v
-            wt = max(t_since[q] + (k + 1) * dt, floor) / floor
-            c += wt * (abs(e) + w_over * over + w_over2 * over * over) + w_du * du * du
-        gain_ss = p[_KFLOW] / p[_DM]
-        ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
-        wt = max(t_since[q] + h * dt, floor) / floor
-        # the pressure/inertia mode still ringing at the end: its amplitude in rad/s of motor speed
-        omega = math.sqrt(p[_BETA] * p[_DM] * p[_DM] / (p[_VT] * p[_JM]))
-        dp = (x[3] - p_ref[q]) * p[_DM] / (p[_JM] * omega)
-        ring = math.sqrt((x[4] - r) ** 2 + dp * dp)
-        cost[b] = c + wt * (term_steps[q] * ss_err + w_osc * ring) + w_sw * abs(x[1])
 
 
 @dataclass(frozen=True)
@@ -243,136 +117,6 @@ VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight":
 def default_tuning(variant: str) -> MPCConfig:
     """The default :class:`MPCConfig` of a variant (``MPCConfig()`` plus :data:`VARIANT_TUNING`)."""
     return MPCConfig(**VARIANT_TUNING.get(variant, {}))
-
-
-class KernelIdentifier:
-    """Batched recursive Gauss-Newton estimate of pump speed, bulk modulus and load torque.
-
-    Each step predicts the observed transition ``x_k -> x_{k+1}`` under the applied voltage through
-    the plant kernel, at the current estimate and at three perturbed estimates (one kernel call of
-    4 N rows), and corrects the estimate by an extended-Kalman (recursive least squares) update on
-    the pressure and motor-speed residuals. The model is the plant's own, so the residual at the
-    true parameters is only the float32 rounding of the observation, and the estimate converges
-    as soon as the transition excites it: eq (29) is linear in beta Kp and beta (the pump speed
-    enters through Kp), eq (30) in the load torque.
-
-    Args:
-        cfg: the env configuration (base plant, period).
-        n: batch size.
-        free: which of (pump speed, bulk modulus, load) are estimated.
-        pump0, beta0: initial estimates [rad/s], [Pa] (default: centre of the randomisation box).
-        iterations: Gauss-Newton iterations per update (iterated EKF).
-    """
-
-    #: finite-difference steps: pump [rad/s], bulk [GPa], load [N m]
-    _FD = np.array([0.5, 0.01, 0.005])
-    #: residual noise: pressure [Pa], motor speed [rad/s]
-    _NOISE = np.array([2.0e3, 2.0e-3])
-    #: parameter random walk per step (load changes as pulses)
-    _WALK = np.array([0.5, 0.02, 0.05])
-    _LO = np.array([50.0, 0.2, -50.0])
-    _HI = np.array([600.0, 20.0, 50.0])
-
-    def __init__(
-        self,
-        cfg: TaskConfig,
-        n: int,
-        free: tuple[bool, bool, bool] = (True, True, True),
-        pump0: float | None = None,
-        beta0: float | None = None,
-        iterations: int = 1,
-    ) -> None:
-        self.cfg = cfg
-        self.free = np.array(free, dtype=bool)
-        self.iterations = iterations
-        p0 = float(np.mean(cfg.pump_speed_range)) if pump0 is None else pump0
-        b0 = float(np.mean(cfg.bulk_modulus_range)) if beta0 is None else beta0
-        self.theta0 = np.array([p0, b0 / 1e9, 0.0])
-        half = np.array(
-            [
-                0.5 * (cfg.pump_speed_range[1] - cfg.pump_speed_range[0]),
-                0.5 * (cfg.bulk_modulus_range[1] - cfg.bulk_modulus_range[0]) / 1e9,
-                max(cfg.max_load_torque, 1.0),
-            ]
-        )
-        # a prior of two half-widths: plants outside the box are reachable, not excluded
-        self.cov0 = np.diag((2.0 * half) ** 2 * self.free)
-        self.n = 0
-        self.resize(n)
-
-    def resize(self, n: int) -> None:
-        """Start over for ``n`` plants."""
-        self.n = n
-        self.theta = np.repeat(self.theta0[None, :], n, axis=0)
-        self.cov = np.repeat(self.cov0[None, :, :], n, axis=0)
-
-    def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None:
-        """Forget the estimates of all plants, or of those where ``mask`` is true."""
-        m = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        self.theta[m] = self.theta0
-        self.cov[m] = self.cov0
-
-    def set(self, pump_speed: FloatArray | None = None, bulk_modulus: FloatArray | None = None) -> None:
-        """Fix the pump speed and/or bulk modulus (the oracle)."""
-        if pump_speed is not None:
-            self.theta[:, 0] = pump_speed
-        if bulk_modulus is not None:
-            self.theta[:, 1] = np.asarray(bulk_modulus) / 1e9
-
-    def estimate(self) -> PlantEstimate:
-        """The estimates of every plant, published (a snapshot: later updates do not change it)."""
-        th = self.theta
-        # a collapsed variance can come out a rounding error below zero: that is certainty, not NaN
-        std = np.sqrt(np.maximum(np.diagonal(self.cov, axis1=1, axis2=2), 0.0))
-        return PlantEstimate(
-            pump_speed_rad_s=th[:, 0].copy(),
-            bulk_modulus_gpa=th[:, 1].copy(),
-            load_torque_nm=th[:, 2].copy(),
-            std=std,
-            prior=self.theta0.copy(),
-            prior_std=np.sqrt(np.diagonal(self.cov0)).copy(),
-            base_params=self.cfg.base_params,
-        )
-
-    def rows(self, theta: FloatArray | None = None) -> FloatArray:
-        """Kernel coefficient rows of the estimates."""
-        th = self.theta if theta is None else theta
-        return coefficient_rows(self.cfg.base_params, th[:, 0], th[:, 1] * 1e9)
-
-    def update(self, x0: FloatArray, voltage: FloatArray, x1: FloatArray, active: npt.NDArray[np.bool_]) -> None:
-        """One recursive update from the transitions ``x0 -> x1`` under ``voltage`` (plants where ``active``)."""
-        if not self.free.any() or not active.any():
-            return
-        idx = np.flatnonzero(active)
-        m = idx.size
-        prior = self.theta[idx]
-        cov = self.cov[idx] + np.diag(self._WALK**2 * self.free)
-        y = x1[idx][:, [State.PRESSURE, State.MOTOR_SPEED]]
-        x0i = np.repeat(x0[idx], 4, axis=0)
-        vi = np.repeat(voltage[idx], 4)
-        th = prior
-        for _ in range(self.iterations):
-            # iterated EKF: re-linearise the one-step map at the latest estimate (the map is far from
-            # linear in beta over a 5 ms step on a stiff plant: 1-2 rad of the hydraulic mode)
-            trial = np.repeat(th[:, None, :], 4, axis=1)  # (m, 4, 3): estimate, then one perturbation each
-            for j in range(3):
-                trial[:, j + 1, j] += self._FD[j]
-            trial = trial.reshape(4 * m, 3)
-            x = np.ascontiguousarray(x0i)
-            u = np.empty((4 * m, 2))
-            u[:, 0] = vi
-            u[:, 1] = trial[:, 2]
-            _integrate_rows(x, u, self.rows(trial), self.cfg.dt, self.cfg.substeps)
-            pred = x[:, [State.PRESSURE, State.MOTOR_SPEED]].reshape(m, 4, 2)
-            jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self._NOISE[:, None]  # (m, 2, 3)
-            jac = jac * self.free
-            r = (y - pred[:, 0]) / self._NOISE - (jac @ (prior - th)[:, :, None])[:, :, 0]
-            s = jac @ cov @ jac.transpose(0, 2, 1) + np.eye(2)
-            gain = cov @ jac.transpose(0, 2, 1) @ np.linalg.inv(s)  # (m, 3, 2)
-            th = np.clip(prior + (gain @ r[:, :, None])[:, :, 0], self._LO, self._HI)
-        cov = cov - gain @ jac @ cov
-        self.theta[idx] = np.clip(th, self._LO, self._HI)
-        self.cov[idx] = 0.5 * (cov + cov.transpose(0, 2, 1))
 
 
 class SampledMPC(BatchController):

@@ -1,0 +1,135 @@
+"""The sampled MPC's cost kernel: every (plant, candidate plan) row rolled over the horizon and scored, compiled.
+
+:func:`rollout_cost` advances each row with the project's own one-plant step (``hydro_gym.dynamics``), so the
+rollouts are the env's physics exactly; only the in-plan angle law and the cost are written here. Used by
+:class:`baselines.mpc.SampledMPC`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from hydro_gym.dynamics import Coef as P  # kernel columns
+
+# --- the plant API, imported in this one place (names may move; fix them here only) -------------
+from hydro_gym.dynamics import State
+from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
+from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
+from hydro_gym.equilibrium import holding_voltage
+
+__all__ = ["OPEN", "LAW", "holding_voltage_at", "rollout_cost"]
+
+FloatArray = npt.NDArray[np.float64]
+
+# Coefficient columns as module constants: numba freezes them into the rollout kernel.
+_R, _KT, _KB, _B, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.KB, P.B, P.TC_SW, P.KFLOW, P.DM
+_BETA, _VT, _JM = P.BETA, P.VT, P.JM
+
+# Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
+OPEN, LAW = 0, 1
+
+
+def holding_voltage_at(x: FloatArray, rows: FloatArray) -> FloatArray:
+    """E = R i_hold at the states' angles and pressures (:func:`hydro_gym.equilibrium.holding_voltage`).
+
+    The swashplate sticks for any voltage within R Tc / Kt (about 0.77 V) of this, so it is the
+    centre of the stick band: the voltage that holds the plate where it is.
+    """
+    return holding_voltage(rows, x[:, State.SWASH_ANGLE], x[:, State.PRESSURE])
+
+
+@numba.njit(cache=True, nogil=True)
+def rollout_cost(
+    x0: FloatArray,
+    rows: FloatArray,
+    kind: npt.NDArray[np.int8],
+    volt_open: FloatArray,
+    gain: FloatArray,
+    off: FloatArray,
+    th_ref: FloatArray,
+    p_ref: FloatArray,
+    ref: FloatArray,
+    load: FloatArray,
+    t_since: FloatArray,
+    direction: FloatArray,
+    v_prev: FloatArray,
+    peak_prev: FloatArray,
+    term_steps: FloatArray,
+    w: FloatArray,
+    v_max: float,
+    dt: float,
+    substeps: int,
+    k_c: int,
+    cost: FloatArray,
+    first: FloatArray,
+) -> None:
+    """Roll every (plant, candidate) row over the horizon and score it, in place into ``cost``/``first``.
+
+    The plant is advanced by the project's own one-plant step (``hydro_gym.dynamics``), so the
+    rollouts are the env's physics exactly; only the in-plan angle law and the cost are written
+    here. Hand-written in numba because it is the hot loop (a NumPy version spends two thirds of
+    its time in per-step array overhead). ``w`` holds the weights: time floor, overshoot,
+    action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
+    """
+    n_rows, h = kind.shape
+    floor, w_over, w_du, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+    w_over2, w_peak = w[7], w[8]
+    hsub = dt / substeps
+    x = np.empty(5)
+    u = np.empty(2)
+    for b in range(n_rows):
+        q = b // k_c  # the plant of this row
+        p = rows[q]
+        for j in range(5):
+            x[j] = x0[q, j]
+        u[1] = load[q]
+        r = ref[q]
+        dirn = direction[q]
+        band = p[_R] * p[_TC_SW] / p[_KT]
+        c = 0.0
+        vp = v_prev[q]
+        peak = peak_prev[q]
+        for k in range(h):
+            if kind[b, k] == LAW:
+                # centre of the stick band at this state: the current that cancels the torque at rest
+                t_sw0 = _plant_torques(0.0, 0.0, x[2], x[3], 0.0, u[1], p)[0]
+                e_hold = p[_R] * (-t_sw0 / p[_KT])
+                err = th_ref[q] + off[b, k] - x[2]
+                g = gain[b, k]
+                # the target's rate, fed forward through the back-EMF and viscous drag of the shaft
+                rate = (off[b, k + 1] - off[b, k]) / dt if k + 1 < h else 0.0
+                v = e_hold + g * (err + td * (rate - x[1])) + volt_open[b, k]
+                if g > 0.0:
+                    v += (p[_KB] + p[_R] * p[_B] / p[_KT]) * rate
+                if g > 0.0:
+                    # Coulomb compensation: a law that asks for motion leaves the stick band at once
+                    v += band * min(max(err / fc_rad, -1.0), 1.0)
+            else:
+                v = volt_open[b, k]
+            v = min(max(v, -v_max), v_max)
+            if k == 0:
+                first[b] = v
+            u[0] = v
+            _plant_step(x, u, p, hsub, substeps)
+            e = r - x[4]
+            over = max(-dirn * e, 0.0)
+            if over > peak:
+                # the episode's overshoot is its peak: only a new peak costs, once, by its growth
+                c += w_peak * (over - peak)
+                peak = over
+            du = (v - vp) / v_max
+            vp = v
+            wt = max(t_since[q] + (k + 1) * dt, floor) / floor
+            c += wt * (abs(e) + w_over * over + w_over2 * over * over) + w_du * du * du
+        gain_ss = p[_KFLOW] / p[_DM]
+        ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
+        wt = max(t_since[q] + h * dt, floor) / floor
+        # the pressure/inertia mode still ringing at the end: its amplitude in rad/s of motor speed
+        omega = math.sqrt(p[_BETA] * p[_DM] * p[_DM] / (p[_VT] * p[_JM]))
+        dp = (x[3] - p_ref[q]) * p[_DM] / (p[_JM] * omega)
+        ring = math.sqrt((x[4] - r) ** 2 + dp * dp)
+        cost[b] = c + wt * (term_steps[q] * ss_err + w_osc * ring) + w_sw * abs(x[1])
