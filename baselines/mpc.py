@@ -122,10 +122,8 @@ def default_tuning(variant: str) -> MPCConfig:
 class SampledMPC(BatchController):
     """Sampled receding-horizon control over families of candidate plans, behind the controller protocol.
 
-    ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` takes
-    observations of shape ``(N, 9)`` (or ``(9,)``) for ``N`` plants at once and returns actions of
-    shape ``(N, 1)`` (``(1,)`` for one observation), float32 in [-1, 1]; ``reset(mask=None)``
-    forgets the memory of all plants or those where ``mask`` is true.
+    ``predict`` and ``reset`` are :class:`hydro_gym.controllers.BatchController`'s (``N`` plants at once, one
+    row of memory each); the law is :meth:`voltage`, one decision per step.
 
     **The oracle hook.** ``set_plants(pump_speed, bulk_modulus)`` (arrays of shape ``(N,)``, rad/s
     and Pa) hands the controller the true plants of the current episodes; the report calls it
@@ -144,9 +142,8 @@ class SampledMPC(BatchController):
     rad/s. The cost is the ITAE-like time-weighted sum over the horizon of ``|e|`` plus extra
     overshoot, terminal terms for the steady speed error that the final angle implies and for the
     still-ringing pressure/inertia mode, the final swashplate speed and a small action-change
-    penalty. The oracle's and the adaptive variant's estimates live in :attr:`ident`
-    (a :class:`KernelIdentifier`; ``ident.theta[:, :3]`` = pump speed [rad/s], bulk modulus [GPa],
-    load [N m]).
+    penalty. The estimates (a :class:`KernelIdentifier`, :attr:`ident`) are published by
+    :meth:`estimate` (pump speed, bulk modulus, load and their spread).
 
     Args:
         cfg: the env configuration (voltage limit, period, sub-steps, base plant, box).

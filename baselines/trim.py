@@ -10,12 +10,12 @@ event-triggered sampled MPC with a two-step input:
 * it passes the inner controller's action through, and watches each plant's swashplate;
 * when the plate has been stuck (its speed exactly zero: the kernel's stick band) and the motor speed has
   settled (it changed by less than ``settle_tol`` a step for ``settle_steps`` steps) while the error is more
-  than ``tol``, it plans. From the observed state, on the plant the controller identified (the ``ident`` of
-  the inner controller or of its ``base``, as :class:`baselines.lqi.AdaptiveLQI` has; else the nominal
-  plant), it simulates every candidate pulse: ``v_hold + d1`` for one step, ``v_hold + d2`` for the next,
-  then ``v_hold`` (the voltage applied last step) for the rest of ``horizon``, with
-  :func:`hydro_gym.dynamics.integrate`. A coarse grid of ``(d1, d2)`` (:data:`FIRST` x :data:`SECOND`) is
-  refined around its best;
+  than ``tol``, it plans. From the observed state, on the plant the controller identified (the plant estimate
+  the inner controller publishes, :meth:`hydro_gym.controllers.BatchController.estimate`, as
+  :class:`baselines.lqi.AdaptiveLQI` and a residual agent on it do; else the nominal plant), it simulates
+  every candidate pulse: ``v_hold + d1`` for one step, ``v_hold + d2`` for the next, then ``v_hold`` (the
+  voltage applied last step) for the rest of ``horizon``, with :func:`hydro_gym.dynamics.integrate`. A coarse
+  grid of ``(d1, d2)`` (:data:`FIRST` x :data:`SECOND`) is refined around its best;
 * the prediction it trusts is the *change* a pulse makes to the settled speed, ``y(d) - y(0)``, added to the
   measured error, so an error in the identified plant's steady-state gain cancels. The candidate with the
   smallest predicted settled error wins if the plate ends stuck and the error at least halves;
