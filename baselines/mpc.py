@@ -23,19 +23,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from baselines.identifier import KernelIdentifier
+from baselines.mpc_candidates import candidate_sets, flat_offsets
 from baselines.mpc_cost import LAW as _LAW
-from baselines.mpc_cost import OPEN as _OPEN
 from baselines.mpc_cost import holding_voltage_at as _holding_voltage
 from baselines.mpc_cost import rollout_cost as _rollout_kernel
+from baselines.mpc_tuning import MPCConfig, default_tuning
 from hydro_gym.controllers import BatchController, PlantEstimate
-from hydro_gym.dynamics import Coef as P  # kernel columns
 from hydro_gym.dynamics import State
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import observed_state
@@ -56,67 +55,6 @@ FloatArray = npt.NDArray[np.float64]
 VARIANTS = ("adaptive", "oracle", "nominal")
 #: candidate plans, one row per (plant, candidate) over the horizon: step kind, open voltage, law gain, angle offset
 Plans = tuple[npt.NDArray[np.int8], FloatArray, FloatArray, FloatArray]
-
-
-@dataclass(frozen=True)
-class MPCConfig:
-    """Tuning of :class:`SampledMPC` (the plant limits and period come from the TaskConfig)."""
-
-    horizon: int = 30  # control steps (30 x 5 ms = 0.15 s)
-    bang_steps: tuple[int, ...] = (1, 2, 3, 4, 6, 8)  # full-stroke burst lengths [steps]
-    brake_steps: tuple[int, ...] = (0, 1, 2)  # full reverse steps after a burst
-    pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 10.0, 14).tolist())  # V beyond the hold
-    two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
-    law_gains: tuple[float, ...] = (100.0, 250.0)  # angle-law gains [V/rad]
-    flat_rise_s: tuple[float, ...] = (0.015, 0.02, 0.025, 0.03, 0.04, 0.055, 0.075)  # flat-trajectory rise times
-    flat_lead_s: tuple[float, ...] = (0.0, 0.005, 0.01, 0.015)  # the angle target leads the speed trajectory [s]
-    ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
-    ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
-    ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
-    friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
-    law_damping_s: float = 0.004  # derivative time of the angle law [s]
-    terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps ...
-    terminal_window_s: float = 0.2  # ... within this time of a reference change; after it (a disturbance) ...
-    late_terminal_weight_steps: float = 60.0  # ... this many (a fresh load estimate makes the target angle uncertain)
-    settled_terminal_weight_steps: float = 1500.0  # the same for a settled plant (within fine_band, plate at rest)
-    terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
-    time_weight_floor_s: float = 0.2  # errors weigh max(t, floor): ITAE's time weight, floored
-    overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
-    overshoot_sq_weight: float = 5.0  # weight of overshoot^2 [per rad/s], against tall peaks
-    swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
-    action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
-    posicast_shares: tuple[float, ...] = (0.5,)  # share of the angle step taken at once
-    posicast_steps: tuple[int, ...] = (2, 3, 4, 5, 6, 7, 8, 9, 10)  # delay of the rest [steps]
-    coast_levels: tuple[float, ...] = (24.0, 12.0)  # V toward the reference: bursts followed by holding (coasting)
-    coast_steps: tuple[int, ...] = (1, 2, 3, 4, 6)
-    coast_brake_level: float = 24.0  # V of the braking steps after a coasting burst
-    robust_z: float = 1.0  # while the pump speed is uncertain, score plans at the estimate -+ z sd (0: off)
-    robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
-    robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
-    robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
-    robust_still_share: float = 0.1  # until the motor covers this share of the step, spread >= half the box
-    robust_known_spread: float = 0.0  # rad/s: a known pump speed's first moves scored robust to -+ this (0: off)
-    robust_box_margin: float | None = 0.0  # hypotheses within the pump-speed box widened by this share (None: anywhere)
-    model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
-    settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
-    settled_pulse_min: float = 1.1  # V: one-step pulses of the settled set from this amplitude
-    fine_band: float = 0.5  # rad/s: within this of the reference, with the plate at rest, search doublets (0: never)
-    doublet_amplitudes: tuple[float, ...] = (1.6, 2.0, 2.6, 3.4)  # V beyond the hold, first step
-    doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1)  # counter-pulse / pulse
-    peak_overshoot_weight: float = 2000.0  # per rad/s by which a plan raises the episode's overshoot peak
-    peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
-
-
-#: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):
-#: the oracle takes a heavier peak term, and scores its first moves (before the motor has covered a tenth
-#: of the step) robust to a -+25 rad/s pump-speed error it does not have: the cost's short horizon
-#: otherwise buys fast, ringing rises (design plants: ITAE 0.0226 -> 0.0214, worst overshoot 5.2 -> 3.4 %).
-VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight": 3000.0, "robust_known_spread": 25.0}}
-
-
-def default_tuning(variant: str) -> MPCConfig:
-    """The default :class:`MPCConfig` of a variant (``MPCConfig()`` plus :data:`VARIANT_TUNING`)."""
-    return MPCConfig(**VARIANT_TUNING.get(variant, {}))
 
 
 class SampledMPC(BatchController):
@@ -217,180 +155,20 @@ class SampledMPC(BatchController):
 
     # ------------------------------------------------------------------ candidates
     def _build_templates(self) -> None:
-        """The fixed part of the candidate sets, as per-step arrays over the horizon.
-
-        Two sets: the *transient* set (``t_*``), searched while the motor is away from its
-        reference or the swashplate moves, and the smaller *settled* set (``s_*``), searched
-        within ``fine_band`` of the reference with the plate at rest (most decisions of an
-        episode; what it lacks, the transient families, is never chosen there).
-        ``flag`` marks what is filled in per decision: +1/-1 a full-stroke step towards/away from
-        the reference, 2 a pulse relative to the current holding voltage (its offset in ``v``),
-        3 a flat trajectory (:meth:`_flat_offsets`), 4 a level signed towards the reference.
-        The law's target angle is ``theta_ref + off * sgn + frm * (theta_now - theta_ref)``: ``off`` an
-        offset signed towards the reference, ``frm`` the share of the way still to go on a ramp.
-        """
-        t = self.tuning
-        h = t.horizon
-        zeros = [0.0] * h
-        g0 = t.law_gains[-1]
-
-        class _Set:
-            def __init__(self) -> None:
-                self.rows: list[tuple[list[int], list[float], list[float], list[int], list[float], list[float]]] = []
-
-            def add(self, kind, v, gain, flag, off, frm) -> None:  # type: ignore[no-untyped-def]
-                self.rows.append((kind, v, gain, flag, off, frm))
-
-            def ramps(self, steps: tuple[int, ...]) -> None:
-                # the law along a ramp of the target angle from where the plate is to the reference
-                # angle in m steps: the flow rises no faster than the motor can follow, so its friction
-                # does not catch it (a stick-slip cycle) and the pressure/inertia mode is not excited
-                for g in t.law_gains:
-                    for m in steps:
-                        frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
-                        self.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, frac)
-
-            def pulse(self, a: float, width: int) -> None:
-                for s in (1.0, -1.0):
-                    k = [_OPEN] * width + [_LAW] * (h - width)
-                    v = [s * a] * width + [0.0] * (h - width)
-                    self.add(k, v, zeros, [2] * width + [0] * (h - width), zeros, zeros)
-
-            def arrays(self) -> tuple[np.ndarray, ...]:
-                cols = list(zip(*self.rows, strict=True))
-                dtypes = (np.int8, np.float64, np.float64, np.int8, np.float64, np.float64)
-                return tuple(np.array(c, dtype=d) for c, d in zip(cols, dtypes, strict=True))
-
-        tr, st = _Set(), _Set()
-        for c in (tr, st):
-            # holding, and the angle law at each gain
-            c.add([_LAW] * h, zeros, zeros, [0] * h, zeros, zeros)
-            for g in t.law_gains:
-                c.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, zeros)
-        tr.ramps(t.ramp_steps)
-        st.ramps(t.settled_ramp_steps)
-        # ramps that overshoot the reference angle by d for m more steps, then settle on it
-        for d in t.ramp_overshoot:
-            for m in t.ramp_overshoot_steps:
-                frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
-                bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
-                tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
-        # posicast (zero-vibration) steps of the target angle: a share a of the way at once, the rest
-        # m steps later; with m half a period of the pressure/inertia mode, the second half of the
-        # flow step cancels the ringing the first one started
-        for a in t.posicast_shares:
-            for m in t.posicast_steps:
-                frac = [(1.0 - a) if k < m else 0.0 for k in range(h)]
-                tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, zeros, frac)
-        # flat speed trajectories (filled in per decision by _flat_offsets): flag 3
-        for _ in range(len(t.flat_rise_s) * len(t.flat_lead_s)):
-            tr.add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
-        # full-stroke bursts toward the reference, braking steps, then the law
-        for n in t.bang_steps:
-            for brake in t.brake_steps:
-                m = n + brake
-                k = [_OPEN] * m + [_LAW] * (h - m)
-                f = [1] * n + [-1] * brake + [0] * (h - m)
-                tr.add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
-        # bursts of a given level toward the reference, braking steps, then holding (the plate coasts
-        # to rest wherever friction stops it): flag 4 = the level signed toward the reference
-        for lvl in t.coast_levels:
-            for n in t.coast_steps:
-                for brake in t.brake_steps:
-                    m = n + brake
-                    k = [_OPEN] * m + [_LAW] * (h - m)
-                    f = [4] * m + [0] * (h - m)
-                    vv = [lvl] * n + [-t.coast_brake_level] * brake + [0.0] * (h - m)
-                    tr.add(k, vv, zeros, f, zeros, zeros)
-        # breakaway pulses of one and two steps, both signs, then holding; the settled set keeps
-        # those that move a plate at rest (a one-step pulse below about 1.5 V, through the 7 ms
-        # armature lag, does not)
-        for a in t.pulse_amplitudes:
-            tr.pulse(a, 1)
-            if a <= t.two_step_pulse_max:
-                tr.pulse(a, 2)
-            if a >= t.settled_pulse_min:
-                st.pulse(a, 1)
-            if t.settled_pulse_min / 2.0 <= a <= t.two_step_pulse_max:
-                st.pulse(a, 2)
-        # near the set value, doublets: a breakaway pulse and a counter-pulse one step later, which
-        # stop the plate after a much smaller move than a single pulse (whose smallest move is worth
-        # about 0.15 rad/s of motor speed; doublets reach a few mrad/s)
-        for a in t.doublet_amplitudes:
-            for ratio in t.doublet_ratios:
-                for sgn in (1.0, -1.0):
-                    st.add(
-                        [_OPEN, _OPEN] + [_LAW] * (h - 2),
-                        [sgn * a, -sgn * a * ratio] + [0.0] * (h - 2),
-                        zeros,
-                        [2, 2] + [0] * (h - 2),
-                        zeros,
-                        zeros,
-                    )
-        if len(st.rows) > len(tr.rows):
-            raise ValueError(
-                f"the settled candidate set ({len(st.rows)}) must not exceed the transient one ({len(tr.rows)})"
-            )
-        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = tr.arrays()
-        self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = st.arrays()
-        self.flat_idx = np.flatnonzero(self.t_flag[:, 0] == 3)
-        self.t_flag[self.t_flag == 3] = 0
-        # the settled set padded to the transient set's size with holding rows, for mixed batches
-        pad = len(tr.rows) - len(st.rows)
-        hold_row = tuple(a[:1] for a in (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from))
-        self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = (
-            np.concatenate([a, np.repeat(r, pad, axis=0)])
-            for a, r in zip(
-                (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from), hold_row, strict=True
-            )
-        )
+        """The candidate sets of the tuning (:func:`baselines.mpc_candidates.candidate_sets`), as attributes."""
+        sets = candidate_sets(self.tuning)
+        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = sets.transient
+        self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = sets.settled
+        self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = sets.padded
+        self.flat_idx = sets.flat_idx
         self.n_settled_cand = self.s_kind.shape[0] + 1
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
 
     def _flat_offsets(
         self, x: FloatArray, rows: FloatArray, ref: FloatArray, load: FloatArray, th_ref: FloatArray
     ) -> FloatArray:
-        """Target-angle offsets (n, n_flat, h) that make the motor follow smooth speed trajectories.
-
-        The motor speed is a flat output of eqs (29)-(30) with the swashplate angle as input: for a
-        speed trajectory w*(t) (a quintic from the present speed and acceleration to the reference,
-        at rest at the end, over a rise time T), eq (30) gives the pressure it needs, P* = (Jm w*' +
-        Bm w* + Tmc sgn(w*) + T_L) / Dm, and eq (29) the flow, Q* = Dm w* + Ct P* + (Vt / beta) P*';
-        the angle is arctan(Q* / Kp). The plan tracks that angle (led by the swashplate's lag); the
-        rollout, not this inversion, decides how good it is.
-        """
-        t = self.tuning
-        h = t.horizon
-        w0 = x[:, State.MOTOR_SPEED]
-        jm, dm, bm, tmc = rows[:, P.JM], rows[:, P.DM], rows[:, P.BM], rows[:, P.TMC]
-        moving = w0 != 0.0
-        a0 = np.where(moving, (dm * x[:, State.PRESSURE] - bm * w0 - tmc * np.sign(w0) - load) / jm, 0.0)
-        # every (rise time, lead) pair at once: arrays (n, pairs, h)
-        rise = np.repeat(np.asarray(t.flat_rise_s, dtype=np.float64), len(t.flat_lead_s))[None, :, None]
-        lead = np.tile(np.asarray(t.flat_lead_s, dtype=np.float64), len(t.flat_rise_s))[None, :, None]
-        tt = (np.arange(h) + 1.0)[None, None, :] * self.dt + lead
-        s = np.clip(tt / rise, 0.0, 1.0)
-        dw = (ref - w0)[:, None, None]
-        # quintic blend with w(0) = w0, w'(0) = a0, w''(0) = 0 and rest at the reference at T
-        a0t = a0[:, None, None] * rise
-        c3 = 10.0 * dw - 6.0 * a0t
-        c4 = -15.0 * dw + 8.0 * a0t
-        c5 = 6.0 * dw - 3.0 * a0t
-        ws = w0[:, None, None] + a0t * s + c3 * s**3 + c4 * s**4 + c5 * s**5
-        d1 = (a0t + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4) / rise
-        d2 = (6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3) / rise**2
-        done = s >= 1.0
-        d1 = np.where(done, 0.0, d1)
-        d2 = np.where(done, 0.0, d2)
-        col = (slice(None), None, None)
-        sg = np.sign(np.where(ws != 0.0, ws, ref[col]))
-        pr = (jm[col] * d1 + bm[col] * ws + tmc[col] * sg + load[col]) / dm[col]
-        dpr = (jm[col] * d2 + bm[col] * d1) / dm[col]
-        q = dm[col] * ws + rows[:, P.CT][col] * pr + (rows[:, P.VT] / rows[:, P.BETA])[col] * dpr
-        th = np.arctan(q / rows[:, P.KFLOW][col])
-        th = np.clip(th, -rows[:, P.THETA_MAX][col], rows[:, P.THETA_MAX][col])
-        out = th - th_ref[col]
-        return out
+        """Target-angle offsets (n, n_flat, h) of the flat speed trajectories (:func:`flat_offsets`)."""
+        return flat_offsets(self.tuning, self.dt, x, rows, ref, load, th_ref)
 
     # ------------------------------------------------------------------ protocol
     def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:

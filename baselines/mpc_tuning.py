@@ -1,0 +1,72 @@
+"""The sampled MPC's tuning: :class:`MPCConfig` (candidate families, cost weights, robust scoring) and the
+variants' departures from it (:data:`VARIANT_TUNING`, :func:`default_tuning`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["MPCConfig", "VARIANT_TUNING", "default_tuning"]
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Tuning of :class:`SampledMPC` (the plant limits and period come from the TaskConfig)."""
+
+    horizon: int = 30  # control steps (30 x 5 ms = 0.15 s)
+    bang_steps: tuple[int, ...] = (1, 2, 3, 4, 6, 8)  # full-stroke burst lengths [steps]
+    brake_steps: tuple[int, ...] = (0, 1, 2)  # full reverse steps after a burst
+    pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 10.0, 14).tolist())  # V beyond the hold
+    two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
+    law_gains: tuple[float, ...] = (100.0, 250.0)  # angle-law gains [V/rad]
+    flat_rise_s: tuple[float, ...] = (0.015, 0.02, 0.025, 0.03, 0.04, 0.055, 0.075)  # flat-trajectory rise times
+    flat_lead_s: tuple[float, ...] = (0.0, 0.005, 0.01, 0.015)  # the angle target leads the speed trajectory [s]
+    ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
+    ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
+    ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
+    friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
+    law_damping_s: float = 0.004  # derivative time of the angle law [s]
+    terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps ...
+    terminal_window_s: float = 0.2  # ... within this time of a reference change; after it (a disturbance) ...
+    late_terminal_weight_steps: float = 60.0  # ... this many (a fresh load estimate makes the target angle uncertain)
+    settled_terminal_weight_steps: float = 1500.0  # the same for a settled plant (within fine_band, plate at rest)
+    terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
+    time_weight_floor_s: float = 0.2  # errors weigh max(t, floor): ITAE's time weight, floored
+    overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
+    overshoot_sq_weight: float = 5.0  # weight of overshoot^2 [per rad/s], against tall peaks
+    swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
+    action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
+    posicast_shares: tuple[float, ...] = (0.5,)  # share of the angle step taken at once
+    posicast_steps: tuple[int, ...] = (2, 3, 4, 5, 6, 7, 8, 9, 10)  # delay of the rest [steps]
+    coast_levels: tuple[float, ...] = (24.0, 12.0)  # V toward the reference: bursts followed by holding (coasting)
+    coast_steps: tuple[int, ...] = (1, 2, 3, 4, 6)
+    coast_brake_level: float = 24.0  # V of the braking steps after a coasting burst
+    robust_z: float = 1.0  # while the pump speed is uncertain, score plans at the estimate -+ z sd (0: off)
+    robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
+    robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
+    robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
+    robust_still_share: float = 0.1  # until the motor covers this share of the step, spread >= half the box
+    robust_known_spread: float = 0.0  # rad/s: a known pump speed's first moves scored robust to -+ this (0: off)
+    robust_box_margin: float | None = 0.0  # hypotheses within the pump-speed box widened by this share (None: anywhere)
+    model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
+    settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
+    settled_pulse_min: float = 1.1  # V: one-step pulses of the settled set from this amplitude
+    fine_band: float = 0.5  # rad/s: within this of the reference, with the plate at rest, search doublets (0: never)
+    doublet_amplitudes: tuple[float, ...] = (1.6, 2.0, 2.6, 3.4)  # V beyond the hold, first step
+    doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1)  # counter-pulse / pulse
+    peak_overshoot_weight: float = 2000.0  # per rad/s by which a plan raises the episode's overshoot peak
+    peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
+
+
+#: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):
+#: the oracle takes a heavier peak term, and scores its first moves (before the motor has covered a tenth
+#: of the step) robust to a -+25 rad/s pump-speed error it does not have: the cost's short horizon
+#: otherwise buys fast, ringing rises (design plants: ITAE 0.0226 -> 0.0214, worst overshoot 5.2 -> 3.4 %).
+VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight": 3000.0, "robust_known_spread": 25.0}}
+
+
+def default_tuning(variant: str) -> MPCConfig:
+    """The default :class:`MPCConfig` of a variant (``MPCConfig()`` plus :data:`VARIANT_TUNING`)."""
+    return MPCConfig(**VARIANT_TUNING.get(variant, {}))
