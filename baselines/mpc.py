@@ -14,9 +14,13 @@ Three variants of one controller (:class:`SampledMPC`), built for an env configu
 
 Each decision rolls about a hundred candidate plans per plant over a receding horizon of 0.15 s
 through the project's own plant step (``hydro_gym.dynamics``; all plants x candidates in one
-compiled call, :func:`baselines.mpc_cost.rollout_cost`), scores them, applies the first action of the best and
-keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and the
-numbers.
+compiled call, :func:`baselines.mpc_cost.rollout_cost`), scores them, applies the first action of the
+best and keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and
+the numbers.
+
+The parts: :mod:`baselines.identifier` (the online estimate), :mod:`baselines.mpc_tuning` (the tuning),
+:mod:`baselines.mpc_candidates` (the candidate sets), :mod:`baselines.mpc_cost` (the compiled cost kernel);
+this module is the controller.
 """
 
 from __future__ import annotations
