@@ -318,7 +318,7 @@ class AdaptiveLQI(LQI):
         self.schedule_band = np.asarray(schedule_band, dtype=np.float64)
         self.schedule_std = np.asarray(schedule_std, dtype=np.float64)
         self.ident = KernelIdentifier(self.cfg, 1)
-        self._resize(1)
+        self._resize_identifier(1)
         super().__init__(
             self.cfg.base_params,
             dt=self.cfg.dt,
@@ -334,11 +334,14 @@ class AdaptiveLQI(LQI):
 
     def _resize(self, n: int) -> None:
         """Fresh memory for ``n`` plants: the identifier, the scheduled estimate, the integrators."""
+        self._resize_identifier(n)
+        LQI._forget(self, None)
+
+    def _resize_identifier(self, n: int) -> None:
         self.ident.resize(n)
         self.plant = self.ident.theta.copy()
         self.prev_x = np.zeros((n, State.SIZE))
         self.has_prev = np.zeros(n, dtype=bool)
-        LQI._forget(self, None)
 
     def estimate(self) -> PlantEstimate:
         """The identifier's estimate of the plants (the schedule follows it through a deadband: :attr:`plant`)."""
@@ -349,7 +352,7 @@ class AdaptiveLQI(LQI):
         super()._forget(mask)
         m = np.ones(self.ident.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(-1)
         if m.size != self.ident.n:
-            self._resize(m.size)
+            self._resize_identifier(m.size)
         self.ident.reset(m)
         self.plant[m] = self.ident.theta0
         self.has_prev[m] = False
@@ -371,8 +374,8 @@ class AdaptiveLQI(LQI):
 
     def _schedule(self, ref: FloatArray, x: FloatArray, signals: Signals) -> tuple[FloatArray, FloatArray, FloatArray]:
         n = ref.shape[0]
-        if self.ident.n != n:
-            self._resize(n)
+        if self.ident.n != n:  # voltage() called without predict (simulate): the batch decides the size
+            self._resize_identifier(n)
         applied = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), (n,)) * self.max_voltage
         self.ident.update(self.prev_x, applied, x, self.has_prev)
         self.prev_x = x.copy()
