@@ -14,36 +14,35 @@ Three variants of one controller (:class:`SampledMPC`), built for an env configu
 
 Each decision rolls about a hundred candidate plans per plant over a receding horizon of 0.15 s
 through the project's own plant step (``hydro_gym.dynamics``; all plants x candidates in one
-compiled call, :func:`_rollout_kernel`), scores them, applies the first action of the best and
-keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and the
-numbers.
+compiled call, :func:`baselines.mpc_cost.rollout_cost`), scores them, applies the first action of the
+best and keeps the plan as the warm start of the next decision. See ``docs/MPC.md`` for the design and
+the numbers.
 
-Run the report's scenarios with::
-
-    python -m baselines.mpc --scenario heldout_random --variant adaptive [--n-plants N]
+The parts: :mod:`baselines.identifier` (the online estimate), :mod:`baselines.mpc_tuning` (the tuning),
+:mod:`baselines.mpc_candidates` (the candidate sets), :mod:`baselines.mpc_cost` (the compiled cost kernel);
+this module is the controller.
 """
 
 from __future__ import annotations
 
-import argparse
-import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
-from hydro_gym.dynamics import Coef as P  # kernel columns
-
-# --- the plant API, imported in this one place (names may move; fix them here only) -------------
-from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
-from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plant RK4 step (numba)
-from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
+from baselines.identifier import KernelIdentifier
+from baselines.mpc_candidates import candidate_sets, flat_offsets
+from baselines.mpc_cost import LAW as _LAW
+from baselines.mpc_cost import holding_voltage_at as _holding_voltage
+from baselines.mpc_cost import rollout_cost as _rollout_kernel
+from baselines.mpc_tuning import MPCConfig, default_tuning
+from hydro_gym.controllers import BatchController, PlantEstimate
+from hydro_gym.dynamics import State
 from hydro_gym.envs.config import TaskConfig
-from hydro_gym.envs.spec import OBS_SIZE, decode, observed_state
-from hydro_gym.equilibrium import holding_voltage, operating_point
+from hydro_gym.envs.spec import observed_state
+from hydro_gym.equilibrium import operating_point
 
 __all__ = [
     "MPCConfig",
@@ -58,328 +57,15 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 VARIANTS = ("adaptive", "oracle", "nominal")
-
-# Kernel calls with fewer rows than this stay on the serial kernel (one core); the threaded one
-# only pays off when cores are free, and the timing claim is "one core".
-_SERIAL_CHUNK = 500
-
-# Coefficient columns as module constants: numba freezes them into the rollout kernel.
-_R, _KT, _KB, _B, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.KB, P.B, P.TC_SW, P.KFLOW, P.DM
-_BETA, _VT, _JM = P.BETA, P.VT, P.JM
-
-# Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
-_OPEN, _LAW = 0, 1
+#: candidate plans, one row per (plant, candidate) over the horizon: step kind, open voltage, law gain, angle offset
+Plans = tuple[npt.NDArray[np.int8], FloatArray, FloatArray, FloatArray]
 
 
-def _integrate_rows(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, substeps: int) -> None:
-    """integrate_inplace over row chunks small enough for the serial kernel."""
-    n = x.shape[0]
-    if n <= _SERIAL_CHUNK:
-        integrate_inplace(x, u, p, dt, substeps)
-        return
-    shared = p.shape[0] == 1
-    for a in range(0, n, _SERIAL_CHUNK):
-        b = min(n, a + _SERIAL_CHUNK)
-        integrate_inplace(x[a:b], u[a:b], p if shared else p[a:b], dt, substeps)
-
-
-def _holding_voltage(x: FloatArray, rows: FloatArray) -> FloatArray:
-    """E = R i_hold at the states' angles and pressures (:func:`hydro_gym.equilibrium.holding_voltage`).
-
-    The swashplate sticks for any voltage within R Tc / Kt (about 0.77 V) of this, so it is the
-    centre of the stick band: the voltage that holds the plate where it is.
-    """
-    return holding_voltage(rows, x[:, State.SWASH_ANGLE], x[:, State.PRESSURE])
-
-
-@numba.njit(cache=True, nogil=True)
-def _rollout_kernel(
-    x0: FloatArray,
-    rows: FloatArray,
-    kind: npt.NDArray[np.int8],
-    volt_open: FloatArray,
-    gain: FloatArray,
-    off: FloatArray,
-    th_ref: FloatArray,
-    p_ref: FloatArray,
-    ref: FloatArray,
-    load: FloatArray,
-    t_since: FloatArray,
-    direction: FloatArray,
-    v_prev: FloatArray,
-    p_prev: FloatArray,
-    peak_prev: FloatArray,
-    term_steps: FloatArray,
-    w: FloatArray,
-    v_max: float,
-    dt: float,
-    substeps: int,
-    k_c: int,
-    cost: FloatArray,
-    first: FloatArray,
-) -> None:
-    """Roll every (plant, candidate) row over the horizon and score it, in place into ``cost``/``first``.
-
-    The plant is advanced by the project's own one-plant step (``hydro_gym.dynamics``), so the
-    rollouts are the env's physics exactly; only the in-plan angle law and the cost are written
-    here. Hand-written in numba because it is the hot loop (a NumPy version spends two thirds of
-    its time in per-step array overhead). ``w`` holds the weights: time floor, overshoot,
-    action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
-    """
-    n_rows, h = kind.shape
-    floor, w_over, w_du, w_sw, fc_rad, td, w_osc, w_ant = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
-    w_over2, w_peak = w[8], w[9]
-    hsub = dt / substeps
-    x = np.empty(5)
-    u = np.empty(2)
-    for b in range(n_rows):
-        q = b // k_c  # the plant of this row
-        p = rows[q]
-        for j in range(5):
-            x[j] = x0[q, j]
-        u[1] = load[q]
-        r = ref[q]
-        dirn = direction[q]
-        band = p[_R] * p[_TC_SW] / p[_KT]
-        c = 0.0
-        vp = v_prev[q]
-        p_last = p_prev[q]
-        peak = peak_prev[q]
-        for k in range(h):
-            if kind[b, k] == _LAW:
-                # centre of the stick band at this state: the current that cancels the torque at rest
-                # at the pressure extrapolated into the step: the pressure torque Kp1 P on the
-                # plate changes within a step as fast as the pressure does
-                p_eff = x[3] + w_ant * (x[3] - p_last)
-                t_sw0 = _plant_torques(0.0, 0.0, x[2], p_eff, 0.0, u[1], p)[0]
-                e_hold = p[_R] * (-t_sw0 / p[_KT])
-                err = th_ref[q] + off[b, k] - x[2]
-                g = gain[b, k]
-                # the target's rate, fed forward through the back-EMF and viscous drag of the shaft
-                rate = (off[b, k + 1] - off[b, k]) / dt if k + 1 < h else 0.0
-                v = e_hold + g * (err + td * (rate - x[1])) + volt_open[b, k]
-                if g > 0.0:
-                    v += (p[_KB] + p[_R] * p[_B] / p[_KT]) * rate
-                if g > 0.0:
-                    # Coulomb compensation: a law that asks for motion leaves the stick band at once
-                    v += band * min(max(err / fc_rad, -1.0), 1.0)
-            else:
-                v = volt_open[b, k]
-            v = min(max(v, -v_max), v_max)
-            if k == 0:
-                first[b] = v
-            u[0] = v
-            p_last = x[3]
-            _plant_step(x, u, p, hsub, substeps)
-            e = r - x[4]
-            over = max(-dirn * e, 0.0)
-            if over > peak:
-                # the episode's overshoot is its peak: only a new peak costs, once, by its growth
-                c += w_peak * (over - peak)
-                peak = over
-            du = (v - vp) / v_max
-            vp = v
-            wt = max(t_since[q] + (k + 1) * dt, floor) / floor
-            c += wt * (abs(e) + w_over * over + w_over2 * over * over) + w_du * du * du
-        gain_ss = p[_KFLOW] / p[_DM]
-        ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
-        wt = max(t_since[q] + h * dt, floor) / floor
-        # the pressure/inertia mode still ringing at the end: its amplitude in rad/s of motor speed
-        omega = math.sqrt(p[_BETA] * p[_DM] * p[_DM] / (p[_VT] * p[_JM]))
-        dp = (x[3] - p_ref[q]) * p[_DM] / (p[_JM] * omega)
-        ring = math.sqrt((x[4] - r) ** 2 + dp * dp)
-        cost[b] = c + wt * (term_steps[q] * ss_err + w_osc * ring) + w_sw * abs(x[1])
-
-
-@dataclass(frozen=True)
-class MPCConfig:
-    """Tuning of :class:`SampledMPC` (the plant limits and period come from the TaskConfig)."""
-
-    horizon: int = 30  # control steps (30 x 5 ms = 0.15 s)
-    bang_steps: tuple[int, ...] = (1, 2, 3, 4, 6, 8)  # full-stroke burst lengths [steps]
-    brake_steps: tuple[int, ...] = (0, 1, 2)  # full reverse steps after a burst
-    pulse_amplitudes: tuple[float, ...] = tuple(np.geomspace(0.3, 10.0, 14).tolist())  # V beyond the hold
-    two_step_pulse_max: float = 3.0  # V; two-step pulses only up to this amplitude
-    law_gains: tuple[float, ...] = (100.0, 250.0)  # angle-law gains [V/rad]
-    flat_rise_s: tuple[float, ...] = (0.015, 0.02, 0.025, 0.03, 0.04, 0.055, 0.075)  # flat-trajectory rise times
-    flat_lead_s: tuple[float, ...] = (0.0, 0.005, 0.01, 0.015)  # the angle target leads the speed trajectory [s]
-    ramp_steps: tuple[int, ...] = (2, 3, 4, 6, 8, 11, 15, 20)  # target-ramp durations [steps]
-    ramp_overshoot: tuple[float, ...] = (0.01, 0.03)  # rad beyond the reference angle
-    ramp_overshoot_steps: tuple[int, ...] = (2, 4, 6, 8)
-    refine_samples: int = 0  # stage-2 perturbations of the best plan per decision
-    refine_tables: int = 16  # perturbation tables, cycled over decisions
-    refine_knots: int = 6  # knots of the smooth perturbation over the horizon
-    refine_sigma_rad: tuple[float, ...] = (0.001, 0.003, 0.01, 0.03)  # target-angle perturbation scales [rad]
-    refine_sigma_v: float = 6.0  # open-voltage perturbation at the largest scale [V]
-    pressure_anticipation: float = 0.0  # the hold uses P + a (P - P_prev step); 0: off (it cost ITAE on seed 2)
-    friction_comp_rad: float = 1e-3  # angle error at which the law's Coulomb compensation is full
-    law_damping_s: float = 0.004  # derivative time of the angle law [s]
-    terminal_weight_steps: float = 400.0  # the steady error after the horizon counts this many steps ...
-    terminal_window_s: float = 0.2  # ... within this time of a reference change; after it (a disturbance) ...
-    late_terminal_weight_steps: float = 60.0  # ... this many (a fresh load estimate makes the target angle uncertain)
-    settled_terminal_weight_steps: float = 1500.0  # the same for a settled plant (within fine_band, plate at rest)
-    terminal_ring_steps: float = 10.0  # the pressure/inertia mode's final amplitude counts this many steps
-    time_weight_floor_s: float = 0.2  # errors weigh max(t, floor): ITAE's time weight, floored
-    overshoot_weight: float = 10.0  # extra weight of overshoot over |e|
-    overshoot_sq_weight: float = 5.0  # weight of overshoot^2 [per rad/s], against tall peaks
-    swash_speed_weight: float = 2.0  # terminal |w_sw| [per rad/s], in rad/s of speed error
-    action_change_weight: float = 0.02  # per (delta action)^2, in rad/s of speed error
-    posicast_shares: tuple[float, ...] = (0.5,)  # share of the angle step taken at once
-    posicast_steps: tuple[int, ...] = (2, 3, 4, 5, 6, 7, 8, 9, 10)  # delay of the rest [steps]
-    coast_levels: tuple[float, ...] = (24.0, 12.0)  # V toward the reference: bursts followed by holding (coasting)
-    coast_steps: tuple[int, ...] = (1, 2, 3, 4, 6)
-    coast_brake_level: float = 24.0  # V of the braking steps after a coasting burst
-    robust_z: float = 1.0  # while the pump speed is uncertain, score plans at the estimate -+ z sd (0: off)
-    robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
-    robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
-    robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
-    robust_still_share: float = 0.1  # until the motor covers this share of the step, spread >= half the box
-    robust_known_spread: float = 0.0  # rad/s: a known pump speed's first moves scored robust to -+ this (0: off)
-    robust_box_margin: float | None = 0.0  # hypotheses within the pump-speed box widened by this share (None: anywhere)
-    model_substeps: int | None = None  # RK4 sub-steps of the prediction model (None: the env's)
-    settled_ramp_steps: tuple[int, ...] = (2, 4, 8, 15)  # target ramps of the settled set [steps]
-    settled_pulse_min: float = 1.1  # V: one-step pulses of the settled set from this amplitude
-    fine_band: float = 0.5  # rad/s: within this of the reference, with the plate at rest, search doublets (0: never)
-    doublet_amplitudes: tuple[float, ...] = (1.6, 2.0, 2.6, 3.4)  # V beyond the hold, first step
-    doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1)  # counter-pulse / pulse
-    peak_overshoot_weight: float = 2000.0  # per rad/s by which a plan raises the episode's overshoot peak
-    peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
-
-
-#: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):
-#: the oracle takes a heavier peak term, and scores its first moves (before the motor has covered a tenth
-#: of the step) robust to a -+25 rad/s pump-speed error it does not have: the cost's short horizon
-#: otherwise buys fast, ringing rises (design plants: ITAE 0.0226 -> 0.0214, worst overshoot 5.2 -> 3.4 %).
-VARIANT_TUNING: dict[str, dict[str, Any]] = {"oracle": {"peak_overshoot_weight": 3000.0, "robust_known_spread": 25.0}}
-
-
-def default_tuning(variant: str) -> MPCConfig:
-    """The default :class:`MPCConfig` of a variant (``MPCConfig()`` plus :data:`VARIANT_TUNING`)."""
-    return MPCConfig(**VARIANT_TUNING.get(variant, {}))
-
-
-class KernelIdentifier:
-    """Batched recursive Gauss-Newton estimate of pump speed, bulk modulus and load torque.
-
-    Each step predicts the observed transition ``x_k -> x_{k+1}`` under the applied voltage through
-    the plant kernel, at the current estimate and at three perturbed estimates (one kernel call of
-    4 N rows), and corrects the estimate by an extended-Kalman (recursive least squares) update on
-    the pressure and motor-speed residuals. The model is the plant's own, so the residual at the
-    true parameters is only the float32 rounding of the observation, and the estimate converges
-    as soon as the transition excites it: eq (29) is linear in beta Kp and beta (the pump speed
-    enters through Kp), eq (30) in the load torque.
-
-    Args:
-        cfg: the env configuration (base plant, period).
-        n: batch size.
-        free: which of (pump speed, bulk modulus, load) are estimated.
-        pump0, beta0: initial estimates [rad/s], [Pa] (default: centre of the randomisation box).
-        iterations: Gauss-Newton iterations per update (iterated EKF).
-    """
-
-    #: finite-difference steps: pump [rad/s], bulk [GPa], load [N m]
-    _FD = np.array([0.5, 0.01, 0.005])
-    #: residual noise: pressure [Pa], motor speed [rad/s]
-    _NOISE = np.array([2.0e3, 2.0e-3])
-    #: parameter random walk per step (load changes as pulses)
-    _WALK = np.array([0.5, 0.02, 0.05])
-    _LO = np.array([50.0, 0.2, -50.0])
-    _HI = np.array([600.0, 20.0, 50.0])
-
-    def __init__(
-        self,
-        cfg: TaskConfig,
-        n: int,
-        free: tuple[bool, bool, bool] = (True, True, True),
-        pump0: float | None = None,
-        beta0: float | None = None,
-        iterations: int = 1,
-    ) -> None:
-        self.cfg = cfg
-        self.free = np.array(free, dtype=bool)
-        self.iterations = iterations
-        p0 = float(np.mean(cfg.pump_speed_range)) if pump0 is None else pump0
-        b0 = float(np.mean(cfg.bulk_modulus_range)) if beta0 is None else beta0
-        self.theta0 = np.array([p0, b0 / 1e9, 0.0])
-        half = np.array(
-            [
-                0.5 * (cfg.pump_speed_range[1] - cfg.pump_speed_range[0]),
-                0.5 * (cfg.bulk_modulus_range[1] - cfg.bulk_modulus_range[0]) / 1e9,
-                max(cfg.max_load_torque, 1.0),
-            ]
-        )
-        # a prior of two half-widths: plants outside the box are reachable, not excluded
-        self.cov0 = np.diag((2.0 * half) ** 2 * self.free)
-        self.n = 0
-        self.resize(n)
-
-    def resize(self, n: int) -> None:
-        """Start over for ``n`` plants."""
-        self.n = n
-        self.theta = np.repeat(self.theta0[None, :], n, axis=0)
-        self.cov = np.repeat(self.cov0[None, :, :], n, axis=0)
-
-    def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None:
-        """Forget the estimates of all plants, or of those where ``mask`` is true."""
-        m = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        self.theta[m] = self.theta0
-        self.cov[m] = self.cov0
-
-    def set(self, pump_speed: FloatArray | None = None, bulk_modulus: FloatArray | None = None) -> None:
-        """Fix the pump speed and/or bulk modulus (the oracle)."""
-        if pump_speed is not None:
-            self.theta[:, 0] = pump_speed
-        if bulk_modulus is not None:
-            self.theta[:, 1] = np.asarray(bulk_modulus) / 1e9
-
-    def rows(self, theta: FloatArray | None = None) -> FloatArray:
-        """Kernel coefficient rows of the estimates."""
-        th = self.theta if theta is None else theta
-        return coefficient_rows(self.cfg.base_params, th[:, 0], th[:, 1] * 1e9)
-
-    def update(self, x0: FloatArray, voltage: FloatArray, x1: FloatArray, active: npt.NDArray[np.bool_]) -> None:
-        """One recursive update from the transitions ``x0 -> x1`` under ``voltage`` (plants where ``active``)."""
-        if not self.free.any() or not active.any():
-            return
-        idx = np.flatnonzero(active)
-        m = idx.size
-        prior = self.theta[idx]
-        cov = self.cov[idx] + np.diag(self._WALK**2 * self.free)
-        y = x1[idx][:, [State.PRESSURE, State.MOTOR_SPEED]]
-        x0i = np.repeat(x0[idx], 4, axis=0)
-        vi = np.repeat(voltage[idx], 4)
-        th = prior
-        for _ in range(self.iterations):
-            # iterated EKF: re-linearise the one-step map at the latest estimate (the map is far from
-            # linear in beta over a 5 ms step on a stiff plant: 1-2 rad of the hydraulic mode)
-            trial = np.repeat(th[:, None, :], 4, axis=1)  # (m, 4, 3): estimate, then one perturbation each
-            for j in range(3):
-                trial[:, j + 1, j] += self._FD[j]
-            trial = trial.reshape(4 * m, 3)
-            x = np.ascontiguousarray(x0i)
-            u = np.empty((4 * m, 2))
-            u[:, 0] = vi
-            u[:, 1] = trial[:, 2]
-            _integrate_rows(x, u, self.rows(trial), self.cfg.dt, self.cfg.substeps)
-            pred = x[:, [State.PRESSURE, State.MOTOR_SPEED]].reshape(m, 4, 2)
-            jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self._NOISE[:, None]  # (m, 2, 3)
-            jac = jac * self.free
-            r = (y - pred[:, 0]) / self._NOISE - (jac @ (prior - th)[:, :, None])[:, :, 0]
-            s = jac @ cov @ jac.transpose(0, 2, 1) + np.eye(2)
-            gain = cov @ jac.transpose(0, 2, 1) @ np.linalg.inv(s)  # (m, 3, 2)
-            th = np.clip(prior + (gain @ r[:, :, None])[:, :, 0], self._LO, self._HI)
-        cov = cov - gain @ jac @ cov
-        self.theta[idx] = np.clip(th, self._LO, self._HI)
-        self.cov[idx] = 0.5 * (cov + cov.transpose(0, 2, 1))
-
-
-class SampledMPC:
+class SampledMPC(BatchController):
     """Sampled receding-horizon control over families of candidate plans, behind the controller protocol.
 
-    ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` takes
-    observations of shape ``(N, 9)`` (or ``(9,)``) for ``N`` plants at once and returns actions of
-    shape ``(N, 1)`` (``(1,)`` for one observation), float32 in [-1, 1]; ``reset(mask=None)``
-    forgets the memory of all plants or those where ``mask`` is true.
+    ``predict`` and ``reset`` are :class:`hydro_gym.controllers.BatchController`'s (``N`` plants at once, one
+    row of memory each); the law is :meth:`voltage`, one decision per step.
 
     **The oracle hook.** ``set_plants(pump_speed, bulk_modulus)`` (arrays of shape ``(N,)``, rad/s
     and Pa) hands the controller the true plants of the current episodes; the report calls it
@@ -398,28 +84,26 @@ class SampledMPC:
     rad/s. The cost is the ITAE-like time-weighted sum over the horizon of ``|e|`` plus extra
     overshoot, terminal terms for the steady speed error that the final angle implies and for the
     still-ringing pressure/inertia mode, the final swashplate speed and a small action-change
-    penalty. The oracle's and the adaptive variant's estimates live in :attr:`ident`
-    (a :class:`KernelIdentifier`; ``ident.theta[:, :3]`` = pump speed [rad/s], bulk modulus [GPa],
-    load [N m]).
+    penalty. The estimates (a :class:`KernelIdentifier`, :attr:`ident`) are published by
+    :meth:`estimate` (pump speed, bulk modulus, load and their spread).
 
     Args:
         cfg: the env configuration (voltage limit, period, sub-steps, base plant, box).
         variant: ``"adaptive"``, ``"oracle"`` or ``"nominal"``.
-        seed: seed of the generator of the stage-2 perturbation table (used only when
-            ``tuning.refine_samples > 0``; the structured candidate sets are deterministic).
+        seed: unused (the candidate sets are deterministic); kept for the factories' ``make(cfg, seed)``.
         tuning: an :class:`MPCConfig`.
     """
 
     def __init__(
-        self, cfg: TaskConfig | None = None, variant: str = "adaptive", seed: int = 0, tuning: MPCConfig | None = None
+        self, cfg: TaskConfig, variant: str = "adaptive", seed: int = 0, tuning: MPCConfig | None = None
     ) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-        self.cfg = TaskConfig() if cfg is None else cfg
+        self.cfg = cfg
         self.variant = variant
         self.seed = seed
         self.tuning = default_tuning(variant) if tuning is None else tuning
-        self.v_max = self.cfg.max_voltage
+        self.v_max = self.max_voltage = self.cfg.max_voltage
         self.dt = self.cfg.dt
         # the prediction model's RK4 sub-steps per control step (the env's unless the tuning says)
         self.substeps = self.tuning.model_substeps or self.cfg.substeps
@@ -430,11 +114,6 @@ class SampledMPC:
             # oracle: the true plant arrives by set_plants; nominal: the base plant, nothing learned
             free = (False, False, variant == "oracle")
             self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
-        # the stage-2 perturbations: a fixed table drawn once from the seed, cycled by each plant's
-        # own decision count, so a plant's actions do not depend on the others in the batch
-        rng = np.random.default_rng(seed)
-        t = self.tuning
-        self.noise = rng.standard_normal((t.refine_tables, t.refine_samples, t.refine_knots))
         self._build_templates()
         self._alloc(1)
 
@@ -461,15 +140,12 @@ class SampledMPC:
         self.still = np.zeros(n, dtype=bool)
         self.decision_seconds: list[float] = []
 
-    def reset(self, mask: npt.ArrayLike | None = None) -> None:
-        """Forget the memory of all plants, or of those where ``mask`` is true."""
-        m = np.ones(self.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(self.n)
-        self.ident.reset(m)
-        self.has_prev[m] = False
-        self.has_plan[m] = False
-        self.last_ref[m] = np.nan
-        self.n_decisions[m] = 0
-        self.pump_jump[m] = 0.0
+    def _resize(self, n: int) -> None:
+        self._alloc(n)
+
+    def estimate(self) -> PlantEstimate:
+        """The identifier's estimate (the oracle's: the true plant it was told, and the identified load)."""
+        return self.ident.estimate()
 
     def set_plants(self, pump_speed: npt.ArrayLike, bulk_modulus: npt.ArrayLike) -> None:
         """The true pump speeds [rad/s] and bulk moduli [Pa] of the current episodes (used by ``oracle`` only)."""
@@ -483,222 +159,61 @@ class SampledMPC:
 
     # ------------------------------------------------------------------ candidates
     def _build_templates(self) -> None:
-        """The fixed part of the candidate sets, as per-step arrays over the horizon.
-
-        Two sets: the *transient* set (``t_*``), searched while the motor is away from its
-        reference or the swashplate moves, and the smaller *settled* set (``s_*``), searched
-        within ``fine_band`` of the reference with the plate at rest (most decisions of an
-        episode; what it lacks, the transient families, is never chosen there).
-        ``flag`` marks what is filled in per decision: +1/-1 a full-stroke step towards/away from
-        the reference, 2 a pulse relative to the current holding voltage (its offset in ``v``),
-        3 a flat trajectory (:meth:`_flat_offsets`), 4 a level signed towards the reference.
-        The law's target angle is ``theta_ref + off * sgn + frm * (theta_now - theta_ref)``: ``off`` an
-        offset signed towards the reference, ``frm`` the share of the way still to go on a ramp.
-        """
-        t = self.tuning
-        h = t.horizon
-        zeros = [0.0] * h
-        g0 = t.law_gains[-1]
-
-        class _Set:
-            def __init__(self) -> None:
-                self.rows: list[tuple[list[int], list[float], list[float], list[int], list[float], list[float]]] = []
-
-            def add(self, kind, v, gain, flag, off, frm) -> None:  # type: ignore[no-untyped-def]
-                self.rows.append((kind, v, gain, flag, off, frm))
-
-            def ramps(self, steps: tuple[int, ...]) -> None:
-                # the law along a ramp of the target angle from where the plate is to the reference
-                # angle in m steps: the flow rises no faster than the motor can follow, so its friction
-                # does not catch it (a stick-slip cycle) and the pressure/inertia mode is not excited
-                for g in t.law_gains:
-                    for m in steps:
-                        frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
-                        self.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, frac)
-
-            def pulse(self, a: float, width: int) -> None:
-                for s in (1.0, -1.0):
-                    k = [_OPEN] * width + [_LAW] * (h - width)
-                    v = [s * a] * width + [0.0] * (h - width)
-                    self.add(k, v, zeros, [2] * width + [0] * (h - width), zeros, zeros)
-
-            def arrays(self) -> tuple[np.ndarray, ...]:
-                cols = list(zip(*self.rows, strict=True))
-                dtypes = (np.int8, np.float64, np.float64, np.int8, np.float64, np.float64)
-                return tuple(np.array(c, dtype=d) for c, d in zip(cols, dtypes, strict=True))
-
-        tr, st = _Set(), _Set()
-        for c in (tr, st):
-            # holding, and the angle law at each gain
-            c.add([_LAW] * h, zeros, zeros, [0] * h, zeros, zeros)
-            for g in t.law_gains:
-                c.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, zeros)
-        tr.ramps(t.ramp_steps)
-        st.ramps(t.settled_ramp_steps)
-        # ramps that overshoot the reference angle by d for m more steps, then settle on it
-        for d in t.ramp_overshoot:
-            for m in t.ramp_overshoot_steps:
-                frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
-                bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
-                tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
-        # posicast (zero-vibration) steps of the target angle: a share a of the way at once, the rest
-        # m steps later; with m half a period of the pressure/inertia mode, the second half of the
-        # flow step cancels the ringing the first one started
-        for a in t.posicast_shares:
-            for m in t.posicast_steps:
-                frac = [(1.0 - a) if k < m else 0.0 for k in range(h)]
-                tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, zeros, frac)
-        # flat speed trajectories (filled in per decision by _flat_offsets): flag 3
-        for _ in range(len(t.flat_rise_s) * len(t.flat_lead_s)):
-            tr.add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
-        # full-stroke bursts toward the reference, braking steps, then the law
-        for n in t.bang_steps:
-            for brake in t.brake_steps:
-                m = n + brake
-                k = [_OPEN] * m + [_LAW] * (h - m)
-                f = [1] * n + [-1] * brake + [0] * (h - m)
-                tr.add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
-        # bursts of a given level toward the reference, braking steps, then holding (the plate coasts
-        # to rest wherever friction stops it): flag 4 = the level signed toward the reference
-        for lvl in t.coast_levels:
-            for n in t.coast_steps:
-                for brake in t.brake_steps:
-                    m = n + brake
-                    k = [_OPEN] * m + [_LAW] * (h - m)
-                    f = [4] * m + [0] * (h - m)
-                    vv = [lvl] * n + [-t.coast_brake_level] * brake + [0.0] * (h - m)
-                    tr.add(k, vv, zeros, f, zeros, zeros)
-        # breakaway pulses of one and two steps, both signs, then holding; the settled set keeps
-        # those that move a plate at rest (a one-step pulse below about 1.5 V, through the 7 ms
-        # armature lag, does not)
-        for a in t.pulse_amplitudes:
-            tr.pulse(a, 1)
-            if a <= t.two_step_pulse_max:
-                tr.pulse(a, 2)
-            if a >= t.settled_pulse_min:
-                st.pulse(a, 1)
-            if t.settled_pulse_min / 2.0 <= a <= t.two_step_pulse_max:
-                st.pulse(a, 2)
-        # near the set value, doublets: a breakaway pulse and a counter-pulse one step later, which
-        # stop the plate after a much smaller move than a single pulse (whose smallest move is worth
-        # about 0.15 rad/s of motor speed; doublets reach a few mrad/s)
-        for a in t.doublet_amplitudes:
-            for ratio in t.doublet_ratios:
-                for sgn in (1.0, -1.0):
-                    st.add(
-                        [_OPEN, _OPEN] + [_LAW] * (h - 2),
-                        [sgn * a, -sgn * a * ratio] + [0.0] * (h - 2),
-                        zeros,
-                        [2, 2] + [0] * (h - 2),
-                        zeros,
-                        zeros,
-                    )
-        if len(st.rows) > len(tr.rows):
-            raise ValueError(
-                f"the settled candidate set ({len(st.rows)}) must not exceed the transient one ({len(tr.rows)})"
-            )
-        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = tr.arrays()
-        self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = st.arrays()
-        self.flat_idx = np.flatnonzero(self.t_flag[:, 0] == 3)
-        self.t_flag[self.t_flag == 3] = 0
-        # the settled set padded to the transient set's size with holding rows, for mixed batches
-        pad = len(tr.rows) - len(st.rows)
-        hold_row = tuple(a[:1] for a in (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from))
-        self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = (
-            np.concatenate([a, np.repeat(r, pad, axis=0)])
-            for a, r in zip(
-                (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from), hold_row, strict=True
-            )
-        )
+        """The candidate sets of the tuning (:func:`baselines.mpc_candidates.candidate_sets`), as attributes."""
+        sets = candidate_sets(self.tuning)
+        self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from = sets.transient
+        self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = sets.settled
+        self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = sets.padded
+        self.flat_idx = sets.flat_idx
         self.n_settled_cand = self.s_kind.shape[0] + 1
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
 
     def _flat_offsets(
         self, x: FloatArray, rows: FloatArray, ref: FloatArray, load: FloatArray, th_ref: FloatArray
     ) -> FloatArray:
-        """Target-angle offsets (n, n_flat, h) that make the motor follow smooth speed trajectories.
-
-        The motor speed is a flat output of eqs (29)-(30) with the swashplate angle as input: for a
-        speed trajectory w*(t) (a quintic from the present speed and acceleration to the reference,
-        at rest at the end, over a rise time T), eq (30) gives the pressure it needs, P* = (Jm w*' +
-        Bm w* + Tmc sgn(w*) + T_L) / Dm, and eq (29) the flow, Q* = Dm w* + Ct P* + (Vt / beta) P*';
-        the angle is arctan(Q* / Kp). The plan tracks that angle (led by the swashplate's lag); the
-        rollout, not this inversion, decides how good it is.
-        """
-        t = self.tuning
-        h = t.horizon
-        w0 = x[:, State.MOTOR_SPEED]
-        jm, dm, bm, tmc = rows[:, P.JM], rows[:, P.DM], rows[:, P.BM], rows[:, P.TMC]
-        moving = w0 != 0.0
-        a0 = np.where(moving, (dm * x[:, State.PRESSURE] - bm * w0 - tmc * np.sign(w0) - load) / jm, 0.0)
-        # every (rise time, lead) pair at once: arrays (n, pairs, h)
-        rise = np.repeat(np.asarray(t.flat_rise_s, dtype=np.float64), len(t.flat_lead_s))[None, :, None]
-        lead = np.tile(np.asarray(t.flat_lead_s, dtype=np.float64), len(t.flat_rise_s))[None, :, None]
-        tt = (np.arange(h) + 1.0)[None, None, :] * self.dt + lead
-        s = np.clip(tt / rise, 0.0, 1.0)
-        dw = (ref - w0)[:, None, None]
-        # quintic blend with w(0) = w0, w'(0) = a0, w''(0) = 0 and rest at the reference at T
-        a0t = a0[:, None, None] * rise
-        c3 = 10.0 * dw - 6.0 * a0t
-        c4 = -15.0 * dw + 8.0 * a0t
-        c5 = 6.0 * dw - 3.0 * a0t
-        ws = w0[:, None, None] + a0t * s + c3 * s**3 + c4 * s**4 + c5 * s**5
-        d1 = (a0t + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4) / rise
-        d2 = (6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3) / rise**2
-        done = s >= 1.0
-        d1 = np.where(done, 0.0, d1)
-        d2 = np.where(done, 0.0, d2)
-        col = (slice(None), None, None)
-        sg = np.sign(np.where(ws != 0.0, ws, ref[col]))
-        pr = (jm[col] * d1 + bm[col] * ws + tmc[col] * sg + load[col]) / dm[col]
-        dpr = (jm[col] * d2 + bm[col] * d1) / dm[col]
-        q = dm[col] * ws + rows[:, P.CT][col] * pr + (rows[:, P.VT] / rows[:, P.BETA])[col] * dpr
-        th = np.arctan(q / rows[:, P.KFLOW][col])
-        th = np.clip(th, -rows[:, P.THETA_MAX][col], rows[:, P.THETA_MAX][col])
-        out = th - th_ref[col]
-        return out
+        """Target-angle offsets (n, n_flat, h) of the flat speed trajectories (:func:`flat_offsets`)."""
+        return flat_offsets(self.tuning, self.dt, x, rows, ref, load, th_ref)
 
     # ------------------------------------------------------------------ protocol
-    def predict(
-        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
-    ) -> tuple[npt.NDArray[np.float32], Any]:
-        """The normalised voltages for a batch of observations (see the class docstring)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
-        if obs.shape[-1] != OBS_SIZE:
-            raise ValueError(f"observation must have shape (N, {OBS_SIZE}) or ({OBS_SIZE},), got {obs.shape}")
-        n = obs.shape[0]
-        if n != self.n:
-            self._alloc(n)
-        if episode_start is not None:
-            start = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if start.size == n and start.any():
-                self._forget_episode(start)
-        t0 = time.perf_counter()
-        volts = self._decide(obs)
-        self.decision_seconds.append(time.perf_counter() - t0)
-        action = np.clip(volts / self.v_max, -1.0, 1.0).astype(np.float32)
-        return (action.reshape(1) if single else action.reshape(n, 1)), state
+    def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
+        """Forget the memory of all plants (None), or of the new episodes in ``mask``.
 
-    def _forget_episode(self, start: npt.NDArray[np.bool_]) -> None:
-        # the oracle's plant came by set_plants and stays; only the learned parts go
-        if self.variant == "oracle":
+        A new episode keeps the oracle's plant (it came by :meth:`set_plants`, called after the reset of
+        every plant, before the episodes' first step); a reset of all plants forgets it too.
+        """
+        m = np.ones(self.n, dtype=bool) if mask is None else mask
+        if mask is not None and self.variant == "oracle":
             keep = self.ident.theta[:, :2].copy()
-            self.ident.reset(start)
+            self.ident.reset(m)
             self.ident.theta[:, :2] = keep
         else:
-            self.ident.reset(start)
-        self.has_prev[start] = False
-        self.has_plan[start] = False
-        self.last_ref[start] = np.nan
-        self.n_decisions[start] = 0
-        self.pump_jump[start] = 0.0
+            self.ident.reset(m)
+        self.has_prev[m] = False
+        self.has_plan[m] = False
+        self.last_ref[m] = np.nan
+        self.n_decisions[m] = 0
+        self.pump_jump[m] = 0.0
+
+    def voltage(self, signals: Mapping[str, FloatArray]) -> FloatArray:
+        """The first voltage [V] of each plant's best plan (one decision, timed in :attr:`decision_seconds`)."""
+        t0 = time.perf_counter()
+        volts = self._decide(signals)
+        self.decision_seconds.append(time.perf_counter() - t0)
+        return volts
 
     # ------------------------------------------------------------------ the decision
-    def _decide(self, obs: FloatArray) -> FloatArray:
-        sig = decode(obs)
-        n = obs.shape[0]
+    def _decide(self, sig: Mapping[str, FloatArray]) -> FloatArray:
+        """One decision: observe, choose the candidate set, assemble the plans, score them, commit to the best."""
+        x, ref, v_prev = self._observe(sig)
+        target = self._target(x, ref)
+        settled, templates = self._choose(x, ref)
+        plans = self._assemble(x, ref, target, settled, templates)
+        cost, first = self._score_plans(x, ref, v_prev, target, settled, plans)
+        return self._commit(plans, cost, first)
+
+    def _observe(self, sig: Mapping[str, FloatArray]) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Update the identifier and the episode bookkeeping from the new observation; the state, set value and
+        the voltage applied last step."""
         x = observed_state(sig)
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
@@ -708,7 +223,6 @@ class SampledMPC:
         # be confident and wrong, so the robust spread is at least the recent jump
         jump = np.where(self.has_prev, np.abs(self.ident.theta[:, 0] - pump_before), 0.0)
         self.pump_jump = np.maximum(jump, self.tuning.robust_jump_decay * self.pump_jump)
-        p_prev = np.where(self.has_prev, self.prev_x[:, State.PRESSURE], x[:, State.PRESSURE])
         self.prev_x[:] = x
         self.has_prev[:] = True
         # a reference change invalidates the plan
@@ -727,36 +241,60 @@ class SampledMPC:
         self.peak_over = np.where(changed, over_now, np.maximum(self.peak_over, over_now))
         # overshoot below this is free of the peak term (it would bias the settled error to one side)
         self.peak_free = np.maximum(self.peak_over, self.tuning.peak_tolerance * np.abs(ref))
+        return x, ref, v_prev
 
-        t = self.tuning
-        h, k_c = t.horizon, self.n_cand
+    def _target(self, x: FloatArray, ref: FloatArray) -> dict[str, FloatArray]:
+        """The estimated plant's rows and load, its operating point at the set value, the holding voltage now and
+        the direction toward the set value."""
         rows_n = self.ident.rows()
         load = self.ident.theta[:, 2]
         x_ref, _ = operating_point(rows_n, ref, load)
         th_ref = x_ref[:, State.SWASH_ANGLE]
-        e_hold_now = _holding_voltage(x, rows_n)
         toward = np.where(th_ref >= x[:, State.SWASH_ANGLE], 1.0, -1.0)
         toward = np.where(np.abs(ref - x[:, State.MOTOR_SPEED]) > 1.0, np.sign(ref - x[:, State.MOTOR_SPEED]), toward)
         toward[toward == 0.0] = 1.0
+        return {
+            "rows": rows_n,
+            "load": load,
+            "x_ref": x_ref,
+            "th_ref": th_ref,
+            "e_hold": _holding_voltage(x, rows_n),
+            "toward": toward,
+        }
 
-        # settled plants (within fine_band of the reference, the plate at rest) search the settled
-        # set; a batch of settled plants only (most decisions) rolls that smaller set out alone
-        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < t.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
-        all_settled = bool(settled.all())
-        if all_settled:
-            k_c = self.n_settled_cand
-            tk, tvv, tg, tf, to, tfr = self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from
-        else:
-            sm = settled[:, None, None]
-            tk, tvv, tg, tf, to, tfr = (
-                np.where(sm, p, q)
-                for p, q in zip(
-                    (self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from),
-                    (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from),
-                    strict=True,
-                )
+    def _choose(self, x: FloatArray, ref: FloatArray) -> tuple[npt.NDArray[np.bool_], tuple[Any, ...]]:
+        """Which plants are settled, and the template arrays (kind, v, gain, flag, off, from) they search.
+
+        Settled plants (within ``fine_band`` of the reference, the plate at rest) search the settled set; a batch
+        of settled plants only (most decisions) rolls that smaller set out alone.
+        """
+        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+        if settled.all():
+            return settled, (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from)
+        sm = settled[:, None, None]
+        return settled, tuple(
+            np.where(sm, p, q)
+            for p, q in zip(
+                (self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from),
+                (self.t_kind, self.t_v, self.t_gain, self.t_flag, self.t_off, self.t_from),
+                strict=True,
             )
-        # per-plant candidate arrays (n, k_c, h): template rows, then the warm start last
+        )
+
+    def _assemble(
+        self,
+        x: FloatArray,
+        ref: FloatArray,
+        target: dict[str, FloatArray],
+        settled: npt.NDArray[np.bool_],
+        templates: tuple[Any, ...],
+    ) -> Plans:
+        """Per-plant candidate plans ``(n * k_c, h)`` (kind, v, gain, off): the templates, then the warm start last."""
+        n, h = x.shape[0], self.tuning.horizon
+        all_settled = bool(settled.all())
+        k_c = self.n_settled_cand if all_settled else self.n_cand
+        tk, tv, tg, flag, to, tfr = templates
+        toward, th_ref = target["toward"], target["th_ref"]
         kind = np.empty((n, k_c, h), dtype=np.int8)
         v = np.empty((n, k_c, h))
         gain = np.empty((n, k_c, h))
@@ -766,10 +304,8 @@ class SampledMPC:
         to_go = (x[:, State.SWASH_ANGLE] - th_ref)[:, None, None]
         off[:, :-1] = to * toward[:, None, None] + tfr * to_go
         if not all_settled:
-            flat = self._flat_offsets(x, rows_n, ref, load, th_ref)
+            flat = self._flat_offsets(x, target["rows"], ref, target["load"], th_ref)
             off[:, self.flat_idx] = np.where(settled[:, None, None], off[:, self.flat_idx], flat)
-        flag = tf
-        tv = tvv
         v[:, :-1] = np.where(
             flag == 1,
             toward[:, None, None] * self.v_max,
@@ -778,7 +314,7 @@ class SampledMPC:
                 -toward[:, None, None] * self.v_max,
                 np.where(
                     flag == 2,
-                    e_hold_now[:, None, None] + tv,
+                    target["e_hold"][:, None, None] + tv,
                     np.where(flag == 4, toward[:, None, None] * tv, 0.0),
                 ),
             ),
@@ -795,21 +331,30 @@ class SampledMPC:
         wo[:, -1] = 0.0
         wo[no] = 0.0
         off[:, -1] = wo
+        return kind.reshape(n * k_c, h), v.reshape(n * k_c, h), gain.reshape(n * k_c, h), off.reshape(n * k_c, h)
 
-        # stage 1: every (plant, candidate) row in one compiled call
-        kind_b = kind.reshape(n * k_c, h)
-        v_b = v.reshape(n * k_c, h)
-        gain_b = gain.reshape(n * k_c, h)
-        off_b = off.reshape(n * k_c, h)
+    def _score_plans(
+        self,
+        x: FloatArray,
+        ref: FloatArray,
+        v_prev: FloatArray,
+        target: dict[str, FloatArray],
+        settled: npt.NDArray[np.bool_],
+        plans: Plans,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cost ``(n, k_c)`` and first voltage ``(n * k_c,)`` of every plan: every (plant, candidate) row in one
+        compiled call, on the estimate, or robustly on the estimate -+ the pump speed's spread."""
+        t = self.tuning
+        n, h = x.shape[0], t.horizon
+        k_c = plans[0].shape[0] // n
         ctx = (
             x,
-            rows_n,
-            th_ref,
-            x_ref[:, State.PRESSURE].copy(),
+            target["rows"],
+            target["th_ref"],
+            target["x_ref"][:, State.PRESSURE].copy(),
             ref,
-            load,
+            target["load"],
             v_prev,
-            p_prev,
             self.since_change,
             self.direction,
             self.peak_free,
@@ -824,57 +369,35 @@ class SampledMPC:
         )
         hyp = self._hypotheses()
         if hyp is None:
-            cost, first = self._score(ctx, kind_b, v_b, gain_b, off_b, k_c)
-            cost = cost.reshape(n, k_c)
-        else:
-            # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
-            # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
-            # plan is what the controller believes), and scored by its worst case
-            n_h = hyp.shape[1]
-            ctx_h = tuple(np.repeat(c, n_h, axis=0) for c in ctx)
-            ctx_h = (ctx_h[0], hyp.reshape(n * n_h, -1)) + ctx_h[2:]
+            cost, first = self._score(ctx, *plans, per_plant=k_c)
+            return cost.reshape(n, k_c), first
+        # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
+        # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
+        # plan is what the controller believes), and scored by its worst case
+        n_h = hyp.shape[1]
+        ctx_h = tuple(np.repeat(c, n_h, axis=0) for c in ctx)
+        ctx_h = (ctx_h[0], hyp.reshape(n * n_h, -1)) + ctx_h[2:]
 
-            def rep(a):
-                return np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(n * n_h * k_c, h)
+        def rep(a: Any) -> Any:
+            return np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(n * n_h * k_c, h)
 
-            cost_h, first_h = self._score(ctx_h, rep(kind_b), rep(v_b), rep(gain_b), rep(off_b), k_c)
-            cost = cost_h.reshape(n, n_h, k_c).max(axis=1)
-            first = first_h.reshape(n, n_h, k_c)[:, 0].reshape(n * k_c)
+        kind_h, v_h, gain_h, off_h = (rep(a) for a in plans)
+        cost_h, first_h = self._score(ctx_h, kind_h, v_h, gain_h, off_h, per_plant=k_c)
+        return cost_h.reshape(n, n_h, k_c).max(axis=1), first_h.reshape(n, n_h, k_c)[:, 0].reshape(n * k_c)
+
+    def _commit(self, plans: Plans, cost: FloatArray, first: FloatArray) -> FloatArray:
+        """Keep each plant's best plan as the next warm start, and return its first voltage [V]."""
+        n, k_c = cost.shape
         best = np.argmin(cost, axis=1)
         sel = np.arange(n) * k_c + best
-        pk, pv, pg, po = kind_b[sel], v_b[sel], gain_b[sel], off_b[sel]
-        p_cost, p_first = cost[np.arange(n), best], first[sel]
-        # stage 2: random smooth perturbations of the best plan (its target angles and open voltages)
-        m = t.refine_samples
-        if m > 0:
-            rk = np.repeat(pk, m, axis=0)
-            rg = np.repeat(pg, m, axis=0)
-            knots = np.linspace(0.0, h - 1.0, t.refine_knots)
-            # each plant draws from the table of its own decision count: batch-independent
-            z = self.noise[self.n_decisions % self.noise.shape[0]].reshape(n * m, t.refine_knots)
-            smooth = np.stack([np.interp(np.arange(h), knots, zz) for zz in z])
-            scale = np.tile(np.asarray(t.refine_sigma_rad), n * m // len(t.refine_sigma_rad) + 1)[: n * m]
-            ro = np.repeat(po, m, axis=0) + scale[:, None] * smooth * (rk == _LAW)
-            vscale = scale / t.refine_sigma_rad[-1] * t.refine_sigma_v
-            rv = np.repeat(pv, m, axis=0) + vscale[:, None] * smooth * (rk == _OPEN)
-            r_cost, r_first = self._score(ctx, rk, rv, rg, ro, m)
-            r_cost = r_cost.reshape(n, m)
-            r_best = np.argmin(r_cost, axis=1)
-            better = r_cost[np.arange(n), r_best] < p_cost
-            rs = np.arange(n) * m + r_best
-            pk = np.where(better[:, None], rk[rs], pk)
-            pv = np.where(better[:, None], rv[rs], pv)
-            pg = np.where(better[:, None], rg[rs], pg)
-            po = np.where(better[:, None], ro[rs], po)
-            p_first = np.where(better, r_first[rs], p_first)
-            best = np.where(better, -1 - r_best, best)
+        pk, pv, pg, po = (a[sel] for a in plans)
         # keep the structure of the best plan (its feedback law), not its voltages
         self.plan_kind, self.plan_v, self.plan_gain, self.plan_off = pk.copy(), pv.copy(), pg.copy(), po.copy()
         self.has_plan[:] = True
         self.n_decisions += 1
         self.last_choice = best
         self.last_cost = cost
-        return np.clip(p_first, -self.v_max, self.v_max)
+        return np.clip(first[sel], -self.v_max, self.v_max)
 
     def _hypotheses(self) -> FloatArray | None:
         """Kernel rows (n, 3, cols) of the estimate and the estimate -+ z sd of the pump speed, or None.
@@ -926,7 +449,7 @@ class SampledMPC:
         per_plant: int,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, p_ref, ref, load, v_prev, p_prev, since, direction, peak_free, term_steps = ctx
+        x, rows_n, th_ref, p_ref, ref, load, v_prev, since, direction, peak_free, term_steps = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -940,7 +463,6 @@ class SampledMPC:
                 t.friction_comp_rad,
                 t.law_damping_s,
                 t.terminal_ring_steps,
-                t.pressure_anticipation,
                 t.overshoot_sq_weight,
                 t.peak_overshoot_weight,
             ]
@@ -959,7 +481,6 @@ class SampledMPC:
             since,
             direction,
             v_prev,
-            p_prev,
             peak_free,
             term_steps,
             weights,
@@ -974,7 +495,7 @@ class SampledMPC:
 
 
 def _variant_factory(variant: str):
-    def factory(cfg: TaskConfig | None = None, seed: int = 0, tuning: MPCConfig | None = None) -> SampledMPC:
+    def factory(cfg: TaskConfig, seed: int = 0, tuning: MPCConfig | None = None) -> SampledMPC:
         return SampledMPC(cfg, variant=variant, seed=seed, tuning=tuning)
 
     factory.__name__ = f"mpc_{variant}"
@@ -985,114 +506,3 @@ def _variant_factory(variant: str):
 mpc_adaptive = _variant_factory("adaptive")
 mpc_oracle = _variant_factory("oracle")
 mpc_nominal = _variant_factory("nominal")
-
-
-# ---------------------------------------------------------------------- evaluation entry point
-#: The report's held-out seed and box (``report/benchmark.py``: HELDOUT_SEED, heldout_plants); rebuilt
-#: here from hydro_gym alone, because baselines must not import the report.
-HELDOUT_SEED = 20_091_000
-NOMINAL_REFERENCE = 60.0
-
-
-def random_plants(n: int, seed: int, cfg: TaskConfig | None = None) -> list[dict[str, float]]:
-    """``n`` plants and references drawn as the report's ``heldout_plants`` draws them (same order of draws)."""
-    cfg = TaskConfig() if cfg is None else cfg
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        pump = rng.uniform(*cfg.pump_speed_range)
-        beta = rng.uniform(*cfg.bulk_modulus_range)
-        ref = rng.uniform(*cfg.reference_range) * (1.0 if rng.uniform() < 0.5 else -1.0)
-        out.append({"pump_speed": float(pump), "bulk_modulus": float(beta), "reference": float(ref)})
-    return out
-
-
-def scenario_episodes(name: str, n_plants: int = 100, seed: int = HELDOUT_SEED) -> list[dict[str, Any]]:
-    """Reset options of the episodes of ``heldout_random`` or ``nominal`` (as the report builds them)."""
-    rest = [0.0] * State.SIZE
-    if name == "nominal":
-        base = TaskConfig().base_params
-        return [
-            {
-                "pump_speed": base.pump_speed_rad_s,
-                "bulk_modulus": base.bulk_modulus_pa,
-                "reference": NOMINAL_REFERENCE,
-                "load_torque": 0.0,
-                "initial_state": rest,
-            }
-        ]
-    if name == "heldout_random":
-        return [{**p, "load_torque": 0.0, "initial_state": rest} for p in random_plants(n_plants, seed)]
-    raise ValueError(f"unknown scenario {name!r}")
-
-
-def run_closed_loop(
-    controller: Any, episodes: list[dict[str, Any]], seed0: int = HELDOUT_SEED, env_kwargs: dict[str, Any] | None = None
-) -> list[dict[str, FloatArray]]:
-    """Every episode at once through one batched controller: :func:`hydro_gym.controllers.rollout` on the vector env.
-
-    Episode ``i`` is reset with seed ``seed0 + i`` and its own options, as the report runs them
-    (the rollout calls ``reset`` and, for the oracle, ``set_plants``).
-    """
-    from hydro_gym.controllers import rollout
-    from hydro_gym.envs import HydroSpeedVectorEnv
-
-    env = HydroSpeedVectorEnv(num_envs=len(episodes), **{"domain_randomization": False, **(env_kwargs or {})})
-    try:
-        seeds = [seed0 + i for i in range(len(episodes))]
-        out = rollout(env, controller, seed=seeds, options=[dict(e) for e in episodes])
-    finally:
-        env.close()
-    return out if isinstance(out, list) else [out]
-
-
-def score_series(s: dict[str, FloatArray]) -> dict[str, float]:
-    """The report's step metrics (``hydro_gym.metrics.episode_metrics`` from t = 0) plus the effort of issue 10."""
-    from hydro_gym import metrics
-
-    m = metrics.episode_metrics(s, t_step=0.0)
-    out = {k: float(v) for k, v in m.items()}
-    out["settled"] = 0.0 if math.isnan(out.get("settling_time", math.nan)) else 1.0
-    # rms action change after the 2 % settling time (the last half if it never settles)
-    ts = out.get("settling_time", math.nan)
-    out["rms_action_change"] = metrics.rms_action_change(s["time"], s["action"], ts if math.isfinite(ts) else None)
-    return out
-
-
-def main(argv: list[str] | None = None) -> dict[str, float]:
-    """Command line: run one variant on one of the report's scenarios and print its summary."""
-    ap = argparse.ArgumentParser(prog="python -m baselines.mpc", description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="heldout_random", choices=("heldout_random", "nominal"))
-    ap.add_argument("--variant", default="adaptive", choices=VARIANTS)
-    ap.add_argument("--n-plants", type=int, default=100)
-    ap.add_argument("--plant-seed", type=int, default=HELDOUT_SEED, help="seed of the plant draws (design on others)")
-    ap.add_argument("--seed", type=int, default=0, help="controller seed")
-    args = ap.parse_args(argv)
-    episodes = scenario_episodes(args.scenario, args.n_plants, args.plant_seed)
-    ctrl = SampledMPC(TaskConfig(), variant=args.variant, seed=args.seed)
-    t0 = time.perf_counter()
-    series = run_closed_loop(ctrl, episodes)
-    wall = time.perf_counter() - t0
-    rows = [score_series(s) for s in series]
-    itae = np.array([r["itae"] for r in rows])
-    over = np.array([r["overshoot"] for r in rows])
-    summary = {
-        "itae": float(itae.mean()),
-        "overshoot_pct": float(np.nanmean(over)),
-        "worst_overshoot_pct": float(np.nanmax(over)),
-        "settled": float(np.mean([r["settled"] for r in rows])),
-        "rms_action_change": float(np.mean([r["rms_action_change"] for r in rows])),
-        "ms_per_decision_batch": 1e3 * float(np.median(ctrl.decision_seconds)),
-        "ms_per_decision_per_plant": 1e3 * float(np.median(ctrl.decision_seconds)) / len(episodes),
-        "wall_s": wall,
-    }
-    print(f"scenario={args.scenario} variant={args.variant} plants={len(episodes)} plant_seed={args.plant_seed}")
-    for k, val in summary.items():
-        print(f"  {k:28s} {val:.5g}")
-    worst = int(np.argmax(itae))
-    print(f"  worst ITAE plant {worst}: {itae[worst]:.4g} ({episodes[worst]})")
-    return summary
-
-
-if __name__ == "__main__":
-    main()

@@ -95,7 +95,8 @@ def test_load_pulse_opposes_the_motion_for_half_a_second() -> None:
 
 def test_load_metrics_through_the_env() -> None:
     sc = S.build_suites({"heldout": 1, "load": 2})["load"]
-    series = run_suite(CascadePID(load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))), sc)
+    gains = load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    series = run_suite(CascadePID.for_env(TaskConfig(), gains), sc)
     for i, s in enumerate(series):
         on = (sc.load_windows or [])[i][0]
         applied = s["load_torque"][:-1] != 0.0
