@@ -50,7 +50,6 @@ from agents import run_dir
 from agents.config import ALGOS, PPOConfig, as_dict, config_for, steps_per_iteration
 from agents.config import from_dict as config_from_dict
 from agents.factory import ALGO_CLASSES, default_vec, make_env_fn, make_model, make_vec_env, save_agent
-from agents.residual import DEFAULT_BAND
 from agents.run_dir import RunRecord, UsageError
 from agents.schedules import StdSchedule
 from hydro_gym.envs.config import VERSIONS, version_kwargs
@@ -107,19 +106,9 @@ class Args:
     """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
     residual: str | None = None
     """residual RL: the base the agent corrects (a PID: tuned_pid | tuned_pid_robust | tuned_pid_fc | default_pid;
-    or lqi_adaptive | lqi_adaptive_fast); default none"""
+    or lqi_adaptive); default none"""
     residual_scale: float | None = None
     """residual RL: action = clip(a_pid + scale * a_agent, -1, 1); > 0, default 0.3"""
-    residual_mode: Literal["add", "blend", "gate", "fade"] | None = None
-    """residual RL: add (a_base + scale a), blend (two actions u, g: (1 - w) a_base + w u, w = (g + 1) / 2) or
-    gate ((1 - w) (a_base + scale a) + w a, w = min(|e| / band, 1): the pure policy far from the set value) or fade
-    (a_base + scale w a: the base alone lands the plate within band of the set value); default add"""
-    residual_observe: Annotated[bool, tyro.conf.FlagCreatePairsOff] = False
-    """residual RL: append what the base does (its action; lqi_adaptive: its plant estimates) to the policy's
-    observation; a flag with no --no- form (a resumed run keeps what it recorded); default off"""
-    residual_band: float | None = None
-    """residual RL, gate and fade modes: the speed error [rad/s] where the policy's weight w reaches 1; > 0,
-    default 10"""
     hp: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """hyperparameter override of agents/config.py, repeatable: --hp learning_rate=1e-3 --hp net_arch=[32,32]"""
     report: bool = True
@@ -141,10 +130,10 @@ class Args:
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (
     "algo", "seed", "n_envs", "vec", "eval_freq", "n_eval_episodes", "checkpoint_freq", "env_id", "env_kwargs",
-    "residual", "residual_scale", "residual_mode", "residual_band", "residual_observe", "hp",
+    "residual", "residual_scale", "hp",
 )  # fmt: skip
-#: Settings added after runs were recorded without them, with the value those runs had.
-_SETTING_DEFAULTS = {"residual_mode": "add", "residual_band": DEFAULT_BAND, "residual_observe": False}
+#: Settings added after runs were recorded without them, with the value those runs had (none today).
+_SETTING_DEFAULTS: dict[str, Any] = {}
 
 
 # ============================================================================ 1. arguments
@@ -244,7 +233,6 @@ def _check_ranges(s: dict[str, Any], args: Args) -> None:
         ("n-eval-episodes", s["n_eval_episodes"], s["n_eval_episodes"] >= 1, ">= 1"),
         ("checkpoint-freq", s["checkpoint_freq"], s["checkpoint_freq"] >= 1, ">= 1"),
         ("residual-scale", s["residual_scale"], math.isfinite(s["residual_scale"]) and s["residual_scale"] > 0, "> 0"),
-        ("residual-band", s["residual_band"], math.isfinite(s["residual_band"]) and s["residual_band"] > 0, "> 0"),
         ("keep-checkpoints", args.keep_checkpoints, args.keep_checkpoints >= 1, ">= 1"),
         ("report-plants", args.report_plants, args.report_plants >= 1, ">= 1"),
         ("torch-threads", args.torch_threads, args.torch_threads >= 1, ">= 1"),
@@ -268,7 +256,6 @@ class Plan:
 def plan(args: Args) -> Plan:
     """Resolve the settings, check them and the output folder; raises :class:`UsageError`, writes nothing."""
     given = {k: getattr(args, k) for k in RUN_SETTINGS}
-    given["residual_observe"] = given["residual_observe"] or None  # a flag: off is "not given" (a resume keeps it)
     out = Path(args.out).expanduser().resolve() if args.out else None
     folder = run_dir.plan_folder(out, args.resume, args.force)
     resume_from, move_aside, notes = folder.resume_from, folder.move_aside, folder.notes
@@ -313,9 +300,6 @@ def plan(args: Args) -> Plan:
             "env_kwargs": given["env_kwargs"] or "{}",
             "residual": given["residual"] or "",
             "residual_scale": 0.3 if given["residual_scale"] is None else given["residual_scale"],
-            "residual_mode": given["residual_mode"] or "add",
-            "residual_band": DEFAULT_BAND if given["residual_band"] is None else given["residual_band"],
-            "residual_observe": bool(given["residual_observe"]),
             "hp": list(given["hp"]),
             "timesteps": args.timesteps if args.timesteps is not None else DEFAULT_TIMESTEPS[algo],
         }
@@ -326,12 +310,6 @@ def plan(args: Args) -> Plan:
     _check_ranges(s, args)
     cfg_env = dict(config_for(s["algo"], **_parse_hp(s["algo"], s["hp"])).env_kwargs)
     _check_env(s["env_id"], {**cfg_env, **_parse_env_kwargs(s["env_kwargs"])})
-    if s["residual_mode"] != "add" and not s["residual"]:
-        raise UsageError(f"--residual-mode {s['residual_mode']} needs --residual (the base it blends with)")
-    if given["residual_observe"] and not s["residual"]:
-        raise UsageError("--residual-observe needs --residual (the base whose action the policy sees)")
-    if given["residual_band"] is not None and s["residual_mode"] not in ("gate", "fade"):
-        raise UsageError("--residual-band needs --residual-mode gate or fade (the band of its hand-over)")
     if s["residual"]:
         from agents.residual import base_names
 
@@ -477,12 +455,6 @@ def _train(p: Plan, args: Args) -> Path:
             "gains": base_gains(s["residual"]),
             "friction_compensation": base_friction_compensation(s["residual"]),
         }
-        if s["residual_mode"] != "add" and "mode" not in residual:
-            residual["mode"] = s["residual_mode"]
-        if s["residual_mode"] in ("gate", "fade") and "band" not in residual:
-            residual["band"] = s["residual_band"]
-        if s["residual_observe"] and "observe" not in residual:
-            residual["observe"] = True
         if s["residual"] in MODEL_BASES and "task" not in residual:
             if s["env_id"].split(":")[-1] not in VERSIONS:
                 raise UsageError(f"--residual {s['residual']} runs on the HydroSpeed ids {sorted(VERSIONS)}")

@@ -148,7 +148,7 @@ def n_features(features: FeatureSpec | dict[str, Any] | None) -> int:
 
 class _Transform:
     """The batched transform with its memory: ``obs (n, m) -> (n, m + spec.n_features)``, ``m >= 9`` (the env's
-    9, then any base features of a residual, :func:`agents.residual.base_features`).
+    9).
 
     The memory (``state``) is a dict of row arrays: ``leak`` (the leaky integral), and with history ``last``
     (the previous observation's speed [rad/s] and pressure [Pa]), ``have`` (whether there is one), ``diffs``

@@ -47,9 +47,7 @@ from agents.residual import (
     ResidualActionWrapper,
     ResidualController,
     VecResidualAction,
-    action_size,
     make_base,
-    n_base_features,
     wrapper_kwargs,
 )
 from agents.safe import (
@@ -275,7 +273,7 @@ def _zoo_parsed(config: Path, needle: str, label: str, why: str) -> dict[str, An
 def _zoo_residual(config: Path) -> dict[str, Any] | None:
     """The residual setting of an rl-zoo3 run, from the ``agents.residual`` wrapper its ``config.yml`` names.
 
-    Returns ``{"base", "scale", "gains", "friction_compensation", "task", "mode", "band", "observe"}`` (``run.json``'s
+    Returns ``{"base", "scale", "gains", "friction_compensation", "task"}`` (``run.json``'s
     ``residual`` layout; what the config leaves out is the wrapper's default, as rl-zoo3 built it), or None: no
     ``config.yml``, or no residual wrapper in it.
 
@@ -518,18 +516,16 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
     features = files.features
-    n_obs = OBS_SIZE + n_base_features(files.residual) + n_features(features)
+    n_obs = OBS_SIZE + n_features(features)
     res = wrapper_kwargs(files.residual) if files.residual else None
-    n_act = action_size(res["mode"]) if res else 1
+    n_act = 1
     model, vn = _load_model(files, n_obs, n_act, trusted)
     ctrl: Any = SB3Controller(model, vn, name=label)
     if features:
         ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
     if res:
         base = make_base(res["base"], res["gains"], res["friction_compensation"], res["task"])
-        ctrl = ResidualController(
-            base, ctrl, res["scale"], name=label, mode=res["mode"], band=res["band"], observe=res["observe"]
-        )
+        ctrl = ResidualController(base, ctrl, res["scale"], name=label)
     ctrl.files = files
     return ctrl
 

@@ -35,16 +35,16 @@ __all__ = ["ENV_KWARGS", "controllers", "compare", "main"]
 ENV_KWARGS: dict[str, Any] = {"domain_randomization": False, "episode_seconds": 3.0}
 COLUMNS = (
     "itae",
-    "overshoot",
-    "rise_time",
-    "settling_time",
+    "overshoot_pct",
+    "rise_time_s",
+    "settling_time_s",
     "iae",
     "steady_state_error",
     "rms_voltage",
     "peak_current",
     "peak_pressure",
 )
-LOAD_COLUMNS = ("max_dip", "recovery_time")
+LOAD_COLUMNS = ("max_dip", "recovery_time_s")
 
 
 def controllers(gains_path: Path = GAINS_PATH) -> dict[str, Any]:
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     results = compare(args.reference, args.load, args.gains, args.plot, args.plant_model)
     tuned = results["tuned_cascade"]
     paper = results["paper_cascade (Kp=0.1,KI=1 | inner 5,0)"]
-    better = tuned["itae"] < paper["itae"] and tuned["overshoot"] < paper["overshoot"]
+    better = tuned["itae"] < paper["itae"] and tuned["overshoot_pct"] < paper["overshoot_pct"]
     print(f"tuned beats the paper's cascade on ITAE and overshoot: {better}")
     if args.json is not None:
         clean = {

@@ -242,29 +242,6 @@ class LQI(PhysicalController):
         self._last = (k, dev, e_op)
         return v
 
-    def track(self, action: npt.ArrayLike, weight: npt.ArrayLike) -> None:
-        """Bumpless transfer: move the integrators toward the state whose output is the applied ``action``.
-
-        After a step whose applied (normalised) action came from another controller with weight ``w`` in
-        [0, 1], ``z <- (1 - w) z + w z*``, with ``z*`` the integrator value for which this step's control
-        law gives ``action * max_voltage``. ``w = 1`` (the other controller in charge) keeps the LQI's output
-        on the applied voltage, so a hand-back starts from it instead of from an integrator wound up meanwhile;
-        ``w = 0`` leaves the LQI as it is. Used by ``agents.residual``'s blend mode; the report's rows never
-        call it. Rows whose integral gain is zero are left alone.
-        """
-        last = getattr(self, "_last", None)
-        if last is None:
-            return
-        k, dev, e_op = last
-        v = np.atleast_1d(np.asarray(action, dtype=np.float64)).reshape(-1) * self.max_voltage
-        w = np.clip(np.atleast_1d(np.asarray(weight, dtype=np.float64)).reshape(-1), 0.0, 1.0)
-        kz = k[:, -1]
-        rest = e_op - np.einsum("ij,ij->i", k[:, :-1], dev[:, :-1])  # the output without the integral term
-        ok = np.abs(kz) > 1e-12
-        z_star = np.where(ok, (rest - v) / np.where(ok, kz, 1.0), 0.0)
-        z = np.broadcast_to(np.asarray(self._z, dtype=np.float64), z_star.shape)
-        self._z = np.where(ok, (1.0 - w) * z + w * z_star, z)
-
 
 class AdaptiveLQI(LQI):
     """The LQI scheduled on the identified plant: pump speed, bulk modulus, load torque and set value.

@@ -177,7 +177,7 @@ def test_closed_loop_step_itae_bound():
         for s in series:
             m = metrics.episode_metrics(s, t_step=0.0)
             assert m["itae"] <= 0.04, (factory.__name__, m["itae"])
-            assert m["overshoot"] <= over_bound, (factory.__name__, m["overshoot"])
+            assert m["overshoot_pct"] <= over_bound, (factory.__name__, m["overshoot_pct"])
 
 
 def _closed_loop(ctrl, episodes, seconds=0.6):

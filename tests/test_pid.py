@@ -116,7 +116,7 @@ def test_controllers_follow_the_protocol_and_run_through_the_env(env):
 def test_open_loop_through_env_is_constant_and_evaluate_returns_metrics(env):
     series, metrics = evaluate(env, OpenLoop(10.0, **TASK), seed=0, options=STEP80)
     assert np.allclose(series["voltage"], 10.0, atol=1e-5)  # float32 action: 24 V x 2^-24 relative
-    for key in ("itae", "overshoot", "rise_time", "rms_voltage", "peak_current", "return"):
+    for key in ("itae", "overshoot_pct", "rise_time_s", "rms_voltage", "peak_current", "return"):
         assert key in metrics
 
 
@@ -178,7 +178,7 @@ def test_tuned_cascade_beats_the_paper_cascade_on_itae_and_overshoot():
     _, paper = evaluate(env, PaperCascade(**TASK), seed=0, options=opts)
     env.close()
     assert tuned["itae"] < paper["itae"]
-    assert tuned["overshoot"] < paper["overshoot"]
+    assert tuned["overshoot_pct"] < paper["overshoot_pct"]
 
 
 def test_feedforward_angle_is_the_steady_state():
@@ -207,7 +207,7 @@ def test_tuner_cost_matches_the_metrics_module():
     m = t <= 1.5 + 1e-9
     assert itae_a[0, 0, 0, 0] * r1 == pytest.approx(itae(t[m], r1 - w[m]), rel=1e-9)
     ref = step_response_metrics(t, w, r1, t_end=1.5)
-    assert over[0, 0, 0, 0] == pytest.approx(ref["overshoot"], rel=1e-9, abs=1e-12)
+    assert over[0, 0, 0, 0] == pytest.approx(ref["overshoot_pct"], rel=1e-9, abs=1e-12)
     assert cost.shape == (1,) and np.isfinite(cost[0])
 
 

@@ -32,7 +32,7 @@ from report import load_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-KINDS = ("ppo_v1_seed0", "sac_lin_seed0", "ppo_residual_lqi_seed0")  # features; SAC, no stats; residual base
+KINDS = ("ppo_seed0", "sac_seed0", "ppo_residual_trim_seed0")  # features; SAC, no stats; residual base
 
 
 class Payload:
@@ -116,7 +116,7 @@ def test_safe_load_acts_bit_for_bit_as_sb3s(name, converted, reference):
     assert np.abs(np.concatenate(reference[name])).max() > 0.05  # the actions are not all zero
 
 
-@pytest.mark.parametrize("name", ["sac_lin_seed0", "ppo_v1_seed0"])
+@pytest.mark.parametrize("name", ["sac_seed0", "ppo_seed0"])
 def test_a_zip_only_model_loads_from_policy_pth_as_plain_tensors(name, converted, reference, tmp_path):
     """Without the safe weights: policy.pth (weights_only) in a network rebuilt from run.json's env."""
     folder = _copy(converted[name], tmp_path, drop=("model.safetensors", "model.policy.json"))
@@ -126,23 +126,23 @@ def test_a_zip_only_model_loads_from_policy_pth_as_plain_tensors(name, converted
 
 
 def test_pickled_statistics_alone_are_refused_unless_trusted(converted, reference, tmp_path):
-    folder = _copy(converted["ppo_v1_seed0"], tmp_path, drop=SAFE)  # an old-format folder: zip + pickle
+    folder = _copy(converted["ppo_seed0"], tmp_path, drop=SAFE)  # an old-format folder: zip + pickle
     for load in (load_agent, load_controller):
         with pytest.raises(ValueError) as exc:
             load(folder)
         _one_line(exc, str(folder / "model.vecnormalize.pkl"), "trusted=True", "python -m agents.convert")
-    _same(_actions(load_controller(folder, trusted=True)), reference["ppo_v1_seed0"])
+    _same(_actions(load_controller(folder, trusted=True)), reference["ppo_seed0"])
 
 
 # --------------------------------------------------------------------------- crafted files
 def test_a_crafted_statistics_pickle_never_runs(converted, reference, tmp_path):
     marker = tmp_path / "PWNED"
-    clean = (converted["ppo_v1_seed0"] / "model.vecnormalize.pkl").read_bytes()
+    clean = (converted["ppo_seed0"] / "model.vecnormalize.pkl").read_bytes()
     stealthy = pickle.dumps(Payload(marker, then=clean))
     # beside the JSON statistics: ignored, the agent acts as before
-    folder = _copy(converted["ppo_v1_seed0"], tmp_path / "a")
+    folder = _copy(converted["ppo_seed0"], tmp_path / "a")
     (folder / "model.vecnormalize.pkl").write_bytes(stealthy)
-    _same(_actions(load_controller(folder)), reference["ppo_v1_seed0"])  # the report's loader
+    _same(_actions(load_controller(folder)), reference["ppo_seed0"])  # the report's loader
     assert not marker.exists()
     # alone (an old-format folder): refused, naming it
     alone = _copy(folder, tmp_path / "b", drop=SAFE)
@@ -151,7 +151,7 @@ def test_a_crafted_statistics_pickle_never_runs(converted, reference, tmp_path):
     _one_line(exc, str(alone / "model.vecnormalize.pkl"), "trusted=True")
     assert not marker.exists()
     # the payload is live: the trusted path runs it, and the agent still loads normally
-    _same(_actions(load_agent(alone, trusted=True)), reference["ppo_v1_seed0"])
+    _same(_actions(load_agent(alone, trusted=True)), reference["ppo_seed0"])
     assert marker.exists()
 
 
@@ -173,7 +173,7 @@ def _zip_with_extra_key(path: Path, marker: Path) -> None:
     _rewrite_zip(path, data=json.dumps(data).encode())
 
 
-@pytest.mark.parametrize("name", ["ppo_v1_seed0", "sac_lin_seed0"])
+@pytest.mark.parametrize("name", ["ppo_seed0", "sac_seed0"])
 def test_a_cloudpickled_field_in_the_zip_never_runs(name, converted, reference, tmp_path):
     marker = tmp_path / "PWNED"
     folder = _copy(converted[name], tmp_path / "a")
@@ -188,7 +188,7 @@ def test_a_cloudpickled_field_in_the_zip_never_runs(name, converted, reference, 
 
 def test_a_malicious_policy_pth_is_refused_without_running(converted, tmp_path):
     marker = tmp_path / "PWNED"
-    folder = _copy(converted["sac_lin_seed0"], tmp_path, drop=SAFE)
+    folder = _copy(converted["sac_seed0"], tmp_path, drop=SAFE)
     buf = io.BytesIO()
     torch.save(Payload(marker), buf)  # torch's own file layout, its data.pkl the payload
     _rewrite_zip(folder / "model.zip", **{"policy.pth": buf.getvalue()})
@@ -212,7 +212,7 @@ def _record_lists(folder: Path, name: str) -> None:
 def test_safetensors_that_do_not_fit_are_refused(converted, tmp_path):
     from safetensors.torch import load_file, save_file
 
-    folder = _copy(converted["ppo_v1_seed0"], tmp_path)
+    folder = _copy(converted["ppo_seed0"], tmp_path)
     weights = folder / "model.safetensors"
     state = load_file(weights)
     key = "mlp_extractor.policy_net.0.weight"
@@ -240,7 +240,7 @@ def test_safetensors_that_do_not_fit_are_refused(converted, tmp_path):
 
 @pytest.mark.parametrize("victim", ["run.json", "model.policy.json", "model.vecnormalize.json"])
 def test_a_file_that_is_not_json_is_refused_naming_it(victim, converted, tmp_path):
-    folder = _copy(converted["ppo_v1_seed0"], tmp_path)
+    folder = _copy(converted["ppo_seed0"], tmp_path)
     (folder / victim).write_bytes(pickle.dumps(Payload(tmp_path / "PWNED")))
     if victim == "model.vecnormalize.json":
         _record_lists(folder, victim)
@@ -251,7 +251,7 @@ def test_a_file_that_is_not_json_is_refused_naming_it(victim, converted, tmp_pat
 
 
 def test_a_record_naming_another_class_or_bad_statistics_is_refused(converted, tmp_path):
-    folder = _copy(converted["ppo_v1_seed0"], tmp_path)
+    folder = _copy(converted["ppo_seed0"], tmp_path)
     rec_path = folder / "model.policy.json"
     rec = json.loads(rec_path.read_text())
     rec["policy_kwargs"]["activation_fn"] = {"class": "os.system"}
@@ -265,7 +265,7 @@ def test_a_record_naming_another_class_or_bad_statistics_is_refused(converted, t
     with pytest.raises(ValueError) as exc:
         load_agent(folder)
     _one_line(exc, str(rec_path), "net_arch")
-    folder = _copy(converted["ppo_v1_seed0"], tmp_path / "b")
+    folder = _copy(converted["ppo_seed0"], tmp_path / "b")
     stats_path = folder / "model.vecnormalize.json"
     stats = json.loads(stats_path.read_text())
     stats["obs_rms"]["var"][0] = -1.0
@@ -354,7 +354,7 @@ def test_save_agent_and_checkpoints_write_the_safe_format(tmp_path):
 
 # --------------------------------------------------------------------------- the converter
 def test_the_converter_writes_refuses_and_forces(converted, reference, tmp_path):
-    folder = _copy(converted["ppo_residual_lqi_seed0"], tmp_path, drop=SAFE)
+    folder = _copy(converted["ppo_residual_trim_seed0"], tmp_path, drop=SAFE)
 
     def run(*argv: str) -> subprocess.CompletedProcess[str]:
         return subprocess.run(
@@ -366,7 +366,7 @@ def test_the_converter_writes_refuses_and_forces(converted, reference, tmp_path)
     r = run(str(folder))
     assert r.returncode == 0, r.stderr
     assert all((folder / n).is_file() for n in SAFE) and not list(folder.glob(".*.tmp"))
-    _same(_actions(load_agent(folder)), reference["ppo_residual_lqi_seed0"])
+    _same(_actions(load_agent(folder)), reference["ppo_residual_trim_seed0"])
     before = {n: (folder / n).read_bytes() for n in SAFE}
     r = run(str(folder))
     assert r.returncode == 2 and r.stderr.count("\n") == 1
@@ -379,15 +379,15 @@ def test_the_converter_writes_refuses_and_forces(converted, reference, tmp_path)
 
 
 def test_the_zip_fallback_refuses_a_torch_with_known_weights_only_bypasses(converted, tmp_path, monkeypatch):
-    folder = _copy(converted["sac_lin_seed0"], tmp_path, drop=SAFE)
+    folder = _copy(converted["sac_seed0"], tmp_path, drop=SAFE)
     monkeypatch.setattr(torch, "__version__", "2.5.1+cpu")
     with pytest.raises(ValueError) as exc:
         load_agent(folder)
     _one_line(exc, str(folder / "model.zip"), "torch >= 2.10", "2.5.1")
-    assert isinstance(_inner(load_agent(converted["sac_lin_seed0"])), SafePolicy)  # the safe format needs no torch.load
+    assert isinstance(_inner(load_agent(converted["sac_seed0"])), SafePolicy)  # the safe format needs no torch.load
 
 
-@pytest.mark.parametrize("name", ["ppo_v1_seed0", "ppo_residual_lqi_seed0"])
+@pytest.mark.parametrize("name", ["ppo_seed0", "ppo_residual_trim_seed0"])
 def test_the_safe_format_needs_no_zip_and_no_pickle(name, converted, reference, tmp_path):
     folder = _copy(converted[name], tmp_path, drop=("model.zip", "model.vecnormalize.pkl"))
     ctrl = load_agent(folder)
