@@ -11,7 +11,7 @@ from hydro_gym.envs import TaskConfig, make
 from hydro_gym.params import PlantParams
 from hydro_gym.simulate import simulate
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 __all__ = [
     "PlantParams",
