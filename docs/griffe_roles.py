@@ -13,7 +13,7 @@ from typing import Any
 import griffe
 
 _ROLE = re.compile(r":(?:py:)?(?:mod|class|func|meth|attr|data|obj|exc|const):`(~?)([^`]+)`")
-_DOUBLE = re.compile(r"``(.+?)``")
+_DOUBLE = re.compile(r"(?<!`)``(?!`)([^`]+?)``(?!`)")  # may span a line break; not a ``` fence
 
 
 def _plain(text: str) -> str:
