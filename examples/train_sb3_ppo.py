@@ -1,6 +1,6 @@
 """Train stable-baselines3 PPO on HydroSpeed-v1 with SB3's own make_vec_env, then score it on the benchmark.
 
-Run: ``python examples/train_sb3_ppo.py`` (200 k steps, a few minutes on 2 cores; the shipped PPO trains
+Run: ``python examples/train_sb3_ppo.py`` (200 k steps, one or two minutes on 2 cores; the shipped PPO trains
 6 M steps with ``python train.py``). ``HYDRO_GYM_EXAMPLE_STEPS`` sets the steps, ``HYDRO_GYM_EXAMPLE_SUITE``
 the suite (``standard``, or ``quick`` for the first episodes of each suite).
 """
