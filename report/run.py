@@ -120,10 +120,40 @@ def _module_closure(path: Path) -> list[Path]:
     return sorted(seen)
 
 
+def _package_modules(start: list[Path], pkg_dir: Path) -> list[Path]:
+    """``start`` and every module of the package at ``pkg_dir`` they import, transitively, at any depth (read
+    from the source, not run); a name that is no module of the package comes from its package's ``__init__``."""
+    root = pkg_dir.parent
+    seen: set[Path] = set()
+    todo = list(start)
+    while todo:
+        p = todo.pop()
+        if p in seen or not p.is_file():
+            continue
+        seen.add(p)
+        for node in ast.walk(ast.parse(p.read_text(), filename=str(p))):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            for name in names:
+                if name.split(".")[0] != pkg_dir.name:
+                    continue
+                mod = root.joinpath(*name.split("."))
+                if mod.with_suffix(".py").is_file():
+                    todo.append(mod.with_suffix(".py"))
+                elif (mod / "__init__.py").is_file():
+                    todo.append(mod / "__init__.py")
+    return sorted(seen)
+
+
 def _plant_code_digest() -> str:
-    """The plant and env code: every module of the installed ``hydro_gym`` package."""
+    """The plant, env and scoring code: the modules of ``hydro_gym`` that a suite's rollout and its scores import
+    (the dynamics, the envs, the controllers' loop, the metrics, the suites), not the rest of the package."""
     pkg = Path(hydro_gym.__file__).parent
-    return _file_digest(list(pkg.rglob("*.py")))
+    start = [pkg / "benchmark" / "scoring.py", pkg / "benchmark" / "suites.py", pkg / "envs" / "__init__.py"]
+    return _file_digest(_package_modules(start, pkg))
 
 
 def _scenario_definition(scenario: Suite, reference_override: Any) -> dict[str, Any]:

@@ -295,8 +295,8 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         "",
         *report["verdict"],
         "",
-        "How the agents were trained, and what else was tried to close the gaps (reward weights, a residual "
-        "policy on the tuned PID, an ITAE-like reward term, budgets): `agents/README.md`.",
+        "How the agents were trained: `agents/README.md`; the variants that lost, with their numbers: "
+        "`docs/HISTORY.md`.",
         "",
         "## Scenarios",
         "",

@@ -122,24 +122,3 @@ def test_adaptive_reset_forgets_only_the_masked_plants():
     np.testing.assert_array_equal(c.ident.cov[1], before[1][1])
     np.testing.assert_array_equal(c.plant[1], before[2][1])
     assert c._z[1] == before[3][1] and c._ref[1] == before[4][1] and c.has_prev[1]
-
-
-def test_track_puts_the_output_on_the_applied_voltage_with_full_weight_and_leaves_it_with_none():
-    """LQI.track (bumpless transfer for agents.residual's blend): with weight 1 the integrator is moved so that
-    the step's control law gives the applied action; with weight 0 nothing changes; rows are independent."""
-    c = LQI(TaskConfig().base_params, dt=TaskConfig().dt, max_voltage=TaskConfig().max_voltage)
-    sig = {"reference": np.full(2, 50.0), "current": np.zeros(2), "swash_speed": np.zeros(2),
-           "swash_angle": np.full(2, 0.05), "pressure": np.full(2, 2e6), "motor_speed": np.full(2, 40.0)}  # fmt: skip
-    for _ in range(5):
-        c.voltage(sig)
-    z_before = np.array(c._z, copy=True)
-    c.track(np.array([0.25, 0.25]), np.array([1.0, 0.0]))
-    assert c._z[1] == z_before[1]  # weight 0: untouched
-    k, dev, e_op = c._last
-    dev = dev.copy()
-    dev[:, -1] = c._z
-    u = e_op - np.einsum("ij,ij->i", k, dev)
-    assert abs(u[0] - 0.25 * c.max_voltage) < 1e-9  # the law now gives the applied 6 V
-    z_star = c._z[0]
-    c.track(np.array([0.25, 0.25]), np.array([0.5, 0.5]))  # the same step: the same z* for both rows
-    np.testing.assert_allclose(c._z, [z_star, 0.5 * (z_before[1] + z_star)], rtol=1e-12)

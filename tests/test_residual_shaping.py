@@ -77,9 +77,7 @@ def test_time_weighted_error_adds_exactly_the_itae_like_term():
 
 @pytest.mark.parametrize(
     "env_id, base",
-    [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive"),
-     ("HydroSpeed-v1", "lqi_adaptive/blend"), ("HydroSpeed-v1", "lqi_adaptive/gate"),
-     ("HydroSpeed-v1", "lqi_adaptive/fade")],
+    [("HydroSpeed-v0", "tuned_pid_fc"), ("HydroSpeed-v1", "tuned_pid_fc"), ("HydroSpeed-v1", "lqi_adaptive")],
 )  # fmt: skip
 def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     """VecResidualAction (native batch) = ResidualActionWrapper (single envs): obs exact, rewards to float32.
@@ -90,18 +88,15 @@ def test_native_residual_vecenv_equals_dummy_residual_wrappers(env_id, base):
     from agents.residual import VecResidualAction, base_friction_compensation, base_gains
 
     kw = {"episode_seconds": 0.5}
-    base, _, mode = base.partition("/")
     res = {
         "base": base,
         "scale": 0.3,
         "gains": base_gains(base),
         "friction_compensation": base_friction_compensation(base),
         "task": kw,
-        "mode": mode or "add",
-        "band": 20.0,
     }
     assert (res["friction_compensation"] > 0.0) == (base == "tuned_pid_fc")
-    k = 2 if mode == "blend" else 1
+    k = 1
     a = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="native", itae_weight=10.0)
     b = make_vec_env(env_id, 3, 7, env_kwargs=kw, residual=res, vec="dummy", itae_weight=10.0)
     assert isinstance(a, VecResidualAction)
@@ -164,178 +159,6 @@ def test_a_residual_base_acts_at_the_period_and_voltage_of_the_env_it_wraps(base
     venv = make_vec_env("HydroSpeed-v1", 2, 0, env_kwargs=task, residual={"base": base, "scale": 0.3}, vec="native")
     for b in (wrapped.base, venv.base):
         assert b.dt == 0.01 and b.max_voltage == 12.0, (base, b.dt, b.max_voltage)
-
-
-def test_the_blend_hands_over_between_base_and_policy_by_its_second_action():
-    """mode blend: (u, g) -> clip((1 - w) a_base + w u, -1, 1), w = (g + 1) / 2, by hand; g = -1 is the base,
-    g = 1 the policy's u; the wrapper's action space is 2-wide and the voltage applied is the blend's."""
-    from agents.residual import _compose, action_size
-
-    base = np.array([[0.4], [-0.2], [0.9]], np.float32)
-    act = np.array([[-1.0, -1.0], [0.7, 1.0], [1.0, 0.0]], np.float32)
-    np.testing.assert_array_equal(_compose(base, act, 0.3, "blend"), np.float32([[0.4], [0.7], [0.95]]))
-    assert np.array_equal(_compose(base, np.zeros((3, 1), np.float32), 0.3), base)  # add: a zero correction
-    assert action_size("add") == 1 and action_size("blend") == 2
-    with pytest.raises(ValueError, match="unknown residual mode 'mix'"):
-        action_size("mix")
-    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="blend")
-    twin = make_base("tuned_pid_robust")
-    assert env.action_space.shape == (2,)
-    obs, _ = env.reset(seed=1, options={"reference": 50.0})
-    twin.reset()
-    for k in range(20):
-        a_base, _ = twin.predict(obs, deterministic=True)
-        u, g = (0.5, 1.0) if k % 2 else (-0.3, -0.5)
-        w = (g + 1) / 2
-        obs, _, _, _, info = env.step(np.array([u, g], np.float32))
-        assert info["voltage"] == pytest.approx(
-            24.0 * float(np.clip((1 - w) * float(np.ravel(a_base)[0]) + w * u, -1, 1)), abs=1e-5
-        )
-
-    class Both(_Const):
-        def predict(self, obs, state=None, episode_start=None, deterministic=True):
-            return np.full((np.atleast_2d(obs).shape[0], 2), self.value, np.float32), state
-
-    ctrl = ResidualController(make_base("tuned_pid_robust"), Both(1.0), scale=0.3, mode="blend")
-    a, _ = ctrl.predict(np.stack([obs, obs]))
-    assert a.shape == (2, 1) and np.all(a == 1.0)  # g = 1: the policy's u = 1 alone
-    with pytest.raises(ValueError, match="two actions"):
-        ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="blend").predict(obs[None])
-
-
-def _wrapper_against_a_twin(mode: str, band: float, steps: int, want, track: bool):
-    """Step a scale-0.15 ``lqi_adaptive`` residual wrapper in ``mode`` and check each applied voltage against
-    ``clip(want(a_base, u, w))`` from a twin base (told to track with ``w`` if ``track``); returns the last obs."""
-    env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="lqi_adaptive", scale=0.15, mode=mode, band=band, task=KW)
-    twin = make_base("lqi_adaptive", task=KW)
-    assert env.action_space.shape == (1,)
-    obs, _ = env.reset(seed=1, options={"reference": 50.0})
-    twin.reset()
-    weights = []
-    for k in range(steps):
-        a_base, _ = twin.predict(obs, deterministic=True)
-        u = 0.8 if k % 3 else -0.4
-        w = min(abs(float(obs[0]) * 120.0) / band, 1.0)
-        weights.append(w)
-        v = float(np.clip(want(float(np.ravel(a_base)[0]), u, w), -1, 1))
-        if track:
-            twin.track(np.float32([v]), np.float32([w]))
-        obs, _, _, _, info = env.step(np.array([u], np.float32))
-        assert info["voltage"] == pytest.approx(24.0 * v, abs=1e-4), k
-    assert max(weights) == 1.0 and min(weights) < 0.5  # both ends of the hand-over were run
-    return obs
-
-
-def test_the_gate_hands_over_on_the_speed_error():
-    """mode gate: u -> clip((1 - w) (a_base + scale u) + w u, -1, 1), w = min(|e| / band, 1), by hand; far from
-    the set value the policy alone acts, at it the residual; the wrapper applies it, tracking the LQI's
-    integrator with w; the controller is the same arithmetic; a bad band is refused naming it."""
-    from agents.residual import _compose, wrapper_kwargs
-
-    base = np.array([[0.4], [-0.2], [0.9], [0.1]], np.float32)
-    act = np.array([[-1.0], [0.5], [2.0], [0.6]], np.float32)
-    err = np.array([[0.0], [-30.0], [5.0], [2.5]], np.float32)  # rad/s
-    want = [[0.4 - 0.3], [0.5], [min(1.0, 0.5 * (0.9 + 0.3) + 0.5)], [0.75 * (0.1 + 0.18) + 0.25 * 0.6]]
-    np.testing.assert_allclose(_compose(base, act, 0.3, "gate", err, 10.0), np.float32(want), rtol=1e-6)
-    with pytest.raises(ValueError, match="speed error"):
-        _compose(base, act, 0.3, "gate")
-    with pytest.raises(ValueError, match="residual band"):
-        ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="gate", band=0.0)
-    for bad in (None, "abc", float("nan")):  # as a hand-edited rl-zoo3 config may give it
-        with pytest.raises(ValueError, match="residual band must be a finite number > 0"):
-            ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", mode="gate", band=bad)
-    with pytest.raises(ValueError, match="residual observe must be true or false, got 'false'"):
-        ResidualController(make_base("tuned_pid_robust"), _Const(0.0), scale=0.3, observe="false")
-    assert wrapper_kwargs({"base": "tuned_pid", "scale": 0.3})["band"] == 10.0
-    obs = _wrapper_against_a_twin("gate", 10.0, 60, lambda b, u, w: (1 - w) * (b + 0.15 * u) + w * u, track=True)
-    ctrl = ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="gate", band=10.0)
-    o = np.stack([obs, obs])
-    o[0, 0], o[1, 0] = 0.5, 0.0  # 60 rad/s off: the policy alone; on the set value: the residual
-    a, _ = ctrl.predict(o)
-    b, _ = make_base("tuned_pid_robust").predict(o, deterministic=True)
-    np.testing.assert_allclose(a.ravel(), [1.0, min(1.0, float(np.ravel(b)[1]) + 0.3)], rtol=1e-6)
-
-
-def test_the_fade_scales_the_residual_by_the_speed_error():
-    """mode fade: u -> clip(a_base + scale w u, -1, 1), w = min(|e| / band, 1), by hand; at the set value the base
-    alone acts (and is not told to track: its integrators are its own); the wrapper and the controller apply it."""
-    from agents.residual import _compose
-
-    base = np.array([[0.4], [-0.2], [0.9], [0.1]], np.float32)
-    act = np.array([[-1.0], [0.5], [1.0], [0.6]], np.float32)
-    err = np.array([[0.0], [-30.0], [1.0], [0.5]], np.float32)  # rad/s
-    want = [[0.4], [-0.2 + 0.3 * 0.5], [min(1.0, 0.9 + 0.3 * 0.5)], [0.1 + 0.3 * 0.25 * 0.6]]
-    np.testing.assert_allclose(_compose(base, act, 0.3, "fade", err, 2.0), np.float32(want), rtol=1e-6)
-    with pytest.raises(ValueError, match="residual fade needs the speed error"):
-        _compose(base, act, 0.3, "fade")
-    obs = _wrapper_against_a_twin("fade", 2.0, 120, lambda b, u, w: b + 0.15 * w * u, track=False)
-    ctrl = ResidualController(make_base("tuned_pid_robust"), _Const(1.0), scale=0.3, mode="fade", band=2.0)
-    o = np.stack([obs, obs])
-    o[0, 0], o[1, 0] = 0.5, 0.0  # 60 rad/s off: the full residual; on the set value: the base alone
-    a, _ = ctrl.predict(o)
-    b, _ = make_base("tuned_pid_robust").predict(o, deterministic=True)
-    np.testing.assert_allclose(a.ravel(), [min(1.0, float(np.ravel(b)[0]) + 0.3), float(np.ravel(b)[1])], rtol=1e-6)
-
-
-def test_observed_base_features_are_the_same_in_training_and_evaluation():
-    """``observe``: the policy sees the base's action and its plant estimates, appended after the 9 and before
-    the precision features; native = dummy step for step, terminal observations included; and a policy that
-    reads them acts the same through the training wrapper as through the evaluation controller."""
-    from agents.factory import make_vec_env
-    from agents.features import FeatureController, FeatureSpec
-    from agents.residual import n_base_features
-
-    kw = {"episode_seconds": 0.5}
-    res = {"base": "lqi_adaptive", "scale": 0.15, "task": kw, "observe": True}
-    assert n_base_features(res) == 4 and n_base_features({**res, "base": "tuned_pid"}) == 1
-    assert n_base_features({**res, "observe": False}) == 0
-    spec = FeatureSpec(history=2)
-    a = make_vec_env("HydroSpeed-v1", 3, 7, env_kwargs=kw, residual=res, vec="native", features=spec.to_dict())
-    b = make_vec_env("HydroSpeed-v1", 3, 7, env_kwargs=kw, residual=res, vec="dummy", features=spec.to_dict())
-    assert a.observation_space.shape == b.observation_space.shape == (9 + 4 + spec.n_features,)
-    assert np.array_equal(a.reset(), b.reset())
-    rng = np.random.default_rng(0)
-    ends = 0
-    for t in range(250):
-        act = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
-        oa, _, da, ia = a.step(act)
-        ob, _, _, ib = b.step(act)
-        assert np.array_equal(oa, ob), t
-        for i in np.flatnonzero(da):
-            assert ia[i]["terminal_observation"].shape == oa[i].shape
-            assert np.array_equal(ia[i]["terminal_observation"], ib[i]["terminal_observation"]), t
-            ends += 1
-    assert ends >= 6
-    assert np.any(np.abs(oa[:, 10:13]) > 1e-3)  # the estimates moved off the box's centre
-
-    class Reads:  # a policy that uses every base feature
-        def predict(self, obs, state=None, deterministic=True):
-            o = np.atleast_2d(obs)
-            return np.tanh(3.0 * o[:, 9:13].sum(axis=1, keepdims=True) - 40.0 * o[:, 0:1]).astype(np.float32), state
-
-    env = ResidualActionWrapper(HydroSpeedEnv(**kw), base="lqi_adaptive", scale=0.15, task=kw, observe=True)
-    twin_env = HydroSpeedEnv(**kw)
-    ctrl = ResidualController(make_base("lqi_adaptive", task=kw), Reads(), scale=0.15, observe=True)
-    obs, _ = env.reset(seed=3)
-    raw, _ = twin_env.reset(seed=3)
-    ctrl.reset()
-    assert obs.shape == (13,) and np.array_equal(obs[:9], raw) and np.all(obs[10:13] == 0.0)
-    episodes = 1
-    for t in range(250):  # across two episode ends: wrapper and controller reset alike
-        u, _ = Reads().predict(obs)
-        obs, _, term, trunc, info = env.step(u[0])
-        v, _ = ctrl.predict(raw[None])
-        raw, _, _, _, info2 = twin_env.step(v[0])
-        assert info["voltage"] == info2["voltage"], t
-        if term or trunc:
-            obs, _ = env.reset(seed=3 + episodes)
-            raw, _ = twin_env.reset(seed=3 + episodes)
-            ctrl.reset()
-            episodes += 1
-    assert episodes == 3
-    # the features wrapper in front of such a policy passes the wider rows through
-    fc = FeatureController(Reads(), spec)
-    assert fc.transform(np.zeros((2, 13), np.float32)).shape == (2, 13 + spec.n_features)
 
 
 def test_friction_compensation_reaches_the_residual_base():
@@ -617,22 +440,22 @@ def test_sac_decays_its_learning_rate_over_the_run_and_the_constant_config_does_
         torch.set_num_threads(threads)
 
 
-def test_a_wrapper_pickled_before_the_blend_resumes_as_add_and_bad_feature_values_are_named():
-    """A checkpoint's ResidualActionWrapper from before ``mode`` existed unpickles and steps as ``add``; a
-    hand-edited run.json with a non-number feature setting is refused naming it."""
+def test_a_wrapper_pickled_with_the_old_attributes_resumes_and_bad_records_are_named():
+    """A checkpoint's ResidualActionWrapper pickled by an older version (the base not yet acting on arrival)
+    unpickles and steps as the additive residual; a record of a removed mode and a hand-edited run.json with a
+    non-number feature setting are refused naming them."""
     import pickle
 
     from agents.factory import make_vec_env
     from agents.features import FeatureSpec
+    from agents.residual import wrapper_kwargs
 
     env = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
     twin = ResidualActionWrapper(HydroSpeedEnv(**KW), base="tuned_pid_robust", scale=0.3)
     twin.reset(seed=2, options={"reference": 40.0})
-    # as pickled by an older agents.residual: no mode, band, observe; the base had not acted on the observation
+    # as pickled by an older agents.residual: the base had not acted on the observation
     env.base.reset()
     env._obs, _ = env.env.reset(seed=2, options={"reference": 40.0})
-    for k in ("mode", "band", "observe"):
-        del env.__dict__[k]
     assert "_a_base" not in env.__dict__
     old = pickle.loads(pickle.dumps(env))
     for _ in range(5):
@@ -646,11 +469,13 @@ def test_a_wrapper_pickled_before_the_blend_resumes_as_add_and_bad_feature_value
     ref.reset()
     venv.base.reset()  # the old reset: the base acted on the observation only at the first step
     venv._obs = venv.venv.reset()
-    for k in ("mode", "band", "observe"):
-        del venv.__dict__[k]
     assert "_a_base" not in venv.__dict__
     for _ in range(120):  # past an episode end: the rows reset as before
         a = np.full((2, 1), 0.3, np.float32)
         assert np.array_equal(venv.step(a)[0], ref.step(a)[0])
     with pytest.raises(ValueError, match="features: settle_band must be a number, got None"):
         FeatureSpec.from_dict({"settle_band": None})
+    for removed in ({"mode": "blend"}, {"mode": "gate", "band": 10.0}, {"observe": True}):
+        with pytest.raises(ValueError, match="not supported: only the additive residual ships.*notebook-0.3"):
+            wrapper_kwargs({"base": "lqi_adaptive", "scale": 0.15, **removed})
+    assert wrapper_kwargs({"base": "lqi_adaptive", "scale": 0.15, "mode": "add", "observe": False})["scale"] == 0.15

@@ -301,22 +301,41 @@ ZOO_SAC = (
 )
 
 
+#: A plain-observation PPO (the v0 residual agent's policy network, seed 0) with pickled statistics.
+PLAIN_PPO = Path(__file__).parent / "fixtures" / "ppo_residual_v0"
+
+
+def _plain_sac(folder: Path) -> Path:
+    """An untrained SAC on HydroSpeed-v0's bare observation (64x64, as ZOO_SAC says), saved as train.py does."""
+    from stable_baselines3 import SAC
+
+    import hydro_gym  # noqa: F401  (registers the ids)
+    from agents.factory import save_agent
+
+    model = SAC("MlpPolicy", "HydroSpeed-v0", policy_kwargs={"net_arch": [64, 64]}, seed=0, device="cpu")
+    folder.mkdir(parents=True)
+    save_agent(model, folder / "model.zip")
+    return folder
+
+
 def test_a_zoo_run_without_normalisation_loads_safely(tmp_path):
     pytest.importorskip("yaml")
-    run = _zoo_run(tmp_path, PRETRAINED / "sac_seed0", ZOO_SAC)
+    plain = _plain_sac(tmp_path / "plain")
+    run = _zoo_run(tmp_path, plain, ZOO_SAC)
     ctrl = load_agent(run)
     assert ctrl.files.zoo_config is not None and isinstance(_inner(ctrl), SafePolicy)
-    _same(_actions(ctrl), _actions(load_agent(PRETRAINED / "sac_seed0", trusted=True)))
+    _same(_actions(ctrl), _actions(load_agent(plain, trusted=True)))
 
 
 def test_a_zoo_run_with_pickled_statistics_is_refused_unless_trusted(tmp_path):
     pytest.importorskip("yaml")
     config = ZOO_SAC + "  - - normalize\n    - true\n"
-    run = _zoo_run(tmp_path, PRETRAINED / "ppo_seed0", config, PRETRAINED / "ppo_seed0" / "model.vecnormalize.pkl")
+    run = _zoo_run(tmp_path, PLAIN_PPO, config, PLAIN_PPO / "model.vecnormalize.pkl")
     with pytest.raises(ValueError) as exc:
         load_agent(run)
     _one_line(exc, str(run / "HydroSpeed-v0" / "vecnormalize.pkl"), "trusted=True")
-    _same(_actions(load_agent(run, trusted=True)), _actions(load_agent(PRETRAINED / "ppo_seed0", trusted=True)))
+    ref = load_agent(PLAIN_PPO, trusted=True)
+    _same(_actions(load_agent(run, trusted=True)), _actions(ref.policy if hasattr(ref, "policy") else ref))
 
 
 def test_zoo_policy_kwargs_are_read_as_literals_only(tmp_path):
@@ -398,7 +417,7 @@ def test_the_safe_format_needs_no_zip_and_no_pickle(name, converted, reference, 
 def test_the_converter_makes_ones_own_zoo_run_load_safely(tmp_path):
     pytest.importorskip("yaml")
     config = ZOO_SAC + "  - - normalize\n    - true\n"
-    run = _zoo_run(tmp_path, PRETRAINED / "ppo_seed0", config, PRETRAINED / "ppo_seed0" / "model.vecnormalize.pkl")
+    run = _zoo_run(tmp_path, PLAIN_PPO, config, PLAIN_PPO / "model.vecnormalize.pkl")
     written = convert(run)
     assert [p.name for p in written] == [
         "HydroSpeed-v0.safetensors", "HydroSpeed-v0.vecnormalize.json", "HydroSpeed-v0.policy.json",

@@ -107,10 +107,6 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--hp", "lerning_rate=1e-3"], "valid: anneal_lr, batch_size"),
         (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
         (["--hp", "gamma"], "--hp expects KEY=VALUE"),
-        (["--residual-mode", "blend"], "--residual-mode blend needs --residual"),
-        (["--residual-band", "0"], "--residual-band must be > 0"),
-        (["--residual", "tuned_pid", "--residual-band", "5"], "--residual-band needs --residual-mode gate"),
-        (["--residual-observe"], "--residual-observe needs --residual"),
         (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned"),
     ],
 )
@@ -208,42 +204,7 @@ def test_a_residual_run_on_the_adaptive_lqi_records_its_task_and_loads_it_back(t
     assert res["task"]["w_precision"] == 1.0 and res["task"]["pump_speed_range"] == [160.0, 200.0]
     ctrl = load_agent(out)
     assert isinstance(ctrl.base, AdaptiveLQI) and ctrl.base.ident.theta0[0] == pytest.approx(180.0)
-    assert ctrl.scale == 0.15 and ctrl.name == "ppo_residual" and ctrl.mode == "add"
-    # the blend: a 2-action policy, recorded and loaded back as one
-    blend = tmp_path / "blend"
-    argv = ["--timesteps", "128", "--eval-freq", "64", "--n-eval-episodes", "1", "--residual", "lqi_adaptive"]
-    assert _main("--out", str(blend), *argv, "--residual-mode", "blend", "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0
-    run = json.loads((blend / "run.json").read_text())
-    assert run["residual"]["mode"] == "blend" and run["settings"]["residual_mode"] == "blend"
-    ctrl = load_agent(blend)
-    assert ctrl.mode == "blend" and ctrl.policy.model.action_space.shape == (2,)
-    a, _ = ctrl.predict(np.zeros((3, 9), np.float32))
-    assert a.shape == (3, 1)
-    # the gate: its band recorded and loaded back
-    gate = tmp_path / "gate"
-    argv += ["--residual-mode", "gate", "--residual-band", "4.5"]
-    assert _main("--out", str(gate), *argv, "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0
-    run = json.loads((gate / "run.json").read_text())
-    assert (run["residual"]["mode"], run["residual"]["band"], run["settings"]["residual_band"]) == ("gate", 4.5, 4.5)
-    ctrl = load_agent(gate)
-    assert (ctrl.mode, ctrl.band) == ("gate", 4.5) and ctrl.policy.model.action_space.shape == (1,)
-    # the fade: its band recorded and loaded back too
-    fade = tmp_path / "fade"
-    assert _main("--out", str(fade), *argv[:8], "--residual-mode", "fade", "--residual-band", "2",
-                 "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0  # fmt: skip
-    run = json.loads((fade / "run.json").read_text())
-    assert (run["residual"]["mode"], run["residual"]["band"]) == ("fade", 2.0)
-    assert (load_agent(fade).mode, load_agent(fade).band) == ("fade", 2.0)
-    # the observed base: recorded, and the policy loads with the 4 base features in its observation
-    seen = tmp_path / "observe"
-    from agents.features import n_features
-
-    assert _main("--out", str(seen), *argv[:8], "--residual-observe", "--env-kwargs", kw, *TINY_PPO, *QUIET) == 0
-    run = json.loads((seen / "run.json").read_text())
-    assert run["residual"]["observe"] is True and run["settings"]["residual_observe"] is True
-    ctrl = load_agent(seen)
-    assert ctrl.observe and ctrl.mode == "add"
-    assert ctrl.policy.model.observation_space.shape[0] == 9 + 4 + n_features(run["features"])
+    assert ctrl.scale == 0.15 and ctrl.name == "ppo_residual"
     a, _ = ctrl.predict(np.zeros((3, 9), np.float32))
     assert a.shape == (3, 1)
 

@@ -373,15 +373,11 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
     files = find_agent(run)
     assert files.run_file is None and files.zoo_config == run / "HydroSpeed-v0" / "config.yml"
     assert files.label == "ppo_residual"
-    # the wrapper's defaults: the base's own friction compensation (0), no task (a PID needs none), mode add
-    # (and the gate's band, unused in add mode)
+    # the wrapper's defaults: the base's own friction compensation (0), no task (a PID needs none)
     assert files.residual == {
         **kwargs,
         "friction_compensation": None,
         "task": None,
-        "mode": "add",
-        "band": 10.0,
-        "observe": False,
     }
     ctrl = load_controller(str(run), trusted=True)  # the fake run's statistics are a pickle
     assert isinstance(ctrl, ResidualController) and ctrl.name == "ppo_residual" and ctrl.scale == 0.3
@@ -417,8 +413,7 @@ def test_zoo_residual_config_forms_and_refusals(tmp_path, monkeypatch):
     # the bare-name form: the wrapper's defaults (tuned_pid, 0.3, the base's current gains)
     run = _fake_zoo_run(tmp_path / "a", _zoo_config_text("    - agents.residual.ResidualActionWrapper\n"))
     assert find_agent(run).residual == {
-        "base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None, "task": None, "mode": "add",
-        "band": 10.0, "observe": False,
+        "base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None, "task": None,
     }  # fmt: skip
     # the VecEnv form, rl-zoo3's vec_env_wrapper (applied inside VecNormalize)
     vec = _zoo_config_text("    - []\n").replace(
