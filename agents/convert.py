@@ -14,7 +14,6 @@ same actions, bit for bit, as the unsafe load on a batch of observations. The ol
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from pathlib import Path
 from typing import Any
@@ -37,16 +36,9 @@ def _models(folder: Path) -> list[Path]:
 
 def _read_pickled_stats(path: Path) -> Any:
     """The VecNormalize of a statistics pickle as it was saved (its reward setting kept); unpickles."""
-    from stable_baselines3.common.vec_env import VecNormalize
+    from agents.factory import unpickle_vecnormalize
 
-    try:
-        with path.open("rb") as fh:
-            vn = pickle.load(fh)
-    except Exception as exc:
-        raise ValueError(f"cannot load VecNormalize statistics from {path}: {type(exc).__name__}: {exc}") from None
-    if not isinstance(vn, VecNormalize):
-        raise ValueError(f"{path} does not hold VecNormalize statistics (got {type(vn).__name__})")
-    return vn
+    return unpickle_vecnormalize(path)
 
 
 def _check(model: Path, n: int = 256) -> None:

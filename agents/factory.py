@@ -304,8 +304,8 @@ def load_vecnormalize(model_path: str | Path) -> VecNormalize | None:
     return read_vecnormalize(vp) if vp.is_file() else None
 
 
-def read_vecnormalize(path: Path) -> VecNormalize:
-    """VecNormalize statistics from a pickle (no env attached), frozen for inference; ``ValueError`` naming the file.
+def unpickle_vecnormalize(path: Path) -> VecNormalize:
+    """VecNormalize statistics from a pickle as they were saved (no env attached); ``ValueError`` naming the file.
 
     Unpickles: only for a file one made or trusts.
     """
@@ -316,6 +316,15 @@ def read_vecnormalize(path: Path) -> VecNormalize:
         raise ValueError(f"cannot load VecNormalize statistics from {path}: {type(exc).__name__}: {exc}") from exc
     if not isinstance(vn, VecNormalize):
         raise ValueError(f"{path} does not hold VecNormalize statistics (got {type(vn).__name__})")
+    return vn
+
+
+def read_vecnormalize(path: Path) -> VecNormalize:
+    """VecNormalize statistics from a pickle (no env attached), frozen for inference; ``ValueError`` naming the file.
+
+    Unpickles: only for a file one made or trusts.
+    """
+    vn = unpickle_vecnormalize(path)
     vn.training = False
     vn.norm_reward = False
     return vn

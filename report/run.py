@@ -91,39 +91,23 @@ def _module_closure(path: Path) -> list[Path]:
     The controller part of a cache key: the MPC's rows depend on ``baselines/mpc.py`` and what it imports
     from ``baselines``, not on the PID or LQI modules beside it.
     """
-    pkg_dir = path.parent
-    pkg = pkg_dir.name
-    seen: set[Path] = set()
-    todo = [path]
-    while todo:
-        p = todo.pop()
-        if p in seen or not p.is_file():
-            continue
-        seen.add(p)
-        for node in ast.walk(ast.parse(p.read_text(), filename=str(p))):
-            names: list[str] = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                if node.level:  # relative: from . import x / from .x import y
-                    base = node.module or ""
-                    names = [base] if base else [a.name for a in node.names]
-                    names = [f"{pkg}.{n}" for n in names]
-                elif node.module:
-                    names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            for name in names:
-                parts = name.split(".")
-                if parts[0] == pkg and len(parts) > 1:
-                    mod = pkg_dir / f"{parts[1]}.py"
-                    # a name that is no module of the package comes from its __init__
-                    todo.append(mod if mod.is_file() else pkg_dir / "__init__.py")
-    return sorted(seen)
+    return _package_modules([path], path.parent)
 
 
 def _package_modules(start: list[Path], pkg_dir: Path) -> list[Path]:
     """``start`` and every module of the package at ``pkg_dir`` they import, transitively, at any depth (read
     from the source, not run); a name that is no module of the package comes from its package's ``__init__``."""
     root = pkg_dir.parent
+
+    def resolve(name: str) -> Path | None:
+        if name.split(".")[0] != pkg_dir.name:
+            return None
+        mod = root.joinpath(*name.split("."))
+        for f in (mod.with_suffix(".py"), mod / "__init__.py"):
+            if f.is_file():
+                return f
+        return None
+
     seen: set[Path] = set()
     todo = list(start)
     while todo:
@@ -132,19 +116,16 @@ def _package_modules(start: list[Path], pkg_dir: Path) -> list[Path]:
             continue
         seen.add(p)
         for node in ast.walk(ast.parse(p.read_text(), filename=str(p))):
-            names: list[str] = []
+            found: list[Path | None] = []
             if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            for name in names:
-                if name.split(".")[0] != pkg_dir.name:
-                    continue
-                mod = root.joinpath(*name.split("."))
-                if mod.with_suffix(".py").is_file():
-                    todo.append(mod.with_suffix(".py"))
-                elif (mod / "__init__.py").is_file():
-                    todo.append(mod / "__init__.py")
+                found = [resolve(a.name) for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                module = node.module or ""
+                if node.level:  # relative: from . import x / from .x import y (one package deep)
+                    module = f"{pkg_dir.name}.{module}" if module else pkg_dir.name
+                # each name is a module of the package, or a name its module (or package __init__) defines
+                found = [resolve(f"{module}.{a.name}") or resolve(module) for a in node.names]
+            todo += [f for f in found if f is not None]
     return sorted(seen)
 
 
