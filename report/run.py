@@ -37,6 +37,7 @@ from hydro_gym import metrics
 from hydro_gym.benchmark import scoring
 from hydro_gym.benchmark.scoring import aggregate, run_suite, score
 from hydro_gym.benchmark.suites import (
+    DEFAULT_SIZES,
     GRIDS,
     HELDOUT_SEED,
     LOAD_SEED,
@@ -92,6 +93,14 @@ def _module_closure(path: Path) -> list[Path]:
     from ``baselines``, not on the PID or LQI modules beside it.
     """
     return _package_modules([path], path.parent)
+
+
+def _sizes(n_plants: int, n_load_plants: int | None) -> dict[str, int]:
+    """The random suites' sizes of a report: ``n_plants`` held-out plants (and at most as many, 50 by default, on
+    the tracking and out-of-box suites), ``n_load_plants`` load plants (default 50)."""
+    sizes = {"heldout": n_plants, "tracking": min(DEFAULT_SIZES["tracking"], n_plants)}
+    sizes["out_of_box"] = min(DEFAULT_SIZES["out_of_box"], n_plants)
+    return sizes if n_load_plants is None else {**sizes, "load": n_load_plants}
 
 
 def _package_modules(start: list[Path], pkg_dir: Path) -> list[Path]:
@@ -274,7 +283,7 @@ def verify_cache(
     if n < 1:
         raise ReportError(f"--verify-cache takes a number of rows >= 1, got {n}")
     cache = Cache(cache_dir or default_cache_dir(), write=False)
-    scenarios = build_suites({"heldout": n_plants, **({} if n_load_plants is None else {"load": n_load_plants})})
+    scenarios = build_suites(_sizes(n_plants, n_load_plants))
     grid_sc = grid_suite(grid)
     present: list[tuple[int, str, Entry, int, Suite, tuple[list[dict[str, float]], Series]]] = []
     asked: set[str] = set()
@@ -460,7 +469,7 @@ def _run(
     cdir = (cache_dir or default_cache_dir()) if use_cache else None
     # probed (a one-line warning if it cannot be written) only when a row would be cached
     cache = Cache(cdir) if cdir is not None and any(e.cached for e in entries) else None
-    scenarios = build_suites({"heldout": n_plants, **({} if n_load_plants is None else {"load": n_load_plants})})
+    scenarios = build_suites(_sizes(n_plants, n_load_plants))
     wall: dict[str, float] = {}
     results: list[dict[str, Any]] = []
     quick: list[dict[str, Any]] = []  # the same rows on each suite's first QUICK_EPISODES (the benchmark's quick)

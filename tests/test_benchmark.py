@@ -248,7 +248,7 @@ def test_report_on_the_shipped_agents(tmp_path: Path) -> None:
     assert rows[("ppo", "heldout")]["n"] == 3 * 3  # seeds x plants
     assert rows[("ppo", "nominal")]["n_seeds"] == 3
     assert rows[("tuned_pid_robust", "heldout")]["n"] == 3
-    assert set(rep["robustness"]["itae"]) == {*pids, "ppo", "sac"}  # the trim set is not in the grid
+    assert set(rep["robustness"]["itae"]) == {*pids, *agents}
     assert np.array(rep["robustness"]["itae"]["ppo"]).shape == (3, 3)
     assert rep["agent_seeds"]["ppo"] == {"seeds": [0, 1, 2], "manifest_seeds": [0, 1, 2], "missing": []}
     md = (tmp_path / "benchmark.md").read_text()
@@ -279,7 +279,8 @@ def test_partial_report_says_which_seeds(tmp_path: Path) -> None:
     root.mkdir()
     shutil.copytree(PRETRAINED / "sac_seed2", root / "sac_seed2")
     (root / "manifest.json").write_text(json.dumps({"agents": {"sac": {"seeds": [0, 2], "folder": "sac_seed{seed}"}}}))
-    argv = ["--pretrained", str(root), "--controllers", "tuned_pid", "sac", "--n-plants", "2", "--n-load-plants", "0"]
+    argv = ["--pretrained", str(root), "--controllers", "tuned_pid_robust", "sac", "--n-plants", "2"]
+    argv += ["--n-load-plants", "0"]
     argv += ["--grid", "small", "--out", str(tmp_path / "out")]
     assert main(argv) == 2
     assert main([*argv, "--allow-partial"]) == 0
@@ -287,7 +288,7 @@ def test_partial_report_says_which_seeds(tmp_path: Path) -> None:
     assert rep["agent_seeds"]["sac"] == {"seeds": [2], "manifest_seeds": [0, 2], "missing": [0]}
     md = (tmp_path / "out" / "benchmark.md").read_text()
     assert "`sac` on seeds [2] of the manifest's [0, 2] (missing [0])" in md
-    assert {r["controller"] for r in rep["results"]} == {"tuned_pid", "sac"}
+    assert {r["controller"] for r in rep["results"]} == {"tuned_pid_robust", "sac"}
 
 
 @pytest.mark.slow
