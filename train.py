@@ -348,17 +348,17 @@ class AfterEval(BaseCallback):
         self.out, self.record, self.metrics_env, self.seeds = out, record, metrics_env, seeds
 
     def _on_step(self) -> bool:
+        from hydro_gym.benchmark.scoring import score
+        from hydro_gym.benchmark.suites import Suite
         from hydro_gym.controllers import rollout
-        from hydro_gym.metrics import episode_metrics
 
         ev: EvalCallback = self.parent  # type: ignore[assignment]
         means: dict[str, float] = {}
         if self.metrics_env is not None:
             policy = _Policy(self.model, ev.eval_env if hasattr(ev.eval_env, "obs_rms") else None)
-            rows = []
-            for seed in self.seeds:
-                series = rollout(self.metrics_env, policy, seed=seed)
-                rows.append(episode_metrics(series))  # the report's metrics (rms_action_change after settling)
+            # the benchmark's scorer (the report's metrics, rms_action_change after settling) on the evaluation plants
+            plants = Suite("evaluation", "training's evaluation plants", {}, [{} for _ in self.seeds], seeds=self.seeds)
+            rows = [score(rollout(self.metrics_env, policy, seed=s), plants, i) for i, s in enumerate(self.seeds)]
             for name in ("itae", "overshoot_pct", "settling_time_s", "rms_action_change"):
                 vals = [r[name] for r in rows if name in r and math.isfinite(r[name])]
                 means[name] = float(np.mean(vals)) if vals else math.nan
