@@ -82,6 +82,7 @@ def write_leaderboard(data: dict[str, Any], path: Path = LEADERBOARD_PATH) -> Pa
         with os.fdopen(fd, "w") as fh:
             json.dump(data, fh, indent=1, sort_keys=False)
             fh.write("\n")
+        os.chmod(tmp, 0o644)  # package data: readable by everyone (mkstemp makes 0600)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

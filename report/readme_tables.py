@@ -102,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     fd, tmp = tempfile.mkstemp(dir=readme.parent, prefix=".README.", suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         fh.write(new)
+    os.chmod(tmp, 0o644)  # mkstemp makes 0600
     os.replace(tmp, readme)
     return 0
 
