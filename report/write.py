@@ -79,13 +79,13 @@ def _plt() -> Any:
 
 def title_for(families: dict[str, list[str]]) -> str:
     """The report's title, naming what is in it: ``HydroSpeed benchmark: PID (...) against RL (...)``."""
-    groups = [f"{_FAMILY_WORDS[f]} ({', '.join(n)})" for f, n in families.items() if n]
+    words = {f: f"{_FAMILY_WORDS[f]} ({', '.join(n)})" for f, n in families.items() if n}
     head = "HydroSpeed benchmark"
-    if not groups:
-        return head
-    if len(groups) == 1:
-        return f"{head}: {groups[0]}"
-    return f"{head}: {', '.join(groups[:-1])} against {groups[-1]}"
+    base = [w for f, w in words.items() if f not in ("rl", "hybrid")]  # the model-based baselines
+    learned = [w for f, w in words.items() if f in ("rl", "hybrid")]
+    if base and learned:
+        return f"{head}: {', '.join(base)} against {' and '.join(learned)}"
+    return f"{head}: {', '.join(base + learned)}" if words else head
 
 
 def plot_traces(
