@@ -63,6 +63,28 @@ def test_the_cli_writes_a_scorecard_with_a_row_among_the_shipped_ones(tmp_path, 
         assert "\n" not in err and msg in err, err
 
 
+def test_shipped_numbers_of_other_episodes_give_no_ceiling_ratio(monkeypatch):
+    """The ceiling ratio divides by the shipped ceiling row only when the shipped suite's digest is this one's."""
+    import copy
+    import importlib
+
+    E = importlib.import_module("hydro_gym.benchmark.evaluate")  # the module (its function has the same name)
+
+    board = leaderboard()
+    if not board["rows"]:
+        pytest.skip("no shipped leaderboard yet (python -m report writes it)")
+
+    class Zero:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((np.shape(obs)[0], 1), dtype=np.float32), state
+
+    assert evaluate(Zero(), "nominal").suites["nominal"].ceiling_ratio is not None
+    other = copy.deepcopy(board)
+    other["suites"]["standard"]["nominal"] = "another definition"
+    monkeypatch.setattr(E, "leaderboard", lambda: other)
+    assert evaluate(Zero(), "nominal").suites["nominal"].ceiling_ratio is None
+
+
 def test_a_factory_is_built_per_seed_and_an_instance_scored_once():
     built = []
 

@@ -11,6 +11,7 @@ with the package (:func:`leaderboard`), not recomputed.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import json
 import math
@@ -45,6 +46,12 @@ def leaderboard() -> dict[str, Any]:
     ``{"ceiling": name, "controllers": {name: {"family", "entry_point"}}, "suites": {variant: {suite: digest}},
     "rows": [...]}``, each row ``{"controller", "family", "variant", "suite", "metrics", "n", "n_seeds"}``.
     """
+    return _read_leaderboard()
+
+
+@functools.lru_cache(maxsize=1)
+def _read_leaderboard() -> dict[str, Any]:
+    """The file, read once per process (a scorecard looks it up for every suite and row)."""
     text = resources.files("hydro_gym.benchmark").joinpath("leaderboard.json").read_text()
     data: dict[str, Any] = json.loads(text)
     return data
