@@ -15,11 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from hydro_gym.conditions import Conditions
 from hydro_gym.dynamics import substeps_for
 from hydro_gym.envs.reward import reward_bound
+from hydro_gym.envs.spec import ANGLE_SCALE, CURRENT_SCALE, PRESSURE_SCALE, SPEED_SCALE, SWASH_SPEED_SCALE
 from hydro_gym.params import PlantParams
 
-__all__ = ["TaskConfig", "check_finite", "VERSIONS", "version_kwargs"]
+__all__ = ["TaskConfig", "check_finite", "VERSIONS", "version_kwargs", "SENSORS", "REAL_DRIVE"]
 
 
 def _range(name: str, value: Any, *, allow_zero_low: bool = False) -> tuple[float, float]:
@@ -82,6 +84,7 @@ class TaskConfig:
     precision_scale: float = 1.0  # rad/s, width of the precision term (v1: 0.1)
     w_action_rate: float = 0.0  # weight of |a - a_prev| (v1: 0.05)
     w_peak_overshoot: float = 0.0  # weight of the growth of the peak overshoot / step (v0, v1: 0)
+    conditions: Conditions = Conditions()  # real-drive conditions (a Conditions or a dict of its fields; v2)
 
     def __post_init__(self) -> None:
         """Validate and normalise every field."""
@@ -123,6 +126,7 @@ class TaskConfig:
         ):
             s(self, name, check_finite(name, getattr(self, name), non_negative=True))
         s(self, "precision_scale", check_finite("precision_scale", self.precision_scale, positive=True))
+        s(self, "conditions", Conditions.from_value(self.conditions))
 
     @property
     def base_params(self) -> PlantParams:
@@ -168,6 +172,23 @@ class TaskConfig:
         return cls(**kwargs)
 
 
+#: The sensors of a drive in a machine (noise std 1 % of each signal's observation scale, white): the motor
+#: speed from a 1024-line encoder differentiated over the 5 ms period (a 1.23 rad/s quantum) with 1.2 rad/s of
+#: noise; swashplate speed 0.1 rad/s, angle 2.6 mrad (0.15 deg), pressure 50 kPa (0.5 bar), current 30 mA.
+SENSORS = Conditions.encoder(
+    1024,
+    0.005,
+    speed_noise=0.01 * SPEED_SCALE,
+    swash_speed_noise=0.01 * SWASH_SPEED_SCALE,
+    angle_noise=0.01 * ANGLE_SCALE,
+    pressure_noise=0.01 * PRESSURE_SCALE,
+    current_noise=0.01 * CURRENT_SCALE,
+)
+#: The real drive: :data:`SENSORS`, one control step of computation delay on the action (the voltage computed
+#: from the sample at ``k`` is applied from ``k + 1``), and a prime mover that loses 1 % of its speed per N m of
+#: load (an induction motor's slip: 5 % at the 5 N m pulse) and wanders by 2 rad/s per sqrt(s) within 5 rad/s.
+REAL_DRIVE = dataclasses.replace(SENSORS, actuator_delay=1, pump_sag=0.01, pump_walk=2.0, pump_walk_bound=5.0)
+
 #: The registered versions of the task: each id's keyword defaults on top of :class:`TaskConfig`'s.
 #: v0 is TaskConfig's defaults and stays exactly so (Gymnasium's versioning convention); a change of
 #: the default reward, observation or dynamics gets a new id here.
@@ -176,14 +197,25 @@ class TaskConfig:
 #:   v0's). A precision term ``|e| / (|e| + 0.1 rad/s)`` is steep near zero error (slope 10 per rad/s
 #:   against v0's 1/120), overshoot costs 11x the plain error (``w_overshoot=10``), and an L1
 #:   action-rate term ``0.05 |a - a'|`` makes dither cost (``agents/README.md``, "HydroSpeed-v1").
+#: * ``HydroSpeedReal-v0``: the real drive, a task of its own beside v1 (not its successor, so Gymnasium does
+#:   not call v1 out of date): v1's reward with :data:`REAL_DRIVE`'s conditions on, noisy and quantised sensors,
+#:   one step of computation delay, a prime mover that sags under load and wanders. For training over a range
+#:   of drives, ``conditions={**dataclasses.asdict(REAL_DRIVE), "randomize": True}`` draws each episode's levels.
 VERSIONS: dict[str, dict[str, Any]] = {
     "HydroSpeed-v0": {},
     "HydroSpeed-v1": {"w_overshoot": 10.0, "w_precision": 1.0, "precision_scale": 0.1, "w_action_rate": 0.05},
+    "HydroSpeedReal-v0": {
+        "w_overshoot": 10.0,
+        "w_precision": 1.0,
+        "precision_scale": 0.1,
+        "w_action_rate": 0.05,
+        "conditions": dataclasses.asdict(REAL_DRIVE),
+    },
 }
 
 
 def version_kwargs(env_id: str) -> dict[str, Any]:
-    """The keyword defaults of a registered HydroSpeed id (``"HydroSpeed-v1"`` or ``"hydro_gym:HydroSpeed-v1"``)."""
+    """The keyword defaults of a registered id (``"HydroSpeed-v1"``, ``"hydro_gym:HydroSpeed-v1"``, ...)."""
     name = env_id.split(":")[-1]
     try:
         return dict(VERSIONS[name])

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hydro_gym.conditions import NOISE_CHANNELS, ConditionState
 from hydro_gym.dynamics import N_COEF, Input, State, coefficient_rows, coefficients, integrate_inplace
 from hydro_gym.envs.config import TaskConfig, check_finite
 from hydro_gym.envs.episodes import Profile, draw_episodes
@@ -72,6 +73,10 @@ _OBS_INV_SCALE = 1.0 / np.array(
     ]
 )
 _OBS_INV_LIST = _OBS_INV_SCALE.tolist()
+# the measured signals in the conditions' channel order, as state and as observation columns
+assert NOISE_CHANNELS == ("speed", "swash_speed", "angle", "pressure", "current")
+_MEASURED_STATE = np.array([State.MOTOR_SPEED, State.SWASH_SPEED, State.SWASH_ANGLE, State.PRESSURE, State.CURRENT])
+_MEASURED_OBS = np.array([Obs.MOTOR_SPEED, Obs.SWASH_SPEED, Obs.SWASH_ANGLE, Obs.PRESSURE, Obs.CURRENT])
 _NEVER = 2**62  # a step index no episode reaches (exact in float64)
 _INTEGRAL_BOUND = OBS_BOUND * INTEGRAL_SCALE  # rad; the integral saturates where its observation clips
 
@@ -123,6 +128,13 @@ class TaskBatch:
         self.obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
         self._obs64 = np.zeros((n, OBS_SIZE))
         self._no_fault = np.zeros(n, dtype=np.bool_)
+        # real-drive conditions (hydro_gym.conditions): None when every level is 0, so an ideal task runs the
+        # code it always ran
+        cond = cfg.conditions
+        self._cs = ConditionState(cond, n, len(NOISE_CHANNELS)) if cond.active else None
+        self._drifts = cond.drifts
+        # the pump speed this step: the episode's, or with drift its own array
+        self.pump_now = self.pump_speed.copy() if self._drifts else self.pump_speed
         assert self.p.shape[1] == N_COEF
 
     _VIEWS = ("ref_now", "integral", "prev_action", "_voltage")
@@ -143,6 +155,8 @@ class TaskBatch:
         if "peak" not in state:  # pickled before the peak-overshoot term (which it cannot have used)
             self.peak = np.zeros(self.n)
             self.step_size = np.full(self.n, PEAK_STEP_FLOOR)
+        if "_cs" not in state:  # pickled before the real-drive conditions (which it cannot have used)
+            self._cs, self._drifts, self.pump_now = None, False, self.pump_speed
 
     def _start_steps(self, rows: npt.NDArray[np.intp], changed: Any = True) -> None:
         """A new set value in ``rows`` (where ``changed``): the peak overshoot restarts, the step is measured."""
@@ -239,7 +253,14 @@ class TaskBatch:
         self.u[idx, Input.LOAD_TORQUE] = load
         self.next_event_tick[idx] = self._next_event_ticks(idx, t0)
         self._next_tick = int(self.next_event_tick.min())
-        self._build_obs()
+        if self._cs is None:
+            self._build_obs()
+            return
+        assert ep.key is not None
+        self._cs.reset(idx, ep.key, ep.prev_action)
+        if self._drifts:
+            self.pump_now[idx] = ep.pump_speed
+        self._observe_measured(idx, integrate=False)
 
     def check_actions(self, actions: Any) -> FloatArray:
         """Actions as float64 ``(n,)``; ``ValueError`` on a wrong shape or a non-finite value."""
@@ -264,7 +285,14 @@ class TaskBatch:
             rewards, terminated (non-finite plant state: a fault) and truncated (episode time) flags.
         """
         a = np.minimum(np.maximum(actions, -1.0), 1.0)
-        np.multiply(a, self.cfg.max_voltage, out=self._voltage)
+        cs = self._cs
+        if cs is None:
+            np.multiply(a, self.cfg.max_voltage, out=self._voltage)
+        else:  # the drive applies the action of actuator_delay steps ago, its pump sags and wanders
+            np.multiply(cs.apply_action(a), self.cfg.max_voltage, out=self._voltage)
+            if self._drifts:
+                self.pump_now = cs.pump(self.pump_speed, self.u[:, Input.LOAD_TORQUE], self.dt)
+                self.p[:] = coefficient_rows(self.cfg.base_params, self.pump_now, self.bulk_modulus)
         integrate_inplace(self.x, self.u, self.p, self.dt, self.substeps)
         self._tick += 1
         speed = self.x[:, State.MOTOR_SPEED]
@@ -276,10 +304,11 @@ class TaskBatch:
         if self._fns or self._tick >= self._next_tick:
             self._advance_profiles()
             error = self.ref_now - speed
-        integral = self.integral
-        np.add(integral, error * self.dt, out=integral)
-        np.maximum(integral, -_INTEGRAL_BOUND, out=integral)
-        np.minimum(integral, _INTEGRAL_BOUND, out=integral)
+        if cs is None:  # with conditions the integral sums the measured error (_observe_measured)
+            integral = self.integral
+            np.add(integral, error * self.dt, out=integral)
+            np.maximum(integral, -_INTEGRAL_BOUND, out=integral)
+            np.minimum(integral, _INTEGRAL_BOUND, out=integral)
         self.prev_action[:] = a
         terminated = self._no_fault.copy()
         if not math.isfinite(float(np.add.reduce(self.x, axis=None))):
@@ -290,7 +319,10 @@ class TaskBatch:
             r = np.where(terminated, -self.cfg.reward_bound, r)
             error = self.ref_now - speed
         truncated = self.end_tick <= self._tick
-        self._build_obs(error)
+        if cs is None:
+            self._build_obs(error)
+        else:
+            self._observe_measured(None, integrate=True)
         return r, terminated, truncated
 
     def step_single(self, action: Any) -> tuple[float, bool, bool]:
@@ -299,6 +331,9 @@ class TaskBatch:
         The same formulas in the same order as the batched path (see :class:`_ScalarOps`), at
         a third of the cost per step for one plant.
         """
+        if self._cs is not None:  # with conditions: the batched path (a batch of one), so single equals vector
+            rb, te, tr = self.step(self.check_actions(action))
+            return float(rb[0]), bool(te[0]), bool(tr[0])
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self._action_shape:
             self.check_actions(action)  # raises the shape error, or accepts () and (1, 1)
@@ -352,6 +387,26 @@ class TaskBatch:
         np.maximum(o, -OBS_BOUND, out=o)
         np.minimum(o, OBS_BOUND, out=self.obs, casting="same_kind")
 
+    def _observe_measured(self, rows: npt.NDArray[np.intp] | None, integrate: bool) -> None:
+        """The observation through the sensors (the rows reset, or all after a step).
+
+        The measured signals (noisy, quantised, delayed) replace the true ones, the error is the reference minus
+        the measured speed and (after a step) its integral grows by it.
+        """
+        cs = self._cs
+        assert cs is not None
+        sel = slice(None) if rows is None else rows
+        seen = cs.observe(cs.measure(self.x[sel][:, _MEASURED_STATE], rows), rows)
+        z = self._z
+        error = self.ref_now[sel] - seen[:, 0]
+        if integrate:
+            self.integral[sel] = np.clip(self.integral[sel] + error * self.dt, -_INTEGRAL_BOUND, _INTEGRAL_BOUND)
+        z[sel, Obs.ERROR] = error
+        zs = z[sel]
+        zs[:, _MEASURED_OBS] = seen
+        z[sel] = zs
+        self.obs[sel] = np.clip(z[sel] * _OBS_INV_SCALE, -OBS_BOUND, OBS_BOUND)
+
     def info_arrays(self) -> dict[str, FloatArray]:
         """The ``info`` entries as arrays over the batch (rows of one fresh block: never overwritten)."""
         block = np.empty((len(INFO_KEYS), self.n))
@@ -359,7 +414,7 @@ class TaskBatch:
         block[5] = self.ref_now
         block[6:8] = self.u.T
         block[8] = self.time
-        block[9] = self.pump_speed
+        block[9] = self.pump_now
         block[10] = self.bulk_modulus
         return dict(zip(INFO_KEYS, block, strict=True))
 
@@ -376,6 +431,6 @@ class TaskBatch:
             "voltage": float(self.u[b, Input.VOLTAGE]),
             "load_torque": float(self.u[b, Input.LOAD_TORQUE]),
             "time": float(self._tick - self.start_tick[b]) * self.dt,
-            "pump_speed": float(self.pump_speed[b]),
+            "pump_speed": float(self.pump_now[b]),
             "bulk_modulus": float(self.bulk_modulus[b]),
         }

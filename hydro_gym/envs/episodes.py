@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hydro_gym.conditions import episode_keys
 from hydro_gym.dynamics import State, coefficient_rows
 from hydro_gym.envs.config import TaskConfig, check_finite
 from hydro_gym.envs.spec import (
@@ -67,6 +68,7 @@ class Episodes:
     prev_action: FloatArray  # normalised action that holds x0 (0 from rest)
     reference_fn: Profile | None  # a callable reference for all n episodes, overrides ref0/ref1
     load_fn: Profile | None  # a callable load for all n episodes, overrides the pulse
+    key: npt.NDArray[np.uint64] | None = None  # the conditions' per-episode key (None: no conditions)
 
 
 def _as_profile(name: str, value: Any) -> tuple[float | None, Profile | None]:
@@ -172,7 +174,10 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
         w0 = np.where(moving, sign(_D_W0_SIGN) * span(_D_W0, r_lo, r_hi), 0.0)
         x0, e0 = operating_point(rows, w0, load0)
         prev_action = np.clip(e0 / cfg.max_voltage, -1.0, 1.0)
-    return Episodes(pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn)
+    key = episode_keys(u) if cfg.conditions.active else None
+    return Episodes(
+        pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn, key
+    )
 
 
 #: The observation box of each state signal [SI]: beyond it the observation clips and says nothing more.

@@ -65,6 +65,11 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     within +-120 rad (where its observation clips); it and the previous action give a policy what
     it needs to remove steady-state error under load.
 
+    With real-drive ``conditions`` (``HydroSpeedReal-v0``, or the keyword on any id) the layout stays and
+    entries 2-6 are the *measured* signals: noisy, the speed quantised, ``measurement_delay`` steps old.
+    Entry 0 is the reference minus the measured speed and entry 7 its integral; entries 1 and 8 (the
+    reference, the action given last) are known exactly. ``info`` keeps the true signals, and scoring uses them.
+
     ## Rewards
 
     With ``e`` the speed error [rad/s] against the reference held during the step, ``d`` the
@@ -132,9 +137,11 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
 
     ``info`` carries, in SI units, after each step: the plant state ``current`` [A],
     ``swash_speed`` [rad/s], ``swash_angle`` [rad], ``pressure`` [Pa], ``motor_speed`` [rad/s]
-    at ``time`` [s]; the ``reference`` [rad/s] and ``load_torque`` [N m] from ``time`` on (held
-    over the next step); the ``voltage`` [V] applied during the step just taken (at reset: the
-    holding voltage of the initial state); and the episode's ``pump_speed`` [rad/s] and
+    at ``time`` [s] (the true values, whatever the sensors); the ``reference`` [rad/s] and
+    ``load_torque`` [N m] from ``time`` on (held over the next step); the ``voltage`` [V] applied
+    during the step just taken (at reset: the holding voltage of the initial state; with an
+    actuator delay, the voltage of the action given ``actuator_delay`` steps before); and the
+    episode's ``pump_speed`` [rad/s] (with pump drift, the speed during the step just taken) and
     ``bulk_modulus`` [Pa].
 
     ## Arguments
@@ -189,6 +196,14 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         w_action_rate: weight of the L1 action-rate term ``|a - a'|`` (v0: 0).
         w_peak_overshoot: weight of the growth of the peak overshoot as a fraction of the step
             (v0, v1: 0; see Rewards).
+        conditions: the real-drive conditions, a :class:`hydro_gym.conditions.Conditions` or a dict of
+            its fields (all off by default; ``HydroSpeedReal-v0``: :data:`hydro_gym.envs.config.REAL_DRIVE`):
+            white noise on each measured signal [SI std], the speed quantised to ``speed_quantum`` [rad/s],
+            ``measurement_delay`` and ``actuator_delay`` [control steps], the pump's sag under load
+            ``pump_sag`` [1/(N m)] and random walk ``pump_walk`` [rad/s per sqrt(s)] within
+            ``pump_walk_bound`` [rad/s]; ``randomize=True`` draws each episode's levels in ``[0, level]``.
+            Every draw comes from a key hashed from the episode's own draws, so the conditions take no
+            number from ``np_random``, and a vector env's row equals a single env seeded alike.
         render_mode: ``None``, ``"rgb_array"`` (a 640x480 image of the episode so far: speed
             against reference, swashplate angle, pressure, voltage; a few ms per frame) or
             ``"human"`` (the same picture in a window, paced to real time).
@@ -203,12 +218,17 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       ``TimeLimit`` (the env truncates on its own clock, as it always did): episodes, rewards and
       observations are unchanged for the default keywords, and non-default ``episode_seconds``
       or ``dt`` now give ``ceil(episode_seconds / dt)`` steps instead of a silent 400.
-      The keyword ``plant_model`` (issue 13) selects the paper's Appendix II model; the default
+      The keyword ``plant_model`` selects the paper's Appendix II model; the default
       plant, and so every default episode, is unchanged.
     * v1 (hydro_gym 0.3.0): the same plant, episodes and observation as v0; the reward adds the
       precision term (``w_precision=1``, ``precision_scale=0.1`` rad/s) and the L1 action-rate term
       (``w_action_rate=0.05``), and overshoot costs 11x the plain error (``w_overshoot=10``). v0 is
       registered unchanged: its keywords default to zero for the new terms, which it never evaluates.
+    * HydroSpeedReal-v0 (hydrospeed-gym 0.5.0): v1's reward and plant with the real drive's conditions on
+      (:data:`hydro_gym.envs.config.REAL_DRIVE`: 1 % sensor noise, a 1024-line encoder's quantum, one
+      step of computation delay, a pump that sags 1 % per N m of load and wanders within 5 rad/s). The
+      keyword ``conditions`` exists on every id; v0 and v1 keep every level at 0 and compute exactly what
+      they did before it (a fingerprint test of seeded rollouts holds them to it).
     """
 
     # render_fps is one frame per control period, 1 / dt (200 at the default 5 ms), set per instance
