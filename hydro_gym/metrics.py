@@ -36,6 +36,7 @@ __all__ = [
     "rms_action_change",
     "voltage_total_variation",
     "limit_cycle",
+    "rms_error_settled",
     "episode_metrics",
 ]
 
@@ -319,6 +320,30 @@ def limit_cycle(
     return {"final_peak_to_peak": ptp, "limit_cycle": float(ptp > threshold * abs(float(ra[-1])))}
 
 
+def rms_error_settled(
+    t: npt.ArrayLike,
+    y: npt.ArrayLike,
+    reference: float | npt.ArrayLike,
+    *,
+    t_step: float = 0.0,
+    t_end: float | None = None,
+    band: float = 0.02,
+) -> float:
+    """RMS of the error ``reference - y`` [rad/s] after the first settling.
+
+    From the first sample of the window ``[t_step, t_end]`` at which ``|e| <= band |reference|`` (the 2 %
+    band reached) to the window's end. A response that never reaches the band is scored over the whole
+    window (a failure is not hidden as NaN). On a moving reference (a ramp, a sine) it is the tracking
+    error once the speed has caught up.
+    """
+    tw, yw, rw = _window(t, y, reference, t_step, t_end)
+    e = rw - yw
+    inside = np.flatnonzero(np.abs(e) <= band * np.abs(rw))
+    first = int(inside[0]) if inside.size else 0
+    w = e[first:]
+    return float(np.sqrt(np.mean(w * w)))
+
+
 def episode_metrics(
     series: Mapping[str, npt.ArrayLike],
     *,
@@ -336,12 +361,14 @@ def episode_metrics(
     given the :func:`load_disturbance_metrics` of a load starting then (ending at ``load_end``) are
     added; the effort metrics of :func:`effort_metrics` and :func:`voltage_total_variation` cover
     the whole run; :func:`rms_action_change` covers the actions after the 2 % settling instant
-    (``t_step + settling_time_s``), or the last half of the run if the response never settles.
+    (``t_step + settling_time_s``), or the last half of the run if the response never settles;
+    :func:`rms_error_settled` covers the step window after the speed first reaches the 2 % band.
     """
     t = np.asarray(series["time"], dtype=np.float64)
     y = np.asarray(series["motor_speed"], dtype=np.float64)
     r = np.asarray(series["reference"], dtype=np.float64)
     out = step_response_metrics(t, y, r, t_step=t_step, t_end=t_end, y0=y0)
+    out["rms_error_settled"] = rms_error_settled(t, y, r, t_step=t_step, t_end=t_end)
     if load_on is not None:
         out.update(load_disturbance_metrics(t, y, r, t_on=load_on, t_end=load_end))
     if "voltage" in series:

@@ -17,6 +17,7 @@ purpose). The files appear together or not at all. Errors are one line on stderr
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--allow-partial", action="store_true", help="report agent sets with seeds missing")
     parser.add_argument("--no-cache", action="store_true", help="recompute the cached (MPC) rows")
     parser.add_argument(
+        "--jobs",
+        type=int,
+        default=min(4, os.cpu_count() or 1),
+        help="worker processes computing the rows (default: the cores, at most 4; the numbers do not depend on it)",
+    )
+    parser.add_argument(
         "--verify-cache",
         type=int,
         nargs="?",
@@ -83,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
             unknown = [c for c in wanted if c not in known]
             if unknown:
                 raise ReportError(f"unknown controller(s) {unknown}; known: {known}")
+        if a.jobs < 1:
+            raise ReportError(f"--jobs takes a number of worker processes >= 1, got {a.jobs}")
         if a.verify_cache is not None:
             line = verify_cache(
                 baseline_entries([n for n in REGISTRY if wanted is None or n in wanted]),
@@ -128,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             n_load_plants=a.n_load_plants,
             use_cache=not a.no_cache,
             agent_seeds=seeds_info,
+            jobs=a.jobs,
             progress=lambda line: print(line, file=sys.stderr, flush=True),
         )
     except CacheMismatch as exc:

@@ -23,6 +23,7 @@ import hashlib
 import inspect
 import json
 import math
+import multiprocessing
 import os
 import time
 from collections.abc import Callable
@@ -97,9 +98,11 @@ def _module_closure(path: Path) -> list[Path]:
 
 def _sizes(n_plants: int, n_load_plants: int | None) -> dict[str, int]:
     """The random suites' sizes of a report: ``n_plants`` held-out plants (and at most as many, 50 by default, on
-    the tracking and out-of-box suites), ``n_load_plants`` load plants (default 50)."""
-    sizes = {"heldout": n_plants, "tracking": min(DEFAULT_SIZES["tracking"], n_plants)}
-    sizes["out_of_box"] = min(DEFAULT_SIZES["out_of_box"], n_plants)
+    the tracking, out-of-box, drift and sine suites; noisy and delayed run the held-out plants), ``n_load_plants``
+    load plants (default 50)."""
+    sizes = {"heldout": n_plants, "noisy": n_plants, "delayed": n_plants}
+    for name in ("tracking", "out_of_box", "drift", "sine"):
+        sizes[name] = min(DEFAULT_SIZES[name], n_plants)
     return sizes if n_load_plants is None else {**sizes, "load": n_load_plants}
 
 
@@ -162,6 +165,8 @@ def _scenario_definition(scenario: Suite, reference_override: Any) -> dict[str, 
         "seeds": scenario.seeds,
         "windows": [scenario.windows(i) for i in range(len(scenario.episodes))],
         "pulse_metrics": scenario.pulse_metrics,
+        "cycle_metrics": scenario.cycle_metrics,
+        "told": None if scenario.told is None else dataclasses.asdict(scenario.told),
     }
 
 
@@ -215,8 +220,41 @@ def cache_key(entry: Entry, seed: int, scenario: Suite, reference_override: Any 
 def _compute(
     entry: Entry, seed: int, scenario: Suite, reference_override: Any
 ) -> tuple[list[dict[str, float]], Series]:
-    series = run_suite(entry.make(scenario.config, seed), scenario)
+    series = run_suite(entry.make(scenario.controller_config, seed), scenario)
     return [score(s, scenario, i) for i, s in enumerate(series)], series[0]
+
+
+#: The rows of a report being prefetched by worker processes (set before they fork, read by index).
+_PREFETCH: list[tuple[Entry, int, Suite, Cache | None]] = []
+
+
+def _prefetch_one(i: int) -> tuple[int, tuple[list[dict[str, float]], Series]]:
+    e, seed, sc, cache = _PREFETCH[i]
+    return i, _rows(e, seed, sc, None, cache)
+
+
+def _prefetch(
+    tasks: list[tuple[Entry, int, Suite]], cache: Cache | None, jobs: int
+) -> dict[tuple[str, int, str], tuple[list[dict[str, float]], Series]]:
+    """Every row of ``tasks`` computed (or read from the cache) by ``jobs`` forked worker processes.
+
+    Each row is one controller instance on one suite, so the rows are independent and their numbers do not
+    depend on the process that computes them or the order; the costliest are started first.
+    """
+    global _PREFETCH
+    if jobs <= 1 or len(tasks) < 2:
+        return {}
+    order = sorted(range(len(tasks)), key=lambda i: -len(tasks[i][2].episodes) * tasks[i][2].config.n_steps)
+    _PREFETCH = [(*tasks[i], cache) for i in order]
+    out = {}
+    try:
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            for i, rows in pool.imap_unordered(_prefetch_one, range(len(_PREFETCH)), chunksize=1):
+                e, seed, sc, _ = _PREFETCH[i]
+                out[(e.name, seed, sc.name)] = rows
+    finally:
+        _PREFETCH = []
+    return out
 
 
 def _rows(
@@ -443,6 +481,7 @@ def _run(
     title: str | None = None,
     scope: str = "",
     progress: Callable[[str], None] | None = None,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Run ``entries`` through the scenarios and write benchmark.json, benchmark.md and the figures into ``out``.
 
@@ -459,6 +498,7 @@ def _run(
         title: the report's title (default: from the entries).
         scope: one sentence on what the report holds (e.g. "one trained agent against the baselines").
         progress: called with a line per finished controller.
+        jobs: worker processes that compute the rows (forked; the numbers do not depend on it).
 
     Returns:
         The report dict (the contents of benchmark.json).
@@ -470,7 +510,17 @@ def _run(
     # probed (a one-line warning if it cannot be written) only when a row would be cached
     cache = Cache(cdir) if cdir is not None and any(e.cached for e in entries) else None
     scenarios = build_suites(_sizes(n_plants, n_load_plants))
-    wall: dict[str, float] = {}
+    pumps, betas = GRIDS[grid]
+    grid_sc = grid_suite(grid)
+    tasks = [(e, seed, sc) for e in entries for sc in _scenarios_of(e, scenarios) for seed in e.seeds]
+    tasks += [(e, seed, grid_sc) for e in entries if e.in_grid for seed in e.seeds]
+    done = _prefetch(tasks, cache, jobs)
+
+    def rows(e: Entry, seed: int, sc: Suite) -> tuple[list[dict[str, float]], Series]:
+        hit = done.get((e.name, seed, sc.name))
+        return hit if hit is not None else _rows(e, seed, sc, None, cache)
+
+    wall: dict[str, float] = {"rows": round(time.time() - t_start, 1)} if done else {}
     results: list[dict[str, Any]] = []
     quick: list[dict[str, Any]] = []  # the same rows on each suite's first QUICK_EPISODES (the benchmark's quick)
     traces: dict[str, dict[str, Series]] = {}
@@ -479,7 +529,7 @@ def _run(
         for sc in _scenarios_of(e, scenarios):
             per_seed = []
             for k, seed in enumerate(e.seeds):
-                ms, first = _rows(e, seed, sc, None, cache)
+                ms, first = rows(e, seed, sc)
                 per_seed.append(ms)
                 if k == 0 and sc.name not in ("heldout", "load"):
                     traces.setdefault(sc.name, {})[e.name] = first
@@ -493,8 +543,6 @@ def _run(
 
     # robustness map: the nominal step over pump speed x bulk modulus
     t0 = time.time()
-    pumps, betas = GRIDS[grid]
-    grid_sc = grid_suite(grid)
     rob: dict[str, Any] = {
         "pump_speed": list(pumps),
         "bulk_modulus": list(betas),
@@ -508,7 +556,7 @@ def _run(
             continue
         mats, overs = [], []
         for seed in e.seeds:
-            ms, _ = _rows(e, seed, grid_sc, None, cache)
+            ms, _ = rows(e, seed, grid_sc)
             mats.append(np.array([m["itae"] for m in ms]).reshape(len(pumps), len(betas)))
             overs.append(np.array([m["overshoot_pct"] for m in ms]).reshape(len(pumps), len(betas)))
         itae = np.mean(mats, axis=0)

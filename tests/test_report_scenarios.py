@@ -24,6 +24,10 @@ SCENARIOS = (
     "load",
     "tracking",
     "out_of_box",
+    "noisy",
+    "delayed",
+    "drift",
+    "sine",
 )
 
 
@@ -72,6 +76,16 @@ def test_scenario_list_and_seeds() -> None:
     cfg = TaskConfig()
     refs = [e["reference"] for e in sc["tracking"].episodes]
     assert {type(r).__name__ for r in refs} == {"Staircase", "Ramp"} and all(r(0.0) != r(3.5) for r in refs[1::2])
+    # the real-drive suites: heldout's episodes through the sensors, or with delays the controller is not told of
+    from hydro_gym.conditions import Conditions
+    from hydro_gym.envs.config import SENSORS
+
+    assert sc["noisy"].episodes[:7] == sc["heldout"].episodes and sc["noisy"].config.conditions == SENSORS
+    assert sc["noisy"].controller_config.conditions == SENSORS  # the controller is built for its sensors
+    assert sc["delayed"].config.conditions == S.DELAYS and sc["delayed"].controller_config.conditions == Conditions()
+    assert sc["drift"].config.conditions.drifts and sc["drift"].pulse_metrics
+    assert all(isinstance(e["reference"], S.Sine) for e in sc["sine"].episodes)
+    assert len({s.digest() for s in sc.values()}) == len(sc)  # what differs only in conditions hashes apart
     for e in sc["out_of_box"].episodes:
         assert not S.in_training_box(e["pump_speed"], e["bulk_modulus"], cfg)
         assert not cfg.pump_speed_range[0] <= e["pump_speed"] <= cfg.pump_speed_range[1]

@@ -239,7 +239,7 @@ def evaluate(
         s = pool[n]
         per_seed = []
         for seed in seed_list:
-            rows, _ = score_suite(build(s.config, seed), s)
+            rows, _ = score_suite(build(s.controller_config, seed), s)
             per_seed.append(rows)
         agg = aggregate(per_seed)
         ceiling = _ceiling_itae(variant, n)

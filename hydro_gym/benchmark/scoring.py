@@ -40,14 +40,16 @@ def score(s: Series, suite: Suite, i: int = 0) -> dict[str, float]:
     """Metrics of episode ``i`` (:func:`hydro_gym.metrics.episode_metrics`; |steady-state error|, settled).
 
     A pulse suite (``load``) adds ``recovered`` (1 if the speed is back in the 2 % band at the end) and the
-    ``limit_cycle`` flag over the last ``LIMIT_CYCLE_WINDOW_S`` (after the pulse; on a step suite a slow creep
-    to the set value would look the same). ``controller_ms_per_step`` is the median ``predict`` time.
+    ``limit_cycle`` flag over the last ``LIMIT_CYCLE_WINDOW_S`` (after the pulse); a suite with ``cycle_metrics``
+    (``noisy``, ``delayed``) the flag alone (on the 2 s step episodes, from 1.5 s). ``controller_ms_per_step`` is
+    the median ``predict`` time.
     """
     out = {k: float(v) for k, v in metrics.episode_metrics(s, **suite.windows(i)).items()}
     out["steady_state_error"] = abs(out["steady_state_error"])
     out["settled"] = 0.0 if math.isnan(out.get("settling_time_s", math.nan)) else 1.0
     if suite.pulse_metrics:
         out["recovered"] = 0.0 if math.isnan(out.get("recovery_time_s", math.nan)) else 1.0
+    if suite.pulse_metrics or suite.cycle_metrics:
         out.update(
             metrics.limit_cycle(
                 s["time"], s["motor_speed"], s["reference"], window=LIMIT_CYCLE_WINDOW_S, threshold=LIMIT_CYCLE_FRACTION

@@ -21,12 +21,28 @@ lambda), so a suite's definition can be hashed (:meth:`Suite.digest`) and shippe
 * ``out_of_box``: plants outside the training box (pump and bulk modulus each below or above it, up to
   :data:`OUT_OF_BOX_SPREAD` of the box's width beyond it), references as ``heldout``.
 
+The real-drive suites (:mod:`hydro_gym.conditions`), scored on the true signals:
+
+* ``noisy``: the ``heldout`` episodes through the sensors of :data:`hydro_gym.envs.config.SENSORS` (1 % noise
+  on every measured signal, a 1024-line encoder's quantum on the speed); the controller is built for them.
+* ``delayed``: the ``heldout`` episodes with one step of measurement delay and one of actuator delay that the
+  controller is not told of (it is built for an ideal drive): two steps of loop delay, a digital controller's
+  computation and a sensor's filter.
+* ``drift``: the ``load`` episodes with the pump sagging 2 % per N m of load and wandering by
+  :data:`DRIFT_WALK` rad/s per sqrt(s) within :data:`DRIFT_BOUND` rad/s.
+* ``sine``: plants in the box from rest following a sine, offset +-U(30, 50) rad/s, amplitude U(10, 30) rad/s,
+  frequency U(0.25, 0.5) Hz, 4 s; the reference's future is offered (``preview``) to a controller that asks.
+
+Every suite scores ``rms_error_settled`` (the true speed's RMS error after it first reaches the 2 % band);
+``noisy`` and ``delayed`` add the limit-cycle flag over the last :data:`LIMIT_CYCLE_WINDOW_S`.
+
 The ``quick`` variant of a suite is its first :data:`QUICK_EPISODES` episodes, the same seeds and options,
 so a quick score is the standard one of those episodes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -35,8 +51,10 @@ from typing import Any
 
 import numpy as np
 
+from hydro_gym.conditions import Conditions
 from hydro_gym.dynamics import State
 from hydro_gym.envs import TaskConfig
+from hydro_gym.envs.config import SENSORS
 
 __all__ = [
     "NOMINAL_REFERENCE",
@@ -53,6 +71,7 @@ __all__ = [
     "Reversal",
     "Staircase",
     "Ramp",
+    "Sine",
     "FIG9_LOAD",
     "build_suites",
     "grid_suite",
@@ -76,7 +95,23 @@ OUT_OF_BOX_SPREAD = 0.5  # of the box's width: how far beyond the box the out_of
 LIMIT_CYCLE_WINDOW_S = 0.5  # s, the end of the run over which the speed's peak-to-peak is measured
 LIMIT_CYCLE_FRACTION = 0.05  # of |reference|: a peak-to-peak above it is a limit cycle
 QUICK_EPISODES = 3  # episodes of each suite in the quick variant
-DEFAULT_SIZES = {"heldout": 100, "load": 50, "tracking": 50, "out_of_box": 50}
+SINE_SEED = 20_095_000  # seeds of the sine plants
+SINE_EPISODE_SECONDS = 4.0  # s
+DRIFT_SAG = 0.02  # 1/(N m): the pump loses 2 % of its speed per N m of load (10 % under the 5 N m pulse)
+DRIFT_WALK = 5.0  # rad/s per sqrt(s): the pump speed's random walk
+DRIFT_BOUND = 10.0  # rad/s: its bound
+#: The delays of ``delayed`` [control steps], which the controller is not told of.
+DELAYS = Conditions(measurement_delay=1, actuator_delay=1)
+DEFAULT_SIZES = {
+    "heldout": 100,
+    "load": 50,
+    "tracking": 50,
+    "out_of_box": 50,
+    "noisy": 100,
+    "delayed": 100,
+    "drift": 50,
+    "sine": 50,
+}
 SUITE_NAMES = (
     "nominal",
     "load_pulses",
@@ -88,6 +123,10 @@ SUITE_NAMES = (
     "load",
     "tracking",
     "out_of_box",
+    "noisy",
+    "delayed",
+    "drift",
+    "sine",
 )
 GRIDS = {
     "full": ((120.0, 150.0, 183.3, 216.7, 250.0, 300.0), (0.6e9, 1.0e9, 1.45e9, 2.5e9, 5.0e9, 8.0e9)),
@@ -164,13 +203,29 @@ class Ramp:
         return self.target * min(max(t, 0.0) / self.rise, 1.0)
 
 
+@dataclass(frozen=True)
+class Sine:
+    """``offset + amplitude sin(2 pi frequency t + phase)`` [rad/s, Hz, rad]."""
+
+    offset: float
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        """The set value at time ``t``."""
+        return self.offset + self.amplitude * math.sin(2.0 * math.pi * self.frequency * t + self.phase)
+
+
 # --------------------------------------------------------------------------- suites
 @dataclass
 class Suite:
     """One suite: env keywords, one reset-options dict and seed per episode, and metric windows.
 
     ``load_windows`` (one ``(on, off)`` per episode) replaces ``load_on``/``load_end`` where the pulse differs
-    between episodes; ``pulse_metrics`` adds recovery and the limit-cycle flag after the pulse.
+    between episodes; ``pulse_metrics`` adds recovery and the limit-cycle flag after the pulse, ``cycle_metrics``
+    the limit-cycle flag alone. ``told`` is the conditions the controller is built for (None: the env's), so a
+    suite can hide a delay from it.
     """
 
     name: str
@@ -184,11 +239,20 @@ class Suite:
     seeds: list[int] = field(default_factory=list)
     load_windows: list[tuple[float, float]] | None = None
     pulse_metrics: bool = False
+    cycle_metrics: bool = False
+    told: Conditions | None = None
 
     @property
     def config(self) -> TaskConfig:
         """The env configuration the suite runs on."""
         return TaskConfig.from_kwargs(self.env_kwargs)
+
+    @property
+    def controller_config(self) -> TaskConfig:
+        """The env configuration a controller is built for: the suite's, with the conditions it is told of."""
+        if self.told is None:
+            return self.config
+        return TaskConfig.from_kwargs({**self.env_kwargs, "conditions": self.told})
 
     def windows(self, i: int) -> dict[str, Any]:
         """Metric windows of episode ``i`` (keywords of :func:`hydro_gym.metrics.episode_metrics`)."""
@@ -210,6 +274,8 @@ class Suite:
         def enc(v: Any) -> Any:
             if callable(v):
                 return {"profile": type(v).__name__, **{k: enc(x) for k, x in vars(v).items()}}
+            if isinstance(v, Conditions):
+                return {"conditions": dataclasses.asdict(v)}
             if isinstance(v, (list, tuple)):
                 return [enc(x) for x in v]
             if isinstance(v, dict):
@@ -222,6 +288,8 @@ class Suite:
             "seeds": list(self.seeds),
             "windows": [self.windows(i) for i in range(len(self.episodes))],
             "pulse_metrics": self.pulse_metrics,
+            **({"cycle_metrics": True} if self.cycle_metrics else {}),
+            **({"told": dataclasses.asdict(self.told)} if self.told is not None else {}),
         }
 
     def digest(self) -> str:
@@ -302,6 +370,16 @@ def _tracking_references(n: int, seed: int, c: TaskConfig) -> list[tuple[dict[st
             out.append((plant, Staircase((plant["reference"], *levels), 1.0)))
         else:
             out.append((plant, Ramp(plant["reference"], 2.0)))
+    return out
+
+
+def _sine_references(n: int, seed: int, c: TaskConfig) -> list[tuple[dict[str, float], Sine]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        plant = _draw_plant(rng, c, c.reference_range)
+        offset = math.copysign(rng.uniform(30.0, 50.0), plant["reference"])
+        out.append((plant, Sine(float(offset), float(rng.uniform(10.0, 30.0)), float(rng.uniform(0.25, 0.5)))))
     return out
 
 
@@ -463,7 +541,80 @@ def build_suites(
                 OUT_OF_BOX_SEED,
             )
         )
+    sc += _real_drive_suites(n, cfg, heldout_seed, load_seed)
     return {s.name: s for s in sc}
+
+
+def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, load_seed: int) -> list[Suite]:
+    """``noisy``, ``delayed``, ``drift`` and ``sine`` (see the module docstring)."""
+    out = []
+    base = {"domain_randomization": False}
+    step_eps = [
+        {**p, "load_torque": 0.0, "initial_state": _rest()}
+        for p in heldout_plants(max(n["noisy"], n["delayed"]), seed=heldout_seed, cfg=cfg)
+    ]
+    if n["noisy"]:
+        desc = "heldout's plants through the sensors of hydro_gym.envs.config.SENSORS (1 % noise, 1024-line encoder)"
+        s = Suite("noisy", desc, {**base, "conditions": SENSORS}, step_eps[: n["noisy"]], cycle_metrics=True)
+        out.append(_seeded(s, heldout_seed))
+    if n["delayed"]:
+        desc = (
+            f"heldout's plants with {DELAYS.measurement_delay} step of measurement and {DELAYS.actuator_delay} of "
+            "actuator delay, which the controller is not told of"
+        )
+        s = Suite(
+            "delayed",
+            desc,
+            {**base, "conditions": DELAYS},
+            step_eps[: n["delayed"]],
+            cycle_metrics=True,
+            told=Conditions(),
+        )
+        out.append(_seeded(s, heldout_seed))
+    if n["drift"]:
+        plants = load_plants(n["drift"], seed=load_seed, cfg=cfg)
+        drift = Conditions(pump_sag=DRIFT_SAG, pump_walk=DRIFT_WALK, pump_walk_bound=DRIFT_BOUND)
+        s = Suite(
+            "drift",
+            f"load's episodes with the pump sagging {100 * DRIFT_SAG:g} % per N m of load and wandering by "
+            f"{DRIFT_WALK:g} rad/s per sqrt(s) within {DRIFT_BOUND:g} rad/s",
+            {**base, "episode_seconds": LOAD_EPISODE_SECONDS, "conditions": drift},
+            [
+                {
+                    "pump_speed": p["pump_speed"],
+                    "bulk_modulus": p["bulk_modulus"],
+                    "reference": p["reference"],
+                    "initial_state": _rest(),
+                    "load_torque": PulseLoad(
+                        math.copysign(LOAD_PULSE_TORQUE, p["reference"]), p["t_on"], LOAD_PULSE_SECONDS
+                    ),
+                }
+                for p in plants
+            ],
+            load_windows=[(p["t_on"], LOAD_EPISODE_SECONDS) for p in plants],
+            pulse_metrics=True,
+        )
+        out.append(_seeded(s, load_seed))
+    if n["sine"]:
+        refs = _sine_references(n["sine"], SINE_SEED, cfg)
+        s = Suite(
+            "sine",
+            f"{n['sine']} plants in the training box from rest following offset +-U(30, 50) + U(10, 30) "
+            f"sin(2 pi U(0.25, 0.5) t) rad/s, {SINE_EPISODE_SECONDS:g} s, seed {SINE_SEED}",
+            {**base, "episode_seconds": SINE_EPISODE_SECONDS},
+            [
+                {
+                    "pump_speed": p["pump_speed"],
+                    "bulk_modulus": p["bulk_modulus"],
+                    "reference": ref,
+                    "load_torque": 0.0,
+                    "initial_state": _rest(),
+                }
+                for p, ref in refs
+            ],
+        )
+        out.append(_seeded(s, SINE_SEED))
+    return out
 
 
 def grid_suite(grid: str = "full") -> Suite:
