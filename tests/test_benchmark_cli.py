@@ -38,12 +38,13 @@ def test_the_cli_writes_a_scorecard_with_a_row_among_the_shipped_ones(tmp_path, 
     f.write_text(CTRL)
     out = tmp_path / "card.json"
     assert main([f"{f}:make", "--suite", "quick", "--out", str(out), "--no-progress"]) == 0
-    card = json.loads(out.read_text())
-    assert set(card["suites"]) == set(SUITE_NAMES)
+    text = out.read_text()
+    card = json.loads(text, parse_constant=lambda c: pytest.fail(f"the card holds {c}: not strict JSON"))
+    assert "NaN" not in text and set(card["suites"]) == set(SUITE_NAMES)
     for s in card["suites"].values():
         assert {"metrics", "ceiling_ratio", "n"} <= set(s) and math.isfinite(s["metrics"]["itae"])
     names = [r["controller"] for r in card["leaderboard"]]
-    assert "make" in names
+    assert "my_ctrl" in names and "make" not in names  # the row is named by the file, not the factory
     shipped = {r["controller"] for r in leaderboard()["rows"] if r["variant"] == "quick" and r["suite"] == "heldout"}
     assert shipped <= set(names)
     if shipped:  # a shipped leaderboard for these episodes: every suite has a ceiling ratio

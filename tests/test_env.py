@@ -16,7 +16,7 @@ import pytest
 
 import hydro_gym
 from hydro_gym.dynamics import Coef, coefficient_rows, coefficients, derivatives
-from hydro_gym.envs import HydroSpeedEnv
+from hydro_gym.envs import HydroSpeedEnv, HydroSpeedVectorEnv
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.core import INFO_KEYS
 from hydro_gym.envs.reward import reward
@@ -548,3 +548,17 @@ def test_reset_options_of_a_wrong_type_raise_type_error_naming_the_mapping(optio
     # the single env (issue 9); the vector env's own reset_mask handling raises first, less clearly
     with pytest.raises(TypeError, match="reset options must be a mapping"):
         HydroSpeedEnv().reset(seed=0, options=options)
+
+
+def test_a_scripted_episode_has_no_hidden_load_pulse():
+    """``domain_randomization=False`` draws no load pulse unless ``load_prob`` asks for one."""
+    for kwargs, expect_load in [({}, False), ({"load_prob": 0.5}, True)]:
+        venv = HydroSpeedVectorEnv(num_envs=64, domain_randomization=False, **kwargs)
+        venv.reset(seed=0)
+        loads = []
+        for _ in range(400):
+            _, _, _, _, info = venv.step(np.zeros((64, 1), dtype=np.float32))
+            loads.append(np.abs(info["load_torque"]).max())
+        assert (max(loads) > 0.0) == expect_load
+    assert HydroSpeedEnv(domain_randomization=False).config.load_prob == 0.0
+    assert HydroSpeedEnv().config.load_prob == 0.5

@@ -10,6 +10,9 @@ SPEC is one of:
   leaderboard row names, as Gymnasium's registry builds an env from ``"module:attr"``; the baselines and agents
   live in the repository checkout, so a name needs it on ``sys.path``.
 
+The row is labelled by ``--name``, else by the file (``my_ctrl.py:make`` is ``my_ctrl``), the module attribute
+or the folder. ``--out`` is strict JSON: a metric that is undefined (a step that never settles) is ``null``.
+
 Exit 0 with a scorecard, 2 with a one-line error for a bad SPEC or option.
 """
 
@@ -19,6 +22,7 @@ import argparse
 import importlib
 import importlib.util
 import json
+import math
 import os
 import sys
 import tempfile
@@ -87,7 +91,9 @@ def resolve(spec: str) -> tuple[Any, str]:
         loader = load_entry_point(AGENT_LOADER)
         return loader(path), path.name if path.is_dir() else path.stem
     if ":" in spec:
-        return load_entry_point(spec), spec.rpartition(":")[2]
+        target, _, attr = spec.rpartition(":")
+        # a file's row is named by the file (my_ctrl.py:make -> my_ctrl), a module's by the attribute
+        return load_entry_point(spec), Path(target).stem if target.endswith(".py") else attr
     known = sorted(board_names())
     raise SpecError(f"{spec!r} is not FILE.py:FACTORY, MODULE:ATTR, an agent folder or a shipped name ({known})")
 
@@ -100,11 +106,23 @@ def board_names() -> list[str]:
         return []
 
 
+def _null_nan(x: Any) -> Any:
+    """``x`` with every NaN or infinite float replaced by None (JSON's null: strict JSON has no NaN)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _null_nan(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_null_nan(v) for v in x]
+    return x
+
+
 def _write_json(path: Path, data: dict[str, Any]) -> None:
+    """``data`` as strict JSON (NaN as null), written atomically (a temporary file renamed into place)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=1, allow_nan=True)
+            json.dump(_null_nan(data), fh, indent=1, allow_nan=False)
         os.chmod(tmp, 0o644)  # mkstemp makes 0600
         os.replace(tmp, path)
     except BaseException:
@@ -124,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="write the scorecard as JSON here (refused if it exists, unless --force)")
     p.add_argument("--force", action="store_true", help="overwrite --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--name", help="the row's label (default: the file's, module attribute's or folder's name)")
     args = p.parse_args(argv)
 
     def fail(msg: str) -> int:
@@ -140,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             return fail(f"--out {out}: folder {out.parent} does not exist or is not writable")
     try:
         controller, label = resolve(args.spec)
+        label = args.name or label
     except (SpecError, ValueError, OSError) as exc:
         return fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
     n = len(SUITE_NAMES) if args.suite in VARIANTS else 1

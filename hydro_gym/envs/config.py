@@ -74,7 +74,7 @@ class TaskConfig:
     reference_range: tuple[float, float] = (20.0, 80.0)  # rad/s, |reference|
     moving_start_prob: float = 0.3  # probability of a settled start at a random speed
     reference_change_prob: float = 0.5  # probability of one mid-episode reference change
-    load_prob: float = 0.5  # probability of one load-torque pulse
+    load_prob: float | None = None  # probability of one load-torque pulse (None: 0.5, 0 without randomisation)
     max_load_torque: float = 5.0  # N m, largest pulse magnitude
     w_error: float = 1.0  # weight of |e| / SPEED_SCALE
     w_overshoot: float = 1.0  # extra weight of the overshoot / SPEED_SCALE
@@ -109,6 +109,8 @@ class TaskConfig:
         if self.plant_model is not None and self.plant_model not in ("equations", "listing"):
             raise ValueError(f"plant_model must be 'equations' or 'listing', got {self.plant_model!r}")
         s(self, "reference_range", _range("reference_range", self.reference_range, allow_zero_low=True))
+        if self.load_prob is None:  # a scripted episode (no randomisation) has no hidden load pulse
+            s(self, "load_prob", 0.5 if self.domain_randomization else 0.0)
         for name in ("moving_start_prob", "reference_change_prob", "load_prob"):
             v = check_finite(name, getattr(self, name))
             if not 0.0 <= v <= 1.0:

@@ -109,9 +109,9 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       stroke against a 5 N m load, ``tests/test_env.py::test_default_references_are_reachable``),
       random sign; with probability ``reference_change_prob`` a second, independent reference from a time
       uniform in [0.3, 0.7] of the episode (half of them reversals);
-    * the load: with probability ``load_prob`` one rectangular load-torque pulse like the paper's
-      Fig 9, random sign, magnitude uniform in [0.2, 1] ``max_load_torque`` (5 N m), start uniform
-      in [0.2, 0.6] and width in [0.1, 0.3] of the episode;
+    * the load: with probability ``load_prob`` (0.5; 0 without domain randomisation) one rectangular
+      load-torque pulse like the paper's Fig 9, random sign, magnitude uniform in [0.2, 1]
+      ``max_load_torque`` (5 N m), start uniform in [0.2, 0.6] and width in [0.1, 0.3] of the episode;
     * the initial state: at rest, or with probability ``moving_start_prob`` settled (an
       equilibrium of the plant, held by its holding voltage, which is the previous action) at a
       speed with random sign and magnitude uniform in ``reference_range``.
@@ -163,7 +163,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
             the paper's ideal voltage source.
         dt: control period [s]; the plant takes ``ceil(dt / 1.25 ms)`` RK4 sub-steps per period.
         episode_seconds: episode length [s].
-        domain_randomization: draw the pump speed and bulk modulus per episode.
+        domain_randomization: draw the pump speed and bulk modulus per episode (without it the nominal
+            plant, and no random load pulse unless ``load_prob`` is given).
         pump_speed_range: ``(low, high)`` pump speed [rad/s]; covers the paper's perturbed 250 rad/s.
         bulk_modulus_range: ``(low, high)`` bulk modulus [Pa]; covers the paper's perturbed 5 GPa.
         pump_speed: a fixed pump speed [rad/s] (wins over randomisation).
@@ -185,7 +186,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         reference_range: ``(low, high)`` magnitude of the drawn references [rad/s].
         moving_start_prob: probability of a settled, moving start.
         reference_change_prob: probability of one mid-episode reference change.
-        load_prob: probability of one load-torque pulse.
+        load_prob: probability of one load-torque pulse (default 0.5, and 0 with
+            ``domain_randomization=False``: a scripted episode has no load pulse it did not ask for).
         max_load_torque: largest load-pulse magnitude [N m].
         w_error: weight of the speed-error term.
         w_overshoot: extra weight of the overshoot term.
@@ -224,6 +226,9 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       precision term (``w_precision=1``, ``precision_scale=0.1`` rad/s) and the L1 action-rate term
       (``w_action_rate=0.05``), and overshoot costs 11x the plain error (``w_overshoot=10``). v0 is
       registered unchanged: its keywords default to zero for the new terms, which it never evaluates.
+    * hydrospeed-gym 0.5.0, every id: ``domain_randomization=False`` no longer draws a hidden load pulse
+      (``load_prob`` now defaults to 0 without randomisation; ``load_prob=0.5`` gives the old episodes).
+      The default episodes (randomised) are unchanged.
     * HydroSpeedReal-v0 (hydrospeed-gym 0.5.0): v1's reward and plant with the real drive's conditions on
       (:data:`hydro_gym.envs.config.REAL_DRIVE`: 1 % sensor noise, a 1024-line encoder's quantum, one
       step of computation delay, a pump that sags 1 % per N m of load and wanders within 5 rad/s). The
