@@ -139,7 +139,7 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
         else:
             reference_fn = fn
 
-    pulse = u[:, _D_LOAD] < cfg.load_prob
+    pulse = u[:, _D_LOAD] < float(cfg.load_prob or 0.0)  # resolved by TaskConfig: never None here
     load_amp = np.where(
         pulse, sign(_D_LOAD_SIGN) * span(_D_LOAD_MAG, *(f * cfg.max_load_torque for f in _LOAD_MAG_FRACTION)), 0.0
     )
