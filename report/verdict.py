@@ -35,7 +35,7 @@ CHATTER_RMS_ACTION_CHANGE = 0.05
 #: The scenario on which each family's best is chosen (lowest mean ITAE).
 HEADLINE_SCENARIO = "heldout"
 #: Scenarios whose ceiling distances the verdict states.
-CEILING_SCENARIOS = ("heldout", "load")
+CEILING_SCENARIOS = ("heldout", "load", "noisy", "delayed", "drift", "sine", "out_of_box")
 
 
 def fmt(v: float | None, digits: int = 3) -> str:
@@ -50,10 +50,11 @@ def fmt(v: float | None, digits: int = 3) -> str:
 
 @dataclass(frozen=True)
 class Relative:
-    """A bound that is ``factor`` times ``who``'s value of the same metric on the same scenario."""
+    """A bound that is ``factor`` times ``who``'s value of the same metric on ``scenario`` (None: the same)."""
 
     who: str
     factor: float = 1.0
+    scenario: str | None = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,33 @@ TARGETS: tuple[Target, ...] = (
     Target("sac", _H, "rms_action_change", "<=", 0.03, "SAC without chatter"),
     Target("sac", "load", "recovered", ">=", 1.0, "SAC recovers every load pulse"),
     Target("best:hybrid", _H, "itae", "<=", Relative("mpc_adaptive", 3.0), "a policy inside a planner"),
+    Target("best:rl", "noisy", "rms_error_settled", "<=", Relative("mpc_adaptive"), "pure policy filters noise"),
+    Target("best:rl", "noisy", "rms_action_change", "<=", 0.03, "pure policy, no chatter on noise"),
+    Target("best:rl", "out_of_box", "itae", "<=", Relative("mpc_adaptive", 5.0), "pure policy outside the box"),
+    # the real drive: noisy and quantised sensors, delays the controller is not told of, a moving reference
+    Target("mpc_adaptive", "noisy", "rms_error_settled", "<=", 0.5, "adaptive MPC filters the 1.2 rad/s noise"),
+    Target("mpc_adaptive", "noisy", "rms_action_change", "<=", 0.02, "adaptive MPC without chatter on noise"),
+    Target("mpc_adaptive", "noisy", "itae", "<=", Relative("mpc_adaptive", 3.0, _H), "adaptive MPC, noisy"),
+    Target("mpc_adaptive", "sine", "rms_error_settled", "<=", 0.3, "adaptive MPC tracks a sine it previews"),
+    Target("tuned_pid_robust", "noisy", "rms_action_change", "<=", 0.02, "box-tuned PID without chatter"),
+    Target("tuned_pid_robust", "noisy", "limit_cycle", "<=", 0.0, "box-tuned PID, no limit cycle on noise"),
+    Target("lqi_adaptive", "noisy", "rms_action_change", "<=", 0.02, "adaptive LQI without chatter"),
+    Target("lqi_adaptive", "noisy", "limit_cycle", "<=", 0.0, "adaptive LQI, no limit cycle on noise"),
+    *(
+        Target(c, "delayed", "limit_cycle", "<=", 0.0, "no limit cycle under an untold 2-step delay")
+        for c in (
+            "paper_pid",
+            "tuned_pid_robust",
+            "tuned_pid_fc",
+            "lqi_adaptive",
+            "mpc_adaptive",
+            "mpc_oracle",
+            "mpc_nominal",
+            "ppo",
+            "sac",
+            "ppo_residual_trim",
+        )
+    ),
 )
 
 
@@ -139,11 +167,13 @@ def check(results: list[dict[str, Any]], targets: tuple[Target, ...] = TARGETS) 
             continue
         value = _value(by[(name, t.scenario)], t.metric)
         if isinstance(t.bound, Relative):
-            ref = _resolve(t.bound.who, t.scenario, by)
+            ref_sc = t.bound.scenario or t.scenario
+            ref = _resolve(t.bound.who, ref_sc, by)
             if ref is None:
                 continue
-            bound = t.bound.factor * _value(by[(ref, t.scenario)], t.metric)
-            bound_text = f"{'' if t.bound.factor == 1 else f'{t.bound.factor:g} x '}`{ref}` = {fmt(bound)}"
+            bound = t.bound.factor * _value(by[(ref, ref_sc)], t.metric)
+            on = "" if ref_sc == t.scenario else f" on {ref_sc}"
+            bound_text = f"{'' if t.bound.factor == 1 else f'{t.bound.factor:g} x '}`{ref}`{on} = {fmt(bound)}"
         else:
             bound, bound_text = float(t.bound), fmt(float(t.bound))
         ok = {"<=": value <= bound, "<": value < bound, ">=": value >= bound}[t.op]
@@ -180,8 +210,8 @@ def verdict_table(checks: list[dict[str, Any]]) -> list[str]:
 
 def effort_lines(results: list[dict[str, Any]]) -> list[str]:
     """Who chatters (mean ``rms_action_change`` above :data:`CHATTER_RMS_ACTION_CHANGE` on a scenario) and who
-    limit-cycles (a ``load`` episode whose speed's peak-to-peak over the last 0.5 s, after the pulse, is
-    above 5 % of the reference)."""
+    limit-cycles (an episode with the limit-cycle flag, ``load``, ``noisy``, ``delayed`` or ``drift``, whose
+    true speed's peak-to-peak over the last 0.5 s is above 5 % of the reference)."""
     controllers = list(dict.fromkeys(r["controller"] for r in results))
     chatter, cycles = [], []
     for c in controllers:
@@ -203,9 +233,8 @@ def effort_lines(results: list[dict[str, Any]]) -> list[str]:
     return [
         f"- **Chattering** (mean RMS action change per step after settling > {CHATTER_RMS_ACTION_CHANGE:g}, "
         f"i.e. {24 * CHATTER_RMS_ACTION_CHANGE:g} V at 24 V): " + ("; ".join(chatter) if chatter else "none") + ".",
-        "- **Limit cycles** after a load pulse (speed peak-to-peak over the last 0.5 s > 5 % of the reference): "
-        + ("; ".join(cycles) if cycles else "none")
-        + ".",
+        "- **Limit cycles** (on a load, noisy, delayed or drift episode, the true speed's peak-to-peak over the "
+        "last 0.5 s > 5 % of the reference): " + ("; ".join(cycles) if cycles else "none") + ".",
     ]
 
 

@@ -44,7 +44,17 @@ OUTPUTS = ("benchmark.json", "benchmark.md", "traces.png", "robustness.png", "le
 #: Free space a report needs in its folder before any work (the full report writes about 2 MB).
 MIN_FREE_BYTES = 16 * 2**20
 
-TABLE_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
+TABLE_METRICS = (
+    "itae",
+    "iae",
+    "overshoot_pct",
+    "rise_time_s",
+    "settling_time_s",
+    "steady_state_error",
+    "rms_error_settled",
+)
+#: The suites of the real drive, whose true-speed RMS error after settling the summary tabulates.
+REAL_DRIVE_SUITES = ("noisy", "delayed", "drift", "sine")
 #: Effort and load columns (issue 10): action units (1 = 24 V), V, A, ms.
 EFFORT_METRICS = (
     "rms_action_change",
@@ -265,6 +275,26 @@ def plot_learning_curves(curves: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _matrix(res: list[dict[str, Any]], suites: list[str], ctrls: list[str], metric: str, ratio: bool) -> list[str]:
+    """One markdown table: a row per controller, a column per suite, ``metric``'s mean (and ITAE / ceiling)."""
+    by = {(r["controller"], r["scenario"]): r for r in res}
+    cols = [s for s in suites if any((c, s) in by for c in ctrls)]
+    lines = ["| controller | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    for c in ctrls:
+        cells = []
+        for sc in cols:
+            r = by.get((c, sc))
+            if r is None:
+                cells.append("")
+                continue
+            cell = _fmt(r["metrics"].get(metric, math.nan))
+            if ratio and r.get("ceiling_ratio") is not None:
+                cell += f" ({_fmt(r['ceiling_ratio'], 2)}x)"
+            cells.append(cell)
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_markdown(report: dict[str, Any], out: Path) -> None:
     """``benchmark.md`` from the report dict (every number comes from ``report``)."""
     res = report["results"]
@@ -297,6 +327,20 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         "",
         "How the agents were trained: `agents/README.md`; the variants that lost, with their numbers: "
         "`docs/HISTORY.md`.",
+        "",
+        "## Every row on every suite",
+        "",
+        "Mean ITAE [rad s] and, in brackets, ITAE over the ceiling's (`mpc_oracle`) on the same episodes and the "
+        "same sensors:",
+        "",
+        *_matrix(res, list(scen), ctrls, "itae", True),
+        "",
+        "On the real drive's suites, the true speed's RMS error after it first reaches the 2 % band [rad/s], and "
+        "the RMS action change per step after settling (1 = 24 V):",
+        "",
+        *_matrix(res, list(REAL_DRIVE_SUITES), ctrls, "rms_error_settled", False),
+        "",
+        *_matrix(res, list(REAL_DRIVE_SUITES), ctrls, "rms_action_change", False),
         "",
         "## Scenarios",
         "",
