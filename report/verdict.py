@@ -11,7 +11,7 @@ limit-cycles; :func:`ceiling_lines` how far each family's best is from the ceili
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -62,7 +62,8 @@ class Target:
     """One target of the report.
 
     Attributes:
-        who: a controller name, or ``best:FAMILY`` (lowest mean ITAE of the family on ``scenario``).
+        who: a controller name, ``best:FAMILY`` (lowest mean ITAE of the family on ``scenario``), or ``all``
+            (every row on ``scenario``, one check each).
         scenario: the scenario it is checked on.
         metric: a key of the row's ``metrics``, or ``worst:KEY`` for the row's worst plant.
         op: ``"<="``, ``"<"`` or ``">="``.
@@ -114,21 +115,7 @@ TARGETS: tuple[Target, ...] = (
     Target("tuned_pid_robust", "noisy", "limit_cycle", "<=", 0.0, "box-tuned PID, no limit cycle on noise"),
     Target("lqi_adaptive", "noisy", "rms_action_change", "<=", 0.02, "adaptive LQI without chatter"),
     Target("lqi_adaptive", "noisy", "limit_cycle", "<=", 0.0, "adaptive LQI, no limit cycle on noise"),
-    *(
-        Target(c, "delayed", "limit_cycle", "<=", 0.0, "no limit cycle under an untold 2-step delay")
-        for c in (
-            "paper_pid",
-            "tuned_pid_robust",
-            "tuned_pid_fc",
-            "lqi_adaptive",
-            "mpc_adaptive",
-            "mpc_oracle",
-            "mpc_nominal",
-            "ppo",
-            "sac",
-            "ppo_residual_trim",
-        )
-    ),
+    Target("all", "delayed", "limit_cycle", "<=", 0.0, "no limit cycle under an untold 2-step delay"),
 )
 
 
@@ -162,6 +149,9 @@ def check(results: list[dict[str, Any]], targets: tuple[Target, ...] = TARGETS) 
     by = {(r["controller"], r["scenario"]): r for r in results}
     out = []
     for t in targets:
+        if t.who == "all":
+            out += check(results, tuple(replace(t, who=c) for (c, s) in by if s == t.scenario))
+            continue
         name = _resolve(t.who, t.scenario, by)
         if name is None:
             continue

@@ -85,6 +85,27 @@ def test_targets_are_checked_from_the_numbers() -> None:
         V.Target("x", "nominal", "itae", "==", 1.0)
 
 
+def test_a_target_for_all_rows_and_a_bound_on_another_suite() -> None:
+    """``all`` checks every row on the suite; ``Relative(..., scenario=...)`` reads its bound on another suite."""
+    rows = [
+        _row("mpc_adaptive", "heldout", 0.02, 0.4, "mpc"),
+        _row("mpc_adaptive", "noisy", 0.05, 0.4, "mpc", rms_error_settled=0.4),
+        _row("mpc_adaptive", "delayed", 0.1, 2.0, "mpc", limit_cycle=0.0),
+        _row("ppo", "delayed", 0.9, 20.0, "rl", limit_cycle=0.3),
+        _row("ppo", "heldout", 0.5, 1.0, "rl"),
+    ]
+    targets = (
+        V.Target("all", "delayed", "limit_cycle", "<=", 0.0, "no limit cycle"),
+        V.Target("mpc_adaptive", "noisy", "itae", "<=", V.Relative("mpc_adaptive", 3.0, "heldout"), "noisy"),
+    )
+    checks = V.check(rows, targets)
+    assert [(c["controller"], c["met"]) for c in checks[:2]] == [("mpc_adaptive", True), ("ppo", False)]
+    assert checks[2]["bound"] == pytest.approx(0.06) and checks[2]["met"]  # 0.05 <= 3 x 0.02 on heldout
+    assert "on heldout" in checks[2]["bound_text"]
+    rows[1]["metrics"]["itae"] = 0.07
+    assert not V.check(rows, targets)[2]["met"]
+
+
 def test_verdict_names_chatter_and_limit_cycles() -> None:
     rows = [
         _row("calm", "heldout", 1.0, 1.0, "pid", rms_action_change=0.05),  # at the threshold: not chatter

@@ -383,6 +383,21 @@ def _sine_references(n: int, seed: int, c: TaskConfig) -> list[tuple[dict[str, f
     return out
 
 
+def _pulse_episodes(plants: list[dict[str, float]]) -> list[dict[str, Any]]:
+    """The load suite's episodes of ``plants`` (:func:`load_plants`): hold the reference from rest, a pulse."""
+    return [
+        {
+            "pump_speed": p["pump_speed"],
+            "bulk_modulus": p["bulk_modulus"],
+            "reference": p["reference"],
+            "initial_state": _rest(),
+            # positive torque opposes positive speed (Fig 9: +5 N m makes the speed dip)
+            "load_torque": PulseLoad(math.copysign(LOAD_PULSE_TORQUE, p["reference"]), p["t_on"], LOAD_PULSE_SECONDS),
+        }
+        for p in plants
+    ]
+
+
 def _seeded(s: Suite, first: int) -> Suite:
     s.seeds = [first + i for i in range(len(s.episodes))]
     return s
@@ -482,19 +497,7 @@ def build_suites(
                     f"motion from U({LOAD_ONSET_RANGE[0]:g}, {LOAD_ONSET_RANGE[1]:g}) s "
                     f"for {LOAD_PULSE_SECONDS:g} s, {LOAD_EPISODE_SECONDS:g} s, seed {load_seed}",
                     {**base, "episode_seconds": LOAD_EPISODE_SECONDS},
-                    [
-                        {
-                            "pump_speed": p["pump_speed"],
-                            "bulk_modulus": p["bulk_modulus"],
-                            "reference": p["reference"],
-                            "initial_state": _rest(),
-                            # positive torque opposes positive speed (Fig 9: +5 N m makes the speed dip)
-                            "load_torque": PulseLoad(
-                                math.copysign(LOAD_PULSE_TORQUE, p["reference"]), p["t_on"], LOAD_PULSE_SECONDS
-                            ),
-                        }
-                        for p in plants
-                    ],
+                    _pulse_episodes(plants),
                     load_windows=[(p["t_on"], LOAD_EPISODE_SECONDS) for p in plants],
                     pulse_metrics=True,
                 ),
@@ -579,18 +582,7 @@ def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, lo
             f"load's episodes with the pump sagging {100 * DRIFT_SAG:g} % per N m of load and wandering by "
             f"{DRIFT_WALK:g} rad/s per sqrt(s) within {DRIFT_BOUND:g} rad/s",
             {**base, "episode_seconds": LOAD_EPISODE_SECONDS, "conditions": drift},
-            [
-                {
-                    "pump_speed": p["pump_speed"],
-                    "bulk_modulus": p["bulk_modulus"],
-                    "reference": p["reference"],
-                    "initial_state": _rest(),
-                    "load_torque": PulseLoad(
-                        math.copysign(LOAD_PULSE_TORQUE, p["reference"]), p["t_on"], LOAD_PULSE_SECONDS
-                    ),
-                }
-                for p in plants
-            ],
+            _pulse_episodes(plants),
             load_windows=[(p["t_on"], LOAD_EPISODE_SECONDS) for p in plants],
             pulse_metrics=True,
         )
