@@ -41,7 +41,7 @@ import numpy.typing as npt
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv, VectorEnv
 
 from hydro_gym.dynamics import coefficient_rows
-from hydro_gym.envs.spec import OBS_SIZE, decode
+from hydro_gym.envs.spec import OBS_SIZE, STATE_SIGNALS, decode
 from hydro_gym.metrics import episode_metrics
 from hydro_gym.params import PlantParams
 
@@ -60,7 +60,7 @@ FloatArray = npt.NDArray[np.float64]
 Series = dict[str, FloatArray]
 
 #: Signals sampled at ``time[k]`` (the env's ``info`` after reset and after each step).
-SERIES_STATE_KEYS = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed", "reference")
+SERIES_STATE_KEYS = (*STATE_SIGNALS, "reference")
 #: Inputs held over ``[time[k], time[k+1]]`` (the ``info`` of the step that applied them).
 SERIES_INPUT_KEYS = ("voltage", "load_torque")
 _INFO_KEYS = ("time", *SERIES_STATE_KEYS, *SERIES_INPUT_KEYS)

@@ -40,11 +40,7 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Keys of the ``info`` dict (SI units).
 INFO_KEYS = (
-    "current",
-    "swash_speed",
-    "swash_angle",
-    "pressure",
-    "motor_speed",
+    *STATE_SIGNALS,
     "reference",
     "voltage",
     "load_torque",

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 import numpy.typing as npt
 
-from hydro_gym.dynamics import State
+from hydro_gym.dynamics import STATE_NAMES, State
 
 __all__ = [
     "Obs",
@@ -87,7 +87,7 @@ def decode(obs: npt.ArrayLike) -> dict[str, npt.NDArray[np.float64]]:
 
 
 #: The signals of :func:`decode` that are the plant's state, in :class:`hydro_gym.dynamics.State` order.
-STATE_SIGNALS = ("current", "swash_speed", "swash_angle", "pressure", "motor_speed")
+STATE_SIGNALS = STATE_NAMES
 assert [getattr(State, k.upper()) for k in STATE_SIGNALS] == list(range(State.SIZE))
 
 
