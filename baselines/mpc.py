@@ -26,15 +26,16 @@ this module is the controller.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from baselines.identifier import KernelIdentifier
-from baselines.mpc_candidates import candidate_sets, flat_offsets
+from baselines.mpc_candidates import candidate_sets, flat_offsets, preview_flat_offsets, reference_angles
 from baselines.mpc_cost import LAW as _LAW
+from baselines.mpc_cost import LAW_LEAD as _LAW_LEAD
 from baselines.mpc_cost import holding_voltage_at as _holding_voltage
 from baselines.mpc_cost import rollout_cost as _rollout_kernel
 from baselines.mpc_tuning import MPCConfig, default_tuning
@@ -138,7 +139,14 @@ class SampledMPC(BatchController):
         self.pump_jump = np.zeros(n)
         self.w_at_change = np.zeros(n)
         self.still = np.zeros(n, dtype=bool)
+        self.moving: npt.NDArray[np.bool_] | None = None  # plants whose known reference moves (this decision)
         self.decision_seconds: list[float] = []
+        self._clear_references()
+
+    def _clear_references(self) -> None:
+        self.refs: list[Callable[[float], float] | None] = [None] * self.n
+        self.preview = np.zeros(self.n, dtype=bool)
+        self._ref_cache: list[FloatArray] = [np.empty(0) for _ in range(self.n)]
 
     def _resize(self, n: int) -> None:
         self._alloc(n)
@@ -157,6 +165,35 @@ class SampledMPC(BatchController):
             self._alloc(pump.size)
         self.ident.set(pump, beta)
 
+    def set_references(self, refs: Sequence[Callable[[float], float] | None]) -> None:
+        """The reference profiles of the current episodes: per plant a callable of the episode time [s] -> rad/s.
+
+        With a profile, each decision scores the plans against the reference's future over the horizon (at
+        the episode clock this controller keeps: decisions since the plant's reset) and aims the in-plan law
+        at the angle that makes the motor follow it; ``None`` for a plant plans for a constant set value,
+        as without this call. Kept across ``episode_start``; a reset of every plant forgets it.
+        """
+        refs = list(refs)
+        for i, r in enumerate(refs):
+            if r is not None and not callable(r):
+                raise TypeError(f"refs[{i}]: a reference profile must be a callable of time or None, got {r!r}")
+        if len(refs) != self.n:
+            self._alloc(len(refs))
+        self.refs = refs
+        self.preview = np.array([r is not None for r in refs], dtype=bool)
+        self._ref_cache = [np.empty(0) for _ in refs]
+
+    def _profile_samples(self, q: int, first: int, count: int) -> FloatArray:
+        """Plant ``q``'s reference at the ticks ``first .. first + count - 1`` of its episode (cached)."""
+        cache = self._ref_cache[q]
+        if cache.size < first + count:
+            fn = self.refs[q]
+            assert fn is not None
+            k = np.arange(cache.size, first + count + 400)
+            cache = np.concatenate([cache, np.array([float(fn(float(t))) for t in k * self.dt])])
+            self._ref_cache[q] = cache
+        return cache[first : first + count]
+
     # ------------------------------------------------------------------ candidates
     def _build_templates(self) -> None:
         """The candidate sets of the tuning (:func:`baselines.mpc_candidates.candidate_sets`), as attributes."""
@@ -165,6 +202,14 @@ class SampledMPC(BatchController):
         self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from = sets.settled
         self.p_kind, self.p_v, self.p_gain, self.p_flag, self.p_off, self.p_from = sets.padded
         self.flat_idx = sets.flat_idx
+        # a known moving reference: the law, ramp and flat plans again with a led Coulomb compensation, in the
+        # rows of the families that aim at a fixed angle (see _assemble)
+        fam = sets.families
+        self.lead_src = np.concatenate([fam["law"], fam["ramp"], fam["flat"]])
+        spare = np.concatenate([fam["overshoot_ramp"], fam["posicast"], fam["coast"]])
+        if spare.size < self.lead_src.size:
+            raise ValueError(f"the tuning leaves {spare.size} rows for the {self.lead_src.size} led plans")
+        self.lead_dst = spare[: self.lead_src.size]
         self.n_settled_cand = self.s_kind.shape[0] + 1
         self.n_cand = self.t_kind.shape[0] + 1  # + the warm start
 
@@ -182,6 +227,8 @@ class SampledMPC(BatchController):
         every plant, before the episodes' first step); a reset of all plants forgets it too.
         """
         m = np.ones(self.n, dtype=bool) if mask is None else mask
+        if mask is None:
+            self._clear_references()
         if mask is not None and self.variant == "oracle":
             keep = self.ident.theta[:, :2].copy()
             self.ident.reset(m)
@@ -205,7 +252,9 @@ class SampledMPC(BatchController):
     def _decide(self, sig: Mapping[str, FloatArray]) -> FloatArray:
         """One decision: observe, choose the candidate set, assemble the plans, score them, commit to the best."""
         x, ref, v_prev = self._observe(sig)
-        target = self._target(x, ref)
+        self.moving = None
+        future = self._future(ref) if self.preview.any() else None
+        target = self._target(x, ref, future)
         settled, templates = self._choose(x, ref)
         plans = self._assemble(x, ref, target, settled, templates)
         cost, first = self._score_plans(x, ref, v_prev, target, settled, plans)
@@ -227,6 +276,8 @@ class SampledMPC(BatchController):
         self.has_prev[:] = True
         # a reference change invalidates the plan
         changed = ~np.isclose(ref, self.last_ref, rtol=0.0, atol=1e-6)
+        # a reference whose future is known moves every step: only a jump restarts the step's bookkeeping
+        changed &= ~self.preview | ~(np.abs(ref - self.last_ref) <= self.tuning.preview_jump)
         self.has_plan &= ~changed
         self.since_change = np.where(changed, 0.0, self.since_change + self.dt)
         # overshoot is motion beyond the reference in the direction of the last change (as the env scores it)
@@ -243,24 +294,80 @@ class SampledMPC(BatchController):
         self.peak_free = np.maximum(self.peak_over, self.tuning.peak_tolerance * np.abs(ref))
         return x, ref, v_prev
 
-    def _target(self, x: FloatArray, ref: FloatArray) -> dict[str, FloatArray]:
+    def _future(self, ref: FloatArray) -> dict[str, Any] | None:
+        """The future of the known references that move within the horizon (None if none does).
+
+        ``rows`` are those plants; ``r[:, j]`` is the reference ``j`` steps after now (``j = 0 .. h + lead``),
+        ``d1``/``d2`` its first and second time derivatives (finite differences; zero beside a jump, where the
+        profile is a step). A plant whose reference moves within the horizon has no step to overshoot: its
+        overshoot terms are off (:attr:`moving`).
+        """
+        t = self.tuning
+        h = t.horizon
+        rows = np.flatnonzero(self.preview)
+        count = h + int(round(max(t.flat_lead_s) / self.dt)) + 1
+        r = np.stack([self._profile_samples(int(q), int(self.n_decisions[q]), count) for q in rows])
+        d1 = np.gradient(r, self.dt, axis=1)
+        d2 = np.gradient(d1, self.dt, axis=1)
+        jump = np.abs(np.diff(r, axis=1)) > t.preview_jump  # jump[:, i]: between samples i and i + 1
+        near = np.zeros(r.shape, dtype=bool)
+        c = r.shape[1]
+        for sh in (-2, -1, 0, 1):  # d2 at sample j reaches the jumps j - 2 .. j + 1
+            lo, hi = max(0, -sh), min(c, c - 1 - sh)
+            near[:, lo:hi] |= jump[:, lo + sh : hi + sh]
+        d1[near] = 0.0
+        d2[near] = 0.0
+        move = np.ptp(r[:, : h + 1], axis=1) > 1e-9
+        moving = np.zeros(self.n, dtype=bool)
+        moving[rows[move]] = True
+        self.direction[moving] = 0.0
+        self.peak_over[moving] = 0.0
+        self.moving = moving
+        if not move.any():
+            return None  # known but constant over the horizon: planned for as a set value
+        return {"rows": rows[move], "r": r[move], "d1": d1[move], "d2": d2[move]}
+
+    def _target(self, x: FloatArray, ref: FloatArray, future: dict[str, Any] | None = None) -> dict[str, FloatArray]:
         """The estimated plant's rows and load, its operating point at the set value, the holding voltage now and
-        the direction toward the set value."""
+        the direction toward the set value; the reference and the law's target angle over the horizon (moving
+        where the reference's future is known: the angle whose flow makes the motor follow it, eqs 29-30)."""
         rows_n = self.ident.rows()
         load = self.ident.theta[:, 2]
+        h = self.tuning.horizon
         x_ref, _ = operating_point(rows_n, ref, load)
         th_ref = x_ref[:, State.SWASH_ANGLE]
+        p_ref = x_ref[:, State.PRESSURE].copy()
+        ref_traj = np.repeat(ref[:, None], h, axis=1)
+        th_traj = np.repeat(th_ref[:, None], h, axis=1)
+        flat_preview = None
+        if future is not None:
+            q = future["rows"]
+            r, d1, d2 = future["r"], future["d1"], future["d2"]
+            th_f, p_f = reference_angles(rows_n[q], load[q], r, d1, d2)
+            ref_traj[q] = r[:, 1 : h + 1]
+            th_traj[q] = th_f[:, 1 : h + 1]
+            th_ref = th_ref.copy()
+            th_ref[q] = th_f[:, 1]
+            p_ref[q] = p_f[:, h]
+            flat_preview = preview_flat_offsets(self.tuning, self.dt, x[q], rows_n[q], load[q], r, d1, d2, th_traj[q])
         toward = np.where(th_ref >= x[:, State.SWASH_ANGLE], 1.0, -1.0)
         toward = np.where(np.abs(ref - x[:, State.MOTOR_SPEED]) > 1.0, np.sign(ref - x[:, State.MOTOR_SPEED]), toward)
         toward[toward == 0.0] = 1.0
-        return {
+        out = {
             "rows": rows_n,
             "load": load,
             "x_ref": x_ref,
             "th_ref": th_ref,
+            "p_ref": p_ref,
+            "ref_traj": ref_traj,
+            "th_traj": th_traj,
             "e_hold": _holding_voltage(x, rows_n),
             "toward": toward,
         }
+        if future is not None and flat_preview is not None:
+            out["flat_preview"] = flat_preview
+            out["preview_rows"] = future["rows"]
+        return out
 
     def _choose(self, x: FloatArray, ref: FloatArray) -> tuple[npt.NDArray[np.bool_], tuple[Any, ...]]:
         """Which plants are settled, and the template arrays (kind, v, gain, flag, off, from) they search.
@@ -269,6 +376,8 @@ class SampledMPC(BatchController):
         of settled plants only (most decisions) rolls that smaller set out alone.
         """
         settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+        if self.moving is not None:
+            settled &= ~self.moving  # a moving reference is never settled
         if settled.all():
             return settled, (self.s_kind, self.s_v, self.s_gain, self.s_flag, self.s_off, self.s_from)
         sm = settled[:, None, None]
@@ -305,6 +414,9 @@ class SampledMPC(BatchController):
         off[:, :-1] = to * toward[:, None, None] + tfr * to_go
         if not all_settled:
             flat = self._flat_offsets(x, target["rows"], ref, target["load"], th_ref)
+            if "flat_preview" in target:
+                # a known moving reference: trajectories that join it instead of steps to a set value
+                flat[target["preview_rows"]] = target["flat_preview"]
             off[:, self.flat_idx] = np.where(settled[:, None, None], off[:, self.flat_idx], flat)
         v[:, :-1] = np.where(
             flag == 1,
@@ -319,6 +431,16 @@ class SampledMPC(BatchController):
                 ),
             ),
         )
+        if "flat_preview" in target:
+            # a known moving reference: the laws that follow it once more, with their Coulomb compensation led by
+            # the target's rate, in the place of the families that aim at a fixed angle (overshooting ramps,
+            # posicast, coasting); those plants are never settled, so they search the transient set
+            q = target["preview_rows"][:, None]
+            src, dst = self.lead_src, self.lead_dst
+            kind[q, dst] = np.where(self.t_kind[src] == _LAW, _LAW_LEAD, self.t_kind[src])[None]
+            gain[q, dst] = gain[q, src]
+            off[q, dst] = off[q, src]
+            v[q, dst] = v[q, src]
         # warm start: the previous best plan shifted by one step (or holding)
         wk = np.roll(self.plan_kind, -1, axis=1)
         wv = np.roll(self.plan_v, -1, axis=1)
@@ -350,9 +472,9 @@ class SampledMPC(BatchController):
         ctx = (
             x,
             target["rows"],
-            target["th_ref"],
-            target["x_ref"][:, State.PRESSURE].copy(),
-            ref,
+            target["th_traj"],
+            target["p_ref"],
+            target["ref_traj"],
             target["load"],
             v_prev,
             self.since_change,
@@ -367,6 +489,9 @@ class SampledMPC(BatchController):
                 ),
             ),
         )
+        if self.moving is not None:
+            # the final angle of a plan that follows a moving reference is not a steady state to be held
+            ctx = ctx[:10] + (np.where(self.moving, t.preview_terminal_weight_steps, ctx[10]),)
         hyp = self._hypotheses()
         if hyp is None:
             cost, first = self._score(ctx, *plans, per_plant=k_c)
@@ -465,6 +590,7 @@ class SampledMPC(BatchController):
                 t.terminal_ring_steps,
                 t.overshoot_sq_weight,
                 t.peak_overshoot_weight,
+                t.preview_friction_lead_s_per_rad,
             ]
         )
         _rollout_kernel(

@@ -15,7 +15,7 @@ from baselines.mpc_tuning import MPCConfig
 from hydro_gym.dynamics import Coef as P  # kernel columns
 from hydro_gym.dynamics import State
 
-__all__ = ["CandidateSets", "candidate_sets", "flat_offsets"]
+__all__ = ["CandidateSets", "candidate_sets", "flat_offsets", "preview_flat_offsets", "reference_angles"]
 
 FloatArray = npt.NDArray[np.float64]
 #: one set's per-step arrays ``(k, h)``: kind, open voltage, law gain, flag, target offset, share still to go
@@ -31,12 +31,15 @@ class CandidateSets:
         settled: the smaller set searched within ``fine_band`` of the set value, the plate at rest.
         padded: the settled set padded with holding rows to the transient set's size (for mixed batches).
         flat_idx: the transient rows whose target offsets are flat trajectories (:func:`flat_offsets`).
+        families: the transient rows of each family, by name (``hold``, ``law``, ``ramp``, ``overshoot_ramp``,
+            ``posicast``, ``flat``, ``burst``, ``coast``, ``pulse``).
     """
 
     transient: Templates
     settled: Templates
     padded: Templates
     flat_idx: npt.NDArray[np.intp]
+    families: dict[str, npt.NDArray[np.intp]]
 
 
 def candidate_sets(t: MPCConfig) -> CandidateSets:
@@ -84,12 +87,21 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
             return tuple(np.array(c, dtype=d) for c, d in zip(cols, dtypes, strict=True))
 
     tr, st = _Set(), _Set()
+    fam: dict[str, npt.NDArray[np.intp]] = {}
+
+    def mark(name: str, start: int) -> None:
+        fam[name] = np.arange(start, len(tr.rows), dtype=np.intp)
+
     for c in (tr, st):
         # holding, and the angle law at each gain
         c.add([_LAW] * h, zeros, zeros, [0] * h, zeros, zeros)
         for g in t.law_gains:
             c.add([_LAW] * h, zeros, [g] * h, [0] * h, zeros, zeros)
+    fam["hold"], fam["law"] = np.array([0], dtype=np.intp), np.arange(1, 1 + len(t.law_gains), dtype=np.intp)
+    i0 = len(tr.rows)
     tr.ramps(t.ramp_steps)
+    mark("ramp", i0)
+    i0 = len(tr.rows)
     st.ramps(t.settled_ramp_steps)
     # ramps that overshoot the reference angle by d for m more steps, then settle on it
     for d in t.ramp_overshoot:
@@ -97,6 +109,8 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
             frac = [max(0.0, 1.0 - (k + 1) / m) for k in range(h)]
             bump = [d if m <= k < 2 * m else (d * (k + 1) / m if k < m else 0.0) for k in range(h)]
             tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, bump, frac)
+    mark("overshoot_ramp", i0)
+    i0 = len(tr.rows)
     # posicast (zero-vibration) steps of the target angle: a share a of the way at once, the rest
     # m steps later; with m half a period of the pressure/inertia mode, the second half of the
     # flow step cancels the ringing the first one started
@@ -104,9 +118,13 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
         for m in t.posicast_steps:
             frac = [(1.0 - a) if k < m else 0.0 for k in range(h)]
             tr.add([_LAW] * h, zeros, [g0] * h, [0] * h, zeros, frac)
+    mark("posicast", i0)
+    i0 = len(tr.rows)
     # flat speed trajectories (filled in per decision by flat_offsets): flag 3
     for _ in range(len(t.flat_rise_s) * len(t.flat_lead_s)):
         tr.add([_LAW] * h, zeros, [g0] * h, [3] * h, zeros, zeros)
+    mark("flat", i0)
+    i0 = len(tr.rows)
     # full-stroke bursts toward the reference, braking steps, then the law
     for n in t.bang_steps:
         for brake in t.brake_steps:
@@ -114,6 +132,8 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
             k = [_OPEN] * m + [_LAW] * (h - m)
             f = [1] * n + [-1] * brake + [0] * (h - m)
             tr.add(k, zeros, [0.0] * m + [g0] * (h - m), f, zeros, zeros)
+    mark("burst", i0)
+    i0 = len(tr.rows)
     # bursts of a given level toward the reference, braking steps, then holding (the plate coasts
     # to rest wherever friction stops it): flag 4 = the level signed toward the reference
     for lvl in t.coast_levels:
@@ -124,6 +144,8 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
                 f = [4] * m + [0] * (h - m)
                 vv = [lvl] * n + [-t.coast_brake_level] * brake + [0.0] * (h - m)
                 tr.add(k, vv, zeros, f, zeros, zeros)
+    mark("coast", i0)
+    i0 = len(tr.rows)
     # breakaway pulses of one and two steps, both signs, then holding; the settled set keeps
     # those that move a plate at rest (a one-step pulse below about 1.5 V, through the 7 ms
     # armature lag, does not)
@@ -135,6 +157,7 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
             st.pulse(a, 1)
         if t.settled_pulse_min / 2.0 <= a <= t.two_step_pulse_max:
             st.pulse(a, 2)
+    mark("pulse", i0)
     # near the set value, doublets: a breakaway pulse and a counter-pulse one step later, which
     # stop the plate after a much smaller move than a single pulse (whose smallest move is worth
     # about 0.15 rad/s of motor speed; doublets reach a few mrad/s)
@@ -159,7 +182,7 @@ def candidate_sets(t: MPCConfig) -> CandidateSets:
     # the settled set padded to the transient set's size with holding rows, for mixed batches
     pad = len(tr.rows) - len(st.rows)
     padded = tuple(np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) for a in settled)
-    return CandidateSets(transient, settled, padded, flat_idx)
+    return CandidateSets(transient, settled, padded, flat_idx, fam)
 
 
 def flat_offsets(
@@ -205,3 +228,74 @@ def flat_offsets(
     th = np.clip(th, -rows[:, P.THETA_MAX][col], rows[:, P.THETA_MAX][col])
     out = th - th_ref[col]
     return out
+
+
+def reference_angles(
+    rows: FloatArray, load: FloatArray, w: FloatArray, d1: FloatArray, d2: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The swashplate angle and the pressure that make the motor follow a speed trajectory (flatness, eqs 29-30).
+
+    ``w``, ``d1``, ``d2``: the speed [rad/s] and its first two time derivatives, ``(n, m)`` (one row per plant of
+    ``rows``, under ``load`` ``(n,)``). The pressure is ``P = (Jm w' + Bm w + Tmc sgn(w) + T_L) / Dm`` and the
+    flow ``Q = Dm w + Ct P + (Vt / beta) P'``; the angle is ``arctan(Q / Kp)`` (the listing model: ``Q / Kp``),
+    clipped to the stop. At a constant speed this is the operating point's angle and pressure.
+    """
+    col = (slice(None), None)
+    jm, dm, bm, tmc = rows[:, P.JM][col], rows[:, P.DM][col], rows[:, P.BM][col], rows[:, P.TMC][col]
+    pr = (jm * d1 + bm * w + tmc * np.sign(w) + load[col]) / dm
+    dpr = (jm * d2 + bm * d1) / dm
+    q = dm * w + rows[:, P.CT][col] * pr + (rows[:, P.VT] / rows[:, P.BETA])[col] * dpr
+    ratio = q / rows[:, P.KFLOW][col]
+    th = np.where(rows[:, P.LISTING][col] > 0.5, ratio, np.arctan(ratio))
+    lim = rows[:, P.THETA_MAX][col]
+    return np.clip(th, -lim, lim), pr
+
+
+def preview_flat_offsets(
+    t: MPCConfig,
+    dt: float,
+    x: FloatArray,
+    rows: FloatArray,
+    load: FloatArray,
+    r: FloatArray,
+    d1: FloatArray,
+    d2: FloatArray,
+    th_traj: FloatArray,
+) -> FloatArray:
+    """Target-angle offsets (n, n_flat, h) that make the motor join a known moving reference smoothly.
+
+    The flat family of :func:`flat_offsets` for a reference whose future is known: the speed trajectory is the
+    reference plus a quintic deviation that starts at the present error and acceleration error and vanishes
+    (with its first two derivatives) after the rise time; led by ``flat_lead_s``. ``r``, ``d1``, ``d2``: the
+    reference and its derivatives at the next ticks ``j = 0, 1, ...`` (``j = 0`` now); ``th_traj`` ``(n, h)`` the
+    law's base target (the reference's own angle at tick ``k + 1``), which the offsets are relative to.
+    """
+    h = t.horizon
+    n = x.shape[0]
+    w0 = x[:, State.MOTOR_SPEED]
+    jm, dm, bm, tmc = rows[:, P.JM], rows[:, P.DM], rows[:, P.BM], rows[:, P.TMC]
+    moving = w0 != 0.0
+    a0 = np.where(moving, (dm * x[:, State.PRESSURE] - bm * w0 - tmc * np.sign(w0) - load) / jm, 0.0)
+    rise = np.repeat(np.asarray(t.flat_rise_s, dtype=np.float64), len(t.flat_lead_s))[None, :, None]
+    lead_steps = np.rint(np.asarray(t.flat_lead_s) / dt).astype(np.intp)
+    lead_idx = np.tile(lead_steps, len(t.flat_rise_s))
+    j = (np.arange(h) + 1)[None, :] + lead_idx[:, None]  # (pairs, h): the sample each step aims at
+    tt = j[None].astype(np.float64) * dt
+    s = np.clip(tt / rise, 0.0, 1.0)
+    e0 = (w0 - r[:, 0])[:, None, None]
+    a0t = (a0 - d1[:, 0])[:, None, None] * rise
+    c3 = -10.0 * e0 - 6.0 * a0t
+    c4 = 15.0 * e0 + 8.0 * a0t
+    c5 = -6.0 * e0 - 3.0 * a0t
+    dev = e0 + a0t * s + c3 * s**3 + c4 * s**4 + c5 * s**5
+    dev1 = (a0t + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4) / rise
+    dev2 = (6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3) / rise**2
+    done = s >= 1.0
+    dev1 = np.where(done, 0.0, dev1)
+    dev2 = np.where(done, 0.0, dev2)
+    pairs = j.shape[0]
+    ws = r[:, j] + dev
+    w1 = d1[:, j] + dev1
+    w2 = d2[:, j] + dev2
+    th, _ = reference_angles(rows, load, ws.reshape(n, -1), w1.reshape(n, -1), w2.reshape(n, -1))
+    return th.reshape(n, pairs, h) - th_traj[:, None, :]

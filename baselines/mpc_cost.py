@@ -21,7 +21,7 @@ from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plan
 from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
 from hydro_gym.equilibrium import holding_voltage
 
-__all__ = ["OPEN", "LAW", "holding_voltage_at", "rollout_cost"]
+__all__ = ["OPEN", "LAW", "LAW_LEAD", "holding_voltage_at", "rollout_cost"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -29,8 +29,9 @@ FloatArray = npt.NDArray[np.float64]
 _R, _KT, _KB, _B, _TC_SW, _KFLOW, _DM = P.R, P.KT, P.KB, P.B, P.TC_SW, P.KFLOW, P.DM
 _BETA, _VT, _JM = P.BETA, P.VT, P.JM
 
-# Plan step kinds: an open-loop voltage, or the in-rollout angle law (see SampledMPC).
-OPEN, LAW = 0, 1
+# Plan step kinds: an open-loop voltage, the in-rollout angle law (see SampledMPC), or the law with its
+# Coulomb compensation led by the target's rate (plans that follow a known moving reference).
+OPEN, LAW, LAW_LEAD = 0, 1, 2
 
 
 def holding_voltage_at(x: FloatArray, rows: FloatArray) -> FloatArray:
@@ -74,10 +75,17 @@ def rollout_cost(
     here. Hand-written in numba because it is the hot loop (a NumPy version spends two thirds of
     its time in per-step array overhead). ``w`` holds the weights: time floor, overshoot,
     action change, terminal steps, terminal swash speed, Coulomb-compensation angle, damping time.
+
+    ``ref`` and ``th_ref`` are per plant and horizon step ``(n, h)``: the reference the state after step
+    ``k`` is scored against, and the angle the law aims at during step ``k`` (a constant row for a
+    constant set value; a moving one when the controller knows the reference's future). The
+    terminal terms use the last step's; ``p_ref`` is the pressure that holds the reference at the end.
+    A ``LAW_LEAD`` step is the law whose Coulomb compensation also leads by the target's rate (``w[9]`` s/rad
+    times it), so that a slowly moving target keeps the plate slipping instead of sticking.
     """
     n_rows, h = kind.shape
     floor, w_over, w_du, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
-    w_over2, w_peak = w[7], w[8]
+    w_over2, w_peak, w_lead = w[7], w[8], w[9]
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
@@ -87,27 +95,27 @@ def rollout_cost(
         for j in range(5):
             x[j] = x0[q, j]
         u[1] = load[q]
-        r = ref[q]
         dirn = direction[q]
         band = p[_R] * p[_TC_SW] / p[_KT]
         c = 0.0
         vp = v_prev[q]
         peak = peak_prev[q]
         for k in range(h):
-            if kind[b, k] == LAW:
+            if kind[b, k] != OPEN:
                 # centre of the stick band at this state: the current that cancels the torque at rest
                 t_sw0 = _plant_torques(0.0, 0.0, x[2], x[3], 0.0, u[1], p)[0]
                 e_hold = p[_R] * (-t_sw0 / p[_KT])
-                err = th_ref[q] + off[b, k] - x[2]
+                err = th_ref[q, k] + off[b, k] - x[2]
                 g = gain[b, k]
                 # the target's rate, fed forward through the back-EMF and viscous drag of the shaft
-                rate = (off[b, k + 1] - off[b, k]) / dt if k + 1 < h else 0.0
+                rate = (off[b, k + 1] - off[b, k]) / dt + (th_ref[q, k + 1] - th_ref[q, k]) / dt if k + 1 < h else 0.0
                 v = e_hold + g * (err + td * (rate - x[1])) + volt_open[b, k]
                 if g > 0.0:
                     v += (p[_KB] + p[_R] * p[_B] / p[_KT]) * rate
                 if g > 0.0:
                     # Coulomb compensation: a law that asks for motion leaves the stick band at once
-                    v += band * min(max(err / fc_rad, -1.0), 1.0)
+                    lead = w_lead * rate if kind[b, k] == LAW_LEAD else 0.0
+                    v += band * min(max(err / fc_rad + lead, -1.0), 1.0)
             else:
                 v = volt_open[b, k]
             v = min(max(v, -v_max), v_max)
@@ -115,7 +123,7 @@ def rollout_cost(
                 first[b] = v
             u[0] = v
             _plant_step(x, u, p, hsub, substeps)
-            e = r - x[4]
+            e = ref[q, k] - x[4]
             over = max(-dirn * e, 0.0)
             if over > peak:
                 # the episode's overshoot is its peak: only a new peak costs, once, by its growth
@@ -126,7 +134,8 @@ def rollout_cost(
             wt = max(t_since[q] + (k + 1) * dt, floor) / floor
             c += wt * (abs(e) + w_over * over + w_over2 * over * over) + w_du * du * du
         gain_ss = p[_KFLOW] / p[_DM]
-        ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q]))
+        r = ref[q, h - 1]
+        ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q, h - 1]))
         wt = max(t_since[q] + h * dt, floor) / floor
         # the pressure/inertia mode still ringing at the end: its amplitude in rad/s of motor speed
         omega = math.sqrt(p[_BETA] * p[_DM] * p[_DM] / (p[_VT] * p[_JM]))

@@ -20,8 +20,14 @@ believes as a :class:`PlantEstimate` (:meth:`BatchController.estimate`).
 
 A controller that is allowed to know the plant (the model-predictive oracle) may also define
 ``set_plants(pump_speed, bulk_modulus)``: :func:`rollout` calls it after every reset with the
-episodes' true pump speeds [rad/s] and bulk moduli [Pa], arrays of shape ``(N,)``. Nothing else
-is called, so a PID baseline and a trained agent are indistinguishable to the loop.
+episodes' true pump speeds [rad/s] and bulk moduli [Pa], arrays of shape ``(N,)``.
+
+A controller that plans ahead may define ``set_references(refs)``: with ``rollout(..., preview=True)``
+it is called after every reset with a list of ``N`` entries, the reference of each episode as a
+callable of the episode time [s] returning rad/s (the reset option ``reference`` if it is callable,
+a constant function of its value otherwise, None for an episode without that option). Without
+``preview`` it is never called. Nothing else is called, so a PID baseline and a trained agent are
+indistinguishable to the loop.
 
 :func:`rollout` runs one episode per sub-env of a vector env (or one episode of a single env)
 and returns the time series; :func:`evaluate` adds :func:`hydro_gym.metrics.episode_metrics`.
@@ -296,6 +302,24 @@ def _reset_vector(
     return obs, acc
 
 
+class _Constant:
+    """A constant reference profile: ``value`` [rad/s] at every time."""
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def __call__(self, t: float) -> float:
+        return self.value
+
+
+def _reference_profile(options: Mapping[str, Any] | None) -> Any:
+    """An episode's reference as a callable of time (None without a ``reference`` option)."""
+    ref = None if options is None else options.get("reference")
+    if ref is None or callable(ref):
+        return ref
+    return _Constant(float(ref))
+
+
 @overload
 def rollout(
     env: VectorEnv,
@@ -305,6 +329,7 @@ def rollout(
     *,
     deterministic: bool = ...,
     max_steps: int | None = ...,
+    preview: bool = ...,
 ) -> list[Series]: ...
 
 
@@ -317,6 +342,7 @@ def rollout(
     *,
     deterministic: bool = ...,
     max_steps: int | None = ...,
+    preview: bool = ...,
 ) -> Series: ...
 
 
@@ -328,10 +354,12 @@ def rollout(
     *,
     deterministic: bool = True,
     max_steps: int | None = None,
+    preview: bool = False,
 ) -> Series | list[Series]:
     """Run one episode per sub-env of ``controller`` in ``env`` and return the time series.
 
-    The controller is reset (all rows), then told the plants if it has ``set_plants``; it sees
+    The controller is reset (all rows), then told the plants if it has ``set_plants`` (and, with
+    ``preview``, the references' futures if it has ``set_references``); it sees
     the whole batch of observations in one ``predict`` call per step, with ``episode_start``
     true on the first step. Each episode ends on its termination or truncation (or after
     ``max_steps``); the loop stops when every episode has ended, and records nothing of a
@@ -349,6 +377,7 @@ def rollout(
             ``pump_speed``, ``bulk_modulus``): one dict for all sub-envs, or a list of ``N``.
         deterministic: passed to ``predict``.
         max_steps: stop each episode after this many steps at the latest.
+        preview: hand the controller each episode's reference profile (``set_references``, if it has it).
 
     Returns:
         For a single env one dict, for a vector env a list of ``N`` dicts, each with arrays of
@@ -379,6 +408,9 @@ def rollout(
     set_plants = getattr(controller, "set_plants", None)
     if callable(set_plants):
         set_plants(np.asarray(info["pump_speed"], dtype=np.float64), np.asarray(info["bulk_modulus"], dtype=np.float64))
+    set_references = getattr(controller, "set_references", None)
+    if preview and callable(set_references):
+        set_references([_reference_profile(o) for o in opts])
 
     rows: list[FloatArray] = [np.stack([np.asarray(info[k], dtype=np.float64) for k in _INFO_KEYS])]
     actions: list[FloatArray] = []

@@ -28,10 +28,13 @@ WORST_OF = ("itae", "overshoot_pct", "max_dip", "recovery_time_s", "rms_action_c
 
 
 def run_suite(controller: Any, suite: Suite) -> list[Series]:
-    """Every episode of ``suite`` through one controller instance, one sub-env per episode."""
+    """Every episode of ``suite`` through one controller instance, one sub-env per episode.
+
+    With ``suite.preview`` the controller is handed the episodes' reference profiles (``set_references``).
+    """
     env = HydroSpeedVectorEnv(num_envs=len(suite.episodes), **suite.env_kwargs)
     try:
-        return rollout(env, controller, seed=suite.seeds, options=suite.episodes)
+        return rollout(env, controller, seed=suite.seeds, options=suite.episodes, preview=suite.preview)
     finally:
         env.close()
 

@@ -53,6 +53,7 @@ __all__ = [
     "Reversal",
     "Staircase",
     "Ramp",
+    "Sine",
     "FIG9_LOAD",
     "build_suites",
     "grid_suite",
@@ -164,6 +165,20 @@ class Ramp:
         return self.target * min(max(t, 0.0) / self.rise, 1.0)
 
 
+@dataclass(frozen=True)
+class Sine:
+    """A set value ``offset + amplitude sin(2 pi frequency t + phase)`` [rad/s; Hz, rad]."""
+
+    offset: float
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        """The set value at time ``t``."""
+        return self.offset + self.amplitude * math.sin(2.0 * math.pi * self.frequency * t + self.phase)
+
+
 # --------------------------------------------------------------------------- suites
 @dataclass
 class Suite:
@@ -184,6 +199,7 @@ class Suite:
     seeds: list[int] = field(default_factory=list)
     load_windows: list[tuple[float, float]] | None = None
     pulse_metrics: bool = False
+    preview: bool = False
 
     @property
     def config(self) -> TaskConfig:
@@ -222,6 +238,8 @@ class Suite:
             "seeds": list(self.seeds),
             "windows": [self.windows(i) for i in range(len(self.episodes))],
             "pulse_metrics": self.pulse_metrics,
+            # only when on, so the digests of the suites without it (and the numbers shipped on them) stay valid
+            **({"preview": True} if self.preview else {}),
         }
 
     def digest(self) -> str:
