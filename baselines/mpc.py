@@ -469,7 +469,7 @@ class SampledMPC(BatchController):
         t = self.tuning
         n, h = x.shape[0], t.horizon
         k_c = plans[0].shape[0] // n
-        ctx = (
+        ctx: tuple[npt.NDArray[Any], ...] = (
             x,
             target["rows"],
             target["th_traj"],
@@ -492,9 +492,12 @@ class SampledMPC(BatchController):
         if self.moving is not None:
             # the final angle of a plan that follows a moving reference is not a steady state to be held
             ctx = ctx[:10] + (np.where(self.moving, t.preview_terminal_weight_steps, ctx[10]),)
+        # a settled plant in a mixed batch searches the settled set, padded with copies of its first plan: skipped
+        n_live = np.where(settled & (k_c == self.n_cand), self.s_kind.shape[0], k_c - 1).astype(np.int64)
+        ctx = (*ctx, n_live)
         hyp = self._hypotheses()
         if hyp is None:
-            cost, first = self._score(ctx, *plans, per_plant=k_c)
+            cost, first = self._score(ctx, *plans, per_plant=k_c, prune=True)
             return cost.reshape(n, k_c), first
         # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
         # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
@@ -566,15 +569,18 @@ class SampledMPC(BatchController):
 
     def _score(
         self,
-        ctx: tuple[FloatArray, ...],
+        ctx: tuple[npt.NDArray[Any], ...],
         kind: npt.NDArray[np.int8],
         v: FloatArray,
         gain: FloatArray,
         off: FloatArray,
         per_plant: int,
+        prune: bool = False,
     ) -> tuple[FloatArray, FloatArray]:
-        """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant)."""
-        x, rows_n, th_ref, p_ref, ref, load, v_prev, since, direction, peak_free, term_steps = ctx
+        """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant).
+
+        With ``prune`` only the cheapest plan's cost is exact (:func:`baselines.mpc_cost.rollout_cost`)."""
+        x, rows_n, th_ref, p_ref, ref, load, v_prev, since, direction, peak_free, term_steps, n_live = ctx
         t = self.tuning
         nb = kind.shape[0]
         cost = np.empty(nb)
@@ -616,6 +622,8 @@ class SampledMPC(BatchController):
             per_plant,
             cost,
             first,
+            n_live,
+            prune,
         )
         return cost, first
 

@@ -67,6 +67,8 @@ def rollout_cost(
     k_c: int,
     cost: FloatArray,
     first: FloatArray,
+    n_live: npt.NDArray[np.int64],
+    prune: bool = False,
 ) -> None:
     """Roll every (plant, candidate) row over the horizon and score it, in place into ``cost``/``first``.
 
@@ -82,6 +84,13 @@ def rollout_cost(
     terminal terms use the last step's; ``p_ref`` is the pressure that holds the reference at the end.
     A ``LAW_LEAD`` step is the law whose Coulomb compensation also leads by the target's rate (``w[9]`` s/rad
     times it), so that a slowly moving target keeps the plate slipping instead of sticking.
+
+    With ``prune`` each plant's plans are rolled out its last one (the warm start) first, and a rollout stops
+    as soon as its running cost exceeds the plant's best complete cost so far (every term of the cost is
+    non-negative): the cheapest plan and its cost are exactly those of the full search, the other costs are
+    then only lower bounds (each above the best). Not for robust scoring, which takes a maximum over plants.
+    Of each plant's plans only the first ``n_live[q]`` and the warm start (its last) are rolled out; the others
+    (the padding of a smaller candidate set, copies of its first plan) get an infinite cost.
     """
     n_rows, h = kind.shape
     floor, w_over, w_du, w_sw, fc_rad, td, w_osc = w[0], w[1], w[2], w[3], w[4], w[5], w[6]
@@ -89,8 +98,20 @@ def rollout_cost(
     hsub = dt / substeps
     x = np.empty(5)
     u = np.empty(2)
-    for b in range(n_rows):
-        q = b // k_c  # the plant of this row
+    best = np.inf
+    for i in range(n_rows):
+        q = i // k_c  # the plant of this row
+        b = i
+        if prune:
+            j = i - q * k_c
+            # the warm start first: its cost is usually near the best, a tight bound for the rest
+            b = q * k_c + (k_c - 1 if j == 0 else j - 1)
+            if j == 0:
+                best = np.inf
+        if b - q * k_c >= n_live[q] and b - q * k_c != k_c - 1:
+            cost[b] = np.inf  # padding: a copy of the plant's first plan, which is rolled out
+            first[b] = 0.0
+            continue
         p = rows[q]
         for j in range(5):
             x[j] = x0[q, j]
@@ -133,6 +154,11 @@ def rollout_cost(
             vp = v
             wt = max(t_since[q] + (k + 1) * dt, floor) / floor
             c += wt * (abs(e) + w_over * over + w_over2 * over * over) + w_du * du * du
+            if c > best:
+                break
+        if c > best:
+            cost[b] = c  # a lower bound, above the best: this plan is not chosen
+            continue
         gain_ss = p[_KFLOW] / p[_DM]
         r = ref[q, h - 1]
         ss_err = gain_ss * abs(math.tan(x[2]) - math.tan(th_ref[q, h - 1]))
@@ -142,3 +168,5 @@ def rollout_cost(
         dp = (x[3] - p_ref[q]) * p[_DM] / (p[_JM] * omega)
         ring = math.sqrt((x[4] - r) ** 2 + dp * dp)
         cost[b] = c + wt * (term_steps[q] * ss_err + w_osc * ring) + w_sw * abs(x[1])
+        if prune and cost[b] < best:
+            best = cost[b]
