@@ -37,6 +37,7 @@ from baselines.mpc_candidates import candidate_sets, flat_offsets, preview_flat_
 from baselines.mpc_cost import LAW as _LAW
 from baselines.mpc_cost import LAW_LEAD as _LAW_LEAD
 from baselines.mpc_cost import holding_voltage_at as _holding_voltage
+from baselines.mpc_cost import law_voltage as _law_voltage
 from baselines.mpc_cost import rollout_cost as _rollout_kernel
 from baselines.mpc_tuning import MPCConfig, default_tuning
 from hydro_gym.controllers import BatchController, PlantEstimate
@@ -139,6 +140,12 @@ class SampledMPC(BatchController):
         self.pump_jump = np.zeros(n)
         self.w_at_change = np.zeros(n)
         self.still = np.zeros(n, dtype=bool)
+        # the last search held a settled plant (for lazy decisions): how many searches skipped since, and where
+        self.held = np.zeros(n, dtype=bool)
+        self.skips = np.zeros(n, dtype=np.int64)
+        self.w_search = np.zeros(n)
+        self.ref_search = np.full(n, np.nan)
+        self.th_search = np.zeros(n)
         self.moving: npt.NDArray[np.bool_] | None = None  # plants whose known reference moves (this decision)
         self.decision_seconds: list[float] = []
         self._clear_references()
@@ -240,6 +247,8 @@ class SampledMPC(BatchController):
         self.last_ref[m] = np.nan
         self.n_decisions[m] = 0
         self.pump_jump[m] = 0.0
+        self.held[m] = False
+        self.skips[m] = 0
 
     def voltage(self, signals: Mapping[str, FloatArray]) -> FloatArray:
         """The first voltage [V] of each plant's best plan (one decision, timed in :attr:`decision_seconds`)."""
@@ -254,11 +263,57 @@ class SampledMPC(BatchController):
         x, ref, v_prev = self._observe(sig)
         self.moving = None
         future = self._future(ref) if self.preview.any() else None
+        lazy = self._lazy(x, ref)
+        if lazy is not None:
+            return lazy
         target = self._target(x, ref, future)
         settled, templates = self._choose(x, ref)
         plans = self._assemble(x, ref, target, settled, templates)
         cost, first = self._score_plans(x, ref, v_prev, target, settled, plans)
-        return self._commit(plans, cost, first)
+        volts = self._commit(plans, cost, first)
+        self.skips[:] = 0
+        self.w_search = x[:, State.MOTOR_SPEED].copy()
+        self.ref_search = ref.copy()
+        self.th_search = target["th_ref"].copy()
+        return volts
+
+    def _lazy(self, x: FloatArray, ref: FloatArray) -> FloatArray | None:
+        """The holding voltages without a search, or None (search).
+
+        Only when every plant is settled (plate at rest, within ``fine_band``), its last search chose a stationary
+        law (holding, or the law at one gain towards the reference angle, which it then keeps applying),
+        its speed has moved less than ``lazy_speed_tol`` since and its set value not at all, and fewer than
+        ``lazy_skips`` searches have been skipped since: the search would see the state it held and hold again.
+        The plan memory stays (holding, shifted, is holding).
+        """
+        t = self.tuning
+        if t.lazy_skips <= 0 or not self.held.all():
+            return None
+        w = x[:, State.MOTOR_SPEED]
+        ok = (
+            (self.skips < t.lazy_skips)
+            & (x[:, State.SWASH_SPEED] == 0.0)
+            & (np.abs(ref - w) < t.fine_band)
+            & (np.abs(w - self.w_search) <= t.lazy_speed_tol)
+            & (ref == self.ref_search)
+        )
+        if not ok.all() or (self.moving is not None and self.moving.any()) or self._hypotheses() is not None:
+            return None
+        volts = np.empty(self.n)
+        _law_voltage(
+            x,
+            self.ident.rows(),
+            np.ascontiguousarray(self.ident.theta[:, 2]),
+            self.th_search,
+            np.ascontiguousarray(self.plan_gain[:, 0]),
+            t.friction_comp_rad,
+            t.law_damping_s,
+            self.v_max,
+            volts,
+        )
+        self.skips += 1
+        self.n_decisions += 1
+        return volts
 
     def _observe(self, sig: Mapping[str, FloatArray]) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Update the identifier and the episode bookkeeping from the new observation; the state, set value and
@@ -521,6 +576,11 @@ class SampledMPC(BatchController):
         pk, pv, pg, po = (a[sel] for a in plans)
         # keep the structure of the best plan (its feedback law), not its voltages
         self.plan_kind, self.plan_v, self.plan_gain, self.plan_off = pk.copy(), pv.copy(), pg.copy(), po.copy()
+        # a stationary law (holding, or the law at one gain towards the reference angle): the next search of an
+        # unchanged state would choose it again (see _lazy)
+        self.held = (
+            (pk == _LAW).all(axis=1) & (pg == pg[:, :1]).all(axis=1) & (po == 0.0).all(axis=1) & (pv == 0.0).all(axis=1)
+        )
         self.has_plan[:] = True
         self.n_decisions += 1
         self.last_choice = best

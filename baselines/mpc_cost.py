@@ -21,7 +21,7 @@ from hydro_gym.dynamics import _step_one as _plant_step  # the kernel's one-plan
 from hydro_gym.dynamics import _torques as _plant_torques  # the kernel's shaft torques, eqs (27), (30)
 from hydro_gym.equilibrium import holding_voltage
 
-__all__ = ["OPEN", "LAW", "LAW_LEAD", "holding_voltage_at", "rollout_cost"]
+__all__ = ["OPEN", "LAW", "LAW_LEAD", "holding_voltage_at", "law_voltage", "rollout_cost"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -170,3 +170,30 @@ def rollout_cost(
         cost[b] = c + wt * (term_steps[q] * ss_err + w_osc * ring) + w_sw * abs(x[1])
         if prune and cost[b] < best:
             best = cost[b]
+
+
+@numba.njit(cache=True, nogil=True)
+def law_voltage(
+    x0: FloatArray,
+    rows: FloatArray,
+    load: FloatArray,
+    th_ref: FloatArray,
+    gain: FloatArray,
+    fc_rad: float,
+    td: float,
+    v_max: float,
+    out: FloatArray,
+) -> None:
+    """The first voltage of a stationary law plan (gain ``gain[q]`` towards ``th_ref[q]``, no offsets, open
+    voltage 0) at the states ``x0``, as :func:`rollout_cost` computes it, into ``out`` (gain 0: holding)."""
+    for q in range(x0.shape[0]):
+        p = rows[q]
+        t_sw0 = _plant_torques(0.0, 0.0, x0[q, 2], x0[q, 3], 0.0, load[q], p)[0]
+        e_hold = p[_R] * (-t_sw0 / p[_KT])
+        err = th_ref[q] - x0[q, 2]
+        g = gain[q]
+        v = e_hold + g * (err + td * (0.0 - x0[q, 1]))
+        if g > 0.0:
+            band = p[_R] * p[_TC_SW] / p[_KT]
+            v += band * min(max(err / fc_rad, -1.0), 1.0)
+        out[q] = min(max(v, -v_max), v_max)

@@ -58,6 +58,8 @@ class MPCConfig:
     doublet_ratios: tuple[float, ...] = (0.8, 0.95, 1.1)  # counter-pulse / pulse
     peak_overshoot_weight: float = 2000.0  # per rad/s by which a plan raises the episode's overshoot peak
     peak_tolerance: float = 0.005  # share of |reference|: overshoot up to this is free of the peak term
+    lazy_skips: int = 9  # settled plants that held: at most this many decisions in a row hold without a search
+    lazy_speed_tol: float = 1e-3  # rad/s: ... while the speed stays within this of where the last search held it
     preview_friction_lead_s_per_rad: float = 100.0  # known moving reference: Coulomb compensation full at 0.01 rad/s
     preview_terminal_weight_steps: float = 2.0  # known moving reference: the final angle's error counts this many
     preview_jump: float = 1.0  # rad/s per step: a known reference moving more than this in one step jumps (a step)

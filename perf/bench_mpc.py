@@ -12,7 +12,9 @@ machines: the target is a median decision within 1 ms on one core). The breakdow
 total time spent in the identifier (``KernelIdentifier.update``), the candidate generation (the reference's
 future, the target angles, the candidate set, the plans and the robust hypotheses), the cost kernel (the
 compiled rollouts) and the bookkeeping (the rest: decoding, the episode memory, choosing and committing
-the plan). Candidates: plans per decision in a transient / near the set value with the plate at rest. The
+the plan). ``searched``: the share of decisions that searched the candidates (the others are lazy: settled
+plants keeping a stationary law), ``search ms`` their median. Candidates: plans per decision in a transient /
+near the set value with the plate at rest. The
 rollouts run on the serial kernel (one core). The load average is printed too: on a shared machine the
 absolute numbers inflate with it.
 """
@@ -101,7 +103,7 @@ def time_variant(variant: str, steps: int, n: int) -> dict[str, Any]:
     ctrl.predict(reset(ctrl))  # warm-up: numba compiles (or loads its cache) on the first call
     obs = reset(ctrl)
     spent = _instrument(ctrl)
-    decide, stepping = [], []
+    decide, stepping, searched = [], [], []
     start = np.ones(n, dtype=bool)
     for _ in range(steps):
         t0 = time.perf_counter()
@@ -112,14 +114,18 @@ def time_variant(variant: str, steps: int, n: int) -> dict[str, Any]:
         start[:] = False
         decide.append(t1 - t0)
         stepping.append(t2 - t1)
+        searched.append(not ctrl.skips.any())  # a lazy decision (settled plants keeping their law) skips the search
     env.close()
     d = 1e3 * np.array(decide) / n
+    s = d[np.array(searched)]
     total = float(np.sum(decide))
     spent["bookkeeping"] = total - sum(spent[p] for p in PARTS[:3])
     return {
         "median": float(np.median(d)),
         "p90": float(np.percentile(d, 90)),
         "max": float(d.max()),
+        "searched": float(np.mean(searched)),
+        "search_median": float(np.median(s)) if s.size else float("nan"),
         "step": 1e3 * float(np.median(stepping)) / n,
         "counts": f"{ctrl.n_cand}/{ctrl.n_settled_cand}",
         "share": {p: 100.0 * spent[p] / total for p in PARTS},
@@ -139,15 +145,16 @@ def main() -> None:
     )
     print(
         f"{'variant':10s} {'plants':>6s} {'candidates':>10s} {'median ms':>10s} {'p90 ms':>8s} {'max ms':>8s} "
-        f"{'env step ms':>12s} {'ratio':>6s}   " + " ".join(f"{p + ' %':>14s}" for p in PARTS)
+        f"{'env step ms':>12s} {'ratio':>6s} {'searched':>8s} {'search ms':>9s}   "
+        + " ".join(f"{p + ' %':>14s}" for p in PARTS)
     )
     for variant in args.variants:
         for n in (1, args.batch):
             r = time_variant(variant, args.steps, n)
             print(
                 f"{variant:10s} {n:6d} {r['counts']:>10s} {r['median']:10.3f} {r['p90']:8.3f} {r['max']:8.3f} "
-                f"{r['step']:12.4f} {r['median'] / r['step']:6.0f}   "
-                + " ".join(f"{r['share'][p]:14.1f}" for p in PARTS)
+                f"{r['step']:12.4f} {r['median'] / r['step']:6.0f} {100 * r['searched']:7.0f}% "
+                f"{r['search_median']:9.3f}   " + " ".join(f"{r['share'][p]:14.1f}" for p in PARTS)
             )
 
 
