@@ -493,7 +493,7 @@ class SampledMPC(BatchController):
             q = target["preview_rows"][:, None]
             src, dst = self.lead_src, self.lead_dst
             kind[q, dst] = np.where(self.t_kind[src] == _LAW, _LAW_LEAD, self.t_kind[src])[None]
-            gain[q, dst] = gain[q, src]
+            gain[q, dst] = gain[q, src] * self.tuning.preview_lead_gain_scale
             off[q, dst] = off[q, src]
             v[q, dst] = v[q, src]
         # warm start: the previous best plan shifted by one step (or holding)

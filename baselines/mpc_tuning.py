@@ -62,6 +62,7 @@ class MPCConfig:
     lazy_speed_tol: float = 1e-3  # rad/s: ... while the speed stays within this of where the last search held it
     preview_friction_lead_s_per_rad: float = 100.0  # known moving reference: Coulomb compensation full at 0.01 rad/s
     preview_terminal_weight_steps: float = 2.0  # known moving reference: the final angle's error counts this many
+    preview_lead_gain_scale: float = 0.1  # the led plans' law gains, times the templates'
     preview_jump: float = 1.0  # rad/s per step: a known reference moving more than this in one step jumps (a step)
 
 
