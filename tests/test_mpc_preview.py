@@ -118,7 +118,7 @@ def _sine_rms(preview: bool, plant: tuple[float, float], seconds: float = 2.0) -
 
 def test_a_sine_is_tracked_within_a_fraction_of_a_rad_per_s_when_its_future_is_given():
     """40 + 30 sin(pi t) rad/s on the nominal plant from rest: RMS error after 1 s below 0.3 rad/s with the
-    future (0.12 measured), against about 3 rad/s when the MPC plans for a constant set value."""
+    future (0.092 measured), against 3.0 rad/s when the MPC plans for a constant set value."""
     plant = (NOMINAL.pump_speed_rad_s, NOMINAL.bulk_modulus_pa)
     with_future = _sine_rms(True, plant)
     assert with_future < 0.3
