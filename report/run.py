@@ -167,6 +167,7 @@ def _scenario_definition(scenario: Suite, reference_override: Any) -> dict[str, 
         "pulse_metrics": scenario.pulse_metrics,
         "cycle_metrics": scenario.cycle_metrics,
         "told": None if scenario.told is None else dataclasses.asdict(scenario.told),
+        "preview": scenario.preview,
     }
 
 

@@ -17,7 +17,8 @@ lambda), so a suite's definition can be hashed (:meth:`Suite.digest`) and shippe
 * ``load``: plants uniform in the box holding ``+-U(LOAD_REFERENCE_RANGE)`` with a :data:`LOAD_PULSE_TORQUE`
   pulse opposing the motion from a time uniform in :data:`LOAD_ONSET_RANGE`; recovery and limit cycles.
 * ``tracking``: plants uniform in the box following a moving reference, half a staircase of three random
-  levels (one a second), half a ramp from rest to a random level over 2 s; 4 s.
+  levels (one a second), half a ramp from rest to a random level over 2 s; 4 s; the reference's future is
+  offered (``preview``) to a controller that asks.
 * ``out_of_box``: plants outside the training box (pump and bulk modulus each below or above it, up to
   :data:`OUT_OF_BOX_SPREAD` of the box's width beyond it), references as ``heldout``.
 
@@ -205,7 +206,7 @@ class Ramp:
 
 @dataclass(frozen=True)
 class Sine:
-    """``offset + amplitude sin(2 pi frequency t + phase)`` [rad/s, Hz, rad]."""
+    """A set value ``offset + amplitude sin(2 pi frequency t + phase)`` [rad/s; Hz, rad]."""
 
     offset: float
     amplitude: float
@@ -225,7 +226,8 @@ class Suite:
     ``load_windows`` (one ``(on, off)`` per episode) replaces ``load_on``/``load_end`` where the pulse differs
     between episodes; ``pulse_metrics`` adds recovery and the limit-cycle flag after the pulse, ``cycle_metrics``
     the limit-cycle flag alone. ``told`` is the conditions the controller is built for (None: the env's), so a
-    suite can hide a delay from it.
+    suite can hide a delay from it. ``preview`` offers each episode's reference profile to a controller that
+    asks for it (``set_references``, :func:`hydro_gym.controllers.rollout`).
     """
 
     name: str
@@ -241,6 +243,7 @@ class Suite:
     pulse_metrics: bool = False
     cycle_metrics: bool = False
     told: Conditions | None = None
+    preview: bool = False
 
     @property
     def config(self) -> TaskConfig:
@@ -288,8 +291,10 @@ class Suite:
             "seeds": list(self.seeds),
             "windows": [self.windows(i) for i in range(len(self.episodes))],
             "pulse_metrics": self.pulse_metrics,
+            # each only when on, so the digests of the suites without it (and the numbers shipped on them) stay valid
             **({"cycle_metrics": True} if self.cycle_metrics else {}),
             **({"told": dataclasses.asdict(self.told)} if self.told is not None else {}),
+            **({"preview": True} if self.preview else {}),
         }
 
     def digest(self) -> str:
@@ -524,6 +529,7 @@ def build_suites(
                         }
                         for p, ref in refs
                     ],
+                    preview=True,
                 ),
                 TRACKING_SEED,
             )
@@ -604,6 +610,7 @@ def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, lo
                 }
                 for p, ref in refs
             ],
+            preview=True,
         )
         out.append(_seeded(s, SINE_SEED))
     return out
