@@ -142,8 +142,8 @@ class PPOConfig:
     integral) to the policy's observation: in the env's scaling a 0.1 rad/s error is 8e-4 (README)."""
     feature_history: int = 0
     """With ``features``: the steps of history the features also carry (``agents.features.FeatureSpec.history``:
-    one-step changes of motor speed and pressure, earlier actions), for identifying the plant; 0: none, the
-    shipped agents (issue 11 pilot, ``agents/HIST_PILOT.md``)."""
+    one-step changes of motor speed and pressure, earlier actions), for identifying the plant; 0: none, as the
+    shipped ppo and sac agents (the history pilots: ``docs/HISTORY.md``)."""
     feature_history_actions: bool = True
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0

@@ -11,7 +11,7 @@ with every extracted number per plant, and ``docs/PAPER_FIGURES.md``, which give
 paper's claims a verdict under each plant, and prints the numbers.
 
 ``--cascade-table`` prints only the paper's cascade (Fig 15) under the three plants: the motor
-speed's mean, std and max over 5-10 s (issue 13's table).
+speed's mean, std and max over 5-10 s (the numbers ``docs/PAPER_FIGURES.md`` quotes for Fig 15).
 
 The paper's setup: 10 s, no voltage limit and no current limit (``PlantParams`` default
 ``max_current_a = inf``), the nominal plant of the listing with eqs (9)-(10) as printed

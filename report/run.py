@@ -343,7 +343,7 @@ def _json_default(o: Any) -> Any:
 
 
 #: The convergence test of a learning curve: the last fifth of training improves the evaluation ITAE by
-#: less than this fraction (issue 11's "flattened").
+#: less than this fraction (the curve has flattened: more steps would not help).
 FLAT_FRACTION = 0.05
 
 

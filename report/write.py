@@ -45,7 +45,7 @@ OUTPUTS = ("benchmark.json", "benchmark.md", "traces.png", "robustness.png", "le
 MIN_FREE_BYTES = 16 * 2**20
 
 TABLE_METRICS = ("itae", "iae", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error")
-#: Effort and load columns (issue 10): action units (1 = 24 V), V, A, ms.
+#: Effort and load columns (how hard the controller works the drive): action units (1 = 24 V), V, A, ms.
 EFFORT_METRICS = (
     "rms_action_change",
     "voltage_total_variation",
