@@ -447,7 +447,8 @@ def _train(p: Plan, args: Args) -> Path:
     # ---- envs: training plants seed+i, evaluation plants seed+10000+i (never the report's) ----
     residual = None
     if s["residual"]:
-        from agents.residual import MODEL_BASES, base_friction_compensation, base_gains
+        from agents.residual import base_friction_compensation, base_gains
+        from baselines import registry as baselines_registry
 
         residual = (previous or {}).get("residual") or {  # a resumed run keeps the gains it started with
             "base": s["residual"],
@@ -455,7 +456,7 @@ def _train(p: Plan, args: Args) -> Path:
             "gains": base_gains(s["residual"]),
             "friction_compensation": base_friction_compensation(s["residual"]),
         }
-        if s["residual"] in MODEL_BASES and "task" not in residual:
+        if not baselines_registry.BASELINES[s["residual"]].is_cascade and "task" not in residual:
             if s["env_id"].split(":")[-1] not in VERSIONS:
                 raise UsageError(f"--residual {s['residual']} runs on the HydroSpeed ids {sorted(VERSIONS)}")
             # a model-based base is built for the task it trains on (its identifier's box, period, limits)

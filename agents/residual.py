@@ -7,13 +7,12 @@ resonance, the plant spread).
 The same composition (:func:`_compose`) is used for training (:class:`ResidualActionWrapper`, an env
 wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
 
-Bases (by name, so a saved agent can rebuild its base): ``tuned_pid`` (``CascadePID`` with
-``baselines/tuned_gains.json``), ``tuned_pid_robust`` (``baselines/tuned_gains_robust.json``),
-``tuned_pid_fc`` (``baselines/tuned_gains_fc.json``, with its friction compensation) and
-``default_pid`` (``CascadePID`` with its default gains); and the model-based ``lqi_adaptive``
-(:class:`baselines.lqi.AdaptiveLQI`: the LQI scheduled on the plant it identifies online), which has
-no gains file: it is built from the task it runs on (``task``, the env keywords the agent trained with,
-recorded in ``run.json``'s ``residual``), so its identifier starts at the centre of that task's box.
+Bases (by name, so a saved agent can rebuild its base) are the baselines of :mod:`baselines.registry` of family
+``pid`` (:func:`base_names`). A cascade PID (``tuned_pid``, ``tuned_pid_robust``, ``tuned_pid_fc``,
+``default_pid``) is rebuilt with the gains and friction compensation the agent recorded at training; any other
+base (the adaptive LQI ``lqi_adaptive``: the LQI scheduled on the plant it identifies online; the paper's
+cascade) is built by the registry for the task it runs on (``task``, the env keywords the agent trained with,
+recorded in its spec), so an identifier starts at the centre of that task's box.
 
 Training on the native batched VecEnv uses :class:`VecResidualAction`, the same composition over a
 batch (one batched PID for all plants, reset per finished episode).
@@ -21,17 +20,15 @@ batch (one batched PID for all plants, reset per finished episode).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium
 import numpy as np
 
+from baselines import registry as baselines
 from hydro_gym.controllers import BatchController, PlantEstimate, reset_controller
 
 __all__ = [
-    "BASES",
-    "MODEL_BASES",
     "POLICY_SPACE",
     "wrapper_kwargs",
     "base_names",
@@ -44,84 +41,30 @@ __all__ = [
 ]
 
 
-def _tuned() -> dict[str, float]:
-    from baselines import tune
-
-    return tune.load_tuned_gains().to_dict()
-
-
-def _tuned_robust() -> dict[str, float]:
-    from baselines import tune
-
-    return tune.load_tuned_gains(tune.GAINS_PATH.with_name("tuned_gains_robust.json")).to_dict()
-
-
-def _tuned_fc() -> dict[str, float]:
-    from baselines import tune
-
-    return tune.load_tuned_gains(tune.GAINS_PATH.with_name("tuned_gains_fc.json")).to_dict()
-
-
-def _default() -> dict[str, float]:
-    from baselines import pid
-
-    return pid.CascadeGains().to_dict()
-
-
-#: Where each base's gains come from when an agent is trained; the gains are then recorded in the
-#: agent's ``run.json``, so a later re-tune of ``tuned_gains.json`` does not change a trained agent.
-BASES: dict[str, Callable[[], dict[str, float]]] = {
-    "tuned_pid": _tuned,
-    "tuned_pid_robust": _tuned_robust,
-    "tuned_pid_fc": _tuned_fc,
-    "default_pid": _default,
-}
-
 #: The policy's action space: one correction in [-1, 1] (``scale`` times it is added to the base's action).
 POLICY_SPACE = gymnasium.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
 
-def _lqi_adaptive(cfg: Any) -> Any:
-    from baselines import lqi
-
-    return lqi.lqi_adaptive(cfg)  # the report's ``lqi_adaptive`` row, as the registry builds it
-
-
-#: Bases built from the task configuration (no gains): name -> the ``baselines`` factory ``(cfg) -> controller``.
-MODEL_BASES: dict[str, Callable[[Any], Any]] = {"lqi_adaptive": _lqi_adaptive}
-
-
 def base_names() -> list[str]:
-    """Every residual base, sorted: the PIDs of :data:`BASES` and the model-based :data:`MODEL_BASES`."""
-    return sorted([*BASES, *MODEL_BASES])
+    """Every residual base, sorted: the baselines of :data:`baselines.registry.BASELINES` of family ``pid``
+    (the cascade PIDs, the paper's cascade, the adaptive LQI); an MPC is too slow to sit under a policy."""
+    return sorted(n for n, b in baselines.BASELINES.items() if b.family == "pid")
 
 
-def _check(name: str) -> None:
-    if name not in BASES and name not in MODEL_BASES:
+def _check(name: str) -> baselines.Baseline:
+    if name not in base_names():
         raise ValueError(f"unknown residual base {name!r}; choose one of {base_names()}")
-
-
-#: Bases tuned with friction compensation, and the gains file that records its fraction.
-_FC_FILES = {"tuned_pid_fc": "tuned_gains_fc.json"}
+    return baselines.BASELINES[name]
 
 
 def base_friction_compensation(name: str) -> float:
     """The friction-compensation fraction base ``name`` was tuned with (0 for the bases without)."""
-    _check(name)
-    if name not in _FC_FILES:
-        return 0.0
-    import json
-
-    from baselines import tune
-
-    record = json.loads(tune.GAINS_PATH.with_name(_FC_FILES[name]).read_text())
-    return float(record.get("friction_compensation", 0.0))
+    return _check(name).friction_compensation()
 
 
 def base_gains(name: str) -> dict[str, float] | None:
-    """The current gains of base ``name`` (None for a model-based base, which has none)."""
-    _check(name)
-    return None if name in MODEL_BASES else BASES[name]()
+    """The current gains of base ``name``, a cascade PID (None for another base, which has none to record)."""
+    return _check(name).gains()
 
 
 def _task_config(name: str, task: dict[str, Any] | None, cfg: Any = None) -> Any:
@@ -157,19 +100,12 @@ def make_base(
     ``task`` (``TaskConfig`` keywords; None: the defaults). A PID base is a ``CascadePID`` at the task's period
     and voltage limit with the recorded gains and friction compensation (or base ``name``'s current ones); a
     model-based base is built from the task (its identifier starts at the centre of the task's box)."""
-    from baselines import pid
-
-    _check(name)
+    b = _check(name)
     c = _task_config(name, task, cfg)
-    if name in MODEL_BASES:
-        return MODEL_BASES[name](c)
-    fc = base_friction_compensation(name) if friction_compensation is None else float(friction_compensation)
-    return pid.CascadePID(
-        pid.CascadeGains.from_dict(gains if gains is not None else BASES[name]()),
-        dt=c.dt,
-        max_voltage=c.max_voltage,
-        friction_compensation=fc,
-    )
+    if not b.is_cascade:
+        return b.make(c, 0)
+    fc = b.friction_compensation() if friction_compensation is None else float(friction_compensation)
+    return baselines.cascade(c, gains if gains is not None else b.gains(), fc)
 
 
 def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:

@@ -1,8 +1,10 @@
 """The report's controllers: ``{name: Entry}``, the one place to add one, and ``load_controller``.
 
-A controller is added with one :func:`register` line: a name, its family (``pid``, ``mpc``, ``rl``
-or ``hybrid``: a policy inside a model-based planner) and a factory ``make(cfg, seed) -> controller``
-that builds it for the env configuration a scenario runs on (``cfg``, a :class:`hydro_gym.envs.TaskConfig`).
+The baselines are those of :mod:`baselines.registry` that :data:`SHOWN` lists (a baseline is added there, and
+shown here with one line); another controller is added with one :func:`register` call: a name, its family
+(``pid``, ``mpc``, ``rl`` or ``hybrid``: a policy inside a model-based planner) and a factory
+``make(cfg, seed) -> controller`` that builds it for the env configuration a scenario runs on (``cfg``, a
+:class:`hydro_gym.envs.TaskConfig`).
 Trained agents are not listed here but in ``agents/pretrained/manifest.json`` (name, seeds, run folders); an
 agent given on the command line or to :func:`report.run.report_for_agent` becomes an entry
 through :func:`agent_entry`.
@@ -20,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.policy import find_agent, load_agent
-from baselines import mpc, paper, pid, tune
+from baselines import registry as baselines_registry
 from hydro_gym.envs import TaskConfig
 
 __all__ = [
@@ -29,6 +31,8 @@ __all__ = [
     "REGISTRY",
     "ReportError",
     "register",
+    "SHOWN",
+    "baseline_entry",
     "agent_entry",
     "manifest_entries",
     "load_controller",
@@ -92,78 +96,27 @@ def register(entry: Entry) -> Entry:
     return entry
 
 
-def _paper_pid(cfg: TaskConfig, seed: int) -> Any:
-    return paper.PaperCascade(dt=cfg.dt, max_voltage=cfg.max_voltage)
+#: The baselines the report runs, in its order, with how the report runs each (``baselines.registry`` builds
+#: them): slow ones are cached, and the ceiling and the nominal MPC skip the robustness grid.
+SHOWN: dict[str, dict[str, bool]] = {
+    "paper_pid": {},
+    "tuned_pid_robust": {},
+    "tuned_pid_fc": {},
+    "lqi_adaptive": {},
+    "mpc_adaptive": {"cached": True},
+    "mpc_oracle": {"cached": True, "in_grid": False},
+    "mpc_nominal": {"cached": True, "in_grid": False},
+}
 
 
-def _tuned_pid(gains_file: str) -> Factory:
-    gains = tune.load_tuned_gains(tune.GAINS_PATH.with_name(gains_file))
-
-    def make(cfg: TaskConfig, seed: int) -> Any:
-        return pid.CascadePID(gains, dt=cfg.dt, max_voltage=cfg.max_voltage)
-
-    return make
+def baseline_entry(name: str, cached: bool = False, in_grid: bool = True) -> Entry:
+    """The report's entry of the baseline ``name`` of :data:`baselines.registry.BASELINES`."""
+    b = baselines_registry.get(name)
+    return Entry(b.name, b.family, b.make, b.description, cached=cached, in_grid=in_grid, ceiling=b.role == "ceiling")
 
 
-register(Entry("paper_pid", "pid", _paper_pid, "the paper's cascade PID (Kp=0.1, KI=1 around the angle P loop)"))
-register(
-    Entry(
-        "tuned_pid_robust",
-        "pid",
-        _tuned_pid("tuned_gains_robust.json"),
-        "cascade PID tuned over the nominal plant and a 4x4 grid of the box, with 5 N m load pulses",
-    )
-)
-
-
-def _tuned_pid_fc(cfg: TaskConfig, seed: int) -> Any:
-    path = tune.GAINS_PATH.with_name("tuned_gains_fc.json")
-    return tune.load_tuned_controller(path, dt=cfg.dt, max_voltage=cfg.max_voltage)
-
-
-register(
-    Entry(
-        "tuned_pid_fc",
-        "pid",
-        _tuned_pid_fc,
-        "the box-tuned cascade with a breakaway feedforward on the sticking swashplate (friction compensation)",
-    )
-)
-
-
-def _lqi_factory(name: str) -> Any:
-    """A factory of ``baselines.lqi.<name>`` that imports the module when called (it builds gain tables)."""
-
-    def factory(cfg: TaskConfig, seed: int) -> Any:
-        from baselines import lqi
-
-        return getattr(lqi, name)(cfg, seed)
-
-    factory.__name__ = f"_{name}"
-    return factory
-
-
-register(
-    Entry(
-        "lqi_adaptive",
-        "pid",
-        _lqi_factory("lqi_adaptive"),
-        "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
-    )
-)
-register(Entry("mpc_adaptive", "mpc", mpc.mpc_adaptive, "sampled MPC identifying the plant online", cached=True))
-register(
-    Entry(
-        "mpc_oracle",
-        "mpc",
-        mpc.mpc_oracle,
-        "sampled MPC told the true plant (the ceiling)",
-        cached=True,
-        in_grid=False,
-        ceiling=True,
-    )
-)
-register(Entry("mpc_nominal", "mpc", mpc.mpc_nominal, "sampled MPC on the nominal model", cached=True, in_grid=False))
+for _name, _how in SHOWN.items():
+    register(baseline_entry(_name, **_how))
 
 
 # --------------------------------------------------------------------------- agents
