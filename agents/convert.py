@@ -2,6 +2,7 @@
 
     python -m agents.convert agents/pretrained/*_seed*            # every shipped agent folder
     python -m agents.convert runs/my_run --force                  # rewrite existing safe files
+    python -m agents.convert --spec agents/pretrained/*_seed*     # write agent.json from run.json (no unpickling)
 
 For each model ``<stem>.zip`` in a folder (``model``, rl-zoo3's ``<env id>``, ``best_model``) it loads the model
 with SB3 and its statistics from their pickle, THE UNSAFE WAY (both unpickle: run it only on folders you made),
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["convert", "main"]
+__all__ = ["convert", "write_record", "main"]
 
 
 def _models(folder: Path) -> list[Path]:
@@ -96,6 +97,40 @@ def convert(folder: str | Path, force: bool = False) -> list[Path]:
     return written
 
 
+def write_record(folder: str | Path) -> Path:
+    """Write the agent record (``agent.json``, :mod:`agents.spec`) of a run folder that has only ``run.json``.
+
+    Reads JSON only (nothing is unpickled). The folder is loaded before and after, and the record is removed
+    again unless the two act the same, bit for bit, over a few steps on seeded observations.
+
+    Raises:
+        ValueError: one line naming the file: no agent, a record that exists already, or a different action.
+    """
+    from agents.policy import find_agent, load_agent
+    from agents.spec import write_spec
+
+    files = find_agent(folder)
+    if files.spec_file is not None:
+        raise ValueError(f"{files.spec_file} exists already; nothing to write")
+    before = load_agent(folder)
+    path = write_spec(files.model.parent, files.agent)
+    try:
+        after = load_agent(folder)
+        if after.files.spec_file != path:
+            raise ValueError(f"{path}: the loader does not read the record it wrote")
+        rng = np.random.default_rng(0)
+        for _ in range(5):  # the features' integrator and a residual base carry state
+            obs = rng.normal(0.0, 0.3, size=(256, 9)).astype(np.float32)
+            a, b = before.predict(obs)[0], after.predict(obs)[0]
+            if not np.array_equal(a, b):
+                diff = np.abs(a - b).max()
+                raise ValueError(f"{folder}: with {path.name} the agent acts differently (max |diff| {diff})")
+    except ValueError:
+        path.unlink(missing_ok=True)
+        raise
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line; exit 0, or 2 with one line on stderr naming the file."""
     parser = argparse.ArgumentParser(
@@ -109,8 +144,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("folders", nargs="+", type=Path, metavar="FOLDER", help="agent folders (or model .zip files)")
     parser.add_argument("--force", action="store_true", help="rewrite safe files that already exist")
+    parser.add_argument(
+        "--spec", action="store_true", help="write only the agent record agent.json from run.json (unpickles nothing)"
+    )
     args = parser.parse_args(argv)
     for folder in args.folders:
+        if args.spec:
+            try:
+                print(f"{folder}: wrote {write_record(folder)} (the actions checked bit-identical)")
+            except ValueError as exc:
+                print(f"agents.convert: {exc}", file=sys.stderr)
+                return 2
+            continue
         try:
             written = convert(folder, force=args.force)
         except ValueError as exc:

@@ -37,19 +37,12 @@ from agents.factory import (
     HYDRO_ENV_ID,
     detect_algo,
     load_model,
-    make_env_fn,
     normalize_observation,
     read_vecnormalize,
     vecnormalize_path,
 )
-from agents.features import FeatureController, FeatureSpec, n_features
-from agents.residual import (
-    ResidualActionWrapper,
-    ResidualController,
-    VecResidualAction,
-    make_base,
-    wrapper_kwargs,
-)
+from agents.features import FeatureSpec
+from agents.residual import ResidualActionWrapper, VecResidualAction
 from agents.safe import (
     UNSAFE_HINT,
     SafePolicy,
@@ -60,8 +53,8 @@ from agents.safe import (
     read_zip_policy,
     safe_paths,
 )
+from agents.spec import AgentSpec, find_spec
 from hydro_gym.envs.config import VERSIONS
-from hydro_gym.envs.spec import OBS_SIZE
 
 __all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
 
@@ -136,27 +129,48 @@ class AgentFiles:
     zoo_features: dict[str, Any] | None = None
     record: Path | None = None
     stats_json: Path | None = None
+    spec: AgentSpec | None = None
+    spec_file: Path | None = None
+
+    def __post_init__(self) -> None:
+        """Without a record, the spec from the older fields: ``run.json``, else the rl-zoo3 ``config.yml``."""
+        if self.spec is None:
+            object.__setattr__(self, "spec", _spec_of(self))
+
+    @property
+    def agent(self) -> AgentSpec:
+        """The agent's spec (:mod:`agents.spec`): what loading builds around the policy."""
+        assert self.spec is not None
+        return self.spec
 
     @property
     def features(self) -> dict[str, Any] | None:
-        """The precision-feature settings (``agents.features``) of the run, or None.
-
-        From ``run.json`` (train.py), else from the rl-zoo3 ``config.yml``'s ``PrecisionFeatures`` wrapper.
-        """
-        return self.run.get("features") or self.zoo_features or None
+        """The precision-feature settings (``agents.features``) of the agent, or None (from its spec)."""
+        return dict(self.agent.features) if self.agent.features else None
 
     @property
     def residual(self) -> dict[str, Any] | None:
-        """The residual setting of the run (base controller, scale, gains), or None.
-
-        From ``run.json`` (train.py), else from the rl-zoo3 ``config.yml``'s residual wrapper.
-        """
-        return self.run.get("residual") or self.zoo_residual or None
+        """The residual setting of the agent (base controller, scale, gains), or None (from its spec)."""
+        return dict(self.agent.residual) if self.agent.residual else None
 
     @property
     def label(self) -> str:
         """What the agent is: ``ppo``, ``sac``, ``ppo_residual``, ..."""
-        return f"{self.algo}_residual" if self.residual else self.algo
+        return self.agent.label
+
+
+def _spec_of(files: AgentFiles) -> AgentSpec:
+    """The spec of an agent saved before ``agent.json``: its ``run.json`` fields (train.py), else its rl-zoo3
+    ``config.yml``'s wrappers and normalisation."""
+    try:
+        if files.run_file is not None:
+            return AgentSpec.from_run(files.run, files.algo)
+        normalize = bool(_zoo_normalize(files.zoo_config)) if files.zoo_config is not None else False
+        return AgentSpec(
+            files.algo, _env_id(files), {}, files.zoo_features, files.zoo_residual, normalize_obs=normalize
+        )
+    except ValueError as exc:
+        raise ValueError(f"{files.run_file or files.zoo_config or files.model}: {exc}") from None
 
 
 def _read_run(model: Path) -> tuple[Path | None, dict[str, Any]]:
@@ -377,6 +391,10 @@ def find_agent(path: str | Path) -> AgentFiles:
     else:
         algo = detect_algo(zp)
     run_file, run = _read_run(model)
+    spec_file = find_spec(model)
+    spec = AgentSpec.read(spec_file) if spec_file is not None else None
+    if spec is not None and spec.algo != algo:
+        raise ValueError(f"{model} is a {algo.upper()} model but its {spec_file} says {spec.algo!r}")
     run_algo = str(run.get("algo", algo)).lower()
     if run_algo != algo:
         raise ValueError(f"{model} is a {algo.upper()} model but its {run_file} says {run_algo!r}")
@@ -389,11 +407,11 @@ def find_agent(path: str | Path) -> AgentFiles:
     candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
     stats = next((c for c in candidates if c.is_file()), None)
     if stats is None and not stats_json.is_file():
-        if run_file is not None:
-            normalized = bool(run.get("config", {}).get("normalize_obs", False))
+        if spec is not None or run_file is not None:
+            normalized = spec.normalize_obs if spec is not None else bool(run.get("config", {}).get("normalize_obs"))
             if normalized:
                 raise ValueError(
-                    f"{model}: its run trained with observation normalisation ({run_file}: normalize_obs) "
+                    f"{model}: its run trained with observation normalisation ({spec_file or run_file}: normalize_obs) "
                     f"but the statistics file {own} is missing (and so is {stats_json.name})"
                 )
         elif _zoo_normalize(zoo_dir / "config.yml"):
@@ -415,6 +433,8 @@ def find_agent(path: str | Path) -> AgentFiles:
         zoo_features,
         record if record.is_file() else None,
         stats_json if stats_json.is_file() else None,
+        spec,
+        spec_file,
     )
 
 
@@ -438,13 +458,11 @@ def _env_id(files: AgentFiles) -> str:
 
 
 def _spaces(files: AgentFiles) -> tuple[Any, Any]:
-    """The observation and action spaces the agent trained with, from its env built as training built it."""
-    env_id = _env_id(files)
-    plant = files.run.get("plant")
-    env_kwargs = plant.get("env_kwargs") if isinstance(plant, dict) else None
+    """The observation and action spaces the agent trained with, from its env built by its spec."""
     try:
-        env = make_env_fn(env_id, env_kwargs or {}, monitor=False, residual=files.residual, features=files.features)()
+        env = files.agent.env_fn()()
     except Exception as exc:  # the env's own validation of the recorded keywords
+        env_id = files.agent.env_id
         raise ValueError(f"{files.model}: cannot build its env {env_id} to rebuild the network: {exc}") from None
     try:
         return env.observation_space, env.action_space
@@ -515,17 +533,8 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     if algo is not None and algo.lower() != files.algo:
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
-    features = files.features
-    n_obs = OBS_SIZE + n_features(features)
-    res = wrapper_kwargs(files.residual) if files.residual else None
-    n_act = 1
-    model, vn = _load_model(files, n_obs, n_act, trusted)
-    ctrl: Any = SB3Controller(model, vn, name=label)
-    if features:
-        ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
-    if res:
-        base = make_base(res["base"], res["gains"], res["friction_compensation"], res["task"])
-        ctrl = ResidualController(base, ctrl, res["scale"], name=label)
+    model, vn = _load_model(files, files.agent.observation_size, 1, trusted)
+    ctrl: Any = files.agent.controller(SB3Controller(model, vn, name=label), label)
     ctrl.files = files
     return ctrl
 
