@@ -62,6 +62,7 @@ __all__ = [
     "is_complete",
     "find_checkpoint",
     "load_state",
+    "resume_model",
     "prune",
     "MANIFEST",
     "LATEST",
@@ -227,6 +228,16 @@ def load_state(folder: Path) -> dict[str, Any]:
     """The ``state.pkl`` of a checkpoint folder (unpickled: only a run's own checkpoints)."""
     with (folder / "state.pkl").open("rb") as fh:
         return pickle.load(fh)
+
+
+def resume_model(cls: type[BaseAlgorithm], folder: Path, venv: VecEnv, state: dict[str, Any]) -> BaseAlgorithm:
+    """The model of the checkpoint ``folder`` on ``venv``, with what SB3 does not save itself put back: the
+    replay buffer (SAC) and the envs' state. The generators are restored later (:func:`restore_rng`, last)."""
+    model = cls.load(folder / "model.zip", env=venv, device="cpu", force_reset=False)
+    if (folder / "replay_buffer.pkl").is_file():
+        model.load_replay_buffer(folder / "replay_buffer.pkl")  # type: ignore[attr-defined]
+    restore_env_state(venv, state["train_env"])
+    return model
 
 
 def prune(directory: Path, keep: int) -> None:

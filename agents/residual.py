@@ -7,12 +7,12 @@ resonance, the plant spread).
 The same composition (:func:`_compose`) is used for training (:class:`ResidualActionWrapper`, an env
 wrapper) and for evaluation (:class:`ResidualController`), so they cannot drift apart.
 
-Bases (by name, so a saved agent can rebuild its base) are the baselines of :mod:`baselines.registry` of family
-``pid`` (:func:`base_names`). A cascade PID (``tuned_pid``, ``tuned_pid_robust``, ``tuned_pid_fc``,
-``default_pid``) is rebuilt with the gains and friction compensation the agent recorded at training; any other
-base (the adaptive LQI ``lqi_adaptive``: the LQI scheduled on the plant it identifies online; the paper's
-cascade) is built by the registry for the task it runs on (``task``, the env keywords the agent trained with,
-recorded in its spec), so an identifier starts at the centre of that task's box.
+Bases (by name, so a saved agent can rebuild its base) are the baselines of :mod:`baselines.registry` marked
+``residual_base`` (:func:`base_names`). A cascade PID (``tuned_pid``, ``tuned_pid_robust``, ``tuned_pid_fc``,
+``default_pid``) is rebuilt with the gains and friction compensation the agent recorded at training; the adaptive
+LQI ``lqi_adaptive`` (the LQI scheduled on the plant it identifies online) is built by the registry for the task
+it runs on (``task``, the env keywords the agent trained with, recorded in its spec), so its identifier starts
+at the centre of that task's box.
 
 Training on the native batched VecEnv uses :class:`VecResidualAction`, the same composition over a
 batch (one batched PID for all plants, reset per finished episode).
@@ -46,9 +46,9 @@ POLICY_SPACE = gymnasium.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
 
 def base_names() -> list[str]:
-    """Every residual base, sorted: the baselines of :data:`baselines.registry.BASELINES` of family ``pid``
-    (the cascade PIDs, the paper's cascade, the adaptive LQI); an MPC is too slow to sit under a policy."""
-    return sorted(n for n, b in baselines.BASELINES.items() if b.family == "pid")
+    """Every residual base, sorted: the baselines of :data:`baselines.registry.BASELINES` marked ``residual_base``
+    (the cascade PIDs and the adaptive LQI)."""
+    return sorted(n for n, b in baselines.BASELINES.items() if b.residual_base)
 
 
 def _check(name: str) -> baselines.Baseline:

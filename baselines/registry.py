@@ -41,6 +41,7 @@ class Baseline:
         description: one line for the report.
         gains_file: a cascade PID's gains file in ``baselines/`` (None: the default gains, or not a cascade PID).
         role: None, "ceiling" or "reference" (:data:`ROLES`).
+        residual_base: a residual agent may learn a correction on top of it (``train.py --residual``).
     """
 
     name: str
@@ -49,6 +50,7 @@ class Baseline:
     description: str
     gains_file: str | None = None
     role: str | None = None
+    residual_base: bool = False
 
     def __post_init__(self) -> None:
         """Check the family and the role."""
@@ -153,6 +155,7 @@ BASELINES: dict[str, Baseline] = {
             text,
             gains_file=file,
             role="reference" if name == "tuned_pid_robust" else None,
+            residual_base=True,
         )
         for name, (file, text) in _CASCADES.items()
     },  # fmt: skip
@@ -161,6 +164,7 @@ BASELINES: dict[str, Baseline] = {
         "pid",
         _lqi_adaptive,
         "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
+        residual_base=True,
     ),
     "mpc_adaptive": Baseline("mpc_adaptive", "mpc", _mpc("mpc_adaptive"), "sampled MPC identifying the plant online"),
     "mpc_oracle": Baseline(

@@ -22,10 +22,11 @@ def test_report_rows_are_the_registry_baselines():
     assert registry.BASELINES["mpc_oracle"].role == "ceiling"
 
 
-def test_residual_bases_are_the_registry_pid_family():
+def test_residual_bases_are_the_registry_ones_marked_so():
     from agents.residual import base_gains, base_names
 
-    assert base_names() == sorted(n for n, b in registry.BASELINES.items() if b.family == "pid")
+    assert base_names() == ["default_pid", "lqi_adaptive", "tuned_pid", "tuned_pid_fc", "tuned_pid_robust"]
+    assert base_names() == sorted(n for n, b in registry.BASELINES.items() if b.residual_base)
     assert "mpc_oracle" not in base_names()
     assert base_gains("tuned_pid_robust") == registry.BASELINES["tuned_pid_robust"].gains()
     assert base_gains("lqi_adaptive") is None
