@@ -101,6 +101,43 @@ def default_vec() -> str:
     return "native" if importlib.util.find_spec("hydro_gym.sb3") is not None else "dummy"
 
 
+def _native_vec_env(
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    residual: dict[str, Any] | None,
+    itae_weight: float,
+    features: dict[str, Any] | None,
+) -> VecEnv:
+    """:class:`hydro_gym.sb3.HydroSpeedVecEnv` with the batched forms of the wrappers :func:`make_env_fn` applies."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from hydro_gym.envs.config import VERSIONS
+    from hydro_gym.sb3 import HydroSpeedVecEnv
+
+    if env_id.split(":")[-1] not in VERSIONS:
+        raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use 'dummy'")
+    # the ITAE-like shaping reads reference, speed and time from each env's info
+    native = HydroSpeedVecEnv(
+        n_envs, seed=seed, full_info=itae_weight > 0.0, env_id=env_id.split(":")[-1], **env_kwargs
+    )
+    venv: VecEnv = VecMonitor(native)
+    if itae_weight > 0.0:
+        from agents.shaping import VecTimeWeightedError
+
+        venv = VecTimeWeightedError(venv, itae_weight, float(env_kwargs.get("episode_seconds", 2.0)))
+    if residual:
+        from agents.residual import VecResidualAction, wrapper_kwargs
+
+        venv = VecResidualAction(venv, **wrapper_kwargs(residual))
+    if features:
+        from agents.features import FeatureSpec, VecPrecisionFeatures
+
+        venv = VecPrecisionFeatures(venv, FeatureSpec.from_dict(features))
+    return venv
+
+
 def make_vec_env(
     env_id: str = HYDRO_ENV_ID,
     n_envs: int = 1,
@@ -129,30 +166,7 @@ def make_vec_env(
     if kind not in VEC_KINDS:
         raise ValueError(f"vec must be one of {VEC_KINDS}, got {kind!r}")
     if kind == "native":
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        from hydro_gym.envs.config import VERSIONS
-        from hydro_gym.sb3 import HydroSpeedVecEnv
-
-        if env_id.split(":")[-1] not in VERSIONS:
-            raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use 'dummy'")
-        # the ITAE-like shaping reads reference, speed and time from each env's info
-        native = HydroSpeedVecEnv(
-            n_envs, seed=seed, full_info=itae_weight > 0.0, env_id=env_id.split(":")[-1], **dict(env_kwargs or {})
-        )
-        venv: VecEnv = VecMonitor(native)
-        if itae_weight > 0.0:
-            from agents.shaping import VecTimeWeightedError
-
-            venv = VecTimeWeightedError(venv, itae_weight, float((env_kwargs or {}).get("episode_seconds", 2.0)))
-        if residual:
-            from agents.residual import VecResidualAction, wrapper_kwargs
-
-            venv = VecResidualAction(venv, **wrapper_kwargs(residual))
-        if features:
-            from agents.features import FeatureSpec, VecPrecisionFeatures
-
-            venv = VecPrecisionFeatures(venv, FeatureSpec.from_dict(features))
+        venv = _native_vec_env(env_id, n_envs, seed, dict(env_kwargs or {}), residual, itae_weight, features)
     else:
         from agents.checkpoint import StateSnapshot
 

@@ -351,6 +351,48 @@ def _zoo_features(config: Path) -> dict[str, Any] | None:
     return None
 
 
+def _stem(p: Path) -> Path:
+    """The model stem of a run folder (its first model of :data:`_MODEL_STEMS`) or of a model file."""
+    if p.is_dir():
+        found = [p / n for n in _MODEL_STEMS if (p / f"{n}.zip").is_file() or safe_paths(p / n)[2].is_file()]
+        if not found:
+            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)} (nor their .policy.json)")
+        return found[0]
+    if p.is_file() or p.with_name(p.name + ".zip").is_file():
+        return model_stem(p if p.is_file() else p.with_name(p.name + ".zip"))
+    raise ValueError(f"agent {p} does not exist (give a model .zip or a run folder)")
+
+
+def _stats(
+    model: Path,
+    zp: Path,
+    zoo_dir: Path,
+    stats_json: Path,
+    recorded_in: Path | None,
+    spec: AgentSpec | None,
+    run: dict[str, Any],
+) -> Path | None:
+    """The statistics pickle of a model (None: none); a run that normalised and has no statistics is refused."""
+    own = vecnormalize_path(zp)
+    candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
+    stats = next((c for c in candidates if c.is_file()), None)
+    if stats is not None or stats_json.is_file():
+        return stats
+    if recorded_in is not None:
+        normalized = spec.normalize_obs if spec is not None else bool(run.get("config", {}).get("normalize_obs"))
+        if normalized:
+            raise ValueError(
+                f"{model}: its run trained with observation normalisation ({recorded_in}: normalize_obs) "
+                f"but the statistics file {own} is missing (and so is {stats_json.name})"
+            )
+    elif _zoo_normalize(zoo_dir / "config.yml"):
+        raise ValueError(
+            f"{model}: its rl-zoo3 run normalised observations ({zoo_dir / 'config.yml'}: normalize) "
+            f"but the statistics file {zoo_dir / 'vecnormalize.pkl'} is missing"
+        )
+    return None
+
+
 def find_agent(path: str | Path) -> AgentFiles:
     """Resolve a model file or a run folder into its model, statistics and run record.
 
@@ -371,16 +413,7 @@ def find_agent(path: str | Path) -> AgentFiles:
     Raises:
         ValueError: with the offending path in the message.
     """
-    p = Path(path)
-    if p.is_dir():
-        found = [p / n for n in _MODEL_STEMS if (p / f"{n}.zip").is_file() or safe_paths(p / n)[2].is_file()]
-        if not found:
-            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)} (nor their .policy.json)")
-        stem = found[0]
-    elif p.is_file() or p.with_name(p.name + ".zip").is_file():
-        stem = model_stem(p if p.is_file() else p.with_name(p.name + ".zip"))
-    else:
-        raise ValueError(f"agent {p} does not exist (give a model .zip or a run folder)")
+    stem = _stem(Path(path))
     zp = stem.with_name(stem.name + ".zip")
     _, stats_json, record = safe_paths(stem)
     model = zp if zp.is_file() else record
@@ -399,26 +432,11 @@ def find_agent(path: str | Path) -> AgentFiles:
     if run_algo != algo:
         raise ValueError(f"{model} is a {algo.upper()} model but its {run_file} says {run_algo!r}")
 
-    own = vecnormalize_path(zp)
     # rl-zoo3's <run>/<env id>/ (the model is <run>/<env id>.zip)
     zoo_dir = model.parent / (stem.name if stem.name in _ZOO_IDS else HYDRO_ENV_ID)
     if not zoo_dir.is_dir():
         zoo_dir = next((model.parent / i for i in _ZOO_IDS if (model.parent / i).is_dir()), zoo_dir)
-    candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
-    stats = next((c for c in candidates if c.is_file()), None)
-    if stats is None and not stats_json.is_file():
-        if spec is not None or run_file is not None:
-            normalized = spec.normalize_obs if spec is not None else bool(run.get("config", {}).get("normalize_obs"))
-            if normalized:
-                raise ValueError(
-                    f"{model}: its run trained with observation normalisation ({spec_file or run_file}: normalize_obs) "
-                    f"but the statistics file {own} is missing (and so is {stats_json.name})"
-                )
-        elif _zoo_normalize(zoo_dir / "config.yml"):
-            raise ValueError(
-                f"{model}: its rl-zoo3 run normalised observations ({zoo_dir / 'config.yml'}: normalize) "
-                f"but the statistics file {zoo_dir / 'vecnormalize.pkl'} is missing"
-            )
+    stats = _stats(model, zp, zoo_dir, stats_json, spec_file or run_file, spec, run)
     zoo_config = zoo_dir / "config.yml" if run_file is None and (zoo_dir / "config.yml").is_file() else None
     zoo_residual = _zoo_residual(zoo_config) if zoo_config is not None else None
     zoo_features = _zoo_features(zoo_config) if zoo_config is not None else None
