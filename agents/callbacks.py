@@ -29,6 +29,7 @@ from stable_baselines3.common.logger import (
 from agents import checkpoint as ckpt_lib
 from agents.config import PPOConfig, SACConfig, as_dict
 from agents.factory import save_agent
+from agents.plan import is_hydro
 from agents.policy import SB3Controller
 from agents.run_dir import RunRecord
 from agents.schedules import StdSchedule
@@ -137,8 +138,6 @@ def _evaluation(
     out: Path, record: RunRecord, spec: AgentSpec, s: dict[str, Any], eval_env: Any, scratch: str
 ) -> EvalCallback:
     """SB3's evaluation every ``eval_freq`` env steps, with the best model and the control metrics after it."""
-    from agents.plan import is_hydro
-
     metrics_env = spec.env_fn()() if is_hydro(s["env_id"]) else None
     seeds = [s["seed"] + 10_000 + k for k in range(s["n_eval_episodes"])]
     eval_cb = EvalCallback(

@@ -23,8 +23,11 @@ from agents import run_dir
 from agents.config import ALGOS, PPOConfig, SACConfig, config_for
 from agents.config import from_dict as config_from_dict
 from agents.factory import default_vec
+from agents.features import FeatureSpec
+from agents.residual import base_names
 from agents.run_dir import UsageError
 from agents.spec import SPEC_NAME, AgentSpec
+from baselines import registry as baselines
 from hydro_gym.envs.config import VERSIONS, version_kwargs
 
 __all__ = [
@@ -257,8 +260,6 @@ def plan(args: Any, runs: Path) -> Plan:
     Raises:
         UsageError: one line naming the option or the file.
     """
-    from agents.residual import base_names
-
     given = {k: getattr(args, k) for k in RUN_SETTINGS}
     out = Path(args.out).expanduser().resolve() if args.out else None
     folder = run_dir.plan_folder(out, args.resume, args.force)
@@ -289,8 +290,6 @@ def run_config(p: Plan, previous: dict[str, Any] | None) -> PPOConfig | SACConfi
 def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """The residual record of a new run: the base, its scale, and what rebuilds the base later (a cascade's
     gains and friction compensation as they are now; another base's task)."""
-    from baselines import registry as baselines
-
     if not s["residual"]:
         return None
     base = baselines.get(s["residual"])
@@ -310,8 +309,6 @@ def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] |
 
 def _features(cfg: PPOConfig | SACConfig, env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """The precision features of a new run (``config.features``, HydroSpeed ids), at the env's control period."""
-    from agents.features import FeatureSpec
-
     if not (getattr(cfg, "features", False) and is_hydro(env_id)):
         return None
     try:
