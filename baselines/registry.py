@@ -7,8 +7,10 @@ box) and a seed, so a controller is never built for a default task it does not r
 
 A cascade PID whose gains come from a file of ``baselines/`` names that file (:attr:`Baseline.gains_file`): a
 residual agent records the gains it trained with, and :func:`cascade` rebuilds its base from them whatever the
-file says later. The roles are data: ``ceiling`` (the privileged controller every ceiling ratio divides by) and
-``reference`` (the baseline a new controller is first compared with).
+file says later. A factory that is a module's own function (the MPCs') is registered as it is, so the report's
+cache key of its rows (the factory's module and what it imports) stays that module's. The roles are data:
+``ceiling`` (the privileged controller every ceiling ratio divides by) and ``reference`` (the baseline a new
+controller is first compared with).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from baselines import mpc
 from hydro_gym.envs.config import TaskConfig
 
 __all__ = ["Baseline", "BASELINES", "ROLES", "names", "get", "make", "cascade", "GAINS_DIR"]
@@ -119,16 +122,6 @@ def _lqi_adaptive(cfg: TaskConfig, seed: int = 0) -> Any:
     return lqi.lqi_adaptive(cfg, seed)
 
 
-def _mpc(which: str) -> Factory:
-    def factory(cfg: TaskConfig, seed: int = 0) -> Any:
-        from baselines import mpc
-
-        return getattr(mpc, which)(cfg, seed)
-
-    factory.__name__ = which
-    return factory
-
-
 #: The cascade PIDs and their gains files (None: :class:`baselines.pid.CascadeGains`' defaults).
 _CASCADES: dict[str, tuple[str | None, str]] = {
     "tuned_pid": ("tuned_gains.json", "cascade PID tuned on the nominal plant"),
@@ -166,11 +159,11 @@ BASELINES: dict[str, Baseline] = {
         "the LQI with its gains and operating point scheduled on the plant identified online (pump, bulk, load)",
         residual_base=True,
     ),
-    "mpc_adaptive": Baseline("mpc_adaptive", "mpc", _mpc("mpc_adaptive"), "sampled MPC identifying the plant online"),
+    "mpc_adaptive": Baseline("mpc_adaptive", "mpc", mpc.mpc_adaptive, "sampled MPC identifying the plant online"),
     "mpc_oracle": Baseline(
-        "mpc_oracle", "mpc", _mpc("mpc_oracle"), "sampled MPC told the true plant (the ceiling)", role="ceiling"
+        "mpc_oracle", "mpc", mpc.mpc_oracle, "sampled MPC told the true plant (the ceiling)", role="ceiling"
     ),
-    "mpc_nominal": Baseline("mpc_nominal", "mpc", _mpc("mpc_nominal"), "sampled MPC on the nominal model"),
+    "mpc_nominal": Baseline("mpc_nominal", "mpc", mpc.mpc_nominal, "sampled MPC on the nominal model"),
 }
 
 

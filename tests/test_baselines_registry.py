@@ -82,3 +82,17 @@ def test_unknown_names_are_refused_naming_the_known_ones():
         registry.get("pidd")
     with pytest.raises(ValueError, match="role must be"):
         registry.Baseline("x", "pid", registry.BASELINES["tuned_pid"].make, "", role="best")
+
+
+def test_cached_rows_keep_their_controller_module():
+    """The report keys a cached row on its factory's module: an MPC row's stays baselines/mpc.py (a wrapper in the
+    registry would key every MPC row on the registry and every baseline it imports, and throw the cache away)."""
+    import inspect
+    from pathlib import Path
+
+    from report.registry import REGISTRY
+
+    cached = [e for e in REGISTRY.values() if e.cached]
+    assert {e.name for e in cached} == {"mpc_adaptive", "mpc_oracle", "mpc_nominal"}
+    for e in cached:
+        assert Path(inspect.getsourcefile(e.make) or "").name == "mpc.py", e.name
