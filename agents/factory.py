@@ -36,6 +36,7 @@ __all__ = [
     "ALGO_CLASSES",
     "HYDRO_ENV_ID",
     "make_env_fn",
+    "wrap_env",
     "make_vec_env",
     "default_vec",
     "VEC_KINDS",
@@ -73,22 +74,34 @@ def make_env_fn(
     kwargs = dict(env_kwargs or {})
 
     def thunk() -> Any:
-        env = _make_single(env_id, kwargs)
-        if residual:
-            from agents.residual import ResidualActionWrapper, wrapper_kwargs
-
-            env = ResidualActionWrapper(env, **wrapper_kwargs(residual))
-        if itae_weight > 0.0:
-            from agents.shaping import TimeWeightedError
-
-            env = TimeWeightedError(env, itae_weight, float(kwargs.get("episode_seconds", 2.0)))
-        if features:
-            from agents.features import FeatureSpec, PrecisionFeatures
-
-            env = PrecisionFeatures(env, FeatureSpec.from_dict(features))
+        env = wrap_env(_make_single(env_id, kwargs), residual, itae_weight, features)
         return Monitor(env) if monitor else env
 
     return thunk
+
+
+def wrap_env(
+    env: gymnasium.Env,
+    residual: dict[str, Any] | None = None,
+    itae_weight: float = 0.0,
+    features: dict[str, Any] | None = None,
+) -> gymnasium.Env:
+    """The agent's wrappers around one env, innermost first: the residual base, the ITAE-like reward term (its
+    episode length from the env's task), the precision features."""
+    if residual:
+        from agents.residual import ResidualActionWrapper, wrapper_kwargs
+
+        env = ResidualActionWrapper(env, **wrapper_kwargs(residual))
+    if itae_weight > 0.0:
+        from agents.shaping import TimeWeightedError
+
+        cfg = getattr(env.unwrapped, "config", None)
+        env = TimeWeightedError(env, itae_weight, float(getattr(cfg, "episode_seconds", 2.0)))
+    if features:
+        from agents.features import FeatureSpec, PrecisionFeatures
+
+        env = PrecisionFeatures(env, FeatureSpec.from_dict(features))
+    return env
 
 
 VEC_KINDS = ("native", "dummy", "subproc")

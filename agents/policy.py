@@ -53,7 +53,8 @@ from agents.safe import (
     read_zip_policy,
     safe_paths,
 )
-from agents.spec import AgentSpec, find_spec
+from agents.spec import FORMAT as SPEC_FORMAT
+from agents.spec import ZOO_WRAPPER, AgentSpec, find_spec
 from hydro_gym.envs.config import VERSIONS
 
 __all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
@@ -162,10 +163,15 @@ class AgentFiles:
 def _spec_of(files: AgentFiles) -> AgentSpec:
     """The spec of an agent saved before ``agent.json``: its ``run.json`` fields (train.py), else its rl-zoo3
     ``config.yml``'s wrappers and normalisation."""
+    normalize = bool(_zoo_normalize(files.zoo_config)) if files.zoo_config is not None else False
+    zoo = _zoo_spec(files.zoo_config, normalize) if files.zoo_config is not None and files.run_file is None else None
+    if zoo is not None:
+        if zoo.algo != files.algo:
+            raise ValueError(f"{files.model} is a {files.algo.upper()} model but {files.zoo_config} says {zoo.algo!r}")
+        return zoo
     try:
         if files.run_file is not None:
             return AgentSpec.from_run(files.run, files.algo)
-        normalize = bool(_zoo_normalize(files.zoo_config)) if files.zoo_config is not None else False
         return AgentSpec(
             files.algo, _env_id(files), {}, files.zoo_features, files.zoo_residual, normalize_obs=normalize
         )
@@ -328,6 +334,23 @@ def _zoo_residual(config: Path) -> dict[str, Any] | None:
         wrapper = _ZOO_RESIDUAL_WRAPPERS[key]
         raise ValueError(f"{config}: {wrapper}'s scale is not a number: {setting['scale']!r}") from None
     return setting
+
+
+def _zoo_spec(config: Path, normalize: bool) -> AgentSpec | None:
+    """The spec an rl-zoo3 run's ``config.yml`` gives :func:`agents.spec.zoo_wrapper` (None: it names none), with
+    rl-zoo3's ``normalize``.
+
+    Raises:
+        ValueError: naming the file: the wrapper named twice, or a spec that is not one.
+    """
+    data = _zoo_parsed(config, ZOO_WRAPPER, ZOO_WRAPPER, "without it the agent would be scored without its spec")
+    found = [kwargs for name, kwargs in _zoo_wrappers(data or {}, "env_wrapper") if name == ZOO_WRAPPER]
+    if not found:
+        return None
+    if len(found) > 1 or not isinstance(found[0], dict) or not isinstance(found[0].get("spec"), dict):
+        raise ValueError(f"{config}: {ZOO_WRAPPER} must be named once, with a mapping 'spec'")
+    fields = {"format": SPEC_FORMAT, "normalize_obs": normalize, **found[0]["spec"]}
+    return AgentSpec.from_dict(fields, f"{config}: {ZOO_WRAPPER}")
 
 
 def _zoo_features(config: Path) -> dict[str, Any] | None:

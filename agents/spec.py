@@ -24,16 +24,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.factory import HYDRO_ENV_ID, make_env_fn, make_vec_env
+from agents.factory import HYDRO_ENV_ID, make_env_fn, make_vec_env, wrap_env
 from agents.features import FeatureController, FeatureSpec, n_features
 from agents.residual import ResidualController, make_base, wrapper_kwargs
 from hydro_gym.envs.spec import OBS_SIZE
 
-__all__ = ["FORMAT", "SPEC_NAME", "AgentSpec", "find_spec", "write_spec"]
+__all__ = ["FORMAT", "SPEC_NAME", "ZOO_WRAPPER", "AgentSpec", "find_spec", "write_spec", "zoo_wrapper"]
 
 FORMAT = "hydro_gym.agent-spec/1"
 #: The file name of the record, in the run folder beside ``model.zip``.
 SPEC_NAME = "agent.json"
+#: The rl-zoo3 ``env_wrapper`` that applies a spec (:func:`zoo_wrapper`), as a config names it.
+ZOO_WRAPPER = "agents.spec.zoo_wrapper"
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,10 @@ class AgentSpec:
             itae_weight=self.itae_weight if shaping else 0.0,
             features=self._features(),
         )
+
+    def wrap(self, env: Any, shaping: bool = False) -> Any:
+        """The agent's wrappers around an env made elsewhere (rl-zoo3's): :func:`agents.factory.wrap_env`."""
+        return wrap_env(env, self._residual(), self.itae_weight if shaping else 0.0, self._features())
 
     def vec_env(self, n_envs: int, seed: int, vec: str, training: bool = True) -> Any:
         """The training VecEnv (``training``) or the evaluation VecEnv (same wrapper stack, frozen statistics,
@@ -188,6 +194,22 @@ class AgentSpec:
         if not isinstance(data, dict):
             raise ValueError(f"{path} does not hold a JSON object")
         return cls.from_dict(data, str(path))
+
+
+def zoo_wrapper(env: Any, spec: Mapping[str, Any]) -> Any:
+    """rl-zoo3's form of the spec: an ``env_wrapper`` that wraps each env as the agent's spec says.
+
+    In a hyperparameters file (rl-zoo3 passes the keywords; ``format`` may be left out)::
+
+        env_wrapper:
+          - agents.spec.zoo_wrapper:
+              spec: {algo: ppo, env_id: HydroSpeed-v1, residual: {base: tuned_pid_robust, scale: 0.3},
+                     itae_weight: 10.0}
+
+    The loader reads the same keywords back from the run's ``config.yml`` (``agents.policy.find_agent``), so the
+    zoo run is scored with its base and features. Observation normalisation is rl-zoo3's own ``normalize``.
+    """
+    return AgentSpec.from_dict({"format": FORMAT, **spec}, ZOO_WRAPPER).wrap(env, shaping=True)
 
 
 def find_spec(model: Path) -> Path | None:

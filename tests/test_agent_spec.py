@@ -109,3 +109,56 @@ def test_old_folders_convert_with_bit_identical_actions(folder: Path, tmp_path: 
     np.testing.assert_array_equal(_actions(converted), _actions(original))
     with pytest.raises(ValueError, match="exists already"):
         write_record(copy)
+
+
+def _zoo_run(tmp_path: Path, spec: dict) -> Path:
+    """An rl-zoo3 run folder (its layout, no training) around the v0 residual fixture's network, whose config.yml
+    names agents.spec.zoo_wrapper with ``spec``."""
+    yaml = pytest.importorskip("yaml")
+    fixture = ROOT / "tests" / "fixtures" / "ppo_residual_v0"
+    run = tmp_path / "logs" / "ppo" / "HydroSpeed-v0_1"
+    (run / "HydroSpeed-v0").mkdir(parents=True)
+    shutil.copy(fixture / "model.zip", run / "HydroSpeed-v0.zip")
+    shutil.copy(fixture / "model.vecnormalize.json", run / "HydroSpeed-v0.vecnormalize.json")
+    config = {
+        "env_wrapper": [{"agents.spec.zoo_wrapper": {"spec": spec}}],
+        "normalize": True,
+        "policy": "MlpPolicy",
+        "policy_kwargs": "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))",
+    }
+    (run / "HydroSpeed-v0" / "config.yml").write_text(yaml.safe_dump(config))
+    return run
+
+
+def test_the_zoo_wrapper_is_the_spec(tmp_path: Path) -> None:
+    """rl-zoo3's form of the spec: its env is the spec's env, and the loader reads the spec back from config.yml,
+    so a zoo run acts as the train.py run with the same record, bit for bit."""
+    import gymnasium
+
+    from agents.spec import zoo_wrapper
+
+    fixture = ROOT / "tests" / "fixtures" / "ppo_residual_v0"
+    old = find_agent(fixture).agent
+    fields = {"algo": "ppo", "env_id": "HydroSpeed-v0", "task": dict(old.task), "residual": dict(old.residual or {}),
+              "itae_weight": 10.0}  # fmt: skip
+    run = _zoo_run(tmp_path, fields)
+    files = find_agent(run)
+    assert files.run_file is None and files.agent == AgentSpec(**fields, normalize_obs=True)
+    np.testing.assert_array_equal(_actions(load_agent(run)), _actions(load_agent(fixture)))
+
+    spec = files.agent
+    zoo_env = zoo_wrapper(gymnasium.make("HydroSpeed-v0", **spec.task), fields)
+    own_env = spec.env_fn(shaping=True)()
+    (a, _), (b, _) = zoo_env.reset(seed=3), own_env.reset(seed=3)
+    for k in range(20):
+        np.testing.assert_array_equal(a, b)
+        act = np.array([0.3 * np.sin(k)], dtype=np.float32)
+        a, ra, *_ = zoo_env.step(act)
+        b, rb, *_ = own_env.step(act)
+        assert ra == rb
+
+    (run / "HydroSpeed-v0" / "config.yml").write_text(
+        (run / "HydroSpeed-v0" / "config.yml").read_text().replace("algo: ppo", "algo: sac")
+    )
+    with pytest.raises(ValueError, match="says 'sac'"):
+        find_agent(run)
