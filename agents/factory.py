@@ -36,6 +36,7 @@ __all__ = [
     "ALGO_CLASSES",
     "HYDRO_ENV_ID",
     "make_env_fn",
+    "wrap_env",
     "make_vec_env",
     "default_vec",
     "VEC_KINDS",
@@ -73,22 +74,34 @@ def make_env_fn(
     kwargs = dict(env_kwargs or {})
 
     def thunk() -> Any:
-        env = _make_single(env_id, kwargs)
-        if residual:
-            from agents.residual import ResidualActionWrapper, wrapper_kwargs
-
-            env = ResidualActionWrapper(env, **wrapper_kwargs(residual))
-        if itae_weight > 0.0:
-            from agents.shaping import TimeWeightedError
-
-            env = TimeWeightedError(env, itae_weight, float(kwargs.get("episode_seconds", 2.0)))
-        if features:
-            from agents.features import FeatureSpec, PrecisionFeatures
-
-            env = PrecisionFeatures(env, FeatureSpec.from_dict(features))
+        env = wrap_env(_make_single(env_id, kwargs), residual, itae_weight, features)
         return Monitor(env) if monitor else env
 
     return thunk
+
+
+def wrap_env(
+    env: gymnasium.Env,
+    residual: dict[str, Any] | None = None,
+    itae_weight: float = 0.0,
+    features: dict[str, Any] | None = None,
+) -> gymnasium.Env:
+    """The agent's wrappers around one env, innermost first: the residual base, the ITAE-like reward term (its
+    episode length from the env's task), the precision features."""
+    if residual:
+        from agents.residual import ResidualActionWrapper, wrapper_kwargs
+
+        env = ResidualActionWrapper(env, **wrapper_kwargs(residual))
+    if itae_weight > 0.0:
+        from agents.shaping import TimeWeightedError
+
+        cfg = getattr(env.unwrapped, "config", None)
+        env = TimeWeightedError(env, itae_weight, float(getattr(cfg, "episode_seconds", 2.0)))
+    if features:
+        from agents.features import FeatureSpec, PrecisionFeatures
+
+        env = PrecisionFeatures(env, FeatureSpec.from_dict(features))
+    return env
 
 
 VEC_KINDS = ("native", "dummy", "subproc")
@@ -99,6 +112,43 @@ def default_vec() -> str:
     import importlib.util
 
     return "native" if importlib.util.find_spec("hydro_gym.sb3") is not None else "dummy"
+
+
+def _native_vec_env(
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    residual: dict[str, Any] | None,
+    itae_weight: float,
+    features: dict[str, Any] | None,
+) -> VecEnv:
+    """:class:`hydro_gym.sb3.HydroSpeedVecEnv` with the batched forms of the wrappers :func:`make_env_fn` applies."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from hydro_gym.envs.config import VERSIONS
+    from hydro_gym.sb3 import HydroSpeedVecEnv
+
+    if env_id.split(":")[-1] not in VERSIONS:
+        raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use 'dummy'")
+    # the ITAE-like shaping reads reference, speed and time from each env's info
+    native = HydroSpeedVecEnv(
+        n_envs, seed=seed, full_info=itae_weight > 0.0, env_id=env_id.split(":")[-1], **env_kwargs
+    )
+    venv: VecEnv = VecMonitor(native)
+    if itae_weight > 0.0:
+        from agents.shaping import VecTimeWeightedError
+
+        venv = VecTimeWeightedError(venv, itae_weight, float(env_kwargs.get("episode_seconds", 2.0)))
+    if residual:
+        from agents.residual import VecResidualAction, wrapper_kwargs
+
+        venv = VecResidualAction(venv, **wrapper_kwargs(residual))
+    if features:
+        from agents.features import FeatureSpec, VecPrecisionFeatures
+
+        venv = VecPrecisionFeatures(venv, FeatureSpec.from_dict(features))
+    return venv
 
 
 def make_vec_env(
@@ -129,30 +179,7 @@ def make_vec_env(
     if kind not in VEC_KINDS:
         raise ValueError(f"vec must be one of {VEC_KINDS}, got {kind!r}")
     if kind == "native":
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        from hydro_gym.envs.config import VERSIONS
-        from hydro_gym.sb3 import HydroSpeedVecEnv
-
-        if env_id.split(":")[-1] not in VERSIONS:
-            raise ValueError(f"vec 'native' runs the HydroSpeed ids {sorted(VERSIONS)}, not {env_id!r}; use 'dummy'")
-        # the ITAE-like shaping reads reference, speed and time from each env's info
-        native = HydroSpeedVecEnv(
-            n_envs, seed=seed, full_info=itae_weight > 0.0, env_id=env_id.split(":")[-1], **dict(env_kwargs or {})
-        )
-        venv: VecEnv = VecMonitor(native)
-        if itae_weight > 0.0:
-            from agents.shaping import VecTimeWeightedError
-
-            venv = VecTimeWeightedError(venv, itae_weight, float((env_kwargs or {}).get("episode_seconds", 2.0)))
-        if residual:
-            from agents.residual import VecResidualAction, wrapper_kwargs
-
-            venv = VecResidualAction(venv, **wrapper_kwargs(residual))
-        if features:
-            from agents.features import FeatureSpec, VecPrecisionFeatures
-
-            venv = VecPrecisionFeatures(venv, FeatureSpec.from_dict(features))
+        venv = _native_vec_env(env_id, n_envs, seed, dict(env_kwargs or {}), residual, itae_weight, features)
     else:
         from agents.checkpoint import StateSnapshot
 

@@ -37,19 +37,12 @@ from agents.factory import (
     HYDRO_ENV_ID,
     detect_algo,
     load_model,
-    make_env_fn,
     normalize_observation,
     read_vecnormalize,
     vecnormalize_path,
 )
-from agents.features import FeatureController, FeatureSpec, n_features
-from agents.residual import (
-    ResidualActionWrapper,
-    ResidualController,
-    VecResidualAction,
-    make_base,
-    wrapper_kwargs,
-)
+from agents.features import FeatureSpec
+from agents.residual import ResidualActionWrapper, VecResidualAction
 from agents.safe import (
     UNSAFE_HINT,
     SafePolicy,
@@ -60,8 +53,9 @@ from agents.safe import (
     read_zip_policy,
     safe_paths,
 )
+from agents.spec import FORMAT as SPEC_FORMAT
+from agents.spec import ZOO_WRAPPER, AgentSpec, find_spec
 from hydro_gym.envs.config import VERSIONS
-from hydro_gym.envs.spec import OBS_SIZE
 
 __all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
 
@@ -136,27 +130,53 @@ class AgentFiles:
     zoo_features: dict[str, Any] | None = None
     record: Path | None = None
     stats_json: Path | None = None
+    spec: AgentSpec | None = None
+    spec_file: Path | None = None
+
+    def __post_init__(self) -> None:
+        """Without a record, the spec from the older fields: ``run.json``, else the rl-zoo3 ``config.yml``."""
+        if self.spec is None:
+            object.__setattr__(self, "spec", _spec_of(self))
+
+    @property
+    def agent(self) -> AgentSpec:
+        """The agent's spec (:mod:`agents.spec`): what loading builds around the policy."""
+        assert self.spec is not None
+        return self.spec
 
     @property
     def features(self) -> dict[str, Any] | None:
-        """The precision-feature settings (``agents.features``) of the run, or None.
-
-        From ``run.json`` (train.py), else from the rl-zoo3 ``config.yml``'s ``PrecisionFeatures`` wrapper.
-        """
-        return self.run.get("features") or self.zoo_features or None
+        """The precision-feature settings (``agents.features``) of the agent, or None (from its spec)."""
+        return dict(self.agent.features) if self.agent.features else None
 
     @property
     def residual(self) -> dict[str, Any] | None:
-        """The residual setting of the run (base controller, scale, gains), or None.
-
-        From ``run.json`` (train.py), else from the rl-zoo3 ``config.yml``'s residual wrapper.
-        """
-        return self.run.get("residual") or self.zoo_residual or None
+        """The residual setting of the agent (base controller, scale, gains), or None (from its spec)."""
+        return dict(self.agent.residual) if self.agent.residual else None
 
     @property
     def label(self) -> str:
         """What the agent is: ``ppo``, ``sac``, ``ppo_residual``, ..."""
-        return f"{self.algo}_residual" if self.residual else self.algo
+        return self.agent.label
+
+
+def _spec_of(files: AgentFiles) -> AgentSpec:
+    """The spec of an agent saved before ``agent.json``: its ``run.json`` fields (train.py), else its rl-zoo3
+    ``config.yml``'s wrappers and normalisation."""
+    normalize = bool(_zoo_normalize(files.zoo_config)) if files.zoo_config is not None else False
+    zoo = _zoo_spec(files.zoo_config, normalize) if files.zoo_config is not None and files.run_file is None else None
+    if zoo is not None:
+        if zoo.algo != files.algo:
+            raise ValueError(f"{files.model} is a {files.algo.upper()} model but {files.zoo_config} says {zoo.algo!r}")
+        return zoo
+    try:
+        if files.run_file is not None:
+            return AgentSpec.from_run(files.run, files.algo)
+        return AgentSpec(
+            files.algo, _env_id(files), {}, files.zoo_features, files.zoo_residual, normalize_obs=normalize
+        )
+    except ValueError as exc:
+        raise ValueError(f"{files.run_file or files.zoo_config or files.model}: {exc}") from None
 
 
 def _read_run(model: Path) -> tuple[Path | None, dict[str, Any]]:
@@ -316,6 +336,23 @@ def _zoo_residual(config: Path) -> dict[str, Any] | None:
     return setting
 
 
+def _zoo_spec(config: Path, normalize: bool) -> AgentSpec | None:
+    """The spec an rl-zoo3 run's ``config.yml`` gives :func:`agents.spec.zoo_wrapper` (None: it names none), with
+    rl-zoo3's ``normalize``.
+
+    Raises:
+        ValueError: naming the file: the wrapper named twice, or a spec that is not one.
+    """
+    data = _zoo_parsed(config, ZOO_WRAPPER, ZOO_WRAPPER, "without it the agent would be scored without its spec")
+    found = [kwargs for name, kwargs in _zoo_wrappers(data or {}, "env_wrapper") if name == ZOO_WRAPPER]
+    if not found:
+        return None
+    if len(found) > 1 or not isinstance(found[0], dict) or not isinstance(found[0].get("spec"), dict):
+        raise ValueError(f"{config}: {ZOO_WRAPPER} must be named once, with a mapping 'spec'")
+    fields = {"format": SPEC_FORMAT, "normalize_obs": normalize, **found[0]["spec"]}
+    return AgentSpec.from_dict(fields, f"{config}: {ZOO_WRAPPER}")
+
+
 def _zoo_features(config: Path) -> dict[str, Any] | None:
     """The precision-feature settings of an rl-zoo3 run (its ``config.yml`` names ``PrecisionFeatures``).
 
@@ -334,6 +371,48 @@ def _zoo_features(config: Path) -> dict[str, Any] | None:
                 return FeatureSpec.from_dict(dict(settings)).to_dict()
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{config}: {wrapper}: {exc}") from None
+    return None
+
+
+def _stem(p: Path) -> Path:
+    """The model stem of a run folder (its first model of :data:`_MODEL_STEMS`) or of a model file."""
+    if p.is_dir():
+        found = [p / n for n in _MODEL_STEMS if (p / f"{n}.zip").is_file() or safe_paths(p / n)[2].is_file()]
+        if not found:
+            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)} (nor their .policy.json)")
+        return found[0]
+    if p.is_file() or p.with_name(p.name + ".zip").is_file():
+        return model_stem(p if p.is_file() else p.with_name(p.name + ".zip"))
+    raise ValueError(f"agent {p} does not exist (give a model .zip or a run folder)")
+
+
+def _stats(
+    model: Path,
+    zp: Path,
+    zoo_dir: Path,
+    stats_json: Path,
+    recorded_in: Path | None,
+    spec: AgentSpec | None,
+    run: dict[str, Any],
+) -> Path | None:
+    """The statistics pickle of a model (None: none); a run that normalised and has no statistics is refused."""
+    own = vecnormalize_path(zp)
+    candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
+    stats = next((c for c in candidates if c.is_file()), None)
+    if stats is not None or stats_json.is_file():
+        return stats
+    if recorded_in is not None:
+        normalized = spec.normalize_obs if spec is not None else bool(run.get("config", {}).get("normalize_obs"))
+        if normalized:
+            raise ValueError(
+                f"{model}: its run trained with observation normalisation ({recorded_in}: normalize_obs) "
+                f"but the statistics file {own} is missing (and so is {stats_json.name})"
+            )
+    elif _zoo_normalize(zoo_dir / "config.yml"):
+        raise ValueError(
+            f"{model}: its rl-zoo3 run normalised observations ({zoo_dir / 'config.yml'}: normalize) "
+            f"but the statistics file {zoo_dir / 'vecnormalize.pkl'} is missing"
+        )
     return None
 
 
@@ -357,16 +436,7 @@ def find_agent(path: str | Path) -> AgentFiles:
     Raises:
         ValueError: with the offending path in the message.
     """
-    p = Path(path)
-    if p.is_dir():
-        found = [p / n for n in _MODEL_STEMS if (p / f"{n}.zip").is_file() or safe_paths(p / n)[2].is_file()]
-        if not found:
-            raise ValueError(f"{p} holds no agent: none of {', '.join(_MODEL_NAMES)} (nor their .policy.json)")
-        stem = found[0]
-    elif p.is_file() or p.with_name(p.name + ".zip").is_file():
-        stem = model_stem(p if p.is_file() else p.with_name(p.name + ".zip"))
-    else:
-        raise ValueError(f"agent {p} does not exist (give a model .zip or a run folder)")
+    stem = _stem(Path(path))
     zp = stem.with_name(stem.name + ".zip")
     _, stats_json, record = safe_paths(stem)
     model = zp if zp.is_file() else record
@@ -377,30 +447,19 @@ def find_agent(path: str | Path) -> AgentFiles:
     else:
         algo = detect_algo(zp)
     run_file, run = _read_run(model)
+    spec_file = find_spec(model)
+    spec = AgentSpec.read(spec_file) if spec_file is not None else None
+    if spec is not None and spec.algo != algo:
+        raise ValueError(f"{model} is a {algo.upper()} model but its {spec_file} says {spec.algo!r}")
     run_algo = str(run.get("algo", algo)).lower()
     if run_algo != algo:
         raise ValueError(f"{model} is a {algo.upper()} model but its {run_file} says {run_algo!r}")
 
-    own = vecnormalize_path(zp)
     # rl-zoo3's <run>/<env id>/ (the model is <run>/<env id>.zip)
     zoo_dir = model.parent / (stem.name if stem.name in _ZOO_IDS else HYDRO_ENV_ID)
     if not zoo_dir.is_dir():
         zoo_dir = next((model.parent / i for i in _ZOO_IDS if (model.parent / i).is_dir()), zoo_dir)
-    candidates = (own, zoo_dir / "vecnormalize.pkl", model.parent / "vecnormalize.pkl")
-    stats = next((c for c in candidates if c.is_file()), None)
-    if stats is None and not stats_json.is_file():
-        if run_file is not None:
-            normalized = bool(run.get("config", {}).get("normalize_obs", False))
-            if normalized:
-                raise ValueError(
-                    f"{model}: its run trained with observation normalisation ({run_file}: normalize_obs) "
-                    f"but the statistics file {own} is missing (and so is {stats_json.name})"
-                )
-        elif _zoo_normalize(zoo_dir / "config.yml"):
-            raise ValueError(
-                f"{model}: its rl-zoo3 run normalised observations ({zoo_dir / 'config.yml'}: normalize) "
-                f"but the statistics file {zoo_dir / 'vecnormalize.pkl'} is missing"
-            )
+    stats = _stats(model, zp, zoo_dir, stats_json, spec_file or run_file, spec, run)
     zoo_config = zoo_dir / "config.yml" if run_file is None and (zoo_dir / "config.yml").is_file() else None
     zoo_residual = _zoo_residual(zoo_config) if zoo_config is not None else None
     zoo_features = _zoo_features(zoo_config) if zoo_config is not None else None
@@ -415,6 +474,8 @@ def find_agent(path: str | Path) -> AgentFiles:
         zoo_features,
         record if record.is_file() else None,
         stats_json if stats_json.is_file() else None,
+        spec,
+        spec_file,
     )
 
 
@@ -438,13 +499,11 @@ def _env_id(files: AgentFiles) -> str:
 
 
 def _spaces(files: AgentFiles) -> tuple[Any, Any]:
-    """The observation and action spaces the agent trained with, from its env built as training built it."""
-    env_id = _env_id(files)
-    plant = files.run.get("plant")
-    env_kwargs = plant.get("env_kwargs") if isinstance(plant, dict) else None
+    """The observation and action spaces the agent trained with, from its env built by its spec."""
     try:
-        env = make_env_fn(env_id, env_kwargs or {}, monitor=False, residual=files.residual, features=files.features)()
+        env = files.agent.env_fn()()
     except Exception as exc:  # the env's own validation of the recorded keywords
+        env_id = files.agent.env_id
         raise ValueError(f"{files.model}: cannot build its env {env_id} to rebuild the network: {exc}") from None
     try:
         return env.observation_space, env.action_space
@@ -515,17 +574,8 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
     if algo is not None and algo.lower() != files.algo:
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
-    features = files.features
-    n_obs = OBS_SIZE + n_features(features)
-    res = wrapper_kwargs(files.residual) if files.residual else None
-    n_act = 1
-    model, vn = _load_model(files, n_obs, n_act, trusted)
-    ctrl: Any = SB3Controller(model, vn, name=label)
-    if features:
-        ctrl = FeatureController(ctrl, FeatureSpec.from_dict(features), name=label)
-    if res:
-        base = make_base(res["base"], res["gains"], res["friction_compensation"], res["task"])
-        ctrl = ResidualController(base, ctrl, res["scale"], name=label)
+    model, vn = _load_model(files, files.agent.observation_size, 1, trusted)
+    ctrl: Any = files.agent.controller(SB3Controller(model, vn, name=label), label)
     ctrl.files = files
     return ctrl
 

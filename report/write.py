@@ -55,7 +55,7 @@ TABLE_METRICS = (
 )
 #: The suites of the real drive, whose true-speed RMS error after settling the summary tabulates.
 REAL_DRIVE_SUITES = ("noisy", "delayed", "drift", "sine")
-#: Effort and load columns (issue 10): action units (1 = 24 V), V, A, ms.
+#: Effort and load columns (how hard the controller works the drive): action units (1 = 24 V), V, A, ms.
 EFFORT_METRICS = (
     "rms_action_change",
     "voltage_total_variation",
