@@ -43,12 +43,13 @@ def tables(d: dict[str, Any]) -> str:
         return r["metrics"]["itae"] if r else math.inf
 
     out = [
-        "| controller | family | held-out ITAE [rad s] | overshoot [%] | rms Δa | × ceiling | nominal ITAE "
-        "| load recovered | limit cycles |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| controller | family | held-out ITAE [rad s] | overshoot [%] | rms Δa | × ceiling | noisy: rms error "
+        "[rad/s] | noisy: rms Δa | delayed ITAE | load recovered | load limit cycles |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in sorted(fam_of, key=itae):
-        h, n, ld = res.get((c, "heldout")), res.get((c, "nominal")), res.get((c, "load"))
+        h, ld = res.get((c, "heldout")), res.get((c, "load"))
+        nz, dl = res.get((c, "noisy")), res.get((c, "delayed"))
         if h is None:
             continue
         m = h["metrics"]
@@ -58,7 +59,9 @@ def tables(d: dict[str, Any]) -> str:
             _g(m["overshoot_pct"]),
             _g(m.get("rms_action_change")),
             _g(h.get("ceiling_ratio")),
-            _g(n["metrics"]["itae"]) if n else "-",
+            _g(nz["metrics"].get("rms_error_settled")) if nz else "-",
+            _g(nz["metrics"].get("rms_action_change")) if nz else "-",
+            _g(dl["metrics"]["itae"]) if dl else "-",
             _g(ld["metrics"].get("recovered")) if ld else "-",
             _g(ld["metrics"].get("limit_cycle")) if ld else "-",
         ]
