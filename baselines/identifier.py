@@ -76,6 +76,9 @@ class KernelIdentifier:
         self.cfg = cfg
         self.free = np.array(free, dtype=bool)
         self.iterations = iterations
+        #: residual noise of the update (pressure [Pa], motor speed [rad/s]); a controller told of sensor
+        #: noise raises it (baselines.estimator.StateEstimator.identifier_noise), which slows the adaptation
+        self.noise = self._NOISE.copy()
         p0 = float(np.mean(cfg.pump_speed_range)) if pump0 is None else pump0
         b0 = float(np.mean(cfg.bulk_modulus_range)) if beta0 is None else beta0
         self.theta0 = np.array([p0, b0 / 1e9, 0.0])
@@ -155,9 +158,9 @@ class KernelIdentifier:
             u[:, 1] = trial[:, 2]
             _integrate_rows(x, u, self.rows(trial), self.cfg.dt, self.cfg.substeps)
             pred = x[:, [State.PRESSURE, State.MOTOR_SPEED]].reshape(m, 4, 2)
-            jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self._NOISE[:, None]  # (m, 2, 3)
+            jac = (pred[:, 1:] - pred[:, :1]).transpose(0, 2, 1) / self._FD / self.noise[:, None]  # (m, 2, 3)
             jac = jac * self.free
-            r = (y - pred[:, 0]) / self._NOISE - (jac @ (prior - th)[:, :, None])[:, :, 0]
+            r = (y - pred[:, 0]) / self.noise - (jac @ (prior - th)[:, :, None])[:, :, 0]
             s = jac @ cov @ jac.transpose(0, 2, 1) + np.eye(2)
             gain = cov @ jac.transpose(0, 2, 1) @ np.linalg.inv(s)  # (m, 3, 2)
             th = np.clip(prior + (gain @ r[:, :, None])[:, :, 0], self._LO, self._HI)

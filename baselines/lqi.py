@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from baselines.estimator import StateEstimator
 from baselines.identifier import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
 from hydro_gym.controllers import PlantEstimate
@@ -207,6 +208,10 @@ class LQI(PhysicalController):
         j = np.abs(self.grid[None, :] - ref[:, None]).argmin(axis=1)
         return self.k[j], self.x_op[j], self.e_op[j]
 
+    def _state(self, signals: Signals) -> FloatArray:
+        """The plant state ``(n, 5)`` the law acts on: the decoded observation."""
+        return observed_state(signals)
+
     def _memory_rows(self) -> int:
         return int(np.size(self._z))
 
@@ -225,7 +230,7 @@ class LQI(PhysicalController):
     def voltage(self, signals: Signals) -> FloatArray:
         """DC-motor voltage [V] from the set value and the measured state."""
         raw = np.atleast_1d(np.asarray(signals["reference"], dtype=np.float64))
-        x = observed_state(signals)  # (n, 5) in State order
+        x = self._state(signals)  # (n, 5) in State order
         prev = np.broadcast_to(np.asarray(self._ref, dtype=np.float64), raw.shape)
         prev = np.where(np.isnan(prev), x[:, State.MOTOR_SPEED], prev)
         ref = prev + self._prefilter_gain * (raw - prev)
@@ -295,6 +300,10 @@ class AdaptiveLQI(LQI):
         self.schedule_band = np.asarray(schedule_band, dtype=np.float64)
         self.schedule_std = np.asarray(schedule_std, dtype=np.float64)
         self.ident = KernelIdentifier(self.cfg, 1)
+        # between the sensors and the identifier (baselines.estimator; the identity on an ideal drive)
+        self.estimator = StateEstimator(self.cfg, 1)
+        if self.estimator.filtering:
+            self.ident.noise = self.estimator.identifier_noise(self.ident.noise)
         self._resize_identifier(1)
         super().__init__(
             self.cfg.base_params,
@@ -316,6 +325,7 @@ class AdaptiveLQI(LQI):
 
     def _resize_identifier(self, n: int) -> None:
         self.ident.resize(n)
+        self.estimator.resize(n)
         self.plant = self.ident.theta.copy()
         self.prev_x = np.zeros((n, State.SIZE))
         self.has_prev = np.zeros(n, dtype=bool)
@@ -331,8 +341,18 @@ class AdaptiveLQI(LQI):
         if m.size != self.ident.n:
             self._resize_identifier(m.size)
         self.ident.reset(m)
+        self.estimator.reset(m)
         self.plant[m] = self.ident.theta0
         self.has_prev[m] = False
+
+    def _state(self, signals: Signals) -> FloatArray:
+        """The estimator's state (:class:`baselines.estimator.StateEstimator`, at the identifier's plant)."""
+        y = observed_state(signals)
+        n = y.shape[0]
+        if self.ident.n != n:  # voltage() called without predict (simulate): the batch decides the size
+            self._resize_identifier(n)
+        applied = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), (n,)) * self.max_voltage
+        return self.estimator.observe(y, applied, self.ident.rows(), self.ident.theta[:, 2])
 
     def gains(self, ref: npt.ArrayLike, plant: FloatArray | None = None) -> FloatArray:
         """Gains ``(n, 6)`` at set values ``ref`` and plants ``(n, 3)`` (default: the scheduled estimate), trilinear."""
@@ -354,7 +374,19 @@ class AdaptiveLQI(LQI):
         if self.ident.n != n:  # voltage() called without predict (simulate): the batch decides the size
             self._resize_identifier(n)
         applied = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), (n,)) * self.max_voltage
-        self.ident.update(self.prev_x, applied, x, self.has_prev)
+        est = self.estimator
+        engaged = est.engaged
+        if not engaged.any():
+            self.ident.update(self.prev_x, applied, x, self.has_prev)
+        else:
+            # engaged rows learn from the estimator's transition (the voltage applied over it, the noise
+            # declared); a row whose delay was just found forgets what it learnt on mistimed transitions
+            if est.changed.any():
+                self.ident.reset(est.changed)
+                self.plant[est.changed] = self.ident.theta0
+            self.ident.update(self.prev_x, applied, x, self.has_prev & ~engaged)
+            x0, v_applied, y, valid = est.transition()
+            self.ident.update(x0, v_applied, y, valid & engaged)
         self.prev_x = x.copy()
         self.has_prev[:] = True
         # the schedule follows the estimate only where it is identified (its standard deviation below

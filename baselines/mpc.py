@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from baselines.estimator import StateEstimator
 from baselines.identifier import KernelIdentifier
 from baselines.mpc_candidates import candidate_sets, flat_offsets
 from baselines.mpc_cost import LAW as _LAW
@@ -114,6 +115,11 @@ class SampledMPC(BatchController):
             # oracle: the true plant arrives by set_plants; nominal: the base plant, nothing learned
             free = (False, False, variant == "oracle")
             self.ident = KernelIdentifier(self.cfg, 1, free, base.pump_speed_rad_s, base.bulk_modulus_pa)
+        # between the sensors and the identifier: filters declared noise, predicts through the delays it is
+        # told of and those it finds (the identity on an ideal drive: baselines.estimator)
+        self.estimator = StateEstimator(self.cfg, 1)
+        if self.estimator.filtering:
+            self.ident.noise = self.estimator.identifier_noise(self.ident.noise)
         self._build_templates()
         self._alloc(1)
 
@@ -121,6 +127,7 @@ class SampledMPC(BatchController):
     def _alloc(self, n: int) -> None:
         self.n = n
         self.ident.resize(n)
+        self.estimator.resize(n)
         h = self.tuning.horizon
         self.n_decisions = np.zeros(n, dtype=np.int64)
         self.prev_x = np.zeros((n, State.SIZE))
@@ -188,6 +195,7 @@ class SampledMPC(BatchController):
             self.ident.theta[:, :2] = keep
         else:
             self.ident.reset(m)
+        self.estimator.reset(m)
         self.has_prev[m] = False
         self.has_plan[m] = False
         self.last_ref[m] = np.nan
@@ -218,7 +226,21 @@ class SampledMPC(BatchController):
         ref = sig["reference"]
         v_prev = sig["prev_action"] * self.v_max
         pump_before = self.ident.theta[:, 0].copy()
-        self.ident.update(self.prev_x, v_prev, x, self.has_prev)
+        est = self.estimator
+        x_est = est.observe(x, v_prev, self.ident.rows(), self.ident.theta[:, 2])
+        engaged = est.engaged
+        if not engaged.any():
+            self.ident.update(self.prev_x, v_prev, x, self.has_prev)
+        else:
+            # engaged rows learn from the estimator's transition (the voltage applied over it, the noise
+            # declared); a row whose delay was just found forgets what it learnt on mistimed transitions
+            if self.variant == "adaptive" and est.changed.any():
+                self.ident.reset(est.changed)
+            self.ident.update(self.prev_x, v_prev, x, self.has_prev & ~engaged)
+            x0, v_applied, y, valid = est.transition()
+            self.ident.update(x0, v_applied, y, valid & engaged)
+            self.has_plan &= ~est.changed
+            x = x_est
         # how far the pump-speed estimate still jumps (decaying memory): an early linearised update can
         # be confident and wrong, so the robust spread is at least the recent jump
         jump = np.where(self.has_prev, np.abs(self.ident.theta[:, 0] - pump_before), 0.0)

@@ -28,9 +28,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from baselines.estimator import StateEstimator
 from hydro_gym.controllers import BatchController
-from hydro_gym.dynamics import coefficients
+from hydro_gym.dynamics import coefficient_rows, coefficients
 from hydro_gym.envs.config import TaskConfig
+from hydro_gym.envs.spec import STATE_SIGNALS, observed_state
 from hydro_gym.equilibrium import angle_feedforward, holding_voltage
 from hydro_gym.params import PlantParams
 
@@ -39,6 +41,7 @@ __all__ = [
     "PhysicalController",
     "CascadeGains",
     "CascadePID",
+    "cascade_estimator",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -254,6 +257,15 @@ class CascadeGains:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
+def cascade_estimator(config: TaskConfig) -> dict[str, Any]:
+    """The keywords ``estimator`` and ``estimator_rows`` of a :class:`CascadePID` for a task: a
+    :class:`baselines.estimator.StateEstimator` of its conditions on its base plant at the box centre."""
+    rows = coefficient_rows(
+        config.base_params, float(np.mean(config.pump_speed_range)), float(np.mean(config.bulk_modulus_range))
+    )
+    return {"estimator": StateEstimator(config), "estimator_rows": rows}
+
+
 class CascadePID(PhysicalController):
     """Speed PID around a swashplate-angle PID, with anti-windup, output limits and feedforwards.
 
@@ -288,6 +300,11 @@ class CascadePID(PhysicalController):
             adds ``fraction R Tc_sw / Kt clip((theta_ref - theta) / friction_band, -1, 1)`` while
             the plate is stuck (``|w_sw| < 1e-3`` rad/s).
         friction_band: angle error [rad] over which the compensation ramps to its full value.
+        estimator: a :class:`baselines.estimator.StateEstimator` between the sensors and the loops (None: the
+            measured signals as they come; :meth:`for_env` builds one for the task: the identity on an ideal
+            drive). It filters the declared sensor noise and predicts through the loop delay, on the box
+            centre's plant at no load (the cascade identifies nothing): the speed PID, its derivative and the
+            angle loop all act on the estimate.
     """
 
     def __init__(
@@ -303,8 +320,12 @@ class CascadePID(PhysicalController):
         anti_windup: str = "back_calculation",
         friction_compensation: float = 0.0,
         friction_band: float = 1e-3,
+        estimator: StateEstimator | None = None,
+        estimator_rows: FloatArray | None = None,
     ) -> None:
         super().__init__(dt=dt, max_voltage=max_voltage)
+        self.estimator = estimator
+        self.estimator_rows = estimator_rows
         self.gains = CascadeGains() if gains is None else gains
         self.params = PlantParams() if params is None else params
         self._row = coefficients(self.params)
@@ -347,8 +368,12 @@ class CascadePID(PhysicalController):
 
     @classmethod
     def for_env(cls, config: TaskConfig, gains: CascadeGains | None = None, **kwargs: Any) -> CascadePID:
-        """The cascade for a task (``env.unwrapped.config``): its control period and voltage limit."""
-        return cls(gains, dt=config.dt, max_voltage=config.max_voltage, **kwargs)
+        """The cascade for a task (``env.unwrapped.config``): its control period, voltage limit and estimator.
+
+        The estimator (:class:`baselines.estimator.StateEstimator` of the task's conditions) predicts with the
+        task's base plant at the centre of its randomisation box.
+        """
+        return cls(gains, dt=config.dt, max_voltage=config.max_voltage, **{**cascade_estimator(config), **kwargs})
 
     def _memory_rows(self) -> int:
         return int(np.size(self.speed_pid.integral))
@@ -357,6 +382,8 @@ class CascadePID(PhysicalController):
         """Zero both PIDs' memories and restart the prefilter (of the rows in ``mask``; None: all)."""
         self.speed_pid.reset(mask)
         self.angle_pid.reset(mask)
+        if self.estimator is not None:
+            self.estimator.reset(mask)
         if mask is None:
             self._reference = np.full(self.speed_pid.batch, np.nan)
         else:
@@ -367,6 +394,8 @@ class CascadePID(PhysicalController):
 
     def voltage(self, signals: Signals) -> FloatArray:
         """DC-motor voltage [V] from the set value and the measured speed, angle, swash speed, pressure."""
+        if self.estimator is not None:
+            signals = self._estimated(signals)
         w = np.asarray(signals["motor_speed"], dtype=np.float64)
         r_raw = np.asarray(signals["reference"], dtype=np.float64)
         r_prev = np.where(np.isnan(self._reference), w, self._reference)
@@ -383,3 +412,15 @@ class CascadePID(PhysicalController):
             stuck = np.abs(np.asarray(signals["swash_speed"], dtype=np.float64)) < 1e-3
             e_ff = e_ff + stuck * self.friction_voltage * np.clip(e_theta / self.friction_band, -1.0, 1.0)
         return self.angle_pid.update(e_theta, rate=signals["swash_speed"], feedforward=e_ff)
+
+    def _estimated(self, signals: Signals) -> Signals:
+        """``signals`` with the plant state replaced by the estimator's where it is engaged (else as given)."""
+        est = self.estimator
+        assert est is not None
+        y = observed_state(signals)
+        volts = np.asarray(signals.get("prev_action", 0.0), dtype=np.float64) * self.max_voltage
+        rows = coefficients(self.params)[None, :] if self.estimator_rows is None else self.estimator_rows
+        x = est.observe(y, volts, rows, np.zeros(y.shape[0]))
+        if not est.engaged.any():
+            return signals
+        return {**signals, **{k: x[:, i] for i, k in enumerate(STATE_SIGNALS)}}

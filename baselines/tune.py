@@ -69,7 +69,7 @@ import numpy.typing as npt
 import scipy
 import scipy.optimize
 
-from baselines.pid import CascadeGains, CascadePID
+from baselines.pid import CascadeGains, CascadePID, cascade_estimator
 from hydro_gym import metrics
 from hydro_gym.dynamics import coefficients
 from hydro_gym.envs.config import TaskConfig
@@ -342,7 +342,8 @@ def tuned_pid_robust(cfg: TaskConfig, seed: int = 0) -> CascadePID:
 
 def tuned_pid_fc(cfg: TaskConfig, seed: int = 0) -> CascadePID:
     """The report's ``tuned_pid_fc`` row: the box-tuned gains with their friction compensation, for ``cfg``."""
-    return load_tuned_controller(GAINS_PATH.with_name("tuned_gains_fc.json"), dt=cfg.dt, max_voltage=cfg.max_voltage)
+    path = GAINS_PATH.with_name("tuned_gains_fc.json")
+    return load_tuned_controller(path, dt=cfg.dt, max_voltage=cfg.max_voltage, **cascade_estimator(cfg))
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
