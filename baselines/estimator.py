@@ -6,12 +6,12 @@
 * **filtering** (when the task's :class:`hydro_gym.conditions.Conditions` declare sensor noise or a speed
   quantum): an extended Kalman filter whose prediction is one control step of the plant kernel itself
   (:func:`hydro_gym.dynamics.integrate_inplace`, at the controller's current plant estimate and load), its
-  Jacobian by finite differences of the same step, augmented with a speed-disturbance state (a bias per
-  step on the motor speed: what the model's load and pump errors leave), and corrected by all five measured
-  signals. The measurement covariance is the declared noise, the speed's plus ``quantum^2 / 12``. A stuck
-  swashplate (the model's predicted plate speed exactly zero and the measured one within three sigma) keeps
-  its plate speed at zero: friction holds it there, and a controller that tests for a plate at rest still
-  sees one;
+  Jacobian by finite differences of the same step, augmented with two disturbance states (a bias per step
+  on the pressure and on the motor speed: what the model's pump-speed and load errors leave), and corrected
+  by all five measured signals. The measurement covariance is the declared noise, the speed's plus
+  ``quantum^2 / 12``. A stuck swashplate (the model's predicted plate speed exactly zero and the measured one
+  within three sigma) keeps its plate speed at zero: friction holds it there, and a controller that tests
+  for a plate at rest still sees one;
 * **told delays** (``measurement_delay``, ``actuator_delay``): the filter corrects the state of the
   measurement's time with the voltage that was applied then (the action given ``d_m + d_a`` steps before the
   latest), then predicts forward through the actions given since, so the controller sees the state at the
@@ -39,14 +39,18 @@ from hydro_gym.conditions import Conditions
 from hydro_gym.dynamics import State, integrate_inplace
 from hydro_gym.envs.config import TaskConfig
 
-__all__ = ["StateEstimator", "measurement_variance", "PROCESS_STD", "SWITCH_RATIO", "SWITCH_FLOOR"]
+__all__ = ["StateEstimator", "measurement_variance", "PROCESS_STD", "DISTURBED", "SWITCH_RATIO", "SWITCH_FLOOR"]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-#: The filter's process noise per control step, std in State order then the speed disturbance: current [A],
-#: swashplate speed [rad/s], angle [rad], pressure [Pa], motor speed [rad/s], speed disturbance [rad/s per step].
-PROCESS_STD = np.array([2.0e-3, 2.0e-2, 2.0e-5, 1.0e4, 2.0e-2, 5.0e-3])
+#: The filter's process noise per control step, std in State order then the two disturbances: current [A],
+#: swashplate speed [rad/s], angle [rad], pressure [Pa], motor speed [rad/s], pressure disturbance [Pa per step],
+#: speed disturbance [rad/s per step].
+PROCESS_STD = np.array([2.0e-3, 2.0e-2, 2.0e-5, 1.0e4, 2.0e-2, 2.0e3, 2.0e-2])
+#: The states a disturbance (a bias per step, a random walk) adds to: the flow balance's error (a pump speed
+#: or leakage the model has wrong) on the pressure, the torque balance's (a load it has wrong) on the speed.
+DISTURBED = (State.PRESSURE, State.MOTOR_SPEED)
 #: Finite-difference steps of the Jacobian, in State order.
 _FD = np.array([1.0e-3, 1.0e-3, 1.0e-5, 1.0e3, 1.0e-3])
 #: An untold delay replaces the present one when its score is below this fraction of the present one's ...
@@ -55,8 +59,8 @@ SWITCH_RATIO = 0.05
 SWITCH_FLOOR = 1.0e-4
 #: Forgetting factor of the delay scores per step (a memory of about 20 steps).
 SCORE_DECAY = 0.95
-_N_AUG = State.SIZE + 1
-_BIAS = State.SIZE
+_N_AUG = State.SIZE + len(DISTURBED)
+_BIAS = slice(State.SIZE, _N_AUG)
 
 
 def measurement_variance(cond: Conditions) -> FloatArray:
@@ -201,7 +205,7 @@ class StateEstimator:
         if restart.any():
             self.z[restart, : State.SIZE] = y[restart]
             self.z[restart, _BIAS] = 0.0
-            self.cov[restart] = np.diag(np.concatenate([self.r_var, [self.q_var[_BIAS] * 100.0]]))
+            self.cov[restart] = np.diag(np.concatenate([self.r_var, self.q_var[_BIAS] * 100.0]))
             self.z_prev[restart] = self.z[restart]
         upd = eng & self.valid
         if upd.any():
@@ -263,11 +267,12 @@ class StateEstimator:
         base = pred[:, 0]
         f = np.zeros((m, _N_AUG, _N_AUG))
         f[:, : State.SIZE, : State.SIZE] = ((pred[:, 1:] - base[:, None, :]) / _FD[:, None]).transpose(0, 2, 1)
-        f[:, State.MOTOR_SPEED, _BIAS] = 1.0
-        f[:, _BIAS, _BIAS] = 1.0
+        for j, st in enumerate(DISTURBED):
+            f[:, st, State.SIZE + j] = 1.0
+            f[:, State.SIZE + j, State.SIZE + j] = 1.0
         zp = np.empty((m, _N_AUG))
         zp[:, : State.SIZE] = base
-        zp[:, State.MOTOR_SPEED] += z[:, _BIAS]
+        zp[:, DISTURBED] += z[:, _BIAS]
         zp[:, _BIAS] = z[:, _BIAS]
         pp = f @ cov @ f.transpose(0, 2, 1) + np.diag(self.q_var)
         s = pp[:, : State.SIZE, : State.SIZE] + np.diag(self.r_var)
@@ -295,6 +300,6 @@ class StateEstimator:
             # the action given d - 1 - t steps before the latest one acts over this step
             volts = self.hist[sel, d[go] - 1 - t]
             nxt = _step(x[go], volts, load[sel], rows[sel], self.dt, self.substeps)
-            nxt[:, State.MOTOR_SPEED] += self.z[sel, _BIAS]
+            nxt[:, DISTURBED] += self.z[sel, _BIAS]
             x[go] = nxt
         return x

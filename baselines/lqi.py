@@ -374,18 +374,18 @@ class AdaptiveLQI(LQI):
         if self.ident.n != n:  # voltage() called without predict (simulate): the batch decides the size
             self._resize_identifier(n)
         applied = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), (n,)) * self.max_voltage
-        est = self.estimator
-        engaged = est.engaged
+        se = self.estimator
+        engaged = se.engaged
         if not engaged.any():
             self.ident.update(self.prev_x, applied, x, self.has_prev)
         else:
             # engaged rows learn from the estimator's transition (the voltage applied over it, the noise
             # declared); a row whose delay was just found forgets what it learnt on mistimed transitions
-            if est.changed.any():
-                self.ident.reset(est.changed)
-                self.plant[est.changed] = self.ident.theta0
+            if se.changed.any():
+                self.ident.reset(se.changed)
+                self.plant[se.changed] = self.ident.theta0
             self.ident.update(self.prev_x, applied, x, self.has_prev & ~engaged)
-            x0, v_applied, y, valid = est.transition()
+            x0, v_applied, y, valid = se.transition()
             self.ident.update(x0, v_applied, y, valid & engaged)
         self.prev_x = x.copy()
         self.has_prev[:] = True

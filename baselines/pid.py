@@ -28,9 +28,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from baselines.estimator import StateEstimator
+from baselines.estimator import PROCESS_STD, StateEstimator
+from baselines.identifier import KernelIdentifier
 from hydro_gym.controllers import BatchController
-from hydro_gym.dynamics import coefficient_rows, coefficients
+from hydro_gym.dynamics import coefficients
 from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import STATE_SIGNALS, observed_state
 from hydro_gym.equilibrium import angle_feedforward, holding_voltage
@@ -257,13 +258,21 @@ class CascadeGains:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
+#: The cascade's estimator trusts its model's flow balance less than the model-based controllers' (the pressure
+#: disturbance's std 2e4 Pa per step, not 2e3): on ``noisy`` (20 plants) the tuned PIDs' ITAE is 2.0 and 1.5
+#: with it against 6.5 and 7.0 with 2e3 (the adaptive LQI's ITAE 2.0 either way, its limit cycles 0.6 against 0.35)
+CASCADE_PROCESS_STD = PROCESS_STD * np.array([1.0, 1.0, 1.0, 1.0, 1.0, 10.0, 1.0])
+
+
 def cascade_estimator(config: TaskConfig) -> dict[str, Any]:
-    """The keywords ``estimator`` and ``estimator_rows`` of a :class:`CascadePID` for a task: a
-    :class:`baselines.estimator.StateEstimator` of its conditions on its base plant at the box centre."""
-    rows = coefficient_rows(
-        config.base_params, float(np.mean(config.pump_speed_range)), float(np.mean(config.bulk_modulus_range))
-    )
-    return {"estimator": StateEstimator(config), "estimator_rows": rows}
+    """The keywords ``estimator`` and ``identifier`` of a :class:`CascadePID` for a task: a
+    :class:`baselines.estimator.StateEstimator` of its conditions, predicting with a
+    :class:`baselines.identifier.KernelIdentifier`'s plant (the box centre until the estimator engages)."""
+    est = StateEstimator(config, process_std=CASCADE_PROCESS_STD)
+    ident = KernelIdentifier(config, 1)
+    if est.filtering:
+        ident.noise = est.identifier_noise(ident.noise)
+    return {"estimator": est, "identifier": ident}
 
 
 class CascadePID(PhysicalController):
@@ -302,9 +311,10 @@ class CascadePID(PhysicalController):
         friction_band: angle error [rad] over which the compensation ramps to its full value.
         estimator: a :class:`baselines.estimator.StateEstimator` between the sensors and the loops (None: the
             measured signals as they come; :meth:`for_env` builds one for the task: the identity on an ideal
-            drive). It filters the declared sensor noise and predicts through the loop delay, on the box
-            centre's plant at no load (the cascade identifies nothing): the speed PID, its derivative and the
-            angle loop all act on the estimate.
+            drive). It filters the declared sensor noise and predicts through the loop delay: the speed PID,
+            its derivative and the angle loop all act on the estimate.
+        identifier: the plant the estimator predicts with (None: :attr:`params`, no load), updated from the
+            estimator's transitions while it is engaged.
     """
 
     def __init__(
@@ -321,11 +331,11 @@ class CascadePID(PhysicalController):
         friction_compensation: float = 0.0,
         friction_band: float = 1e-3,
         estimator: StateEstimator | None = None,
-        estimator_rows: FloatArray | None = None,
+        identifier: KernelIdentifier | None = None,
     ) -> None:
         super().__init__(dt=dt, max_voltage=max_voltage)
         self.estimator = estimator
-        self.estimator_rows = estimator_rows
+        self.identifier = identifier
         self.gains = CascadeGains() if gains is None else gains
         self.params = PlantParams() if params is None else params
         self._row = coefficients(self.params)
@@ -384,6 +394,11 @@ class CascadePID(PhysicalController):
         self.angle_pid.reset(mask)
         if self.estimator is not None:
             self.estimator.reset(mask)
+        if self.identifier is not None:
+            m = np.ones(self.identifier.n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(-1)
+            if m.size != self.identifier.n:
+                self.identifier.resize(m.size)
+            self.identifier.reset(m)
         if mask is None:
             self._reference = np.full(self.speed_pid.batch, np.nan)
         else:
@@ -418,9 +433,20 @@ class CascadePID(PhysicalController):
         est = self.estimator
         assert est is not None
         y = observed_state(signals)
-        volts = np.asarray(signals.get("prev_action", 0.0), dtype=np.float64) * self.max_voltage
-        rows = coefficients(self.params)[None, :] if self.estimator_rows is None else self.estimator_rows
-        x = est.observe(y, volts, rows, np.zeros(y.shape[0]))
+        n = y.shape[0]
+        volts = np.broadcast_to(np.asarray(signals.get("prev_action", 0.0), dtype=np.float64), (n,)) * self.max_voltage
+        ident = self.identifier
+        if ident is None:
+            x = est.observe(y, volts, coefficients(self.params)[None, :], np.zeros(n))
+        else:
+            if ident.n != n:
+                ident.resize(n)
+            x = est.observe(y, volts, ident.rows(), ident.theta[:, 2])
         if not est.engaged.any():
             return signals
+        if ident is not None:
+            if est.changed.any():
+                ident.reset(est.changed)
+            x0, v_applied, y1, valid = est.transition()
+            ident.update(x0, v_applied, y1, valid & est.engaged)
         return {**signals, **{k: x[:, i] for i, k in enumerate(STATE_SIGNALS)}}

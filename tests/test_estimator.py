@@ -1,0 +1,114 @@
+"""The state estimator between the sensors and the model-based baselines (baselines/estimator.py)."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from baselines.estimator import StateEstimator
+from baselines.lqi import lqi_adaptive
+from baselines.mpc import mpc_adaptive, mpc_oracle
+from baselines.tune import tuned_pid_fc, tuned_pid_robust
+from hydro_gym.benchmark.scoring import score_suite
+from hydro_gym.benchmark.suites import build_suites
+from hydro_gym.controllers import rollout
+from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
+from hydro_gym.envs.config import SENSORS, TaskConfig
+from hydro_gym.envs.vector import HydroSpeedVectorEnv
+from hydro_gym.equilibrium import operating_point
+
+
+def _trajectory(n_steps: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A known trajectory of the base plant (pump 200 rad/s, 3 GPa): from the 50 rad/s operating point under its
+    holding voltage plus a 1 V, 2 Hz sine (the speed moves between 50 and 58 rad/s); the rows, the voltages and the true states after each step."""
+    cfg = TaskConfig()
+    rows = coefficient_rows(cfg.base_params, 200.0, 3.0e9)
+    x_op, e_op = operating_point(rows, np.array([50.0]), np.array([0.0]))
+    x = np.ascontiguousarray(x_op, dtype=np.float64).copy()
+    t = cfg.dt * np.arange(n_steps)
+    volts = e_op[0] + 1.0 * np.sin(2.0 * np.pi * 2.0 * t)
+    states = np.empty((n_steps, State.SIZE))
+    for k in range(n_steps):
+        integrate_inplace(x, np.array([[volts[k], 0.0]]), rows, cfg.dt, cfg.substeps)
+        states[k] = x[0]
+    return rows, volts, states
+
+
+def test_identity_without_conditions() -> None:
+    """With no condition declared (and no delay to find) the estimate is the measurement, bit for bit."""
+    rows, volts, states = _trajectory(200)
+    est = StateEstimator(TaskConfig(), 1)
+    for k in range(1, states.shape[0]):
+        y = states[k : k + 1].astype(np.float32).astype(np.float64)  # the observation's rounding
+        out = est.observe(y, volts[k - 1 : k], rows, np.zeros(1))
+        assert not est.engaged.any()
+        np.testing.assert_array_equal(out, y)
+    assert est.delay.tolist() == [0]
+
+
+def test_reduces_the_speed_error_under_sensors() -> None:
+    """Under SENSORS (1.2 rad/s of noise, a 1.23 rad/s quantum) on a known trajectory, the estimate's speed error
+    has at most an eighth of the measurement's variance after 0.5 s (measured: 1/14.9)."""
+    rows, volts, states = _trajectory(400)
+    rng = np.random.default_rng(0)
+    c = SENSORS
+    sd = np.array([c.current_noise, c.swash_speed_noise, c.angle_noise, c.pressure_noise, c.speed_noise])
+    meas = states + sd * rng.standard_normal(states.shape)
+    meas[:, State.MOTOR_SPEED] = np.round(meas[:, State.MOTOR_SPEED] / c.speed_quantum) * c.speed_quantum
+    est = StateEstimator(TaskConfig(conditions=SENSORS), 1)
+    out = np.empty_like(states)
+    for k in range(states.shape[0]):
+        v_prev = volts[k - 1 : k] if k else volts[:1]
+        out[k] = est.observe(meas[k : k + 1], v_prev, rows, np.zeros(1))[0]
+    w = State.MOTOR_SPEED
+    var_meas = np.var(meas[100:, w] - states[100:, w])
+    var_est = np.mean((out[100:, w] - states[100:, w]) ** 2)
+    assert var_est < var_meas / 8.0, (var_est, var_meas)
+
+
+@pytest.mark.parametrize("factory", [lqi_adaptive, tuned_pid_fc])
+def test_stable_under_an_untold_two_step_delay(factory) -> None:
+    """On ``delayed`` (one step of measurement and one of actuator delay, the controller told nothing) the
+    estimator finds the two steps and the loop settles without a limit cycle (without it: ITAE 50-100)."""
+    suite = build_suites(
+        {"heldout": 1, "noisy": 1, "delayed": 4, "drift": 1, "sine": 1, "load": 1, "tracking": 1, "out_of_box": 1}
+    )["delayed"]
+    assert not suite.controller_config.conditions.active
+    ctrl = factory(suite.controller_config, 0)
+    rows, _ = score_suite(ctrl, suite)
+    assert ctrl.estimator.delay.tolist() == [2, 2, 2, 2]
+    assert [r["limit_cycle"] for r in rows] == [0.0] * 4
+    assert max(r["itae"] for r in rows) < 2.0
+
+
+#: sha256 (first 16 hex digits) of the actions of three seeded ideal episodes (v0, seeds 11-13), as the
+#: controllers gave them before the estimator existed
+IDEAL_ACTIONS = {
+    "mpc_adaptive": ("a74563158467cbf3", 80),
+    "mpc_oracle": ("3efc30e5688feb33", 80),
+    "lqi_adaptive": ("19ee1ab0ed6f2af1", 200),
+    "tuned_pid_robust": ("e6617281ee5cb3ee", 200),
+    "tuned_pid_fc": ("a97667bb259dd6bf", 200),
+}
+FACTORIES = {
+    "mpc_adaptive": mpc_adaptive,
+    "mpc_oracle": mpc_oracle,
+    "lqi_adaptive": lqi_adaptive,
+    "tuned_pid_robust": tuned_pid_robust,
+    "tuned_pid_fc": tuned_pid_fc,
+}
+
+
+@pytest.mark.parametrize("name", sorted(IDEAL_ACTIONS))
+def test_ideal_actions_unchanged(name: str) -> None:
+    """On an ideal drive every estimator-carrying baseline acts bit for bit as before the estimator."""
+    digest, steps = IDEAL_ACTIONS[name]
+    env = HydroSpeedVectorEnv(num_envs=3)
+    try:
+        series = rollout(env, FACTORIES[name](TaskConfig(), 0), seed=[11, 12, 13], max_steps=steps)
+    finally:
+        env.close()
+    a = np.concatenate([s["action"] for s in series]).astype(np.float64)
+    assert hashlib.sha256(a.tobytes()).hexdigest()[:16] == digest
