@@ -14,6 +14,7 @@ nav:
   - Agents: agents.md
   - The plant model: MODEL.md
   - The MPC: MPC.md
+  - The state estimator: ESTIMATOR.md
   - Paper figures: PAPER_FIGURES.md
   - rl-zoo3 and Ray Tune: ZOO_AND_SWEEPS.md
   - History: HISTORY.md

@@ -22,7 +22,8 @@ from hydro_gym.equilibrium import operating_point
 
 def _trajectory(n_steps: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A known trajectory of the base plant (pump 200 rad/s, 3 GPa): from the 50 rad/s operating point under its
-    holding voltage plus a 1 V, 2 Hz sine (the speed moves between 50 and 58 rad/s); the rows, the voltages and the true states after each step."""
+    holding voltage plus a 1 V, 2 Hz sine (the speed moves between 50 and 58 rad/s); the rows, the voltages and
+    the true states after each step."""
     cfg = TaskConfig()
     rows = coefficient_rows(cfg.base_params, 200.0, 3.0e9)
     x_op, e_op = operating_point(rows, np.array([50.0]), np.array([0.0]))
