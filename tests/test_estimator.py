@@ -69,6 +69,20 @@ def test_reduces_the_speed_error_under_sensors() -> None:
     assert var_est < var_meas / 8.0, (var_est, var_meas)
 
 
+def test_told_actuator_delay_predicts_the_state_the_action_meets() -> None:
+    """Told of one step of actuator delay, the estimate at step j is the state at j + 1 (where the action given
+    at j starts to act): the kernel carried through the action given at j - 1, exact on the true plant."""
+    from hydro_gym.conditions import Conditions
+
+    rows, volts, states = _trajectory(120)
+    est = StateEstimator(TaskConfig(conditions=Conditions(actuator_delay=1)), 1)
+    for j in range(states.shape[0] - 1):
+        # the voltage applied from state j to j + 1 is volts[j + 1]: the action given at j - 1
+        out = est.observe(states[j : j + 1], volts[j + 1 : j + 2], rows, np.zeros(1))
+        np.testing.assert_allclose(out[0], states[j + 1], rtol=1e-12, atol=1e-9)
+    assert est.delay.tolist() == [1]
+
+
 @pytest.mark.parametrize("factory", [lqi_adaptive, tuned_pid_fc])
 def test_stable_under_an_untold_two_step_delay(factory) -> None:
     """On ``delayed`` (one step of measurement and one of actuator delay, the controller told nothing) the
