@@ -138,11 +138,12 @@ def test_cache_key_reads_only_the_modules_a_controller_imports(tmp_path: Path) -
     names = [p.name for p in R._module_closure(pkg / "a.py")]
     assert names == ["a.py", "b.py", "c.py", "d.py"]
     assert [p.name for p in R._module_closure(pkg / "e.py")] == ["__init__.py", "b.py", "d.py", "e.py"]
-    # the MPC's rows depend on baselines/mpc.py and the modules it is made of (identifier, cost, candidates, tuning)
+    # the MPC's rows depend on baselines/mpc.py and the modules it is made of (estimator, identifier, cost, candidates,
+    # tuning)
     from baselines import mpc
 
     closure = [p.name for p in R._module_closure(Path(mpc.__file__))]
-    assert closure == ["identifier.py", "mpc.py", "mpc_candidates.py", "mpc_cost.py", "mpc_tuning.py"]
+    assert closure == ["estimator.py", "identifier.py", "mpc.py", "mpc_candidates.py", "mpc_cost.py", "mpc_tuning.py"]
 
 
 def test_cache_hits_and_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
