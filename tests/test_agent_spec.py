@@ -96,13 +96,16 @@ def test_a_bad_record_is_refused_naming_the_file(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("folder", OLD_FOLDERS, ids=lambda p: p.name)
 def test_old_folders_convert_with_bit_identical_actions(folder: Path, tmp_path: Path) -> None:
-    """A shipped folder (no agent.json) loads from its run.json's fields; the record written from them by
-    ``python -m agents.convert --spec`` loads with the same actions, bit for bit."""
-    assert not (folder / SPEC_NAME).exists()
+    """A folder without agent.json (as the shipped ones were) loads from its run.json's fields; the record written
+    from them by ``python -m agents.convert --spec`` loads with the same actions, bit for bit, and is the record
+    the shipped folder carries."""
     copy = tmp_path / folder.name
     shutil.copytree(folder, copy)
-    original = load_agent(folder)
+    (copy / SPEC_NAME).unlink(missing_ok=True)  # the folder as it was before it carried its record
+    original = load_agent(copy)
     path = write_record(copy)
+    if (folder / SPEC_NAME).exists():
+        assert path.read_text() == (folder / SPEC_NAME).read_text()
     assert path == copy / SPEC_NAME
     converted = load_agent(copy)
     assert converted.files.spec_file == path and converted.files.agent == original.files.agent
