@@ -600,9 +600,7 @@ def _run(
         "scope": scope,
         "command": command or "python -m report",
         "generated_utc": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-        # the plant and the episodes (every id shares them; each suite sets its conditions); the reward plays no
-        # part in scoring, so the agents' training ids (v1) are in agent_training, not here
-        "env": {"plant_and_episodes_of": ENV_ID, "task_defaults": task},
+        "env": {"id": ENV_ID, "task_defaults": task},
         "scenarios": {
             n: {
                 "description": s.description,
