@@ -122,6 +122,9 @@ class SampledMPC(BatchController):
         self.estimator = StateEstimator(self.cfg, 1)
         if self.estimator.filtering:
             self.ident.noise = self.estimator.identifier_noise(self.ident.noise)
+        # declared sensor noise: settled plants hold one voltage between searches (see _noise_hold)
+        self.noise_hold = self.estimator.filtering and self.tuning.noise_hold
+        self.speed_sd = float(np.sqrt(self.estimator.r_var[State.MOTOR_SPEED]))
         self._build_templates()
         self._alloc(1)
 
@@ -154,6 +157,13 @@ class SampledMPC(BatchController):
         self.ref_search = np.full(n, np.nan)
         self.th_search = np.zeros(n)
         self.moving: npt.NDArray[np.bool_] | None = None  # plants whose known reference moves (this decision)
+        # holding under declared noise: held plants, their voltage and set value, the raw speeds measured since
+        self.frozen = np.zeros(n, dtype=bool)
+        self.v_frozen = np.zeros(n)
+        self.ref_frozen = np.full(n, np.nan)
+        self.w_mean = np.zeros(n)
+        self.w_count = np.zeros(n)
+        self.calm_count = np.zeros(n, dtype=np.int64)
         self.decision_seconds: list[float] = []
         self._clear_references()
 
@@ -257,6 +267,8 @@ class SampledMPC(BatchController):
         self.pump_jump[m] = 0.0
         self.held[m] = False
         self.skips[m] = 0
+        self.frozen[m] = False
+        self.calm_count[m] = 0
 
     def voltage(self, signals: Mapping[str, FloatArray]) -> FloatArray:
         """The first voltage [V] of each plant's best plan (one decision, timed in :attr:`decision_seconds`)."""
@@ -271,19 +283,86 @@ class SampledMPC(BatchController):
         x, ref, v_prev = self._observe(sig)
         self.moving = None
         future = self._future(ref) if self.preview.any() else None
+        if self.noise_hold:
+            x = self._noise_hold(x, ref, observed_state(sig)[:, State.MOTOR_SPEED])
+            if self.frozen.all():
+                self.n_decisions += 1
+                return self.v_frozen.copy()
         lazy = self._lazy(x, ref)
         if lazy is not None:
-            return lazy
+            return np.where(self.frozen, self.v_frozen, lazy) if self.noise_hold else lazy
         target = self._target(x, ref, future)
         settled, templates = self._choose(x, ref)
         plans = self._assemble(x, ref, target, settled, templates)
         cost, first = self._score_plans(x, ref, v_prev, target, settled, plans)
         volts = self._commit(plans, cost, first)
+        if self.noise_hold:
+            volts = self._noise_enter(x, ref, target, volts)
         self.skips[:] = 0
         self.w_search = x[:, State.MOTOR_SPEED].copy()
         self.ref_search = ref.copy()
         self.th_search = target["th_ref"].copy()
         return volts
+
+    def _noise_hold(self, x: FloatArray, ref: FloatArray, w_meas: FloatArray) -> FloatArray:
+        """Declared sensor noise: keep holding the plants that hold, release those that drifted; the state to plan on.
+
+        A held plant (:attr:`frozen`) applies one voltage (the centre of the swashplate's stick band when it began)
+        and averages the raw speed measurements (over at most ``noise_drift_steps``, then exponentially): with the
+        plate stuck the true speed is constant, so the mean of independent measurements (sd ``speed_sd / sqrt(k)``)
+        sees an error the Kalman estimate's wander hides.
+        It searches again when its set value changes, when its estimate leaves the set value by
+        ``noise_break_band`` (a disturbance) or when the mean is off by ``noise_drift_z`` of its sd and at least
+        ``noise_drift_floor``; a plant released by the mean plans on that mean speed in this decision.
+        """
+        t = self.tuning
+        f = self.frozen
+        # the running mean over the hold's first noise_drift_steps measurements, then an exponential one of that memory
+        self.w_count = np.where(f, np.minimum(self.w_count + 1.0, t.noise_drift_steps), 0.0)
+        k = np.maximum(self.w_count, 1.0)
+        self.w_mean = np.where(f, self.w_mean + (w_meas - self.w_mean) / k, 0.0)
+        mean = self.w_mean
+        tol = np.maximum(t.noise_drift_floor, t.noise_drift_z * self.speed_sd / np.sqrt(k))
+        drift = f & (np.abs(ref - mean) > tol)
+        release = f & (
+            (ref != self.ref_frozen) | (np.abs(ref - x[:, State.MOTOR_SPEED]) > t.noise_break_band) | self.preview
+        )
+        self.frozen = f & ~release & ~drift
+        self.calm_count[release | drift] = 0
+        if drift.any():
+            x = x.copy()
+            x[drift, State.MOTOR_SPEED] = mean[drift]
+        return x
+
+    def _noise_enter(
+        self, x: FloatArray, ref: FloatArray, target: dict[str, FloatArray], volts: FloatArray
+    ) -> FloatArray:
+        """Declared sensor noise: the held plants' voltages in place of the search's, and which plants start to hold.
+
+        A plant starts to hold after ``noise_hold_entry_steps`` decisions within ``noise_hold_band`` of its set value
+        with the plate at rest (as estimated), when the plan just chosen does not open with a pulse: it holds the
+        centre of the stick band at the estimated state from now on (see :meth:`_noise_hold`).
+        """
+        t = self.tuning
+        swash_sd = np.sqrt(np.maximum(self.estimator.cov[:, State.SWASH_SPEED, State.SWASH_SPEED], 0.0))
+        calm = (
+            (np.abs(ref - x[:, State.MOTOR_SPEED]) < t.noise_hold_band)
+            & (np.abs(x[:, State.SWASH_SPEED]) <= t.noise_hold_swash_sd * swash_sd)
+            & ~self.preview
+            & ~self.frozen
+        )
+        self.calm_count = np.where(calm, self.calm_count + 1, 0)
+        enter = calm & (self.calm_count >= t.noise_hold_entry_steps) & (self.plan_kind[:, 0] == _LAW)
+        if enter.any():
+            e_hold = np.clip(target["e_hold"], -self.v_max, self.v_max)
+            self.v_frozen = np.where(enter, e_hold, self.v_frozen)
+            self.ref_frozen = np.where(enter, ref, self.ref_frozen)
+            self.frozen = self.frozen | enter
+            self.w_mean[enter] = 0.0
+            self.w_count[enter] = 0.0
+        # a held plant's plan memory is holding (its searches in a mixed batch are not applied)
+        self.has_plan &= ~self.frozen
+        return np.where(self.frozen, self.v_frozen, volts)
 
     def _lazy(self, x: FloatArray, ref: FloatArray) -> FloatArray | None:
         """The holding voltages without a search, or None (search).

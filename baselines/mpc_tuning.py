@@ -64,6 +64,16 @@ class MPCConfig:
     preview_terminal_weight_steps: float = 2.0  # known moving reference: the final angle's error counts this many
     preview_lead_gain_scale: float = 0.1  # the led plans' law gains, times the templates'
     preview_jump: float = 1.0  # rad/s per step: a known reference moving more than this in one step jumps (a step)
+    # declared sensor noise or quantum only (cfg.conditions): a settled plant holds one voltage instead of
+    # re-deciding on the estimate's wander, until the mean of the raw speed measurements since says it is off
+    noise_hold: bool = True  # hold a settled plant's voltage under declared sensor noise (False: re-decide each step)
+    noise_hold_band: float = 0.5  # rad/s: a plant whose estimate is within this of the set value, plate at rest ...
+    noise_hold_swash_sd: float = 2.0  # ... its plate's estimated speed within this many of that estimate's sd ...
+    noise_hold_entry_steps: int = 1  # ... for this many decisions, its plan's first step the law, starts to hold
+    noise_break_band: float = 3.0  # rad/s: a held plant whose estimate leaves the set value by this searches again
+    noise_drift_z: float = 2.0  # ... or whose mean measured speed since is off by this many of the mean's sd ...
+    noise_drift_steps: int = 100  # ... (the mean over the hold's first this many measurements, then exponential) ...
+    noise_drift_floor: float = 0.1  # ... and by at least this [rad/s]
 
 
 #: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):
