@@ -93,12 +93,13 @@ class Baseline:
 
 
 def cascade(cfg: TaskConfig, gains: Mapping[str, float] | None = None, friction_compensation: float = 0.0) -> Any:
-    """A :class:`baselines.pid.CascadePID` with ``gains`` (None: the default gains) at ``cfg``'s period and
-    voltage limit: how every cascade of the registry is built, and a residual base from its recorded gains."""
+    """A :class:`baselines.pid.CascadePID` with ``gains`` (None: the default gains) for ``cfg``: its period, voltage
+    limit and state estimator (:meth:`baselines.pid.CascadePID.for_env`: the identity on an ideal drive); how every
+    cascade of the registry is built, and a residual base from its recorded gains."""
     from baselines import pid
 
     g = pid.CascadeGains.from_dict(dict(gains)) if gains is not None else pid.CascadeGains()
-    return pid.CascadePID(g, dt=cfg.dt, max_voltage=cfg.max_voltage, friction_compensation=float(friction_compensation))
+    return pid.CascadePID.for_env(cfg, g, friction_compensation=float(friction_compensation))
 
 
 def _cascade_from(name: str) -> Factory:

@@ -96,3 +96,22 @@ def test_cached_rows_keep_their_controller_module():
     assert {e.name for e in cached} == {"mpc_adaptive", "mpc_oracle", "mpc_nominal"}
     for e in cached:
         assert Path(inspect.getsourcefile(e.make) or "").name == "mpc.py", e.name
+
+
+def test_the_registry_builds_the_cascades_with_their_estimator_as_the_tuner_does():
+    """On the real drive's sensors a registry cascade filters as ``baselines.tune``'s factory does (actions equal)."""
+    import numpy as np
+
+    from baselines import tune
+    from baselines.registry import BASELINES
+    from hydro_gym.benchmark.scoring import run_suite
+    from hydro_gym.benchmark.suites import build_suites
+
+    suite = build_suites({"noisy": 2, "heldout": 2})["noisy"]
+    cfg = suite.controller_config
+    for name, reference in (("tuned_pid_robust", tune.tuned_pid_robust), ("tuned_pid_fc", tune.tuned_pid_fc)):
+        ctrl = BASELINES[name].make(cfg, 0)
+        assert ctrl.estimator is not None and ctrl.estimator.filtering
+        got, want = run_suite(ctrl, suite), run_suite(reference(cfg, 0), suite)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g["action"], w["action"])
