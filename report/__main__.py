@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hydro_gym.benchmark.suites import DEFAULT_SIZES, GRIDS
+from hydro_gym.benchmark.suites import DEFAULT_SIZES, GRIDS, SUITE_NAMES
 from report.leaderboard import leaderboard_data, write_leaderboard
 from report.registry import PRETRAINED, REGISTRY, ReportError, agent_entry, manifest_entries, read_manifest
 from report.run import ROOT, CacheMismatch, baseline_entries, run, verify_cache
@@ -55,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--grid", choices=sorted(GRIDS), default="full", help="robustness grid (default: full 6x6)")
     parser.add_argument("--controllers", nargs="*", default=None, help="only these controllers")
+    parser.add_argument("--suites", nargs="*", default=None, help="only these suites (a partial report: needs --out)")
     parser.add_argument("--allow-partial", action="store_true", help="report agent sets with seeds missing")
     parser.add_argument("--no-cache", action="store_true", help="recompute the cached (MPC) rows")
     parser.add_argument(
@@ -92,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise ReportError(f"unknown controller(s) {unknown}; known: {known}")
         if a.jobs < 1:
             raise ReportError(f"--jobs takes a number of worker processes >= 1, got {a.jobs}")
+        if a.suites is not None and (not a.suites or set(a.suites) - set(SUITE_NAMES)):
+            raise ReportError(f"--suites: unknown or no suite in {a.suites}; known: {list(SUITE_NAMES)}")
         if a.verify_cache is not None:
             line = verify_cache(
                 baseline_entries([n for n in REGISTRY if wanted is None or n in wanted]),
@@ -138,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
             use_cache=not a.no_cache,
             agent_seeds=seeds_info,
             jobs=a.jobs,
+            suites=a.suites,
             progress=lambda line: print(line, file=sys.stderr, flush=True),
         )
     except CacheMismatch as exc:
@@ -173,6 +177,8 @@ def _subset(
     if wanted is not None and set(wanted) != default_rows:
         why.append("--controllers")
     why += [f"--{n.replace('_', '-')}" for n in given]
+    if a.suites is not None and set(a.suites) != set(SUITE_NAMES):
+        why.append("--suites")
     for name in ("n_plants", "n_load_plants", "grid", "pretrained"):
         if getattr(a, name) != parser.get_default(name):
             why.append(f"--{name.replace('_', '-')}")

@@ -483,6 +483,7 @@ def _run(
     scope: str = "",
     progress: Callable[[str], None] | None = None,
     jobs: int = 1,
+    suites: list[str] | None = None,
 ) -> dict[str, Any]:
     """Run ``entries`` through the scenarios and write benchmark.json, benchmark.md and the figures into ``out``.
 
@@ -500,6 +501,7 @@ def _run(
         scope: one sentence on what the report holds (e.g. "one trained agent against the baselines").
         progress: called with a line per finished controller.
         jobs: worker processes that compute the rows (forked; the numbers do not depend on it).
+        suites: only these suites (None: every one).
 
     Returns:
         The report dict (the contents of benchmark.json).
@@ -511,6 +513,8 @@ def _run(
     # probed (a one-line warning if it cannot be written) only when a row would be cached
     cache = Cache(cdir) if cdir is not None and any(e.cached for e in entries) else None
     scenarios = build_suites(_sizes(n_plants, n_load_plants))
+    if suites is not None:
+        scenarios = {k: v for k, v in scenarios.items() if k in suites}
     pumps, betas = GRIDS[grid]
     grid_sc = grid_suite(grid)
     tasks = [(e, seed, sc) for e in entries for sc in _scenarios_of(e, scenarios) for seed in e.seeds]

@@ -139,8 +139,9 @@ def calls(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
         ["--grid", "small"],
         ["--ppo", "runs/mine"],
         ["--pretrained", "elsewhere"],
+        ["--suites", "nominal", "heldout"],
     ],
-    ids=["controllers", "plants", "load_plants", "grid", "own_agent", "other_agents"],
+    ids=["controllers", "plants", "load_plants", "grid", "own_agent", "other_agents", "suites"],
 )
 def test_a_partial_report_needs_an_out(
     argv: list[str], calls: list[Path], capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
@@ -151,6 +152,17 @@ def test_a_partial_report_needs_an_out(
     assert err.startswith("report: error: a partial report (--") and err.count("\n") == 1
     assert err.endswith("is not written into the committed reports/: pass --out DIR (--out reports to overwrite it)\n")
     assert calls == []
+
+
+def test_a_report_of_some_suites_runs_only_those(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--controllers", "paper_pid", "--grid", "small", "--out", str(tmp_path), "--jobs", "1"]
+    assert M.main([*argv, "--suites", "nominal", "reversal"]) == 0
+    import json
+
+    rep = json.loads((tmp_path / "benchmark.json").read_text())
+    assert {r["scenario"] for r in rep["results"]} == {"nominal", "reversal"}
+    assert M.main([*argv, "--suites", "hard"]) == 2
+    assert "--suites: unknown or no suite in ['hard']" in capsys.readouterr().err
 
 
 def test_the_full_report_and_an_explicit_out_write_reports(
