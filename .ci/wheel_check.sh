@@ -76,7 +76,7 @@ for name, entry in suites.items():
     assert isinstance(entry.get("metrics"), dict) and "itae" in entry["metrics"], f"card.json: suite {name} metrics"
 board = card["leaderboard"]
 assert isinstance(board, list), "card.json: leaderboard is not a list"
-assert any(r["controller"] == "make" for r in board), "card.json: the user's row is not on the leaderboard"
+assert any(r["controller"] == "tiny_ctrl" for r in board), "card.json: the user's row is not on the leaderboard"
 print(f"card.json: {len(suites)} suites, {len(board)} leaderboard rows")
 EOF
 echo "wheel check: passed in $(( $(date +%s) - start )) s"
