@@ -59,6 +59,9 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "net_arch": (lambda v: all(_count(n) and n >= 1 for n in v), "a list of integers >= 1"),
     "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
     "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
+    "feature_error_scale": (lambda v: _real(v) and v > 0, "> 0"),
+    "feature_leak_scale": (lambda v: _real(v) and v > 0, "> 0"),
+    "feature_speed_diff_scale": (lambda v: _real(v) and v > 0, "> 0"),
     "n_envs": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
     "itae_weight": (lambda v: _real(v) and v >= 0, ">= 0"),
     "buffer_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
@@ -148,6 +151,13 @@ class PPOConfig:
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
+    feature_error_scale: float = 0.5
+    """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``).
+    0.5 rad/s suits ideal sensors; on a noisy speed sensor (1.2 rad/s) the zoomed error is mostly noise."""
+    feature_leak_scale: float = 0.02
+    """With ``features``: the scale of the leaky error integral [rad] (``FeatureSpec.leak_scale``)."""
+    feature_speed_diff_scale: float = 1.0
+    """With ``feature_history``: the scale of the one-step speed changes [rad/s] (``FeatureSpec.speed_diff_scale``)."""
     normalize_reward: bool = True
     """VecNormalize the reward for training only; the evaluation reward stays raw."""
     n_envs: int = 256

@@ -317,9 +317,12 @@ def _features(cfg: PPOConfig | SACConfig, env_id: str, env_kwargs: dict[str, Any
             history=getattr(cfg, "feature_history", 0),
             history_actions=getattr(cfg, "feature_history_actions", True),
             settle_band=getattr(cfg, "feature_settle_band", 0.0),
+            error_scale=getattr(cfg, "feature_error_scale", 0.5),
+            leak_scale=getattr(cfg, "feature_leak_scale", 0.02),
+            speed_diff_scale=getattr(cfg, "feature_speed_diff_scale", 1.0),
         )
     except ValueError as exc:
-        raise UsageError(f"--hp feature_history / feature_settle_band: {exc}") from None
+        raise UsageError(f"--hp feature_*: {exc}") from None
     return spec.to_dict()
 
 

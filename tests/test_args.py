@@ -87,6 +87,7 @@ BAD = {
     "learning_rate": 0.0, "n_steps": 0, "batch_size": 1, "n_epochs": 0, "gamma": 0.0, "gae_lambda": 1.5,
     "clip_range": 0.0, "ent_coef": -0.1, "vf_coef": -1.0, "max_grad_norm": 0.0, "log_std_init": float("inf"),
     "final_std": -0.1, "net_arch": (64, -1), "feature_history": -1, "feature_settle_band": -1.0, "n_envs": 0,
+    "feature_error_scale": 0.0, "feature_leak_scale": -1.0, "feature_speed_diff_scale": 0.0,
     "itae_weight": -1.0, "buffer_size": 0, "learning_starts": -1, "tau": 1.5, "train_freq": 0, "gradient_steps": 0,
 }  # fmt: skip
 

@@ -89,6 +89,24 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
     assert not p.out.exists()
 
 
+def test_the_feature_scales_reach_the_agent_record(tmp_path: Path) -> None:
+    """--hp feature_error_scale / feature_leak_scale / feature_speed_diff_scale: the zoom of the precision
+    features (a noisy sensor wants a wider one) is the agent's record, so evaluation applies the same."""
+    from agents import plan as plan_lib
+
+    argv = ["--out", str(tmp_path / "r"), "--hp", "feature_error_scale=3.0", "--hp", "feature_leak_scale=0.1",
+            "--hp", "feature_history=2", "--hp", "feature_speed_diff_scale=4.0"]  # fmt: skip
+    p = train.plan(train.parse_args(argv))
+    spec = plan_lib.agent_spec(p, plan_lib.run_config(p, None), None)
+    assert spec.features is not None
+    f = dict(spec.features)
+    assert (f["error_scale"], f["leak_scale"], f["speed_diff_scale"]) == (3.0, 0.1, 4.0)
+    default = train.plan(train.parse_args(["--out", str(tmp_path / "d")]))
+    assert dict(plan_lib.agent_spec(default, plan_lib.run_config(default, None), None).features or {})[
+        "error_scale"
+    ] == 0.5
+
+
 # --------------------------------------------------------------------------- argument errors: one line, exit 2, no file
 @pytest.mark.parametrize(
     ("argv", "needle"),
