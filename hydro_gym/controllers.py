@@ -20,7 +20,8 @@ believes as a :class:`PlantEstimate` (:meth:`BatchController.estimate`).
 
 A controller that is allowed to know the plant (the model-predictive oracle) may also define
 ``set_plants(pump_speed, bulk_modulus)``: :func:`rollout` calls it after every reset with the
-episodes' true pump speeds [rad/s] and bulk moduli [Pa], arrays of shape ``(N,)``.
+episodes' true pump speeds [rad/s] and bulk moduli [Pa], arrays of shape ``(N,)``, and again after every
+step where a running episode's pump speed moved (a drifting prime mover), so it knows the plant of now.
 
 A controller that plans ahead may define ``set_references(refs)``: with ``rollout(..., preview=True)``
 it is called after every reset with a list of ``N`` entries, the reference of each episode as a
@@ -358,7 +359,8 @@ def rollout(
 ) -> Series | list[Series]:
     """Run one episode per sub-env of ``controller`` in ``env`` and return the time series.
 
-    The controller is reset (all rows), then told the plants if it has ``set_plants`` (and, with
+    The controller is reset (all rows), then told the plants if it has ``set_plants`` (again after every step
+    where the pump speed of an episode still running moved: a drifting prime mover; and, with
     ``preview``, the references' futures if it has ``set_references``); it sees
     the whole batch of observations in one ``predict`` call per step, with ``episode_start``
     true on the first step. Each episode ends on its termination or truncation (or after
@@ -406,8 +408,10 @@ def rollout(
     else:
         obs, info = _reset_vector(venv, seeds, opts, per_row=isinstance(seed, Sequence))
     set_plants = getattr(controller, "set_plants", None)
+    told: tuple[FloatArray, FloatArray] | None = None
     if callable(set_plants):
-        set_plants(np.asarray(info["pump_speed"], dtype=np.float64), np.asarray(info["bulk_modulus"], dtype=np.float64))
+        told = (np.asarray(info["pump_speed"], dtype=np.float64), np.asarray(info["bulk_modulus"], dtype=np.float64))
+        set_plants(*told)
     set_references = getattr(controller, "set_references", None)
     if preview and callable(set_references):
         set_references([_reference_profile(o) for o in opts])
@@ -439,6 +443,11 @@ def rollout(
         if max_steps is not None:
             ended |= length >= max_steps
         alive &= ~ended
+        if told is not None and "pump_speed" in info:  # a drifting pump: told to the plant-aware controller
+            pump = np.where(alive, np.asarray(info["pump_speed"], dtype=np.float64), told[0])
+            if not np.array_equal(pump, told[0]) and callable(set_plants):
+                told = (pump, told[1])
+                set_plants(*told)
 
     ms = np.array(t_ctrl)
     info_k = np.stack(rows)  # (steps + 1, keys, n)

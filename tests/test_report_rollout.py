@@ -86,6 +86,38 @@ def test_the_loop_calls_reset_predict_and_set_plants_as_the_protocol_says() -> N
         assert s["controller_ms"].shape == s["time"].shape and np.all(s["controller_ms"] >= 0.0)
 
 
+def test_a_drifting_pump_is_told_to_a_plant_aware_controller_each_time_it_moves() -> None:
+    """The oracle's hook: a constant pump is told once (after the reset); a drifting one after every step it moved,
+    with the pump of that step, so an oracle knows the plant of now (the ``drift`` suite's ceiling)."""
+    opts = [{"pump_speed": 200.0, "bulk_modulus": 2e9, "reference": 40.0, "load_torque": 2.0}] * 2
+    still = Recorder()
+    rollout(HydroSpeedVectorEnv(num_envs=2, episode_seconds=0.05), still, seed=[1, 2], options=opts)
+    assert len(still.plants) == 1
+    drift = {"pump_sag": 0.02, "pump_walk": 5.0, "pump_walk_bound": 10.0}
+
+    class Pumps(gym.vector.VectorWrapper):  # the pump speed the env reports after the reset and each step
+        seen: list[np.ndarray] = []
+
+        def reset(self, **kw):
+            obs, info = self.env.reset(**kw)
+            self.seen.append(np.asarray(info["pump_speed"]).copy())
+            return obs, info
+
+        def step(self, actions):
+            out = self.env.step(actions)
+            self.seen.append(np.asarray(out[-1]["pump_speed"]).copy())
+            return out
+
+    ctrl = Recorder()
+    env = Pumps(HydroSpeedVectorEnv(num_envs=2, episode_seconds=0.05, conditions=drift))
+    rollout(env, ctrl, seed=[1, 2], options=opts)
+    # the reset, then each of the 10 steps (the walk moves every step) but the last, after which nothing runs
+    assert len(ctrl.plants) == 10
+    for k, (pumps, _) in enumerate(ctrl.plants):
+        np.testing.assert_array_equal(pumps, env.seen[-11 + k])
+    assert not np.array_equal(ctrl.plants[1][0], ctrl.plants[2][0])
+
+
 def test_a_reset_without_mask_is_accepted_and_a_missing_reset_too() -> None:
     ctrl = Recorder(with_mask=False)
     rollout(HydroSpeedVectorEnv(num_envs=2, episode_seconds=0.02), ctrl, seed=0)

@@ -388,6 +388,20 @@ def _sine_references(n: int, seed: int, c: TaskConfig) -> list[tuple[dict[str, f
     return out
 
 
+def _profile_episodes(refs: list[tuple[dict[str, float], Any]]) -> list[dict[str, Any]]:
+    """Episodes from rest, without load, of each plant following its reference profile (tracking, sine)."""
+    return [
+        {
+            "pump_speed": p["pump_speed"],
+            "bulk_modulus": p["bulk_modulus"],
+            "reference": ref,
+            "load_torque": 0.0,
+            "initial_state": _rest(),
+        }
+        for p, ref in refs
+    ]
+
+
 def _pulse_episodes(plants: list[dict[str, float]]) -> list[dict[str, Any]]:
     """The load suite's episodes of ``plants`` (:func:`load_plants`): hold the reference from rest, a pulse."""
     return [
@@ -519,16 +533,7 @@ def build_suites(
                     "a staircase of four random levels, one a second (even episodes), or a ramp from rest to a "
                     f"random level over 2 s (odd episodes), {TRACKING_EPISODE_SECONDS:g} s, seed {TRACKING_SEED}",
                     {**base, "episode_seconds": TRACKING_EPISODE_SECONDS},
-                    [
-                        {
-                            "pump_speed": p["pump_speed"],
-                            "bulk_modulus": p["bulk_modulus"],
-                            "reference": ref,
-                            "load_torque": 0.0,
-                            "initial_state": _rest(),
-                        }
-                        for p, ref in refs
-                    ],
+                    _profile_episodes(refs),
                     preview=True,
                 ),
                 TRACKING_SEED,
@@ -600,16 +605,7 @@ def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, lo
             f"{n['sine']} plants in the training box from rest following offset +-U(30, 50) + U(10, 30) "
             f"sin(2 pi U(0.25, 0.5) t) rad/s, {SINE_EPISODE_SECONDS:g} s, seed {SINE_SEED}",
             {**base, "episode_seconds": SINE_EPISODE_SECONDS},
-            [
-                {
-                    "pump_speed": p["pump_speed"],
-                    "bulk_modulus": p["bulk_modulus"],
-                    "reference": ref,
-                    "load_torque": 0.0,
-                    "initial_state": _rest(),
-                }
-                for p, ref in refs
-            ],
+            _profile_episodes(refs),
             preview=True,
         )
         out.append(_seeded(s, SINE_SEED))
