@@ -229,33 +229,38 @@ def _compute(
 _PREFETCH: list[tuple[Entry, int, Suite, Cache | None]] = []
 
 
-def _prefetch_one(i: int) -> tuple[int, tuple[list[dict[str, float]], Series]]:
+def _prefetch_one(i: int) -> tuple[int, tuple[list[dict[str, float]], Series], float]:
     e, seed, sc, cache = _PREFETCH[i]
-    return i, _rows(e, seed, sc, None, cache)
+    t0 = time.time()
+    rows = _rows(e, seed, sc, None, cache)
+    return i, rows, time.time() - t0
 
 
 def _prefetch(
     tasks: list[tuple[Entry, int, Suite]], cache: Cache | None, jobs: int
-) -> dict[tuple[str, int, str], tuple[list[dict[str, float]], Series]]:
-    """Every row of ``tasks`` computed (or read from the cache) by ``jobs`` forked worker processes.
+) -> tuple[dict[tuple[str, int, str], tuple[list[dict[str, float]], Series]], dict[str, float]]:
+    """Every row of ``tasks`` computed (or read from the cache) by ``jobs`` forked worker processes, and the
+    seconds the workers spent on each entry's rows (summed over its rows).
 
     Each row is one controller instance on one suite, so the rows are independent and their numbers do not
     depend on the process that computes them or the order; the costliest are started first.
     """
     global _PREFETCH
     if jobs <= 1 or len(tasks) < 2:
-        return {}
+        return {}, {}
     order = sorted(range(len(tasks)), key=lambda i: -len(tasks[i][2].episodes) * tasks[i][2].config.n_steps)
     _PREFETCH = [(*tasks[i], cache) for i in order]
     out = {}
+    seconds: dict[str, float] = {}
     try:
         with multiprocessing.get_context("fork").Pool(jobs) as pool:
-            for i, rows in pool.imap_unordered(_prefetch_one, range(len(_PREFETCH)), chunksize=1):
+            for i, rows, dt in pool.imap_unordered(_prefetch_one, range(len(_PREFETCH)), chunksize=1):
                 e, seed, sc, _ = _PREFETCH[i]
                 out[(e.name, seed, sc.name)] = rows
+                seconds[e.name] = seconds.get(e.name, 0.0) + dt
     finally:
         _PREFETCH = []
-    return out
+    return out, seconds
 
 
 def _rows(
@@ -519,7 +524,7 @@ def _run(
     grid_sc = grid_suite(grid)
     tasks = [(e, seed, sc) for e in entries for sc in _scenarios_of(e, scenarios) for seed in e.seeds]
     tasks += [(e, seed, grid_sc) for e in entries if e.in_grid for seed in e.seeds]
-    done = _prefetch(tasks, cache, jobs)
+    done, worker_s = _prefetch(tasks, cache, jobs)
 
     def rows(e: Entry, seed: int, sc: Suite) -> tuple[list[dict[str, float]], Series]:
         hit = done.get((e.name, seed, sc.name))
@@ -541,7 +546,8 @@ def _run(
             results.append({"controller": e.name, "family": e.family, "scenario": sc.name, **aggregate(per_seed)})
             head = aggregate([ms[:QUICK_EPISODES] for ms in per_seed])
             quick.append({"controller": e.name, "family": e.family, "scenario": sc.name, **head})
-        wall[e.name] = round(time.time() - t0, 1)
+        # with --jobs, the rows were computed by the workers: their seconds on this entry's rows, summed
+        wall[e.name] = round(time.time() - t0 + worker_s.get(e.name, 0.0), 1)
         if progress is not None:
             progress(f"{e.name}: {wall[e.name]:.1f} s")
     _add_ratios(results)

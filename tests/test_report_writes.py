@@ -165,6 +165,16 @@ def test_a_report_of_some_suites_runs_only_those(tmp_path: Path, capsys: pytest.
     assert "--suites: unknown or no suite in ['hard']" in capsys.readouterr().err
 
 
+def test_each_row_has_its_wall_time_with_worker_processes_too(tmp_path: Path) -> None:
+    """--jobs 2: the rows are computed in workers, and each controller's wall time is their seconds, not 0."""
+    argv = ["--controllers", "paper_pid", "tuned_pid_robust", "--grid", "small", "--out", str(tmp_path)]
+    assert M.main([*argv, "--jobs", "2", "--suites", "nominal", "reversal"]) == 0
+    import json
+
+    wall = json.loads((tmp_path / "benchmark.json").read_text())["wall_time_s"]
+    assert wall["paper_pid"] > 0.0 and wall["tuned_pid_robust"] > 0.0, wall
+
+
 def test_the_full_report_and_an_explicit_out_write_reports(
     calls: list[Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
