@@ -572,7 +572,7 @@ class SampledMPC(BatchController):
             flat = self._flat_offsets(x, target["rows"], ref, target["load"], th_ref)
             if "flat_preview" in target:
                 # a known moving reference: trajectories that join it instead of steps to a set value
-                flat[target["preview_rows"]] = target["flat_preview"]
+                flat[target["preview_rows"].astype(np.intp, copy=False)] = target["flat_preview"]
             off[:, self.flat_idx] = np.where(settled[:, None, None], off[:, self.flat_idx], flat)
         v[:, :-1] = np.where(
             flag == 1,
@@ -591,7 +591,7 @@ class SampledMPC(BatchController):
             # a known moving reference: the laws that follow it once more, with their Coulomb compensation led by
             # the target's rate, in the place of the families that aim at a fixed angle (overshooting ramps,
             # posicast, coasting); those plants are never settled, so they search the transient set
-            q = target["preview_rows"][:, None]
+            q = target["preview_rows"].astype(np.intp, copy=False)[:, None]
             src, dst = self.lead_src, self.lead_dst
             kind[q, dst] = np.where(self.t_kind[src] == _LAW, _LAW_LEAD, self.t_kind[src])[None]
             gain[q, dst] = gain[q, src] * self.tuning.preview_lead_gain_scale
