@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
-    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "RANGES", "config_for", "from_dict", "as_dict", "validate",
-    "steps_per_iteration",
+    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "V1_CONFIGS", "REAL_DRIVE_TRAINING", "RANGES", "task_kwargs",
+    "config_for", "from_dict", "as_dict", "validate", "steps_per_iteration",
 ]  # fmt: skip
 
 
@@ -59,6 +59,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "net_arch": (lambda v: all(_count(n) and n >= 1 for n in v), "a list of integers >= 1"),
     "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
     "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
+    "env_id": (lambda v: isinstance(v, str) and bool(v.strip()), "a Gymnasium id"),
     "feature_error_scale": (lambda v: _real(v) and v > 0, "> 0"),
     "feature_leak_scale": (lambda v: _real(v) and v > 0, "> 0"),
     "feature_speed_diff_scale": (lambda v: _real(v) and v > 0, "> 0"),
@@ -98,6 +99,27 @@ def steps_per_iteration(cfg: PPOConfig | SACConfig, n_envs: int) -> int:
     """Env steps SB3 takes between two checks of the budget: a PPO rollout, SAC's ``train_freq`` steps of every env."""
     per_env = cfg.n_steps if isinstance(cfg, PPOConfig) else cfg.train_freq
     return int(per_env) * n_envs
+
+
+def _real_drive_training() -> tuple[tuple[str, Any], ...]:
+    from hydro_gym.envs.config import REAL_DRIVE  # the env's own levels, so the two cannot drift apart
+
+    conditions = {**dataclasses.asdict(REAL_DRIVE), "measurement_delay": 1, "randomize": True}
+    return (
+        ("conditions", conditions),
+        ("pump_speed_range", (130.0, 270.0)),
+        ("bulk_modulus_range", (0.8e9, 6.0e9)),
+        ("w_action_rate", 0.3),
+    )
+
+
+#: The real drive's training distribution, PPO's task on ``HydroSpeedReal-v0`` (agents/README.md, "The real-drive
+#: recipe"): every condition level of :data:`hydro_gym.envs.config.REAL_DRIVE` drawn per episode between 0 and the
+#: real drive's (``randomize``), a step of measurement delay besides the actuator's (so the untold delays of the
+#: ``delayed`` suite are inside it), plants a fifth of the box's width beyond it on each side (pump 130-270 rad/s,
+#: bulk modulus 0.8-6 GPa), and the action-rate weight 0.3 (v1: 0.05): on a noisy sensor the policy otherwise
+#: reacts to the noise (rms action change 0.28 with 0.05; docs/HISTORY.md).
+REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training()
 
 
 @dataclass(frozen=True)
@@ -143,29 +165,37 @@ class PPOConfig:
     features: bool = True
     """Append the precision features of :mod:`agents.features` (the error zoomed to 0.5 rad/s, a leaky error
     integral) to the policy's observation: in the env's scaling a 0.1 rad/s error is 8e-4 (README)."""
-    feature_history: int = 0
+    feature_history: int = 8
     """With ``features``: the steps of history the features also carry (``agents.features.FeatureSpec.history``:
-    one-step changes of motor speed and pressure, earlier actions), for identifying the plant; 0: none, as the
-    shipped ppo and sac agents (the history pilots: ``docs/HISTORY.md``)."""
+    one-step changes of motor speed and pressure, earlier actions), for identifying the plant and averaging the
+    sensor's noise; 0: none (the sac agents, the earlier v1 ppo). On the real drive 8 steps halved the design
+    ITAE of the same recipe without them (docs/HISTORY.md, "PPO on the real drive")."""
     feature_history_actions: bool = True
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
-    feature_error_scale: float = 0.5
-    """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``).
-    0.5 rad/s suits ideal sensors; on a noisy speed sensor (1.2 rad/s) the zoomed error is mostly noise."""
-    feature_leak_scale: float = 0.02
-    """With ``features``: the scale of the leaky error integral [rad] (``FeatureSpec.leak_scale``)."""
-    feature_speed_diff_scale: float = 1.0
-    """With ``feature_history``: the scale of the one-step speed changes [rad/s] (``FeatureSpec.speed_diff_scale``)."""
+    feature_error_scale: float = 3.0
+    """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
+    a few times the real drive's speed noise (1.2 rad/s, a 1.23 rad/s quantum); the 0.5 rad/s of the ideal-sensor
+    recipes saturates it with noise."""
+    feature_leak_scale: float = 0.1
+    """With ``features``: the scale of the leaky error integral [rad] (``FeatureSpec.leak_scale``); white noise of
+    1.2 rad/s alone moves it by 0.03 rad, more than the ideal recipes' 0.02."""
+    feature_speed_diff_scale: float = 3.0
+    """With ``feature_history``: the scale of the one-step speed changes [rad/s] (``FeatureSpec.speed_diff_scale``;
+    the noise of a difference of two noisy samples is 1.7 rad/s)."""
     normalize_reward: bool = True
     """VecNormalize the reward for training only; the evaluation reward stays raw."""
     n_envs: int = 256
     """Parallel training plants (each its own randomised draw), stepped in one batch by the native VecEnv
     (``hydro_gym.sb3``): 15-25 k steps/s on one core, against about 3 k with v0's 4 DummyVecEnv envs."""
-    env_kwargs: tuple[tuple[str, Any], ...] = ()
-    """Env keywords on top of the task's own (``--env-kwargs`` overrides them). HydroSpeed-v1 carries the
-    reward it was designed with; v0's agents trained on v0 with ``w_overshoot=3`` (README)."""
+    env_id: str = "HydroSpeedReal-v0"
+    """The task of the recipe (``--env-id`` overrides it): the real drive, noisy and quantised sensors, a
+    computation delay, a sagging pump."""
+    env_kwargs: tuple[tuple[str, Any], ...] = REAL_DRIVE_TRAINING
+    """Env keywords on top of the task's own, applied on ``env_id`` only (``--env-kwargs`` overrides them): the
+    real drive's training distribution (:data:`REAL_DRIVE_TRAINING`). v0's agents trained on v0 with
+    ``w_overshoot=3`` (README)."""
     itae_weight: float = 10.0
     """Weight of the training-only ITAE-like reward term of :mod:`agents.shaping`: the late (settled) speed
     error costs up to 11x the early one. Without it the agents crept up to the set value from below through
@@ -237,8 +267,11 @@ class SACConfig:
     """SAC's temperature is tuned against the raw reward scale."""
     n_envs: int = 32
     """32 plants in one native batch, one gradient step per batch step (v0's agents: 1 env)."""
+    env_id: str = "HydroSpeed-v1"
+    """The task of the recipe (``--env-id`` overrides it): HydroSpeed-v1, ideal sensors."""
     env_kwargs: tuple[tuple[str, Any], ...] = ()
-    """The same task as PPO (HydroSpeed-v1's own reward weights)."""
+    """Env keywords on top of the task's own, applied on ``env_id`` only: none (HydroSpeed-v1's own reward
+    weights)."""
     itae_weight: float = 10.0
     """The same training-only ITAE-like reward term as PPO. For SAC at 50 000 steps it lowered the pump_250
     overshoot (37-44 % against 50-52 % with the env defaults) but not the nominal ITAE (README)."""
@@ -273,13 +306,22 @@ ALGOS: dict[str, type[PPOConfig] | type[SACConfig]] = {"ppo": PPOConfig, "sac": 
 V0_CONFIGS: dict[str, PPOConfig | SACConfig] = {
     "ppo": PPOConfig(
         n_steps=1024, batch_size=256, n_epochs=10, n_envs=4, final_std=0.0, features=False,
-        env_kwargs=(("w_overshoot", 3.0),),
+        env_id="HydroSpeed-v0", env_kwargs=(("w_overshoot", 3.0),), feature_history=0,
     ),
     "sac": SACConfig(
         anneal_lr=False, buffer_size=100_000, learning_starts=2_000, n_envs=1, features=False,
-        env_kwargs=(("w_overshoot", 3.0),),
+        env_id="HydroSpeed-v0", env_kwargs=(("w_overshoot", 3.0),),
     ),
 }  # fmt: skip
+#: The config of the earlier HydroSpeed-v1 PPO agents (ideal sensors; the 0.5 release's ``ppo`` set, docs/HISTORY.md)
+#: and of the residual agents (``ppo_residual_trim``, with ``feature_history=8``), which ``agents/rl_zoo3.yml``'s
+#: HydroSpeed-v1 entry reproduces: the precision features at the ideal sensors' zoom, no history, v1's own reward.
+V1_CONFIGS: dict[str, PPOConfig] = {
+    "ppo": PPOConfig(
+        env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
+        feature_speed_diff_scale=1.0,
+    ),
+}
 
 
 def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:
@@ -296,7 +338,7 @@ def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:
     return dataclasses.replace(cfg, **overrides)
 
 
-def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
+def from_dict(algo: str, recorded: dict[str, Any], env_id: str | None = None) -> PPOConfig | SACConfig:
     """The config a run recorded (``run.json`` ``config``), on top of today's defaults for fields it predates.
 
     A resumed run continues with the settings it started with, even after a default changed. A field the
@@ -307,8 +349,13 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
     names = {f.name for f in dataclasses.fields(cls)}
     kept = {k: v for k, v in recorded.items() if k in names}
     kept.setdefault("features", False)
+    kept.setdefault("env_id", env_id or cls().env_id)  # a record before the field: the run's own id
     if cls is PPOConfig:
         kept.setdefault("final_std", 0.0)
+        # before these fields: no history, the ideal sensors' zoom
+        for k, v in (("feature_history", 0), ("feature_error_scale", 0.5), ("feature_leak_scale", 0.02),
+                     ("feature_speed_diff_scale", 1.0)):  # fmt: skip
+            kept.setdefault(k, v)
     else:
         kept.setdefault("anneal_lr", False)
     if "env_kwargs" in kept:
@@ -318,6 +365,12 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
         if isinstance(defaults.get(k), tuple) and isinstance(v, list):
             kept[k] = tuple(v)
     return dataclasses.replace(cls(), **kept)
+
+
+def task_kwargs(cfg: PPOConfig | SACConfig, env_id: str) -> dict[str, Any]:
+    """The recipe's env keywords on ``env_id``: its ``env_kwargs`` on its own ``env_id``, none on another id (the
+    real drive's training distribution is not applied to ``--env-id HydroSpeed-v1``)."""
+    return dict(cfg.env_kwargs) if env_id.split(":")[-1] == cfg.env_id.split(":")[-1] else {}
 
 
 def as_dict(cfg: PPOConfig | SACConfig) -> dict[str, Any]:

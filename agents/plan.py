@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from agents import run_dir
-from agents.config import ALGOS, PPOConfig, SACConfig, config_for
+from agents.config import ALGOS, PPOConfig, SACConfig, config_for, task_kwargs
 from agents.config import from_dict as config_from_dict
 from agents.factory import default_vec
 from agents.features import FeatureSpec
@@ -238,7 +238,7 @@ def _new_settings(given: dict[str, Any], timesteps: int | None) -> dict[str, Any
         "eval_freq": _or(given["eval_freq"], DEFAULT_EVAL_FREQ[algo]),
         "n_eval_episodes": _or(given["n_eval_episodes"], 10),
         "checkpoint_freq": _or(given["checkpoint_freq"], DEFAULT_CHECKPOINT_FREQ[algo]),
-        "env_id": given["env_id"] or "HydroSpeed-v1",
+        "env_id": given["env_id"] or config_for(algo).env_id,
         "env_kwargs": given["env_kwargs"] or "{}",
         "residual": given["residual"] or "",
         "residual_scale": _or(given["residual_scale"], 0.3),
@@ -269,7 +269,7 @@ def plan(args: Any, runs: Path) -> Plan:
     else:
         s = _new_settings(given, args.timesteps)
     _check_ranges(s, args)
-    cfg_env = dict(config_for(s["algo"], **parse_hp(s["algo"], s["hp"])).env_kwargs)
+    cfg_env = task_kwargs(config_for(s["algo"], **parse_hp(s["algo"], s["hp"])), s["env_id"])
     _check_env(s["env_id"], {**cfg_env, **parse_env_kwargs(s["env_kwargs"])})
     if s["residual"] and s["residual"] not in base_names():
         raise UsageError(f"--residual {s['residual']!r} is not a base; valid: {', '.join(base_names())}")
@@ -283,7 +283,7 @@ def run_config(p: Plan, previous: dict[str, Any] | None) -> PPOConfig | SACConfi
     """The hyperparameters: a resumed run's own (whatever today's defaults are), else the config with ``--hp``."""
     s = p.settings
     if previous is not None and isinstance(previous.get("config"), dict):
-        return config_from_dict(s["algo"], previous["config"])
+        return config_from_dict(s["algo"], previous["config"], s["env_id"])
     return config_for(s["algo"], **parse_hp(s["algo"], s["hp"]))
 
 
@@ -333,7 +333,7 @@ def agent_spec(p: Plan, cfg: PPOConfig | SACConfig, previous: dict[str, Any] | N
     if previous is not None:
         f = p.out / SPEC_NAME
         return AgentSpec.read(f) if f.is_file() else AgentSpec.from_run(previous, s["algo"])
-    env_kwargs = {**dict(cfg.env_kwargs), **parse_env_kwargs(s["env_kwargs"])}
+    env_kwargs = {**task_kwargs(cfg, s["env_id"]), **parse_env_kwargs(s["env_kwargs"])}
     return AgentSpec(
         algo=s["algo"],
         env_id=s["env_id"],

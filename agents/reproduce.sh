@@ -7,8 +7,10 @@
 # the budget (total_timesteps, num_timesteps) and the wall time of every session. The earlier agent sets and how to
 # reproduce them (at the tag notebook-0.3): docs/HISTORY.md.
 #
-# ppo and sac: train.py's defaults (HydroSpeed-v1, the native batched VecEnv, PPO 6 M steps on 256 envs, SAC 3 M
-# steps on 32 envs, precision features, PPO's annealed exploration std, learning rates decayed to 0; agents/config.py).
+# ppo and sac: train.py's defaults (the native batched VecEnv, learning rates decayed to 0; agents/config.py). PPO:
+# the real drive (HydroSpeedReal-v0 with every condition level drawn per episode, plants beyond the box, the
+# action-rate weight 0.3; agents.config.REAL_DRIVE_TRAINING), 6 M steps on 256 envs, precision features at the noisy
+# sensor's zoom with eight steps of history, an annealed exploration std. SAC: HydroSpeed-v1, 3 M steps on 32 envs.
 # ppo_residual_trim: a PPO correction (scale 0.15) on the adaptive LQI with eight steps of history features and a
 # 4x overshoot weight in the training reward; the report runs it inside baselines.trim.StictionTrim (the manifest's
 # "trim": true), which is not trained.
@@ -17,7 +19,7 @@ cd "$(dirname "$0")/.."
 # Budgets: 6 M (PPO) / 3 M (SAC) steps, then, while the last fifth of training still improved the evaluation ITAE by
 # 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M more: each resume re-stretches
 # the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=([ppo:1]="8000000 10000000" [ppo:2]="8000000" [sac:2]="5000000 7000000 9000000")
+declare -A EXTEND=([sac:2]="5000000 7000000 9000000")
 train_one() {
   local kind=$1 seed=$2 args=()
   local out=agents/pretrained/${kind}_seed$seed
@@ -25,7 +27,10 @@ train_one() {
     ppo) ;;
     sac) args=(--algo sac) ;;
     ppo_residual_trim)
-      args=(--residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8 --env-kwargs '{"w_overshoot": 40.0}') ;;
+      # on HydroSpeed-v1 with the ideal sensors' feature zoom (agents.config.V1_CONFIGS, the recipe it trained with)
+      args=(--env-id HydroSpeed-v1 --residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8
+            --hp feature_error_scale=0.5 --hp feature_leak_scale=0.02 --hp feature_speed_diff_scale=1.0
+            --env-kwargs '{"w_overshoot": 40.0}') ;;
     *) echo "reproduce.sh: unknown agent set $kind (ppo | sac | ppo_residual_trim)" >&2; exit 2 ;;
   esac
   rm -rf "$out"

@@ -4,8 +4,8 @@
 #   python -m rl_zoo3.train --algo ppo --env HydroSpeed-v0 --gym-packages hydro_gym \
 #       --conf-file agents/rl_zoo3.yml -f logs --seed 0 --eval-freq 10000 --eval-episodes 5
 #
-# Two entries: HydroSpeed-v0 (the earlier v0 agents, ppo_v0 in docs/HISTORY.md) and HydroSpeed-v1 (the shipped
-# agents: ppo, agents/pretrained/ppo_seed*); pass --env HydroSpeed-v1 for the latter.
+# Three entries: HydroSpeed-v0 (the earlier v0 agents, ppo_v0 in docs/HISTORY.md), HydroSpeed-v1 (the earlier v1
+# agents) and HydroSpeedReal-v0 (the shipped agents: ppo, agents/pretrained/ppo_seed*); pass --env for the latter two.
 # Run from the repository root: env_wrapper names agents.shaping, which is not part of the installed package.
 # rl-zoo3 keys a file by env id only, so each algorithm has its own file, as in rl-zoo3's hyperparams/<algo>.yml:
 #   agents/rl_zoo3.yml              --algo ppo   (this file)
@@ -37,8 +37,8 @@ HydroSpeed-v0:
         weight: 10.0
         episode_seconds: 2.0
 
-# The HydroSpeed-v1 PPO agents (agents/pretrained/ppo_seed*, the manifest's ppo set): agents/config.py's
-# PPOConfig defaults (tests/test_zoo.py checks them). rl-zoo3 steps the 256 envs as a DummyVecEnv of single envs
+# The earlier HydroSpeed-v1 PPO agents (ideal sensors; the 0.5 release's ppo set, docs/HISTORY.md): agents/config.py's
+# V1_CONFIGS["ppo"] (tests/test_zoo.py checks them). rl-zoo3 steps the 256 envs as a DummyVecEnv of single envs
 # (about 3 k steps/s here, so the 6 M steps take about half an hour; train.py's native batch takes 4-7 minutes) and
 # resumes differently from train.py, so a zoo run is the same recipe, not the same weights.
 HydroSpeed-v1:
@@ -64,6 +64,46 @@ HydroSpeed-v1:
     - agents.features.PrecisionFeatures:
         spec: {error_scale: 0.5, leak_tau: 0.25, leak_scale: 0.02, dt: 0.005}
   callback:                        # PPOConfig.final_std: the exploration std annealed from exp(-0.5) to 0.01
+    - agents.schedules.StdSchedule:
+        std0: 0.6065306597126334
+        std1: 0.01
+        total: 6000000
+
+# The shipped PPO agents on the real drive (agents/pretrained/ppo_seed*, the manifest's ppo set): agents/config.py's
+# PPOConfig defaults (tests/test_zoo.py checks them), its env_kwargs the real drive's training distribution
+# (agents.config.REAL_DRIVE_TRAINING) and its features eight steps of history at the noisy sensor's zoom.
+HydroSpeedReal-v0:
+  n_timesteps: !!float 6e6         # train.py DEFAULT_TIMESTEPS["ppo"]
+  policy: 'MlpPolicy'
+  n_envs: 256
+  normalize: true
+  learning_rate: lin_3e-4
+  n_steps: 64
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  env_kwargs:                      # every level drawn per episode up to the real drive's, plants beyond the box
+    conditions: {speed_noise: 1.2, swash_speed_noise: 0.1, angle_noise: 0.002617993877991494,
+                 pressure_noise: 50000.0, current_noise: 0.03, speed_quantum: 1.227184630308513,
+                 measurement_delay: 1, actuator_delay: 1, pump_sag: 0.01, pump_walk: 2.0, pump_walk_bound: 5.0,
+                 randomize: true}
+    pump_speed_range: [130.0, 270.0]
+    bulk_modulus_range: [800000000.0, 6000000000.0]
+    w_action_rate: 0.3
+  env_wrapper:
+    - agents.shaping.TimeWeightedError:
+        weight: 10.0
+        episode_seconds: 2.0
+    - agents.features.PrecisionFeatures:
+        spec: {error_scale: 3.0, leak_tau: 0.25, leak_scale: 0.1, dt: 0.005, history: 8, speed_diff_scale: 3.0,
+               pressure_diff_scale: 200000.0, history_actions: true}
+  callback:
     - agents.schedules.StdSchedule:
         std0: 0.6065306597126334
         std1: 0.01

@@ -45,7 +45,7 @@ def residual_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_training_writes_the_spec_and_the_loader_reads_it(residual_run: Path) -> None:
     spec = AgentSpec.read(residual_run / SPEC_NAME)
     run = json.loads((residual_run / "run.json").read_text())
-    assert (spec.algo, spec.env_id, spec.label) == ("ppo", "HydroSpeed-v1", "ppo_residual")
+    assert (spec.algo, spec.env_id, spec.label) == ("ppo", "HydroSpeedReal-v0", "ppo_residual")
     assert spec.residual is not None and spec.residual["base"] == "tuned_pid_robust" and spec.residual["scale"] == 0.2
     assert spec.features is not None and spec.features == run["features"]
     assert spec.normalize_obs == run["config"]["normalize_obs"]

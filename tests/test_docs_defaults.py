@@ -86,6 +86,14 @@ def _field_docs() -> dict[str, str]:
     }
 
 
+def _scalar(text: str) -> float | str:
+    """A default as stated: a number, or a word (an env id)."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 HELP_DEFAULT = re.compile(r"default (\S+?) \(PPO\), (\S+?) \(SAC\)|default (\S+?)(?=[;,)]|$| )")
 
 
@@ -101,8 +109,8 @@ def test_help_states_the_code_defaults(tmp_path: Path, capsys: pytest.CaptureFix
         if m is None or flag not in code or flag == "--out":
             continue
         if m.group(1):
-            assert {"ppo": float(m.group(1)), "sac": float(m.group(2))} == {
-                k: float(v) for k, v in code[flag].items() if k
+            assert {"ppo": _scalar(m.group(1)), "sac": _scalar(m.group(2))} == {
+                k: _scalar(str(v)) for k, v in code[flag].items() if k
             }, (flag, text)
             phrase = m.group(0)
         else:

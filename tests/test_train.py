@@ -102,9 +102,12 @@ def test_the_feature_scales_reach_the_agent_record(tmp_path: Path) -> None:
     f = dict(spec.features)
     assert (f["error_scale"], f["leak_scale"], f["speed_diff_scale"]) == (3.0, 0.1, 4.0)
     default = train.plan(train.parse_args(["--out", str(tmp_path / "d")]))
-    assert dict(plan_lib.agent_spec(default, plan_lib.run_config(default, None), None).features or {})[
-        "error_scale"
-    ] == 0.5
+    spec = plan_lib.agent_spec(default, plan_lib.run_config(default, None), None)
+    assert dict(spec.features or {})["error_scale"] == 3.0 and spec.env_id == "HydroSpeedReal-v0"
+    assert dict(spec.task)["conditions"]["randomize"] is True  # the recipe's training distribution
+    # on another id the recipe's env keywords are not applied: HydroSpeed-v1 stays the ideal task
+    v1 = train.plan(train.parse_args(["--out", str(tmp_path / "v1"), "--env-id", "HydroSpeed-v1"]))
+    assert dict(plan_lib.agent_spec(v1, plan_lib.run_config(v1, None), None).task) == {}
 
 
 # --------------------------------------------------------------------------- argument errors: one line, exit 2, no file

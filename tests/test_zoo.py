@@ -6,6 +6,7 @@ imported hydro_gym (Gymnasium imports the module before the ``:``), which is wha
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -134,33 +135,40 @@ def test_zoo_file_matches_agents_config():
 def test_zoo_v1_entries_match_the_current_config():
     """The HydroSpeed-v1 entries are agents/config.py's PPOConfig / SACConfig defaults: wrappers and callback too."""
     yaml = pytest.importorskip("yaml")
-    from agents.config import PPOConfig, SACConfig
+    from agents.config import V1_CONFIGS, PPOConfig, SACConfig
     from agents.features import FeatureSpec
     from train import DEFAULT_TIMESTEPS
 
     docs = {p.stem: yaml.safe_load(p.read_text()) for p in _conf_files()}
-    ppo, cfg = docs["rl_zoo3"]["HydroSpeed-v1"], PPOConfig()
-    for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
-        assert ppo[key] == getattr(cfg, key), key
-    assert ppo["n_envs"] == cfg.n_envs and ppo["n_timesteps"] == DEFAULT_TIMESTEPS["ppo"]
-    assert ppo["learning_rate"] == "lin_3e-4" and cfg.learning_rate == 3e-4 and cfg.anneal_lr
-    assert ppo["normalize"] is True and cfg.normalize_obs and cfg.normalize_reward and not cfg.env_kwargs
-    assert "env_kwargs" not in ppo  # HydroSpeed-v1's own reward weights
-    assert ppo["policy_kwargs"] == (
-        f"dict(log_std_init={cfg.log_std_init:g}, net_arch=dict(pi={list(cfg.net_arch)}, vf={list(cfg.net_arch)}))"
-    )
-    wrappers = [
-        {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}},
-        {"agents.features.PrecisionFeatures": {"spec": FeatureSpec().to_dict()}},
-    ]
-    assert cfg.features and ppo["env_wrapper"] == wrappers
-    ((name, kw),) = ppo["callback"][0].items()
-    assert name == "agents.schedules.StdSchedule"
-    assert kw == {
-        "std0": pytest.approx(math.exp(cfg.log_std_init)),
-        "std1": cfg.final_std,
-        "total": DEFAULT_TIMESTEPS["ppo"],
-    }
+    for env_id, cfg in (("HydroSpeed-v1", V1_CONFIGS["ppo"]), ("HydroSpeedReal-v0", PPOConfig())):
+        ppo = docs["rl_zoo3"][env_id]
+        assert cfg.env_id == env_id
+        for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
+            assert ppo[key] == getattr(cfg, key), key
+        assert ppo["n_envs"] == cfg.n_envs and ppo["n_timesteps"] == DEFAULT_TIMESTEPS["ppo"]
+        assert ppo["learning_rate"] == "lin_3e-4" and cfg.learning_rate == 3e-4 and cfg.anneal_lr
+        assert ppo["normalize"] is True and cfg.normalize_obs and cfg.normalize_reward
+        assert json.loads(json.dumps(ppo.get("env_kwargs", {}))) == json.loads(json.dumps(dict(cfg.env_kwargs)))
+        assert ppo["policy_kwargs"] == (
+            f"dict(log_std_init={cfg.log_std_init:g}, net_arch=dict(pi={list(cfg.net_arch)}, vf={list(cfg.net_arch)}))"
+        )
+        spec = FeatureSpec(
+            dt=0.005, history=cfg.feature_history, error_scale=cfg.feature_error_scale,
+            leak_scale=cfg.feature_leak_scale, speed_diff_scale=cfg.feature_speed_diff_scale,
+        )  # fmt: skip
+        wrappers = [
+            {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}},
+            {"agents.features.PrecisionFeatures": {"spec": spec.to_dict()}},
+        ]
+        assert cfg.features and ppo["env_wrapper"] == wrappers, env_id
+        ((name, kw),) = ppo["callback"][0].items()
+        assert name == "agents.schedules.StdSchedule"
+        assert kw == {
+            "std0": pytest.approx(math.exp(cfg.log_std_init)),
+            "std1": cfg.final_std,
+            "total": DEFAULT_TIMESTEPS["ppo"],
+        }
+    wrappers[1] = {"agents.features.PrecisionFeatures": {"spec": FeatureSpec().to_dict()}}
     sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v1"], SACConfig()
     for key in ("buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
         assert sac[key] == getattr(scfg, key), key
