@@ -39,7 +39,15 @@ from hydro_gym.conditions import Conditions
 from hydro_gym.dynamics import State, integrate_inplace
 from hydro_gym.envs.config import TaskConfig
 
-__all__ = ["StateEstimator", "measurement_variance", "PROCESS_STD", "DISTURBED", "SWITCH_RATIO", "SWITCH_FLOOR"]
+__all__ = [
+    "StateEstimator",
+    "measurement_variance",
+    "PROCESS_STD",
+    "DISTURBED",
+    "SLOW_IDENTIFIER",
+    "SWITCH_RATIO",
+    "SWITCH_FLOOR",
+]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -48,6 +56,14 @@ BoolArray = npt.NDArray[np.bool_]
 #: swashplate speed [rad/s], angle [rad], pressure [Pa], motor speed [rad/s], pressure disturbance [Pa per step],
 #: speed disturbance [rad/s per step].
 PROCESS_STD = np.array([2.0e-3, 2.0e-2, 2.0e-5, 1.0e4, 2.0e-2, 2.0e3, 2.0e-2])
+#: The ``slowdown`` of :meth:`StateEstimator.identifier_noise` for the controllers whose estimate is only as good
+#: as the identified plant it predicts with (the cascade PIDs' and the adaptive LQI's): their identifiers' noise
+#: ten times the declared residual noise. Under :data:`hydro_gym.envs.config.SENSORS` the transition residuals'
+#: pressure component is 1.6-2.2x the declared noise (white), and the identifier chases it: its load estimate
+#: jitters by 0.06 N m (std over the last 0.5 s) and the filter predicting with that plant misses the true speed
+#: by 0.49-0.62 rad/s RMS; slowed tenfold, 0.38-0.40 rad/s (docs/ESTIMATOR.md, "Accuracy"). The MPC keeps 1:
+#: its plans need the pump speed identified during the approach (slowed, its ITAE on 8 noisy plants 0.66 -> 3.0).
+SLOW_IDENTIFIER = 10.0
 #: The states a disturbance (a bias per step, a random walk) adds to: the flow balance's error (a pump speed
 #: or leakage the model has wrong) on the pressure, the torque balance's (a load it has wrong) on the speed.
 DISTURBED = (State.PRESSURE, State.MOTOR_SPEED)
@@ -160,14 +176,17 @@ class StateEstimator:
         """Where the estimate differs from the measurement: sensor noise is declared, or a loop delay is known."""
         return np.full(self.n, self.filtering) | (self.delay > 0)
 
-    def identifier_noise(self, base: FloatArray) -> FloatArray:
+    def identifier_noise(self, base: FloatArray, slowdown: float = 1.0) -> FloatArray:
         """The identifier's residual noise (pressure [Pa], motor speed [rad/s]) with the declared sensor noise.
 
         The residual of a transition from the estimate to the new measurement carries the measurement's noise
-        and the estimate's (at most about as large): twice the declared variance on top of ``base``.
+        and the estimate's (at most about as large): twice the declared variance on top of ``base``, times
+        ``slowdown`` (>= 1: a slower identifier whose plant jitters less, :data:`SLOW_IDENTIFIER`).
         """
+        if not (np.isfinite(slowdown) and slowdown >= 1.0):
+            raise ValueError(f"slowdown must be a finite number >= 1, got {slowdown!r}")
         extra = self.r_var[[State.PRESSURE, State.MOTOR_SPEED]]
-        return np.sqrt(np.asarray(base, dtype=np.float64) ** 2 + 2.0 * extra)
+        return float(slowdown) * np.sqrt(np.asarray(base, dtype=np.float64) ** 2 + 2.0 * extra)
 
     def transition(self) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
         """The last transition for an identifier: previous estimate, voltage applied over it, new measurement,

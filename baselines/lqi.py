@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from baselines.estimator import StateEstimator
+from baselines.estimator import SLOW_IDENTIFIER, StateEstimator
 from baselines.identifier import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
 from hydro_gym.controllers import PlantEstimate
@@ -303,7 +303,8 @@ class AdaptiveLQI(LQI):
         # between the sensors and the identifier (baselines.estimator; the identity on an ideal drive)
         self.estimator = StateEstimator(self.cfg, 1)
         if self.estimator.filtering:
-            self.ident.noise = self.estimator.identifier_noise(self.ident.noise)
+            # slowly: the filter predicts with this plant (baselines.estimator.SLOW_IDENTIFIER)
+            self.ident.noise = self.estimator.identifier_noise(self.ident.noise, SLOW_IDENTIFIER)
         self._resize_identifier(1)
         super().__init__(
             self.cfg.base_params,

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from baselines.estimator import PROCESS_STD, StateEstimator
+from baselines.estimator import PROCESS_STD, SLOW_IDENTIFIER, StateEstimator
 from baselines.identifier import KernelIdentifier
 from hydro_gym.controllers import BatchController
 from hydro_gym.dynamics import coefficients
@@ -267,11 +267,12 @@ CASCADE_PROCESS_STD = PROCESS_STD * np.array([1.0, 1.0, 1.0, 1.0, 1.0, 10.0, 1.0
 def cascade_estimator(config: TaskConfig) -> dict[str, Any]:
     """The keywords ``estimator`` and ``identifier`` of a :class:`CascadePID` for a task: a
     :class:`baselines.estimator.StateEstimator` of its conditions, predicting with a
-    :class:`baselines.identifier.KernelIdentifier`'s plant (the box centre until the estimator engages)."""
+    :class:`baselines.identifier.KernelIdentifier`'s plant (the box centre until the estimator engages), identified
+    slowly under declared noise (:data:`baselines.estimator.SLOW_IDENTIFIER`)."""
     est = StateEstimator(config, process_std=CASCADE_PROCESS_STD)
     ident = KernelIdentifier(config, 1)
     if est.filtering:
-        ident.noise = est.identifier_noise(ident.noise)
+        ident.noise = est.identifier_noise(ident.noise, SLOW_IDENTIFIER)
     return {"estimator": est, "identifier": ident}
 
 
