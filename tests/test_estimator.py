@@ -11,7 +11,7 @@ from baselines.estimator import StateEstimator
 from baselines.lqi import lqi_adaptive
 from baselines.mpc import mpc_adaptive, mpc_oracle
 from baselines.tune import tuned_pid_fc, tuned_pid_robust
-from hydro_gym.benchmark.scoring import score_suite
+from hydro_gym.benchmark.scoring import run_suite, score_suite
 from hydro_gym.benchmark.suites import build_suites
 from hydro_gym.controllers import rollout
 from hydro_gym.dynamics import State, coefficient_rows, integrate_inplace
@@ -67,6 +67,33 @@ def test_reduces_the_speed_error_under_sensors() -> None:
     var_meas = np.var(meas[100:, w] - states[100:, w])
     var_est = np.mean((out[100:, w] - states[100:, w]) ** 2)
     assert var_est < var_meas / 8.0, (var_est, var_meas)
+
+
+@pytest.mark.parametrize(("factory", "bound"), [(tuned_pid_fc, 0.45), (lqi_adaptive, 0.41)])
+def test_closed_loop_speed_estimate_under_sensors(factory, bound: float) -> None:
+    """In the loop on 8 of ``noisy``'s plants (SENSORS), the estimate the cascade / the adaptive LQI act on misses
+    the true motor speed by less than ``bound`` RMS after 1 s (the sensor by 1.26). Measured: 0.386 and 0.366;
+    with their identifiers at the MPC's speed (``SLOW_IDENTIFIER`` 1) 0.560 and 0.442."""
+    suite = build_suites(
+        {"heldout": 1, "noisy": 8, "delayed": 1, "drift": 1, "sine": 1, "load": 1, "tracking": 1, "out_of_box": 1}
+    )["noisy"]
+    ctrl = factory(suite.controller_config, 0)
+    est = ctrl.estimator
+    observe = est.observe
+    seen: list[np.ndarray] = []
+
+    def spy(*args, **kwargs):
+        out = observe(*args, **kwargs)
+        seen.append(out[:, State.MOTOR_SPEED].copy())
+        return out
+
+    est.observe = spy
+    series = run_suite(ctrl, suite)
+    got = np.stack(seen)
+    true = np.stack([s["motor_speed"][: got.shape[0]] for s in series], axis=1)
+    late = series[0]["time"][: got.shape[0]] >= 1.0
+    rms = float(np.sqrt(np.mean((got[late] - true[late]) ** 2)))
+    assert rms < bound, rms
 
 
 def test_told_actuator_delay_predicts_the_state_the_action_meets() -> None:
