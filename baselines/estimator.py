@@ -45,6 +45,8 @@ __all__ = [
     "PROCESS_STD",
     "DISTURBED",
     "SLOW_IDENTIFIER",
+    "SPEED_DEADBAND",
+    "deadband",
     "SWITCH_RATIO",
     "SWITCH_FLOOR",
 ]
@@ -64,6 +66,12 @@ PROCESS_STD = np.array([2.0e-3, 2.0e-2, 2.0e-5, 1.0e4, 2.0e-2, 2.0e3, 2.0e-2])
 #: by 0.49-0.62 rad/s RMS; slowed tenfold, 0.38-0.40 rad/s (docs/ESTIMATOR.md, "Accuracy"). The MPC keeps 1:
 #: its plans need the pump speed identified during the approach (slowed, its ITAE on 8 noisy plants 0.66 -> 3.0).
 SLOW_IDENTIFIER = 10.0
+#: The speed error [rad/s] below which the cascade PIDs and the adaptive LQI do not act under declared sensor noise
+#: (:func:`deadband` on the speed PID's error, on the LQI's speed deviation and integrated error): 2.5 times the
+#: estimate's RMS speed error in the loop (0.38-0.40 rad/s on ``noisy``). Errors below it are the estimate's wander
+#: as much as the plant's; a loop that integrates them walks the swashplate through stick-slip, the true speed
+#: hunting by 2-3 rad/s peak to peak (the limit cycles of 33-67 % of noisy's episodes; with it 1-9 %).
+SPEED_DEADBAND = 1.0
 #: The states a disturbance (a bias per step, a random walk) adds to: the flow balance's error (a pump speed
 #: or leakage the model has wrong) on the pressure, the torque balance's (a load it has wrong) on the speed.
 DISTURBED = (State.PRESSURE, State.MOTOR_SPEED)
@@ -77,6 +85,16 @@ SWITCH_FLOOR = 1.0e-4
 SCORE_DECAY = 0.95
 _N_AUG = State.SIZE + len(DISTURBED)
 _BIAS = slice(State.SIZE, _N_AUG)
+
+
+def deadband(error: npt.ArrayLike, width: float) -> FloatArray:
+    """``error`` with ``width`` taken off its magnitude (zero inside +-``width``); ``width`` 0: ``error`` itself."""
+    e = np.asarray(error, dtype=np.float64)
+    if width == 0.0:
+        return e
+    if not (np.isfinite(width) and width > 0.0):
+        raise ValueError(f"width must be a finite number >= 0, got {width!r}")
+    return np.sign(e) * np.maximum(np.abs(e) - width, 0.0)
 
 
 def measurement_variance(cond: Conditions) -> FloatArray:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from baselines.estimator import SLOW_IDENTIFIER, StateEstimator
+from baselines.estimator import SLOW_IDENTIFIER, SPEED_DEADBAND, StateEstimator, deadband
 from baselines.identifier import KernelIdentifier
 from baselines.pid import PhysicalController, Signals
 from hydro_gym.controllers import PlantEstimate
@@ -197,6 +197,9 @@ class LQI(PhysicalController):
         # a first-order set-value prefilter (as the cascade PID's), started at the measured speed
         self._prefilter_gain = -np.expm1(-self.dt / reference_tf) if reference_tf > 0 else 1.0
         self._ref: Any = np.nan
+        #: the speed error [rad/s] the law ignores (:func:`baselines.estimator.deadband` on the speed deviation
+        #: and the integrated error; 0: none, the plain LQI's)
+        self.speed_deadband = 0.0
 
     def _design(self, grid: FloatArray, bryson: dict[str, float] | None) -> None:
         """The gain table: one gain and operating point per set value of ``+-grid``, on :attr:`params`."""
@@ -238,12 +241,14 @@ class LQI(PhysicalController):
         k, x_op, e_op = self._schedule(ref, x, signals)
         z = np.broadcast_to(np.asarray(self._z, dtype=np.float64), ref.shape).copy()
         dev = np.concatenate([x - x_op, z[:, None]], axis=1)
+        if self.speed_deadband:
+            dev[:, State.MOTOR_SPEED] = deadband(dev[:, State.MOTOR_SPEED], self.speed_deadband)
         u = e_op - np.einsum("ij,ij->i", k, dev)
         v = np.clip(u, -self.max_voltage, self.max_voltage)
         e = ref - x[:, State.MOTOR_SPEED]
         # conditional anti-windup: integrate unless the output saturates and the error pushes further
         pushing = (u != v) & (np.sign(e) == np.sign(u - e_op))
-        self._z = np.where(pushing, z, z + self.dt * e)
+        self._z = np.where(pushing, z, z + self.dt * deadband(e, self.speed_deadband))
         self._last = (k, dev, e_op)
         return v
 
@@ -314,6 +319,9 @@ class AdaptiveLQI(LQI):
             bryson=bryson,
             reference_tf=reference_tf,
         )
+        if self.estimator.filtering:
+            # the estimate's wander does not walk the plate through stick-slip (baselines.estimator.SPEED_DEADBAND)
+            self.speed_deadband = SPEED_DEADBAND
 
     def _design(self, grid: FloatArray, bryson: dict[str, float] | None) -> None:
         self.grid = np.asarray(grid, dtype=np.float64)

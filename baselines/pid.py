@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from baselines.estimator import PROCESS_STD, SLOW_IDENTIFIER, StateEstimator
+from baselines.estimator import PROCESS_STD, SLOW_IDENTIFIER, SPEED_DEADBAND, StateEstimator, deadband
 from baselines.identifier import KernelIdentifier
 from hydro_gym.controllers import BatchController
 from hydro_gym.dynamics import coefficients
@@ -268,12 +268,13 @@ def cascade_estimator(config: TaskConfig) -> dict[str, Any]:
     """The keywords ``estimator`` and ``identifier`` of a :class:`CascadePID` for a task: a
     :class:`baselines.estimator.StateEstimator` of its conditions, predicting with a
     :class:`baselines.identifier.KernelIdentifier`'s plant (the box centre until the estimator engages), identified
-    slowly under declared noise (:data:`baselines.estimator.SLOW_IDENTIFIER`)."""
+    slowly under declared noise (:data:`baselines.estimator.SLOW_IDENTIFIER`); and ``speed_deadband``, under
+    declared noise :data:`baselines.estimator.SPEED_DEADBAND` (else 0)."""
     est = StateEstimator(config, process_std=CASCADE_PROCESS_STD)
     ident = KernelIdentifier(config, 1)
     if est.filtering:
         ident.noise = est.identifier_noise(ident.noise, SLOW_IDENTIFIER)
-    return {"estimator": est, "identifier": ident}
+    return {"estimator": est, "identifier": ident, "speed_deadband": SPEED_DEADBAND if est.filtering else 0.0}
 
 
 class CascadePID(PhysicalController):
@@ -316,6 +317,9 @@ class CascadePID(PhysicalController):
             its derivative and the angle loop all act on the estimate.
         identifier: the plant the estimator predicts with (None: :attr:`params`, no load), updated from the
             estimator's transitions while it is engaged.
+        speed_deadband: the speed PID acts on the speed error less this [rad/s] in magnitude (zero inside
+            it, :func:`baselines.estimator.deadband`; 0: the error itself): under sensor noise the estimate's
+            wander does not walk the swashplate through stick-slip.
     """
 
     def __init__(
@@ -333,8 +337,12 @@ class CascadePID(PhysicalController):
         friction_band: float = 1e-3,
         estimator: StateEstimator | None = None,
         identifier: KernelIdentifier | None = None,
+        speed_deadband: float = 0.0,
     ) -> None:
         super().__init__(dt=dt, max_voltage=max_voltage)
+        if not (math.isfinite(speed_deadband) and speed_deadband >= 0.0):
+            raise ValueError(f"speed_deadband must be >= 0, got {speed_deadband!r}")
+        self.speed_deadband = float(speed_deadband)
         self.estimator = estimator
         self.identifier = identifier
         self.gains = CascadeGains() if gains is None else gains
@@ -418,7 +426,7 @@ class CascadePID(PhysicalController):
         r = r_prev + self._prefilter_gain * (r_raw - r_prev)
         self._reference = r
         theta_ff = angle_feedforward(self._row, r) if self.speed_feedforward else 0.0
-        theta_ref = self.speed_pid.update(r - w, measurement=w, feedforward=theta_ff)
+        theta_ref = self.speed_pid.update(deadband(r - w, self.speed_deadband), measurement=w, feedforward=theta_ff)
         theta = np.asarray(signals["swash_angle"], dtype=np.float64)
         e_ff: Any = holding_voltage(self._row, theta_ref, signals["pressure"]) if self.voltage_feedforward else 0.0
         e_theta = theta_ref - theta

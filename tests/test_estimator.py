@@ -72,8 +72,8 @@ def test_reduces_the_speed_error_under_sensors() -> None:
 @pytest.mark.parametrize(("factory", "bound"), [(tuned_pid_fc, 0.45), (lqi_adaptive, 0.41)])
 def test_closed_loop_speed_estimate_under_sensors(factory, bound: float) -> None:
     """In the loop on 8 of ``noisy``'s plants (SENSORS), the estimate the cascade / the adaptive LQI act on misses
-    the true motor speed by less than ``bound`` RMS after 1 s (the sensor by 1.26). Measured: 0.386 and 0.366;
-    with their identifiers at the MPC's speed (``SLOW_IDENTIFIER`` 1) 0.560 and 0.442."""
+    the true motor speed by less than ``bound`` RMS after 1 s (the sensor by 1.26). Measured: 0.389 and 0.354;
+    with their identifiers at the MPC's speed (``SLOW_IDENTIFIER`` 1) 0.494 and 0.447."""
     suite = build_suites(
         {"heldout": 1, "noisy": 8, "delayed": 1, "drift": 1, "sine": 1, "load": 1, "tracking": 1, "out_of_box": 1}
     )["noisy"]
@@ -94,6 +94,22 @@ def test_closed_loop_speed_estimate_under_sensors(factory, bound: float) -> None
     late = series[0]["time"][: got.shape[0]] >= 1.0
     rms = float(np.sqrt(np.mean((got[late] - true[late]) ** 2)))
     assert rms < bound, rms
+
+
+@pytest.mark.parametrize(
+    ("factory", "most"), [(lqi_adaptive, 0), (tuned_pid_robust, 1), (tuned_pid_fc, 1)], ids=["lqi", "robust", "fc"]
+)
+def test_speed_deadband_stops_the_hunting_under_sensors(factory, most: int) -> None:
+    """On 8 of ``noisy``'s plants the loops that ignore speed errors below ``SPEED_DEADBAND`` limit-cycle on at most
+    ``most`` episodes (measured 0, 1, 1; without the dead band 4, 5 and 3 of 8: the estimate's wander walks the
+    swashplate through stick-slip)."""
+    suite = build_suites(
+        {"heldout": 1, "noisy": 8, "delayed": 1, "drift": 1, "sine": 1, "load": 1, "tracking": 1, "out_of_box": 1}
+    )["noisy"]
+    rows, _ = score_suite(factory(suite.controller_config, 0), suite)
+    flagged = sum(int(r["limit_cycle"]) for r in rows)
+    assert flagged <= most, [round(r["final_peak_to_peak"], 2) for r in rows]
+    assert max(r["rms_action_change"] for r in rows) < 0.05
 
 
 def test_told_actuator_delay_predicts_the_state_the_action_meets() -> None:
