@@ -63,7 +63,7 @@ PROCESS_STD = np.array([2.0e-3, 2.0e-2, 2.0e-5, 1.0e4, 2.0e-2, 2.0e3, 2.0e-2])
 #: ten times the declared residual noise. Under :data:`hydro_gym.envs.config.SENSORS` the transition residuals'
 #: pressure component is 1.6-2.2x the declared noise (white), and the identifier chases it: its load estimate
 #: jitters by 0.06 N m (std over the last 0.5 s) and the filter predicting with that plant misses the true speed
-#: by 0.49-0.62 rad/s RMS; slowed tenfold, 0.38-0.40 rad/s (docs/ESTIMATOR.md, "Accuracy"). The MPC keeps 1:
+#: by 0.49-0.64 rad/s RMS; slowed tenfold, 0.38-0.40 rad/s (docs/ESTIMATOR.md, "Accuracy"). The MPC keeps 1:
 #: its plans need the pump speed identified during the approach (slowed, its ITAE on 8 noisy plants 0.66 -> 3.0).
 SLOW_IDENTIFIER = 10.0
 #: The speed error [rad/s] below which the cascade PIDs and the adaptive LQI do not act under declared sensor noise
