@@ -39,7 +39,17 @@ from hydro_gym.conditions import Conditions
 from hydro_gym.dynamics import State, integrate_inplace
 from hydro_gym.envs.config import TaskConfig
 
-__all__ = ["StateEstimator", "measurement_variance", "PROCESS_STD", "DISTURBED", "SWITCH_RATIO", "SWITCH_FLOOR"]
+__all__ = [
+    "StateEstimator",
+    "measurement_variance",
+    "PROCESS_STD",
+    "DISTURBED",
+    "SLOW_IDENTIFIER",
+    "SPEED_DEADBAND",
+    "deadband",
+    "SWITCH_RATIO",
+    "SWITCH_FLOOR",
+]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -48,6 +58,20 @@ BoolArray = npt.NDArray[np.bool_]
 #: swashplate speed [rad/s], angle [rad], pressure [Pa], motor speed [rad/s], pressure disturbance [Pa per step],
 #: speed disturbance [rad/s per step].
 PROCESS_STD = np.array([2.0e-3, 2.0e-2, 2.0e-5, 1.0e4, 2.0e-2, 2.0e3, 2.0e-2])
+#: The ``slowdown`` of :meth:`StateEstimator.identifier_noise` for the controllers whose estimate is only as good
+#: as the identified plant it predicts with (the cascade PIDs' and the adaptive LQI's): their identifiers' noise
+#: ten times the declared residual noise. Under :data:`hydro_gym.envs.config.SENSORS` the transition residuals'
+#: pressure component is 1.6-2.2x the declared noise (white), and the identifier chases it: its load estimate
+#: jitters by 0.06 N m (std over the last 0.5 s) and the filter predicting with that plant misses the true speed
+#: by 0.49-0.64 rad/s RMS; slowed tenfold, 0.38-0.40 rad/s (docs/ESTIMATOR.md, "Accuracy"). The MPC keeps 1:
+#: its plans need the pump speed identified during the approach (slowed, its ITAE on 8 noisy plants 0.66 -> 3.0).
+SLOW_IDENTIFIER = 10.0
+#: The speed error [rad/s] below which the cascade PIDs and the adaptive LQI do not act under declared sensor noise
+#: (:func:`deadband` on the speed PID's error, on the LQI's speed deviation and integrated error): 2.5 times the
+#: estimate's RMS speed error in the loop (0.38-0.40 rad/s on ``noisy``). Errors below it are the estimate's wander
+#: as much as the plant's; a loop that integrates them walks the swashplate through stick-slip, the true speed
+#: hunting by 2-3 rad/s peak to peak (the limit cycles of 33-67 % of noisy's episodes; with it 1-9 %).
+SPEED_DEADBAND = 1.0
 #: The states a disturbance (a bias per step, a random walk) adds to: the flow balance's error (a pump speed
 #: or leakage the model has wrong) on the pressure, the torque balance's (a load it has wrong) on the speed.
 DISTURBED = (State.PRESSURE, State.MOTOR_SPEED)
@@ -61,6 +85,16 @@ SWITCH_FLOOR = 1.0e-4
 SCORE_DECAY = 0.95
 _N_AUG = State.SIZE + len(DISTURBED)
 _BIAS = slice(State.SIZE, _N_AUG)
+
+
+def deadband(error: npt.ArrayLike, width: float) -> FloatArray:
+    """``error`` with ``width`` taken off its magnitude (zero inside +-``width``); ``width`` 0: ``error`` itself."""
+    e = np.asarray(error, dtype=np.float64)
+    if width == 0.0:
+        return e
+    if not (np.isfinite(width) and width > 0.0):
+        raise ValueError(f"width must be a finite number >= 0, got {width!r}")
+    return np.sign(e) * np.maximum(np.abs(e) - width, 0.0)
 
 
 def measurement_variance(cond: Conditions) -> FloatArray:
@@ -160,14 +194,17 @@ class StateEstimator:
         """Where the estimate differs from the measurement: sensor noise is declared, or a loop delay is known."""
         return np.full(self.n, self.filtering) | (self.delay > 0)
 
-    def identifier_noise(self, base: FloatArray) -> FloatArray:
+    def identifier_noise(self, base: FloatArray, slowdown: float = 1.0) -> FloatArray:
         """The identifier's residual noise (pressure [Pa], motor speed [rad/s]) with the declared sensor noise.
 
         The residual of a transition from the estimate to the new measurement carries the measurement's noise
-        and the estimate's (at most about as large): twice the declared variance on top of ``base``.
+        and the estimate's (at most about as large): twice the declared variance on top of ``base``, times
+        ``slowdown`` (>= 1: a slower identifier whose plant jitters less, :data:`SLOW_IDENTIFIER`).
         """
+        if not (np.isfinite(slowdown) and slowdown >= 1.0):
+            raise ValueError(f"slowdown must be a finite number >= 1, got {slowdown!r}")
         extra = self.r_var[[State.PRESSURE, State.MOTOR_SPEED]]
-        return np.sqrt(np.asarray(base, dtype=np.float64) ** 2 + 2.0 * extra)
+        return float(slowdown) * np.sqrt(np.asarray(base, dtype=np.float64) ** 2 + 2.0 * extra)
 
     def transition(self) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
         """The last transition for an identifier: previous estimate, voltage applied over it, new measurement,
