@@ -224,7 +224,8 @@ def test_safetensors_that_do_not_fit_are_refused(converted, tmp_path):
     _record_lists(folder, "model.safetensors")
     with pytest.raises(ValueError) as exc:
         load_agent(folder)
-    _one_line(exc, str(weights), key, "(32, 11)", "(64, 11)")
+    n_in = state[key].shape[1]  # the observation with the agent's features (34 with eight steps of history)
+    _one_line(exc, str(weights), key, f"(32, {n_in})", f"(64, {n_in})")
     state.pop(key)
     save_file(state, weights)
     _record_lists(folder, "model.safetensors")
