@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
-    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "RANGES", "config_for", "from_dict", "as_dict", "validate",
+    "PPOConfig", "RecurrentPPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "RANGES", "config_for", "from_dict", "as_dict", "validate",
     "steps_per_iteration",
 ]  # fmt: skip
 
@@ -72,6 +72,12 @@ _ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
     "PPOConfig": {
         "batch_size": (lambda v: _count(v) and v >= 2, "an integer >= 2 (PPO normalises advantages over it)"),
         "ent_coef": (lambda v: _real(v) and v >= 0, ">= 0"),
+    },
+    "RecurrentPPOConfig": {
+        "batch_size": (lambda v: _count(v) and v >= 2, "an integer >= 2 (PPO normalises advantages over it)"),
+        "ent_coef": (lambda v: _real(v) and v >= 0, ">= 0"),
+        "lstm_hidden_size": (lambda v: _count(v) and 1 <= v <= 4096, "an integer in 1..4096"),
+        "n_lstm_layers": (lambda v: _count(v) and 1 <= v <= 8, "an integer in 1..8"),
     },
     "SACConfig": {
         "batch_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
@@ -188,6 +194,56 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
+class RecurrentPPOConfig(PPOConfig):
+    """RecurrentPPO (sb3-contrib): PPO whose actor and critic read the observation through an LSTM.
+
+    A subclass of :class:`PPOConfig`: every PPO field keeps its meaning (and its reason), the std schedule and the
+    budget's rollout arithmetic apply unchanged; the fields below are those whose value differs or that PPO lacks.
+    The memory is meant to identify the plant (pump speed, bulk modulus, delays) from the episode so far, as the
+    history features do by hand, so the observation carries the precision features without their history.
+    """
+
+    n_steps: int = 128
+    """Rollout length per env (0.64 s of plant time): also the longest sequence the LSTM is trained through
+    (sb3-contrib cuts each env's rollout at episode starts), so it spans the transient the memory must identify
+    the plant in; 256 envs x 128 = 32 768 steps a rollout."""
+    batch_size: int = 4096
+    """Minibatch size in steps (whole padded sequences): 8 minibatches per epoch; the LSTM's per-minibatch
+    cost is its sequence loop, so fewer, larger minibatches train faster per second than PPO's 1024."""
+    n_epochs: int = 5
+    """Passes over each rollout, as PPO."""
+    net_arch: tuple[int, ...] = (64,)
+    """One hidden layer after the LSTM for actor and critic: the LSTM already is the first layer."""
+    feature_history: int = 0
+    """No history features: the LSTM is the memory (the ablation against ``ppo_hist8``: ``docs/HISTORY.md``)."""
+    env_kwargs: tuple[tuple[str, Any], ...] = (("w_overshoot", 40.0),)
+    """The reward of the history-feature recipe it is ablated against (``ppo_hist8``: ``w_overshoot`` 40), so the
+    two differ in their memory only."""
+    lstm_hidden_size: int = 64
+    """LSTM width: the plant has a handful of unknowns (two parameters, a load, the stiction state), and 64
+    keeps the rollout's per-step cost near the MLP's."""
+    n_lstm_layers: int = 1
+    """One LSTM layer."""
+    shared_lstm: bool = False
+    """False: the critic has its own LSTM (``enable_critic_lstm``), so the value loss does not shape the actor's
+    memory; sb3-contrib's default."""
+    enable_critic_lstm: bool = True
+    """The critic reads through its own LSTM (with ``shared_lstm`` False): a critic without memory cannot
+    value a state whose plant it cannot tell."""
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for :class:`sb3_contrib.RecurrentPPO`."""
+        kwargs = super().sb3_kwargs()
+        kwargs["policy_kwargs"] |= {
+            "lstm_hidden_size": self.lstm_hidden_size,
+            "n_lstm_layers": self.n_lstm_layers,
+            "shared_lstm": self.shared_lstm,
+            "enable_critic_lstm": self.enable_critic_lstm and not self.shared_lstm,
+        }
+        return kwargs
+
+
+@dataclass(frozen=True)
 class SACConfig:
     """SAC: off-policy, sample-efficient, one gradient step per env step (slow per step on CPU)."""
 
@@ -255,7 +311,9 @@ class SACConfig:
         }
 
 
-ALGOS: dict[str, type[PPOConfig] | type[SACConfig]] = {"ppo": PPOConfig, "sac": SACConfig}
+ALGOS: dict[str, type[PPOConfig] | type[SACConfig]] = {
+    "ppo": PPOConfig, "recurrent_ppo": RecurrentPPOConfig, "sac": SACConfig,
+}  # fmt: skip
 
 #: The configs of the HydroSpeed-v0 agents (``agents/pretrained/{ppo,sac,ppo_residual}_seed*``, the manifest's
 #: ``ppo_v0``, ``sac_v0`` and ``ppo_residual`` sets), which ``agents/rl_zoo3*.yml`` reproduce: 4 (SAC: 1)
@@ -273,7 +331,7 @@ V0_CONFIGS: dict[str, PPOConfig | SACConfig] = {
 
 
 def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:
-    """The default config of ``algo`` ("ppo" or "sac") with ``overrides`` applied."""
+    """The default config of ``algo`` ("ppo", "recurrent_ppo" or "sac") with ``overrides`` applied."""
     try:
         cls = ALGOS[algo.lower()]
     except KeyError:
@@ -297,7 +355,7 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
     names = {f.name for f in dataclasses.fields(cls)}
     kept = {k: v for k, v in recorded.items() if k in names}
     kept.setdefault("features", False)
-    if cls is PPOConfig:
+    if issubclass(cls, PPOConfig):
         kept.setdefault("final_std", 0.0)
     else:
         kept.setdefault("anneal_lr", False)
