@@ -142,9 +142,8 @@ class RecurrentController(BatchController):
 
     def _forget(self, mask: np.ndarray | None) -> None:
         rows = np.ones(self.n, dtype=np.bool_) if mask is None else np.asarray(mask, dtype=np.bool_)
+        # the next call starts these rows from zeros: the policy's own episode_start, as in training
         self.starts = self.starts | rows if self.starts.shape == rows.shape else rows.copy()
-        if self.state is not None:  # zeroed here too: the memory is forgotten now, not at the next call
-            self.state = tuple(np.where(rows[None, :, None], 0.0, s).astype(s.dtype) for s in self.state)
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """The policy's actions for the rows ``obs``, each from its own hidden state (then advanced)."""
