@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
-    "PPOConfig", "RecurrentPPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "RANGES", "config_for", "from_dict", "as_dict", "validate",
-    "steps_per_iteration",
+    "PPOConfig", "RecurrentPPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "RANGES", "config_for", "from_dict",
+    "as_dict", "validate", "steps_per_iteration",
 ]  # fmt: skip
 
 
@@ -203,13 +203,13 @@ class RecurrentPPOConfig(PPOConfig):
     history features do by hand, so the observation carries the precision features without their history.
     """
 
-    n_steps: int = 128
-    """Rollout length per env (0.64 s of plant time): also the longest sequence the LSTM is trained through
-    (sb3-contrib cuts each env's rollout at episode starts), so it spans the transient the memory must identify
-    the plant in; 256 envs x 128 = 32 768 steps a rollout."""
-    batch_size: int = 4096
-    """Minibatch size in steps (whole padded sequences): 8 minibatches per epoch; the LSTM's per-minibatch
-    cost is its sequence loop, so fewer, larger minibatches train faster per second than PPO's 1024."""
+    n_steps: int = 64
+    """Rollout length per env, as PPO (0.32 s of plant time), and so the longest sequence the LSTM is trained
+    through (sb3-contrib cuts each env's rollout at episode starts; the state at a sequence's start is the one
+    the rollout recorded). 128 steps with 4096-step minibatches gave a quarter of PPO's gradient steps per
+    sample and learned nothing in 2.6 M steps (design ITAE 37.6, ``docs/HISTORY.md``)."""
+    batch_size: int = 1024
+    """Minibatch size in steps, as PPO: 16 minibatches per epoch of a 16 384-step rollout."""
     n_epochs: int = 5
     """Passes over each rollout, as PPO."""
     net_arch: tuple[int, ...] = (64,)

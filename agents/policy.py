@@ -150,6 +150,7 @@ class RecurrentController(BatchController):
         o = normalize_observation(self.vecnormalize, np.asarray(obs, dtype=np.float32))
         starts = self.starts if self.starts.shape == (o.shape[0],) else np.ones(o.shape[0], dtype=np.bool_)
         action, state = self.model.predict(o, state=self.state, episode_start=starts, deterministic=deterministic)
+        assert state is not None  # a recurrent policy always returns its next state
         self.state = tuple(np.asarray(s) for s in state)
         self.starts = np.zeros(o.shape[0], dtype=np.bool_)
         return np.asarray(action, dtype=np.float32)

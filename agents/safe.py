@@ -245,9 +245,8 @@ def safe_files(policy: BasePolicy, vecnormalize: VecNormalize | None, stem: str)
     cls = type(policy)
     algos = [a for a, classes in _POLICIES.items() if classes.get(cls.__name__) is cls]
     if not algos:
-        raise ValueError(
-            f"the safe format stores PPO's and SAC's MlpPolicy and RecurrentPPO's MlpLstmPolicy only, not {_qualname(cls)}"
-        )
+        stored = "PPO's and SAC's MlpPolicy and RecurrentPPO's MlpLstmPolicy"
+        raise ValueError(f"the safe format stores {stored} only, not {_qualname(cls)}")
     algo = algos[0]
     # clones: safetensors refuses tensors that share memory, and a state_dict may hold views
     tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in policy.state_dict().items()}
