@@ -224,12 +224,19 @@ class RecurrentPPOConfig(PPOConfig):
     keeps the rollout's per-step cost near the MLP's."""
     n_lstm_layers: int = 1
     """One LSTM layer."""
-    shared_lstm: bool = False
-    """False: the critic has its own LSTM (``enable_critic_lstm``), so the value loss does not shape the actor's
-    memory; sb3-contrib's default."""
-    enable_critic_lstm: bool = True
-    """The critic reads through its own LSTM (with ``shared_lstm`` False): a critic without memory cannot
-    value a state whose plant it cannot tell."""
+    shared_lstm: bool = True
+    """The critic reads the actor's LSTM (its output detached, so only the policy loss shapes the memory): 1.6-1.75x
+    the steps per second of a critic with its own LSTM, and at equal wall time (~700 s, seed 0) the better design
+    ITAE (0.301 against 0.390), overshoot (1.7 % against 2.4 %) and rms action change (0.006 against 0.021)
+    (``docs/HISTORY.md``, "A recurrent policy")."""
+    enable_critic_lstm: bool = False
+    """The critic's own LSTM (sb3-contrib's default, with ``shared_lstm`` false; both true is refused): the
+    slower variant above. With both false the critic is memoryless."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.shared_lstm and self.enable_critic_lstm:
+            raise ValueError("shared_lstm and enable_critic_lstm cannot both be true (the critic reads one LSTM)")
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :class:`sb3_contrib.RecurrentPPO`."""
@@ -238,7 +245,7 @@ class RecurrentPPOConfig(PPOConfig):
             "lstm_hidden_size": self.lstm_hidden_size,
             "n_lstm_layers": self.n_lstm_layers,
             "shared_lstm": self.shared_lstm,
-            "enable_critic_lstm": self.enable_critic_lstm and not self.shared_lstm,
+            "enable_critic_lstm": self.enable_critic_lstm,
         }
         return kwargs
 

@@ -89,6 +89,11 @@ def test_the_memory_matters_and_reset_or_episode_start_forgets_it() -> None:
     assert np.abs(a[[0, 1, 3]] - fresh.predict(_obs(1, 4))[0][[0, 1, 3]]).max() > 1e-4  # the others remember
 
 
+def test_a_critic_cannot_read_two_lstms() -> None:
+    with pytest.raises(ValueError, match="^shared_lstm and enable_critic_lstm cannot both be true"):
+        train.plan_lib.config_for("recurrent_ppo", shared_lstm=True, enable_critic_lstm=True)
+
+
 # --------------------------------------------------------------------------- safe loading
 def test_a_trained_model_loaded_safely_acts_exactly_as_sb3s_own(tiny_run: Path) -> None:
     assert detect_algo(tiny_run / "model.zip") == "recurrent_ppo"
