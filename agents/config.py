@@ -31,6 +31,17 @@ def _count(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
+def _sac_target_entropy(v: Any) -> bool:
+    """SB3's forms: "auto" (-dim(A)) or a finite number (the entropy the temperature holds the policy at)."""
+    text = str(v)
+    if text == "auto":
+        return True
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
 def _sac_ent_coef(v: Any) -> bool:
     """SB3's forms: "auto", "auto_<initial value>" (> 0) or a fixed value (> 0)."""
     text = str(v)
@@ -66,6 +77,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "tau": (lambda v: _real(v) and 0 < v <= 1, "in (0, 1]"),
     "train_freq": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
     "gradient_steps": (lambda v: _count(v) and (v >= 1 or v == -1), "an integer >= 1, or -1 (one per env step)"),
+    "sde_sample_freq": (lambda v: _count(v) and (v >= 1 or v == -1), "an integer >= 1, or -1 (every train_freq steps)"),
 }
 #: Fields whose range depends on the algorithm: PPO normalises advantages over a minibatch (SB3 asserts > 1).
 _ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
@@ -76,6 +88,7 @@ _ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
     "SACConfig": {
         "batch_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
         "ent_coef": (_sac_ent_coef, '"auto", "auto_<initial value > 0>" or a number > 0'),
+        "target_entropy": (_sac_target_entropy, '"auto" or a finite number'),
     },
 }
 
@@ -215,7 +228,17 @@ class SACConfig:
     """One update per step of the 32 envs (32 transitions): the gradient step is SAC's cost on CPU, and the
     native batch makes the transitions cheap (README)."""
     ent_coef: str = "auto"
-    """Learned temperature, target entropy -1 (one action dimension)."""
+    """Learned temperature (SB3's ``"auto"``), holding the policy at ``target_entropy``; a number fixes it."""
+    target_entropy: str = "auto"
+    """The entropy the learned temperature holds the stochastic policy at: ``"auto"`` is SB3's -dim(A), or a
+    number (a string, as SB3's ``ent_coef``). Runs recorded before this field trained with ``"auto"``
+    (``from_dict``)."""
+    use_sde: bool = False
+    """SB3's generalised state-dependent exploration (gSDE): the noise is a function of the state, redrawn every
+    ``sde_sample_freq`` steps, instead of white noise every step. Runs recorded before this field: off."""
+    sde_sample_freq: int = -1
+    """With ``use_sde``: steps between two draws of the exploration matrix; -1: at every collection start, i.e. every
+    ``train_freq`` steps (SB3 redraws it there), so with ``train_freq=1`` gSDE's noise is white in time."""
     net_arch: tuple[int, ...] = (64, 64)
     """Small MLPs like PPO, so the two are compared at equal capacity and the zips stay small."""
     features: bool = True
@@ -251,6 +274,9 @@ class SACConfig:
             "train_freq": self.train_freq,
             "gradient_steps": self.gradient_steps,
             "ent_coef": self.ent_coef,
+            "target_entropy": self.target_entropy if self.target_entropy == "auto" else float(self.target_entropy),
+            "use_sde": self.use_sde,
+            "sde_sample_freq": self.sde_sample_freq,
             "policy_kwargs": {"net_arch": list(self.net_arch)},
         }
 
@@ -301,6 +327,8 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
         kept.setdefault("final_std", 0.0)
     else:
         kept.setdefault("anneal_lr", False)
+        kept.setdefault("target_entropy", "auto")
+        kept.setdefault("use_sde", False)
     if "env_kwargs" in kept:
         kept["env_kwargs"] = tuple(dict(kept["env_kwargs"]).items())
     defaults = dataclasses.asdict(cls())

@@ -128,6 +128,8 @@ def _hp_value(algo: str, item: str, fields: dict[str, Any], defaults: dict[str, 
     except json.JSONDecodeError:
         value = raw
     want = defaults[key]
+    if isinstance(want, str) and not isinstance(value, str):
+        value = raw.strip()  # a text field that also takes numbers (SAC's ent_coef, target_entropy): as typed
     if isinstance(want, tuple):
         value = tuple(value) if isinstance(value, list) else value
     if not _same_kind(value, want):

@@ -44,6 +44,9 @@ def _refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], *argv: str) -> 
         (["--hp", "learning_rate=NaN"], "--hp learning_rate must be > 0, got nan"),
         (["--algo", "sac", "--hp", "tau=0"], "--hp tau must be in (0, 1], got 0.0"),
         (["--algo", "sac", "--hp", "ent_coef=auto_-1"], "--hp ent_coef must be \"auto\""),
+        (["--algo", "sac", "--hp", "target_entropy=low"], "--hp target_entropy must be \"auto\" or a finite number"),
+        (["--algo", "sac", "--hp", "target_entropy=inf"], "--hp target_entropy must be \"auto\" or a finite number"),
+        (["--algo", "sac", "--hp", "sde_sample_freq=0"], "--hp sde_sample_freq must be an integer >= 1, or -1"),
         (["--env-id", "HydroSpeed-v9"], "--env-id 'HydroSpeed-v9' is not a registered Gymnasium id; the HydroSpeed "
          "ids: HydroSpeed-v0, HydroSpeed-v1"),  # was a 39-line traceback
         (["--env-id", "hydro_gym:HydroSpeed-v9"], "the HydroSpeed ids: HydroSpeed-v0, HydroSpeed-v1"),
@@ -88,6 +91,7 @@ BAD = {
     "clip_range": 0.0, "ent_coef": -0.1, "vf_coef": -1.0, "max_grad_norm": 0.0, "log_std_init": float("inf"),
     "final_std": -0.1, "net_arch": (64, -1), "feature_history": -1, "feature_settle_band": -1.0, "n_envs": 0,
     "itae_weight": -1.0, "buffer_size": 0, "learning_starts": -1, "tau": 1.5, "train_freq": 0, "gradient_steps": 0,
+    "target_entropy": "nan", "sde_sample_freq": -2,
 }  # fmt: skip
 
 
@@ -104,6 +108,20 @@ def test_each_field_out_of_range_is_refused_by_the_config(algo: str) -> None:
             config_for("sac", batch_size=0)
         for ok in ("auto", "auto_0.1", "0.05"):
             config_for("sac", ent_coef=ok)
+
+
+def test_sac_text_fields_take_numbers_from_the_command_line() -> None:
+    """Reproduction: ``--hp ent_coef=0.01`` was refused ("expected a str like 'auto'"): JSON read it as a number.
+
+    SAC's ``ent_coef`` and ``target_entropy`` are text that SB3 also reads as numbers; ``--hp`` keeps them as typed.
+    """
+    from agents.plan import parse_hp
+
+    hp = parse_hp("sac", ["ent_coef=0.01", "target_entropy=-4", "use_sde=true", "sde_sample_freq=8"])
+    assert hp == {"ent_coef": "0.01", "target_entropy": "-4", "use_sde": True, "sde_sample_freq": 8}
+    kw = config_for("sac", **hp).sb3_kwargs()
+    assert kw["target_entropy"] == -4.0 and kw["ent_coef"] == "0.01" and kw["use_sde"] and kw["sde_sample_freq"] == 8
+    assert config_for("sac", target_entropy="auto").sb3_kwargs()["target_entropy"] == "auto"
 
 
 def test_the_shipped_records_are_in_range() -> None:
