@@ -222,6 +222,10 @@ class SACConfig:
     """Polyak rate of the target critics (SB3 default)."""
     gamma: float = 0.99
     """Same horizon reasoning as PPO."""
+    n_steps: int = 1
+    """n-step returns in the critic's target (SB3's ``NStepReplayBuffer``; 1: SAC's one-step target). One-step
+    backups carry a cost back one control period per critic update, slowed further by the target critics' ``tau``;
+    n steps carry it n periods. Runs recorded before this field: 1."""
     train_freq: int = 1
     """Gradient steps after every env step (SB3 default)."""
     gradient_steps: int = 1
@@ -271,6 +275,7 @@ class SACConfig:
             "batch_size": self.batch_size,
             "tau": self.tau,
             "gamma": self.gamma,
+            "n_steps": self.n_steps,
             "train_freq": self.train_freq,
             "gradient_steps": self.gradient_steps,
             "ent_coef": self.ent_coef,
@@ -329,6 +334,7 @@ def from_dict(algo: str, recorded: dict[str, Any]) -> PPOConfig | SACConfig:
         kept.setdefault("anneal_lr", False)
         kept.setdefault("target_entropy", "auto")
         kept.setdefault("use_sde", False)
+        kept.setdefault("n_steps", 1)
     if "env_kwargs" in kept:
         kept["env_kwargs"] = tuple(dict(kept["env_kwargs"]).items())
     defaults = dataclasses.asdict(cls())

@@ -395,6 +395,14 @@ def test_a_recorded_config_resumes_as_it_was_trained():
     const = as_dict(SACConfig())
     del const["anneal_lr"]
     assert from_dict("sac", const).anneal_lr is False and from_dict("sac", const).sb3_kwargs()["learning_rate"] == 3e-4
+    # the shipped sac agents predate target_entropy, use_sde and n_steps: they resume with SB3's defaults
+    shipped = as_dict(SACConfig())
+    for key in ("target_entropy", "use_sde", "n_steps"):
+        del shipped[key]
+    resumed = from_dict("sac", shipped)
+    assert (resumed.target_entropy, resumed.use_sde, resumed.n_steps) == ("auto", False, 1)
+    kw = resumed.sb3_kwargs()
+    assert (kw["target_entropy"], kw["use_sde"], kw["n_steps"]) == ("auto", False, 1)
     lr = SACConfig().sb3_kwargs()["learning_rate"]
     assert SACConfig().anneal_lr and lr(1.0) == pytest.approx(3e-4) and lr(0.2) == pytest.approx(6e-5)
     assert lr(0.0) == 0.0
