@@ -24,7 +24,7 @@ from agents.config import ALGOS, PPOConfig, SACConfig, config_for
 from agents.config import from_dict as config_from_dict
 from agents.factory import default_vec
 from agents.features import FeatureSpec
-from agents.residual import base_names
+from agents.residual import HOLD, base_names
 from agents.run_dir import UsageError
 from agents.spec import SPEC_NAME, AgentSpec
 from baselines import registry as baselines
@@ -294,6 +294,8 @@ def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] |
     gains and friction compensation as they are now; another base's task)."""
     if not s["residual"]:
         return None
+    if s["residual"] == HOLD:  # the previous action: no gains, nothing built from the task
+        return {"base": HOLD, "scale": s["residual_scale"], "gains": None, "friction_compensation": 0.0}
     base = baselines.get(s["residual"])
     residual = {
         "base": s["residual"],

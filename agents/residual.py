@@ -14,6 +14,12 @@ LQI ``lqi_adaptive`` (the LQI scheduled on the plant it identifies online) is bu
 it runs on (``task``, the env keywords the agent trained with, recorded in its spec), so its identifier starts
 at the centre of that task's box.
 
+One base is no controller: ``hold`` (:data:`HOLD`) is the previous action, read from the observation, so that
+``clip(a_prev + scale a_policy, -1, 1)`` makes the policy's action the voltage's change per step (an incremental
+action, as a PI law acts on the rate). A one-step action then moves the voltage for good: SAC's critic, flat in the
+voltage where the swashplate sticks (a one-step pulse cannot break stiction, so Q(s, a) ~ V(s)), sees what a push
+is worth (``agents/README.md``, SAC).
+
 Training on the native batched VecEnv uses :class:`VecResidualAction`, the same composition over a
 batch (one batched PID for all plants, reset per finished episode).
 """
@@ -27,8 +33,11 @@ import numpy as np
 
 from baselines import registry as baselines
 from hydro_gym.controllers import BatchController, PlantEstimate, reset_controller
+from hydro_gym.envs.spec import Obs
 
 __all__ = [
+    "HOLD",
+    "HoldPrevious",
     "POLICY_SPACE",
     "wrapper_kwargs",
     "base_names",
@@ -45,26 +54,44 @@ __all__ = [
 POLICY_SPACE = gymnasium.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
 
+#: The base that is no controller: the previous action (:class:`HoldPrevious`), for an incremental action.
+HOLD = "hold"
+
+
+class HoldPrevious(BatchController):
+    """The previous action the observation carries (``Obs.PREV_ACTION``): the base of an incremental action.
+
+    Memoryless (the env keeps the previous action, 0 at an episode start), model-free, the same for every task.
+    """
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The previous normalised action of each observation row."""
+        return np.asarray(obs, dtype=np.float32)[:, Obs.PREV_ACTION]
+
+
 def base_names() -> list[str]:
     """Every residual base, sorted: the baselines of :data:`baselines.registry.BASELINES` marked ``residual_base``
-    (the cascade PIDs and the adaptive LQI)."""
-    return sorted(n for n, b in baselines.BASELINES.items() if b.residual_base)
+    (the cascade PIDs and the adaptive LQI), and :data:`HOLD`."""
+    return sorted([HOLD, *(n for n, b in baselines.BASELINES.items() if b.residual_base)])
 
 
-def _check(name: str) -> baselines.Baseline:
+def _check(name: str) -> baselines.Baseline | None:
+    """The registry's baseline ``name`` (None for :data:`HOLD`); a ``ValueError`` for an unknown base."""
     if name not in base_names():
         raise ValueError(f"unknown residual base {name!r}; choose one of {base_names()}")
-    return baselines.BASELINES[name]
+    return None if name == HOLD else baselines.BASELINES[name]
 
 
 def base_friction_compensation(name: str) -> float:
     """The friction-compensation fraction base ``name`` was tuned with (0 for the bases without)."""
-    return _check(name).friction_compensation()
+    b = _check(name)
+    return 0.0 if b is None else b.friction_compensation()
 
 
 def base_gains(name: str) -> dict[str, float] | None:
     """The current gains of base ``name``, a cascade PID (None for another base, which has none to record)."""
-    return _check(name).gains()
+    b = _check(name)
+    return None if b is None else b.gains()
 
 
 def _task_config(name: str, task: dict[str, Any] | None, cfg: Any = None) -> Any:
@@ -101,6 +128,8 @@ def make_base(
     and voltage limit with the recorded gains and friction compensation (or base ``name``'s current ones); a
     model-based base is built from the task (its identifier starts at the centre of the task's box)."""
     b = _check(name)
+    if b is None:
+        return HoldPrevious()
     c = _task_config(name, task, cfg)
     if not b.is_cascade:
         return b.make(c, 0)

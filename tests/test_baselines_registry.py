@@ -25,8 +25,10 @@ def test_report_rows_are_the_registry_baselines():
 def test_residual_bases_are_the_registry_ones_marked_so():
     from agents.residual import base_gains, base_names
 
-    assert base_names() == ["default_pid", "lqi_adaptive", "tuned_pid", "tuned_pid_fc", "tuned_pid_robust"]
-    assert base_names() == sorted(n for n, b in registry.BASELINES.items() if b.residual_base)
+    assert base_names() == ["default_pid", "hold", "lqi_adaptive", "tuned_pid", "tuned_pid_fc", "tuned_pid_robust"]
+    # and "hold", the previous action (an incremental action), which is no baseline
+    assert base_names() == sorted(["hold", *(n for n, b in registry.BASELINES.items() if b.residual_base)])
+    assert "hold" not in registry.BASELINES and base_gains("hold") is None
     assert "mpc_oracle" not in base_names()
     assert base_gains("tuned_pid_robust") == registry.BASELINES["tuned_pid_robust"].gains()
     assert base_gains("lqi_adaptive") is None

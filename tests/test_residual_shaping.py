@@ -161,6 +161,41 @@ def test_a_residual_base_acts_at_the_period_and_voltage_of_the_env_it_wraps(base
         assert b.dt == 0.01 and b.max_voltage == 12.0, (base, b.dt, b.max_voltage)
 
 
+def test_the_hold_base_makes_the_action_a_voltage_increment(tmp_path):
+    """``--residual hold``: the applied action is ``clip(a_prev + scale a)``, with ``a_prev`` the action the env applied
+    last (the observation's ``PREV_ACTION``), in the single-env wrapper, the native vector wrapper and the saved agent's
+    controller alike; a one-step action moves the voltage for good."""
+    from agents.factory import make_vec_env
+    from agents.residual import HOLD, HoldPrevious, ResidualController, make_base
+    from hydro_gym.envs.spec import Obs
+
+    assert isinstance(make_base(HOLD), HoldPrevious)
+    wrapped = ResidualActionWrapper(HydroSpeedEnv(), base=HOLD, scale=0.1)
+    obs, _ = wrapped.reset(seed=3)
+    start = float(obs[Obs.PREV_ACTION])  # the action that holds the episode's initial state
+    for k, a in enumerate([1.0, 1.0, -0.5, 0.0, 0.0]):
+        before = float(obs[Obs.PREV_ACTION])
+        obs, *_ = wrapped.step(np.array([a], dtype=np.float32))
+        assert obs[Obs.PREV_ACTION] == pytest.approx(float(np.clip(before + 0.1 * a, -1, 1)), abs=1e-6), k
+    assert obs[Obs.PREV_ACTION] == pytest.approx(start + 0.15, abs=1e-6)  # the zero actions held +0.2 - 0.05
+    venv = make_vec_env("HydroSpeed-v1", 3, 0, residual={"base": HOLD, "scale": 0.1}, vec="native")
+    vobs = venv.reset()
+    for _ in range(4):
+        before = vobs[:, Obs.PREV_ACTION].copy()
+        vobs, *_ = venv.step(np.array([[1.0], [-1.0], [0.5]], dtype=np.float32))
+        np.testing.assert_allclose(vobs[:, Obs.PREV_ACTION], np.clip(before + 0.1 * np.array([1.0, -1.0, 0.5]), -1, 1),
+                                   atol=1e-6)  # fmt: skip
+
+    class Constant:
+        def predict(self, o, deterministic=True):
+            return np.full((len(o), 1), 0.5, dtype=np.float32), None
+
+    ctrl = ResidualController(make_base(HOLD), Constant(), 0.1)
+    rows = np.zeros((2, 9), dtype=np.float32)
+    rows[:, Obs.PREV_ACTION] = [0.3, 0.98]
+    np.testing.assert_allclose(ctrl.predict(rows)[0].ravel(), [0.35, 1.0], atol=1e-6)
+
+
 def test_friction_compensation_reaches_the_residual_base():
     from agents.residual import base_friction_compensation, make_base
 
