@@ -24,9 +24,12 @@ train_one() {
   case $kind in
     ppo) ;;
     sac) args=(--algo sac) ;;
+    # issue 26's SAC recipe (the action an increment of the voltage; agents/README.md, SAC), not in agents/pretrained
+    # yet: bash agents/reproduce.sh sac_hold S writes agents/pretrained/sac_hold_seedS
+    sac_hold) args=(--algo sac --residual hold --residual-scale 0.1) ;;
     ppo_residual_trim)
       args=(--residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8 --env-kwargs '{"w_overshoot": 40.0}') ;;
-    *) echo "reproduce.sh: unknown agent set $kind (ppo | sac | ppo_residual_trim)" >&2; exit 2 ;;
+    *) echo "reproduce.sh: unknown agent set $kind (ppo | sac | sac_hold | ppo_residual_trim)" >&2; exit 2 ;;
   esac
   rm -rf "$out"
   nice -n 10 python train.py --seed "$seed" "${args[@]}" --out "$out" --no-report --no-progress
