@@ -239,7 +239,9 @@ class SACConfig:
     (``from_dict``)."""
     use_sde: bool = False
     """SB3's generalised state-dependent exploration (gSDE): the noise is a function of the state, redrawn every
-    ``sde_sample_freq`` steps, instead of white noise every step. Runs recorded before this field: off."""
+    ``sde_sample_freq`` steps, instead of white noise every step. Runs recorded before this field: off. A run with
+    gSDE does not resume bit for bit: SB3 redraws the exploration matrix as a collection starts, before the
+    checkpoint is taken there, so the resumed run draws it again (``agents/README.md``, Training)."""
     sde_sample_freq: int = -1
     """With ``use_sde``: steps between two draws of the exploration matrix; -1: at every collection start, i.e. every
     ``train_freq`` steps (SB3 redraws it there), so with ``train_freq=1`` gSDE's noise is white in time."""

@@ -4,7 +4,8 @@
 
 Runs the run's deterministic policy on 16 plants of its training task (env seeds 777...), finds the episodes
 that end stuck (mean |error| over the last 0.5 s above 0.5 rad/s, its standard deviation below 0.05 rad/s),
-and prints the critic's min(Q1, Q2)(s, a0 + d) at t = 1.75 s for d = -0.1 ... 0.1 (a0: the policy's action).
+and prints the critic's min(Q1, Q2)(s, a0 + d) at t = 1.75 s for d = -0.1 ... 0.1 (a0: the policy's action), that is
++-2.4 V; for an agent on the ``hold`` base (an incremental action of scale s) d spans +-0.1 / s, the same volts.
 Loads the run's ``model.zip`` with SB3 (unpickles: only for runs one made).
 """
 
@@ -28,6 +29,8 @@ def probe(run: Path) -> None:
     """Print the critic's values around the policy's action in the stuck episodes of ``run``."""
     spec = AgentSpec.read(run / "agent.json")
     model = SAC.load(run / "model.zip", device="cpu")
+    residual = dict(spec.residual or {})
+    span = 1.0 / float(residual["scale"]) if residual.get("base") == "hold" else 1.0
     venv = spec.vec_env(16, 777, "native", training=False)
     obs = venv.reset()
     seen, errors, actions = [], [], []
@@ -45,7 +48,7 @@ def probe(run: Path) -> None:
             continue
         o = torch.tensor(o_all[PROBE_STEP, k][None], dtype=torch.float32).repeat(len(OFFSETS), 1)
         a0 = float(a_all[PROBE_STEP, k, 0])
-        acts = torch.tensor(np.clip(a0 + OFFSETS, -1, 1)[:, None], dtype=torch.float32)
+        acts = torch.tensor(np.clip(a0 + span * OFFSETS, -1, 1)[:, None], dtype=torch.float32)
         with torch.no_grad():
             q = torch.min(*model.critic(o, acts)).numpy().ravel()
         values = " ".join(f"{x:.1f}" for x in q)

@@ -314,6 +314,11 @@ KILL_CASES = {
             "--n-envs", "2", "--checkpoint-freq", "256", "--eval-freq", "256"],
     "sac": ["--algo", "sac", "--timesteps", "300", "--hp", "learning_starts=50", "--hp", "batch_size=32",
             "--hp", "buffer_size=1000", "--checkpoint-freq", "75", "--eval-freq", "150"],
+    # issue 26's fields: the incremental action (the hold base), n-step returns, an entropy target (not gSDE: README)
+    "sac_hold": ["--algo", "sac", "--residual", "hold", "--residual-scale", "0.1", "--timesteps", "320",
+                 "--hp", "learning_starts=64", "--hp", "batch_size=32", "--hp", "buffer_size=1000", "--hp", "n_steps=3",
+                 "--hp", "train_freq=4", "--hp", "gradient_steps=4",
+                 "--hp", "target_entropy=-3", "--checkpoint-freq", "80", "--eval-freq", "160"],
 }  # fmt: skip
 
 
@@ -356,7 +361,7 @@ def _finished(out: Path) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "sac_hold"])
 def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo: str) -> None:
     argv = [*KILL_CASES[algo], "--n-eval-episodes", "1", "--vec", "dummy"]
     straight = tmp_path / "straight"
