@@ -107,7 +107,7 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
         (["--hp", "lerning_rate=1e-3"], "valid: anneal_lr, batch_size"),
         (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
         (["--hp", "gamma"], "--hp expects KEY=VALUE"),
-        (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned"),
+        (["--residual", "pid_of_my_own"], "valid: default_pid, hold, lqi_adaptive, tuned_pid, tuned"),
     ],
 )
 def test_argument_errors_are_one_line_exit_2_and_write_nothing(
