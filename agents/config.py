@@ -31,6 +31,17 @@ def _count(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
+def _sac_target_entropy(v: Any) -> bool:
+    """SB3's forms: "auto" (-dim(A)) or a finite number (the entropy the temperature holds the policy at)."""
+    text = str(v)
+    if text == "auto":
+        return True
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
 def _sac_ent_coef(v: Any) -> bool:
     """SB3's forms: "auto", "auto_<initial value>" (> 0) or a fixed value (> 0)."""
     text = str(v)
@@ -70,6 +81,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "tau": (lambda v: _real(v) and 0 < v <= 1, "in (0, 1]"),
     "train_freq": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
     "gradient_steps": (lambda v: _count(v) and (v >= 1 or v == -1), "an integer >= 1, or -1 (one per env step)"),
+    "sde_sample_freq": (lambda v: _count(v) and (v >= 1 or v == -1), "an integer >= 1, or -1 (every train_freq steps)"),
 }
 #: Fields whose range depends on the algorithm: PPO normalises advantages over a minibatch (SB3 asserts > 1).
 _ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
@@ -86,6 +98,7 @@ _ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
     "SACConfig": {
         "batch_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
         "ent_coef": (_sac_ent_coef, '"auto", "auto_<initial value > 0>" or a number > 0'),
+        "target_entropy": (_sac_target_entropy, '"auto" or a finite number'),
     },
 }
 
@@ -320,13 +333,29 @@ class SACConfig:
     """Polyak rate of the target critics (SB3 default)."""
     gamma: float = 0.99
     """Same horizon reasoning as PPO."""
+    n_steps: int = 1
+    """n-step returns in the critic's target (SB3's ``NStepReplayBuffer``; 1: SAC's one-step target). One-step
+    backups carry a cost back one control period per critic update, slowed further by the target critics' ``tau``;
+    n steps carry it n periods. Runs recorded before this field: 1."""
     train_freq: int = 1
     """Gradient steps after every env step (SB3 default)."""
     gradient_steps: int = 1
     """One update per step of the 32 envs (32 transitions): the gradient step is SAC's cost on CPU, and the
     native batch makes the transitions cheap (README)."""
     ent_coef: str = "auto"
-    """Learned temperature, target entropy -1 (one action dimension)."""
+    """Learned temperature (SB3's ``"auto"``), holding the policy at ``target_entropy``; a number fixes it."""
+    target_entropy: str = "auto"
+    """The entropy the learned temperature holds the stochastic policy at: ``"auto"`` is SB3's -dim(A), or a
+    number (a string, as SB3's ``ent_coef``). Runs recorded before this field trained with ``"auto"``
+    (``from_dict``)."""
+    use_sde: bool = False
+    """SB3's generalised state-dependent exploration (gSDE): the noise is a function of the state, redrawn every
+    ``sde_sample_freq`` steps, instead of white noise every step. Runs recorded before this field: off. A run with
+    gSDE does not resume bit for bit: SB3 redraws the exploration matrix as a collection starts, before the
+    checkpoint is taken there, so the resumed run draws it again (``agents/README.md``, Training)."""
+    sde_sample_freq: int = -1
+    """With ``use_sde``: steps between two draws of the exploration matrix; -1: at every collection start, i.e. every
+    ``train_freq`` steps (SB3 redraws it there), so with ``train_freq=1`` gSDE's noise is white in time."""
     net_arch: tuple[int, ...] = (64, 64)
     """Small MLPs like PPO, so the two are compared at equal capacity and the zips stay small."""
     features: bool = True
@@ -362,9 +391,13 @@ class SACConfig:
             "batch_size": self.batch_size,
             "tau": self.tau,
             "gamma": self.gamma,
+            "n_steps": self.n_steps,
             "train_freq": self.train_freq,
             "gradient_steps": self.gradient_steps,
             "ent_coef": self.ent_coef,
+            "target_entropy": self.target_entropy if self.target_entropy == "auto" else float(self.target_entropy),
+            "use_sde": self.use_sde,
+            "sde_sample_freq": self.sde_sample_freq,
             "policy_kwargs": {"net_arch": list(self.net_arch)},
         }
 
@@ -431,6 +464,9 @@ def from_dict(algo: str, recorded: dict[str, Any], env_id: str | None = None) ->
             kept.setdefault(k, v)
     else:
         kept.setdefault("anneal_lr", False)
+        kept.setdefault("target_entropy", "auto")
+        kept.setdefault("use_sde", False)
+        kept.setdefault("n_steps", 1)
     if "env_kwargs" in kept:
         kept["env_kwargs"] = tuple(dict(kept["env_kwargs"]).items())
     defaults = dataclasses.asdict(cls())

@@ -128,7 +128,7 @@ def test_the_feature_scales_reach_the_agent_record(tmp_path: Path) -> None:
         (["--hp", "lerning_rate=1e-3"], "valid: anneal_lr, batch_size"),
         (["--hp", "n_steps=abc"], "--hp n_steps='abc': expected a int"),
         (["--hp", "gamma"], "--hp expects KEY=VALUE"),
-        (["--residual", "pid_of_my_own"], "valid: default_pid, lqi_adaptive, tuned_pid, tuned"),
+        (["--residual", "pid_of_my_own"], "valid: default_pid, hold, lqi_adaptive, tuned_pid, tuned"),
     ],
 )
 def test_argument_errors_are_one_line_exit_2_and_write_nothing(
@@ -339,6 +339,11 @@ KILL_CASES = {
     "recurrent_ppo": ["--algo", "recurrent_ppo", "--timesteps", "1024", "--hp", "n_steps=128", "--hp", "batch_size=64",
                       "--hp", "n_epochs=2", "--hp", "lstm_hidden_size=16", "--n-envs", "2", "--checkpoint-freq", "256",
                       "--eval-freq", "256"],
+    # issue 26's fields: the incremental action (the hold base), n-step returns, an entropy target (not gSDE: README)
+    "sac_hold": ["--algo", "sac", "--residual", "hold", "--residual-scale", "0.1", "--timesteps", "320",
+                 "--hp", "learning_starts=64", "--hp", "batch_size=32", "--hp", "buffer_size=1000", "--hp", "n_steps=3",
+                 "--hp", "train_freq=4", "--hp", "gradient_steps=4",
+                 "--hp", "target_entropy=-3", "--checkpoint-freq", "80", "--eval-freq", "160"],
 }  # fmt: skip
 
 
@@ -381,7 +386,7 @@ def _finished(out: Path) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo", "sac", "recurrent_ppo"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "recurrent_ppo", "sac_hold"])
 def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo: str) -> None:
     argv = [*KILL_CASES[algo], "--n-eval-episodes", "1", "--vec", "dummy"]
     straight = tmp_path / "straight"
