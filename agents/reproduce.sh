@@ -19,22 +19,20 @@ cd "$(dirname "$0")/.."
 # Budgets: 6 M (PPO) / 3 M (SAC) steps, then, while the last fifth of training still improved the evaluation ITAE by
 # 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M more: each resume re-stretches
 # the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=([sac:2]="5000000 7000000 9000000")
+declare -A EXTEND=()
 train_one() {
   local kind=$1 seed=$2 args=()
   local out=agents/pretrained/${kind}_seed$seed
   case $kind in
     ppo) ;;
-    sac) args=(--algo sac) ;;
-    # issue 26's SAC recipe (the action an increment of the voltage; agents/README.md, SAC), not in agents/pretrained
-    # yet: bash agents/reproduce.sh sac_hold S writes agents/pretrained/sac_hold_seedS
-    sac_hold) args=(--algo sac --residual hold --residual-scale 0.1) ;;
+    # the action an increment of the voltage (the residual base hold: agents/README.md, "SAC: the action an increment")
+    sac) args=(--algo sac --residual hold --residual-scale 0.1) ;;
     ppo_residual_trim)
       # on HydroSpeed-v1 with the ideal sensors' feature zoom (agents.config.V1_CONFIGS, the recipe it trained with)
       args=(--env-id HydroSpeed-v1 --residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8
             --hp feature_error_scale=0.5 --hp feature_leak_scale=0.02 --hp feature_speed_diff_scale=1.0
             --env-kwargs '{"w_overshoot": 40.0}') ;;
-    *) echo "reproduce.sh: unknown agent set $kind (ppo | sac | sac_hold | ppo_residual_trim)" >&2; exit 2 ;;
+    *) echo "reproduce.sh: unknown agent set $kind (ppo | sac | ppo_residual_trim)" >&2; exit 2 ;;
   esac
   rm -rf "$out"
   nice -n 10 python train.py --seed "$seed" "${args[@]}" --out "$out" --no-report --no-progress

@@ -300,7 +300,8 @@ def test_partial_report_says_which_seeds(tmp_path: Path) -> None:
     root = tmp_path / "pretrained"
     root.mkdir()
     shutil.copytree(PRETRAINED / "sac_seed2", root / "sac_seed2")
-    (root / "manifest.json").write_text(json.dumps({"agents": {"sac": {"seeds": [0, 2], "folder": "sac_seed{seed}"}}}))
+    sac = {"seeds": [0, 2], "folder": "sac_seed{seed}", "kind": "sac_residual"}
+    (root / "manifest.json").write_text(json.dumps({"agents": {"sac": sac}}))
     argv = ["--pretrained", str(root), "--controllers", "tuned_pid_robust", "sac", "--n-plants", "2"]
     argv += ["--n-load-plants", "0"]
     argv += ["--grid", "small", "--out", str(tmp_path / "out")]

@@ -68,7 +68,8 @@ def test_missing_normalisation_stats_are_refused_naming_the_file(tmp_path: Path)
         load_agent(run / "best_model.zip")
     # a run without normalisation (SAC) needs none
     sac = _copy_run("sac_seed0", tmp_path)
-    assert find_agent(sac).stats is None and load_agent(sac).vecnormalize is None
+    ctrl = load_agent(sac)  # the shipped SAC's incremental action: the policy inside the hold composition
+    assert find_agent(sac).stats is None and getattr(ctrl, "policy", ctrl).vecnormalize is None
 
 
 def _plain_ppo(folder: Path) -> Path:
@@ -131,7 +132,7 @@ def _fake_pretrained(tmp_path: Path, seeds_present: tuple[int, ...], listed: tup
     root.mkdir(parents=True)
     for s in seeds_present:
         shutil.copytree(PRETRAINED / f"sac_seed{s}", root / f"sac_seed{s}")
-    manifest = {"agents": {"sac": {"seeds": list(listed), "folder": "sac_seed{seed}"}}}
+    manifest = {"agents": {"sac": {"seeds": list(listed), "folder": "sac_seed{seed}", "kind": "sac_residual"}}}
     (root / "manifest.json").write_text(json.dumps(manifest))
     return root
 
