@@ -19,7 +19,7 @@ cd "$(dirname "$0")/.."
 # Budgets: 6 M (PPO) / 3 M (SAC) steps, then, while the last fifth of training still improved the evaluation ITAE by
 # 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M more: each resume re-stretches
 # the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=()
+declare -A EXTEND=([sac:1]="5000000")
 train_one() {
   local kind=$1 seed=$2 args=()
   local out=agents/pretrained/${kind}_seed$seed
