@@ -111,6 +111,13 @@ def plot_traces(
     """
     plt = _plt()
     names = list(traces)
+    if not names:  # a partial report of the random suites only (heldout, load draw no trace): say so in the figure
+        fig, ax = plt.subplots(figsize=(4.2, 1.2))
+        ax.axis("off")
+        ax.text(0.5, 0.5, "no traces: this report has no suite that draws them", ha="center", va="center")
+        fig.savefig(path, dpi=72)
+        plt.close(fig)
+        return {}
     ctrls = list(dict.fromkeys(c for sc in names for c in traces[sc]))
     rows = 1 + len(ctrls)
     fig, axes = plt.subplots(

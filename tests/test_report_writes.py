@@ -175,6 +175,13 @@ def test_each_row_has_its_wall_time_with_worker_processes_too(tmp_path: Path) ->
     assert wall["paper_pid"] > 0.0 and wall["tuned_pid_robust"] > 0.0, wall
 
 
+def test_a_report_of_the_random_suites_only_writes_every_file(tmp_path: Path) -> None:
+    """heldout and load draw no traces: the report still writes all its files, the traces figure saying so."""
+    argv = ["--controllers", "paper_pid", "--grid", "small", "--out", str(tmp_path), "--jobs", "1"]
+    assert M.main([*argv, "--suites", "heldout", "--n-plants", "2", "--n-load-plants", "0"]) == 0
+    assert (tmp_path / "traces.png").is_file() and (tmp_path / "benchmark.md").is_file()
+
+
 def test_the_full_report_and_an_explicit_out_write_reports(
     calls: list[Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
