@@ -57,9 +57,8 @@ ROOT = Path(__file__).resolve().parent
 class Args:
     """Every option of ``train.py``. ``None`` means: the default for a new run, the run's own value on --resume."""
 
-    algo: Literal["ppo", "recurrent_ppo", "sac"] | None = None
-    """algorithm (default ppo; recurrent_ppo: sb3-contrib's RecurrentPPO, an LSTM policy; on --resume the run's,
-    and another one is refused; the word None is refused)"""
+    algo: Literal["ppo", "sac"] | None = None
+    """algorithm (default ppo; on --resume the run's, and another one is refused; the word None is refused)"""
     timesteps: int | None = None
     """total env steps to reach, >= 1, rounded up to whole rollouts as stderr says (default 6000000 (PPO),
     3000000 (SAC); on --resume the run's total)"""

@@ -30,7 +30,7 @@ from agents import checkpoint as ckpt_lib
 from agents.config import PPOConfig, SACConfig, as_dict
 from agents.factory import save_agent
 from agents.plan import is_hydro
-from agents.policy import policy_controller
+from agents.policy import SB3Controller
 from agents.run_dir import RunRecord
 from agents.schedules import StdSchedule
 from agents.spec import AgentSpec
@@ -64,7 +64,7 @@ class AfterEval(BaseCallback):
         if self.metrics_env is None:
             return {}
         # the model on raw observations, normalised with the evaluation env's statistics (SB3 syncs them)
-        policy = policy_controller(self.model, ev.eval_env if hasattr(ev.eval_env, "obs_rms") else None)  # type: ignore[arg-type]
+        policy = SB3Controller(self.model, ev.eval_env if hasattr(ev.eval_env, "obs_rms") else None)  # type: ignore[arg-type]
         plants = Suite("evaluation", "training's evaluation plants", {}, [{} for _ in self.seeds], seeds=self.seeds)
         rows = [score(rollout(self.metrics_env, policy, seed=s), plants, i) for i, s in enumerate(self.seeds)]
         means: dict[str, float] = {}

@@ -7,9 +7,7 @@ A checkpoint is a folder ``<out>/checkpoints/<steps>_steps/`` holding
     replay_buffer.pkl         SAC's replay buffer (SB3's own format)
     state.pkl                 what SB3 does not save: the envs (pickled, with their random generators and
                               wrapper memories such as the residual PID's integrator), VecNormalize's running
-                              return, RecurrentPPO's LSTM states of the training envs (sb3-contrib leaves them
-                              out of its zip and starts a loaded model at zeros), torch/numpy/python/action-space
-                              generators, callback counters, wall time
+                              return, torch/numpy/python/action-space generators, callback counters, wall time
     model.safetensors         the policy's weights, ``model.vecnormalize.json`` its statistics and
     model.policy.json         the record that rebuilds it: the safe format of :mod:`agents.safe`, so a checkpoint
                               is also an agent that ``agents.policy.load_agent`` loads without unpickling
@@ -59,8 +57,6 @@ __all__ = [
     "restore_env_state",
     "capture_rng",
     "restore_rng",
-    "capture_memory",
-    "restore_memory",
     "CheckpointCallback",
     "checkpoint_folders",
     "is_complete",
@@ -155,26 +151,6 @@ def capture_rng(model: BaseAlgorithm) -> dict[str, Any]:
     }
 
 
-def capture_memory(model: BaseAlgorithm) -> Any:
-    """A recurrent model's hidden states of its training envs (``_last_lstm_states``; None for a memoryless one):
-    the next rollout starts from them, and sb3-contrib's ``save`` leaves them out."""
-    states = getattr(model, "_last_lstm_states", None)
-    if states is None:
-        return None
-    return tuple(tuple(t.detach().cpu().clone() for t in pair) for pair in states)
-
-
-def restore_memory(model: BaseAlgorithm, memory: Any) -> None:
-    """Inverse of :func:`capture_memory` (nothing for a memoryless model or a checkpoint without memory)."""
-    if memory is None or getattr(model, "_last_lstm_states", None) is None:
-        return
-    from sb3_contrib.common.recurrent.type_aliases import RNNStates
-
-    device = model.device
-    pi, vf = (tuple(t.to(device) for t in pair) for pair in memory)
-    model._last_lstm_states = RNNStates(pi, vf)  # type: ignore[attr-defined]
-
-
 def restore_rng(model: BaseAlgorithm, state: dict[str, Any]) -> None:
     """Inverse of :func:`capture_rng`; call it last before ``learn`` (loading a model reseeds everything)."""
     torch.set_rng_state(state["torch"])
@@ -261,7 +237,6 @@ def resume_model(cls: type[BaseAlgorithm], folder: Path, venv: VecEnv, state: di
     if (folder / "replay_buffer.pkl").is_file():
         model.load_replay_buffer(folder / "replay_buffer.pkl")  # type: ignore[attr-defined]
     restore_env_state(venv, state["train_env"])
-    restore_memory(model, state.get("memory"))
     return model
 
 
@@ -350,7 +325,6 @@ class CheckpointCallback(BaseCallback):
         state = {
             "num_timesteps": steps,
             "train_env": capture_env_state(self.model.get_env()),  # type: ignore[arg-type]
-            "memory": capture_memory(self.model),
             "rng": capture_rng(self.model),
             "checkpoint_last_saved": steps,
             **(self.extra_state() if self.extra_state is not None else {}),

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
-    "PPOConfig", "RecurrentPPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "V1_CONFIGS", "REAL_DRIVE_TRAINING",
-    "RANGES", "task_kwargs", "config_for", "from_dict", "as_dict", "validate", "steps_per_iteration",
+    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "V1_CONFIGS", "REAL_DRIVE_TRAINING", "RANGES", "task_kwargs",
+    "config_for", "from_dict", "as_dict", "validate", "steps_per_iteration",
 ]  # fmt: skip
 
 
@@ -88,12 +88,6 @@ _ALGO_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
     "PPOConfig": {
         "batch_size": (lambda v: _count(v) and v >= 2, "an integer >= 2 (PPO normalises advantages over it)"),
         "ent_coef": (lambda v: _real(v) and v >= 0, ">= 0"),
-    },
-    "RecurrentPPOConfig": {
-        "batch_size": (lambda v: _count(v) and v >= 2, "an integer >= 2 (PPO normalises advantages over it)"),
-        "ent_coef": (lambda v: _real(v) and v >= 0, ">= 0"),
-        "lstm_hidden_size": (lambda v: _count(v) and 1 <= v <= 4096, "an integer in 1..4096"),
-        "n_lstm_layers": (lambda v: _count(v) and 1 <= v <= 8, "an integer in 1..8"),
     },
     "SACConfig": {
         "batch_size": (lambda v: _count(v) and v >= 1, "an integer >= 1"),
@@ -247,71 +241,6 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
-class RecurrentPPOConfig(PPOConfig):
-    """RecurrentPPO (sb3-contrib): PPO whose actor and critic read the observation through an LSTM.
-
-    A subclass of :class:`PPOConfig`: every PPO field keeps its meaning (and its reason), the std schedule and the
-    budget's rollout arithmetic apply unchanged; the fields below are those whose value differs or that PPO lacks.
-    The memory is meant to identify the plant (pump speed, bulk modulus, delays) from the episode so far, as the
-    history features do by hand, so the observation carries the precision features without their history.
-    """
-
-    n_steps: int = 64
-    """Rollout length per env, as PPO (0.32 s of plant time), and so the longest sequence the LSTM is trained
-    through (sb3-contrib cuts each env's rollout at episode starts; the state at a sequence's start is the one
-    the rollout recorded). 128 steps with 4096-step minibatches gave a quarter of PPO's gradient steps per
-    sample and learned nothing in 2.6 M steps (design ITAE 37.6, ``docs/HISTORY.md``)."""
-    batch_size: int = 1024
-    """Minibatch size in steps, as PPO: 16 minibatches per epoch of a 16 384-step rollout."""
-    n_epochs: int = 5
-    """Passes over each rollout, as PPO."""
-    net_arch: tuple[int, ...] = (64,)
-    """One hidden layer after the LSTM for actor and critic: the LSTM already is the first layer."""
-    feature_history: int = 0
-    """No history features: the LSTM is the memory (the ablation against ``ppo_hist8``: ``docs/HISTORY.md``)."""
-    env_id: str = "HydroSpeed-v1"
-    """The task of the ablation against the history-feature recipe ``ppo_hist8`` (ideal sensors)."""
-    env_kwargs: tuple[tuple[str, Any], ...] = (("w_overshoot", 40.0),)
-    """The reward of the history-feature recipe it is ablated against (``ppo_hist8``: ``w_overshoot`` 40), so the
-    two differ in their memory only."""
-    feature_error_scale: float = 0.5
-    """The ideal sensors' zoom of the error feature (``ppo_hist8``'s)."""
-    feature_leak_scale: float = 0.02
-    """The ideal sensors' scale of the leaky integral (``ppo_hist8``'s)."""
-    feature_speed_diff_scale: float = 1.0
-    """Unused without history; ``ppo_hist8``'s."""
-    lstm_hidden_size: int = 64
-    """LSTM width: the plant has a handful of unknowns (two parameters, a load, the stiction state), and 64
-    keeps the rollout's per-step cost near the MLP's."""
-    n_lstm_layers: int = 1
-    """One LSTM layer."""
-    shared_lstm: bool = True
-    """The critic reads the actor's LSTM (its output detached, so only the policy loss shapes the memory): 1.6-1.75x
-    the steps per second of a critic with its own LSTM, and at equal wall time (~700 s, seed 0) the better design
-    ITAE (0.301 against 0.390), overshoot (1.7 % against 2.4 %) and rms action change (0.006 against 0.021)
-    (``docs/HISTORY.md``, "A recurrent policy")."""
-    enable_critic_lstm: bool = False
-    """The critic's own LSTM (sb3-contrib's default, with ``shared_lstm`` false; both true is refused): the
-    slower variant above. With both false the critic is memoryless."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.shared_lstm and self.enable_critic_lstm:
-            raise ValueError("shared_lstm and enable_critic_lstm cannot both be true (the critic reads one LSTM)")
-
-    def sb3_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for :class:`sb3_contrib.RecurrentPPO`."""
-        kwargs = super().sb3_kwargs()
-        kwargs["policy_kwargs"] |= {
-            "lstm_hidden_size": self.lstm_hidden_size,
-            "n_lstm_layers": self.n_lstm_layers,
-            "shared_lstm": self.shared_lstm,
-            "enable_critic_lstm": self.enable_critic_lstm,
-        }
-        return kwargs
-
-
-@dataclass(frozen=True)
 class SACConfig:
     """SAC: off-policy, sample-efficient, one gradient step per env step (slow per step on CPU)."""
 
@@ -402,9 +331,7 @@ class SACConfig:
         }
 
 
-ALGOS: dict[str, type[PPOConfig] | type[SACConfig]] = {
-    "ppo": PPOConfig, "recurrent_ppo": RecurrentPPOConfig, "sac": SACConfig,
-}  # fmt: skip
+ALGOS: dict[str, type[PPOConfig] | type[SACConfig]] = {"ppo": PPOConfig, "sac": SACConfig}
 
 #: The configs of the HydroSpeed-v0 agents (``agents/pretrained/{ppo,sac,ppo_residual}_seed*``, the manifest's
 #: ``ppo_v0``, ``sac_v0`` and ``ppo_residual`` sets), which ``agents/rl_zoo3*.yml`` reproduce: 4 (SAC: 1)
@@ -431,7 +358,7 @@ V1_CONFIGS: dict[str, PPOConfig] = {
 
 
 def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:
-    """The default config of ``algo`` ("ppo", "recurrent_ppo" or "sac") with ``overrides`` applied."""
+    """The default config of ``algo`` ("ppo" or "sac") with ``overrides`` applied."""
     try:
         cls = ALGOS[algo.lower()]
     except KeyError:
@@ -456,7 +383,7 @@ def from_dict(algo: str, recorded: dict[str, Any], env_id: str | None = None) ->
     kept = {k: v for k, v in recorded.items() if k in names}
     kept.setdefault("features", False)
     kept.setdefault("env_id", env_id or cls().env_id)  # a record before the field: the run's own id
-    if issubclass(cls, PPOConfig):
+    if cls is PPOConfig:
         kept.setdefault("final_std", 0.0)
         # before these fields: no history, the ideal sensors' zoom
         for k, v in (("feature_history", 0), ("feature_error_scale", 0.5), ("feature_leak_scale", 0.02),

@@ -25,7 +25,6 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from sb3_contrib import RecurrentPPO
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.monitor import Monitor
@@ -50,9 +49,7 @@ __all__ = [
 ]
 
 HYDRO_ENV_ID = "HydroSpeed-v0"
-ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "recurrent_ppo": RecurrentPPO, "sac": SAC}
-#: The SB3 policy name of each algorithm (an MLP, for RecurrentPPO behind an LSTM).
-_POLICY_NAMES = {"ppo": "MlpPolicy", "recurrent_ppo": "MlpLstmPolicy", "sac": "MlpPolicy"}
+ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 
 
 def _make_single(env_id: str, env_kwargs: dict[str, Any]) -> gymnasium.Env:
@@ -215,13 +212,12 @@ def make_model(
     verbose: int = 0,
     device: str = "cpu",
 ) -> BaseAlgorithm:
-    """A fresh SB3 model of ``algo`` ("ppo" | "recurrent_ppo" | "sac") on ``env`` with the hyperparameters of
-    ``config``."""
+    """A fresh SB3 model of ``algo`` ("ppo" | "sac") on ``env`` with the hyperparameters of ``config``."""
     algo = algo.lower()
     cfg = config if config is not None else config_for(algo)
     cls = ALGO_CLASSES[algo]
     return cls(
-        _POLICY_NAMES[algo],
+        "MlpPolicy",
         env,
         seed=seed,
         tensorboard_log=tensorboard_log,
@@ -268,7 +264,7 @@ def save_agent(model: BaseAlgorithm, path: str | Path) -> Path:
 
 
 def detect_algo(path: str | Path) -> str:
-    """The algorithm ("ppo" | "recurrent_ppo" | "sac") of a saved model, from the policy class recorded in the zip."""
+    """The algorithm ("ppo" | "sac") of a saved model, from the policy class recorded in the zip."""
     zp = _zip_path(path)
     try:
         with zipfile.ZipFile(zp) as zf:
@@ -279,8 +275,6 @@ def detect_algo(path: str | Path) -> str:
     module = str(policy.get("__module__", "")) if isinstance(policy, dict) else ""
     if ".sac." in module:
         return "sac"
-    if module.startswith("sb3_contrib.common.recurrent."):  # before ".common.": PPO's policy module is common too
-        return "recurrent_ppo"
     if ".common." in module or ".ppo." in module:
         return "ppo"
     raise ValueError(f"{zp}: cannot tell the algorithm from policy module {module!r}; pass algo= explicitly")
@@ -301,7 +295,7 @@ def load_model(
 
     Args:
         path: the ``.zip`` (the suffix may be omitted).
-        algo: "ppo", "recurrent_ppo" or "sac"; detected from the file when omitted.
+        algo: "ppo" or "sac"; detected from the file when omitted.
         env: optional env to attach (SB3 checks that its spaces match the model's).
         device: torch device.
         observation_shape: if given, the model's observation shape must equal it.

@@ -49,11 +49,11 @@ __all__ = [
 #: Default budgets: PPO trains in about 6-7 minutes on one core of the 2-core machine (256 native envs at
 #: 25-30 k steps/s), so ``python train.py`` with its report stays within 10 minutes; SAC (32 envs at about
 #: 3-4 k steps/s) takes about 15 minutes for its 3 M steps (agents/README.md).
-DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "recurrent_ppo": 6_000_000, "sac": 3_000_000}
+DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "sac": 3_000_000}
 #: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
 #: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).
-DEFAULT_EVAL_FREQ = {"ppo": 500_000, "recurrent_ppo": 500_000, "sac": 150_000}
-DEFAULT_CHECKPOINT_FREQ = {"ppo": 1_000_000, "recurrent_ppo": 1_000_000, "sac": 300_000}
+DEFAULT_EVAL_FREQ = {"ppo": 500_000, "sac": 150_000}
+DEFAULT_CHECKPOINT_FREQ = {"ppo": 1_000_000, "sac": 300_000}
 
 #: The settings a run is made of. A resumed run takes them from its run.json; passing another value is refused.
 RUN_SETTINGS = (

@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -56,13 +55,9 @@ from agents.safe import (
 )
 from agents.spec import FORMAT as SPEC_FORMAT
 from agents.spec import ZOO_WRAPPER, AgentSpec, find_spec
-from hydro_gym.controllers import BatchController
 from hydro_gym.envs.config import VERSIONS
 
-__all__ = [
-    "SB3Controller", "RecurrentController", "policy_controller", "AgentFiles", "find_agent", "load_agent",
-    "load_controller",
-]  # fmt: skip
+__all__ = ["SB3Controller", "AgentFiles", "find_agent", "load_agent", "load_controller"]
 
 #: Model files looked for in a run folder, in order: train.py's final model, rl-zoo3's final model
 #: (``<run>/<env id>.zip``), the EvalCallback's best model.
@@ -108,76 +103,13 @@ class SB3Controller:
         return f"SB3Controller({type(self.model).__name__}, name={self.name!r})"
 
 
-class RecurrentController(BatchController):
-    """A recurrent SB3 policy (RecurrentPPO's LSTM) behind the controller protocol, one hidden state per plant.
-
-    Row ``i`` of a batch keeps its own LSTM state from one ``predict`` to the next; ``reset(mask)`` (and
-    ``predict``'s ``episode_start``) forgets the rows in the mask, and the next call hands the policy
-    ``episode_start`` true for exactly those rows, so the policy starts them from zeros as it did in training
-    (sb3-contrib zeroes the state where ``episode_start`` is set). A batch of another size starts every row
-    fresh. Running a batch therefore gives each row the actions it gets alone.
-
-    Args:
-        model: the RecurrentPPO model, or its policy loaded without it (:class:`agents.safe.SafePolicy`).
-        vecnormalize: observation statistics the model was trained with (None: raw observations).
-        name: label for reports.
-    """
-
-    batched = True
-    #: the env's observation with the precision features appended (or any wider row the policy reads)
-    obs_width = None
-
-    def __init__(
-        self, model: BaseAlgorithm | SafePolicy, vecnormalize: VecNormalize | None = None, name: str = "sb3"
-    ) -> None:
-        self.model = model
-        self.vecnormalize = vecnormalize
-        self.name = name
-        self.state: tuple[np.ndarray, ...] | None = None  # (h, c), each (layers, rows, hidden); None: zeros
-        self.starts = np.ones(0, dtype=np.bool_)  # rows whose next step is an episode's first
-
-    def _resize(self, n: int) -> None:
-        self.state = None
-        self.starts = np.ones(n, dtype=np.bool_)
-
-    def _forget(self, mask: np.ndarray | None) -> None:
-        rows = np.ones(self.n, dtype=np.bool_) if mask is None else np.asarray(mask, dtype=np.bool_)
-        # the next call starts these rows from zeros: the policy's own episode_start, as in training
-        self.starts = self.starts | rows if self.starts.shape == rows.shape else rows.copy()
-
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """The policy's actions for the rows ``obs``, each from its own hidden state (then advanced)."""
-        o = normalize_observation(self.vecnormalize, np.asarray(obs, dtype=np.float32))
-        starts = self.starts if self.starts.shape == (o.shape[0],) else np.ones(o.shape[0], dtype=np.bool_)
-        action, state = self.model.predict(o, state=self.state, episode_start=starts, deterministic=deterministic)
-        assert state is not None  # a recurrent policy always returns its next state
-        self.state = tuple(np.asarray(s) for s in state)
-        self.starts = np.zeros(o.shape[0], dtype=np.bool_)
-        return np.asarray(action, dtype=np.float32)
-
-    def __repr__(self) -> str:
-        return f"RecurrentController({type(self.model).__name__}, name={self.name!r})"
-
-
-def is_recurrent(model: Any) -> bool:
-    """Whether ``model`` (an SB3 model or a :class:`agents.safe.SafePolicy`) has a recurrent policy."""
-    return isinstance(getattr(model, "policy", None), RecurrentActorCriticPolicy)
-
-
-def policy_controller(model: Any, vecnormalize: VecNormalize | None = None, name: str = "sb3") -> Any:
-    """The protocol controller of a policy: :class:`RecurrentController` for a recurrent one, else
-    :class:`SB3Controller`."""
-    cls = RecurrentController if is_recurrent(model) else SB3Controller
-    return cls(model, vecnormalize, name=name)
-
-
 @dataclass(frozen=True)
 class AgentFiles:
     """The files of one saved agent, and what its run recorded.
 
     Attributes:
         model: the SB3 ``.zip`` (for a model saved in the safe format only, its ``<stem>.policy.json``).
-        algo: "ppo" | "recurrent_ppo" | "sac", from the record or detected from the model file.
+        algo: "ppo" | "sac", from the record or detected from the model file.
         stats: the VecNormalize statistics pickle (None: none; read only with ``trusted=True``).
         run_file: the run's ``run.json`` (None: not a train.py run, e.g. rl-zoo3).
         run: its contents ({} without one).
@@ -624,7 +556,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
 
     Args:
         path: see :func:`find_agent`.
-        algo: the algorithm the caller expects ("ppo" | "recurrent_ppo" | "sac"); a model of another is refused.
+        algo: the algorithm the caller expects ("ppo" | "sac"); a model of another is refused.
         name: label for reports; default the agent's own (:attr:`AgentFiles.label`).
         trusted: load with SB3's own ``load`` and unpickle the statistics, as SB3 and rl-zoo3 do. A pickle
             (the zip's cloudpickled fields, ``*.vecnormalize.pkl``) runs any code its author put in it, even
@@ -643,7 +575,7 @@ def load_agent(path: str | Path, algo: str | None = None, name: str | None = Non
         raise ValueError(f"{files.model} is a {files.algo.upper()} model, not {algo.upper()}")
     label = name or files.label
     model, vn = _load_model(files, files.agent.observation_size, 1, trusted)
-    ctrl: Any = files.agent.controller(policy_controller(model, vn, name=label), label)
+    ctrl: Any = files.agent.controller(SB3Controller(model, vn, name=label), label)
     ctrl.files = files
     return ctrl
 

@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium import spaces
-from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.torch_layers import FlattenExtractor
@@ -59,11 +58,9 @@ UNSAFE_HINT = (
     "or convert a folder you made with python -m agents.convert"
 )
 
-#: The policy classes a record may name, per algorithm (SB3's ``MlpPolicy`` of each; RecurrentPPO's
-#: ``MlpLstmPolicy``).
+#: The policy classes a record may name, per algorithm (SB3's ``MlpPolicy`` of each).
 _POLICIES: dict[str, dict[str, type[BasePolicy]]] = {
     "ppo": {"ActorCriticPolicy": ActorCriticPolicy},
-    "recurrent_ppo": {"RecurrentActorCriticPolicy": RecurrentActorCriticPolicy},
     "sac": {"SACPolicy": SACPolicy},
 }
 
@@ -98,7 +95,7 @@ class SafePolicy:
 
     Args:
         policy: the SB3 policy, weights loaded, on the CPU.
-        algo: "ppo" | "recurrent_ppo" | "sac".
+        algo: "ppo" | "sac".
         source: the file the weights came from (for messages).
     """
 
@@ -186,14 +183,6 @@ def _policy_kwargs(policy: BasePolicy) -> dict[str, Any]:
         params.pop(k, None)
     if isinstance(policy, ActorCriticPolicy):  # SB3 leaves it out of its list; it changes the module layout
         params["share_features_extractor"] = bool(policy.share_features_extractor)
-    if isinstance(policy, RecurrentActorCriticPolicy):  # sb3-contrib leaves the LSTM out of the list, too
-        params |= {
-            "lstm_hidden_size": int(policy.lstm_actor.hidden_size),
-            "n_lstm_layers": int(policy.lstm_actor.num_layers),
-            "shared_lstm": bool(policy.shared_lstm),
-            "enable_critic_lstm": bool(policy.enable_critic_lstm),
-            "lstm_kwargs": dict(policy.lstm_kwargs),
-        }
     return {k: _encode(k, v) for k, v in params.items()}
 
 
@@ -232,8 +221,7 @@ def safe_files(policy: BasePolicy, vecnormalize: VecNormalize | None, stem: str)
     """The safe files of a model, ``{file name: bytes}``, in the order to write them (the record last).
 
     Args:
-        policy: the model's policy (``model.policy``): PPO's or SAC's ``MlpPolicy`` or RecurrentPPO's
-            ``MlpLstmPolicy``, which names the algorithm.
+        policy: the model's policy (``model.policy``): PPO's or SAC's ``MlpPolicy``, which names the algorithm.
         vecnormalize: its statistics (``model.get_vec_normalize_env()``), or None.
         stem: the model's file name without ``.zip`` (``model``, ``best_model``).
 
@@ -245,8 +233,7 @@ def safe_files(policy: BasePolicy, vecnormalize: VecNormalize | None, stem: str)
     cls = type(policy)
     algos = [a for a, classes in _POLICIES.items() if classes.get(cls.__name__) is cls]
     if not algos:
-        stored = "PPO's and SAC's MlpPolicy and RecurrentPPO's MlpLstmPolicy"
-        raise ValueError(f"the safe format stores {stored} only, not {_qualname(cls)}")
+        raise ValueError(f"the safe format stores PPO's and SAC's MlpPolicy only, not {_qualname(cls)}")
     algo = algos[0]
     # clones: safetensors refuses tensors that share memory, and a state_dict may hold views
     tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in policy.state_dict().items()}
@@ -316,7 +303,6 @@ def _constant(_: float) -> float:
 
 def _build(cls: type[BasePolicy], obs: spaces.Box, act: spaces.Box, kwargs: dict[str, Any], path: Path) -> BasePolicy:
     _check_sizes(kwargs.get("net_arch"), path)
-    _check_lstm(kwargs, path)
     try:
         policy = cls(observation_space=obs, action_space=act, lr_schedule=_constant, **kwargs)  # type: ignore[call-arg]
     except Exception as exc:  # a keyword the class does not take, a bad value
@@ -330,17 +316,6 @@ def _check_sizes(net_arch: Any, path: Path) -> None:
     flat = [w for group in widths for w in (group if isinstance(group, list) else [group]) if w is not None]
     if any(not isinstance(w, int) or isinstance(w, bool) or not 0 < w <= 4096 for w in flat):
         raise ValueError(f"{path}: net_arch {net_arch!r} is not a list of layer widths in 1..4096")
-
-
-def _check_lstm(kwargs: dict[str, Any], path: Path) -> None:
-    """Refuse an LSTM no recurrent policy here has (width 1..4096, 1..8 layers), as :func:`_check_sizes` does."""
-    for key, top in (("lstm_hidden_size", 4096), ("n_lstm_layers", 8)):
-        v = kwargs.get(key)
-        if v is not None and (not isinstance(v, int) or isinstance(v, bool) or not 0 < v <= top):
-            raise ValueError(f"{path}: {key} {v!r} is not an integer in 1..{top}")
-    extra = kwargs.get("lstm_kwargs")
-    if extra not in (None, {}):
-        raise ValueError(f"{path}: lstm_kwargs {extra!r}: the safe loader rebuilds torch's default LSTM only")
 
 
 def _load_weights(policy: BasePolicy, state: dict[str, torch.Tensor], source: str) -> None:
@@ -427,10 +402,6 @@ _ZIP_KWARGS = {
     "normalize_images": lambda v: isinstance(v, bool),
     "activation_fn": lambda v: v in _ZOO_NAMES.values(),
     "optimizer_kwargs": lambda v: isinstance(v, dict) and all(isinstance(x, (int, float, bool)) for x in v.values()),
-    "lstm_hidden_size": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "n_lstm_layers": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "shared_lstm": lambda v: isinstance(v, bool),
-    "enable_critic_lstm": lambda v: isinstance(v, bool),
 }
 
 
@@ -516,7 +487,7 @@ def read_zip_policy(
     if major_minor < _TORCH_SAFE:  # older torch let a crafted file through weights_only
         raise ValueError(f"{zp}: reading policy.pth safely needs torch >= 2.10 (installed {torch.__version__})")
     data, raw = _zip_json(zp)
-    ((_, cls),) = _POLICIES[algo].items()
+    cls = _POLICIES[algo]["ActorCriticPolicy" if algo == "ppo" else "SACPolicy"]
     policy_class = data.get("policy_class")
     init = str(policy_class.get("__init__", "")) if isinstance(policy_class, dict) else ""
     if f"{cls.__name__}.__init__" not in init:

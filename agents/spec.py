@@ -24,7 +24,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.config import ALGOS
 from agents.factory import HYDRO_ENV_ID, make_env_fn, make_vec_env, wrap_env
 from agents.features import FeatureController, FeatureSpec, n_features
 from agents.residual import ResidualController, make_base, wrapper_kwargs
@@ -44,7 +43,7 @@ class AgentSpec:
     """What an agent is, independent of its weights.
 
     Attributes:
-        algo: "ppo" | "recurrent_ppo" | "sac".
+        algo: "ppo" | "sac".
         env_id: the Gymnasium id it trained on (``HydroSpeed-v1``, ``HydroSpeed-v0``, ...).
         task: the env keyword arguments it trained with (the config's ``env_kwargs`` and ``--env-kwargs``).
         features: the precision features' settings (:class:`agents.features.FeatureSpec`), or None.
@@ -68,8 +67,8 @@ class AgentSpec:
 
     def __post_init__(self) -> None:
         """Check the fields (each error names the field)."""
-        if self.algo not in ALGOS:
-            raise ValueError(f"agent spec: algo must be one of {sorted(ALGOS)}, got {self.algo!r}")
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"agent spec: algo must be 'ppo' or 'sac', got {self.algo!r}")
         if not isinstance(self.env_id, str) or not self.env_id:
             raise ValueError(f"agent spec: env_id must be a Gymnasium id, got {self.env_id!r}")
         if not isinstance(self.task, Mapping):

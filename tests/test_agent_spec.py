@@ -85,7 +85,7 @@ def test_a_bad_record_is_refused_naming_the_file(tmp_path: Path) -> None:
     for bad, needle in (
         ({**good, "format": "other/1"}, "not an agent spec of format"),
         ({**good, "colour": "red"}, r"unknown field\(s\) \['colour'\]"),
-        ({**good, "algo": "dqn"}, r"algo must be one of \['ppo', 'recurrent_ppo', 'sac'\]"),
+        ({**good, "algo": "dqn"}, "algo must be 'ppo' or 'sac'"),
         ({**good, "residual": {"base": "tuned_pid", "scale": 0.3, "mode": "gate"}}, "residual mode 'gate'"),
     ):
         f.write_text(json.dumps(bad))

@@ -59,7 +59,7 @@ def test_a_trial_without_algo_trains_ppo(tmp_path):
     ("argv", "needle"),
     [
         (["--set", "hp.gamma=2"], "the trial hp.gamma=2: --hp gamma must be in (0, 1], got 2.0"),
-        (["--grid", "algo=ppo,dqn"], "the trial algo='dqn': --algo 'dqn' is not one of ppo, recurrent_ppo, sac"),
+        (["--grid", "algo=ppo,dqn"], "the trial algo='dqn': --algo 'dqn' is not one of ppo, sac"),
         (["--grid", "seed=0,1", "--set", "env_id=HydroSpeed-v9"], "the HydroSpeed ids: HydroSpeed-v0, HydroSpeed-v1"),
         (["--sample", "hp.learning_rate=uniform:-1:1e-3"], "the trial hp.learning_rate=-1: --hp learning_rate must"),
         (["--set", "lerning_rate=1"], "unknown sweep key 'lerning_rate'"),

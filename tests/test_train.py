@@ -335,10 +335,6 @@ KILL_CASES = {
             "--n-envs", "2", "--checkpoint-freq", "256", "--eval-freq", "256"],
     "sac": ["--algo", "sac", "--timesteps", "300", "--hp", "learning_starts=50", "--hp", "batch_size=32",
             "--hp", "buffer_size=1000", "--checkpoint-freq", "75", "--eval-freq", "150"],
-    # its LSTM states of the training envs are mid-episode at every checkpoint (128-step rollouts, 400-step episodes)
-    "recurrent_ppo": ["--algo", "recurrent_ppo", "--timesteps", "1024", "--hp", "n_steps=128", "--hp", "batch_size=64",
-                      "--hp", "n_epochs=2", "--hp", "lstm_hidden_size=16", "--n-envs", "2", "--checkpoint-freq", "256",
-                      "--eval-freq", "256"],
     # issue 26's fields: the incremental action (the hold base), n-step returns, an entropy target (not gSDE: README)
     "sac_hold": ["--algo", "sac", "--residual", "hold", "--residual-scale", "0.1", "--timesteps", "320",
                  "--hp", "learning_starts=64", "--hp", "batch_size=32", "--hp", "buffer_size=1000", "--hp", "n_steps=3",
@@ -386,7 +382,7 @@ def _finished(out: Path) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo", "sac", "recurrent_ppo", "sac_hold"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "sac_hold"])
 def test_killed_and_resumed_run_ends_with_the_same_weights(tmp_path: Path, algo: str) -> None:
     argv = [*KILL_CASES[algo], "--n-eval-episodes", "1", "--vec", "dummy"]
     straight = tmp_path / "straight"
