@@ -1,12 +1,13 @@
 """Is a SAC critic flat in the action where the swashplate sticks? (docs/HISTORY.md, "Why SAC stalls").
 
-    python docs/sac_critic_probe.py RUN [RUN ...]
+    python docs/sac_critic_probe.py --trusted RUN [RUN ...]
 
 Runs the run's deterministic policy on 16 plants of its training task (env seeds 777...), finds the episodes
 that end stuck (mean |error| over the last 0.5 s above 0.5 rad/s, its standard deviation below 0.05 rad/s),
 and prints the critic's min(Q1, Q2)(s, a0 + d) at t = 1.75 s for d = -0.1 ... 0.1 (a0: the policy's action), that is
 +-2.4 V; for an agent on the ``hold`` base (an incremental action of scale s) d spans +-0.1 / s, the same volts.
-Loads the run's ``model.zip`` with SB3 (unpickles: only for runs one made).
+Loads the run's ``model.zip`` with SB3, which unpickles it: only for runs one made, so it refuses to run without
+``--trusted`` (the critic is not in the safe format that ``agents.policy.load_agent`` reads).
 """
 
 from __future__ import annotations
@@ -57,6 +58,9 @@ def probe(run: Path) -> None:
 
 
 if __name__ == "__main__":
+    args = sys.argv[1:]
+    if "--trusted" not in args:
+        sys.exit("sac_critic_probe.py: error: SB3 unpickles model.zip; pass --trusted for runs you made yourself")
     torch.set_num_threads(1)
-    for arg in sys.argv[1:]:
+    for arg in (a for a in args if a != "--trusted"):
         probe(Path(arg))
