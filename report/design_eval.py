@@ -1,6 +1,7 @@
 """Score controllers on *design* plants: the plants every RL design choice in agents/README.md was made on.
 
     python -m report.design_eval runs/my_run tuned_pid_fc --plants 40 --load-plants 20
+    python -m report.design_eval runs/my_run --plants 40 --load-plants 20 --real 40   # + the real drive's suites
 
 The report's held-out plants (``hydro_gym.benchmark.suites.HELDOUT_SEED``, ``LOAD_SEED``) must stay unseen by
 every choice of reward, hyperparameter or budget, so the agents were compared here instead: the
@@ -8,7 +9,10 @@ benchmark's ``nominal``, ``heldout`` and ``load`` suites built from other seeds
 (``DESIGN_SEED``, ``DESIGN_LOAD_SEED``; training uses env seeds below 100 000). One markdown row per
 controller: nominal ITAE; random-plant ITAE, overshoot (mean and worst), settled fraction and
 ``rms_action_change``; the load
-scenario's recovered fraction and limit-cycle fraction.
+scenario's recovered fraction and limit-cycle fraction. With ``--real N``, also the real drive's suites on design
+plants: ``noisy`` and ``delayed`` on N random plants, ``drift`` on N / 2 load plants (ITAE, ``rms_error_settled``,
+``rms_action_change``, limit-cycle fraction). ``tracking``, ``sine`` and ``out_of_box`` draw their plants from
+fixed seeds of their own, so they have no design twin here.
 """
 
 from __future__ import annotations
@@ -33,17 +37,29 @@ __all__ = ["DESIGN_SEED", "DESIGN_LOAD_SEED", "WINDOWS", "design_scores", "itae_
 WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 
-def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20) -> dict[str, float]:
-    """The design metrics of one controller (means over the design plants)."""
-    sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": 0, "out_of_box": 0}
+#: The real drive's suites of ``--real``, which draw their plants from the design seeds.
+REAL_SUITES = ("noisy", "delayed", "drift")
+
+
+def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20, n_real: int = 0) -> dict[str, float]:
+    """The design metrics of one controller (means over the design plants).
+
+    ``n_real`` > 0 adds :data:`REAL_SUITES` (``noisy`` and ``delayed`` on ``n_real`` random plants, ``drift`` on
+    ``n_real // 2`` load plants), keyed ``"noisy.rms_error_settled"`` and so on.
+    """
+    if n_real < 0:
+        raise ValueError(f"n_real must be >= 0, got {n_real}")
+    sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": 0, "out_of_box": 0, "sine": 0}
+    sizes.update({"noisy": n_real, "delayed": n_real, "drift": n_real // 2})
     scenarios = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
     out: dict[str, float] = {}
-    for name in ("nominal", "heldout", "load"):
+    for name in ("nominal", "heldout", "load", *REAL_SUITES):
         if name not in scenarios:
             continue
         sc = scenarios[name]
         rows = [score(x, sc, i) for i, x in enumerate(run_suite(controller, sc))]
-        for key in ("itae", "overshoot_pct", "settled", "rms_action_change", "recovered", "limit_cycle"):
+        keys = ("itae", "overshoot_pct", "settled", "rms_action_change", "recovered", "limit_cycle")
+        for key in (*keys, "rms_error_settled") if name in REAL_SUITES else keys:
             vals = [r[key] for r in rows if key in r]
             if vals:
                 out[f"{name}.{key}"] = float(np.mean(vals))
@@ -87,11 +103,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plants", type=int, default=40, help="design random plants (default 40)")
     parser.add_argument("--load-plants", type=int, default=20, help="design load-pulse plants (default 20; 0: skip)")
     parser.add_argument(
+        "--real",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also the real drive's suites on design plants: noisy and delayed on N plants, drift on N/2 (default 0)",
+    )
+    parser.add_argument(
         "--windows",
         action="store_true",
         help="instead: where the ITAE accrues over time, and the end's offset / dither",
     )
     a = parser.parse_args(argv)
+    if a.real < 0:
+        parser.error(f"argument --real: must be >= 0, got {a.real}")
     torch.set_num_threads(1)
     if a.windows:
         keys = [f"{x:g}-{y:g}" for x, y in zip(WINDOWS[:-1], WINDOWS[1:], strict=True)]
@@ -107,15 +132,24 @@ def main(argv: list[str] | None = None) -> int:
         header = ("| controller | nominal ITAE | random ITAE | random OS % | worst OS % | random settled | rms du | "
                   "load recovered | load limit cycle |")  # fmt: skip
         n_cols = 9
+        if a.real:
+            header += " noisy ITAE | noisy rms err | noisy rms du | noisy lc | delayed ITAE | delayed lc | drift ITAE |"
+            n_cols += 7
 
         def row(ctrl: Any) -> list[str]:
-            m = design_scores(ctrl, a.plants, a.load_plants)
+            m = design_scores(ctrl, a.plants, a.load_plants, a.real)
+            real = [
+                f"{m['noisy.itae']:.3f}", f"{m['noisy.rms_error_settled']:.3f}",
+                f"{m['noisy.rms_action_change']:.4f}", f"{m['noisy.limit_cycle']:.2f}",
+                f"{m['delayed.itae']:.3f}", f"{m['delayed.limit_cycle']:.2f}", f"{m['drift.itae']:.3f}",
+            ] if a.real else []  # fmt: skip
             return [
                 f"{m['nominal.itae']:.3f}", f"{m['heldout.itae']:.3f}",
                 f"{m['heldout.overshoot_pct']:.2f}", f"{m['heldout.worst_overshoot_pct']:.1f}",
                 f"{m['heldout.settled']:.2f}", f"{m['heldout.rms_action_change']:.4f}",
                 f"{m.get('load.recovered', float('nan')):.2f}",
                 f"{m.get('load.limit_cycle', float('nan')):.2f}",
+                *real,
             ]  # fmt: skip
 
     print(header)

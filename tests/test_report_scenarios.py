@@ -178,6 +178,26 @@ def test_design_plants_are_not_the_report_plants():
     assert all(np.isfinite(v) for v in m.values())
 
 
+def test_design_real_drive_suites_are_not_the_report_plants():
+    """``--real``: noisy, delayed and drift on design plants, disjoint from the report's, with their metrics."""
+    from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED, REAL_SUITES, design_scores
+    from report.registry import load_controller
+
+    sizes = {"heldout": 0, "load": 0, "noisy": 3, "delayed": 3, "drift": 2}
+    design = S.build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    report = S.build_suites(sizes)
+    for name in REAL_SUITES:
+        assert design[name].env_kwargs == report[name].env_kwargs
+        plants = {(e["pump_speed"], e["bulk_modulus"]) for e in design[name].episodes}
+        assert not plants & {(e["pump_speed"], e["bulk_modulus"]) for e in report[name].episodes}
+    m = design_scores(load_controller("tuned_pid_fc"), 1, 0, n_real=2)
+    for name in REAL_SUITES:
+        assert {f"{name}.itae", f"{name}.rms_error_settled", f"{name}.limit_cycle"} <= set(m)
+    assert "load.itae" not in m and all(np.isfinite(v) for v in m.values())
+    with pytest.raises(ValueError, match="n_real"):
+        design_scores(load_controller("tuned_pid_fc"), 1, 0, n_real=-1)
+
+
 def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():
     """design_eval --windows: the windows' sum is the design ITAE to within the integration rule (1 %); a
     controller holding a constant voltage shows no dither, one alternating +-1 V shows 2 V a step."""
