@@ -28,7 +28,12 @@ from report.registry import PRETRAINED, REGISTRY, ReportError, agent_entry, mani
 from report.run import ROOT, CacheMismatch, baseline_entries, run, verify_cache
 
 #: command-line agent options and the algorithm and label each accepts
-AGENT_OPTIONS = {"ppo": ("ppo", "ppo"), "sac": ("sac", "sac"), "ppo_residual": ("ppo", "ppo_residual")}
+#: Each agent option: the algorithm it takes, and the agent kinds (``AgentFiles.label``) its row accepts.
+AGENT_OPTIONS = {
+    "ppo": ("ppo", ("ppo",)),
+    "sac": ("sac", ("sac", "sac_residual")),
+    "ppo_residual": ("ppo", ("ppo_residual",)),
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,8 +121,8 @@ def main(argv: list[str] | None = None) -> int:
         agents = []
         for name, paths in given.items():
             if wanted is None or name in wanted:
-                algo, label = AGENT_OPTIONS[name]
-                agents.append(agent_entry(paths, name=label, algo=algo))
+                algo, kinds = AGENT_OPTIONS[name]
+                agents.append(agent_entry(paths, name=name, algo=algo, kinds=kinds))
         shipped = [n for n in (manifest or list(AGENT_OPTIONS)) if n not in given and (wanted is None or n in wanted)]
         seeds_info: dict[str, dict[str, Any]] = {}
         if shipped:

@@ -140,7 +140,9 @@ def _agent_factory(paths: dict[int, str], label: str, trim: bool = False) -> Fac
     return make
 
 
-def agent_entry(paths: list[str], name: str | None = None, algo: str | None = None) -> Entry:
+def agent_entry(
+    paths: list[str], name: str | None = None, algo: str | None = None, kinds: tuple[str, ...] | None = None
+) -> Entry:
     """An entry for agents given as model files or run folders (one per seed), all of one kind.
 
     Args:
@@ -149,6 +151,8 @@ def agent_entry(paths: list[str], name: str | None = None, algo: str | None = No
             the agents are (a SAC model as ``ppo``, a residual run as ``ppo``). Default: their own
             label (from the model file and ``run.json``).
         algo: the algorithm the caller expects.
+        kinds: the agent labels accepted under ``name`` (default: ``name`` alone); ``--sac`` takes a plain
+            ``sac`` run and a ``sac_residual`` one (the shipped SAC's incremental action).
 
     Raises:
         ReportError: an agent is missing or unreadable, or not what ``name``/``algo`` say.
@@ -161,7 +165,7 @@ def agent_entry(paths: list[str], name: str | None = None, algo: str | None = No
             raise ReportError(str(exc)) from exc
         if algo is not None and f.algo != algo:
             raise ReportError(f"{f.model} is a {f.algo.upper()} model, given as {algo}")
-        if name is not None and f.label != name:
+        if name is not None and f.label not in (kinds or (name,)):
             raise ReportError(
                 f"{f.model} is a {f.label} agent (from the model file and its run.json or rl-zoo3 config.yml), "
                 f"given as {name}"

@@ -187,3 +187,16 @@ def test_registry_entries_are_well_formed() -> None:
         "lqi_adaptive",
     }
     assert {n for n, e in REGISTRY.items() if e.family == "mpc"} == {"mpc_adaptive", "mpc_oracle", "mpc_nominal"}
+
+
+def test_report_sac_option_takes_the_shipped_incremental_sac() -> None:
+    """``python -m report --sac RUN`` takes a ``sac_residual`` run (the shipped SAC's kind) as the ``sac`` row, and
+    still refuses a kind the option does not list."""
+    from report.__main__ import AGENT_OPTIONS
+
+    sac = PRETRAINED / "sac_seed0"
+    algo, kinds = AGENT_OPTIONS["sac"]
+    entry = agent_entry([str(sac)], name="sac", algo=algo, kinds=kinds)
+    assert entry.name == "sac" and entry.family == "rl"
+    with pytest.raises(ReportError, match="is a sac_residual agent.*given as sac"):
+        agent_entry([str(sac)], name="sac", algo="sac")
