@@ -611,20 +611,11 @@ class SampledMPC(BatchController):
         off[:, -1] = wo
         return kind.reshape(n * k_c, h), v.reshape(n * k_c, h), gain.reshape(n * k_c, h), off.reshape(n * k_c, h)
 
-    def _score_plans(
-        self,
-        x: FloatArray,
-        ref: FloatArray,
-        v_prev: FloatArray,
-        target: dict[str, FloatArray],
-        settled: npt.NDArray[np.bool_],
-        plans: Plans,
-    ) -> tuple[FloatArray, FloatArray]:
-        """Cost ``(n, k_c)`` and first voltage ``(n * k_c,)`` of every plan: every (plant, candidate) row in one
-        compiled call, on the estimate, or robustly on the estimate -+ the pump speed's spread."""
+    def _plan_context(
+        self, x: FloatArray, v_prev: FloatArray, target: dict[str, FloatArray], settled: npt.NDArray[np.bool_], k_c: int
+    ) -> tuple[npt.NDArray[Any], ...]:
+        """The per-plant inputs of the cost kernel (:meth:`_score`) besides the plans, for ``k_c`` plans per plant."""
         t = self.tuning
-        n, h = x.shape[0], t.horizon
-        k_c = plans[0].shape[0] // n
         ctx: tuple[npt.NDArray[Any], ...] = (
             x,
             target["rows"],
@@ -651,23 +642,57 @@ class SampledMPC(BatchController):
         # a settled plant in a mixed batch searches the settled set, padded with copies of its first plan: skipped
         n_live = np.where(settled & (k_c == self.n_cand), self.s_kind.shape[0], k_c - 1).astype(np.int64)
         ctx = (*ctx, n_live)
+        return ctx
+
+    def _score_plans(
+        self,
+        x: FloatArray,
+        ref: FloatArray,
+        v_prev: FloatArray,
+        target: dict[str, FloatArray],
+        settled: npt.NDArray[np.bool_],
+        plans: Plans,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Cost ``(n, k_c)`` and first voltage ``(n * k_c,)`` of every plan: every (plant, candidate) row in one
+        compiled call, on the estimate, or robustly on the estimate -+ the pump speed's spread."""
+        n, h = x.shape[0], self.tuning.horizon
+        k_c = plans[0].shape[0] // n
+        ctx = self._plan_context(x, v_prev, target, settled, k_c)
         hyp = self._hypotheses()
         if hyp is None:
             cost, first = self._score(ctx, *plans, per_plant=k_c, prune=True)
             return cost.reshape(n, k_c), first
         # robust scoring while the pump speed is still uncertain: every plan is rolled out on the
         # estimate and on the estimate -+ z sd of the pump speed (the same law and targets: the
-        # plan is what the controller believes), and scored by its worst case
+        # plan is what the controller believes), and scored by its worst case. Only the plants whose
+        # hypotheses differ pay for it: a plant whose three hypotheses are one plant has their worst case
+        # equal to its one cost, so it is scored once, pruned, on that plant; the others are pruned on their
+        # worst case. Either gives the full search's choice and first voltage, bit for bit (tests/test_mpc.py)
         n_h = hyp.shape[1]
-        ctx_h = tuple(np.repeat(c, n_h, axis=0) for c in ctx)
-        ctx_h = (ctx_h[0], hyp.reshape(n * n_h, -1)) + ctx_h[2:]
+        robust = np.any(hyp != hyp[:, :1], axis=(1, 2))
+        by_plant = [a.reshape(n, k_c, h) for a in plans]
+        cost = np.empty((n, k_c))
+        first = np.empty((n, k_c))
+        one = ~robust
+        if one.any():
+            ctx_1 = tuple(c[one] for c in ctx)
+            ctx_1 = (ctx_1[0], hyp[one, 0]) + ctx_1[2:]
+            k1, v1, g1, o1 = (a[one].reshape(-1, h) for a in by_plant)
+            c1, f1 = self._score(ctx_1, k1, v1, g1, o1, per_plant=k_c, prune=True)
+            cost[one], first[one] = c1.reshape(-1, k_c), f1.reshape(-1, k_c)
+        if robust.any():
+            m = int(robust.sum())
+            ctx_h = tuple(np.repeat(c[robust], n_h, axis=0) for c in ctx)
+            ctx_h = (ctx_h[0], hyp[robust].reshape(m * n_h, -1)) + ctx_h[2:]
 
-        def rep(a: Any) -> Any:
-            return np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(n * n_h * k_c, h)
+            def rep(a: Any) -> Any:
+                return np.repeat(a[robust].reshape(m, 1, k_c, h), n_h, axis=1).reshape(m * n_h * k_c, h)
 
-        kind_h, v_h, gain_h, off_h = (rep(a) for a in plans)
-        cost_h, first_h = self._score(ctx_h, kind_h, v_h, gain_h, off_h, per_plant=k_c)
-        return cost_h.reshape(n, n_h, k_c).max(axis=1), first_h.reshape(n, n_h, k_c)[:, 0].reshape(n * k_c)
+            kind_h, v_h, gain_h, off_h = (rep(a) for a in by_plant)
+            cost_h, first_h = self._score(ctx_h, kind_h, v_h, gain_h, off_h, per_plant=k_c, prune=True, n_hyp=n_h)
+            cost[robust] = cost_h.reshape(m, n_h, k_c).max(axis=1)
+            first[robust] = first_h.reshape(m, n_h, k_c)[:, 0]
+        return cost, first.reshape(n * k_c)
 
     def _commit(self, plans: Plans, cost: FloatArray, first: FloatArray) -> FloatArray:
         """Keep each plant's best plan as the next warm start, and return its first voltage [V]."""
@@ -737,10 +762,12 @@ class SampledMPC(BatchController):
         off: FloatArray,
         per_plant: int,
         prune: bool = False,
+        n_hyp: int = 1,
     ) -> tuple[FloatArray, FloatArray]:
         """Cost and first voltage of each plan row (``per_plant`` consecutive rows per plant).
 
-        With ``prune`` only the cheapest plan's cost is exact (:func:`baselines.mpc_cost.rollout_cost`)."""
+        With ``prune`` only the cheapest plan's cost is exact; with ``n_hyp`` > 1 each group of ``n_hyp`` plants is
+        one plant's hypotheses, pruned on their worst case (:func:`baselines.mpc_cost.rollout_cost`)."""
         x, rows_n, th_ref, p_ref, ref, load, v_prev, since, direction, peak_free, term_steps, n_live = ctx
         t = self.tuning
         nb = kind.shape[0]
@@ -785,6 +812,7 @@ class SampledMPC(BatchController):
             first,
             n_live,
             prune,
+            n_hyp,
         )
         return cost, first
 

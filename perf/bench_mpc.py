@@ -1,7 +1,8 @@
 """Time of one control decision of the sampled MPC, per plant, for one plant and for a batch, and where it goes.
 
 Run: ``nice -n 10 python perf/bench_mpc.py`` (``--steps N`` decisions per run, default 300; ``--batch B``
-plants of the batched run, default 20; ``--variants`` to time a subset).
+plants of the batched run, default 20; ``--variants`` to time a subset; ``--sensors`` on the real drive's sensors,
+:data:`hydro_gym.envs.config.SENSORS`, with the state estimator filtering them).
 
 Each variant (adaptive, oracle, nominal) controls HydroSpeed-v0 envs through steps from rest: one plant
 (the nominal plant, 0 -> 60 rad/s) and a batch of ``B`` plants (uniform in the training box, references
@@ -35,9 +36,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from baselines import mpc  # noqa: E402
 from hydro_gym.envs import HydroSpeedVectorEnv  # noqa: E402
-from hydro_gym.envs.config import TaskConfig  # noqa: E402
+from hydro_gym.envs.config import SENSORS, TaskConfig  # noqa: E402
 
-PARTS = ("identifier", "candidates", "cost kernel", "bookkeeping")
+PARTS = ("estimator", "identifier", "candidates", "cost kernel", "bookkeeping")
 BATCH_SEED = 7_000  # the batched run's plants (not a benchmark seed)
 
 
@@ -55,6 +56,8 @@ def _timed(spent: dict[str, float], part: str, fn: Callable[..., Any]) -> Callab
 def _instrument(ctrl: mpc.SampledMPC) -> dict[str, float]:
     """Wrap the controller's parts in timers (on the instance only); the totals they accumulate [s]."""
     spent = dict.fromkeys(PARTS, 0.0)
+    for name in ("observe", "transition"):
+        setattr(ctrl.estimator, name, _timed(spent, "estimator", getattr(ctrl.estimator, name)))
     ctrl.ident.update = _timed(spent, "identifier", ctrl.ident.update)  # type: ignore[method-assign]
     for name in ("_future", "_target", "_choose", "_assemble", "_hypotheses"):
         setattr(ctrl, name, _timed(spent, "candidates", getattr(ctrl, name)))
@@ -83,11 +86,15 @@ def _episodes(n: int) -> list[dict[str, Any]]:
     ]
 
 
-def time_variant(variant: str, steps: int, n: int) -> dict[str, Any]:
-    """Per-plant decision times [ms] (median, p90, max), env-step median [ms], candidate counts, breakdown [%]."""
-    cfg = TaskConfig()
+def time_variant(variant: str, steps: int, n: int, sensors: bool = False) -> dict[str, Any]:
+    """Per-plant decision times [ms] (median, p90, max), env-step median [ms], candidate counts, breakdown [%].
+
+    ``sensors``: the envs and the controller on :data:`hydro_gym.envs.config.SENSORS` (the estimator filters).
+    """
+    cond = {"conditions": SENSORS} if sensors else {}
+    cfg = TaskConfig(**cond)
     opts = _episodes(n)
-    env = HydroSpeedVectorEnv(num_envs=n, domain_randomization=False, episode_seconds=steps * cfg.dt + 1.0)
+    env = HydroSpeedVectorEnv(num_envs=n, domain_randomization=False, episode_seconds=steps * cfg.dt + 1.0, **cond)
 
     def reset(ctrl: mpc.SampledMPC) -> Any:
         obs, info = env.reset(seed=0, options=opts[0])
@@ -119,7 +126,7 @@ def time_variant(variant: str, steps: int, n: int) -> dict[str, Any]:
     d = 1e3 * np.array(decide) / n
     s = d[np.array(searched)]
     total = float(np.sum(decide))
-    spent["bookkeeping"] = total - sum(spent[p] for p in PARTS[:3])
+    spent["bookkeeping"] = total - sum(spent[p] for p in PARTS[:-1])
     return {
         "median": float(np.median(d)),
         "p90": float(np.percentile(d, 90)),
@@ -138,10 +145,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--batch", type=int, default=20)
     ap.add_argument("--variants", nargs="+", default=list(mpc.VARIANTS), choices=mpc.VARIANTS)
+    ap.add_argument("--sensors", action="store_true", help="the real drive's noisy, quantised sensors (SENSORS)")
     args = ap.parse_args()
     print(
         f"python {platform.python_version()}, {platform.processor() or platform.machine()}, "
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; ms per plant and decision"
+        + ("; sensors: SENSORS (the estimator filtering)" if args.sensors else "; ideal sensors")
     )
     print(
         f"{'variant':10s} {'plants':>6s} {'candidates':>10s} {'median ms':>10s} {'p90 ms':>8s} {'max ms':>8s} "
@@ -150,7 +159,7 @@ def main() -> None:
     )
     for variant in args.variants:
         for n in (1, args.batch):
-            r = time_variant(variant, args.steps, n)
+            r = time_variant(variant, args.steps, n, args.sensors)
             print(
                 f"{variant:10s} {n:6d} {r['counts']:>10s} {r['median']:10.3f} {r['p90']:8.3f} {r['max']:8.3f} "
                 f"{r['step']:12.4f} {r['median'] / r['step']:6.0f} {100 * r['searched']:7.0f}% "

@@ -382,3 +382,60 @@ def test_a_load_pulse_after_the_rise_is_rejected_without_a_deep_dip():
         if late is None:
             assert row["recovered"] == 1.0 and row["limit_cycle"] == 0.0, row
     assert dips["default"] < 60.0 < dips["late 400"], dips
+
+
+def test_robust_scoring_prunes_without_changing_a_choice():
+    """Under noisy sensors the pump-speed estimate stays uncertain on some plants of a batch: the robust scoring
+    (only those plants on three hypotheses, pruned on their worst case; the others once, pruned) chooses at every
+    decision the plan, cost and first voltage of the full search (every plant on every hypothesis, nothing pruned).
+    """
+    from hydro_gym.envs import HydroSpeedVectorEnv
+    from hydro_gym.envs.config import SENSORS
+
+    class Checked(mpc.SampledMPC):
+        checked = mixed = 0
+
+        def _score_plans(self, x, ref, v_prev, target, settled, plans):
+            cost, first = super()._score_plans(x, ref, v_prev, target, settled, plans)
+            hyp = self._hypotheses()
+            if hyp is None:
+                return cost, first
+            n, k_c, h = x.shape[0], cost.shape[1], plans[0].shape[1]
+            n_h = hyp.shape[1]
+            ctx = tuple(np.repeat(c, n_h, axis=0) for c in self._plan_context(x, v_prev, target, settled, k_c))
+            ctx = (ctx[0], hyp.reshape(n * n_h, -1)) + ctx[2:]
+            rep = [np.repeat(a.reshape(n, 1, k_c, h), n_h, axis=1).reshape(-1, h) for a in plans]
+            c_full, f_full = self._score(ctx, *rep, per_plant=k_c)
+            c_full, f_full = c_full.reshape(n, n_h, k_c).max(axis=1), f_full.reshape(n, n_h, k_c)[:, 0]
+            best, rows = cost.argmin(axis=1), np.arange(n)
+            np.testing.assert_array_equal(best, c_full.argmin(axis=1))
+            np.testing.assert_array_equal(cost[rows, best], c_full[rows, best])
+            np.testing.assert_array_equal(first.reshape(n, k_c)[rows, best], f_full[rows, best])
+            robust = np.any(hyp != hyp[:, :1], axis=(1, 2))
+            Checked.checked += 1
+            Checked.mixed += int(robust.any() and not robust.all())
+            return cost, first
+
+    n = 6
+    cfg = TaskConfig(conditions=SENSORS)
+    env = HydroSpeedVectorEnv(num_envs=n, domain_randomization=False, episode_seconds=1.0, conditions=SENSORS)
+    rng = np.random.default_rng(5)
+    obs, _ = env.reset(seed=0)
+    for i in range(n):
+        opts = {
+            "pump_speed": float(rng.uniform(150.0, 250.0)),
+            "bulk_modulus": float(rng.uniform(1e9, 5e9)),
+            "reference": float(rng.choice([-1.0, 1.0]) * rng.uniform(20.0, 80.0)),
+            "load_torque": 0.0,
+            "initial_state": [0.0] * 5,
+            "reset_mask": np.arange(n) == i,
+        }
+        obs, _ = env.reset(options=opts)
+    ctrl = Checked(cfg, variant="adaptive", seed=0)
+    start = np.ones(n, dtype=bool)
+    for _ in range(120):
+        action, _ = ctrl.predict(obs, episode_start=start)
+        start[:] = False
+        obs, *_ = env.step(action)
+    env.close()
+    assert Checked.checked >= 20 and Checked.mixed >= 10, (Checked.checked, Checked.mixed)
