@@ -168,6 +168,9 @@ class StateEstimator:
         self.changed = np.zeros(n, dtype=bool)
         self.valid = np.zeros(n, dtype=bool)
         self.x_out = np.zeros((n, State.SIZE))
+        #: each row's process noise, times ``process_std`` (a controller may set it per step: see
+        #: :class:`baselines.mpc.SampledMPC`, which widens it while a plant is not held)
+        self.process_scale = np.ones(n)
 
     def reset(self, mask: BoolArray | None = None) -> None:
         """Forget the plants in ``mask`` (None: all): a new episode starts there."""
@@ -311,7 +314,7 @@ class StateEstimator:
         zp[:, : State.SIZE] = base
         zp[:, DISTURBED] += z[:, _BIAS]
         zp[:, _BIAS] = z[:, _BIAS]
-        pp = f @ cov @ f.transpose(0, 2, 1) + np.diag(self.q_var)
+        pp = f @ cov @ f.transpose(0, 2, 1) + self.process_scale[idx, None, None] ** 2 * np.diag(self.q_var)
         s = pp[:, : State.SIZE, : State.SIZE] + np.diag(self.r_var)
         gain = np.linalg.solve(s, pp[:, : State.SIZE, :]).transpose(0, 2, 1)  # (m, 6, 5): P H' S^-1 (S symmetric)
         innov = y[idx] - zp[:, : State.SIZE]

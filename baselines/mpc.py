@@ -410,6 +410,9 @@ class SampledMPC(BatchController):
         v_prev = sig["prev_action"] * self.v_max
         pump_before = self.ident.theta[:, 0].copy()
         est = self.estimator
+        # the filter's process noise: wide while a plant moves (the pulses drive the hydraulic mode, far from
+        # the linearisation), the filter's own once the plant holds (its plate stuck: the model is exact)
+        est.process_scale[:] = np.where(self.frozen, 1.0, self.tuning.estimator_process_scale)
         x_est = est.observe(x, v_prev, self.ident.rows(), self.ident.theta[:, 2])
         engaged = est.engaged
         if not engaged.any():

@@ -74,6 +74,15 @@ class MPCConfig:
     noise_drift_z: float = 2.0  # ... or whose mean measured speed since is off by this many of the mean's sd ...
     noise_drift_steps: int = 100  # ... (the mean over the hold's first this many measurements, then exponential) ...
     noise_drift_floor: float = 0.1  # ... and by at least this [rad/s]
+    # the state estimator's process noise on the plants that do not hold a voltage, times baselines.estimator's
+    # PROCESS_STD (declared noise only; a held plant's plate is stuck and the filter keeps 1x): the MPC's pulses drive
+    # the hydraulic mode hard, and its one-step model error there is far above a gentle loop's. At 1x the filter
+    # trusted its model through the transient and lagged the ringing speed by up to 20 rad/s (the oracle, with the
+    # true plant). On 40 noisy design plants (adaptive; ITAE / overshoot % / rms_error_settled / limit cycles):
+    # 1x 0.83 / 18.9 / 1.12 / 5 %; 10x on every plant 0.50 / 6.5 / 0.74 / 2.5 % (7x 0.64 / 8.2 / 0.99, 12x 0.62 / 8.8 /
+    # 0.93); 10x on the plants that do not hold 0.52 / 8.6 / 0.86 / 0 %, with fewer limit cycles on untested sensors
+    # (docs/ESTIMATOR.md, "The MPC's filter")
+    estimator_process_scale: float = 10.0
 
 
 #: Per-variant departures from :class:`MPCConfig`'s defaults (chosen on the design plants, docs/MPC.md):

@@ -69,6 +69,55 @@ def test_reduces_the_speed_error_under_sensors() -> None:
     assert var_est < var_meas / 8.0, (var_est, var_meas)
 
 
+def test_process_scale_follows_a_model_error_faster() -> None:
+    """A row's ``process_scale`` widens its process noise: on a plant the filter's model has wrong (pump 200 rad/s
+    believed, 230 true), the estimate's speed error over the first 0.2 s is smaller at 10x than at 1x, and a
+    scale of 1 is the filter as it was (bit for bit against a second estimator)."""
+    cfg = TaskConfig()
+    true_rows = coefficient_rows(cfg.base_params, 230.0, 3.0e9)
+    rows, volts, _ = _trajectory(60)
+    x_op, _ = operating_point(rows, np.array([50.0]), np.array([0.0]))
+    x = np.ascontiguousarray(x_op, dtype=np.float64).copy()
+    states = np.empty((60, State.SIZE))
+    for k in range(60):
+        integrate_inplace(x, np.array([[volts[k], 0.0]]), true_rows, cfg.dt, cfg.substeps)
+        states[k] = x[0]
+    rng = np.random.default_rng(1)
+    c = SENSORS
+    sd = np.array([c.current_noise, c.swash_speed_noise, c.angle_noise, c.pressure_noise, c.speed_noise])
+    meas = states + sd * rng.standard_normal(states.shape)
+    errs, outs = {}, {}
+    for name, scale in (("one", 1.0), ("default", None), ("wide", 10.0)):
+        est = StateEstimator(TaskConfig(conditions=SENSORS), 1)
+        out = np.empty_like(states)
+        for k in range(60):
+            if scale is not None:
+                est.process_scale[:] = scale
+            out[k] = est.observe(meas[k : k + 1], volts[max(k - 1, 0) : max(k, 1)], rows, np.zeros(1))[0]
+        outs[name] = out
+        errs[name] = float(np.sqrt(np.mean((out[:, State.MOTOR_SPEED] - states[:, State.MOTOR_SPEED]) ** 2)))
+    np.testing.assert_array_equal(outs["one"], outs["default"])
+    assert errs["wide"] < 0.7 * errs["one"], errs
+
+
+def test_mpc_widens_the_filter_while_a_plant_moves_and_not_while_it_holds() -> None:
+    """Under SENSORS the MPC gives its estimator ``MPCConfig.estimator_process_scale`` on the plants that do not
+    hold a voltage, and 1 on those that hold (their plate stuck, the model exact)."""
+    n = 2
+    env = HydroSpeedVectorEnv(num_envs=n, domain_randomization=False, conditions=SENSORS)
+    obs, _ = env.reset(seed=0)
+    ctrl = mpc_adaptive(TaskConfig(conditions=SENSORS))
+    scale = ctrl.tuning.estimator_process_scale
+    assert scale > 1.0
+    ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))
+    np.testing.assert_array_equal(ctrl.estimator.process_scale, [scale, scale])
+    ctrl.frozen[:] = [True, False]
+    obs, *_ = env.step(np.zeros((n, 1), dtype=np.float32))
+    ctrl.predict(obs)
+    assert ctrl.estimator.process_scale[1] == scale and ctrl.estimator.process_scale[0] == 1.0
+    env.close()
+
+
 @pytest.mark.parametrize(("factory", "bound"), [(tuned_pid_fc, 0.45), (lqi_adaptive, 0.41)])
 def test_closed_loop_speed_estimate_under_sensors(factory, bound: float) -> None:
     """In the loop on 8 of ``noisy``'s plants (SENSORS), the estimate the cascade / the adaptive LQI act on misses
