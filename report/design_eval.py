@@ -10,7 +10,8 @@ benchmark's ``nominal``, ``heldout`` and ``load`` suites built from other seeds
 controller: nominal ITAE; random-plant ITAE, overshoot (mean and worst), settled fraction and
 ``rms_action_change``; the load
 scenario's recovered fraction and limit-cycle fraction. With ``--real N``, also the real drive's suites on design
-plants: ``noisy`` and ``delayed`` on N random plants, ``drift`` on N / 2 load plants (ITAE, ``rms_error_settled``,
+plants: ``noisy`` and ``delayed`` on N random plants, ``drift`` and ``real_drive`` on N / 2 load plants (ITAE,
+``rms_error_settled``,
 ``rms_action_change``, limit-cycle fraction). ``tracking``, ``sine`` and ``out_of_box`` draw their plants from
 fixed seeds of their own, so they have no design twin here.
 """
@@ -38,19 +39,19 @@ WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 
 #: The real drive's suites of ``--real``, which draw their plants from the design seeds.
-REAL_SUITES = ("noisy", "delayed", "drift")
+REAL_SUITES = ("noisy", "delayed", "drift", "real_drive")
 
 
 def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20, n_real: int = 0) -> dict[str, float]:
     """The design metrics of one controller (means over the design plants).
 
-    ``n_real`` > 0 adds :data:`REAL_SUITES` (``noisy`` and ``delayed`` on ``n_real`` random plants, ``drift`` on
-    ``n_real // 2`` load plants), keyed ``"noisy.rms_error_settled"`` and so on.
+    ``n_real`` > 0 adds :data:`REAL_SUITES` (``noisy`` and ``delayed`` on ``n_real`` random plants, ``drift`` and
+    ``real_drive`` on ``n_real // 2`` load plants), keyed ``"noisy.rms_error_settled"`` and so on.
     """
     if n_real < 0:
         raise ValueError(f"n_real must be >= 0, got {n_real}")
     sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": 0, "out_of_box": 0, "sine": 0}
-    sizes.update({"noisy": n_real, "delayed": n_real, "drift": n_real // 2})
+    sizes.update({"noisy": n_real, "delayed": n_real, "drift": n_real // 2, "real_drive": n_real // 2})
     scenarios = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
     out: dict[str, float] = {}
     for name in ("nominal", "heldout", "load", *REAL_SUITES):
@@ -107,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=0,
         metavar="N",
-        help="also the real drive's suites on design plants: noisy and delayed on N plants, drift on N/2 (default 0)",
+        help="also the real drive's suites on design plants: noisy and delayed on N plants, drift and real_drive on "
+        "N/2 (default 0)",
     )
     parser.add_argument(
         "--windows",
@@ -133,8 +135,11 @@ def main(argv: list[str] | None = None) -> int:
                   "load recovered | load limit cycle |")  # fmt: skip
         n_cols = 9
         if a.real:
-            header += " noisy ITAE | noisy rms err | noisy rms du | noisy lc | delayed ITAE | delayed lc | drift ITAE |"
-            n_cols += 7
+            header += (
+                " noisy ITAE | noisy rms err | noisy rms du | noisy lc | delayed ITAE | delayed lc | drift ITAE |"
+                " real_drive ITAE | real_drive recovered | real_drive lc |"
+            )
+            n_cols += 10
 
         def row(ctrl: Any) -> list[str]:
             m = design_scores(ctrl, a.plants, a.load_plants, a.real)
@@ -142,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{m['noisy.itae']:.3f}", f"{m['noisy.rms_error_settled']:.3f}",
                 f"{m['noisy.rms_action_change']:.4f}", f"{m['noisy.limit_cycle']:.2f}",
                 f"{m['delayed.itae']:.3f}", f"{m['delayed.limit_cycle']:.2f}", f"{m['drift.itae']:.3f}",
+                f"{m['real_drive.itae']:.3f}", f"{m['real_drive.recovered']:.2f}", f"{m['real_drive.limit_cycle']:.2f}",
             ] if a.real else []  # fmt: skip
             return [
                 f"{m['nominal.itae']:.3f}", f"{m['heldout.itae']:.3f}",

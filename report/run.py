@@ -98,10 +98,10 @@ def _module_closure(path: Path) -> list[Path]:
 
 def _sizes(n_plants: int, n_load_plants: int | None) -> dict[str, int]:
     """The random suites' sizes of a report: ``n_plants`` held-out plants (and at most as many, 50 by default, on
-    the tracking, out-of-box, drift and sine suites; noisy and delayed run the held-out plants), ``n_load_plants``
-    load plants (default 50)."""
+    the tracking, out-of-box, drift, sine and real_drive suites; noisy and delayed run the held-out plants),
+    ``n_load_plants`` load plants (default 50)."""
     sizes = {"heldout": n_plants, "noisy": n_plants, "delayed": n_plants}
-    for name in ("tracking", "out_of_box", "drift", "sine"):
+    for name in ("tracking", "out_of_box", "drift", "sine", "real_drive"):
         sizes[name] = min(DEFAULT_SIZES[name], n_plants)
     return sizes if n_load_plants is None else {**sizes, "load": n_load_plants}
 

@@ -35,7 +35,7 @@ CHATTER_RMS_ACTION_CHANGE = 0.05
 #: The scenario on which each family's best is chosen (lowest mean ITAE).
 HEADLINE_SCENARIO = "heldout"
 #: Scenarios whose ceiling distances the verdict states.
-CEILING_SCENARIOS = ("heldout", "load", "noisy", "delayed", "drift", "sine", "out_of_box")
+CEILING_SCENARIOS = ("heldout", "load", "noisy", "delayed", "drift", "sine", "real_drive", "out_of_box")
 
 
 def fmt(v: float | None, digits: int = 3) -> str:

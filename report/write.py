@@ -54,7 +54,7 @@ TABLE_METRICS = (
     "rms_error_settled",
 )
 #: The suites of the real drive, whose true-speed RMS error after settling the summary tabulates.
-REAL_DRIVE_SUITES = ("noisy", "delayed", "drift", "sine")
+REAL_DRIVE_SUITES = ("noisy", "delayed", "drift", "sine", "real_drive")
 #: Effort and load columns (how hard the controller works the drive): action units (1 = 24 V), V, A, ms.
 EFFORT_METRICS = (
     "rms_action_change",

@@ -28,6 +28,7 @@ SCENARIOS = (
     "delayed",
     "drift",
     "sine",
+    "real_drive",
 )
 
 
@@ -176,6 +177,19 @@ def test_design_plants_are_not_the_report_plants():
         "load.recovered",
     } <= set(m)
     assert all(np.isfinite(v) for v in m.values())
+
+
+def test_real_drive_suite_is_load_under_every_condition_told():
+    """``real_drive``: the load suite's plants, pulses and seeds under REAL_DRIVE's conditions, which the controller
+    is built for (the env's), with recovery and limit-cycle metrics."""
+    from hydro_gym.envs.config import REAL_DRIVE
+
+    sc = S.build_suites({"heldout": 0, "load": 6, "real_drive": 6})
+    real, load = sc["real_drive"], sc["load"]
+    assert real.seeds == load.seeds and real.episodes == load.episodes and real.load_windows == load.load_windows
+    assert real.env_kwargs["conditions"] == REAL_DRIVE and "conditions" not in load.env_kwargs
+    assert real.told is None and real.controller_config.conditions == REAL_DRIVE
+    assert real.pulse_metrics and real.config.episode_seconds == load.config.episode_seconds
 
 
 def test_design_real_drive_suites_are_not_the_report_plants():

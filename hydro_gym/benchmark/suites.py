@@ -33,6 +33,10 @@ The real-drive suites (:mod:`hydro_gym.conditions`), scored on the true signals:
   :data:`DRIFT_WALK` rad/s per sqrt(s) within :data:`DRIFT_BOUND` rad/s.
 * ``sine``: plants in the box from rest following a sine, offset +-U(30, 50) rad/s, amplitude U(10, 30) rad/s,
   frequency U(0.25, 0.5) Hz, 4 s; the reference's future is offered (``preview``) to a controller that asks.
+* ``real_drive``: the ``load`` episodes with every condition of :data:`hydro_gym.envs.config.REAL_DRIVE` at
+  once (``HydroSpeedReal-v0``'s: the noisy, quantised sensors, one step of computation delay, a pump that sags
+  1 % per N m and wanders within 5 rad/s); the controller is built for them (told the sensors and the delay,
+  as the drive's designer knows them), and scored on recovery and limit cycles as ``load``.
 
 Every suite scores ``rms_error_settled`` (the true speed's RMS error after it first reaches the 2 % band);
 ``noisy`` and ``delayed`` add the limit-cycle flag over the last :data:`LIMIT_CYCLE_WINDOW_S`.
@@ -55,7 +59,7 @@ import numpy as np
 from hydro_gym.conditions import Conditions
 from hydro_gym.dynamics import State
 from hydro_gym.envs import TaskConfig
-from hydro_gym.envs.config import SENSORS
+from hydro_gym.envs.config import REAL_DRIVE, SENSORS
 
 __all__ = [
     "NOMINAL_REFERENCE",
@@ -112,6 +116,7 @@ DEFAULT_SIZES = {
     "delayed": 100,
     "drift": 50,
     "sine": 50,
+    "real_drive": 50,
 }
 SUITE_NAMES = (
     "nominal",
@@ -128,6 +133,7 @@ SUITE_NAMES = (
     "delayed",
     "drift",
     "sine",
+    "real_drive",
 )
 GRIDS = {
     "full": ((120.0, 150.0, 183.3, 216.7, 250.0, 300.0), (0.6e9, 1.0e9, 1.45e9, 2.5e9, 5.0e9, 8.0e9)),
@@ -560,7 +566,7 @@ def build_suites(
 
 
 def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, load_seed: int) -> list[Suite]:
-    """``noisy``, ``delayed``, ``drift`` and ``sine`` (see the module docstring)."""
+    """``noisy``, ``delayed``, ``drift``, ``sine`` and ``real_drive`` (see the module docstring)."""
     out = []
     base = {"domain_randomization": False}
     step_eps = [
@@ -609,6 +615,19 @@ def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, lo
             preview=True,
         )
         out.append(_seeded(s, SINE_SEED))
+    if n["real_drive"]:
+        plants = load_plants(n["real_drive"], seed=load_seed, cfg=cfg)
+        s = Suite(
+            "real_drive",
+            "load's episodes with every condition of hydro_gym.envs.config.REAL_DRIVE at once (the noisy, quantised "
+            "sensors, one step of computation delay, the pump sagging 1 % per N m and wandering within 5 rad/s), "
+            "which the controller is told of",
+            {**base, "episode_seconds": LOAD_EPISODE_SECONDS, "conditions": REAL_DRIVE},
+            _pulse_episodes(plants),
+            load_windows=[(p["t_on"], LOAD_EPISODE_SECONDS) for p in plants],
+            pulse_metrics=True,
+        )
+        out.append(_seeded(s, load_seed))
     return out
 
 
