@@ -44,12 +44,13 @@ def tables(d: dict[str, Any]) -> str:
 
     out = [
         "| controller | family | held-out ITAE [rad s] | overshoot [%] | rms Δa | × ceiling | noisy: rms error "
-        "[rad/s] | noisy: rms Δa | delayed ITAE | load recovered | load limit cycles |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "[rad/s] | noisy: rms Δa | delayed ITAE | load recovered | load limit cycles | real drive: ITAE | real drive: "
+        "recovered |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in sorted(fam_of, key=itae):
         h, ld = res.get((c, "heldout")), res.get((c, "load"))
-        nz, dl = res.get((c, "noisy")), res.get((c, "delayed"))
+        nz, dl, rd = res.get((c, "noisy")), res.get((c, "delayed")), res.get((c, "real_drive"))
         if h is None:
             continue
         m = h["metrics"]
@@ -64,6 +65,8 @@ def tables(d: dict[str, Any]) -> str:
             _g(dl["metrics"]["itae"]) if dl else "-",
             _g(ld["metrics"].get("recovered")) if ld else "-",
             _g(ld["metrics"].get("limit_cycle")) if ld else "-",
+            _g(rd["metrics"]["itae"]) if rd else "-",
+            _g(rd["metrics"].get("recovered")) if rd else "-",
         ]
         out.append(f"| `{c}` | {fam_of[c]} | " + " | ".join(cells) + " |")
     return "\n".join(out)
