@@ -223,8 +223,8 @@ def effort_lines(results: list[dict[str, Any]]) -> list[str]:
     return [
         f"- **Chattering** (mean RMS action change per step after settling > {CHATTER_RMS_ACTION_CHANGE:g}, "
         f"i.e. {24 * CHATTER_RMS_ACTION_CHANGE:g} V at 24 V): " + ("; ".join(chatter) if chatter else "none") + ".",
-        "- **Limit cycles** (on a load, noisy, delayed, drift or real_drive episode, the true speed's peak-to-peak over the "
-        "last 0.5 s > 5 % of the reference): " + ("; ".join(cycles) if cycles else "none") + ".",
+        "- **Limit cycles** (on a load, noisy, delayed, drift or real_drive episode, the true speed's peak-to-peak "
+        "over the last 0.5 s > 5 % of the reference): " + ("; ".join(cycles) if cycles else "none") + ".",
     ]
 
 
