@@ -22,8 +22,10 @@ PLANTS = [(160.0, 1.5e9, 55.0), (240.0, 4.5e9, -40.0)]
 class Unpruned(mpc.SampledMPC):
     """Rolls every plan out to the end (the search before pruning)."""
 
-    def _score(self, ctx: Any, kind: Any, v: Any, gain: Any, off: Any, per_plant: int, prune: bool = False) -> Any:
-        return super()._score(ctx, kind, v, gain, off, per_plant, prune=False)
+    def _score(
+        self, ctx: Any, kind: Any, v: Any, gain: Any, off: Any, per_plant: int, prune: bool = False, n_hyp: int = 1
+    ) -> Any:
+        return super()._score(ctx, kind, v, gain, off, per_plant, prune=False, n_hyp=n_hyp)
 
 
 def _run(ctrl: mpc.SampledMPC, seconds: float) -> list[dict[str, np.ndarray]]:
