@@ -289,6 +289,22 @@ class SACConfig:
     """Small MLPs like PPO, so the two are compared at equal capacity and the zips stay small."""
     features: bool = True
     """The same precision features as PPO (:mod:`agents.features`)."""
+    feature_history: int = 0
+    """With ``features``: the steps of history the features also carry (``agents.features.FeatureSpec.history``,
+    as PPO's); 0: none, the ideal-sensor recipe. Runs recorded before the feature fields: 0 (``from_dict``)."""
+    feature_history_actions: bool = True
+    """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
+    feature_settle_band: float = 0.0
+    """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
+    feature_error_scale: float = 0.5
+    """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
+    0.5, the ideal sensors' zoom (PPO's real-drive recipe: 3.0)."""
+    feature_leak_scale: float = 0.02
+    """With ``features``: the scale of the leaky error integral [rad] (``FeatureSpec.leak_scale``; PPO's real-drive
+    recipe: 0.1)."""
+    feature_speed_diff_scale: float = 1.0
+    """With ``feature_history``: the scale of the one-step speed changes [rad/s] (``FeatureSpec.speed_diff_scale``;
+    PPO's real-drive recipe: 3.0)."""
     normalize_obs: bool = False
     """The observation is already scaled to O(1) by ``hydro_gym.envs.spec``; moving stats would make replayed
     transitions stale, so SAC reads the raw observation."""
@@ -354,7 +370,7 @@ V1_CONFIGS: dict[str, PPOConfig] = {
         env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
         feature_speed_diff_scale=1.0,
     ),
-}
+}  # fmt: skip
 
 
 def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:
@@ -383,12 +399,12 @@ def from_dict(algo: str, recorded: dict[str, Any], env_id: str | None = None) ->
     kept = {k: v for k, v in recorded.items() if k in names}
     kept.setdefault("features", False)
     kept.setdefault("env_id", env_id or cls().env_id)  # a record before the field: the run's own id
+    # before the feature fields (PPO's, then SAC's): no history, the ideal sensors' zoom
+    for k, v in (("feature_history", 0), ("feature_error_scale", 0.5), ("feature_leak_scale", 0.02),
+                 ("feature_speed_diff_scale", 1.0)):  # fmt: skip
+        kept.setdefault(k, v)
     if cls is PPOConfig:
         kept.setdefault("final_std", 0.0)
-        # before these fields: no history, the ideal sensors' zoom
-        for k, v in (("feature_history", 0), ("feature_error_scale", 0.5), ("feature_leak_scale", 0.02),
-                     ("feature_speed_diff_scale", 1.0)):  # fmt: skip
-            kept.setdefault(k, v)
     else:
         kept.setdefault("anneal_lr", False)
         kept.setdefault("target_entropy", "auto")

@@ -313,17 +313,17 @@ def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] |
 
 def _features(cfg: PPOConfig | SACConfig, env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """The precision features of a new run (``config.features``, HydroSpeed ids), at the env's control period."""
-    if not (getattr(cfg, "features", False) and is_hydro(env_id)):
+    if not (cfg.features and is_hydro(env_id)):
         return None
     try:
         spec = FeatureSpec(
             dt=env_dt(env_id, env_kwargs),
-            history=getattr(cfg, "feature_history", 0),
-            history_actions=getattr(cfg, "feature_history_actions", True),
-            settle_band=getattr(cfg, "feature_settle_band", 0.0),
-            error_scale=getattr(cfg, "feature_error_scale", 0.5),
-            leak_scale=getattr(cfg, "feature_leak_scale", 0.02),
-            speed_diff_scale=getattr(cfg, "feature_speed_diff_scale", 1.0),
+            history=cfg.feature_history,
+            history_actions=cfg.feature_history_actions,
+            settle_band=cfg.feature_settle_band,
+            error_scale=cfg.feature_error_scale,
+            leak_scale=cfg.feature_leak_scale,
+            speed_diff_scale=cfg.feature_speed_diff_scale,
         )
     except ValueError as exc:
         raise UsageError(f"--hp feature_*: {exc}") from None

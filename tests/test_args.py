@@ -143,3 +143,67 @@ def test_a_budget_below_one_rollout_is_rounded_up_and_said(tmp_path: Path, capsy
     # a budget of whole rollouts says nothing
     assert train.main(["--out", str(tmp_path / "b"), "--timesteps", "256", "--eval-freq", "0", *TINY_PPO, *QUIET]) == 0
     assert "note:" not in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- SAC's feature fields
+SAC_FEATURES = {"feature_history": 8, "feature_history_actions": False, "feature_settle_band": 0.5,
+                "feature_error_scale": 3.0, "feature_leak_scale": 0.1, "feature_speed_diff_scale": 3.0}  # fmt: skip
+
+
+def test_sac_feature_fields_are_set_by_hp_and_reach_the_agent_record(tmp_path: Path) -> None:
+    """``--algo sac --hp feature_*``: SAC's precision features take PPO's fields (history, zoom), so a SAC for the
+    real drive can train at the noisy sensor's zoom; the agent's record carries them for evaluation."""
+    from agents import plan as plan_lib
+    from agents.features import FeatureSpec
+
+    hp = [a for k, v in SAC_FEATURES.items() for a in ("--hp", f"{k}={str(v).lower()}")]
+    p = train.plan(train.parse_args(["--algo", "sac", "--out", str(tmp_path / "r"), *hp]))
+    cfg = plan_lib.run_config(p, None)
+    assert isinstance(cfg, SACConfig) and {k: getattr(cfg, k) for k in SAC_FEATURES} == SAC_FEATURES
+    spec = FeatureSpec.from_dict(dict(plan_lib.agent_spec(p, cfg, None).features or {}))
+    assert (spec.history, spec.history_actions, spec.settle_band) == (8, False, 0.5)
+    assert (spec.error_scale, spec.leak_scale, spec.speed_diff_scale) == (3.0, 0.1, 3.0)
+    for name, bad in (("feature_history", "-1"), ("feature_error_scale", "0"), ("feature_leak_scale", "-1")):
+        with pytest.raises(train.UsageError, match=f"^--hp {name} must be "):
+            train.plan(train.parse_args(["--algo", "sac", "--out", str(tmp_path / name), "--hp", f"{name}={bad}"]))
+
+
+def test_a_sac_record_before_the_feature_fields_resumes_at_the_ideal_zoom(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run.json written before SAC had feature fields (the v1 sac agents) resumes with no history at the ideal
+    sensors' zoom, whatever today's defaults are (here: defaults of a real-drive recipe)."""
+    import agents.config as config_lib
+
+    @dataclasses.dataclass(frozen=True)
+    class RealSAC(SACConfig):
+        feature_history: int = 8
+        feature_error_scale: float = 3.0
+        feature_leak_scale: float = 0.1
+        feature_speed_diff_scale: float = 3.0
+
+    monkeypatch.setitem(config_lib.ALGOS, "sac", RealSAC)
+    old = config_lib.as_dict(SACConfig())
+    for key in SAC_FEATURES:
+        del old[key]
+    cfg = config_lib.from_dict("sac", old)
+    assert (cfg.feature_history, cfg.feature_error_scale, cfg.feature_leak_scale, cfg.feature_speed_diff_scale) == (
+        0, 0.5, 0.02, 1.0,
+    )  # fmt: skip
+    assert config_lib.from_dict("sac", config_lib.as_dict(RealSAC())) == RealSAC()  # a newer record: its own values
+
+
+def test_the_shipped_records_rebuild_their_agents_features() -> None:
+    """Every shipped run.json's config, read back by ``from_dict``, makes the precision features its agent.json
+    holds: a resumed or retrained shipped run sees what the shipped agent sees."""
+    from agents import plan as plan_lib
+    from agents.features import FeatureSpec
+
+    seen = set()
+    for path in sorted((ROOT / "agents" / "pretrained").glob("*/run.json")):
+        run, agent = json.loads(path.read_text()), json.loads((path.parent / "agent.json").read_text())
+        if not isinstance(run.get("config"), dict) or agent.get("features") is None:
+            continue
+        cfg = from_dict(run["algo"], run["config"], run["env_id"])
+        rebuilt = plan_lib._features(cfg, agent["env_id"], dict(agent["task"]))
+        assert FeatureSpec.from_dict(rebuilt) == FeatureSpec.from_dict(agent["features"]), path
+        seen.add(run["algo"])
+    assert seen == {"ppo", "sac"}
