@@ -1,7 +1,7 @@
 """Train a PPO or SAC agent on the HydroSpeed tasks (CleanRL-style: read it top to bottom).
 
     python train.py                                   # PPO on the real drive (HydroSpeedReal-v0), then its report
-    python train.py --algo sac --seed 1               # SAC, 3 M steps (about 15 minutes)
+    python train.py --algo sac --seed 1               # SAC on the real drive, 3 M steps (about 12 minutes)
     python train.py --out agents/trained/ppo_seed0    # an explicit output folder
     python train.py --out agents/trained/ppo_seed0 --resume   # continue its newest complete checkpoint
 
@@ -87,9 +87,8 @@ class Args:
     keep_checkpoints: int = 2
     """complete checkpoints kept, by step count (the newest is never removed); default 2"""
     env_id: str | None = None
-    """Gymnasium id (default HydroSpeedReal-v0 (PPO), HydroSpeed-v1 (SAC): the algorithm config's env_id, whose
-    env_kwargs apply on it only; HydroSpeed-v1: ideal sensors; HydroSpeed-v0: the old reward; any Box-action env,
-    e.g. Pendulum-v1)"""
+    """Gymnasium id (default HydroSpeedReal-v0, the algorithm config's env_id, whose env_kwargs apply on it only;
+    HydroSpeed-v1: ideal sensors; HydroSpeed-v0: the old reward; any Box-action env, e.g. Pendulum-v1)"""
     env_kwargs: str | None = None
     """JSON object of env keyword arguments on top of the config's env_kwargs, e.g. '{"w_overshoot": 2.0}'"""
     residual: str | None = None

@@ -289,22 +289,22 @@ class SACConfig:
     """Small MLPs like PPO, so the two are compared at equal capacity and the zips stay small."""
     features: bool = True
     """The same precision features as PPO (:mod:`agents.features`)."""
-    feature_history: int = 0
+    feature_history: int = 8
     """With ``features``: the steps of history the features also carry (``agents.features.FeatureSpec.history``,
-    as PPO's); 0: none, the ideal-sensor recipe. Runs recorded before the feature fields: 0 (``from_dict``)."""
+    as PPO's), for averaging the sensor's noise and seeing the delays; 0: none (the v1 sac,
+    :data:`V1_CONFIGS` ``["sac"]``). Runs recorded before the feature fields: 0 (``from_dict``)."""
     feature_history_actions: bool = True
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
-    feature_error_scale: float = 0.5
+    feature_error_scale: float = 3.0
     """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
-    0.5, the ideal sensors' zoom (PPO's real-drive recipe: 3.0)."""
-    feature_leak_scale: float = 0.02
-    """With ``features``: the scale of the leaky error integral [rad] (``FeatureSpec.leak_scale``; PPO's real-drive
-    recipe: 0.1)."""
-    feature_speed_diff_scale: float = 1.0
+    PPO's noisy-sensor zoom (the v1 sac: 0.5, the ideal sensors')."""
+    feature_leak_scale: float = 0.1
+    """With ``features``: the scale of the leaky error integral [rad] (``FeatureSpec.leak_scale``; the v1 sac: 0.02)."""
+    feature_speed_diff_scale: float = 3.0
     """With ``feature_history``: the scale of the one-step speed changes [rad/s] (``FeatureSpec.speed_diff_scale``;
-    PPO's real-drive recipe: 3.0)."""
+    the v1 sac: 1.0)."""
     normalize_obs: bool = False
     """The observation is already scaled to O(1) by ``hydro_gym.envs.spec``; moving stats would make replayed
     transitions stale, so SAC reads the raw observation."""
@@ -312,11 +312,12 @@ class SACConfig:
     """SAC's temperature is tuned against the raw reward scale."""
     n_envs: int = 32
     """32 plants in one native batch, one gradient step per batch step (v0's agents: 1 env)."""
-    env_id: str = "HydroSpeed-v1"
-    """The task of the recipe (``--env-id`` overrides it): HydroSpeed-v1, ideal sensors."""
-    env_kwargs: tuple[tuple[str, Any], ...] = ()
-    """Env keywords on top of the task's own, applied on ``env_id`` only: none (HydroSpeed-v1's own reward
-    weights)."""
+    env_id: str = "HydroSpeedReal-v0"
+    """The task of the recipe (``--env-id`` overrides it): the real drive, as PPO's (the v1 sac: HydroSpeed-v1, ideal
+    sensors; on the real drive's suites it limit-cycled under the untold delay in every episode)."""
+    env_kwargs: tuple[tuple[str, Any], ...] = REAL_DRIVE_TRAINING
+    """Env keywords on top of the task's own, applied on ``env_id`` only: the real drive's training distribution
+    (:data:`REAL_DRIVE_TRAINING`, PPO's; the v1 sac: none)."""
     itae_weight: float = 10.0
     """The same training-only ITAE-like reward term as PPO. For SAC at 50 000 steps it lowered the pump_250
     overshoot (37-44 % against 50-52 % with the env defaults) but not the nominal ITAE (README)."""
@@ -362,11 +363,16 @@ V0_CONFIGS: dict[str, PPOConfig | SACConfig] = {
         env_id="HydroSpeed-v0", env_kwargs=(("w_overshoot", 3.0),),
     ),
 }  # fmt: skip
-#: The config of the earlier HydroSpeed-v1 PPO agents (ideal sensors; the 0.5 release's ``ppo`` set, docs/HISTORY.md)
-#: and of the residual agents (``ppo_residual_trim``, with ``feature_history=8``), which ``agents/rl_zoo3.yml``'s
-#: HydroSpeed-v1 entry reproduces: the precision features at the ideal sensors' zoom, no history, v1's own reward.
-V1_CONFIGS: dict[str, PPOConfig] = {
+#: The configs of the earlier HydroSpeed-v1 agents (ideal sensors, docs/HISTORY.md): the 0.5 release's ``ppo`` set, the
+#: residual agents (``ppo_residual_trim``, with ``feature_history=8``) and the first incremental-action ``sac`` set
+#: (with ``--residual hold --residual-scale 0.1``), which ``agents/rl_zoo3.yml``'s and ``agents/rl_zoo3_sac.yml``'s
+#: HydroSpeed-v1 entries reproduce: the precision features at the ideal sensors' zoom, no history, v1's own reward.
+V1_CONFIGS: dict[str, PPOConfig | SACConfig] = {
     "ppo": PPOConfig(
+        env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
+        feature_speed_diff_scale=1.0,
+    ),
+    "sac": SACConfig(
         env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
         feature_speed_diff_scale=1.0,
     ),

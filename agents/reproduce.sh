@@ -10,7 +10,8 @@
 # ppo and sac: train.py's defaults (the native batched VecEnv, learning rates decayed to 0; agents/config.py). PPO:
 # the real drive (HydroSpeedReal-v0 with every condition level drawn per episode, plants beyond the box, the
 # action-rate weight 0.3; agents.config.REAL_DRIVE_TRAINING), 6 M steps on 256 envs, precision features at the noisy
-# sensor's zoom with eight steps of history, an annealed exploration std. SAC: HydroSpeed-v1, 3 M steps on 32 envs.
+# sensor's zoom with eight steps of history, an annealed exploration std. SAC: the same task and features (the v1
+# SAC of HydroSpeed-v1 is agents.config.V1_CONFIGS["sac"], docs/HISTORY.md), 3 M steps on 32 envs.
 # ppo_residual_trim: a PPO correction (scale 0.15) on the adaptive LQI with eight steps of history features and a
 # 4x overshoot weight in the training reward; the report runs it inside baselines.trim.StictionTrim (the manifest's
 # "trim": true), which is not trained.
@@ -19,7 +20,7 @@ cd "$(dirname "$0")/.."
 # Budgets: 6 M (PPO) / 3 M (SAC) steps, then, while the last fifth of training still improved the evaluation ITAE by
 # 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M more: each resume re-stretches
 # the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=([sac:1]="5000000")
+declare -A EXTEND=([sac:0]="5000000 7000000 9000000" [sac:1]="5000000")
 train_one() {
   local kind=$1 seed=$2 args=()
   local out=agents/pretrained/${kind}_seed$seed

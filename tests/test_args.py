@@ -168,27 +168,17 @@ def test_sac_feature_fields_are_set_by_hp_and_reach_the_agent_record(tmp_path: P
             train.plan(train.parse_args(["--algo", "sac", "--out", str(tmp_path / name), "--hp", f"{name}={bad}"]))
 
 
-def test_a_sac_record_before_the_feature_fields_resumes_at_the_ideal_zoom(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_sac_record_before_the_feature_fields_resumes_at_the_ideal_zoom() -> None:
     """A run.json written before SAC had feature fields (the v1 sac agents) resumes with no history at the ideal
-    sensors' zoom, whatever today's defaults are (here: defaults of a real-drive recipe)."""
-    import agents.config as config_lib
+    sensors' zoom, not at today's real-drive defaults; the v1 recipe is :data:`V1_CONFIGS` ``["sac"]``."""
+    from agents.config import V1_CONFIGS, as_dict
 
-    @dataclasses.dataclass(frozen=True)
-    class RealSAC(SACConfig):
-        feature_history: int = 8
-        feature_error_scale: float = 3.0
-        feature_leak_scale: float = 0.1
-        feature_speed_diff_scale: float = 3.0
-
-    monkeypatch.setitem(config_lib.ALGOS, "sac", RealSAC)
-    old = config_lib.as_dict(SACConfig())
+    old = as_dict(V1_CONFIGS["sac"])
     for key in SAC_FEATURES:
         del old[key]
-    cfg = config_lib.from_dict("sac", old)
-    assert (cfg.feature_history, cfg.feature_error_scale, cfg.feature_leak_scale, cfg.feature_speed_diff_scale) == (
-        0, 0.5, 0.02, 1.0,
-    )  # fmt: skip
-    assert config_lib.from_dict("sac", config_lib.as_dict(RealSAC())) == RealSAC()  # a newer record: its own values
+    cfg = from_dict("sac", old)
+    assert cfg == V1_CONFIGS["sac"] and SACConfig().feature_history == 8 and SACConfig().feature_error_scale == 3.0
+    assert from_dict("sac", as_dict(SACConfig())) == SACConfig()  # a newer record: its own values
 
 
 def test_the_shipped_records_rebuild_their_agents_features() -> None:

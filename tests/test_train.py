@@ -85,7 +85,7 @@ def test_default_out_is_under_the_repository_root(monkeypatch: pytest.MonkeyPatc
     monkeypatch.chdir(tmp_path)  # not relative to the working directory
     p = train.plan(train.parse_args(["--algo", "sac", "--seed", "3"]))
     assert p.out.parent == ROOT / "runs"
-    assert p.out.name.startswith("HydroSpeed-v1__sac__3__")
+    assert p.out.name.startswith("HydroSpeedReal-v0__sac__3__")
     assert not p.out.exists()
 
 

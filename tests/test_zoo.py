@@ -169,7 +169,8 @@ def test_zoo_v1_entries_match_the_current_config():
             "total": DEFAULT_TIMESTEPS["ppo"],
         }
     wrappers[1] = {"agents.features.PrecisionFeatures": {"spec": FeatureSpec().to_dict()}}
-    sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v1"], SACConfig()
+    sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v1"], V1_CONFIGS["sac"]
+    assert isinstance(scfg, SACConfig) and scfg.env_id == "HydroSpeed-v1" and not scfg.env_kwargs
     for key in ("buffer_size", "learning_starts", "batch_size", "tau", "gamma", "train_freq"):
         assert sac[key] == getattr(scfg, key), key
     assert sac["learning_rate"] == "lin_3e-4" and scfg.learning_rate == 3e-4 and scfg.anneal_lr
