@@ -114,24 +114,38 @@ def steps_per_iteration(cfg: PPOConfig | SACConfig, n_envs: int) -> int:
     return int(per_env) * n_envs
 
 
+#: The sensor levels of the training distribution that reach beyond the real drive's: every noise and the speed
+#: quantum (:class:`hydro_gym.conditions.Conditions`).
+_SENSOR_LEVELS = ("speed_noise", "swash_speed_noise", "angle_noise", "pressure_noise", "current_noise", "speed_quantum")
+#: How far beyond the real drive's the sensor levels reach in training: 1.5x, so the ``noisy`` suite's sensor is
+#: inside the training range (``randomize`` draws each level times ``U(0, 1)``), not at its edge.
+_SENSOR_MARGIN = 1.5
+
+
 def _real_drive_training() -> tuple[tuple[str, Any], ...]:
     from hydro_gym.envs.config import REAL_DRIVE  # the env's own levels, so the two cannot drift apart
 
     conditions = {**dataclasses.asdict(REAL_DRIVE), "measurement_delay": 1, "randomize": True}
+    for name in _SENSOR_LEVELS:
+        conditions[name] = conditions[name] * _SENSOR_MARGIN
     return (
         ("conditions", conditions),
         ("pump_speed_range", (130.0, 270.0)),
         ("bulk_modulus_range", (0.8e9, 6.0e9)),
-        ("w_action_rate", 0.3),
+        ("w_action_rate", 1.0),
     )
 
 
 #: The real drive's training distribution, PPO's task on ``HydroSpeedReal-v0`` (agents/README.md, "The real-drive
 #: recipe"): every condition level of :data:`hydro_gym.envs.config.REAL_DRIVE` drawn per episode between 0 and the
-#: real drive's (``randomize``), a step of measurement delay besides the actuator's (so the untold delays of the
-#: ``delayed`` suite are inside it), plants a fifth of the box's width beyond it on each side (pump 130-270 rad/s,
-#: bulk modulus 0.8-6 GPa), and the action-rate weight 0.3 (v1: 0.05): on a noisy sensor the policy otherwise
-#: reacts to the noise (rms action change 0.28 with 0.05; docs/HISTORY.md).
+#: real drive's (``randomize``), the sensor's noises and quantum up to 1.5x the real drive's (:data:`_SENSOR_MARGIN`),
+#: a step of measurement delay besides the actuator's (so the untold delays of the ``delayed`` suite are inside it),
+#: plants a fifth of the box's width beyond it on each side (pump 130-270 rad/s, bulk modulus 0.8-6 GPa), and the
+#: action-rate weight 1.0 (v1: 0.05): on a noisy sensor the policy otherwise reacts to the noise (rms action change
+#: 0.28 on noise-free plants with 0.05). Until issue 26 the levels stopped at the real drive's and the weight was 0.3:
+#: on the design plants' ``noisy`` suite that chattered at 0.093-0.106 rms action change, this recipe at 0.041; the
+#: weight 3.0 reached 0.029 but overshot 8-13 % on two seeds of three (docs/HISTORY.md, "PPO's chatter on a noisy
+#: sensor").
 REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training()
 
 
@@ -354,7 +368,7 @@ V1_CONFIGS: dict[str, PPOConfig] = {
         env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
         feature_speed_diff_scale=1.0,
     ),
-}
+}  # fmt: skip
 
 
 def config_for(algo: str, **overrides: Any) -> PPOConfig | SACConfig:

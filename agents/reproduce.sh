@@ -8,9 +8,10 @@
 # reproduce them (at the tag notebook-0.3): docs/HISTORY.md.
 #
 # ppo and sac: train.py's defaults (the native batched VecEnv, learning rates decayed to 0; agents/config.py). PPO:
-# the real drive (HydroSpeedReal-v0 with every condition level drawn per episode, plants beyond the box, the
-# action-rate weight 0.3; agents.config.REAL_DRIVE_TRAINING), 6 M steps on 256 envs, precision features at the noisy
-# sensor's zoom with eight steps of history, an annealed exploration std. SAC: HydroSpeed-v1, 3 M steps on 32 envs.
+# the real drive (HydroSpeedReal-v0 with every condition level drawn per episode, the sensor's up to 1.5x the real
+# drive's, plants beyond the box, the action-rate weight 1.0; agents.config.REAL_DRIVE_TRAINING), 6 M steps on 256
+# envs, precision features at the noisy sensor's zoom with eight steps of history, an annealed exploration std. SAC:
+# HydroSpeed-v1, 3 M steps on 32 envs.
 # ppo_residual_trim: a PPO correction (scale 0.15) on the adaptive LQI with eight steps of history features and a
 # 4x overshoot weight in the training reward; the report runs it inside baselines.trim.StictionTrim (the manifest's
 # "trim": true), which is not trained.

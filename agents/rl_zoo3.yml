@@ -88,14 +88,16 @@ HydroSpeedReal-v0:
   vf_coef: 0.5
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
-  env_kwargs:                      # every level drawn per episode up to the real drive's, plants beyond the box
-    conditions: {speed_noise: 1.2, swash_speed_noise: 0.1, angle_noise: 0.002617993877991494,
-                 pressure_noise: 50000.0, current_noise: 0.03, speed_quantum: 1.227184630308513,
+  env_kwargs:                      # every level drawn per episode up to the real drive's (the sensor's up to 1.5x
+                                   # it), plants beyond the box
+    conditions: {speed_noise: 1.7999999999999998, swash_speed_noise: 0.15000000000000002,
+                 angle_noise: 0.003926990816987241, pressure_noise: 75000.0, current_noise: 0.045,
+                 speed_quantum: 1.8407769454627694,
                  measurement_delay: 1, actuator_delay: 1, pump_sag: 0.01, pump_walk: 2.0, pump_walk_bound: 5.0,
                  randomize: true}
     pump_speed_range: [130.0, 270.0]
     bulk_modulus_range: [800000000.0, 6000000000.0]
-    w_action_rate: 0.3
+    w_action_rate: 1.0
   env_wrapper:
     - agents.shaping.TimeWeightedError:
         weight: 10.0
