@@ -110,6 +110,26 @@ def test_the_feature_scales_reach_the_agent_record(tmp_path: Path) -> None:
     assert dict(plan_lib.agent_spec(v1, plan_lib.run_config(v1, None), None).task) == {}
 
 
+def test_the_default_task_holds_the_noisy_suite_inside_its_sensor_range(tmp_path: Path) -> None:
+    """Issue 26: the default PPO trains on sensor levels up to 1.5x the real drive's, so the ``noisy`` suite's
+    sensor (:data:`hydro_gym.envs.config.SENSORS`) is inside the training range, not at its edge, while the other
+    conditions stay the real drive's; with the edge at the suite's own level the policy chattered there."""
+    from agents import plan as plan_lib
+    from hydro_gym.envs.config import REAL_DRIVE, SENSORS
+
+    p = train.plan(train.parse_args(["--out", str(tmp_path / "d")]))
+    task = dict(plan_lib.agent_spec(p, plan_lib.run_config(p, None), None).task)
+    assert task["w_action_rate"] == 1.0  # the 0.3 before chattered on the noisy suite, 3.0 overshot (docs/HISTORY.md)
+    cond = task["conditions"]
+    sensor = ("speed_noise", "swash_speed_noise", "angle_noise", "pressure_noise", "current_noise", "speed_quantum")
+    for name in sensor:
+        assert cond[name] == pytest.approx(1.5 * getattr(SENSORS, name)) and cond[name] > getattr(SENSORS, name), name
+    for name, value in dataclasses.asdict(REAL_DRIVE).items():
+        if name not in sensor and name not in ("measurement_delay", "randomize"):
+            assert cond[name] == value, name
+    assert (cond["measurement_delay"], cond["randomize"]) == (1, True)
+
+
 # --------------------------------------------------------------------------- argument errors: one line, exit 2, no file
 @pytest.mark.parametrize(
     ("argv", "needle"),
