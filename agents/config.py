@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
-    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "V1_CONFIGS", "REAL_DRIVE_TRAINING", "RANGES", "task_kwargs",
+    "PPOConfig", "SACConfig", "ALGOS", "V0_CONFIGS", "V1_CONFIGS", "REAL_DRIVE_TRAINING", "SAC_REAL_DRIVE_TRAINING",
+    "RANGES", "task_kwargs",
     "config_for", "from_dict", "as_dict", "validate", "steps_per_iteration",
 ]  # fmt: skip
 
@@ -114,25 +115,42 @@ def steps_per_iteration(cfg: PPOConfig | SACConfig, n_envs: int) -> int:
     return int(per_env) * n_envs
 
 
-def _real_drive_training() -> tuple[tuple[str, Any], ...]:
+#: The sensor levels of the training distribution that reach beyond the real drive's: every noise and the speed
+#: quantum (:class:`hydro_gym.conditions.Conditions`).
+_SENSOR_LEVELS = ("speed_noise", "swash_speed_noise", "angle_noise", "pressure_noise", "current_noise", "speed_quantum")
+#: How far beyond the real drive's the sensor levels reach in training: 1.5x, so the ``noisy`` suite's sensor is
+#: inside the training range (``randomize`` draws each level times ``U(0, 1)``), not at its edge.
+_SENSOR_MARGIN = 1.5
+
+
+def _real_drive_training(sensor_margin: float, w_action_rate: float) -> tuple[tuple[str, Any], ...]:
     from hydro_gym.envs.config import REAL_DRIVE  # the env's own levels, so the two cannot drift apart
 
     conditions = {**dataclasses.asdict(REAL_DRIVE), "measurement_delay": 1, "randomize": True}
+    for name in _SENSOR_LEVELS:
+        conditions[name] = conditions[name] * sensor_margin
     return (
         ("conditions", conditions),
         ("pump_speed_range", (130.0, 270.0)),
         ("bulk_modulus_range", (0.8e9, 6.0e9)),
-        ("w_action_rate", 0.3),
+        ("w_action_rate", w_action_rate),
     )
 
 
 #: The real drive's training distribution, PPO's task on ``HydroSpeedReal-v0`` (agents/README.md, "The real-drive
 #: recipe"): every condition level of :data:`hydro_gym.envs.config.REAL_DRIVE` drawn per episode between 0 and the
-#: real drive's (``randomize``), a step of measurement delay besides the actuator's (so the untold delays of the
-#: ``delayed`` suite are inside it), plants a fifth of the box's width beyond it on each side (pump 130-270 rad/s,
-#: bulk modulus 0.8-6 GPa), and the action-rate weight 0.3 (v1: 0.05): on a noisy sensor the policy otherwise
-#: reacts to the noise (rms action change 0.28 with 0.05; docs/HISTORY.md).
-REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training()
+#: real drive's (``randomize``), the sensor's noises and quantum up to 1.5x the real drive's (:data:`_SENSOR_MARGIN`),
+#: a step of measurement delay besides the actuator's (so the untold delays of the ``delayed`` suite are inside it),
+#: plants a fifth of the box's width beyond it on each side (pump 130-270 rad/s, bulk modulus 0.8-6 GPa), and the
+#: action-rate weight 1.0 (v1: 0.05): on a noisy sensor the policy otherwise reacts to the noise (rms action change
+#: 0.28 on noise-free plants with 0.05). Until issue 26 the levels stopped at the real drive's and the weight was 0.3:
+#: on the design plants' ``noisy`` suite that chattered at 0.093-0.106 rms action change, this recipe at 0.041; the
+#: weight 3.0 reached 0.029 but overshot 8-13 % on two seeds of three (docs/HISTORY.md, "PPO's chatter on a noisy
+#: sensor").
+REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training(_SENSOR_MARGIN, 1.0)
+#: SAC's real-drive training distribution: :data:`REAL_DRIVE_TRAINING` as it was before issue 26's PPO recipe (the
+#: sensor levels up to the real drive's, the action-rate weight 0.3), which the shipped ``sac`` trained on.
+SAC_REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training(1.0, 0.3)
 
 
 @dataclass(frozen=True)
@@ -315,9 +333,10 @@ class SACConfig:
     env_id: str = "HydroSpeedReal-v0"
     """The task of the recipe (``--env-id`` overrides it): the real drive, as PPO's (the v1 sac: HydroSpeed-v1, ideal
     sensors; on the real drive's suites it limit-cycled under the untold delay in every episode)."""
-    env_kwargs: tuple[tuple[str, Any], ...] = REAL_DRIVE_TRAINING
+    env_kwargs: tuple[tuple[str, Any], ...] = SAC_REAL_DRIVE_TRAINING
     """Env keywords on top of the task's own, applied on ``env_id`` only: the real drive's training distribution
-    (:data:`REAL_DRIVE_TRAINING`, PPO's; the v1 sac: none)."""
+    (:data:`SAC_REAL_DRIVE_TRAINING`: PPO's before issue 26, the sensors up to the real drive's, the action-rate weight
+    0.3; the v1 sac: none)."""
     itae_weight: float = 10.0
     """The same training-only ITAE-like reward term as PPO. For SAC at 50 000 steps it lowered the pump_250
     overshoot (37-44 % against 50-52 % with the env defaults) but not the nominal ITAE (README)."""
