@@ -197,3 +197,25 @@ def test_the_shipped_records_rebuild_their_agents_features() -> None:
         assert FeatureSpec.from_dict(rebuilt) == FeatureSpec.from_dict(agent["features"]), path
         seen.add(run["algo"])
     assert seen == {"ppo", "sac"}
+
+
+def test_the_defaults_train_on_the_shipped_sets_distributions() -> None:
+    """``python train.py`` and ``python train.py --algo sac --residual hold --residual-scale 0.1`` train on the env
+    keywords the shipped ``ppo`` and ``sac`` seeds trained on (PPO's record holds them in its config; the SAC runs
+    were given them by ``--env-kwargs``), so that the two recipes' defaults cannot drift from what ships."""
+    import json
+    from pathlib import Path
+
+    from agents.config import REAL_DRIVE_TRAINING, SAC_REAL_DRIVE_TRAINING, config_for
+
+    def plain(kw: object) -> object:
+        return json.loads(json.dumps(dict(kw) if isinstance(kw, tuple) else kw))
+
+    assert config_for("ppo").env_kwargs == REAL_DRIVE_TRAINING
+    assert config_for("sac").env_kwargs == SAC_REAL_DRIVE_TRAINING
+    pretrained = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
+    for seed in (0, 1, 2):
+        ppo = json.loads((pretrained / f"ppo_seed{seed}" / "run.json").read_text())
+        assert ppo["config"]["env_kwargs"] == plain(REAL_DRIVE_TRAINING), seed
+        sac = json.loads((pretrained / f"sac_seed{seed}" / "run.json").read_text())
+        assert json.loads(sac["settings"]["env_kwargs"]) == plain(SAC_REAL_DRIVE_TRAINING), seed
