@@ -227,7 +227,7 @@ def _edit_second_episode(path: Path) -> None:
 def test_an_edit_under_a_correct_key_is_found_only_by_verify(tmp_path: Path, rollouts: list[str]) -> None:
     path, d = _entry(tmp_path)
     assert R.verify_cache([SLOW], 1, tmp_path, n_plants=2, grid="small", n_load_plants=0).startswith(
-        f"cache verified: 1 row(s) recomputed and equal ({path.name}); 1 of 13 row(s) cached"
+        f"cache verified: 1 row(s) recomputed and equal ({path.name}); 1 of 14 row(s) cached"
     )
     _edit_second_episode(path)
     rollouts.clear()
@@ -248,7 +248,7 @@ def test_verify_takes_the_cheapest_rows_and_compares_the_series(tmp_path: Path, 
     rollouts.clear()
     line = R.verify_cache([SLOW], 2, tmp_path, n_plants=2, grid="small", n_load_plants=0)
     # one-episode scenarios before the two plants, equal costs by file name
-    assert rollouts == ["nominal", "reversal"] and "3 of 13 row(s) cached" in line
+    assert rollouts == ["nominal", "reversal"] and "3 of 14 row(s) cached" in line
     assert line.endswith("; 1 other entry in the folder, for no row asked")
     # a series edited with its first-episode metrics rescored passes a read; the recomputation finds it
     path = C.Cache(tmp_path).path(R.cache_key(SLOW, 0, scenarios["nominal"]))
@@ -267,7 +267,7 @@ def test_verify_takes_the_cheapest_rows_and_compares_the_series(tmp_path: Path, 
         )
         with pytest.raises(R.CacheMismatch, match=r"nominal\.seed0\.[0-9a-f]{64}\.json: " + re.escape(found)):
             R.verify_cache([SLOW], 1, tmp_path, n_plants=2, grid="small", n_load_plants=0)
-    with pytest.raises(R.CacheMismatch, match=r"no cached row in .* matches the current code and versions \(13 row"):
+    with pytest.raises(R.CacheMismatch, match=r"no cached row in .* matches the current code and versions \(14 row"):
         R.verify_cache([SLOW], 1, tmp_path / "empty", n_plants=2, grid="small", n_load_plants=0)
 
 
