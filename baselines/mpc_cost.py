@@ -192,62 +192,38 @@ def rollout_cost(
     cost on every hypothesis and its first voltage are those of the full search, bit for bit. A stopped plan's
     remaining hypotheses get the stopped cost (above the best), so the worst case over the group still loses.
     """
-    n_rows = kind.shape[0]
     x = np.empty(5)
     u = np.empty(2)
-    if n_hyp > 1:
-        n_groups = n_rows // (k_c * n_hyp)
-        for gq in range(n_groups):
-            best = np.inf
-            for jj in range(k_c):
-                # the warm start (the last plan) first
-                j = k_c - 1 if jj == 0 else jj - 1
-                q0 = gq * n_hyp
-                if j >= n_live[q0] and j != k_c - 1:
-                    for hh in range(n_hyp):
-                        cost[(q0 + hh) * k_c + j] = np.inf  # padding
-                        first[(q0 + hh) * k_c + j] = 0.0
-                    continue
-                worst = -np.inf
-                stopped = False
+    # one group per plant (n_hyp = 1: a plant's plans; n_hyp > 1: its hypotheses' rows, plan by plan)
+    for gq in range(kind.shape[0] // (k_c * n_hyp)):
+        q0 = gq * n_hyp
+        best = np.inf
+        for jj in range(k_c):
+            # the warm start (the last plan) first: its cost is usually near the best, a tight bound for the rest
+            j = k_c - 1 if jj == 0 else jj - 1
+            if j >= n_live[q0] and j != k_c - 1:
                 for hh in range(n_hyp):
-                    b = (q0 + hh) * k_c + j
-                    if stopped:
-                        cost[b] = worst
-                        first[b] = 0.0
-                        continue
-                    c, done = _roll(
-                        b, q0 + hh, best if prune else np.inf, x0, rows, kind, volt_open, gain, off, th_ref, p_ref,
-                        ref, load, t_since, direction, v_prev, peak_prev, term_steps, w, v_max, dt, substeps, first,
-                        x, u,
-                    )  # fmt: skip
-                    cost[b] = c
-                    worst = max(worst, c)
-                    stopped = not done
-                if prune and not stopped and worst < best:
-                    best = worst
-        return
-    best = np.inf
-    for i in range(n_rows):
-        q = i // k_c  # the plant of this row
-        b = i
-        if prune:
-            j = i - q * k_c
-            # the warm start first: its cost is usually near the best, a tight bound for the rest
-            b = q * k_c + (k_c - 1 if j == 0 else j - 1)
-            if j == 0:
-                best = np.inf
-        if b - q * k_c >= n_live[q] and b - q * k_c != k_c - 1:
-            cost[b] = np.inf  # padding: a copy of the plant's first plan, which is rolled out
-            first[b] = 0.0
-            continue
-        c, done = _roll(
-            b, q, best if prune else np.inf, x0, rows, kind, volt_open, gain, off, th_ref, p_ref, ref, load,
-            t_since, direction, v_prev, peak_prev, term_steps, w, v_max, dt, substeps, first, x, u,
-        )  # fmt: skip
-        cost[b] = c
-        if prune and done and c < best:
-            best = c
+                    cost[(q0 + hh) * k_c + j] = np.inf  # padding: a copy of the plant's first plan, which is rolled out
+                    first[(q0 + hh) * k_c + j] = 0.0
+                continue
+            worst = -np.inf
+            stopped = False
+            for hh in range(n_hyp):
+                b = (q0 + hh) * k_c + j
+                if stopped:
+                    cost[b] = worst
+                    first[b] = 0.0
+                    continue
+                c, done = _roll(
+                    b, q0 + hh, best if prune else np.inf, x0, rows, kind, volt_open, gain, off, th_ref, p_ref,
+                    ref, load, t_since, direction, v_prev, peak_prev, term_steps, w, v_max, dt, substeps, first,
+                    x, u,
+                )  # fmt: skip
+                cost[b] = c
+                worst = max(worst, c)
+                stopped = not done
+            if prune and not stopped and worst < best:
+                best = worst
 
 
 @numba.njit(cache=True, nogil=True)
