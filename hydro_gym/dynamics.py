@@ -52,6 +52,7 @@ __all__ = [
     "N_COEF",
     "coefficients",
     "coefficient_rows",
+    "flow_coefficients",
     "substeps_for",
     "linearize",
     "State",
@@ -161,9 +162,14 @@ def coefficient_rows(
     if not (np.all(np.isfinite(w)) and np.all(w > 0.0) and np.all(np.isfinite(b)) and np.all(b > 0.0)):
         raise ValueError("pump_speed and bulk_modulus must be positive and finite")
     rows = np.repeat(coefficients(base)[None, :], w.shape[0], axis=0)
-    rows[:, Coef.KFLOW] = base.flow_coefficient * (w / base.pump_speed_rad_s)
+    rows[:, Coef.KFLOW] = flow_coefficients(base, w)
     rows[:, Coef.BETA] = b
     return rows
+
+
+def flow_coefficients(base: PlantParams, pump_speed: FloatArray) -> FloatArray:
+    """The flow coefficient ``Kp`` of eq (25) of ``base`` at each pump speed [rad/s] (proportional to it)."""
+    return base.flow_coefficient * (pump_speed / base.pump_speed_rad_s)
 
 
 class State:

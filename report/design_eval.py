@@ -2,6 +2,7 @@
 
     python -m report.design_eval runs/my_run tuned_pid_fc --plants 40 --load-plants 20
     python -m report.design_eval runs/my_run --plants 40 --load-plants 20 --real 40   # + the real drive's suites
+    python -m report.design_eval runs/my_run --moving 20    # + tracking, sine, out_of_box on design seeds
 
 The report's held-out plants (``hydro_gym.benchmark.suites.HELDOUT_SEED``, ``LOAD_SEED``) must stay unseen by
 every choice of reward, hyperparameter or budget, so the agents were compared here instead: the
@@ -12,8 +13,8 @@ controller: nominal ITAE; random-plant ITAE, overshoot (mean and worst), settled
 scenario's recovered fraction and limit-cycle fraction. With ``--real N``, also the real drive's suites on design
 plants: ``noisy`` and ``delayed`` on N random plants, ``drift`` and ``real_drive`` on N / 2 load plants (ITAE,
 ``rms_error_settled``,
-``rms_action_change``, limit-cycle fraction). ``tracking``, ``sine`` and ``out_of_box`` draw their plants from
-fixed seeds of their own, so they have no design twin here.
+``rms_action_change``, limit-cycle fraction). With ``--moving N``, ``tracking``, ``sine`` and ``out_of_box`` on N
+plants each, drawn from design seeds of their own (``DESIGN_TRACKING_SEED`` and so on).
 """
 
 from __future__ import annotations
@@ -31,8 +32,14 @@ from report.registry import load_controller
 
 DESIGN_SEED = 31_000_000
 DESIGN_LOAD_SEED = 32_000_000
+DESIGN_TRACKING_SEED = 33_000_000
+DESIGN_OUT_OF_BOX_SEED = 34_000_000
+DESIGN_SINE_SEED = 35_000_000
 
-__all__ = ["DESIGN_SEED", "DESIGN_LOAD_SEED", "WINDOWS", "design_scores", "itae_windows", "main"]
+__all__ = [
+    "DESIGN_SEED", "DESIGN_LOAD_SEED", "DESIGN_TRACKING_SEED", "DESIGN_OUT_OF_BOX_SEED", "DESIGN_SINE_SEED",
+    "WINDOWS", "MOVING_SUITES", "design_scores", "itae_windows", "main",
+]  # fmt: skip
 
 #: Edges [s] of the time windows of :func:`itae_windows`.
 WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -40,27 +47,40 @@ WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 #: The real drive's suites of ``--real``, which draw their plants from the design seeds.
 REAL_SUITES = ("noisy", "delayed", "drift", "real_drive")
+#: The suites of ``--moving``, on design seeds of their own: moving set values and plants outside the box.
+MOVING_SUITES = ("tracking", "sine", "out_of_box")
 
 
-def design_scores(controller: Any, n_plants: int = 40, n_load_plants: int = 20, n_real: int = 0) -> dict[str, float]:
+def design_scores(
+    controller: Any, n_plants: int = 40, n_load_plants: int = 20, n_real: int = 0, n_moving: int = 0
+) -> dict[str, float]:
     """The design metrics of one controller (means over the design plants).
 
     ``n_real`` > 0 adds :data:`REAL_SUITES` (``noisy`` and ``delayed`` on ``n_real`` random plants, ``drift`` and
-    ``real_drive`` on ``n_real // 2`` load plants), keyed ``"noisy.rms_error_settled"`` and so on.
+    ``real_drive`` on ``n_real // 2`` load plants), keyed ``"noisy.rms_error_settled"`` and so on; ``n_moving`` > 0
+    adds :data:`MOVING_SUITES` on ``n_moving`` plants each.
     """
-    if n_real < 0:
-        raise ValueError(f"n_real must be >= 0, got {n_real}")
-    sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": 0, "out_of_box": 0, "sine": 0}
+    if n_real < 0 or n_moving < 0:
+        raise ValueError(f"n_real and n_moving must be >= 0, got {n_real}, {n_moving}")
+    sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": n_moving, "out_of_box": n_moving}
     sizes.update({"noisy": n_real, "delayed": n_real, "drift": n_real // 2, "real_drive": n_real // 2})
-    scenarios = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    sizes["sine"] = n_moving
+    scenarios = build_suites(
+        sizes,
+        heldout_seed=DESIGN_SEED,
+        load_seed=DESIGN_LOAD_SEED,
+        tracking_seed=DESIGN_TRACKING_SEED,
+        out_of_box_seed=DESIGN_OUT_OF_BOX_SEED,
+        sine_seed=DESIGN_SINE_SEED,
+    )
     out: dict[str, float] = {}
-    for name in ("nominal", "heldout", "load", *REAL_SUITES):
+    for name in ("nominal", "heldout", "load", *REAL_SUITES, *MOVING_SUITES):
         if name not in scenarios:
             continue
         sc = scenarios[name]
         rows = [score(x, sc, i) for i, x in enumerate(run_suite(controller, sc))]
         keys = ("itae", "overshoot_pct", "settled", "rms_action_change", "recovered", "limit_cycle")
-        for key in (*keys, "rms_error_settled") if name in REAL_SUITES else keys:
+        for key in (*keys, "rms_error_settled") if name in (*REAL_SUITES, "sine") else keys:
             vals = [r[key] for r in rows if key in r]
             if vals:
                 out[f"{name}.{key}"] = float(np.mean(vals))
@@ -112,6 +132,13 @@ def main(argv: list[str] | None = None) -> int:
         "N/2 (default 0)",
     )
     parser.add_argument(
+        "--moving",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also tracking, sine and out_of_box on N design plants each (default 0)",
+    )
+    parser.add_argument(
         "--windows",
         action="store_true",
         help="instead: where the ITAE accrues over time, and the end's offset / dither",
@@ -119,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     if a.real < 0:
         parser.error(f"argument --real: must be >= 0, got {a.real}")
+    if a.moving < 0:
+        parser.error(f"argument --moving: must be >= 0, got {a.moving}")
     torch.set_num_threads(1)
     if a.windows:
         keys = [f"{x:g}-{y:g}" for x, y in zip(WINDOWS[:-1], WINDOWS[1:], strict=True)]
@@ -140,15 +169,22 @@ def main(argv: list[str] | None = None) -> int:
                 " real_drive ITAE | real_drive recovered | real_drive lc |"
             )
             n_cols += 10
+        if a.moving:
+            header += " tracking ITAE | sine ITAE | sine rms err | out_of_box ITAE |"
+            n_cols += 4
 
         def row(ctrl: Any) -> list[str]:
-            m = design_scores(ctrl, a.plants, a.load_plants, a.real)
+            m = design_scores(ctrl, a.plants, a.load_plants, a.real, a.moving)
             real = [
                 f"{m['noisy.itae']:.3f}", f"{m['noisy.rms_error_settled']:.3f}",
                 f"{m['noisy.rms_action_change']:.4f}", f"{m['noisy.limit_cycle']:.2f}",
                 f"{m['delayed.itae']:.3f}", f"{m['delayed.limit_cycle']:.2f}", f"{m['drift.itae']:.3f}",
                 f"{m['real_drive.itae']:.3f}", f"{m['real_drive.recovered']:.2f}", f"{m['real_drive.limit_cycle']:.2f}",
             ] if a.real else []  # fmt: skip
+            moving = [
+                f"{m['tracking.itae']:.3f}", f"{m['sine.itae']:.3f}", f"{m['sine.rms_error_settled']:.3f}",
+                f"{m['out_of_box.itae']:.3f}",
+            ] if a.moving else []  # fmt: skip
             return [
                 f"{m['nominal.itae']:.3f}", f"{m['heldout.itae']:.3f}",
                 f"{m['heldout.overshoot_pct']:.2f}", f"{m['heldout.worst_overshoot_pct']:.1f}",
@@ -156,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{m.get('load.recovered', float('nan')):.2f}",
                 f"{m.get('load.limit_cycle', float('nan')):.2f}",
                 *real,
+                *moving,
             ]  # fmt: skip
 
     print(header)

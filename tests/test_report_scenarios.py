@@ -212,6 +212,31 @@ def test_design_real_drive_suites_are_not_the_report_plants():
         design_scores(load_controller("tuned_pid_fc"), 1, 0, n_real=-1)
 
 
+def test_design_moving_suites_are_not_the_report_plants():
+    """``--moving``: tracking, sine and out_of_box on design seeds, disjoint from the report's, with their metrics."""
+    from report.design_eval import (
+        DESIGN_OUT_OF_BOX_SEED,
+        DESIGN_SINE_SEED,
+        DESIGN_TRACKING_SEED,
+        MOVING_SUITES,
+        design_scores,
+    )
+    from report.registry import load_controller
+
+    sizes = {"heldout": 0, "load": 0, "tracking": 2, "out_of_box": 2, "sine": 2}
+    seeds = {"tracking_seed": DESIGN_TRACKING_SEED, "out_of_box_seed": DESIGN_OUT_OF_BOX_SEED}
+    design = S.build_suites(sizes, sine_seed=DESIGN_SINE_SEED, **seeds)
+    report = S.build_suites(sizes)
+    for name in MOVING_SUITES:
+        assert design[name].env_kwargs == report[name].env_kwargs
+        assert not set(design[name].seeds) & set(report[name].seeds)
+        plants = {(e["pump_speed"], e["bulk_modulus"]) for e in design[name].episodes}
+        assert not plants & {(e["pump_speed"], e["bulk_modulus"]) for e in report[name].episodes}
+    m = design_scores(load_controller("tuned_pid_fc"), 1, 0, n_moving=1)
+    assert {"tracking.itae", "sine.itae", "sine.rms_error_settled", "out_of_box.itae"} <= set(m)
+    assert all(np.isfinite(v) for v in m.values())
+
+
 def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():
     """design_eval --windows: the windows' sum is the design ITAE to within the integration rule (1 %); a
     controller holding a constant voltage shows no dither, one alternating +-1 V shows 2 V a step."""

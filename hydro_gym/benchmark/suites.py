@@ -432,6 +432,9 @@ def build_suites(
     sizes: dict[str, int] | None = None,
     heldout_seed: int = HELDOUT_SEED,
     load_seed: int = LOAD_SEED,
+    tracking_seed: int = TRACKING_SEED,
+    out_of_box_seed: int = OUT_OF_BOX_SEED,
+    sine_seed: int = SINE_SEED,
 ) -> dict[str, Suite]:
     """Every suite (see the module docstring), in report order.
 
@@ -441,6 +444,8 @@ def build_suites(
         heldout_seed: the first seed of the held-out plants (design tools draw plants of their own seeds, so
             the benchmark's held-out plants stay unseen by every design choice).
         load_seed: the first seed of the load plants.
+        tracking_seed, out_of_box_seed, sine_seed: the seeds of the tracking, out-of-box and sine plants (design
+            tools give their own, as for ``heldout_seed``).
     """
     n = {**DEFAULT_SIZES, **(sizes or {})}
     unknown = sorted(set(n) - set(DEFAULT_SIZES))
@@ -530,19 +535,19 @@ def build_suites(
             )
         )
     if n["tracking"]:
-        refs = _tracking_references(n["tracking"], TRACKING_SEED, cfg)
+        refs = _tracking_references(n["tracking"], tracking_seed, cfg)
         sc.append(
             _seeded(
                 Suite(
                     "tracking",
                     f"{n['tracking']} plants uniform in the training box following a moving set value: "
                     "a staircase of four random levels, one a second (even episodes), or a ramp from rest to a "
-                    f"random level over 2 s (odd episodes), {TRACKING_EPISODE_SECONDS:g} s, seed {TRACKING_SEED}",
+                    f"random level over 2 s (odd episodes), {TRACKING_EPISODE_SECONDS:g} s, seed {tracking_seed}",
                     {**base, "episode_seconds": TRACKING_EPISODE_SECONDS},
                     _profile_episodes(refs),
                     preview=True,
                 ),
-                TRACKING_SEED,
+                tracking_seed,
             )
         )
     if n["out_of_box"]:
@@ -551,21 +556,23 @@ def build_suites(
                 Suite(
                     "out_of_box",
                     f"{n['out_of_box']} plants with pump speed and bulk modulus each outside the training box (up "
-                    f"to {OUT_OF_BOX_SPREAD:g} of its width beyond it), references as heldout, seed {OUT_OF_BOX_SEED}",
+                    f"to {OUT_OF_BOX_SPREAD:g} of its width beyond it), references as heldout, seed {out_of_box_seed}",
                     dict(base),
                     [
                         {**p, "load_torque": 0.0, "initial_state": _rest()}
-                        for p in _out_of_box_plants(n["out_of_box"], OUT_OF_BOX_SEED, cfg)
+                        for p in _out_of_box_plants(n["out_of_box"], out_of_box_seed, cfg)
                     ],
                 ),
-                OUT_OF_BOX_SEED,
+                out_of_box_seed,
             )
         )
-    sc += _real_drive_suites(n, cfg, heldout_seed, load_seed)
+    sc += _real_drive_suites(n, cfg, heldout_seed, load_seed, sine_seed)
     return {s.name: s for s in sc}
 
 
-def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, load_seed: int) -> list[Suite]:
+def _real_drive_suites(
+    n: dict[str, int], cfg: TaskConfig, heldout_seed: int, load_seed: int, sine_seed: int
+) -> list[Suite]:
     """``noisy``, ``delayed``, ``drift``, ``sine`` and ``real_drive`` (see the module docstring)."""
     out = []
     base = {"domain_randomization": False}
@@ -605,16 +612,16 @@ def _real_drive_suites(n: dict[str, int], cfg: TaskConfig, heldout_seed: int, lo
         )
         out.append(_seeded(s, load_seed))
     if n["sine"]:
-        refs = _sine_references(n["sine"], SINE_SEED, cfg)
+        refs = _sine_references(n["sine"], sine_seed, cfg)
         s = Suite(
             "sine",
             f"{n['sine']} plants in the training box from rest following offset +-U(30, 50) + U(10, 30) "
-            f"sin(2 pi U(0.25, 0.5) t) rad/s, {SINE_EPISODE_SECONDS:g} s, seed {SINE_SEED}",
+            f"sin(2 pi U(0.25, 0.5) t) rad/s, {SINE_EPISODE_SECONDS:g} s, seed {sine_seed}",
             {**base, "episode_seconds": SINE_EPISODE_SECONDS},
             _profile_episodes(refs),
             preview=True,
         )
-        out.append(_seeded(s, SINE_SEED))
+        out.append(_seeded(s, sine_seed))
     if n["real_drive"]:
         plants = load_plants(n["real_drive"], seed=load_seed, cfg=cfg)
         s = Suite(

@@ -17,9 +17,9 @@ import numpy as np
 import numpy.typing as npt
 
 from hydro_gym.conditions import NOISE_CHANNELS, ConditionState
-from hydro_gym.dynamics import N_COEF, Input, State, coefficient_rows, coefficients, integrate_inplace
+from hydro_gym.dynamics import N_COEF, Coef, Input, State, coefficients, flow_coefficients, integrate_inplace
 from hydro_gym.envs.config import TaskConfig, check_finite
-from hydro_gym.envs.episodes import Profile, draw_episodes
+from hydro_gym.envs.episodes import MOTION_RAMP, MOTION_SINE, Profile, draw_episodes
 from hydro_gym.envs.reward import PEAK_STEP_FLOOR, SCALAR_OPS, peak_growth, reward
 from hydro_gym.envs.spec import (
     ANGLE_SCALE,
@@ -118,6 +118,15 @@ class TaskBatch:
         self.t_on = np.full(n, np.inf)
         self.t_off = np.full(n, np.inf)
         self.next_event_tick = np.full(n, _NEVER, dtype=np.int64)
+        # moving references (``moving_reference_prob``): the kind per episode and the ramp's and sine's numbers
+        self._moves = cfg.moving_reference_prob > 0.0
+        if self._moves:
+            self.motion = np.zeros(n, dtype=np.int8)
+            self.ramp_from = np.zeros(n)
+            self.ramp_seconds = np.ones(n)
+            self.sine_amp = np.zeros(n)
+            self.sine_omega = np.zeros(n)
+            self.sine_phase = np.zeros(n)
         self._next_tick = _NEVER  # earliest tick at which some episode's profile changes
         # callable profiles (scripted evaluation only): row -> (reference_fn, load_fn)
         self._fns: dict[int, tuple[Profile | None, Profile | None]] = {}
@@ -166,6 +175,13 @@ class TaskBatch:
     def _profiles(self, rows: npt.NDArray[np.intp], t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Reference [rad/s] and load torque [N m] of episodes ``rows`` at their times ``t``."""
         ref = np.where(t >= self.t_change[rows], self.ref1[rows], self.ref0[rows])
+        if self._moves:
+            kind = self.motion[rows]
+            if kind.any():
+                r0, start, length = self.ref0[rows], self.ramp_from[rows], self.ramp_seconds[rows]
+                ramp = np.where(t >= length, r0, start + (r0 - start) * (t / length))
+                sine = r0 + self.sine_amp[rows] * np.sin(self.sine_omega[rows] * t + self.sine_phase[rows])
+                ref = np.where(kind == MOTION_RAMP, ramp, np.where(kind == MOTION_SINE, sine, ref))
         load = np.where((t >= self.t_on[rows]) & (t < self.t_off[rows]), self.load_amp[rows], 0.0)
         if self._fns:
             for j, b in enumerate(rows.tolist()):
@@ -180,6 +196,10 @@ class TaskBatch:
         """The tick at which the profiles of episodes ``rows`` next change, after their times ``t``."""
         events = np.stack([self.t_change[rows], self.t_on[rows], self.t_off[rows]], axis=1)
         nxt = np.where(events > t[:, None], events, np.inf).min(axis=1)
+        if self._moves:  # a sine, or a ramp still under way, changes at the next step
+            kind = self.motion[rows]
+            every_step = (kind == MOTION_SINE) | ((kind == MOTION_RAMP) & (t < self.ramp_seconds[rows]))
+            nxt = np.where(every_step, t + 0.5 * self.dt, nxt)
         # the first step k with k dt >= nxt (the comparison the profiles make), robust to rounding
         k = np.floor(np.minimum(nxt, 1e15) / self.dt)
         k = np.where(k * self.dt >= nxt, k, k + 1.0)
@@ -221,7 +241,16 @@ class TaskBatch:
             idx = np.arange(self.n)
         ep = draw_episodes(rng, self.cfg, idx.shape[0], options)
         self.x[idx] = ep.x0
-        self.p[idx] = coefficient_rows(self.cfg.base_params, ep.pump_speed, ep.bulk_modulus)
+        assert ep.rows is not None
+        self.p[idx] = ep.rows
+        if self._moves:
+            none = ep.motion is None
+            self.motion[idx] = 0 if none else ep.motion
+            self.ramp_from[idx] = 0.0 if none else ep.ramp_from
+            self.ramp_seconds[idx] = 1.0 if none else ep.ramp_seconds
+            self.sine_amp[idx] = 0.0 if none else ep.sine_amp
+            self.sine_omega[idx] = 0.0 if none else ep.sine_omega
+            self.sine_phase[idx] = 0.0 if none else ep.sine_phase
         self.pump_speed[idx] = ep.pump_speed
         self.bulk_modulus[idx] = ep.bulk_modulus
         self.ref0[idx] = ep.ref0
@@ -288,7 +317,8 @@ class TaskBatch:
             np.multiply(cs.apply_action(a), self.cfg.max_voltage, out=self._voltage)
             if self._drifts:
                 self.pump_now = cs.pump(self.pump_speed, self.u[:, Input.LOAD_TORQUE], self.dt)
-                self.p[:] = coefficient_rows(self.cfg.base_params, self.pump_now, self.bulk_modulus)
+                # only the flow coefficient follows the pump (a drawn barrel torque stays the episode's)
+                self.p[:, Coef.KFLOW] = flow_coefficients(self.cfg.base_params, self.pump_now)
         integrate_inplace(self.x, self.u, self.p, self.dt, self.substeps)
         self._tick += 1
         speed = self.x[:, State.MOTOR_SPEED]

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hydro_gym.conditions import episode_keys
-from hydro_gym.dynamics import State, coefficient_rows
+from hydro_gym.dynamics import Coef, State, coefficient_rows
 from hydro_gym.envs.config import TaskConfig, check_finite
 from hydro_gym.envs.spec import (
     ANGLE_SCALE,
@@ -29,7 +29,7 @@ from hydro_gym.envs.spec import (
 )
 from hydro_gym.equilibrium import operating_point
 
-__all__ = ["Episodes", "RESET_OPTIONS", "draw_episodes", "Profile"]
+__all__ = ["Episodes", "RESET_OPTIONS", "draw_episodes", "Profile", "MOTION_STEPS", "MOTION_RAMP", "MOTION_SINE"]
 
 FloatArray = npt.NDArray[np.float64]
 Profile = Callable[[float], float]
@@ -43,6 +43,20 @@ _D_PUMP, _D_BETA, _D_REF, _D_REF_SIGN, _D_MOVING, _D_W0, _D_W0_SIGN = range(7)
 _D_CHANGE, _D_T_CHANGE, _D_REF2, _D_REF2_SIGN = range(7, 11)
 _D_LOAD, _D_LOAD_MAG, _D_LOAD_SIGN, _D_T_ON, _D_WIDTH = range(11, 16)
 _N_DRAWS = 16
+# Drawn only when the task asks for moving references or a drawn barrel torque (so every other task draws
+# exactly the 16 numbers it always drew): S1, then the reference's motion (moving?, ramp or sine, the ramp's
+# duration, the sine's amplitude, frequency and phase).
+_D_S1, _D_MOTION, _D_MOTION_KIND, _D_RAMP_T, _D_SINE_AMP, _D_SINE_FREQ, _D_SINE_PHASE = range(16, 23)
+_N_DRAWS_EXTENDED = 23
+
+#: Kinds of reference motion (``Episodes.motion``): the drawn steps, a ramp, a sine.
+MOTION_STEPS, MOTION_RAMP, MOTION_SINE = 0, 1, 2
+# A ramp from the starting speed to the reference lasts U(0.2, 1.5) s; a sine's amplitude is U(0.05, 0.4) of
+# the largest reference, its frequency U(0.1, 1) Hz, its centre the drawn reference kept so that the sine stays
+# within [0, high] of ``reference_range`` in magnitude, on the reference's side of zero.
+_RAMP_SECONDS = (0.2, 1.5)
+_SINE_AMP_FRACTION = (0.05, 0.4)
+_SINE_FREQ_HZ = (0.1, 1.0)
 
 # Load pulses are shaped like the paper's Fig 9 (a rectangular +-5 N m pulse lasting a tenth of
 # the run): magnitude, start and width as fractions of max_load_torque and episode_seconds.
@@ -69,6 +83,13 @@ class Episodes:
     reference_fn: Profile | None  # a callable reference for all n episodes, overrides ref0/ref1
     load_fn: Profile | None  # a callable load for all n episodes, overrides the pulse
     key: npt.NDArray[np.uint64] | None = None  # the conditions' per-episode key (None: no conditions)
+    rows: FloatArray | None = None  # (n, N_COEF) kernel coefficients of each episode's plant
+    motion: npt.NDArray[np.int8] | None = None  # MOTION_* per episode (None: steps only)
+    ramp_from: FloatArray | None = None  # rad/s, a ramp's start (the starting speed)
+    ramp_seconds: FloatArray | None = None  # s, a ramp's duration
+    sine_amp: FloatArray | None = None  # rad/s, a sine's amplitude about ref0
+    sine_omega: FloatArray | None = None  # rad/s, a sine's angular frequency
+    sine_phase: FloatArray | None = None  # rad
 
 
 def _as_profile(name: str, value: Any) -> tuple[float | None, Profile | None]:
@@ -91,9 +112,15 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
     * with ``moving_start_prob`` a settled start at a random signed speed from the same range;
     * with ``reference_change_prob`` a new reference (random magnitude and sign) at a time
       uniform in [0.3, 0.7] of the episode;
+    * with ``moving_reference_prob`` (default 0) a moving reference instead of the steps: half of them a ramp
+      from the starting speed to the drawn reference over U(0.2, 1.5) s, half a sine about it (amplitude
+      U(0.05, 0.4) of the largest reference, frequency U(0.1, 1) Hz, random phase);
+    * with ``barrel_torque_range`` the barrel torque ``S1`` of eqs (9)-(10) uniform over it;
     * with ``load_prob`` a rectangular load pulse (paper Fig 9) of random sign, magnitude
       uniform in [0.2, 1] ``max_load_torque``, start in [0.2, 0.6] and width in [0.1, 0.3] of
       the episode.
+
+    A task with a moving reference or a drawn barrel torque consumes 23 numbers per episode (the 16, then 7).
     """
     if options is not None and not isinstance(options, Mapping):
         raise TypeError(
@@ -103,7 +130,8 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
     unknown = sorted(set(opts) - set(RESET_OPTIONS))
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
-    u = rng.random((n, _N_DRAWS))
+    extended = cfg.moving_reference_prob > 0.0 or cfg.barrel_torque_range is not None
+    u = rng.random((n, _N_DRAWS_EXTENDED if extended else _N_DRAWS))
     base = cfg.base_params
     T = cfg.episode_seconds
 
@@ -159,6 +187,8 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
             load0 = np.full(n, float(fn(0.0)))
 
     rows = coefficient_rows(base, pump, beta)
+    if cfg.barrel_torque_range is not None:
+        rows[:, Coef.S1] = span(_D_S1, *cfg.barrel_torque_range)
     if "initial_state" in opts:
         x0 = np.array(opts["initial_state"], dtype=np.float64)
         if x0.shape != (State.SIZE,) or not np.all(np.isfinite(x0)):
@@ -175,9 +205,37 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
         x0, e0 = operating_point(rows, w0, load0)
         prev_action = np.clip(e0 / cfg.max_voltage, -1.0, 1.0)
     key = episode_keys(u) if cfg.conditions.active else None
-    return Episodes(
-        pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn, key
+    ep = Episodes(
+        pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn, key, rows
     )
+    if cfg.moving_reference_prob > 0.0 and "reference" not in opts:
+        _draw_motion(ep, u, cfg)
+    return ep
+
+
+def _draw_motion(ep: Episodes, u: FloatArray, cfg: TaskConfig) -> None:
+    """Turn the episodes drawn moving into ramps and sines (their step change dropped); see :func:`draw_episodes`."""
+    n = u.shape[0]
+
+    def span(col: int, lo: float, hi: float) -> FloatArray:
+        return lo + (hi - lo) * u[:, col]
+
+    moving = u[:, _D_MOTION] < cfg.moving_reference_prob
+    kind = np.where(moving, np.where(u[:, _D_MOTION_KIND] < 0.5, MOTION_RAMP, MOTION_SINE), MOTION_STEPS)
+    r_hi = cfg.reference_range[1]
+    amp = span(_D_SINE_AMP, *(f * r_hi for f in _SINE_AMP_FRACTION))
+    centre = np.sign(ep.ref0) * np.clip(np.abs(ep.ref0), amp, np.maximum(amp, r_hi - amp))
+    sine = kind == MOTION_SINE
+    ep.ref0 = np.where(sine, centre, ep.ref0)
+    ep.ref1 = np.where(moving, ep.ref0, ep.ref1)
+    ep.t_change = np.where(moving, np.inf, ep.t_change)
+    ep.motion = kind.astype(np.int8)
+    ep.ramp_from = ep.x0[:, State.MOTOR_SPEED].copy()
+    ep.ramp_seconds = np.where(kind == MOTION_RAMP, span(_D_RAMP_T, *_RAMP_SECONDS), 1.0)
+    ep.sine_amp = np.where(sine, amp, 0.0)
+    ep.sine_omega = 2.0 * np.pi * span(_D_SINE_FREQ, *_SINE_FREQ_HZ)
+    ep.sine_phase = 2.0 * np.pi * u[:, _D_SINE_PHASE]
+    assert ep.motion.shape == (n,)
 
 
 #: The observation box of each state signal [SI]: beyond it the observation clips and says nothing more.

@@ -108,7 +108,13 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       default ranges reaches 80 rad/s; the slowest pump, 150 rad/s, holds 89.3 rad/s at full
       stroke against a 5 N m load, ``tests/test_env.py::test_default_references_are_reachable``),
       random sign; with probability ``reference_change_prob`` a second, independent reference from a time
-      uniform in [0.3, 0.7] of the episode (half of them reversals);
+      uniform in [0.3, 0.7] of the episode (half of them reversals); with probability
+      ``moving_reference_prob`` (default 0) a moving reference instead: half of them a ramp from the starting
+      speed to the drawn reference over U(0.2, 1.5) s, half a sine about it (amplitude U(0.05, 0.4) of the
+      largest reference, frequency U(0.1, 1) Hz, random phase; within ``reference_range`` in magnitude);
+    * with ``barrel_torque_range`` (default ``None``: the plant's) the barrel torque ``S1`` of eqs (9)-(10)
+      uniform over that range [N m], a torque against the plate's stroke whose size the paper's two models
+      disagree on (``docs/MODEL.md``);
     * the load: with probability ``load_prob`` (0.5; 0 without domain randomisation) one rectangular
       load-torque pulse like the paper's Fig 9, random sign, magnitude uniform in [0.2, 1]
       ``max_load_torque`` (5 N m), start uniform in [0.2, 0.6] and width in [0.1, 0.3] of the episode;
@@ -186,6 +192,9 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         reference_range: ``(low, high)`` magnitude of the drawn references [rad/s].
         moving_start_prob: probability of a settled, moving start.
         reference_change_prob: probability of one mid-episode reference change.
+        moving_reference_prob: probability of a ramp or sine reference instead of the steps (default 0).
+        barrel_torque_range: ``(low, high)`` of the barrel torque ``S1`` drawn per episode [N m] (default
+            ``None``, the plant's own; with either of these two on, an episode consumes 23 draws, not 16).
         load_prob: probability of one load-torque pulse (default 0.5, and 0 with
             ``domain_randomization=False``: a scripted episode has no load pulse it did not ask for).
         max_load_torque: largest load-pulse magnitude [N m].
@@ -234,6 +243,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       step of computation delay, a pump that sags 1 % per N m of load and wanders within 5 rad/s). The
       keyword ``conditions`` exists on every id; v0 and v1 keep every level at 0 and compute exactly what
       they did before it (a fingerprint test of seeded rollouts holds them to it).
+    * hydrospeed-gym 0.8.0, every id: the keywords ``moving_reference_prob`` and ``barrel_torque_range`` (off by
+      default: every registered id draws and computes exactly what it did).
     """
 
     # render_fps is one frame per control period, 1 / dt (200 at the default 5 ms), set per instance

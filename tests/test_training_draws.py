@@ -1,0 +1,145 @@
+"""The training draws beyond the box: moving references (ramps, sines) and a drawn barrel torque ``S1``.
+
+Each is off by default (the 16 draws per episode of every registered id are unchanged: the v0/v1
+fingerprints in tests/test_env.py and tests/test_real_drive.py hold them); on, an episode consumes 23 numbers,
+and the reference and ``S1`` follow from them as computed here by hand.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from gymnasium.utils import seeding
+
+from hydro_gym.dynamics import Coef, State
+from hydro_gym.envs.config import REAL_DRIVE
+from hydro_gym.envs.hydro_speed import HydroSpeedEnv
+from hydro_gym.envs.vector import HydroSpeedVectorEnv
+
+DT = 0.005
+
+
+def _draws(seed: int, width: int) -> np.ndarray:
+    rng, _ = seeding.np_random(seed)
+    return rng.random(width)
+
+
+def _references(env: HydroSpeedEnv, seed: int, steps: int) -> np.ndarray:
+    _, info = env.reset(seed=seed)
+    refs = [info["reference"]]
+    for _ in range(steps):
+        _, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+        refs.append(info["reference"])
+    return np.array(refs)
+
+
+def _find_seed(kind_low: bool) -> int:
+    """A seed whose episode moves (u[17] < 1) and is a ramp (u[18] < 0.5) or a sine."""
+    for seed in range(1000):
+        u = _draws(seed, 23)
+        if (u[18] < 0.5) == kind_low:
+            return seed
+    raise AssertionError("no seed found")
+
+
+def test_a_ramp_goes_from_the_starting_speed_to_the_reference_in_the_drawn_time():
+    seed = _find_seed(kind_low=True)
+    u = _draws(seed, 23)
+    env = HydroSpeedEnv(moving_reference_prob=1.0, moving_start_prob=0.0, load_prob=0.0)
+    refs = _references(env, seed, 399)
+    target = (-1.0 if u[3] < 0.5 else 1.0) * (20.0 + 60.0 * u[2])
+    length = 0.2 + 1.3 * u[19]
+    t = np.arange(400) * DT
+    expected = np.where(t >= length, target, 0.0 + (target - 0.0) * (t / length))  # from rest
+    np.testing.assert_allclose(refs, expected, rtol=0, atol=1e-12)
+    assert refs[-1] == target  # no step change on a moving episode, whatever u[7] says
+
+
+def test_a_sine_follows_its_drawn_amplitude_frequency_and_phase():
+    seed = _find_seed(kind_low=False)
+    u = _draws(seed, 23)
+    env = HydroSpeedEnv(moving_reference_prob=1.0, moving_start_prob=0.0, load_prob=0.0)
+    refs = _references(env, seed, 399)
+    sign = -1.0 if u[3] < 0.5 else 1.0
+    amp = 80.0 * (0.05 + 0.35 * u[20])
+    centre = sign * min(max(20.0 + 60.0 * u[2], amp), max(amp, 80.0 - amp))
+    omega = 2.0 * math.pi * (0.1 + 0.9 * u[21])
+    t = np.arange(400) * DT
+    expected = centre + amp * np.sin(omega * t + 2.0 * math.pi * u[22])
+    np.testing.assert_allclose(refs, expected, rtol=0, atol=1e-12)
+    assert np.all(np.abs(refs) <= 80.0 + 1e-9) and np.all(np.sign(refs) == sign)
+
+
+def test_moving_reference_prob_zero_keeps_the_steps_and_the_16_draws():
+    a = HydroSpeedEnv()
+    b = HydroSpeedEnv(moving_reference_prob=0.0)
+    for seed in range(5):
+        np.testing.assert_array_equal(_references(a, seed, 399), _references(b, seed, 399))
+    rng, _ = seeding.np_random(7)
+    a.reset(seed=7)
+    rng.random(16)
+    assert a.np_random.random() == rng.random()  # the env drew exactly 16 numbers
+
+
+def test_the_drawn_barrel_torque_is_the_episodes_and_its_moving_start_is_settled():
+    env = HydroSpeedEnv(barrel_torque_range=(0.0, 3.0), moving_start_prob=1.0, load_prob=0.0, reference_change_prob=0)
+    for seed in range(4):
+        u = _draws(seed, 23)
+        _, info = env.reset(seed=seed)
+        assert env._task.p[0, Coef.S1] == 0.0 + 3.0 * u[16]
+        w0 = info["motor_speed"]
+        hold = env._task.prev_action.copy()  # the holding voltage of the equilibrium, drawn with this S1
+        for _ in range(100):
+            _, _, _, _, info = env.step(hold.astype(np.float32))
+        assert abs(info["motor_speed"] - w0) < 1e-6 * max(1.0, abs(w0))
+
+
+def test_a_drifting_pump_keeps_the_drawn_barrel_torque():
+    cond = dataclasses.replace(REAL_DRIVE, pump_walk=20.0, pump_walk_bound=30.0)
+    env = HydroSpeedEnv(barrel_torque_range=(1.0, 2.0), conditions=cond)
+    env.reset(seed=3)
+    s1 = env._task.p[0, Coef.S1]
+    k0 = env._task.p[0, Coef.KFLOW]
+    for _ in range(50):
+        env.step(np.zeros(1, dtype=np.float32))
+    assert env._task.p[0, Coef.S1] == s1 and 1.0 <= s1 <= 2.0
+    assert env._task.p[0, Coef.KFLOW] != k0  # the pump did move
+
+
+@pytest.mark.parametrize("conditions", [None, REAL_DRIVE])
+def test_each_row_of_a_vector_env_equals_a_single_env_with_both_draws(conditions):
+    kw = {"moving_reference_prob": 0.6, "barrel_torque_range": (0.0, 3.0), "episode_seconds": 0.3}
+    if conditions is not None:
+        kw["conditions"] = {**dataclasses.asdict(conditions), "randomize": True}
+    vec = HydroSpeedVectorEnv(num_envs=1, **kw)
+    single = HydroSpeedEnv(**kw)
+    o1, _ = single.reset(seed=11)
+    o2, _ = vec.reset(seed=11)
+    np.testing.assert_array_equal(o1, o2[0])
+    rng = np.random.default_rng(0)
+    motions = set()
+    reset_next = False
+    for _ in range(600):  # ten episodes; the vector env resets on the step after an episode's end
+        a = rng.uniform(-1, 1, 1).astype(np.float32)
+        if reset_next:
+            o1, i1 = single.reset()
+            r1, te1, tr1 = 0.0, False, False
+        else:
+            o1, r1, te1, tr1, i1 = single.step(a)
+        o2, r2, te2, tr2, i2 = vec.step(a[None, :])
+        np.testing.assert_array_equal(o1, o2[0])
+        assert r1 == r2[0] and i1["reference"] == i2["reference"][0]
+        motions.add(int(single._task.motion[0]))
+        reset_next = te1 or tr1
+    assert motions == {0, 1, 2}  # steps, ramps and sines all seen
+    assert State.MOTOR_SPEED == 4
+
+
+def test_bad_values_name_the_keyword():
+    with pytest.raises(ValueError, match="moving_reference_prob"):
+        HydroSpeedEnv(moving_reference_prob=1.5)
+    with pytest.raises(ValueError, match="barrel_torque_range"):
+        HydroSpeedEnv(barrel_torque_range=(2.0, 1.0))
