@@ -60,7 +60,7 @@ class Args:
     algo: Literal["ppo", "sac"] | None = None
     """algorithm (default ppo; on --resume the run's, and another one is refused; the word None is refused)"""
     timesteps: int | None = None
-    """total env steps to reach, >= 1, rounded up to whole rollouts as stderr says (default 6000000 (PPO),
+    """total env steps to reach, >= 1, rounded up to whole rollouts as stderr says (default 12000000 (PPO),
     3000000 (SAC); on --resume the run's total)"""
     seed: int | None = None
     """seed of torch, numpy and the training plants (env i gets seed+i; evaluation plants seed+10000); default 0"""

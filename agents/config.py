@@ -71,6 +71,7 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "net_arch": (lambda v: all(_count(n) and n >= 1 for n in v), "a list of integers >= 1"),
     "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
     "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
+    "feature_reference_rate_scale": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
     "env_id": (lambda v: isinstance(v, str) and bool(v.strip()), "a Gymnasium id"),
     "feature_error_scale": (lambda v: _real(v) and v > 0, "> 0"),
     "feature_leak_scale": (lambda v: _real(v) and v > 0, "> 0"),
@@ -123,17 +124,25 @@ _SENSOR_LEVELS = ("speed_noise", "swash_speed_noise", "angle_noise", "pressure_n
 _SENSOR_MARGIN = 1.5
 
 
-def _real_drive_training(sensor_margin: float, w_action_rate: float) -> tuple[tuple[str, Any], ...]:
+def _real_drive_training(
+    sensor_margin: float, w_action_rate: float, moving_reference_prob: float = 0.0, w_overshoot: float | None = None
+) -> tuple[tuple[str, Any], ...]:
     from hydro_gym.envs.config import REAL_DRIVE  # the env's own levels, so the two cannot drift apart
 
     conditions = {**dataclasses.asdict(REAL_DRIVE), "measurement_delay": 1, "randomize": True}
     for name in _SENSOR_LEVELS:
         conditions[name] = conditions[name] * sensor_margin
+    extra: tuple[tuple[str, Any], ...] = ()
+    if moving_reference_prob:
+        extra += (("moving_reference_prob", moving_reference_prob),)
+    if w_overshoot is not None:
+        extra += (("w_overshoot", w_overshoot),)
     return (
         ("conditions", conditions),
         ("pump_speed_range", (130.0, 270.0)),
         ("bulk_modulus_range", (0.8e9, 6.0e9)),
         ("w_action_rate", w_action_rate),
+        *extra,
     )
 
 
@@ -146,8 +155,13 @@ def _real_drive_training(sensor_margin: float, w_action_rate: float) -> tuple[tu
 #: 0.28 on noise-free plants with 0.05). Until issue 26 the levels stopped at the real drive's and the weight was 0.3:
 #: on the design plants' ``noisy`` suite that chattered at 0.093-0.106 rms action change, this recipe at 0.041; the
 #: weight 3.0 reached 0.029 but overshot 8-13 % on two seeds of three (docs/HISTORY.md, "PPO's chatter on a noisy
-#: sensor").
-REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training(_SENSOR_MARGIN, 1.0)
+#: sensor"). Since issue 26's third session also moving set values (``moving_reference_prob`` 0.3: ramps and sines,
+#: which the policy sees through ``PPOConfig.feature_reference_rate_scale``) and the overshoot weight 40 (the real
+#: drive's 10): on the design plants the sine's ITAE fell by half and the mean overshoot from 2.5 to 1.0 %
+#: (docs/HISTORY.md, "Moving set values and a drawn barrel torque").
+REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training(
+    _SENSOR_MARGIN, 1.0, moving_reference_prob=0.3, w_overshoot=40.0
+)
 #: SAC's real-drive training distribution: :data:`REAL_DRIVE_TRAINING` as it was before issue 26's PPO recipe (the
 #: sensor levels up to the real drive's, the action-rate weight 0.3), which the shipped ``sac`` trained on.
 SAC_REAL_DRIVE_TRAINING: tuple[tuple[str, Any], ...] = _real_drive_training(1.0, 0.3)
@@ -205,6 +219,11 @@ class PPOConfig:
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
+    feature_reference_rate_scale: float = 0.5
+    """With ``features``: the zoom of the set value's change per step [rad/s] (``FeatureSpec.reference_rate_scale``;
+    0: off): the observation carries only this step's set value, so without it a ramp or a sine the policy trains on
+    reads as a plant that lags (docs/HISTORY.md, "Moving set values and a drawn barrel torque"). Runs recorded
+    before this field: 0."""
     feature_error_scale: float = 3.0
     """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
     a few times the real drive's speed noise (1.2 rad/s, a 1.23 rad/s quantum); the 0.5 rad/s of the ideal-sensor
@@ -315,6 +334,9 @@ class SACConfig:
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
+    feature_reference_rate_scale: float = 0.0
+    """With ``features``: the zoom of the set value's change per step [rad/s] (``FeatureSpec.reference_rate_scale``;
+    0: off)."""
     feature_error_scale: float = 3.0
     """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
     PPO's noisy-sensor zoom (the v1 sac: 0.5, the ideal sensors')."""
@@ -389,7 +411,7 @@ V0_CONFIGS: dict[str, PPOConfig | SACConfig] = {
 V1_CONFIGS: dict[str, PPOConfig | SACConfig] = {
     "ppo": PPOConfig(
         env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
-        feature_speed_diff_scale=1.0,
+        feature_speed_diff_scale=1.0, feature_reference_rate_scale=0.0,
     ),
     "sac": SACConfig(
         env_id="HydroSpeed-v1", env_kwargs=(), feature_history=0, feature_error_scale=0.5, feature_leak_scale=0.02,
@@ -423,6 +445,7 @@ def from_dict(algo: str, recorded: dict[str, Any], env_id: str | None = None) ->
     names = {f.name for f in dataclasses.fields(cls)}
     kept = {k: v for k, v in recorded.items() if k in names}
     kept.setdefault("features", False)
+    kept.setdefault("feature_reference_rate_scale", 0.0)  # before the field: off
     kept.setdefault("env_id", env_id or cls().env_id)  # a record before the field: the run's own id
     # before the feature fields (PPO's, then SAC's): no history, the ideal sensors' zoom
     for k, v in (("feature_history", 0), ("feature_error_scale", 0.5), ("feature_leak_scale", 0.02),

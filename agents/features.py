@@ -20,6 +20,10 @@ the flow gain; bulk modulus, the pressure stiffness), which a memoryless policy 
 * the ``k - 1`` actions before the one already in the observation, ``a_{t-2} .. a_{t-k}``
   (unless ``history_actions`` is false).
 
+Optionally (``reference_rate_scale = s > 0``; default 0, off) the set value's change over the last step,
+``tanh(dr / s)``, so a policy tells a moving set value from its plant's response (the observation carries only
+the set value of this step); 0 at an episode's first observation.
+
 Optionally (``settle_band = b > 0``; default 0, off) a true integral of the settled error, the one memory
 that keeps growing while a stuck swashplate leaves an offset:
 
@@ -67,6 +71,7 @@ N_FEATURES = 2
 _FLOATS = ("error_scale", "leak_tau", "leak_scale", "dt")
 _HISTORY_FLOATS = ("speed_diff_scale", "pressure_diff_scale")
 _SETTLE_FLOATS = ("settle_band", "settle_limit")
+_RATE_FLOATS = ("reference_rate_scale",)
 
 
 @dataclass(frozen=True)
@@ -83,13 +88,15 @@ class FeatureSpec:
     history_actions: bool = True  # with history: also the k-1 earlier actions
     settle_band: float = 0.0  # rad/s, the settled-error integral integrates while |e| < this; 0: off
     settle_limit: float = 0.02  # rad, its clamp and scale
+    reference_rate_scale: float = 0.0  # rad/s per step, the set value's change per step zoomed; 0: off
 
     def __post_init__(self) -> None:
-        for name in _FLOATS + _HISTORY_FLOATS + _SETTLE_FLOATS:
+        for name in _FLOATS + _HISTORY_FLOATS + _SETTLE_FLOATS + _RATE_FLOATS:
             v = getattr(self, name)
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            if not (ok and (v >= 0 if name == "settle_band" else v > 0)):
-                kind = "a non-negative" if name == "settle_band" else "a positive"
+            zero_ok = name in ("settle_band", "reference_rate_scale")
+            if not (ok and (v >= 0 if zero_ok else v > 0)):
+                kind = "a non-negative" if zero_ok else "a positive"
                 raise ValueError(f"features: {name} must be {kind} number, got {v!r}")
         h = self.history
         if not (isinstance(h, int) and not isinstance(h, bool) and 0 <= h <= 64):
@@ -101,7 +108,8 @@ class FeatureSpec:
     def n_features(self) -> int:
         """How many numbers the features append to the env's observation."""
         k = self.history
-        return N_FEATURES + (2 * k + (k - 1 if self.history_actions else 0) if k else 0) + (self.settle_band > 0)
+        history = 2 * k + (k - 1 if self.history_actions else 0) if k else 0
+        return N_FEATURES + history + (self.settle_band > 0) + (self.reference_rate_scale > 0)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -111,13 +119,15 @@ class FeatureSpec:
         if not self.settle_band:  # ... and without the settled-error integral
             for k in _SETTLE_FLOATS:
                 del d[k]
+        if not self.reference_rate_scale:  # ... and without the set value's rate
+            del d["reference_rate_scale"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> FeatureSpec:
         if not d:
             return cls()
-        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, *_SETTLE_FLOATS, "history", "history_actions"}
+        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, *_SETTLE_FLOATS, *_RATE_FLOATS, "history", "history_actions"}
         if unknown:
             raise ValueError(f"features: unknown setting(s) {sorted(unknown)}")
         kw: dict[str, Any] = {}
@@ -170,6 +180,9 @@ class _Transform:
         state = {"leak": np.zeros(n)}
         if self.spec.settle_band:
             state["settle"] = np.zeros(n)
+        if self.spec.reference_rate_scale:
+            state["ref"] = np.zeros(n)
+            state["have_ref"] = np.zeros(n, dtype=bool)
         k = self.spec.history
         if k:
             state |= {
@@ -221,6 +234,11 @@ class _Transform:
             settle = np.where(np.abs(e) < sp.settle_band, np.clip(state["settle"] + e * sp.dt, -lim, lim), 0.0)
             new["settle"] = settle
             f.append(settle / lim)
+        if sp.reference_rate_scale:
+            ref = obs[:, Obs.REFERENCE].astype(np.float64) * SPEED_SCALE
+            rate = np.where(state["have_ref"], ref - state["ref"], 0.0)
+            new |= {"ref": ref, "have_ref": np.ones_like(state["have_ref"])}
+            f.append(np.tanh(rate / sp.reference_rate_scale))
         feats = np.stack(f, axis=1)
         return np.concatenate([obs, feats.astype(np.float32)], axis=1), new
 

@@ -49,7 +49,7 @@ __all__ = [
 #: Default budgets: PPO trains in about 6-7 minutes on one core of the 2-core machine (256 native envs at
 #: 25-30 k steps/s), so ``python train.py`` with its report stays within 10 minutes; SAC (32 envs at about
 #: 3-4 k steps/s) takes about 15 minutes for its 3 M steps (agents/README.md).
-DEFAULT_TIMESTEPS = {"ppo": 6_000_000, "sac": 3_000_000}
+DEFAULT_TIMESTEPS = {"ppo": 12_000_000, "sac": 3_000_000}
 #: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
 #: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).
 DEFAULT_EVAL_FREQ = {"ppo": 500_000, "sac": 150_000}
@@ -321,6 +321,7 @@ def _features(cfg: PPOConfig | SACConfig, env_id: str, env_kwargs: dict[str, Any
             history=cfg.feature_history,
             history_actions=cfg.feature_history_actions,
             settle_band=cfg.feature_settle_band,
+            reference_rate_scale=cfg.feature_reference_rate_scale,
             error_scale=cfg.feature_error_scale,
             leak_scale=cfg.feature_leak_scale,
             speed_diff_scale=cfg.feature_speed_diff_scale,

@@ -9,8 +9,9 @@
 #
 # ppo and sac: train.py's defaults (the native batched VecEnv, learning rates decayed to 0; agents/config.py). PPO:
 # the real drive (HydroSpeedReal-v0 with every condition level drawn per episode, the sensor's up to 1.5x the real
-# drive's, plants beyond the box, the action-rate weight 1.0; agents.config.REAL_DRIVE_TRAINING), 6 M steps on 256
-# envs, precision features at the noisy sensor's zoom with eight steps of history, an annealed exploration std. SAC:
+# drive's, plants beyond the box, the action-rate weight 1.0, ramps and sines for 30 % of the set values, the
+# overshoot weight 40; agents.config.REAL_DRIVE_TRAINING), 12 M steps on 256 envs, precision features at the noisy
+# sensor's zoom with eight steps of history and the set value's rate, an annealed exploration std. SAC:
 # the same task and features (the v1 SAC of HydroSpeed-v1 is agents.config.V1_CONFIGS["sac"], docs/HISTORY.md), 3 M
 # steps on 32 envs.
 # ppo_residual_trim: a PPO correction (scale 0.15) on the adaptive LQI with eight steps of history features and a
@@ -18,10 +19,10 @@
 # "trim": true), which is not trained.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# Budgets: 6 M (PPO) / 3 M (SAC) steps, then, while the last fifth of training still improved the evaluation ITAE by
+# Budgets: 12 M (PPO) / 3 M (SAC) steps, then, while the last fifth of training still improved the evaluation ITAE by
 # 5 % or more (report.run.last_fifth_improvement on evaluations.npz), resumed for 2 M more: each resume re-stretches
 # the lr and std schedules to the new total, so the totals are listed.
-declare -A EXTEND=([sac:0]="5000000 7000000 9000000" [sac:1]="5000000")
+declare -A EXTEND=([ppo:0]="14000000" [ppo:1]="14000000" [sac:0]="5000000 7000000 9000000" [sac:1]="5000000")
 train_one() {
   local kind=$1 seed=$2 args=()
   local out=agents/pretrained/${kind}_seed$seed
@@ -33,7 +34,7 @@ train_one() {
       # on HydroSpeed-v1 with the ideal sensors' feature zoom (agents.config.V1_CONFIGS, the recipe it trained with)
       args=(--env-id HydroSpeed-v1 --residual lqi_adaptive --residual-scale 0.15 --hp feature_history=8
             --hp feature_error_scale=0.5 --hp feature_leak_scale=0.02 --hp feature_speed_diff_scale=1.0
-            --env-kwargs '{"w_overshoot": 40.0}') ;;
+            --hp feature_reference_rate_scale=0 --env-kwargs '{"w_overshoot": 40.0}') ;;
     *) echo "reproduce.sh: unknown agent set $kind (ppo | sac | ppo_residual_trim)" >&2; exit 2 ;;
   esac
   rm -rf "$out"

@@ -42,7 +42,7 @@ HydroSpeed-v0:
 # (about 3 k steps/s here, so the 6 M steps take about half an hour; train.py's native batch takes 4-7 minutes) and
 # resumes differently from train.py, so a zoo run is the same recipe, not the same weights.
 HydroSpeed-v1:
-  n_timesteps: !!float 6e6         # train.py DEFAULT_TIMESTEPS["ppo"]
+  n_timesteps: !!float 6e6         # the v1 agents' budget (train.py's default until 0.8.0)
   policy: 'MlpPolicy'
   n_envs: 256
   normalize: true
@@ -71,9 +71,10 @@ HydroSpeed-v1:
 
 # The shipped PPO agents on the real drive (agents/pretrained/ppo_seed*, the manifest's ppo set): agents/config.py's
 # PPOConfig defaults (tests/test_zoo.py checks them), its env_kwargs the real drive's training distribution
-# (agents.config.REAL_DRIVE_TRAINING) and its features eight steps of history at the noisy sensor's zoom.
+# (agents.config.REAL_DRIVE_TRAINING) and its features eight steps of history at the noisy sensor's zoom and the set
+# value's rate.
 HydroSpeedReal-v0:
-  n_timesteps: !!float 6e6         # train.py DEFAULT_TIMESTEPS["ppo"]
+  n_timesteps: !!float 12e6        # train.py DEFAULT_TIMESTEPS["ppo"]
   policy: 'MlpPolicy'
   n_envs: 256
   normalize: true
@@ -89,7 +90,7 @@ HydroSpeedReal-v0:
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
   env_kwargs:                      # every level drawn per episode up to the real drive's (the sensor's up to 1.5x
-                                   # it), plants beyond the box
+                                   # it), plants beyond the box, ramps and sines, the overshoot weight 40
     conditions: {speed_noise: 1.7999999999999998, swash_speed_noise: 0.15000000000000002,
                  angle_noise: 0.003926990816987241, pressure_noise: 75000.0, current_noise: 0.045,
                  speed_quantum: 1.8407769454627694,
@@ -98,15 +99,17 @@ HydroSpeedReal-v0:
     pump_speed_range: [130.0, 270.0]
     bulk_modulus_range: [800000000.0, 6000000000.0]
     w_action_rate: 1.0
+    moving_reference_prob: 0.3
+    w_overshoot: 40.0
   env_wrapper:
     - agents.shaping.TimeWeightedError:
         weight: 10.0
         episode_seconds: 2.0
     - agents.features.PrecisionFeatures:
         spec: {error_scale: 3.0, leak_tau: 0.25, leak_scale: 0.1, dt: 0.005, history: 8, speed_diff_scale: 3.0,
-               pressure_diff_scale: 200000.0, history_actions: true}
+               pressure_diff_scale: 200000.0, history_actions: true, reference_rate_scale: 0.5}
   callback:
     - agents.schedules.StdSchedule:
         std0: 0.6065306597126334
         std1: 0.01
-        total: 6000000
+        total: 12000000

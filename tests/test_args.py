@@ -201,8 +201,9 @@ def test_the_shipped_records_rebuild_their_agents_features() -> None:
 
 def test_the_defaults_train_on_the_shipped_sets_distributions() -> None:
     """``python train.py`` and ``python train.py --algo sac --residual hold --residual-scale 0.1`` train on the env
-    keywords the shipped ``ppo`` and ``sac`` seeds trained on (PPO's record holds them in its config; the SAC runs
-    were given them by ``--env-kwargs``), so that the two recipes' defaults cannot drift from what ships."""
+    keywords the shipped ``ppo`` and ``sac`` seeds trained on (a record's config holds the defaults of its day, and
+    ``--env-kwargs`` on top of them: the two merged are what it trained on), and PPO's default features are the
+    shipped seeds', so that the two recipes' defaults cannot drift from what ships."""
     import json
     from pathlib import Path
 
@@ -216,6 +217,9 @@ def test_the_defaults_train_on_the_shipped_sets_distributions() -> None:
     pretrained = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
     for seed in (0, 1, 2):
         ppo = json.loads((pretrained / f"ppo_seed{seed}" / "run.json").read_text())
-        assert ppo["config"]["env_kwargs"] == plain(REAL_DRIVE_TRAINING), seed
+        trained = {**ppo["config"]["env_kwargs"], **json.loads(ppo["settings"]["env_kwargs"])}
+        assert trained == plain(REAL_DRIVE_TRAINING), seed
+        features = {k: v for k, v in ppo["config"].items() if k.startswith("feature")}
+        assert features == {k: plain(getattr(config_for("ppo"), k)) for k in features}, seed
         sac = json.loads((pretrained / f"sac_seed{seed}" / "run.json").read_text())
         assert json.loads(sac["settings"]["env_kwargs"]) == plain(SAC_REAL_DRIVE_TRAINING), seed

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -336,6 +338,37 @@ def test_the_settled_error_integral_ramps_inside_its_band_and_restarts_outside_i
     assert got[10] == pytest.approx(11 * 0.05 * 0.005 / 0.02, rel=1e-5)  # it ramps: 11 steps of 0.05 rad/s
     assert got[299] == pytest.approx(1.0) and got[302] == 0.0  # clamped, then the transient restarts it
     assert got[-1] == pytest.approx(-10 * 0.1 * 0.005 / 0.02, rel=1e-5)
+    for _, oa, _da, _, _, _ in _feature_paths(spec, 3, 0.05, steps=120):
+        assert np.all(np.abs(oa[:, -1]) <= 1.0)
+
+
+def test_the_reference_rate_is_the_set_values_change_per_step():
+    """reference_rate_scale > 0: one more feature, tanh(dr / scale) of the set value's change since the last
+    observation (0 at the first), by hand on a scripted ramp and step; it follows the settled integral's place;
+    off leaves the spec's dict as it was; the three feature paths agree on it."""
+    from agents.features import FeatureController, FeatureSpec
+
+    spec = FeatureSpec(history=2, reference_rate_scale=0.5)
+    assert spec.n_features == FeatureSpec(history=2).n_features + 1
+    assert FeatureSpec.from_dict(spec.to_dict()) == spec
+    assert "reference_rate_scale" not in FeatureSpec(history=2).to_dict()
+    with pytest.raises(ValueError, match="reference_rate_scale must be a non-negative number"):
+        FeatureSpec(reference_rate_scale=-0.1)
+    refs = [10.0 + 0.2 * k for k in range(20)] + [60.0] * 5  # a ramp of 0.2 rad/s per step, then a step
+    spy = _Spy()
+    ctrl = FeatureController(spy, spec)
+    obs = np.zeros((1, 9), np.float32)
+    want, last = [], None
+    for r in refs:
+        obs[0, 1] = np.float32(r / SPEED_SCALE)
+        ctrl.predict(obs)
+        r32 = float(obs[0, 1]) * SPEED_SCALE
+        want.append(0.0 if last is None else math.tanh((r32 - last) / 0.5))
+        last = r32
+    got = [o[0, -1] for o in spy.seen]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    assert got[0] == 0.0 and got[5] == pytest.approx(math.tanh(0.4), rel=1e-4)
+    assert got[20] == pytest.approx(1.0) and got[22] == 0.0
     for _, oa, _da, _, _, _ in _feature_paths(spec, 3, 0.05, steps=120):
         assert np.all(np.abs(oa[:, -1]) <= 1.0)
 

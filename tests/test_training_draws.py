@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 from gymnasium.utils import seeding
 
-from hydro_gym.dynamics import Coef, State
+from hydro_gym.dynamics import Coef
 from hydro_gym.envs.config import REAL_DRIVE
 from hydro_gym.envs.hydro_speed import HydroSpeedEnv
-from hydro_gym.envs.vector import HydroSpeedVectorEnv
 
 DT = 0.005
 
@@ -109,33 +108,16 @@ def test_a_drifting_pump_keeps_the_drawn_barrel_torque():
     assert env._task.p[0, Coef.KFLOW] != k0  # the pump did move
 
 
-@pytest.mark.parametrize("conditions", [None, REAL_DRIVE])
-def test_each_row_of_a_vector_env_equals_a_single_env_with_both_draws(conditions):
-    kw = {"moving_reference_prob": 0.6, "barrel_torque_range": (0.0, 3.0), "episode_seconds": 0.3}
-    if conditions is not None:
-        kw["conditions"] = {**dataclasses.asdict(conditions), "randomize": True}
-    vec = HydroSpeedVectorEnv(num_envs=1, **kw)
-    single = HydroSpeedEnv(**kw)
-    o1, _ = single.reset(seed=11)
-    o2, _ = vec.reset(seed=11)
-    np.testing.assert_array_equal(o1, o2[0])
-    rng = np.random.default_rng(0)
-    motions = set()
-    reset_next = False
-    for _ in range(600):  # ten episodes; the vector env resets on the step after an episode's end
-        a = rng.uniform(-1, 1, 1).astype(np.float32)
-        if reset_next:
-            o1, i1 = single.reset()
-            r1, te1, tr1 = 0.0, False, False
-        else:
-            o1, r1, te1, tr1, i1 = single.step(a)
-        o2, r2, te2, tr2, i2 = vec.step(a[None, :])
-        np.testing.assert_array_equal(o1, o2[0])
-        assert r1 == r2[0] and i1["reference"] == i2["reference"][0]
-        motions.add(int(single._task.motion[0]))
-        reset_next = te1 or tr1
-    assert motions == {0, 1, 2}  # steps, ramps and sines all seen
-    assert State.MOTOR_SPEED == 4
+def test_steps_ramps_and_sines_all_come_up():
+    """moving_reference_prob 0.6: over 40 episodes, steps, ramps and sines each come up (the vector env's row equals
+    this env bit for bit with both draws on: tests/test_vector_env.py)."""
+    env = HydroSpeedEnv(moving_reference_prob=0.6, barrel_torque_range=(0.0, 3.0), episode_seconds=0.01)
+    kinds = []
+    for seed in range(40):
+        env.reset(seed=seed)
+        kinds.append(int(env._task.motion[0]))
+    assert set(kinds) == {0, 1, 2}
+    assert 0.3 < kinds.count(0) / 40 < 0.55  # 40 % drawn steps
 
 
 def test_bad_values_name_the_keyword():

@@ -140,12 +140,13 @@ def test_zoo_v1_entries_match_the_current_config():
     from train import DEFAULT_TIMESTEPS
 
     docs = {p.stem: yaml.safe_load(p.read_text()) for p in _conf_files()}
+    budgets = {"HydroSpeed-v1": 6_000_000, "HydroSpeedReal-v0": DEFAULT_TIMESTEPS["ppo"]}  # v1: its day's default
     for env_id, cfg in (("HydroSpeed-v1", V1_CONFIGS["ppo"]), ("HydroSpeedReal-v0", PPOConfig())):
         ppo = docs["rl_zoo3"][env_id]
         assert cfg.env_id == env_id
         for key in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef"):
             assert ppo[key] == getattr(cfg, key), key
-        assert ppo["n_envs"] == cfg.n_envs and ppo["n_timesteps"] == DEFAULT_TIMESTEPS["ppo"]
+        assert ppo["n_envs"] == cfg.n_envs and ppo["n_timesteps"] == budgets[env_id]
         assert ppo["learning_rate"] == "lin_3e-4" and cfg.learning_rate == 3e-4 and cfg.anneal_lr
         assert ppo["normalize"] is True and cfg.normalize_obs and cfg.normalize_reward
         assert json.loads(json.dumps(ppo.get("env_kwargs", {}))) == json.loads(json.dumps(dict(cfg.env_kwargs)))
@@ -155,6 +156,7 @@ def test_zoo_v1_entries_match_the_current_config():
         spec = FeatureSpec(
             dt=0.005, history=cfg.feature_history, error_scale=cfg.feature_error_scale,
             leak_scale=cfg.feature_leak_scale, speed_diff_scale=cfg.feature_speed_diff_scale,
+            reference_rate_scale=cfg.feature_reference_rate_scale,
         )  # fmt: skip
         wrappers = [
             {"agents.shaping.TimeWeightedError": {"weight": cfg.itae_weight, "episode_seconds": 2.0}},
@@ -166,7 +168,7 @@ def test_zoo_v1_entries_match_the_current_config():
         assert kw == {
             "std0": pytest.approx(math.exp(cfg.log_std_init)),
             "std1": cfg.final_std,
-            "total": DEFAULT_TIMESTEPS["ppo"],
+            "total": budgets[env_id],
         }
     wrappers[1] = {"agents.features.PrecisionFeatures": {"spec": FeatureSpec().to_dict()}}
     sac, scfg = docs["rl_zoo3_sac"]["HydroSpeed-v1"], V1_CONFIGS["sac"]

@@ -444,8 +444,9 @@ def build_suites(
         heldout_seed: the first seed of the held-out plants (design tools draw plants of their own seeds, so
             the benchmark's held-out plants stay unseen by every design choice).
         load_seed: the first seed of the load plants.
-        tracking_seed, out_of_box_seed, sine_seed: the seeds of the tracking, out-of-box and sine plants (design
-            tools give their own, as for ``heldout_seed``).
+        tracking_seed: the first seed of the tracking plants (design tools give their own, as for ``heldout_seed``).
+        out_of_box_seed: the first seed of the plants outside the box.
+        sine_seed: the first seed of the sine plants.
     """
     n = {**DEFAULT_SIZES, **(sizes or {})}
     unknown = sorted(set(n) - set(DEFAULT_SIZES))

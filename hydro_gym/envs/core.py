@@ -244,13 +244,15 @@ class TaskBatch:
         assert ep.rows is not None
         self.p[idx] = ep.rows
         if self._moves:
-            none = ep.motion is None
-            self.motion[idx] = 0 if none else ep.motion
-            self.ramp_from[idx] = 0.0 if none else ep.ramp_from
-            self.ramp_seconds[idx] = 1.0 if none else ep.ramp_seconds
-            self.sine_amp[idx] = 0.0 if none else ep.sine_amp
-            self.sine_omega[idx] = 0.0 if none else ep.sine_omega
-            self.sine_phase[idx] = 0.0 if none else ep.sine_phase
+            if ep.motion is None:  # a scripted reference: steps only
+                self.motion[idx] = 0
+            else:
+                self.motion[idx] = ep.motion
+                self.ramp_from[idx] = ep.ramp_from
+                self.ramp_seconds[idx] = ep.ramp_seconds
+                self.sine_amp[idx] = ep.sine_amp
+                self.sine_omega[idx] = ep.sine_omega
+                self.sine_phase[idx] = ep.sine_phase
         self.pump_speed[idx] = ep.pump_speed
         self.bulk_modulus[idx] = ep.bulk_modulus
         self.ref0[idx] = ep.ref0
