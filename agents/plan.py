@@ -46,9 +46,9 @@ __all__ = [
     "agent_spec",
 ]
 
-#: Default budgets: PPO trains in about 6-7 minutes on one core of the 2-core machine (256 native envs at
-#: 25-30 k steps/s), so ``python train.py`` with its report stays within 10 minutes; SAC (32 envs at about
-#: 3-4 k steps/s) takes about 15 minutes for its 3 M steps (agents/README.md).
+#: Default budgets: PPO's 12 M steps train in about 6 minutes on one core of the 2-core machine (256 native envs at
+#: 30-35 k steps/s: 339-371 s measured), so ``python train.py`` with its report stays within 10 minutes; SAC (32
+#: envs at about 3-4 k steps/s) takes about 15 minutes for its 3 M steps (agents/README.md).
 DEFAULT_TIMESTEPS = {"ppo": 12_000_000, "sac": 3_000_000}
 #: Default evaluation and checkpoint periods [env steps]: 20 evaluations per default run (the learning curve
 #: the report tests for flatness), and a checkpoint every 10 % (SAC's holds its replay buffer, ~100 MB).

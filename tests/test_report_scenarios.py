@@ -235,6 +235,10 @@ def test_design_moving_suites_are_not_the_report_plants():
     m = design_scores(load_controller("tuned_pid_fc"), 1, 0, n_moving=1)
     assert {"tracking.itae", "sine.itae", "sine.rms_error_settled", "out_of_box.itae"} <= set(m)
     assert all(np.isfinite(v) for v in m.values())
+    # ... and scored on the design plants, not the report's
+    one = S.build_suites({**sizes, "tracking": 0, "out_of_box": 0, "sine": 1}, sine_seed=DESIGN_SINE_SEED)["sine"]
+    series = run_suite(load_controller("tuned_pid_fc"), one)
+    assert m["sine.itae"] == score(series[0], one, 0)["itae"]
 
 
 def test_itae_windows_add_up_to_the_reported_itae_and_see_offsets_and_dither():

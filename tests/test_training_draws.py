@@ -1,21 +1,18 @@
-"""The training draws beyond the box: moving references (ramps, sines) and a drawn barrel torque ``S1``.
+"""The training draws of moving references (ramps, sines): ``moving_reference_prob``.
 
-Each is off by default (the 16 draws per episode of every registered id are unchanged: the v0/v1
-fingerprints in tests/test_env.py and tests/test_real_drive.py hold them); on, an episode consumes 23 numbers,
-and the reference and ``S1`` follow from them as computed here by hand.
+Off by default (the 16 draws per episode of every registered id are unchanged: the v0/v1 fingerprints in
+tests/test_env.py and tests/test_real_drive.py hold them); on, an episode consumes 23 numbers (column 16 unused),
+and the reference follows from them as computed here by hand, so the shipped agents' training draws are pinned.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
 from gymnasium.utils import seeding
 
-from hydro_gym.dynamics import Coef
-from hydro_gym.envs.config import REAL_DRIVE
 from hydro_gym.envs.hydro_speed import HydroSpeedEnv
 
 DT = 0.005
@@ -83,35 +80,10 @@ def test_moving_reference_prob_zero_keeps_the_steps_and_the_16_draws():
     assert a.np_random.random() == rng.random()  # the env drew exactly 16 numbers
 
 
-def test_the_drawn_barrel_torque_is_the_episodes_and_its_moving_start_is_settled():
-    env = HydroSpeedEnv(barrel_torque_range=(0.0, 3.0), moving_start_prob=1.0, load_prob=0.0, reference_change_prob=0)
-    for seed in range(4):
-        u = _draws(seed, 23)
-        _, info = env.reset(seed=seed)
-        assert env._task.p[0, Coef.S1] == 0.0 + 3.0 * u[16]
-        w0 = info["motor_speed"]
-        hold = env._task.prev_action.copy()  # the holding voltage of the equilibrium, drawn with this S1
-        for _ in range(100):
-            _, _, _, _, info = env.step(hold.astype(np.float32))
-        assert abs(info["motor_speed"] - w0) < 1e-6 * max(1.0, abs(w0))
-
-
-def test_a_drifting_pump_keeps_the_drawn_barrel_torque():
-    cond = dataclasses.replace(REAL_DRIVE, pump_walk=20.0, pump_walk_bound=30.0)
-    env = HydroSpeedEnv(barrel_torque_range=(1.0, 2.0), conditions=cond)
-    env.reset(seed=3)
-    s1 = env._task.p[0, Coef.S1]
-    k0 = env._task.p[0, Coef.KFLOW]
-    for _ in range(50):
-        env.step(np.zeros(1, dtype=np.float32))
-    assert env._task.p[0, Coef.S1] == s1 and 1.0 <= s1 <= 2.0
-    assert env._task.p[0, Coef.KFLOW] != k0  # the pump did move
-
-
 def test_steps_ramps_and_sines_all_come_up():
     """moving_reference_prob 0.6: over 40 episodes, steps, ramps and sines each come up (the vector env's row equals
     this env bit for bit with both draws on: tests/test_vector_env.py)."""
-    env = HydroSpeedEnv(moving_reference_prob=0.6, barrel_torque_range=(0.0, 3.0), episode_seconds=0.01)
+    env = HydroSpeedEnv(moving_reference_prob=0.6, episode_seconds=0.01)
     kinds = []
     for seed in range(40):
         env.reset(seed=seed)
@@ -123,5 +95,5 @@ def test_steps_ramps_and_sines_all_come_up():
 def test_bad_values_name_the_keyword():
     with pytest.raises(ValueError, match="moving_reference_prob"):
         HydroSpeedEnv(moving_reference_prob=1.5)
-    with pytest.raises(ValueError, match="barrel_torque_range"):
-        HydroSpeedEnv(barrel_torque_range=(2.0, 1.0))
+    with pytest.raises(ValueError, match="unknown HydroSpeed keyword"):
+        HydroSpeedEnv(barrel_torque_range=(0.0, 3.0))  # the experiment's keyword is not the product's

@@ -69,9 +69,9 @@ def test_make_vec_sync_async_first_env_matches_native(mode):
         ({"reference_change_prob": 1.0, "load_prob": 1.0, "moving_start_prob": 0.5, "dt": 0.004}, None),
         ({"max_current": math.inf, "domain_randomization": False}, {"reference": lambda t: 50.0 * math.sin(9.0 * t)}),
         ({}, {"load_torque": lambda t: 5.0 * (t > 0.2), "reference": -60.0, "pump_speed": 240.0}),
-        # the training draws beyond the box (tests/test_training_draws.py), alone and on the real drive
-        ({"moving_reference_prob": 0.6, "barrel_torque_range": (0.0, 3.0)}, None),
-        ({"moving_reference_prob": 0.6, "barrel_torque_range": (0.0, 3.0), "conditions": REAL_RANDOM}, None),
+        # moving references (tests/test_training_draws.py), alone and on the real drive
+        ({"moving_reference_prob": 0.6}, None),
+        ({"moving_reference_prob": 0.6, "conditions": REAL_RANDOM}, None),
     ],
 )
 def test_vector_env_equals_single_env_step_by_step(kwargs, options):

@@ -75,7 +75,6 @@ class TaskConfig:
     moving_start_prob: float = 0.3  # probability of a settled start at a random speed
     reference_change_prob: float = 0.5  # probability of one mid-episode reference change
     moving_reference_prob: float = 0.0  # probability of a ramp or sine reference instead of steps (training)
-    barrel_torque_range: tuple[float, float] | None = None  # N m, S1 drawn per episode (None: the plant's)
     load_prob: float | None = None  # probability of one load-torque pulse (None: 0.5, 0 without randomisation)
     max_load_torque: float = 5.0  # N m, largest pulse magnitude
     w_error: float = 1.0  # weight of |e| / SPEED_SCALE
@@ -113,8 +112,6 @@ class TaskConfig:
         s(self, "reference_range", _range("reference_range", self.reference_range, allow_zero_low=True))
         if self.load_prob is None:  # a scripted episode (no randomisation) has no hidden load pulse
             s(self, "load_prob", 0.5 if self.domain_randomization else 0.0)
-        if self.barrel_torque_range is not None:
-            s(self, "barrel_torque_range", _range("barrel_torque_range", self.barrel_torque_range, allow_zero_low=True))
         for name in ("moving_start_prob", "reference_change_prob", "moving_reference_prob", "load_prob"):
             v = check_finite(name, getattr(self, name))
             if not 0.0 <= v <= 1.0:

@@ -241,7 +241,6 @@ class TaskBatch:
             idx = np.arange(self.n)
         ep = draw_episodes(rng, self.cfg, idx.shape[0], options)
         self.x[idx] = ep.x0
-        assert ep.rows is not None
         self.p[idx] = ep.rows
         if self._moves:
             if ep.motion is None:  # a scripted reference: steps only
@@ -319,7 +318,7 @@ class TaskBatch:
             np.multiply(cs.apply_action(a), self.cfg.max_voltage, out=self._voltage)
             if self._drifts:
                 self.pump_now = cs.pump(self.pump_speed, self.u[:, Input.LOAD_TORQUE], self.dt)
-                # only the flow coefficient follows the pump (a drawn barrel torque stays the episode's)
+                # only the flow coefficient follows the pump
                 self.p[:, Coef.KFLOW] = flow_coefficients(self.cfg.base_params, self.pump_now)
         integrate_inplace(self.x, self.u, self.p, self.dt, self.substeps)
         self._tick += 1

@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hydro_gym.conditions import episode_keys
-from hydro_gym.dynamics import Coef, State, coefficient_rows
+from hydro_gym.dynamics import State, coefficient_rows
 from hydro_gym.envs.config import TaskConfig, check_finite
 from hydro_gym.envs.spec import (
     ANGLE_SCALE,
@@ -43,10 +43,11 @@ _D_PUMP, _D_BETA, _D_REF, _D_REF_SIGN, _D_MOVING, _D_W0, _D_W0_SIGN = range(7)
 _D_CHANGE, _D_T_CHANGE, _D_REF2, _D_REF2_SIGN = range(7, 11)
 _D_LOAD, _D_LOAD_MAG, _D_LOAD_SIGN, _D_T_ON, _D_WIDTH = range(11, 16)
 _N_DRAWS = 16
-# Drawn only when the task asks for moving references or a drawn barrel torque (so every other task draws
-# exactly the 16 numbers it always drew): S1, then the reference's motion (moving?, ramp or sine, the ramp's
-# duration, the sine's amplitude, frequency and phase).
-_D_S1, _D_MOTION, _D_MOTION_KIND, _D_RAMP_T, _D_SINE_AMP, _D_SINE_FREQ, _D_SINE_PHASE = range(16, 23)
+# Drawn only when the task asks for moving references (so every other task draws exactly the 16 numbers it always
+# drew): the reference's motion (moving?, ramp or sine, the ramp's duration, the sine's amplitude, frequency and
+# phase). Column 16 is drawn and not used: it held the barrel torque of an experiment that lost (docs/HISTORY.md,
+# "Moving set values and a drawn barrel torque"), and the shipped agents trained on this layout.
+_D_MOTION, _D_MOTION_KIND, _D_RAMP_T, _D_SINE_AMP, _D_SINE_FREQ, _D_SINE_PHASE = range(17, 23)
 _N_DRAWS_EXTENDED = 23
 
 #: Kinds of reference motion (``Episodes.motion``): the drawn steps, a ramp, a sine.
@@ -82,8 +83,8 @@ class Episodes:
     prev_action: FloatArray  # normalised action that holds x0 (0 from rest)
     reference_fn: Profile | None  # a callable reference for all n episodes, overrides ref0/ref1
     load_fn: Profile | None  # a callable load for all n episodes, overrides the pulse
+    rows: FloatArray  # (n, N_COEF) kernel coefficients of each episode's plant
     key: npt.NDArray[np.uint64] | None = None  # the conditions' per-episode key (None: no conditions)
-    rows: FloatArray | None = None  # (n, N_COEF) kernel coefficients of each episode's plant
     motion: npt.NDArray[np.int8] | None = None  # MOTION_* per episode (None: steps only)
     ramp_from: FloatArray | None = None  # rad/s, a ramp's start (the starting speed)
     ramp_seconds: FloatArray | None = None  # s, a ramp's duration
@@ -115,12 +116,11 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
     * with ``moving_reference_prob`` (default 0) a moving reference instead of the steps: half of them a ramp
       from the starting speed to the drawn reference over U(0.2, 1.5) s, half a sine about it (amplitude
       U(0.05, 0.4) of the largest reference, frequency U(0.1, 1) Hz, random phase);
-    * with ``barrel_torque_range`` the barrel torque ``S1`` of eqs (9)-(10) uniform over it;
     * with ``load_prob`` a rectangular load pulse (paper Fig 9) of random sign, magnitude
       uniform in [0.2, 1] ``max_load_torque``, start in [0.2, 0.6] and width in [0.1, 0.3] of
       the episode.
 
-    A task with a moving reference or a drawn barrel torque consumes 23 numbers per episode (the 16, then 7).
+    A task with moving references consumes 23 numbers per episode (the 16, then 7).
     """
     if options is not None and not isinstance(options, Mapping):
         raise TypeError(
@@ -130,13 +130,12 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
     unknown = sorted(set(opts) - set(RESET_OPTIONS))
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; known: {list(RESET_OPTIONS)}")
-    extended = cfg.moving_reference_prob > 0.0 or cfg.barrel_torque_range is not None
-    u = rng.random((n, _N_DRAWS_EXTENDED if extended else _N_DRAWS))
+    u = rng.random((n, _N_DRAWS_EXTENDED if cfg.moving_reference_prob > 0.0 else _N_DRAWS))
     base = cfg.base_params
     T = cfg.episode_seconds
 
     def span(col: int, lo: float, hi: float) -> FloatArray:
-        return lo + (hi - lo) * u[:, col]
+        return _span(u, col, lo, hi)
 
     def sign(col: int) -> FloatArray:
         return np.where(u[:, col] < 0.5, -1.0, 1.0)
@@ -187,8 +186,6 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
             load0 = np.full(n, float(fn(0.0)))
 
     rows = coefficient_rows(base, pump, beta)
-    if cfg.barrel_torque_range is not None:
-        rows[:, Coef.S1] = span(_D_S1, *cfg.barrel_torque_range)
     if "initial_state" in opts:
         x0 = np.array(opts["initial_state"], dtype=np.float64)
         if x0.shape != (State.SIZE,) or not np.all(np.isfinite(x0)):
@@ -206,24 +203,24 @@ def draw_episodes(rng: np.random.Generator, cfg: TaskConfig, n: int, options: Ma
         prev_action = np.clip(e0 / cfg.max_voltage, -1.0, 1.0)
     key = episode_keys(u) if cfg.conditions.active else None
     ep = Episodes(
-        pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn, key, rows
+        pump, beta, ref0, ref1, t_change, load_amp, t_on, t_off, x0, prev_action, reference_fn, load_fn, rows, key
     )
     if cfg.moving_reference_prob > 0.0 and "reference" not in opts:
         _draw_motion(ep, u, cfg)
     return ep
 
 
+def _span(u: FloatArray, col: int, lo: float, hi: float) -> FloatArray:
+    """Column ``col`` of the uniform draws ``u`` mapped onto ``[lo, hi]``."""
+    return lo + (hi - lo) * u[:, col]
+
+
 def _draw_motion(ep: Episodes, u: FloatArray, cfg: TaskConfig) -> None:
     """Turn the episodes drawn moving into ramps and sines (their step change dropped); see :func:`draw_episodes`."""
-    n = u.shape[0]
-
-    def span(col: int, lo: float, hi: float) -> FloatArray:
-        return lo + (hi - lo) * u[:, col]
-
     moving = u[:, _D_MOTION] < cfg.moving_reference_prob
     kind = np.where(moving, np.where(u[:, _D_MOTION_KIND] < 0.5, MOTION_RAMP, MOTION_SINE), MOTION_STEPS)
     r_hi = cfg.reference_range[1]
-    amp = span(_D_SINE_AMP, *(f * r_hi for f in _SINE_AMP_FRACTION))
+    amp = _span(u, _D_SINE_AMP, *(f * r_hi for f in _SINE_AMP_FRACTION))
     centre = np.sign(ep.ref0) * np.clip(np.abs(ep.ref0), amp, np.maximum(amp, r_hi - amp))
     sine = kind == MOTION_SINE
     ep.ref0 = np.where(sine, centre, ep.ref0)
@@ -231,11 +228,10 @@ def _draw_motion(ep: Episodes, u: FloatArray, cfg: TaskConfig) -> None:
     ep.t_change = np.where(moving, np.inf, ep.t_change)
     ep.motion = kind.astype(np.int8)
     ep.ramp_from = ep.x0[:, State.MOTOR_SPEED].copy()
-    ep.ramp_seconds = np.where(kind == MOTION_RAMP, span(_D_RAMP_T, *_RAMP_SECONDS), 1.0)
+    ep.ramp_seconds = np.where(kind == MOTION_RAMP, _span(u, _D_RAMP_T, *_RAMP_SECONDS), 1.0)
     ep.sine_amp = np.where(sine, amp, 0.0)
-    ep.sine_omega = 2.0 * np.pi * span(_D_SINE_FREQ, *_SINE_FREQ_HZ)
+    ep.sine_omega = 2.0 * np.pi * _span(u, _D_SINE_FREQ, *_SINE_FREQ_HZ)
     ep.sine_phase = 2.0 * np.pi * u[:, _D_SINE_PHASE]
-    assert ep.motion.shape == (n,)
 
 
 #: The observation box of each state signal [SI]: beyond it the observation clips and says nothing more.

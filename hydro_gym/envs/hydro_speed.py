@@ -112,9 +112,6 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       ``moving_reference_prob`` (default 0) a moving reference instead: half of them a ramp from the starting
       speed to the drawn reference over U(0.2, 1.5) s, half a sine about it (amplitude U(0.05, 0.4) of the
       largest reference, frequency U(0.1, 1) Hz, random phase; within ``reference_range`` in magnitude);
-    * with ``barrel_torque_range`` (default ``None``: the plant's) the barrel torque ``S1`` of eqs (9)-(10)
-      uniform over that range [N m], a torque against the plate's stroke whose size the paper's two models
-      disagree on (``docs/MODEL.md``);
     * the load: with probability ``load_prob`` (0.5; 0 without domain randomisation) one rectangular
       load-torque pulse like the paper's Fig 9, random sign, magnitude uniform in [0.2, 1]
       ``max_load_torque`` (5 N m), start uniform in [0.2, 0.6] and width in [0.1, 0.3] of the episode;
@@ -193,8 +190,6 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         moving_start_prob: probability of a settled, moving start.
         reference_change_prob: probability of one mid-episode reference change.
         moving_reference_prob: probability of a ramp or sine reference instead of the steps (default 0).
-        barrel_torque_range: ``(low, high)`` of the barrel torque ``S1`` drawn per episode [N m] (default
-            ``None``, the plant's own; with either of these two on, an episode consumes 23 draws, not 16).
         load_prob: probability of one load-torque pulse (default 0.5, and 0 with
             ``domain_randomization=False``: a scripted episode has no load pulse it did not ask for).
         max_load_torque: largest load-pulse magnitude [N m].
@@ -243,8 +238,8 @@ class HydroSpeedEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
       step of computation delay, a pump that sags 1 % per N m of load and wanders within 5 rad/s). The
       keyword ``conditions`` exists on every id; v0 and v1 keep every level at 0 and compute exactly what
       they did before it (a fingerprint test of seeded rollouts holds them to it).
-    * hydrospeed-gym 0.8.0, every id: the keywords ``moving_reference_prob`` and ``barrel_torque_range`` (off by
-      default: every registered id draws and computes exactly what it did).
+    * hydrospeed-gym 0.8.0, every id: the keyword ``moving_reference_prob`` (off by default: every registered id
+      draws and computes exactly what it did; on, an episode consumes 23 draws, not 16).
     """
 
     # render_fps is one frame per control period, 1 / dt (200 at the default 5 ms), set per instance
