@@ -291,17 +291,24 @@ def run_config(p: Plan, previous: dict[str, Any] | None) -> PPOConfig | SACConfi
 
 def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] | None:
     """The residual record of a new run: the base, its scale, and what rebuilds the base later (a cascade's
-    gains and friction compensation as they are now; another base's task)."""
+    gains, friction compensation and speed dead band as they are now; another base's task)."""
     if not s["residual"]:
         return None
     if s["residual"] == HOLD:  # the previous action: no gains, nothing built from the task
-        return {"base": HOLD, "scale": s["residual_scale"], "gains": None, "friction_compensation": 0.0}
+        return {
+            "base": HOLD,
+            "scale": s["residual_scale"],
+            "gains": None,
+            "friction_compensation": 0.0,
+            "speed_deadband": 0.0,
+        }
     base = baselines.get(s["residual"])
     residual = {
         "base": s["residual"],
         "scale": s["residual_scale"],
         "gains": base.gains(),
         "friction_compensation": base.friction_compensation(),
+        "speed_deadband": base.speed_deadband(),
     }
     if not base.is_cascade:
         if not is_hydro(s["env_id"]):

@@ -122,6 +122,7 @@ def make_base(
     friction_compensation: float | None = None,
     task: dict[str, Any] | None = None,
     cfg: Any = None,
+    speed_deadband: float | None = None,
 ) -> Any:
     """A fresh base built for a task: ``cfg`` (a ``TaskConfig``, the env the base acts on) or, without one,
     ``task`` (``TaskConfig`` keywords; None: the defaults). A PID base is a ``CascadePID`` at the task's period
@@ -134,7 +135,8 @@ def make_base(
     if not b.is_cascade:
         return b.make(c, 0)
     fc = b.friction_compensation() if friction_compensation is None else float(friction_compensation)
-    return baselines.cascade(c, gains if gains is not None else b.gains(), fc)
+    db = b.speed_deadband() if speed_deadband is None else float(speed_deadband)
+    return baselines.cascade(c, gains if gains is not None else b.gains(), fc, db)
 
 
 def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
@@ -156,6 +158,8 @@ def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
         "scale": residual["scale"],
         "gains": residual.get("gains"),
         "friction_compensation": residual.get("friction_compensation"),
+        # recorded gains without a recorded dead band were tuned without one (the files before 0.9.0)
+        "speed_deadband": residual.get("speed_deadband", None if residual.get("gains") is None else 0.0),
         "task": residual.get("task"),
     }
 
@@ -177,12 +181,15 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         gains: dict[str, float] | None = None,
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
+        speed_deadband: float | None = None,
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
         self.action_space = POLICY_SPACE
-        self.base = make_base(base, gains, friction_compensation, task, cfg=_env_config(env))
+        self.base = make_base(
+            base, gains, friction_compensation, task, cfg=_env_config(env), speed_deadband=speed_deadband
+        )
         self._obs: np.ndarray | None = None
 
     def _arrive(self, obs: Any) -> Any:
@@ -274,11 +281,14 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         gains: dict[str, float] | None = None,
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
+        speed_deadband: float | None = None,
     ) -> None:
         super().__init__(venv, action_space=POLICY_SPACE)
         self.base_name = base
         self.scale = float(scale)
-        self.base = make_base(base, gains, friction_compensation, task, cfg=_env_config(venv))
+        self.base = make_base(
+            base, gains, friction_compensation, task, cfg=_env_config(venv), speed_deadband=speed_deadband
+        )
         self._obs: Any = None
 
     def _arrive(self, obs: Any) -> Any:

@@ -34,6 +34,7 @@ HydroSpeed-v0:
     - agents.residual.ResidualActionWrapper:
         base: tuned_pid_robust
         scale: 0.3
+        speed_deadband: 0.0            # pinned with the gains: they were tuned without one
         gains:
           speed_kp: 1.1378204933511765e-05
           speed_ki: 0.03381161508334991

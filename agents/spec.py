@@ -48,7 +48,7 @@ class AgentSpec:
         task: the env keyword arguments it trained with (the config's ``env_kwargs`` and ``--env-kwargs``).
         features: the precision features' settings (:class:`agents.features.FeatureSpec`), or None.
         residual: the residual base (``base``, ``scale``, recorded ``gains``, ``friction_compensation``,
-            ``task``; :func:`agents.residual.wrapper_kwargs`), or None.
+            ``speed_deadband``, ``task``; :func:`agents.residual.wrapper_kwargs`), or None.
         normalize_obs: observations normalised by VecNormalize statistics saved beside the model.
         normalize_reward: rewards normalised in training (training only).
         gamma: the discount of the reward normalisation (training only).
@@ -136,7 +136,13 @@ class AgentSpec:
             ctrl = FeatureController(ctrl, FeatureSpec.from_dict(dict(self.features)), name=name)
         if self.residual:
             res = wrapper_kwargs(dict(self.residual))
-            base = make_base(res["base"], res["gains"], res["friction_compensation"], res["task"])
+            base = make_base(
+                res["base"],
+                res["gains"],
+                res["friction_compensation"],
+                res["task"],
+                speed_deadband=res["speed_deadband"],
+            )
             ctrl = ResidualController(base, ctrl, res["scale"], name=name)
         return ctrl
 

@@ -386,13 +386,19 @@ class CascadePID(PhysicalController):
         self._reference = np.full(self.speed_pid.batch, np.nan)
 
     @classmethod
-    def for_env(cls, config: TaskConfig, gains: CascadeGains | None = None, **kwargs: Any) -> CascadePID:
+    def for_env(
+        cls, config: TaskConfig, gains: CascadeGains | None = None, *, speed_deadband: float = 0.0, **kwargs: Any
+    ) -> CascadePID:
         """The cascade for a task (``env.unwrapped.config``): its control period, voltage limit and estimator.
 
         The estimator (:class:`baselines.estimator.StateEstimator` of the task's conditions) predicts with the
-        task's base plant at the centre of its randomisation box.
+        task's base plant at the centre of its randomisation box. ``speed_deadband`` [rad/s] is the design's own
+        (a cascade tuned with one, :func:`baselines.tune.tune`); under declared noise the dead band is at least
+        :data:`baselines.estimator.SPEED_DEADBAND`.
         """
-        return cls(gains, dt=config.dt, max_voltage=config.max_voltage, **{**cascade_estimator(config), **kwargs})
+        est = cascade_estimator(config)
+        est["speed_deadband"] = max(float(speed_deadband), est["speed_deadband"])
+        return cls(gains, dt=config.dt, max_voltage=config.max_voltage, **{**est, **kwargs})
 
     def _memory_rows(self) -> int:
         return int(np.size(self.speed_pid.integral))

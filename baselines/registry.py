@@ -83,6 +83,12 @@ class Baseline:
             return 0.0
         return float(self._gains_record().get("friction_compensation", 0.0))
 
+    def speed_deadband(self) -> float:
+        """The speed dead band [rad/s] a cascade was tuned with (0 without, and for other controllers)."""
+        if not self.is_cascade or self.gains_file is None:
+            return 0.0
+        return float(self._gains_record().get("speed_deadband_rad_s", 0.0))
+
     def _gains_record(self) -> dict[str, Any]:
         assert self.gains_file is not None
         path = GAINS_DIR / self.gains_file
@@ -92,20 +98,27 @@ class Baseline:
             raise ValueError(f"baseline {self.name}: cannot read its gains file {path}: {exc}") from None
 
 
-def cascade(cfg: TaskConfig, gains: Mapping[str, float] | None = None, friction_compensation: float = 0.0) -> Any:
+def cascade(
+    cfg: TaskConfig,
+    gains: Mapping[str, float] | None = None,
+    friction_compensation: float = 0.0,
+    speed_deadband: float = 0.0,
+) -> Any:
     """A :class:`baselines.pid.CascadePID` with ``gains`` (None: the default gains) for ``cfg``: its period, voltage
     limit and state estimator (:meth:`baselines.pid.CascadePID.for_env`: the identity on an ideal drive); how every
-    cascade of the registry is built, and a residual base from its recorded gains."""
+    cascade of the registry is built, and a residual base from its recorded gains and options."""
     from baselines import pid
 
     g = pid.CascadeGains.from_dict(dict(gains)) if gains is not None else pid.CascadeGains()
-    return pid.CascadePID.for_env(cfg, g, friction_compensation=float(friction_compensation))
+    return pid.CascadePID.for_env(
+        cfg, g, friction_compensation=float(friction_compensation), speed_deadband=float(speed_deadband)
+    )
 
 
 def _cascade_from(name: str) -> Factory:
     def factory(cfg: TaskConfig, seed: int = 0) -> Any:
         b = BASELINES[name]
-        return cascade(cfg, b.gains(), b.friction_compensation())
+        return cascade(cfg, b.gains(), b.friction_compensation(), b.speed_deadband())
 
     factory.__name__ = name
     return factory
@@ -128,7 +141,8 @@ _CASCADES: dict[str, tuple[str | None, str]] = {
     "tuned_pid": ("tuned_gains.json", "cascade PID tuned on the nominal plant"),
     "tuned_pid_robust": (
         "tuned_gains_robust.json",
-        "cascade PID tuned over the nominal plant and a 4x4 grid of the box, with 5 N m load pulses",
+        "cascade PID tuned over the nominal plant and a 4x4 grid of the box, with 5 N m load pulses and a 1.25 rad/s "
+        "dead band on the speed error",
     ),
     "tuned_pid_fc": (
         "tuned_gains_fc.json",

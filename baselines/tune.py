@@ -2,9 +2,17 @@
 
 Run ``python -m baselines.tune`` (options: ``--help``) to reproduce ``baselines/tuned_gains.json``
 (nominal plant);
-``python -m baselines.tune --plants box --popsize 8 --maxiter 30 --out baselines/tuned_gains_robust.json``
-for the gains tuned over the env's randomisation box with load pulses (``tuned_pid_robust``), and the
-same with ``--friction-compensation 1.0 --out baselines/tuned_gains_fc.json`` for ``tuned_pid_fc``.
+``python -m baselines.tune --plants box --popsize 8 --maxiter 30 --speed-deadband 1.25 --out
+baselines/tuned_gains_robust.json`` for the gains tuned over the env's randomisation box with load pulses and a
+1.25 rad/s dead band on the speed error (``tuned_pid_robust``), and the same without the dead band and with
+``--friction-compensation 1.0 --out baselines/tuned_gains_fc.json`` for ``tuned_pid_fc``.
+
+Why the robust cascade has a dead band: without friction compensation, the box-tuned cascade's integrators walk
+the swashplate through stick-slip around its stick band. The gains tuned without it (until 0.9.0, commit
+``8da6325``) hunted on 45 % of 100 design plants' ideal steps (peak-to-peak about 5 % of the set value, the
+report's limit-cycle flag) and on 57 % with the ``delayed`` suite's untold two steps. Tuned with the dead band,
+0 % and 1 %, the overshoot 16 -> 4.7 %, the load pulses recovered 0.65 -> 0.92, at the same step ITAE (1.63 ->
+1.65); ``docs/HISTORY.md``, "The robust PID's hunting".
 ``baselines/tuned_gains_corners.json`` (``--plants robust``: the nominal plant and the box's four
 corners) is the earlier robust tuning, kept for comparison: under a 5 N m pulse it falls into a
 sustained 0-140 rad/s limit cycle on some interior plants of the box, which the corners do not show.
@@ -69,7 +77,7 @@ import numpy.typing as npt
 import scipy
 import scipy.optimize
 
-from baselines.pid import CascadeGains, CascadePID, cascade_estimator
+from baselines.pid import CascadeGains, CascadePID
 from hydro_gym import metrics
 from hydro_gym.dynamics import coefficients
 from hydro_gym.envs.config import TaskConfig
@@ -171,6 +179,7 @@ def cascade_cost(
     return_parts: bool = False,
     limit_cycle_weight: float = 0.0,
     friction_compensation: float = 0.0,
+    speed_deadband: float = 0.0,
 ) -> Any:
     """The tuning cost of ``n_candidates`` gain sets (arrays of length ``n_candidates`` in ``gains``).
 
@@ -186,7 +195,13 @@ def cascade_cost(
     per = n_p * n_s
     batch = n_candidates * per
     tiled = CascadeGains(**{k: np.repeat(np.asarray(v, float), per) for k, v in gains.to_arrays().items()})
-    controller = CascadePID(tiled, dt=DT, max_voltage=MAX_VOLTAGE, friction_compensation=friction_compensation)
+    controller = CascadePID(
+        tiled,
+        dt=DT,
+        max_voltage=MAX_VOLTAGE,
+        friction_compensation=friction_compensation,
+        speed_deadband=speed_deadband,
+    )
     rows = np.tile(np.repeat(plants, n_s, axis=0), (n_candidates, 1))
     r = np.array([(*sc[:3], sc[3] if len(sc) > 3 else np.inf) for sc in scenarios], dtype=np.float64)
     r1 = np.tile(r[:, 0], n_candidates * n_p)
@@ -239,6 +254,7 @@ def tune(
     seed: int = 0,
     verbose: bool = True,
     friction_compensation: float = 0.0,
+    speed_deadband: float = 0.0,
 ) -> dict[str, Any]:
     """Run differential evolution and return the result record (gains, cost, budget, wall time)."""
     names, rows = plant_rows(plants)
@@ -260,6 +276,7 @@ def tune(
             scenarios,
             limit_cycle_weight=lc_weight,
             friction_compensation=friction_compensation,
+            speed_deadband=speed_deadband,
         )
 
     def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
@@ -296,6 +313,7 @@ def tune(
         "scenarios_r1_r2_rad_s_load_nm": [list(s) for s in scenarios],
         "segment_s": SEGMENT,
         "friction_compensation": friction_compensation,
+        "speed_deadband_rad_s": speed_deadband,
         "plants": names,
         "dt_s": DT,
         "max_voltage_v": MAX_VOLTAGE,
@@ -325,25 +343,37 @@ def load_tuned_gains(path: Path | str = GAINS_PATH) -> CascadeGains:
     return CascadeGains.from_dict(json.loads(Path(path).read_text())["gains"])
 
 
+def tuned_options(record: dict[str, Any]) -> dict[str, float]:
+    """The options a gains record was tuned with: ``friction_compensation`` and ``speed_deadband`` [rad/s]
+    (0 where the record has none: the files written before the option existed were tuned without it)."""
+    return {
+        "friction_compensation": float(record.get("friction_compensation", 0.0)),
+        "speed_deadband": float(record.get("speed_deadband_rad_s", 0.0)),
+    }
+
+
 def load_tuned_controller(path: Path | str, *, dt: float, max_voltage: float, **kwargs: Any) -> CascadePID:
-    """A :class:`CascadePID` with the gains *and* the options (friction compensation) they were tuned with,
-    at period ``dt`` [s] and voltage scale ``max_voltage`` [V]."""
+    """A :class:`CascadePID` with the gains *and* the options (friction compensation, speed dead band) they were
+    tuned with, at period ``dt`` [s] and voltage scale ``max_voltage`` [V]."""
     record = json.loads(Path(path).read_text())
-    fc = float(record.get("friction_compensation", 0.0))
     gains = CascadeGains.from_dict(record["gains"])
-    return CascadePID(gains, dt=dt, max_voltage=max_voltage, friction_compensation=fc, **kwargs)
+    return CascadePID(gains, dt=dt, max_voltage=max_voltage, **{**tuned_options(record), **kwargs})
+
+
+def _tuned_for_env(name: str, cfg: TaskConfig) -> CascadePID:
+    record = json.loads(GAINS_PATH.with_name(name).read_text())
+    return CascadePID.for_env(cfg, CascadeGains.from_dict(record["gains"]), **tuned_options(record))
 
 
 def tuned_pid_robust(cfg: TaskConfig, seed: int = 0) -> CascadePID:
-    """The report's ``tuned_pid_robust`` row: the box-tuned gains (no friction compensation) for ``cfg``."""
-    gains = load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))
-    return CascadePID.for_env(cfg, gains)
+    """The report's ``tuned_pid_robust`` row: the box-tuned gains (no friction compensation, a speed dead band)
+    for ``cfg``."""
+    return _tuned_for_env("tuned_gains_robust.json", cfg)
 
 
 def tuned_pid_fc(cfg: TaskConfig, seed: int = 0) -> CascadePID:
     """The report's ``tuned_pid_fc`` row: the box-tuned gains with their friction compensation, for ``cfg``."""
-    path = GAINS_PATH.with_name("tuned_gains_fc.json")
-    return load_tuned_controller(path, dt=cfg.dt, max_voltage=cfg.max_voltage, **cascade_estimator(cfg))
+    return _tuned_for_env("tuned_gains_fc.json", cfg)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -364,6 +394,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         default=0.0,
         help="tune with the swashplate breakaway feedforward on (fraction of R Tc_sw / Kt; 0: off)",
     )
+    ap.add_argument(
+        "--speed-deadband",
+        type=float,
+        default=0.0,
+        help="tune with the speed PID acting on the speed error less this [rad/s] (0: the error itself)",
+    )
     ap.add_argument("--out", type=Path, default=GAINS_PATH)
     args = ap.parse_args(argv)
     print(
@@ -376,6 +412,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         maxiter=args.maxiter,
         seed=args.seed,
         friction_compensation=args.friction_compensation,
+        speed_deadband=args.speed_deadband,
     )
     write_json_atomic(record, args.out)
     print(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -13,6 +14,7 @@ from baselines.pid import PID, CascadeGains, CascadePID
 from baselines.tune import GAINS_PATH, SCENARIOS, cascade_cost, load_tuned_gains, plant_rows, tune, write_json_atomic
 from hydro_gym.controllers import evaluate, rollout
 from hydro_gym.envs import make
+from hydro_gym.envs.config import TaskConfig
 from hydro_gym.envs.spec import OBS_SIZE
 from hydro_gym.equilibrium import angle_feedforward
 from hydro_gym.metrics import itae, step_response_metrics
@@ -266,3 +268,65 @@ def test_tuned_controller_files_carry_their_options():
     fc = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_fc.json"), **TASK)
     plain = load_tuned_controller(GAINS_PATH.with_name("tuned_gains_robust.json"), **TASK)
     assert fc.friction_voltage > 0.7 and plain.friction_voltage == 0.0
+    assert plain.speed_deadband == 1.25 and fc.speed_deadband == 0.0
+
+
+def test_speed_deadband_reaches_every_construction_of_the_robust_cascade():
+    """The tuned dead band is the record's: the tuner's loader, the report's factory, the registry and a residual
+    base all build it; under declared noise it stays at least the estimator's; an old residual record (gains
+    without a dead band) builds the cascade it was trained on, without one."""
+    from agents.residual import make_base, wrapper_kwargs
+    from baselines.registry import BASELINES, make
+    from baselines.tune import tuned_pid_robust
+    from hydro_gym.envs.config import SENSORS
+
+    cfg = TaskConfig()
+    record = json.loads(GAINS_PATH.with_name("tuned_gains_robust.json").read_text())
+    assert record["speed_deadband_rad_s"] == 1.25 and BASELINES["tuned_pid_robust"].speed_deadband() == 1.25
+    assert tuned_pid_robust(cfg).speed_deadband == 1.25 and make("tuned_pid_robust", cfg).speed_deadband == 1.25
+    assert make_base("tuned_pid_robust").speed_deadband == 1.25
+    assert make("tuned_pid_fc", cfg).speed_deadband == 0.0
+    noisy = TaskConfig(conditions=SENSORS)
+    assert make("tuned_pid_fc", noisy).speed_deadband == 1.0 and make("tuned_pid_robust", noisy).speed_deadband == 1.25
+    old = {"base": "tuned_pid_robust", "scale": 0.3, "gains": record["gains"], "friction_compensation": 0.0}
+    kw = wrapper_kwargs(old)
+    assert kw["speed_deadband"] == 0.0
+    assert (
+        make_base(
+            kw["base"], kw["gains"], kw["friction_compensation"], speed_deadband=kw["speed_deadband"]
+        ).speed_deadband
+        == 0.0
+    )
+    assert wrapper_kwargs({"base": "tuned_pid_robust", "scale": 0.3})["speed_deadband"] is None
+
+
+def test_tuner_runs_the_cascade_with_its_dead_band():
+    """The tuner's cost is the dead-banded cascade's: a dead band wider than the steps' errors changes it."""
+    names, rows = plant_rows("nominal")
+    gains = load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    g = CascadeGains(**gains.to_arrays())
+    plain = cascade_cost(g, 1, rows, SCENARIOS[:2])
+    banded = cascade_cost(g, 1, rows, SCENARIOS[:2], speed_deadband=1.25)
+    wide = cascade_cost(g, 1, rows, SCENARIOS[:2], speed_deadband=5.0)
+    assert plain[0] != banded[0] and wide[0] > banded[0]
+
+
+def test_the_robust_cascade_does_not_hunt_under_the_untold_delay():
+    """On six design plants of ``delayed`` (two untold steps of loop delay) the shipped robust cascade settles
+    without a limit cycle; the same gains without their dead band hunt around the stick band on most of them."""
+    from hydro_gym.benchmark.scoring import run_suite
+    from hydro_gym.benchmark.suites import build_suites
+    from hydro_gym.metrics import limit_cycle
+    from report.design_eval import DESIGN_SEED
+
+    sizes = dict.fromkeys(("heldout", "load", "noisy", "tracking", "out_of_box", "sine", "real_drive", "drift"), 0)
+    suite = build_suites({**sizes, "delayed": 6}, heldout_seed=DESIGN_SEED)["delayed"]
+    gains = load_tuned_gains(GAINS_PATH.with_name("tuned_gains_robust.json"))
+    flags = {}
+    for db in (1.25, 0.0):
+        ctrl = CascadePID.for_env(suite.controller_config, gains, speed_deadband=db)
+        flags[db] = [
+            limit_cycle(x["time"], x["motor_speed"], x["reference"])["limit_cycle"] for x in run_suite(ctrl, suite)
+        ]
+    assert flags[1.25] == [0.0] * 6
+    assert sum(flags[0.0]) >= 4
