@@ -1,5 +1,6 @@
-"""A cascade PID's gains file at several speed dead bands, on design plants: the numbers of "The robust PID's
-hunting" in docs/HISTORY.md.
+"""A cascade PID's gains file at several speed dead bands, on design plants (docs/HISTORY.md's robust PID).
+
+The numbers of "The robust PID's hunting" in docs/HISTORY.md:
 
     python docs/pid_deadband_scan.py baselines/tuned_gains_robust.json --deadbands 1.25 0
     git show 8da6325:baselines/tuned_gains_robust.json > /tmp/old.json
@@ -31,6 +32,7 @@ from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED
 
 
 def main() -> None:
+    """Print one line per dead band and suite."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("gains", help="a gains file of baselines.tune (its 'gains' and 'friction_compensation')")
     parser.add_argument("--deadbands", type=float, nargs="+", default=[0.0, 1.25], help="dead bands [rad/s]")
