@@ -10,8 +10,9 @@ Each line: the dead band [rad/s], the suite, the share of episodes whose true sp
 0.5 s exceeds 5 % of the set value (``hydro_gym.metrics.limit_cycle``, the report's flag), and the mean ITAE,
 overshoot, steady-state error and (load) pulses recovered. The suites are ``report.design_eval``'s design seeds
 (disjoint from the report's plants): ``ideal`` is the ``delayed`` suite's episodes without its delays, ``delayed``
-the same with the untold two steps, ``load`` the load pulses and ``noisy`` the real drive's sensors (there the
-estimator's own dead band, 1 rad/s, is the floor: the larger of the two acts). The cascade is built as the registry
+the same with the untold two steps, ``load`` the load pulses, ``noisy`` the real drive's sensors (there the
+estimator's own dead band, 1 rad/s, is the floor: the larger of the two acts), and ``out_of_box``, ``tracking`` and
+``sine`` on their own design seeds (``--suites ... out_of_box tracking sine``). The cascade is built as the registry
 builds it (:meth:`baselines.pid.CascadePID.for_env`: its estimator, the file's friction compensation).
 """
 
@@ -28,7 +29,13 @@ from hydro_gym.benchmark.scoring import run_suite, score
 from hydro_gym.benchmark.suites import build_suites
 from hydro_gym.conditions import Conditions
 from hydro_gym.metrics import limit_cycle
-from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED
+from report.design_eval import (
+    DESIGN_LOAD_SEED,
+    DESIGN_OUT_OF_BOX_SEED,
+    DESIGN_SEED,
+    DESIGN_SINE_SEED,
+    DESIGN_TRACKING_SEED,
+)
 
 
 def main() -> None:
@@ -38,14 +45,23 @@ def main() -> None:
     parser.add_argument("--deadbands", type=float, nargs="+", default=[0.0, 1.25], help="dead bands [rad/s]")
     parser.add_argument("--plants", type=int, default=100, help="design plants of ideal, delayed, noisy (100)")
     parser.add_argument("--load-plants", type=int, default=50, help="design plants of load (50)")
+    parser.add_argument("--moving-plants", type=int, default=50, help="design plants of out_of_box, tracking, sine")
     parser.add_argument("--suites", nargs="+", default=["ideal", "delayed", "load", "noisy"])
     a = parser.parse_args()
     record = json.loads(open(a.gains).read())
     gains = CascadeGains.from_dict(record["gains"])
     fc = float(record.get("friction_compensation", 0.0))
-    sizes = dict.fromkeys(("heldout", "tracking", "out_of_box", "drift", "sine", "real_drive"), 0)
+    sizes = dict.fromkeys(("heldout", "drift", "real_drive"), 0)
     sizes.update(delayed=a.plants, noisy=a.plants, load=a.load_plants)
-    suites = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)
+    sizes.update(dict.fromkeys(("tracking", "out_of_box", "sine"), a.moving_plants))
+    suites = build_suites(
+        sizes,
+        heldout_seed=DESIGN_SEED,
+        load_seed=DESIGN_LOAD_SEED,
+        tracking_seed=DESIGN_TRACKING_SEED,
+        out_of_box_seed=DESIGN_OUT_OF_BOX_SEED,
+        sine_seed=DESIGN_SINE_SEED,
+    )
     delayed = suites["delayed"]
     suites["ideal"] = dataclasses.replace(delayed, env_kwargs={**delayed.env_kwargs, "conditions": Conditions()})
     for db in a.deadbands:
