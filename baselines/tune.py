@@ -144,11 +144,6 @@ MAX_VOLTAGE = _ENV.max_voltage
 MAX_CURRENT = _ENV.max_current
 
 
-#: ``--plants wide``: the pump speeds [rad/s] and bulk moduli [Pa] of the RL agents' training plants
-WIDE_PUMP_SPEED_RANGE = (130.0, 270.0)
-WIDE_BULK_MODULUS_RANGE = (0.8e9, 6.0e9)
-
-
 def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[list[str], npt.NDArray[np.float64]]:
     """Names and coefficient rows of the tuning plants (current limit ``MAX_CURRENT``)."""
     nominal = replace(base or PlantParams(), max_current_a=MAX_CURRENT)
@@ -164,15 +159,8 @@ def plant_rows(which: str = "robust", base: PlantParams | None = None) -> tuple[
             for beta in np.linspace(*_ENV.bulk_modulus_range, 4):
                 name = f"pump{w:.4g}_beta{beta / 1e9:.3g}GPa"
                 plants[name] = replace(nominal, pump_speed_rad_s=float(w), bulk_modulus_pa=float(beta))
-    elif which == "wide":
-        # the same grid over the plants the shipped RL agents train on (agents.config.REAL_DRIVE_TRAINING: a fifth
-        # of the box's width beyond it on each side), so the PID is tuned on what the policies see
-        for w in np.linspace(*WIDE_PUMP_SPEED_RANGE, 4):
-            for beta in np.linspace(*WIDE_BULK_MODULUS_RANGE, 4):
-                name = f"pump{w:.4g}_beta{beta / 1e9:.3g}GPa"
-                plants[name] = replace(nominal, pump_speed_rad_s=float(w), bulk_modulus_pa=float(beta))
     elif which != "nominal":
-        raise ValueError(f"plants must be 'nominal', 'robust', 'box' or 'wide', got {which!r}")
+        raise ValueError(f"plants must be 'nominal', 'robust' or 'box', got {which!r}")
     return list(plants), np.stack([coefficients(p) for p in plants.values()])
 
 
@@ -270,7 +258,7 @@ def tune(
 ) -> dict[str, Any]:
     """Run differential evolution and return the result record (gains, cost, budget, wall time)."""
     names, rows = plant_rows(plants)
-    box = plants in ("box", "wide")
+    box = plants == "box"
     scenarios = SCENARIOS + LOAD_PULSES if box else SCENARIOS
     lc_weight = W_LC if box else 0.0
     bounds = [BOUNDS[k] for k in TUNED]
@@ -393,10 +381,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
         "--plants",
-        choices=("nominal", "robust", "box", "wide"),
+        choices=("nominal", "robust", "box"),
         default="nominal",
-        help="nominal plant; + the box's 4 corners; a 4x4 grid over the box with load pulses (box); the same over "
-        "the RL agents' training plants (wide)",
+        help="nominal plant; + the box's 4 corners; or a 4x4 grid over the box with load pulses (box)",
     )
     ap.add_argument("--popsize", type=int, default=15, help="DE population multiplier (x 8 tuned values)")
     ap.add_argument("--maxiter", type=int, default=40, help="DE generations after the initial one")
