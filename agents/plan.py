@@ -294,6 +294,8 @@ def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] |
     gains, friction compensation and speed dead band as they are now; another base's task)."""
     if not s["residual"]:
         return None
+    from baselines.pid import REFERENCE_JUMP_RATE  # the prefilter the base is built with now
+
     if s["residual"] == HOLD:  # the previous action: no gains, nothing built from the task
         return {
             "base": HOLD,
@@ -301,6 +303,7 @@ def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] |
             "gains": None,
             "friction_compensation": 0.0,
             "speed_deadband": 0.0,
+            "reference_jump_rate": REFERENCE_JUMP_RATE,
         }
     base = baselines.get(s["residual"])
     residual = {
@@ -309,6 +312,7 @@ def _residual(s: dict[str, Any], env_kwargs: dict[str, Any]) -> dict[str, Any] |
         "gains": base.gains(),
         "friction_compensation": base.friction_compensation(),
         "speed_deadband": base.speed_deadband(),
+        "reference_jump_rate": REFERENCE_JUMP_RATE,
     }
     if not base.is_cascade:
         if not is_hydro(s["env_id"]):

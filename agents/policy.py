@@ -293,9 +293,9 @@ def _zoo_parsed(config: Path, needle: str, label: str, why: str) -> dict[str, An
 def _zoo_residual(config: Path) -> dict[str, Any] | None:
     """The residual setting of an rl-zoo3 run, from the ``agents.residual`` wrapper its ``config.yml`` names.
 
-    Returns ``{"base", "scale", "gains", "friction_compensation", "speed_deadband", "task"}`` (``run.json``'s
-    ``residual`` layout; what the config leaves out is the wrapper's default, as rl-zoo3 built it), or None: no
-    ``config.yml``, or no residual wrapper in it.
+    Returns ``{"base", "scale", "gains", "friction_compensation", "speed_deadband", "reference_jump_rate", "task"}``
+    (``run.json``'s ``residual`` layout; what the config leaves out is the wrapper's default, as rl-zoo3 built
+    it), or None: no ``config.yml``, or no residual wrapper in it.
 
     Raises:
         ValueError: the file is unreadable, names a residual wrapper but PyYAML is not installed,

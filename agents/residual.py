@@ -123,20 +123,27 @@ def make_base(
     task: dict[str, Any] | None = None,
     cfg: Any = None,
     speed_deadband: float | None = None,
+    reference_jump_rate: float | None = None,
 ) -> Any:
     """A fresh base built for a task: ``cfg`` (a ``TaskConfig``, the env the base acts on) or, without one,
     ``task`` (``TaskConfig`` keywords; None: the defaults). A PID base is a ``CascadePID`` at the task's period
-    and voltage limit with the recorded gains and friction compensation (or base ``name``'s current ones); a
-    model-based base is built from the task (its identifier starts at the centre of the task's box)."""
+    and voltage limit with the recorded gains, friction compensation and speed dead band (or base ``name``'s
+    current ones); a model-based base is built from the task (its identifier starts at the centre of the task's
+    box). ``reference_jump_rate`` [rad/s^2] sets the prefilter of a base that has one (the cascades, the LQI:
+    :class:`baselines.pid.SetValuePrefilter`; None: its default, 0: the plain lag of the bases before 0.9.0)."""
     b = _check(name)
     if b is None:
         return HoldPrevious()
     c = _task_config(name, task, cfg)
     if not b.is_cascade:
-        return b.make(c, 0)
-    fc = b.friction_compensation() if friction_compensation is None else float(friction_compensation)
-    db = b.speed_deadband() if speed_deadband is None else float(speed_deadband)
-    return baselines.cascade(c, gains if gains is not None else b.gains(), fc, db)
+        base = b.make(c, 0)
+    else:
+        fc = b.friction_compensation() if friction_compensation is None else float(friction_compensation)
+        db = b.speed_deadband() if speed_deadband is None else float(speed_deadband)
+        base = baselines.cascade(c, gains if gains is not None else b.gains(), fc, db)
+    if reference_jump_rate is not None and hasattr(base, "prefilter"):
+        base.prefilter.jump = float(reference_jump_rate) * base.dt
+    return base
 
 
 def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
@@ -160,6 +167,8 @@ def wrapper_kwargs(residual: dict[str, Any]) -> dict[str, Any]:
         "friction_compensation": residual.get("friction_compensation"),
         # recorded gains without a recorded dead band were tuned without one (the files before 0.9.0)
         "speed_deadband": residual.get("speed_deadband", None if residual.get("gains") is None else 0.0),
+        # a run recorded before 0.9.0 trained on a base whose prefilter lagged every change of the set value
+        "reference_jump_rate": residual.get("reference_jump_rate", 0.0),
         "task": residual.get("task"),
     }
 
@@ -182,13 +191,20 @@ class ResidualActionWrapper(gymnasium.Wrapper):
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
         speed_deadband: float | None = None,
+        reference_jump_rate: float | None = None,
     ) -> None:
         super().__init__(env)
         self.base_name = base
         self.scale = float(scale)
         self.action_space = POLICY_SPACE
         self.base = make_base(
-            base, gains, friction_compensation, task, cfg=_env_config(env), speed_deadband=speed_deadband
+            base,
+            gains,
+            friction_compensation,
+            task,
+            cfg=_env_config(env),
+            speed_deadband=speed_deadband,
+            reference_jump_rate=reference_jump_rate,
         )
         self._obs: np.ndarray | None = None
 
@@ -282,12 +298,19 @@ class VecResidualAction(_VecEnvWrapper):  # type: ignore[misc,valid-type]
         friction_compensation: float | None = None,
         task: dict[str, Any] | None = None,
         speed_deadband: float | None = None,
+        reference_jump_rate: float | None = None,
     ) -> None:
         super().__init__(venv, action_space=POLICY_SPACE)
         self.base_name = base
         self.scale = float(scale)
         self.base = make_base(
-            base, gains, friction_compensation, task, cfg=_env_config(venv), speed_deadband=speed_deadband
+            base,
+            gains,
+            friction_compensation,
+            task,
+            cfg=_env_config(venv),
+            speed_deadband=speed_deadband,
+            reference_jump_rate=reference_jump_rate,
         )
         self._obs: Any = None
 

@@ -35,6 +35,7 @@ HydroSpeed-v0:
         base: tuned_pid_robust
         scale: 0.3
         speed_deadband: 0.0            # pinned with the gains: they were tuned without one
+        reference_jump_rate: 0.0       # and the prefilter lagged every change of the set value (before 0.9.0)
         gains:
           speed_kp: 1.1378204933511765e-05
           speed_ki: 0.03381161508334991

@@ -48,7 +48,8 @@ class AgentSpec:
         task: the env keyword arguments it trained with (the config's ``env_kwargs`` and ``--env-kwargs``).
         features: the precision features' settings (:class:`agents.features.FeatureSpec`), or None.
         residual: the residual base (``base``, ``scale``, recorded ``gains``, ``friction_compensation``,
-            ``speed_deadband``, ``task``; :func:`agents.residual.wrapper_kwargs`), or None.
+            ``speed_deadband``, ``reference_jump_rate``, ``task``; :func:`agents.residual.wrapper_kwargs`), or
+            None.
         normalize_obs: observations normalised by VecNormalize statistics saved beside the model.
         normalize_reward: rewards normalised in training (training only).
         gamma: the discount of the reward normalisation (training only).
@@ -142,6 +143,7 @@ class AgentSpec:
                 res["friction_compensation"],
                 res["task"],
                 speed_deadband=res["speed_deadband"],
+                reference_jump_rate=res["reference_jump_rate"],
             )
             ctrl = ResidualController(base, ctrl, res["scale"], name=name)
         return ctrl

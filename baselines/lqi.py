@@ -34,7 +34,7 @@ import numpy.typing as npt
 
 from baselines.estimator import SLOW_IDENTIFIER, SPEED_DEADBAND, StateEstimator, deadband
 from baselines.identifier import KernelIdentifier
-from baselines.pid import PhysicalController, Signals
+from baselines.pid import REFERENCE_JUMP_RATE, PhysicalController, SetValuePrefilter, Signals
 from hydro_gym.controllers import PlantEstimate
 from hydro_gym.dynamics import Input, State, linearize
 from hydro_gym.envs.config import TaskConfig
@@ -194,9 +194,10 @@ class LQI(PhysicalController):
         g = np.linspace(5.0, 95.0, 19) if grid is None else np.asarray(grid, dtype=np.float64)
         self._design(g, bryson)
         self._z: Any = 0.0
-        # a first-order set-value prefilter (as the cascade PID's), started at the measured speed
-        self._prefilter_gain = -np.expm1(-self.dt / reference_tf) if reference_tf > 0 else 1.0
-        self._ref: Any = np.nan
+        # the cascade PID's set-value prefilter (a first-order lag on the set value's jumps, started at the
+        # measured speed; a ramp or a sine passes as it is)
+        gain = -np.expm1(-self.dt / reference_tf) if reference_tf > 0 else 1.0
+        self.prefilter = SetValuePrefilter(gain, REFERENCE_JUMP_RATE * self.dt)
         #: the speed error [rad/s] the law ignores (:func:`baselines.estimator.deadband` on the speed deviation
         #: and the integrated error; 0: none, the plain LQI's)
         self.speed_deadband = 0.0
@@ -221,23 +222,20 @@ class LQI(PhysicalController):
     def _forget(self, mask: npt.NDArray[np.bool_] | None) -> None:
         """Zero the integrators and restart the prefilter (of the plants in ``mask``; None: all)."""
         if mask is None or np.ndim(self._z) == 0:
-            self._z, self._ref = 0.0, np.nan
+            self._z = 0.0
+            self.prefilter.reset()
         else:
             m = np.asarray(mask, dtype=bool)
             z = np.array(np.broadcast_to(self._z, m.shape), dtype=np.float64)
             z[m] = 0.0
-            ref = np.array(np.broadcast_to(self._ref, m.shape), dtype=np.float64)
-            ref[m] = np.nan
-            self._z, self._ref = z, ref
+            self._z = z
+            self.prefilter.reset(m)
 
     def voltage(self, signals: Signals) -> FloatArray:
         """DC-motor voltage [V] from the set value and the measured state."""
         raw = np.atleast_1d(np.asarray(signals["reference"], dtype=np.float64))
         x = self._state(signals)  # (n, 5) in State order
-        prev = np.broadcast_to(np.asarray(self._ref, dtype=np.float64), raw.shape)
-        prev = np.where(np.isnan(prev), x[:, State.MOTOR_SPEED], prev)
-        ref = prev + self._prefilter_gain * (raw - prev)
-        self._ref = ref
+        ref = self.prefilter(raw, x[:, State.MOTOR_SPEED])
         k, x_op, e_op = self._schedule(ref, x, signals)
         z = np.broadcast_to(np.asarray(self._z, dtype=np.float64), ref.shape).copy()
         dev = np.concatenate([x - x_op, z[:, None]], axis=1)

@@ -182,6 +182,55 @@ class PID:
         return v
 
 
+#: A set value that moves faster than this [rad/s^2] is a step to be shaped by the prefilter, slower it is a
+#: trajectory to be followed as it is: 5 rad/s in a 5 ms step, where the suites' sines change by at most 0.5 and
+#: their steps by 20 or more.
+REFERENCE_JUMP_RATE = 1000.0
+
+
+class SetValuePrefilter:
+    """The set-value prefilter of a two-degree-of-freedom loop: a first-order lag on the set value's jumps only.
+
+    ``r_f = r + o`` with the offset ``o_k = a (o_{k-1} - j_k)``, ``a = exp(-dt / tau)`` (``gain = 1 - a``), where
+    ``j_k = r_k - r_{k-1}`` if it exceeds ``jump`` in magnitude (else 0), and ``o_0 = a (y_0 - r_0)``: the filter
+    starts at the measured output ``y_0``. On a step (and from the start) this is the lag ``r_f = r_f' + gain
+    (r - r_f')``, so a step does not slam the plant and ring it; a set value that moves by less than ``jump`` per
+    step (a ramp, a sine) passes unfiltered, where a lag on the whole set value would trail it by ``tau`` times its
+    rate (``jump`` 0: every change is a jump, the plain lag; inf: none, no prefilter after the start).
+    """
+
+    def __init__(self, gain: npt.ArrayLike, jump: float) -> None:
+        self.decay = 1.0 - np.asarray(gain, dtype=np.float64)
+        if not (jump >= 0.0):
+            raise ValueError(f"jump must be >= 0, got {jump!r}")
+        self.jump = float(jump)
+        self.reset()
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Forget the set value (of the batch elements where ``mask`` is true): the next call starts at ``y``."""
+        if mask is None:
+            self._raw: Any = np.nan
+            self._offset: Any = 0.0
+            return
+        m = np.asarray(mask, dtype=bool)
+        raw = np.array(np.broadcast_to(self._raw, m.shape), dtype=np.float64)
+        raw[m] = np.nan
+        self._raw = raw
+        self._offset = np.array(np.broadcast_to(self._offset, m.shape), dtype=np.float64)
+
+    def __call__(self, reference: npt.ArrayLike, measured: npt.ArrayLike) -> FloatArray:
+        """The filtered set value for this step's set value and measured output."""
+        r = np.asarray(reference, dtype=np.float64)
+        y = np.asarray(measured, dtype=np.float64)
+        prev = np.broadcast_to(self._raw, r.shape)
+        fresh = np.isnan(prev)
+        step = np.where(fresh, 0.0, r - prev)
+        jump = np.where(np.abs(step) > self.jump, step, 0.0)
+        offset = self.decay * np.where(fresh, y - r, self._offset - jump)
+        self._raw, self._offset = r.copy(), offset
+        return r + offset
+
+
 class PhysicalController(BatchController):
     """Base class of the PID baselines: physical units inside, the env's normalised action outside.
 
@@ -281,8 +330,9 @@ class CascadePID(PhysicalController):
     """Speed PID around a swashplate-angle PID, with anti-windup, output limits and feedforwards.
 
     Set value: ``r_f``, the set value ``r`` through a first-order prefilter of time constant
-    ``reference_tf`` (a two-degree-of-freedom PID: a step of ``r`` then does not slam the plate
-    across and ring the lightly damped hydraulic mode; the filter starts at the measured speed).
+    ``reference_tf`` on its jumps (a two-degree-of-freedom PID: a step of ``r`` then does not slam the plate
+    across and ring the lightly damped hydraulic mode; the filter starts at the measured speed; a ramp or a sine
+    passes as it is, :class:`SetValuePrefilter`).
     Outer loop: ``theta_ref = clip(theta_ff(r_f) + PID_w(r_f - w_m), -theta_lim, theta_lim)``, where
     ``theta_ff`` is :func:`hydro_gym.equilibrium.angle_feedforward` of the set value on the nominal plant (the
     "speed -> angle reference" feedforward: the outer PID only corrects the model's error, and
@@ -320,6 +370,9 @@ class CascadePID(PhysicalController):
         speed_deadband: the speed PID acts on the speed error less this [rad/s] in magnitude (zero inside
             it, :func:`baselines.estimator.deadband`; 0: the error itself): under sensor noise the estimate's
             wander does not walk the swashplate through stick-slip.
+        reference_jump_rate: the set value's jumps the prefilter shapes are its changes faster than this
+            [rad/s^2] (:class:`SetValuePrefilter`); slower ones, a ramp or a sine, pass as they are (0: the
+            prefilter lags every change, as before 0.9.0).
     """
 
     def __init__(
@@ -338,6 +391,7 @@ class CascadePID(PhysicalController):
         estimator: StateEstimator | None = None,
         identifier: KernelIdentifier | None = None,
         speed_deadband: float = 0.0,
+        reference_jump_rate: float = REFERENCE_JUMP_RATE,
     ) -> None:
         super().__init__(dt=dt, max_voltage=max_voltage)
         if not (math.isfinite(speed_deadband) and speed_deadband >= 0.0):
@@ -382,8 +436,8 @@ class CascadePID(PhysicalController):
         )
         tau = np.atleast_1d(np.asarray(g.reference_tf, dtype=np.float64))
         # Exact discretisation of the first-order lag; tau = 0 passes the set value through.
-        self._prefilter_gain = np.where(tau > 0.0, -np.expm1(-self.dt / np.maximum(tau, 1e-300)), 1.0)
-        self._reference = np.full(self.speed_pid.batch, np.nan)
+        gain = np.where(tau > 0.0, -np.expm1(-self.dt / np.maximum(tau, 1e-300)), 1.0)
+        self.prefilter = SetValuePrefilter(gain, reference_jump_rate * self.dt)
 
     @classmethod
     def for_env(
@@ -414,23 +468,14 @@ class CascadePID(PhysicalController):
             if m.size != self.identifier.n:
                 self.identifier.resize(m.size)
             self.identifier.reset(m)
-        if mask is None:
-            self._reference = np.full(self.speed_pid.batch, np.nan)
-        else:
-            m = np.asarray(mask, dtype=bool)
-            ref = np.array(np.broadcast_to(self._reference, m.shape), dtype=np.float64)
-            ref[m] = np.nan
-            self._reference = ref
+        self.prefilter.reset(mask)
 
     def voltage(self, signals: Signals) -> FloatArray:
         """DC-motor voltage [V] from the set value and the measured speed, angle, swash speed, pressure."""
         if self.estimator is not None:
             signals = self._estimated(signals)
         w = np.asarray(signals["motor_speed"], dtype=np.float64)
-        r_raw = np.asarray(signals["reference"], dtype=np.float64)
-        r_prev = np.where(np.isnan(self._reference), w, self._reference)
-        r = r_prev + self._prefilter_gain * (r_raw - r_prev)
-        self._reference = r
+        r = self.prefilter(signals["reference"], w)
         theta_ff = angle_feedforward(self._row, r) if self.speed_feedforward else 0.0
         theta_ref = self.speed_pid.update(deadband(r - w, self.speed_deadband), measurement=w, feedforward=theta_ff)
         theta = np.asarray(signals["swash_angle"], dtype=np.float64)

@@ -290,7 +290,7 @@ def test_speed_deadband_reaches_every_construction_of_the_robust_cascade():
     assert make("tuned_pid_fc", noisy).speed_deadband == 1.0 and make("tuned_pid_robust", noisy).speed_deadband == 1.25
     old = {"base": "tuned_pid_robust", "scale": 0.3, "gains": record["gains"], "friction_compensation": 0.0}
     kw = wrapper_kwargs(old)
-    assert kw["speed_deadband"] == 0.0
+    assert kw["speed_deadband"] == 0.0 and kw["reference_jump_rate"] == 0.0  # both as before 0.9.0
     assert (
         make_base(
             kw["base"], kw["gains"], kw["friction_compensation"], speed_deadband=kw["speed_deadband"]
@@ -330,3 +330,64 @@ def test_the_robust_cascade_does_not_hunt_under_the_untold_delay():
         ]
     assert flags[1.25] == [0.0] * 6
     assert sum(flags[0.0]) >= 4
+
+
+def test_the_set_value_prefilter_lags_jumps_and_passes_trajectories():
+    """A step through the prefilter is the first-order lag from the measured output (to rounding); a ramp slower
+    than the jump threshold passes as it is, also with a step on top of it (only the step is lagged); ``reset``
+    restarts the masked rows only; ``jump`` 0 is the plain lag of every change."""
+    from baselines.pid import SetValuePrefilter
+
+    g, jump = 0.1, 5.0
+    f = SetValuePrefilter(g, jump)
+    lag, y0 = 3.0, 3.0
+    for k in range(30):
+        r = 0.0 if k < 10 else 60.0
+        got = f(np.array([r]), np.array([y0]))
+        lag = lag + g * (r - lag)
+        assert got[0] == pytest.approx(lag, rel=1e-12, abs=1e-12), k
+    ramp = SetValuePrefilter(g, jump)
+    for k in range(40):
+        r = 20.0 + 0.5 * k + (30.0 if k >= 20 else 0.0)  # 100 rad/s^2 at 5 ms, and a 30 rad/s step at k = 20
+        got = ramp(np.array([r]), np.array([20.0]))[0]
+        step_left = 30.5 * (1.0 - g) ** (k - 19) if k >= 20 else 0.0  # the jump's step, its ramp's 0.5 included
+        assert got == pytest.approx(r - step_left, abs=1e-12), k
+    plain = SetValuePrefilter(g, 0.0)
+    out = [plain(np.array([20.0 + 0.5 * k]), np.array([20.0]))[0] for k in range(40)]
+    assert 20.0 + 0.5 * 39 - out[-1] > 4.0  # the plain lag trails a ramp by about tau times its rate
+    two = SetValuePrefilter(g, jump)
+    two(np.array([50.0, 50.0]), np.array([0.0, 0.0]))
+    two.reset(np.array([True, False]))
+    got = two(np.array([50.0, 50.0]), np.array([10.0, 10.0]))
+    assert got[0] == pytest.approx(10.0 + g * 40.0) and got[1] == pytest.approx(50.0 - 50.0 * (1.0 - g) ** 2)
+    with pytest.raises(ValueError, match="jump"):
+        SetValuePrefilter(g, -1.0)
+
+
+def test_the_cascade_follows_a_sine_it_would_trail_behind_a_plain_prefilter():
+    """On three design sine episodes the box-tuned cascade with the jump-only prefilter has less than half the
+    ITAE it has with a lag on the whole set value (``prefilter.jump = 0``)."""
+    from hydro_gym.benchmark.scoring import run_suite, score
+    from hydro_gym.benchmark.suites import build_suites
+    from report.design_eval import DESIGN_SINE_SEED
+    from report.registry import load_controller
+
+    sizes = dict.fromkeys(("heldout", "load", "tracking", "out_of_box", "noisy", "delayed", "drift", "real_drive"), 0)
+    suite = build_suites({**sizes, "sine": 3}, sine_seed=DESIGN_SINE_SEED)["sine"]
+    itae = {}
+    for jump0 in (False, True):
+        ctrl = load_controller("tuned_pid_fc", 0, suite.controller_config)
+        if jump0:
+            ctrl.prefilter.jump = 0.0
+        itae[jump0] = np.mean([score(x, suite, i)["itae"] for i, x in enumerate(run_suite(ctrl, suite))])
+    assert itae[False] < 0.5 * itae[True]
+
+
+def test_a_shipped_residual_agent_keeps_the_base_it_trained_on():
+    """The shipped hybrid's record predates the jump-only prefilter: its LQI base lags every set-value change."""
+    from report.registry import load_controller
+
+    ctrl = load_controller("ppo_residual_trim", 0, TaskConfig())
+    bases = [c for c in (getattr(ctrl, "base", None), getattr(getattr(ctrl, "inner", None), "base", None)) if c]
+    found = [b for b in bases if hasattr(b, "prefilter")]
+    assert found and all(b.prefilter.jump == 0.0 for b in found)

@@ -127,7 +127,9 @@ def test_the_model_based_base_is_built_for_its_task_and_zero_correction_is_the_r
     task = {"pump_speed_range": (160.0, 200.0), "episode_seconds": 0.5}
     base = make_base(name, task=task)
     tf = 0.07
-    assert base._prefilter_gain == pytest.approx(-np.expm1(-0.005 / tf))
+    assert 1.0 - base.prefilter.decay == pytest.approx(-np.expm1(-0.005 / tf))
+    assert base.prefilter.jump == pytest.approx(1000.0 * 0.005)  # REFERENCE_JUMP_RATE at 5 ms
+    assert make_base(name, task=task, reference_jump_rate=0.0).prefilter.jump == 0.0  # a record before 0.9.0
     assert base.ident.theta0[0] == pytest.approx(180.0)
     assert make_base("lqi_adaptive").ident.theta0[0] == pytest.approx(200.0)  # the default box 150-250
     with pytest.raises(ValueError, match=f"residual base '{name}'.*pump_speed_range"):

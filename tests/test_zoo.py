@@ -328,7 +328,12 @@ def _expected_residual_action(model_zip: Path, stats: Path, kwargs: dict) -> tup
     with stats.open("rb") as fh:
         vn = pickle.load(fh)
     a_pol, _ = model.predict(vn.normalize_obs(OBS), deterministic=True)
-    base = make_base(kwargs["base"], kwargs["gains"], speed_deadband=kwargs.get("speed_deadband"))
+    base = make_base(
+        kwargs["base"],
+        kwargs["gains"],
+        speed_deadband=kwargs.get("speed_deadband"),
+        reference_jump_rate=kwargs.get("reference_jump_rate"),
+    )
     a_base, _ = base.predict(OBS, deterministic=True)
     expected = np.clip(np.asarray(a_base, np.float32) + np.float32(kwargs["scale"]) * a_pol, -1.0, 1.0)
     return expected, np.asarray(a_pol)
@@ -356,6 +361,7 @@ def _residual_wrappers_text(kwargs: dict) -> str:
         f"{gains}"
         f"          scale: {kwargs['scale']}\n"
         f"          speed_deadband: {kwargs['speed_deadband']}\n"
+        f"          reference_jump_rate: {kwargs['reference_jump_rate']}\n"
         "      - agents.shaping.TimeWeightedError:\n"
         "          episode_seconds: 2.0\n"
         "          weight: 10.0\n"
@@ -392,7 +398,7 @@ def test_zoo_residual_config_puts_the_base_back(tmp_path):
         "friction_compensation": None,
         "task": None,
     }
-    assert kwargs["speed_deadband"] == 0.0  # pinned with the gains
+    assert kwargs["speed_deadband"] == 0.0 and kwargs["reference_jump_rate"] == 0.0  # pinned with the gains
     ctrl = load_controller(str(run), trusted=True)  # the fake run's statistics are a pickle
     assert isinstance(ctrl, ResidualController) and ctrl.name == "ppo_residual" and ctrl.scale == 0.3
     expected, a_pol = _expected_residual_action(
@@ -428,7 +434,7 @@ def test_zoo_residual_config_forms_and_refusals(tmp_path, monkeypatch):
     run = _fake_zoo_run(tmp_path / "a", _zoo_config_text("    - agents.residual.ResidualActionWrapper\n"))
     assert find_agent(run).residual == {
         "base": "tuned_pid", "scale": 0.3, "gains": None, "friction_compensation": None, "speed_deadband": None,
-        "task": None,
+        "reference_jump_rate": None, "task": None,
     }  # fmt: skip
     # the VecEnv form, rl-zoo3's vec_env_wrapper (applied inside VecNormalize)
     vec = _zoo_config_text("    - []\n").replace(
