@@ -26,16 +26,9 @@ import numpy as np
 
 from baselines.pid import CascadeGains, CascadePID
 from hydro_gym.benchmark.scoring import run_suite, score
-from hydro_gym.benchmark.suites import build_suites
 from hydro_gym.conditions import Conditions
 from hydro_gym.metrics import limit_cycle
-from report.design_eval import (
-    DESIGN_LOAD_SEED,
-    DESIGN_OUT_OF_BOX_SEED,
-    DESIGN_SEED,
-    DESIGN_SINE_SEED,
-    DESIGN_TRACKING_SEED,
-)
+from report.design_eval import design_suites
 
 
 def main() -> None:
@@ -54,14 +47,7 @@ def main() -> None:
     sizes = dict.fromkeys(("heldout", "drift", "real_drive"), 0)
     sizes.update(delayed=a.plants, noisy=a.plants, load=a.load_plants)
     sizes.update(dict.fromkeys(("tracking", "out_of_box", "sine"), a.moving_plants))
-    suites = build_suites(
-        sizes,
-        heldout_seed=DESIGN_SEED,
-        load_seed=DESIGN_LOAD_SEED,
-        tracking_seed=DESIGN_TRACKING_SEED,
-        out_of_box_seed=DESIGN_OUT_OF_BOX_SEED,
-        sine_seed=DESIGN_SINE_SEED,
-    )
+    suites = design_suites(sizes)
     delayed = suites["delayed"]
     suites["ideal"] = dataclasses.replace(delayed, env_kwargs={**delayed.env_kwargs, "conditions": Conditions()})
     for db in a.deadbands:

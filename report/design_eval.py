@@ -38,7 +38,7 @@ DESIGN_SINE_SEED = 35_000_000
 
 __all__ = [
     "DESIGN_SEED", "DESIGN_LOAD_SEED", "DESIGN_TRACKING_SEED", "DESIGN_OUT_OF_BOX_SEED", "DESIGN_SINE_SEED",
-    "WINDOWS", "MOVING_SUITES", "design_scores", "itae_windows", "main",
+    "WINDOWS", "MOVING_SUITES", "design_suites", "design_scores", "itae_windows", "main",
 ]  # fmt: skip
 
 #: Edges [s] of the time windows of :func:`itae_windows`.
@@ -49,6 +49,18 @@ WINDOWS = (0.0, 0.1, 0.2, 0.5, 1.0, 2.0)
 REAL_SUITES = ("noisy", "delayed", "drift", "real_drive")
 #: The suites of ``--moving``, on design seeds of their own: moving set values and plants outside the box.
 MOVING_SUITES = ("tracking", "sine", "out_of_box")
+
+
+def design_suites(sizes: dict[str, int]) -> dict[str, Any]:
+    """:func:`hydro_gym.benchmark.suites.build_suites` of ``sizes`` on the design seeds (never the report's plants)."""
+    return build_suites(
+        sizes,
+        heldout_seed=DESIGN_SEED,
+        load_seed=DESIGN_LOAD_SEED,
+        tracking_seed=DESIGN_TRACKING_SEED,
+        out_of_box_seed=DESIGN_OUT_OF_BOX_SEED,
+        sine_seed=DESIGN_SINE_SEED,
+    )
 
 
 def design_scores(
@@ -65,14 +77,7 @@ def design_scores(
     sizes = {"heldout": n_plants, "load": n_load_plants, "tracking": n_moving, "out_of_box": n_moving}
     sizes.update({"noisy": n_real, "delayed": n_real, "drift": n_real // 2, "real_drive": n_real // 2})
     sizes["sine"] = n_moving
-    scenarios = build_suites(
-        sizes,
-        heldout_seed=DESIGN_SEED,
-        load_seed=DESIGN_LOAD_SEED,
-        tracking_seed=DESIGN_TRACKING_SEED,
-        out_of_box_seed=DESIGN_OUT_OF_BOX_SEED,
-        sine_seed=DESIGN_SINE_SEED,
-    )
+    scenarios = design_suites(sizes)
     out: dict[str, float] = {}
     for name in ("nominal", "heldout", "load", *REAL_SUITES, *MOVING_SUITES):
         if name not in scenarios:
