@@ -148,7 +148,8 @@ def test_a_budget_below_one_rollout_is_rounded_up_and_said(tmp_path: Path, capsy
 
 # --------------------------------------------------------------------------- SAC's feature fields
 SAC_FEATURES = {"feature_history": 8, "feature_history_actions": False, "feature_settle_band": 0.5,
-                "feature_settle_limit": 0.2, "feature_error_scale": 3.0, "feature_leak_scale": 0.1, "feature_speed_diff_scale": 3.0}  # fmt: skip
+                "feature_settle_limit": 0.2, "feature_error_scale": 3.0, "feature_leak_scale": 0.1,
+                "feature_speed_diff_scale": 3.0}  # fmt: skip
 
 
 def test_sac_feature_fields_are_set_by_hp_and_reach_the_agent_record(tmp_path: Path) -> None:
