@@ -42,7 +42,7 @@ def test_reset_forgets_the_integrator_and_prefilter_per_row():
         c.voltage(sig)
     assert (np.abs(c._z) > 0).all()
     c.reset(np.array([True, False]))
-    assert c._z[0] == 0.0 and c._z[1] != 0.0 and np.isnan(c._ref[0]) and np.isfinite(c._ref[1])
+    assert c._z[0] == 0.0 and c._z[1] != 0.0 and np.isnan(c.prefilter._raw[0]) and np.isfinite(c.prefilter._raw[1])
 
 
 # --- the adaptive LQI (scheduled on the identified plant) ------------------------------------------
@@ -110,15 +110,15 @@ def test_adaptive_reset_forgets_only_the_masked_plants():
         obs[:, Obs.PRESSURE] += 0.01
     c.ident.theta[:, 0] = [210.0, 190.0]  # as if identified
     c.plant[:] = c.ident.theta
-    before = (c.ident.theta.copy(), c.ident.cov.copy(), c.plant.copy(), np.array(c._z), np.array(c._ref))
+    before = (c.ident.theta.copy(), c.ident.cov.copy(), c.plant.copy(), np.array(c._z), np.array(c.prefilter._raw))
     assert np.all(np.abs(before[3]) > 0) and c.has_prev.all()
     c.reset(np.array([True, False]))
     np.testing.assert_array_equal(c.ident.theta[0], c.ident.theta0)
     np.testing.assert_array_equal(c.ident.cov[0], c.ident.cov0)
     np.testing.assert_array_equal(c.plant[0], c.ident.theta0)
-    assert c._z[0] == 0.0 and np.isnan(c._ref[0]) and not c.has_prev[0]
+    assert c._z[0] == 0.0 and np.isnan(c.prefilter._raw[0]) and not c.has_prev[0]
     # the other plant keeps its estimate, covariance, schedule, integrator and prefilter
     np.testing.assert_array_equal(c.ident.theta[1], before[0][1])
     np.testing.assert_array_equal(c.ident.cov[1], before[1][1])
     np.testing.assert_array_equal(c.plant[1], before[2][1])
-    assert c._z[1] == before[3][1] and c._ref[1] == before[4][1] and c.has_prev[1]
+    assert c._z[1] == before[3][1] and c.prefilter._raw[1] == before[4][1] and c.has_prev[1]
