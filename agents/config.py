@@ -71,7 +71,6 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "net_arch": (lambda v: all(_count(n) and n >= 1 for n in v), "a list of integers >= 1"),
     "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
     "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
-    "feature_settle_limit": (lambda v: _real(v) and v > 0, "> 0"),
     "feature_reference_rate_scale": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
     "env_id": (lambda v: isinstance(v, str) and bool(v.strip()), "a Gymnasium id"),
     "feature_error_scale": (lambda v: _real(v) and v > 0, "> 0"),
@@ -220,9 +219,6 @@ class PPOConfig:
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
-    feature_settle_limit: float = 0.02
-    """With ``feature_settle_band``: the settled-error integral's clamp and scale [rad]
-    (``FeatureSpec.settle_limit``)."""
     feature_reference_rate_scale: float = 0.5
     """With ``features``: the zoom of the set value's change per step [rad/s] (``FeatureSpec.reference_rate_scale``;
     0: off): the observation carries only this step's set value, so without it a ramp or a sine the policy trains on
@@ -338,9 +334,6 @@ class SACConfig:
     """With ``feature_history``: the history also carries the earlier actions (``FeatureSpec.history_actions``)."""
     feature_settle_band: float = 0.0
     """With ``features``: the settled-error integral's band [rad/s] (``FeatureSpec.settle_band``; 0: off)."""
-    feature_settle_limit: float = 0.02
-    """With ``feature_settle_band``: the settled-error integral's clamp and scale [rad]
-    (``FeatureSpec.settle_limit``)."""
     feature_reference_rate_scale: float = 0.0
     """With ``features``: the zoom of the set value's change per step [rad/s] (``FeatureSpec.reference_rate_scale``;
     0: off)."""

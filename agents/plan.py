@@ -332,7 +332,6 @@ def _features(cfg: PPOConfig | SACConfig, env_id: str, env_kwargs: dict[str, Any
             history=cfg.feature_history,
             history_actions=cfg.feature_history_actions,
             settle_band=cfg.feature_settle_band,
-            settle_limit=cfg.feature_settle_limit,
             reference_rate_scale=cfg.feature_reference_rate_scale,
             error_scale=cfg.feature_error_scale,
             leak_scale=cfg.feature_leak_scale,

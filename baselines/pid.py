@@ -42,7 +42,10 @@ __all__ = [
     "PhysicalController",
     "CascadeGains",
     "CascadePID",
+    "SetValuePrefilter",
+    "REFERENCE_JUMP_RATE",
     "cascade_estimator",
+    "tuned_options",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -307,6 +310,16 @@ class CascadeGains:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
+def tuned_options(record: Mapping[str, Any]) -> dict[str, float]:
+    """The options a gains record of :mod:`baselines.tune` was tuned with: ``friction_compensation`` and
+    ``speed_deadband`` [rad/s] (0 where the record has none: the files written before the option existed were
+    tuned without it); the keyword arguments of :class:`CascadePID` of those names."""
+    return {
+        "friction_compensation": float(record.get("friction_compensation", 0.0)),
+        "speed_deadband": float(record.get("speed_deadband_rad_s", 0.0)),
+    }
+
+
 #: The cascade's estimator trusts its model's flow balance less than the model-based controllers' (the pressure
 #: disturbance's std 2e4 Pa per step, not 2e3): on ``noisy`` (20 plants) the tuned PIDs' ITAE is 2.0 and 1.5
 #: with it against 6.5 and 7.0 with 2e3 (the adaptive LQI's ITAE 2.0 either way, its limit cycles 0.6 against 0.35)
@@ -332,7 +345,8 @@ class CascadePID(PhysicalController):
     Set value: ``r_f``, the set value ``r`` through a first-order prefilter of time constant
     ``reference_tf`` on its jumps (a two-degree-of-freedom PID: a step of ``r`` then does not slam the plate
     across and ring the lightly damped hydraulic mode; the filter starts at the measured speed; a ramp or a sine
-    passes as it is, :class:`SetValuePrefilter`).
+    passes as it is, :class:`SetValuePrefilter` at :data:`REFERENCE_JUMP_RATE`; ``prefilter.jump = 0`` lags every
+    change, as before 0.9.0).
     Outer loop: ``theta_ref = clip(theta_ff(r_f) + PID_w(r_f - w_m), -theta_lim, theta_lim)``, where
     ``theta_ff`` is :func:`hydro_gym.equilibrium.angle_feedforward` of the set value on the nominal plant (the
     "speed -> angle reference" feedforward: the outer PID only corrects the model's error, and
@@ -370,9 +384,6 @@ class CascadePID(PhysicalController):
         speed_deadband: the speed PID acts on the speed error less this [rad/s] in magnitude (zero inside
             it, :func:`baselines.estimator.deadband`; 0: the error itself): under sensor noise the estimate's
             wander does not walk the swashplate through stick-slip.
-        reference_jump_rate: the set value's jumps the prefilter shapes are its changes faster than this
-            [rad/s^2] (:class:`SetValuePrefilter`); slower ones, a ramp or a sine, pass as they are (0: the
-            prefilter lags every change, as before 0.9.0).
     """
 
     def __init__(
@@ -391,7 +402,6 @@ class CascadePID(PhysicalController):
         estimator: StateEstimator | None = None,
         identifier: KernelIdentifier | None = None,
         speed_deadband: float = 0.0,
-        reference_jump_rate: float = REFERENCE_JUMP_RATE,
     ) -> None:
         super().__init__(dt=dt, max_voltage=max_voltage)
         if not (math.isfinite(speed_deadband) and speed_deadband >= 0.0):
@@ -437,7 +447,7 @@ class CascadePID(PhysicalController):
         tau = np.atleast_1d(np.asarray(g.reference_tf, dtype=np.float64))
         # Exact discretisation of the first-order lag; tau = 0 passes the set value through.
         gain = np.where(tau > 0.0, -np.expm1(-self.dt / np.maximum(tau, 1e-300)), 1.0)
-        self.prefilter = SetValuePrefilter(gain, reference_jump_rate * self.dt)
+        self.prefilter = SetValuePrefilter(gain, REFERENCE_JUMP_RATE * self.dt)
 
     @classmethod
     def for_env(

@@ -81,13 +81,17 @@ class Baseline:
         """The friction-compensation fraction a cascade was tuned with (0 without, and for other controllers)."""
         if not self.is_cascade or self.gains_file is None:
             return 0.0
-        return float(self._gains_record().get("friction_compensation", 0.0))
+        from baselines import pid
+
+        return pid.tuned_options(self._gains_record())["friction_compensation"]
 
     def speed_deadband(self) -> float:
         """The speed dead band [rad/s] a cascade was tuned with (0 without, and for other controllers)."""
         if not self.is_cascade or self.gains_file is None:
             return 0.0
-        return float(self._gains_record().get("speed_deadband_rad_s", 0.0))
+        from baselines import pid
+
+        return pid.tuned_options(self._gains_record())["speed_deadband"]
 
     def _gains_record(self) -> dict[str, Any]:
         assert self.gains_file is not None

@@ -77,7 +77,7 @@ import numpy.typing as npt
 import scipy
 import scipy.optimize
 
-from baselines.pid import CascadeGains, CascadePID
+from baselines.pid import CascadeGains, CascadePID, tuned_options
 from hydro_gym import metrics
 from hydro_gym.dynamics import coefficients
 from hydro_gym.envs.config import TaskConfig
@@ -341,15 +341,6 @@ def write_json_atomic(record: dict[str, Any], path: Path) -> None:
 def load_tuned_gains(path: Path | str = GAINS_PATH) -> CascadeGains:
     """The gains saved by :func:`main`."""
     return CascadeGains.from_dict(json.loads(Path(path).read_text())["gains"])
-
-
-def tuned_options(record: dict[str, Any]) -> dict[str, float]:
-    """The options a gains record was tuned with: ``friction_compensation`` and ``speed_deadband`` [rad/s]
-    (0 where the record has none: the files written before the option existed were tuned without it)."""
-    return {
-        "friction_compensation": float(record.get("friction_compensation", 0.0)),
-        "speed_deadband": float(record.get("speed_deadband_rad_s", 0.0)),
-    }
 
 
 def load_tuned_controller(path: Path | str, *, dt: float, max_voltage: float, **kwargs: Any) -> CascadePID:

@@ -90,7 +90,7 @@ BAD = {
     "learning_rate": 0.0, "n_steps": 0, "batch_size": 1, "n_epochs": 0, "gamma": 0.0, "gae_lambda": 1.5,
     "clip_range": 0.0, "ent_coef": -0.1, "vf_coef": -1.0, "max_grad_norm": 0.0, "log_std_init": float("inf"),
     "final_std": -0.1, "net_arch": (64, -1), "feature_history": -1, "feature_settle_band": -1.0, "n_envs": 0,
-    "feature_settle_limit": 0.0,
+
     "feature_error_scale": 0.0, "feature_leak_scale": -1.0, "feature_speed_diff_scale": 0.0,
     "itae_weight": -1.0, "buffer_size": 0, "learning_starts": -1, "tau": 1.5, "train_freq": 0, "gradient_steps": 0,
     "target_entropy": "nan", "sde_sample_freq": -2,
@@ -148,8 +148,7 @@ def test_a_budget_below_one_rollout_is_rounded_up_and_said(tmp_path: Path, capsy
 
 # --------------------------------------------------------------------------- SAC's feature fields
 SAC_FEATURES = {"feature_history": 8, "feature_history_actions": False, "feature_settle_band": 0.5,
-                "feature_settle_limit": 0.2, "feature_error_scale": 3.0, "feature_leak_scale": 0.1,
-                "feature_speed_diff_scale": 3.0}  # fmt: skip
+                "feature_error_scale": 3.0, "feature_leak_scale": 0.1, "feature_speed_diff_scale": 3.0}  # fmt: skip
 
 
 def test_sac_feature_fields_are_set_by_hp_and_reach_the_agent_record(tmp_path: Path) -> None:
@@ -163,7 +162,7 @@ def test_sac_feature_fields_are_set_by_hp_and_reach_the_agent_record(tmp_path: P
     cfg = plan_lib.run_config(p, None)
     assert isinstance(cfg, SACConfig) and {k: getattr(cfg, k) for k in SAC_FEATURES} == SAC_FEATURES
     spec = FeatureSpec.from_dict(dict(plan_lib.agent_spec(p, cfg, None).features or {}))
-    assert (spec.history, spec.history_actions, spec.settle_band, spec.settle_limit) == (8, False, 0.5, 0.2)
+    assert (spec.history, spec.history_actions, spec.settle_band) == (8, False, 0.5)
     assert (spec.error_scale, spec.leak_scale, spec.speed_diff_scale) == (3.0, 0.1, 3.0)
     for name, bad in (("feature_history", "-1"), ("feature_error_scale", "0"), ("feature_leak_scale", "-1")):
         with pytest.raises(train.UsageError, match=f"^--hp {name} must be "):
