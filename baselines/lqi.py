@@ -14,7 +14,9 @@ prefilter. Both controllers see only the decoded observation, like the PIDs.
   estimates pump speed, bulk modulus and load torque online; the gain is interpolated in a table of
   :func:`lqi_gains` over (pump speed, bulk modulus, set value) built once per process
   (:func:`gain_table`), and the operating point is ``operating_point`` of the estimated plant at the
-  filtered set value under the estimated load (the load's feedforward).
+  filtered set value under the estimated load (the load's feedforward). Between the sensors and the identifier
+  sits :class:`baselines.estimator.StateEstimator`; where it is engaged (declared noise, a found delay),
+  :class:`SettledHold` gives a settled, stuck plate its voltage again rather than the law's.
 
 What they assume: a smooth plant. Coulomb friction and the stick band of the swashplate are outside
 any linearisation, and no breakaway compensation is added: the settled loop rests at the edge of the
@@ -51,6 +53,8 @@ __all__ = [
     "gain_table",
     "lqi",
     "lqi_adaptive",
+    "SettledHold",
+    "HOLD_BAND",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -166,6 +170,95 @@ def _bracket(nodes: FloatArray, v: FloatArray) -> tuple[npt.NDArray[np.intp], Fl
     return i, (v - nodes[i]) / (nodes[i + 1] - nodes[i])
 
 
+#: The settled hold's band [rad/s] (:class:`SettledHold`): the LQI settles well inside it on an ideal sensor.
+HOLD_BAND = 0.1
+#: The plate speed [rad/s] below which the hold takes the estimated swashplate as stuck (the cascade's friction
+#: compensation's test).
+HOLD_PLATE_SPEED = 1.0e-3
+#: Memory [control steps] of the hold's running mean error.
+HOLD_MEMORY = 20
+#: A held row releases when its mean error leaves this many bands ...
+HOLD_RELEASE = 3.0
+#: ... or its error this many, at once (a load step, a disturbance).
+HOLD_KICK = 10.0
+
+
+class SettledHold:
+    """Give the same voltage again while a settled swashplate sticks: the adaptive LQI's, under an estimate.
+
+    A row enters the hold when its set value did not change over the step, both its speed error and the error's
+    running mean since the set value last changed (memory :data:`HOLD_MEMORY` steps) are within ``band``, and its
+    estimated swashplate speed is within :data:`HOLD_PLATE_SPEED` of rest. The plate stuck under the voltage
+    given last step, and giving it again keeps the plate, and at a steady pressure the speed, where it is; the
+    law runs on underneath, its integrator too, so a released row resumes with the law's voltage of that step
+    (with the integrator frozen instead, ITAE on 100 design plants 0.48 for 0.47 on ``delayed``, 1.57 for 1.54
+    on ``noisy``). It releases when the set value changes, when the mean error leaves
+    :data:`HOLD_RELEASE` bands (a plate creeping on its stick band's edge moves the speed by about 0.1 rad/s per
+    0.6 s), or at once when the error leaves :data:`HOLD_KICK` bands (a load step).
+
+    Why: the LQI settles with the plate on the edge of its stick band (the drive torque at breakaway). Through an
+    untold delay the estimator predicts the state with the identified plant, and where that prediction crosses
+    the friction's breakaway the estimate jumps by 0.1-0.2 rad/s; the LQI answers by a tenth of a volt, the plate
+    slips and the loop hunts through stick-slip (4 % of 100 ``delayed`` design plants, 6 % of the report's).
+    Under sensor noise the estimate's wander does the same more rarely (2 % of 100 ``noisy`` design plants), and
+    moves the voltage by 0.006 per step RMS. The voltage held is not the stick band's centre: any change of the
+    current at the band's edge, towards the centre too, slips the plate by 0.2-1 mrad.
+
+    Args:
+        band: the speed error [rad/s] within which a row holds.
+    """
+
+    def __init__(self, band: float = HOLD_BAND) -> None:
+        if not (np.isfinite(band) and band > 0.0):
+            raise ValueError(f"band must be a positive number [rad/s], got {band!r}")
+        self.band = float(band)
+        self.decay = 1.0 - 1.0 / HOLD_MEMORY
+        self.reset()
+
+    def reset(self, mask: npt.NDArray[np.bool_] | None = None) -> None:
+        """Release the rows in ``mask`` (None: all) and forget their set values."""
+        if mask is None:
+            self.holding: Any = False
+            self.held: Any = 0.0
+            self.mean: Any = 0.0
+            self._ref: Any = np.nan
+            return
+        m = np.asarray(mask, dtype=bool)
+        for name, fresh in (("holding", False), ("held", 0.0), ("mean", 0.0), ("_ref", np.nan)):
+            a = np.array(np.broadcast_to(getattr(self, name), m.shape))
+            a[m] = fresh
+            setattr(self, name, a)
+
+    def __call__(
+        self,
+        volts: FloatArray,
+        error: FloatArray,
+        plate_speed: FloatArray,
+        given: FloatArray,
+        reference: FloatArray,
+        active: npt.NDArray[np.bool_],
+    ) -> FloatArray:
+        """The voltage [V] to give: the loop's ``volts`` where a row does not hold, the held one where it does.
+
+        ``error``: the set value less the speed estimate [rad/s]; ``plate_speed``: the estimated swashplate speed
+        [rad/s]; ``given``: the voltage given last step [V]; ``reference``: the (unfiltered) set value; ``active``:
+        the rows where the hold may act. :attr:`holding` marks the rows held this step.
+        """
+        n = np.shape(volts)[0]
+        r = np.asarray(reference, dtype=np.float64)
+        same = np.broadcast_to(self._ref, (n,)) == r  # nan (a fresh row) is never equal
+        mean = np.where(same, self.decay * np.broadcast_to(self.mean, (n,)) + (1.0 - self.decay) * error, error)
+        calm = same & active
+        holding = np.broadcast_to(self.holding, (n,)) & calm & (np.abs(mean) <= HOLD_RELEASE * self.band)
+        holding &= np.abs(error) <= HOLD_KICK * self.band
+        enter = ~holding & calm & (np.abs(mean) <= self.band) & (np.abs(error) <= self.band)
+        enter &= np.abs(plate_speed) < HOLD_PLATE_SPEED
+        held = np.where(enter, given, np.broadcast_to(self.held, (n,)))
+        holding = holding | enter
+        self.holding, self.held, self.mean, self._ref = holding, held, mean, r.copy()
+        return np.where(holding, held, volts)
+
+
 class LQI(PhysicalController):
     """The scheduled LQI (see the module docstring); batched over plants like the PIDs.
 
@@ -201,6 +294,8 @@ class LQI(PhysicalController):
         #: the speed error [rad/s] the law ignores (:func:`baselines.estimator.deadband` on the speed deviation
         #: and the integrated error; 0: none, the plain LQI's)
         self.speed_deadband = 0.0
+        #: the settled hold (:class:`SettledHold`; None: none, the plain LQI's)
+        self.hold: SettledHold | None = None
 
     def _design(self, grid: FloatArray, bryson: dict[str, float] | None) -> None:
         """The gain table: one gain and operating point per set value of ``+-grid``, on :attr:`params`."""
@@ -230,6 +325,8 @@ class LQI(PhysicalController):
             z[m] = 0.0
             self._z = z
             self.prefilter.reset(m)
+        if self.hold is not None:
+            self.hold.reset(mask)
 
     def voltage(self, signals: Signals) -> FloatArray:
         """DC-motor voltage [V] from the set value and the measured state."""
@@ -248,7 +345,13 @@ class LQI(PhysicalController):
         pushing = (u != v) & (np.sign(e) == np.sign(u - e_op))
         self._z = np.where(pushing, z, z + self.dt * deadband(e, self.speed_deadband))
         self._last = (k, dev, e_op)
-        return v
+        if self.hold is None:
+            return v
+        est: StateEstimator = getattr(self, "estimator")  # noqa: B009 (only the adaptive LQI has a hold)
+        if not est.engaged.any():
+            return v
+        given = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), ref.shape) * self.max_voltage
+        return self.hold(v, raw - x[:, State.MOTOR_SPEED], x[:, State.SWASH_SPEED], given, raw, est.engaged)
 
 
 class AdaptiveLQI(LQI):
@@ -260,7 +363,9 @@ class AdaptiveLQI(LQI):
     is interpolated (trilinear) in :func:`gain_table` at the estimate and the filtered set value, and the
     operating point is :func:`hydro_gym.equilibrium.operating_point` of the estimated plant at the set
     value under the estimated load (the load's feedforward). The prefilter, the control law and the
-    anti-windup are :class:`LQI`'s.
+    anti-windup are :class:`LQI`'s. Where the estimator is engaged (declared noise, a found delay),
+    :class:`SettledHold` may replace the law's voltage: within :data:`HOLD_BAND` of the set value, or half the
+    speed dead band under declared noise.
 
     Args:
         cfg: the env configuration (base plant, period, voltage limit, randomisation box).
@@ -320,6 +425,9 @@ class AdaptiveLQI(LQI):
         if self.estimator.filtering:
             # the estimate's wander does not walk the plate through stick-slip (baselines.estimator.SPEED_DEADBAND)
             self.speed_deadband = SPEED_DEADBAND
+        # where the estimator is engaged, a settled plate keeps its voltage (SettledHold); under declared noise
+        # within half the speed dead band
+        self.hold = SettledHold(0.5 * SPEED_DEADBAND if self.estimator.filtering else HOLD_BAND)
 
     def _design(self, grid: FloatArray, bryson: dict[str, float] | None) -> None:
         self.grid = np.asarray(grid, dtype=np.float64)

@@ -122,3 +122,67 @@ def test_adaptive_reset_forgets_only_the_masked_plants():
     np.testing.assert_array_equal(c.ident.cov[1], before[1][1])
     np.testing.assert_array_equal(c.plant[1], before[2][1])
     assert c._z[1] == before[3][1] and c.prefilter._raw[1] == before[4][1] and c.has_prev[1]
+
+
+def test_the_settled_hold_by_hand():
+    """A settled row (its error and mean within the band, the plate at rest, the set value unchanged) gets the
+    voltage given last step; a fresh row, a moving plate or a changed set value does not hold; a held row releases
+    when its mean error leaves three bands, at once when its error leaves ten, and not for the rows not active."""
+    from baselines.lqi import SettledHold
+
+    h = SettledHold(0.1)
+    law, given = np.array([1.0, 1.0, 1.0]), np.array([2.0, 2.5, 3.0])
+    on, ref = np.ones(3, dtype=bool), np.full(3, 40.0)
+    rest = np.array([0.0, 0.0, 0.01])  # the third plate moves
+    first = h(law, np.full(3, 0.05), rest, given, ref, on)
+    np.testing.assert_array_equal(first, law)  # no previous set value: nothing holds
+    out = h(law, np.full(3, 0.05), rest, given, ref, on)
+    np.testing.assert_array_equal(out, [2.0, 2.5, 1.0])
+    # held rows keep their voltage whatever is given later, within three bands of mean error
+    out = h(law, np.array([0.2, 0.2, 0.0]), rest, given + 5.0, ref, on)
+    np.testing.assert_array_equal(out, [2.0, 2.5, 1.0])
+    # an error beyond ten bands releases at once; a changed set value releases
+    out = h(law, np.array([1.5, 0.05, 0.0]), np.zeros(3), given, np.array([40.0, 41.0, 40.0]), on)
+    np.testing.assert_array_equal(out, [1.0, 1.0, 3.0])  # the third plate came to rest: it enters now
+    # a mean error drifting past three bands releases a held row
+    h.reset()
+    for _ in range(2):
+        h(law[:1], np.zeros(1), np.zeros(1), given[:1], ref[:1], on[:1])
+    assert h.holding[0]
+    k = 0
+    while h.holding[0]:
+        h(law[:1], np.full(1, 0.5), np.zeros(1), given[:1], ref[:1], on[:1])
+        k += 1
+    assert 5 <= k <= 40 and h.mean[0] > 0.3
+    # rows not active never hold
+    h.reset()
+    off = np.zeros(3, dtype=bool)
+    for _ in range(3):
+        out = h(law, np.zeros(3), np.zeros(3), given, ref, off)
+    np.testing.assert_array_equal(out, law)
+
+
+def test_the_adaptive_lqi_does_not_hunt_under_the_untold_delay():
+    """Four design plants of ``delayed`` (two untold steps of loop delay) on which the adaptive LQI hunted through
+    stick-slip before its settled hold: with the hold none limit-cycles, without it (``hold = None``) at least three
+    do; the ideal drive never engages the hold (its actions do not depend on it)."""
+    import dataclasses
+
+    from hydro_gym.metrics import limit_cycle
+    from report.design_eval import DESIGN_SEED
+
+    sizes = dict.fromkeys(("heldout", "load", "noisy", "tracking", "out_of_box", "sine", "real_drive", "drift"), 0)
+    full = build_suites({**sizes, "delayed": 100}, heldout_seed=DESIGN_SEED)["delayed"]
+    pick = [27, 71, 90, 98]
+    suite = dataclasses.replace(full, episodes=[full.episodes[i] for i in pick], seeds=[full.seeds[i] for i in pick])
+    flags = {}
+    for held in (True, False):
+        ctrl = load_controller("lqi_adaptive", 0, suite.controller_config)
+        assert ctrl.hold is not None and ctrl.hold.band == 0.1
+        if not held:
+            ctrl.hold = None
+        flags[held] = [
+            limit_cycle(x["time"], x["motor_speed"], x["reference"])["limit_cycle"] for x in run_suite(ctrl, suite)
+        ]
+    assert flags[True] == [0.0] * 4
+    assert sum(flags[False]) >= 3
