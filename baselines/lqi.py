@@ -95,7 +95,8 @@ def lqi_gains(
     gains = []
     for x, e, ref in zip(xs, es, refs, strict=True):
         xl = x.copy()
-        xl[State.SWASH_SPEED] = 1e-2 * np.sign(ref or 1.0)  # the slipping branch, not the stuck one
+        # the slipping branch, not the stuck one: a speed outside the plant's Karnopp window
+        xl[State.SWASH_SPEED] = max(1e-2, 2.0 * params.stick_window_rad_s) * np.sign(ref or 1.0)
         a, bm = linearize(xl, np.array([e, 0.0]), params)
         ad, bd, *_ = cont2discrete((a, bm[:, [Input.VOLTAGE]], np.eye(5), np.zeros((5, 1))), dt, method="zoh")
         # z_{k+1} = z_k + dt (r - w): the augmented state is [x - x*; z]

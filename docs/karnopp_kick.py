@@ -71,7 +71,12 @@ def loops(names: list[str], windows: list[float], suites: list[str], plants: int
         for sname in suites:
             s = dataclasses.replace(base[sname], env_kwargs={**base[sname].env_kwargs, "params": params})
             for name in names:
-                series = run_suite(load_controller(name, 0, s.controller_config), s)
+                try:
+                    ctrl = load_controller(name, 0, s.controller_config)
+                except np.linalg.LinAlgError as exc:  # the LQI's linearisation at rest sees the plate stuck
+                    print(f"window {window:g} rad/s: {sname}: {name}: not built ({exc})", flush=True)
+                    continue
+                series = run_suite(ctrl, s)
                 itae = np.mean([score(x, s, i)["itae"] for i, x in enumerate(series)])
                 lc = np.mean([limit_cycle(x["time"], x["motor_speed"], x["reference"])["limit_cycle"] for x in series])
                 print(f"window {window:g} rad/s: {sname}: {name}: limit cycles {lc:.2f} itae {itae:.4g}", flush=True)

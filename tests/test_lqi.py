@@ -186,3 +186,14 @@ def test_the_adaptive_lqi_does_not_hunt_under_the_untold_delay():
         ]
     assert flags[True] == [0.0] * 4
     assert sum(flags[False]) >= 3
+
+
+def test_the_gains_linearise_outside_a_wide_karnopp_window():
+    """A plant whose Karnopp window is wider than the default (0.01 rad/s) still gets finite gains: the
+    linearisation point is outside the window, on the slipping branch (inside it the plate is stuck, the
+    voltage does not reach the speed and the Riccati equation has no solution)."""
+    wide = replace(TaskConfig().base_params, stick_window_rad_s=0.01)
+    k, _, _ = lqi_gains(wide, [20.0, -40.0], 0.005)
+    assert np.all(np.isfinite(k))
+    k0, _, _ = lqi_gains(TaskConfig().base_params, [20.0, -40.0], 0.005)
+    assert np.all(np.sign(k[:, State.MOTOR_SPEED]) == np.sign(k0[:, State.MOTOR_SPEED]))
