@@ -202,8 +202,9 @@ class SettledHold:
     the friction's breakaway the estimate jumps by 0.1-0.2 rad/s; the LQI answers by a tenth of a volt, the plate
     slips and the loop hunts through stick-slip (4 % of 100 ``delayed`` design plants, 6 % of the report's).
     Under sensor noise the estimate's wander does the same more rarely (2 % of 100 ``noisy`` design plants), and
-    moves the voltage by 0.006 per step RMS. The voltage held is not the stick band's centre: any change of the
-    current at the band's edge, towards the centre too, slips the plate by 0.2-1 mrad.
+    moves the voltage by 0.006 per step RMS. The voltage held is not the stick band's centre: at the tasks'
+    integration any change of the current at the band's edge, towards the centre too, slips the plate by 0.2-9
+    mrad (the kernel's numerical kick, docs/MODEL.md, "A numerical kick at the stick band").
 
     Args:
         band: the speed error [rad/s] within which a row holds.
@@ -224,9 +225,11 @@ class SettledHold:
             self.mean: Any = 0.0
             self._ref: Any = np.nan
             return
-        m = np.asarray(mask, dtype=bool)
+        m = np.asarray(mask, dtype=bool).reshape(-1)
         for name, fresh in (("holding", False), ("held", 0.0), ("mean", 0.0), ("_ref", np.nan)):
-            a = np.array(np.broadcast_to(getattr(self, name), m.shape))
+            old = np.asarray(getattr(self, name))
+            # a memory of another batch size starts over
+            a = np.array(np.broadcast_to(old if old.size in (1, m.size) else fresh, m.shape))
             a[m] = fresh
             setattr(self, name, a)
 
@@ -263,6 +266,8 @@ class SettledHold:
 class LQI(PhysicalController):
     """The scheduled LQI (see the module docstring); batched over plants like the PIDs.
 
+    :attr:`estimator` is None here (the measured state); :class:`AdaptiveLQI` sets one.
+
     Args:
         params: the plant it is designed on (the task's ``base_params``: :func:`lqi`).
         dt: the control period [s] of the discretisation and the integrator.
@@ -271,6 +276,8 @@ class LQI(PhysicalController):
         bryson: Bryson weights overriding :data:`BRYSON`.
         reference_tf: the set-value prefilter's time constant [s].
     """
+
+    estimator: StateEstimator | None = None
 
     def __init__(
         self,
@@ -346,10 +353,8 @@ class LQI(PhysicalController):
         pushing = (u != v) & (np.sign(e) == np.sign(u - e_op))
         self._z = np.where(pushing, z, z + self.dt * deadband(e, self.speed_deadband))
         self._last = (k, dev, e_op)
-        if self.hold is None:
-            return v
-        est: StateEstimator = getattr(self, "estimator")  # noqa: B009 (only the adaptive LQI has a hold)
-        if not est.engaged.any():
+        est = self.estimator
+        if self.hold is None or est is None or not est.engaged.any():
             return v
         given = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), ref.shape) * self.max_voltage
         return self.hold(v, raw - x[:, State.MOTOR_SPEED], x[:, State.SWASH_SPEED], given, raw, est.engaged)
@@ -380,6 +385,8 @@ class AdaptiveLQI(LQI):
             schedule follows the identifier only where it moved further than this (:attr:`plant`).
         schedule_std: ... and where the identifier's standard deviation is below this (same units).
     """
+
+    estimator: StateEstimator
 
     def __init__(
         self,

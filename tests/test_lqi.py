@@ -154,6 +154,10 @@ def test_the_settled_hold_by_hand():
         h(law[:1], np.full(1, 0.5), np.zeros(1), given[:1], ref[:1], on[:1])
         k += 1
     assert 5 <= k <= 40 and h.mean[0] > 0.3
+    # a mask of another batch size starts the memory over at that size
+    h(law, np.zeros(3), np.zeros(3), given, ref, on)
+    h.reset(np.array([True, False, False, False, False]))
+    assert np.shape(h.holding) == (5,) and not np.any(h.holding)
     # rows not active never hold
     h.reset()
     off = np.zeros(3, dtype=bool)
