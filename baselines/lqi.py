@@ -190,7 +190,8 @@ class SettledHold:
     A row enters the hold when its set value did not change over the step, both its speed error and the error's
     running mean since the set value last changed (memory :data:`HOLD_MEMORY` steps) are within ``band``, and its
     estimated swashplate speed is within :data:`HOLD_PLATE_SPEED` of rest. The plate stuck under the voltage
-    given last step, and giving it again keeps the plate, and at a steady pressure the speed, where it is; the
+    the hold gave last step (its own output: under a residual agent the agent's share stays the agent's), and
+    giving it again keeps the plate, and at a steady pressure the speed, where it is; the
     law runs on underneath, its integrator too, so a released row resumes with the law's voltage of that step
     (with the integrator frozen instead, ITAE on 100 design plants 0.48 for 0.47 on ``delayed``, 1.57 for 1.54
     on ``noisy``). It releases when the set value changes, when the mean error leaves
@@ -199,12 +200,12 @@ class SettledHold:
 
     Why: the LQI settles with the plate on the edge of its stick band (the drive torque at breakaway). Through an
     untold delay the estimator predicts the state with the identified plant, and where that prediction crosses
-    the friction's breakaway the estimate jumps by 0.1-0.2 rad/s; the LQI answers by a tenth of a volt, the plate
+    the friction's breakaway the estimate jumps by 0.1-0.2 rad/s; the LQI answers by 0.1-0.2 V, the plate
     slips and the loop hunts through stick-slip (4 % of 100 ``delayed`` design plants, 6 % of the report's).
     Under sensor noise the estimate's wander does the same more rarely (2 % of 100 ``noisy`` design plants), and
-    moves the voltage by 0.006 per step RMS. The voltage held is not the stick band's centre: at the tasks'
-    integration any change of the current at the band's edge, towards the centre too, slips the plate by 0.2-9
-    mrad (the kernel's numerical kick, docs/MODEL.md, "A numerical kick at the stick band").
+    moves the voltage by 0.006 of the action scale (0.15 V) per step RMS. The voltage held is not the stick band's
+    centre: at the tasks' integration a change of the current at the band's edge, towards the centre too, slips
+    the plate by 1-9 mrad (the kernel's numerical kick, docs/MODEL.md, "A numerical kick at the stick band").
 
     Args:
         band: the speed error [rad/s] within which a row holds.
@@ -224,12 +225,13 @@ class SettledHold:
             self.held: Any = 0.0
             self.mean: Any = 0.0
             self._ref: Any = np.nan
+            self._out: Any = np.nan
             return
         m = np.asarray(mask, dtype=bool).reshape(-1)
-        for name, fresh in (("holding", False), ("held", 0.0), ("mean", 0.0), ("_ref", np.nan)):
+        for name, fresh in (("holding", False), ("held", 0.0), ("mean", 0.0), ("_ref", np.nan), ("_out", np.nan)):
             old = np.asarray(getattr(self, name))
-            # a memory of another batch size starts over
-            a = np.array(np.broadcast_to(old if old.size in (1, m.size) else fresh, m.shape))
+            # a fresh (scalar) memory broadcasts; one of another batch size starts over
+            a = np.array(np.broadcast_to(old if old.ndim == 0 or old.size == m.size else fresh, m.shape))
             a[m] = fresh
             setattr(self, name, a)
 
@@ -238,15 +240,14 @@ class SettledHold:
         volts: FloatArray,
         error: FloatArray,
         plate_speed: FloatArray,
-        given: FloatArray,
         reference: FloatArray,
         active: npt.NDArray[np.bool_],
     ) -> FloatArray:
         """The voltage [V] to give: the loop's ``volts`` where a row does not hold, the held one where it does.
 
         ``error``: the set value less the speed estimate [rad/s]; ``plate_speed``: the estimated swashplate speed
-        [rad/s]; ``given``: the voltage given last step [V]; ``reference``: the (unfiltered) set value; ``active``:
-        the rows where the hold may act. :attr:`holding` marks the rows held this step.
+        [rad/s]; ``reference``: the (unfiltered) set value; ``active``: the rows where the hold may act (the others
+        release and pass ``volts``). :attr:`holding` marks the rows held this step.
         """
         n = np.shape(volts)[0]
         r = np.asarray(reference, dtype=np.float64)
@@ -257,10 +258,11 @@ class SettledHold:
         holding &= np.abs(error) <= HOLD_KICK * self.band
         enter = ~holding & calm & (np.abs(mean) <= self.band) & (np.abs(error) <= self.band)
         enter &= np.abs(plate_speed) < HOLD_PLATE_SPEED
-        held = np.where(enter, given, np.broadcast_to(self.held, (n,)))
+        held = np.where(enter, np.broadcast_to(self._out, (n,)), np.broadcast_to(self.held, (n,)))
         holding = holding | enter
-        self.holding, self.held, self.mean, self._ref = holding, held, mean, r.copy()
-        return np.where(holding, held, volts)
+        out = np.where(holding, held, volts)
+        self.holding, self.held, self.mean, self._ref, self._out = holding, held, mean, r.copy(), out
+        return out
 
 
 class LQI(PhysicalController):
@@ -354,10 +356,10 @@ class LQI(PhysicalController):
         self._z = np.where(pushing, z, z + self.dt * deadband(e, self.speed_deadband))
         self._last = (k, dev, e_op)
         est = self.estimator
-        if self.hold is None or est is None or not est.engaged.any():
+        if self.hold is None or est is None:
             return v
-        given = np.broadcast_to(np.asarray(signals["prev_action"], dtype=np.float64), ref.shape) * self.max_voltage
-        return self.hold(v, raw - x[:, State.MOTOR_SPEED], x[:, State.SWASH_SPEED], given, raw, est.engaged)
+        # every step, so a row whose estimator disengages releases (and returns the law's voltage exactly)
+        return self.hold(v, raw - x[:, State.MOTOR_SPEED], x[:, State.SWASH_SPEED], raw, est.engaged)
 
 
 class AdaptiveLQI(LQI):

@@ -6,6 +6,9 @@ The numbers of "The settled hold" in docs/HISTORY.md:
     python docs/hold_scan.py lqi_adaptive --suites delayed --bands 0.1 0.3 0.5 --release 1
     python docs/hold_scan.py lqi_adaptive --suites noisy --bands 0.35 1.0
     python docs/hold_scan.py tuned_pid_robust --suites noisy --bands off 0.25 0.5 1.25
+    python docs/hold_scan.py tuned_pid_robust --suites noisy real_drive --bands 0.15 0.25 0.35
+    python docs/hold_scan.py tuned_pid_robust --suites real_drive --bands off
+    python docs/hold_scan.py tuned_pid_fc --suites noisy real_drive --bands off 0.25
     python docs/hold_scan.py tuned_pid_robust tuned_pid_fc --suites delayed --bands off 0.1 1.25
 
 ``shipped`` is the controller as the registry builds it (for ``lqi_adaptive`` its own hold: 0.1 rad/s under a found

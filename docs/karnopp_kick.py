@@ -15,6 +15,7 @@ inside the stick band, from a state of a ``delayed`` design episode's adaptive L
 rad/s, bulk modulus 3.51 GPa; voltage -0.958 V, the band's edge; its centre is -1.724 V).
 
     python docs/karnopp_kick.py --loops tuned_pid_robust tuned_pid_fc lqi_adaptive --windows 1e-6 0.01
+    python docs/karnopp_kick.py --loops mpc_adaptive --windows 1e-6 0.01 --plants 20
 
 runs the named registry controllers on ``report.design_eval``'s design suites (``--suites``: ``ideal``, the
 ``delayed`` episodes without their delays, ``delayed`` and ``noisy``; ``--plants`` each) with the plant's Karnopp

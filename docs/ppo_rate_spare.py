@@ -23,7 +23,8 @@ import numpy as np
 
 import agents.shaping as shaping
 
-W_RATE = float(os.environ.get("W_RATE", "1.0"))
+#: the run's ``w_action_rate`` (no default: a refund of another weight than the run's would be silently wrong)
+W_RATE = float(os.environ["W_RATE"]) if "W_RATE" in os.environ else None
 SPARE = float(os.environ.get("SPARE", "0.05"))
 _step_wait = shaping.VecTimeWeightedError.step_wait
 
@@ -48,6 +49,8 @@ def _refunded_step_wait(self: Any) -> Any:
 
 
 if __name__ == "__main__":
+    if W_RATE is None:
+        sys.exit("ppo_rate_spare.py: set W_RATE to the run's w_action_rate (e.g. W_RATE=2.0)")
     shaping.VecTimeWeightedError.step_async = _step_async  # type: ignore[method-assign]
     shaping.VecTimeWeightedError.step_wait = _refunded_step_wait  # type: ignore[method-assign]
     sys.argv = ["train.py", *sys.argv[1:]]

@@ -126,51 +126,54 @@ def test_adaptive_reset_forgets_only_the_masked_plants():
 
 def test_the_settled_hold_by_hand():
     """A settled row (its error and mean within the band, the plate at rest, the set value unchanged) gets the
-    voltage given last step; a fresh row, a moving plate or a changed set value does not hold; a held row releases
-    when its mean error leaves three bands, at once when its error leaves ten, and not for the rows not active."""
+    hold's own last output again; a fresh row, a moving plate or a changed set value does not hold; a held row
+    releases when its mean error leaves three bands, at once when its error leaves ten, and when it is no longer
+    active; a mask of another batch size starts the memory over."""
     from baselines.lqi import SettledHold
 
     h = SettledHold(0.1)
-    law, given = np.array([1.0, 1.0, 1.0]), np.array([2.0, 2.5, 3.0])
     on, ref = np.ones(3, dtype=bool), np.full(3, 40.0)
     rest = np.array([0.0, 0.0, 0.01])  # the third plate moves
-    first = h(law, np.full(3, 0.05), rest, given, ref, on)
-    np.testing.assert_array_equal(first, law)  # no previous set value: nothing holds
-    out = h(law, np.full(3, 0.05), rest, given, ref, on)
-    np.testing.assert_array_equal(out, [2.0, 2.5, 1.0])
-    # held rows keep their voltage whatever is given later, within three bands of mean error
-    out = h(law, np.array([0.2, 0.2, 0.0]), rest, given + 5.0, ref, on)
-    np.testing.assert_array_equal(out, [2.0, 2.5, 1.0])
-    # an error beyond ten bands releases at once; a changed set value releases
-    out = h(law, np.array([1.5, 0.05, 0.0]), np.zeros(3), given, np.array([40.0, 41.0, 40.0]), on)
-    np.testing.assert_array_equal(out, [1.0, 1.0, 3.0])  # the third plate came to rest: it enters now
+    first = h(np.array([2.0, 2.5, 3.0]), np.full(3, 0.05), rest, ref, on)
+    np.testing.assert_array_equal(first, [2.0, 2.5, 3.0])  # no previous set value: nothing holds
+    out = h(np.ones(3), np.full(3, 0.05), rest, ref, on)
+    np.testing.assert_array_equal(out, [2.0, 2.5, 1.0])  # the last outputs again, where the plate is at rest
+    # held rows keep their voltage whatever the law says, within three bands of mean error
+    out = h(np.full(3, 5.0), np.array([0.2, 0.2, 0.0]), rest, ref, on)
+    np.testing.assert_array_equal(out, [2.0, 2.5, 5.0])
+    # an error beyond ten bands releases at once; a changed set value releases; the third plate came to rest
+    out = h(np.full(3, 7.0), np.array([1.5, 0.05, 0.0]), np.zeros(3), np.array([40.0, 41.0, 40.0]), on)
+    np.testing.assert_array_equal(out, [7.0, 7.0, 5.0])
+    # a row no longer active releases
+    out = h(np.full(3, 8.0), np.zeros(3), np.zeros(3), np.array([40.0, 41.0, 40.0]), np.array([True, True, False]))
+    np.testing.assert_array_equal(out[2], 8.0)
     # a mean error drifting past three bands releases a held row
     h.reset()
     for _ in range(2):
-        h(law[:1], np.zeros(1), np.zeros(1), given[:1], ref[:1], on[:1])
+        h(np.ones(1), np.zeros(1), np.zeros(1), ref[:1], on[:1])
     assert h.holding[0]
-    k = 0
-    while h.holding[0]:
-        h(law[:1], np.full(1, 0.5), np.zeros(1), given[:1], ref[:1], on[:1])
-        k += 1
-    assert 5 <= k <= 40 and h.mean[0] > 0.3
+    for k in range(100):
+        if not h(np.full(1, 9.0), np.full(1, 0.5), np.zeros(1), ref[:1], on[:1])[0] != 9.0:
+            break
+    assert 5 <= k <= 40 and h.mean[0] > 0.3 and not h.holding[0]
     # a mask of another batch size starts the memory over at that size
-    h(law, np.zeros(3), np.zeros(3), given, ref, on)
+    h(np.ones(3), np.zeros(3), np.zeros(3), ref, on)
     h.reset(np.array([True, False, False, False, False]))
     assert np.shape(h.holding) == (5,) and not np.any(h.holding)
     # rows not active never hold
     h.reset()
-    off = np.zeros(3, dtype=bool)
     for _ in range(3):
-        out = h(law, np.zeros(3), np.zeros(3), given, ref, off)
-    np.testing.assert_array_equal(out, law)
+        out = h(np.full(3, 4.0), np.zeros(3), np.zeros(3), ref, np.zeros(3, dtype=bool))
+    np.testing.assert_array_equal(out, [4.0, 4.0, 4.0])
 
 
 def test_the_adaptive_lqi_does_not_hunt_under_the_untold_delay():
     """Four design plants of ``delayed`` (two untold steps of loop delay) on which the adaptive LQI hunted through
     stick-slip before its settled hold: with the hold none limit-cycles, without it (``hold = None``) at least three
-    do; the ideal drive never engages the hold (its actions do not depend on it)."""
+    do; on the ideal drive its actions do not depend on the hold; ``reset`` with a mask releases those rows."""
     import dataclasses
+
+    from hydro_gym.conditions import Conditions
 
     from hydro_gym.metrics import limit_cycle
     from report.design_eval import DESIGN_SEED
@@ -190,6 +193,23 @@ def test_the_adaptive_lqi_does_not_hunt_under_the_untold_delay():
         ]
     assert flags[True] == [0.0] * 4
     assert sum(flags[False]) >= 3
+    # on the ideal drive (the same episodes without their delays) the estimator never engages: the same actions
+    ideal = dataclasses.replace(suite, env_kwargs={**suite.env_kwargs, "conditions": Conditions()})
+    runs = []
+    for held in (True, False):
+        ctrl = load_controller("lqi_adaptive", 0, ideal.controller_config)
+        if not held:
+            ctrl.hold = None
+        runs.append(run_suite(ctrl, ideal))
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a["action"], b["action"])
+    # a reset with a mask releases the masked rows of the hold
+    ctrl = load_controller("lqi_adaptive", 0, suite.controller_config)
+    assert ctrl.hold is not None
+    ctrl.reset(np.array([False, False]))  # a batch of two
+    ctrl.hold.holding = np.array([True, True])
+    ctrl.reset(np.array([True, False]))
+    np.testing.assert_array_equal(ctrl.hold.holding, [False, True])
 
 
 def test_the_gains_linearise_outside_a_wide_karnopp_window():
