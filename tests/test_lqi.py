@@ -152,9 +152,9 @@ def test_the_settled_hold_by_hand():
     for _ in range(2):
         h(np.ones(1), np.zeros(1), np.zeros(1), ref[:1], on[:1])
     assert h.holding[0]
-    for k in range(100):
-        if not h(np.full(1, 9.0), np.full(1, 0.5), np.zeros(1), ref[:1], on[:1])[0] != 9.0:
-            break
+    k = 0  # steps until the law's 9 V passes again (bounded, so a hold that never releases fails, not hangs)
+    while h(np.full(1, 9.0), np.full(1, 0.5), np.zeros(1), ref[:1], on[:1])[0] != 9.0 and k < 100:
+        k += 1
     assert 5 <= k <= 40 and h.mean[0] > 0.3 and not h.holding[0]
     # a mask of another batch size starts the memory over at that size
     h(np.ones(3), np.zeros(3), np.zeros(3), ref, on)
@@ -174,7 +174,6 @@ def test_the_adaptive_lqi_does_not_hunt_under_the_untold_delay():
     import dataclasses
 
     from hydro_gym.conditions import Conditions
-
     from hydro_gym.metrics import limit_cycle
     from report.design_eval import DESIGN_SEED
 
