@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from baselines.estimator import SLOW_IDENTIFIER, SPEED_DEADBAND, StateEstimator, deadband
 from baselines.identifier import KernelIdentifier
-from baselines.pid import REFERENCE_JUMP_RATE, PhysicalController, SetValuePrefilter, Signals
+from baselines.pid import REFERENCE_JUMP_RATE, STUCK_PLATE_SPEED, PhysicalController, SetValuePrefilter, Signals
 from hydro_gym.controllers import PlantEstimate
 from hydro_gym.dynamics import Input, State, linearize
 from hydro_gym.envs.config import TaskConfig
@@ -173,9 +173,6 @@ def _bracket(nodes: FloatArray, v: FloatArray) -> tuple[npt.NDArray[np.intp], Fl
 
 #: The settled hold's band [rad/s] (:class:`SettledHold`): the LQI settles well inside it on an ideal sensor.
 HOLD_BAND = 0.1
-#: The plate speed [rad/s] below which the hold takes the estimated swashplate as stuck (the cascade's friction
-#: compensation's test).
-HOLD_PLATE_SPEED = 1.0e-3
 #: Memory [control steps] of the hold's running mean error.
 HOLD_MEMORY = 20
 #: A held row releases when its mean error leaves this many bands ...
@@ -189,7 +186,7 @@ class SettledHold:
 
     A row enters the hold when its set value did not change over the step, both its speed error and the error's
     running mean since the set value last changed (memory :data:`HOLD_MEMORY` steps) are within ``band``, and its
-    estimated swashplate speed is within :data:`HOLD_PLATE_SPEED` of rest. The plate stuck under the voltage
+    estimated swashplate speed is below :data:`baselines.pid.STUCK_PLATE_SPEED`. The plate stuck under the voltage
     the hold gave last step (its own output: under a residual agent the agent's share stays the agent's), and
     giving it again keeps the plate, and at a steady pressure the speed, where it is; the
     law runs on underneath, its integrator too, so a released row resumes with the law's voltage of that step
@@ -257,7 +254,7 @@ class SettledHold:
         holding = np.broadcast_to(self.holding, (n,)) & calm & (np.abs(mean) <= HOLD_RELEASE * self.band)
         holding &= np.abs(error) <= HOLD_KICK * self.band
         enter = ~holding & calm & (np.abs(mean) <= self.band) & (np.abs(error) <= self.band)
-        enter &= np.abs(plate_speed) < HOLD_PLATE_SPEED
+        enter &= np.abs(plate_speed) < STUCK_PLATE_SPEED
         held = np.where(enter, np.broadcast_to(self._out, (n,)), np.broadcast_to(self.held, (n,)))
         holding = holding | enter
         out = np.where(holding, held, volts)

@@ -44,6 +44,7 @@ __all__ = [
     "CascadePID",
     "SetValuePrefilter",
     "REFERENCE_JUMP_RATE",
+    "STUCK_PLATE_SPEED",
     "cascade_estimator",
     "tuned_options",
 ]
@@ -185,6 +186,9 @@ class PID:
         return v
 
 
+#: The swashplate speed [rad/s] below which a controller takes the plate as stuck (the cascade's friction
+#: compensation acts there, :class:`baselines.lqi.SettledHold` holds there).
+STUCK_PLATE_SPEED = 1.0e-3
 #: A set value that moves faster than this [rad/s^2] is a step to be shaped by the prefilter, slower it is a
 #: trajectory to be followed as it is: 5 rad/s in a 5 ms step, where the suites' sines change by at most 0.5 and
 #: their steps by 20 or more.
@@ -373,7 +377,7 @@ class CascadePID(PhysicalController):
             sticks anywhere inside a band of +-``R Tc_sw / Kt`` (0.77 V on the listing's plant)
             around its holding voltage, so a small angle error alone cannot move it; this term
             adds ``fraction R Tc_sw / Kt clip((theta_ref - theta) / friction_band, -1, 1)`` while
-            the plate is stuck (``|w_sw| < 1e-3`` rad/s).
+            the plate is stuck (``|w_sw| <`` :data:`STUCK_PLATE_SPEED`).
         friction_band: angle error [rad] over which the compensation ramps to its full value.
         estimator: a :class:`baselines.estimator.StateEstimator` between the sensors and the loops (None: the
             measured signals as they come; :meth:`for_env` builds one for the task: the identity on an ideal
@@ -494,7 +498,7 @@ class CascadePID(PhysicalController):
         if self.friction_voltage:
             # only while the plate sticks: a moving plate feels its (smaller) kinetic friction
             # through the loop already, and a relay term on a moving plate drives a limit cycle
-            stuck = np.abs(np.asarray(signals["swash_speed"], dtype=np.float64)) < 1e-3
+            stuck = np.abs(np.asarray(signals["swash_speed"], dtype=np.float64)) < STUCK_PLATE_SPEED
             e_ff = e_ff + stuck * self.friction_voltage * np.clip(e_theta / self.friction_band, -1.0, 1.0)
         return self.angle_pid.update(e_theta, rate=signals["swash_speed"], feedforward=e_ff)
 

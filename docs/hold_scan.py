@@ -46,14 +46,10 @@ def _wrap_cascade(ctrl: Any, hold: SettledHold) -> None:
         hold.reset(mask)
 
     def held_voltage(signals: Any) -> Any:
-        given = np.asarray(signals["prev_action"], dtype=np.float64) * ctrl.max_voltage
         v = voltage(signals)
         est = ctrl.estimator
-        if not est.engaged.any():
-            return v
         x, r = est.x_out, np.broadcast_to(np.asarray(signals["reference"], dtype=np.float64), v.shape)
-        err = r - x[:, State.MOTOR_SPEED]
-        return hold(v, err, x[:, State.SWASH_SPEED], np.broadcast_to(given, v.shape), r, est.engaged)
+        return hold(v, r - x[:, State.MOTOR_SPEED], x[:, State.SWASH_SPEED], r, est.engaged)
 
     ctrl.voltage, ctrl._forget = held_voltage, held_forget
 
