@@ -744,8 +744,7 @@ class SampledMPC(BatchController):
             return None
         th = np.repeat(self.ident.theta[:, None, :], 3, axis=1)
         dz = np.where(uncertain, spread, 0.0)
-        th[:, 1, 0] -= dz
-        th[:, 2, 0] += dz
+        est = self.ident.theta[:, 0]
         lo, hi = self.ident._LO[0], self.ident._HI[0]
         if t.robust_box_margin is not None:
             # the hypotheses stay within the env's randomisation box (widened by the margin): the prior's
@@ -753,7 +752,13 @@ class SampledMPC(BatchController):
             b_lo, b_hi = self.cfg.pump_speed_range
             m = t.robust_box_margin * (b_hi - b_lo)
             lo, hi = max(lo, b_lo - m), min(hi, b_hi + m)
-        th[:, :, 0] = np.clip(th[:, :, 0], lo, hi)
+        # ... but the estimate itself (the middle hypothesis, and all three of a plant that is not uncertain) is
+        # never moved, and the outer ones never cross it: an estimate outside the box is planned on as it is
+        # (clipped, a plant identified outside the box was planned on the box's edge, and a certain plant's plans
+        # depended on whether another plant of its batch was uncertain)
+        lo_row, hi_row = np.minimum(lo, est), np.maximum(hi, est)
+        th[:, 1, 0] = np.clip(est - dz, lo_row, hi_row)
+        th[:, 2, 0] = np.clip(est + dz, lo_row, hi_row)
         return self.ident.rows(th.reshape(-1, 3)).reshape(self.n, 3, -1)
 
     def _score(

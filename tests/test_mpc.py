@@ -50,20 +50,21 @@ def _run(ctrl, envs, obs, steps):
 
 
 @pytest.mark.parametrize(
-    ("plants", "pump_rtol", "beta_rtol"),
-    [(PLANTS_IN, 0.01, 0.02), (PLANTS_OUT, 0.025, 0.15)],
+    ("plants", "steps", "pump_rtol", "beta_rtol"),
+    [(PLANTS_IN, 30, 0.01, 0.02), (PLANTS_OUT, 45, 0.025, 0.15)],
     ids=["inside_box", "outside_box"],
 )
-def test_identification_recovers_pump_speed_and_bulk_modulus(plants, pump_rtol, beta_rtol):
+def test_identification_recovers_pump_speed_and_bulk_modulus(plants, steps, pump_rtol, beta_rtol):
     """After 0.15 s of a step from rest: pump speed within 1 % and bulk modulus within 2 % inside the box.
 
-    Outside it: pump speed within 2.5 %, bulk modulus within 15 %. The worst pump is the slow 120 rad/s
-    one at +2.0 % (exact by 0.3 s): the robust first moves assume pump speeds inside the box, which
-    excite it less. The worst bulk is the stiff, slow 130 rad/s / 7 GPa plant at about -7 %.
+    Outside it, after 0.225 s: pump speed within 2.5 %, bulk modulus within 15 %. The slow, soft 120 rad/s /
+    0.6 GPa plant is the last: +5.2 % at 0.15 s, exact at 0.225 s (the robust hypotheses keep inside the box and
+    excite it less; until 0.9.2, when its first moves were planned on the box's edge instead of its estimate, +1.0 %
+    at 0.15 s). The worst bulk is the stiff, slow 130 rad/s / 7 GPa plant at about -10 %.
     """
     ctrl = mpc.mpc_adaptive(TaskConfig())
     envs, obs = _envs(plants, 50.0)
-    _run(ctrl, envs, obs, 30)
+    _run(ctrl, envs, obs, steps)
     pump = np.array([p for p, _ in plants])
     beta = np.array([b for _, b in plants])
     est = ctrl.ident.theta
@@ -300,6 +301,40 @@ def test_robust_hypotheses_only_while_the_pump_speed_is_uncertain():
     assert nominal._hypotheses() is None
 
 
+def test_an_estimate_outside_the_box_is_planned_on_as_it_is():
+    """The box clips only the outer hypotheses, never the estimate: a plant identified at 100 rad/s (half the box's
+    low edge) is planned on 100 rad/s, whether or not another plant of its batch is uncertain.
+
+    Until 0.9.2 all three were clipped to the box whenever any plant of the batch was uncertain: a confident plant
+    at 100 rad/s was planned on 150 and held its speed 25 rad/s short of the set value on noisy out-of-box plants,
+    but not when it ran alone.
+    """
+    from hydro_gym.dynamics import Coef
+
+    ctrl = mpc.mpc_adaptive(TaskConfig())
+    ctrl._resize(3)
+    lo, hi = TaskConfig().pump_speed_range
+    ctrl.ident.theta[:, 0] = [100.0, 200.0, 100.0]
+    sd_small = 0.5 * ctrl.tuning.robust_sd
+    ctrl.ident.cov[:, 0, 0] = [sd_small**2, 40.0**2, 40.0**2]  # row 0 certain; rows 1 and 2 uncertain
+    hyp = ctrl._hypotheses()
+    assert hyp is not None
+    kflow = hyp[:, :, Coef.KFLOW]
+    z = ctrl.tuning.robust_z
+    # the certain plant: three times its own estimate, as when it runs alone (no hypotheses at all)
+    np.testing.assert_allclose(kflow[0] / kflow[0, 0], [1.0, 1.0, 1.0], rtol=1e-12)
+    alone = mpc.mpc_adaptive(TaskConfig())
+    alone.ident.theta[:, 0] = 100.0
+    alone.ident.cov[:, 0, 0] = sd_small**2
+    assert alone._hypotheses() is None
+    np.testing.assert_allclose(kflow[0, 0], alone.ident.rows()[0, Coef.KFLOW], rtol=1e-12)
+    # inside the box: estimate -+ z sd, within the box
+    np.testing.assert_allclose(kflow[1] / kflow[1, 0], [1.0, (200.0 - 40.0 * z) / 200.0, (200.0 + 40.0 * z) / 200.0])
+    # outside it: the estimate kept, the lower hypothesis not beyond it, the upper one toward the box
+    np.testing.assert_allclose(kflow[2] / kflow[2, 0], [1.0, 1.0, min(100.0 + 40.0 * z, hi) / 100.0], rtol=1e-12)
+    assert 100.0 < lo
+
+
 def test_a_confident_estimate_that_still_jumps_is_scored_robustly():
     """An early linearised update can be confident and wrong: the spread is at least the estimate's recent jump."""
     import dataclasses
@@ -439,3 +474,30 @@ def test_robust_scoring_prunes_without_changing_a_choice():
         obs, *_ = env.step(action)
     env.close()
     assert Checked.checked >= 20 and Checked.mixed >= 10, (Checked.checked, Checked.mixed)
+
+
+def test_noisy_out_of_box_plant_acts_alike_alone_and_in_a_batch():
+    """Under SENSORS a plant outside the box (pump 100 rad/s) gets the same voltages alone and beside plants of the
+    box whose pump speed is still uncertain (the estimate, not the box's edge, is what its plans run on)."""
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs.config import SENSORS
+    from hydro_gym.envs.vector import HydroSpeedVectorEnv
+
+    plants = [(100.3, 6.86e9, -64.9), (160.0, 1.5e9, 40.0), (240.0, 4.5e9, -70.0), (200.0, 3.0e9, 25.0)]
+
+    def run(rows):
+        opts = [
+            {"pump_speed": p, "bulk_modulus": b, "reference": r, "load_torque": 0.0, "initial_state": [0.0] * 5}
+            for p, b, r in (plants[i] for i in rows)
+        ]
+        env = HydroSpeedVectorEnv(num_envs=len(rows), domain_randomization=False, conditions=SENSORS)
+        try:
+            series = rollout(
+                env, mpc.mpc_adaptive(TaskConfig(conditions=SENSORS)), seed=list(rows), options=opts, max_steps=60
+            )
+        finally:
+            env.close()
+        return np.asarray(series[0]["voltage"])
+
+    alone = run([0])
+    np.testing.assert_allclose(run([0, 1, 2, 3]), alone, atol=1e-9)
