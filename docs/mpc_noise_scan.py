@@ -13,8 +13,8 @@ from the design seeds, disjoint from the report's). ``--sensors`` runs the suite
 ``--set`` replaces :class:`baselines.mpc_tuning.MPCConfig` fields (JSON; lists become tuples); ``--prior-scale``
 multiplies the identifier's prior covariance (two half-widths of the box: 1 keeps it), ``--noise-scale`` its
 residual noise, ``--walk-scale`` its parameter random walk, ``--iterations`` sets its Gauss-Newton iterations.
-``--decompose`` adds the mean RMS error with the first 0.5 s after the first entry into the 2 % band removed, and
-with only that half second.
+``--decompose`` adds the mean ``rms_error_settled`` with the errors of the first 0.5 s after the first entry into the
+2 % band set to zero, and with every other error set to zero (each over the whole scored window).
 """
 
 from __future__ import annotations
@@ -27,15 +27,17 @@ import numpy as np
 
 from baselines import mpc
 from hydro_gym.benchmark.scoring import run_suite, score
-from hydro_gym.benchmark.suites import build_suites
 from hydro_gym.envs.config import SENSORS
-from report.design_eval import DESIGN_LOAD_SEED, DESIGN_SEED
+from report.design_eval import design_suites
 
 SUITES = ("heldout", "noisy", "out_of_box", "real_drive", "delayed", "drift", "sine", "tracking", "load")
 
 
 def _decompose(series: list[dict[str, np.ndarray]]) -> tuple[float, float]:
-    """Mean RMS error after the first 2 % band entry without, and with only, its first 100 steps (0.5 s)."""
+    """Mean ``rms_error_settled``, the first 100 steps (0.5 s) after the first 2 % band entry zeroed, and the rest.
+
+    Both over the whole window from that entry: with those steps zeroed, and with every later step zeroed.
+    """
     rest, head = [], []
     for s in series:
         e = np.asarray(s["reference"]) - np.asarray(s["motor_speed"])
@@ -63,6 +65,8 @@ def main() -> None:
     scales = (a.prior_scale, a.noise_scale, a.walk_scale)
     if a.plants < 1 or not all(np.isfinite(s) and s > 0.0 for s in scales):
         ap.error("--plants must be >= 1 and every scale a finite number > 0")
+    if a.iterations is not None and a.iterations < 1:
+        ap.error(f"--iterations must be >= 1, got {a.iterations}")
     try:
         changes = {k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(a.set).items()}
         tuning = dataclasses.replace(mpc.default_tuning(a.variant), **changes)
@@ -70,7 +74,7 @@ def main() -> None:
         ap.error(f"--set must be a JSON object of MPCConfig fields: {exc}")
     sizes = dict.fromkeys(SUITES, 0)
     sizes[a.suite] = a.plants
-    suite = build_suites(sizes, heldout_seed=DESIGN_SEED, load_seed=DESIGN_LOAD_SEED)[a.suite]
+    suite = design_suites(sizes)[a.suite]
     if a.sensors:
         suite = dataclasses.replace(suite, env_kwargs={**suite.env_kwargs, "conditions": SENSORS}, told=None)
     ctrl = mpc.SampledMPC(suite.controller_config, variant=a.variant, seed=0, tuning=tuning)
@@ -99,7 +103,7 @@ def main() -> None:
         line += f", limit cycles {np.nanmean(lc):.3f}"
     if a.decompose:
         rest, head = _decompose(series)
-        line += f"; rms without the first 0.5 s after the band {rest:.3f}, with only it {head:.3f}"
+        line += f"; with the first 0.5 s after the band zeroed {rest:.3f}, with the rest zeroed {head:.3f}"
     print(line, flush=True)
 
 

@@ -500,7 +500,7 @@ def test_noisy_out_of_box_plant_acts_alike_alone_and_in_a_batch():
         return np.asarray(series[0]["voltage"])
 
     alone = run([0])
-    np.testing.assert_allclose(run([0, 1, 2, 3]), alone, atol=1e-9)
+    np.testing.assert_array_equal(run([0, 1, 2, 3]), alone)
 
 
 @pytest.mark.parametrize("variant", ["adaptive", "oracle"])
