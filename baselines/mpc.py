@@ -288,51 +288,21 @@ class SampledMPC(BatchController):
             if self.frozen.all():
                 self.n_decisions += 1
                 return self.v_frozen.copy()
-        lazy, v_lazy = self._lazy(x, ref)
-        if self.noise_hold:
-            lazy &= ~self.frozen  # a held plant alone returns before any of this
-        keep = lazy | self.frozen if self.noise_hold else lazy
-        if keep.all():
-            # no plant searches (a held plant under noise keeps its voltage; a lazy one its law)
-            self.skips[lazy] += 1
-            self.n_decisions += 1
-            return np.where(self.frozen, self.v_frozen, v_lazy) if self.noise_hold else v_lazy
-        # the plants that do not search (lazy, or held under noise) keep their plan memory and search bookkeeping,
-        # as they do alone, where no search runs: a plant decides alike alone and in any batch
-        kept = tuple(a[keep].copy() for a in self._search_memory())
+        lazy = self._lazy(x, ref)
+        if lazy is not None:
+            return np.where(self.frozen, self.v_frozen, lazy) if self.noise_hold else lazy
         target = self._target(x, ref, future)
         settled, templates = self._choose(x, ref)
         plans = self._assemble(x, ref, target, settled, templates)
         cost, first = self._score_plans(x, ref, v_prev, target, settled, plans)
         volts = self._commit(plans, cost, first)
         if self.noise_hold:
-            volts = self._noise_enter(x, ref, target, volts, ~keep)
+            volts = self._noise_enter(x, ref, target, volts)
         self.skips[:] = 0
         self.w_search = x[:, State.MOTOR_SPEED].copy()
         self.ref_search = ref.copy()
         self.th_search = target["th_ref"].copy()
-        if keep.any():
-            for a, k in zip(self._search_memory(), kept, strict=True):
-                a[keep] = k
-            self.skips[lazy] += 1
-            volts = np.where(lazy & ~self.frozen, v_lazy, volts)
         return volts
-
-    def _search_memory(self) -> tuple[npt.NDArray[Any], ...]:
-        """The arrays a search rewrites (in place: each is a row array of the batch)."""
-        return (
-            self.plan_kind,
-            self.plan_v,
-            self.plan_gain,
-            self.plan_off,
-            self.held,
-            self.has_plan,
-            self.skips,
-            self.w_search,
-            self.ref_search,
-            self.th_search,
-            self.calm_count,
-        )
 
     def _noise_hold(self, x: FloatArray, ref: FloatArray, w_meas: FloatArray) -> FloatArray:
         """Declared sensor noise: keep holding the plants that hold, release those that drifted; the state to plan on.
@@ -365,18 +335,13 @@ class SampledMPC(BatchController):
         return x
 
     def _noise_enter(
-        self,
-        x: FloatArray,
-        ref: FloatArray,
-        target: dict[str, FloatArray],
-        volts: FloatArray,
-        searched: npt.NDArray[np.bool_],
+        self, x: FloatArray, ref: FloatArray, target: dict[str, FloatArray], volts: FloatArray
     ) -> FloatArray:
         """Declared sensor noise: the held plants' voltages in place of the search's, and which plants start to hold.
 
-        A plant that ``searched`` starts to hold after ``noise_hold_entry_steps`` decisions within ``noise_hold_band``
-        of its set value with the plate at rest (as estimated), when the plan just chosen does not open with a pulse:
-        it holds the centre of the stick band at the estimated state from now on (see :meth:`_noise_hold`).
+        A plant starts to hold after ``noise_hold_entry_steps`` decisions within ``noise_hold_band`` of its set value
+        with the plate at rest (as estimated), when the plan just chosen does not open with a pulse: it holds the
+        centre of the stick band at the estimated state from now on (see :meth:`_noise_hold`).
         """
         t = self.tuning
         swash_sd = np.sqrt(np.maximum(self.estimator.cov[:, State.SWASH_SPEED, State.SWASH_SPEED], 0.0))
@@ -387,7 +352,7 @@ class SampledMPC(BatchController):
             & ~self.frozen
         )
         self.calm_count = np.where(calm, self.calm_count + 1, 0)
-        enter = searched & calm & (self.calm_count >= t.noise_hold_entry_steps) & (self.plan_kind[:, 0] == _LAW)
+        enter = calm & (self.calm_count >= t.noise_hold_entry_steps) & (self.plan_kind[:, 0] == _LAW)
         if enter.any():
             e_hold = np.clip(target["e_hold"], -self.v_max, self.v_max)
             self.v_frozen = np.where(enter, e_hold, self.v_frozen)
@@ -399,49 +364,43 @@ class SampledMPC(BatchController):
         self.has_plan &= ~self.frozen
         return np.where(self.frozen, self.v_frozen, volts)
 
-    def _lazy(self, x: FloatArray, ref: FloatArray) -> tuple[npt.NDArray[np.bool_], FloatArray]:
-        """Which plants hold without a search, and their holding voltages (every plant's; used where lazy).
+    def _lazy(self, x: FloatArray, ref: FloatArray) -> FloatArray | None:
+        """The holding voltages without a search, or None (search).
 
-        A plant is lazy when it is settled (plate at rest, within ``fine_band``), its last search chose a stationary
-        law (holding, or the law at one gain towards the reference angle, which it then keeps applying), its speed
-        has moved less than ``lazy_speed_tol`` since and its set value not at all, its reference does not move, its
-        pump speed is certain, and fewer than ``lazy_skips`` searches have been skipped since: the search would see
-        the state it held and hold again. Its plan memory stays (holding, shifted, is holding). Row by row, so a
-        plant decides alike alone and in any batch (until 0.9.2 a batch skipped the search only when every plant
-        was lazy, and a lazy plant beside a searching one searched: within the stick band, another voltage).
+        Only when every plant is settled (plate at rest, within ``fine_band``), its last search chose a stationary
+        law (holding, or the law at one gain towards the reference angle, which it then keeps applying),
+        its speed has moved less than ``lazy_speed_tol`` since and its set value not at all, and fewer than
+        ``lazy_skips`` searches have been skipped since: the search would see the state it held and hold again.
+        The plan memory stays (holding, shifted, is holding).
         """
         t = self.tuning
-        lazy = np.zeros(self.n, dtype=bool)
-        if t.lazy_skips <= 0 or not self.held.any():
-            return lazy, np.zeros(self.n)
+        if t.lazy_skips <= 0 or not self.held.all():
+            return None
         w = x[:, State.MOTOR_SPEED]
-        lazy = (
-            self.held
-            & (self.skips < t.lazy_skips)
+        ok = (
+            (self.skips < t.lazy_skips)
             & (x[:, State.SWASH_SPEED] == 0.0)
             & (np.abs(ref - w) < t.fine_band)
             & (np.abs(w - self.w_search) <= t.lazy_speed_tol)
             & (ref == self.ref_search)
         )
-        if self.moving is not None:
-            lazy &= ~self.moving
-        dz = self._pump_spread() if lazy.any() else None
-        if dz is not None:
-            lazy &= dz == 0.0
-        volts = np.zeros(self.n)
-        if lazy.any():
-            _law_voltage(
-                x,
-                self.ident.rows(),
-                np.ascontiguousarray(self.ident.theta[:, 2]),
-                self.th_search,
-                np.ascontiguousarray(self.plan_gain[:, 0]),
-                t.friction_comp_rad,
-                t.law_damping_s,
-                self.v_max,
-                volts,
-            )
-        return lazy, volts
+        if not ok.all() or (self.moving is not None and self.moving.any()) or self._hypotheses() is not None:
+            return None
+        volts = np.empty(self.n)
+        _law_voltage(
+            x,
+            self.ident.rows(),
+            np.ascontiguousarray(self.ident.theta[:, 2]),
+            self.th_search,
+            np.ascontiguousarray(self.plan_gain[:, 0]),
+            t.friction_comp_rad,
+            t.law_damping_s,
+            self.v_max,
+            volts,
+        )
+        self.skips += 1
+        self.n_decisions += 1
+        return volts
 
     def _observe(self, sig: Mapping[str, FloatArray]) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Update the identifier and the episode bookkeeping from the new observation; the state, set value and
@@ -757,9 +716,11 @@ class SampledMPC(BatchController):
         self.last_cost = cost
         return np.clip(first[sel], -self.v_max, self.v_max)
 
-    def _pump_spread(self) -> FloatArray | None:
-        """Each plant's pump-speed spread [rad/s] of its robust hypotheses, 0 where it is certain; None when robust
-        scoring is off (or, for a known pump, not asked for now). Row by row: no plant's depends on another's."""
+    def _hypotheses(self) -> FloatArray | None:
+        """Kernel rows (n, 3, cols) of the estimate and the estimate -+ z sd of the pump speed, or None.
+
+        None when no plant's pump-speed sd exceeds ``robust_sd`` (rad/s) or robust scoring is off.
+        """
         t = self.tuning
         if not self.ident.free[0]:
             # a known pump speed (oracle, nominal): robust first moves only if the tuning asks for them
@@ -779,18 +740,10 @@ class SampledMPC(BatchController):
             early = self.still & (sd > 0.5 * t.robust_sd)
             spread = np.where(early, np.maximum(spread, 0.5 * (b_hi - b_lo)), spread)
         uncertain = (spread > t.robust_sd) | (sd > t.robust_sd)
-        return np.where(uncertain, spread, 0.0)
-
-    def _hypotheses(self) -> FloatArray | None:
-        """Kernel rows (n, 3, cols) of the estimate and the estimate -+ z sd of the pump speed, or None.
-
-        None when no plant's pump-speed sd exceeds ``robust_sd`` (rad/s) or robust scoring is off.
-        """
-        t = self.tuning
-        dz = self._pump_spread()
-        if dz is None or not np.any(dz > 0.0):
+        if not np.any(uncertain):
             return None
         th = np.repeat(self.ident.theta[:, None, :], 3, axis=1)
+        dz = np.where(uncertain, spread, 0.0)
         est = self.ident.theta[:, 0]
         lo, hi = self.ident._LO[0], self.ident._HI[0]
         if t.robust_box_margin is not None:

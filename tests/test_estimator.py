@@ -193,12 +193,10 @@ def test_stable_under_an_untold_two_step_delay(factory) -> None:
 #: sha256 (first 16 hex digits) of the actions of three seeded ideal episodes (v0, seeds 11-13), as the
 #: controllers gave them before the estimator existed (the MPC's: with its lazy decisions, the code the estimator
 #: was merged onto; checked equal on that branch); tuned_pid_robust's since its gains were tuned with the speed
-#: dead band (0.9.0): the same cascade built with ``estimator=None`` gives the same digest. The MPCs' since 0.9.2,
-#: whose lazy holds are row by row: the three episodes in one batch now give what each gives alone, and alone they
-#: gave the same before 0.9.2 (the batch of three then gave e2559e7bb70e8333 and 8e603555f13f04da)
+#: dead band (0.9.0): the same cascade built with ``estimator=None`` gives the same digest
 IDEAL_ACTIONS = {
-    "mpc_adaptive": ("9b7e99f26d44ae72", 80),
-    "mpc_oracle": ("969cea98d3e7aa4a", 80),
+    "mpc_adaptive": ("e2559e7bb70e8333", 80),
+    "mpc_oracle": ("8e603555f13f04da", 80),
     "lqi_adaptive": ("19ee1ab0ed6f2af1", 200),
     "tuned_pid_robust": ("299cff4fd91da14d", 200),
     "tuned_pid_fc": ("a97667bb259dd6bf", 200),

@@ -501,33 +501,3 @@ def test_noisy_out_of_box_plant_acts_alike_alone_and_in_a_batch():
 
     alone = run([0])
     np.testing.assert_array_equal(run([0, 1, 2, 3]), alone)
-
-
-@pytest.mark.parametrize("variant", ["adaptive", "oracle"])
-def test_a_settled_plant_holds_alike_alone_and_beside_searching_ones(variant):
-    """A plant whose search would hold again skips it (the lazy hold) row by row: in a batch whose other plants
-    still search it gets the voltages it gets alone, bit for bit, through the settled phase (160 steps).
-
-    Until 0.9.2 a batch skipped the search only when every plant could, and a plant beside a searching one was
-    searched too: another voltage inside the stick band (up to 1.6 V apart on design plants)."""
-    from hydro_gym.controllers import rollout
-    from hydro_gym.envs.vector import HydroSpeedVectorEnv
-
-    plants = [(300.0, 8.0e9, 50.0), (120.0, 0.6e9, -40.0), (160.0, 1.5e9, 70.0), (240.0, 4.5e9, -25.0)]
-
-    def run(rows):
-        opts = [
-            {"pump_speed": p, "bulk_modulus": b, "reference": r, "load_torque": 0.0, "initial_state": [0.0] * 5}
-            for p, b, r in (plants[i] for i in rows)
-        ]
-        env = HydroSpeedVectorEnv(num_envs=len(rows), domain_randomization=False)
-        ctrl = mpc.SampledMPC(TaskConfig(), variant=variant)
-        try:
-            series = rollout(env, ctrl, seed=list(rows), options=opts, max_steps=160)
-        finally:
-            env.close()
-        return [np.asarray(s["voltage"]) for s in series]
-
-    batch = run([0, 1, 2, 3])
-    for k in range(len(plants)):
-        np.testing.assert_array_equal(batch[k], run([k])[0], err_msg=f"plant {k}")
