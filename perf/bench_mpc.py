@@ -110,18 +110,9 @@ def time_variant(variant: str, steps: int, n: int, sensors: bool = False) -> dic
     ctrl.predict(reset(ctrl))  # warm-up: numba compiles (or loads its cache) on the first call
     obs = reset(ctrl)
     spent = _instrument(ctrl)
-    commits = [0]  # searches run (a search ends in _commit; a step where every plant holds runs none)
-    commit = ctrl._commit
-
-    def counted(*args: Any, **kwargs: Any) -> Any:
-        commits[0] += 1
-        return commit(*args, **kwargs)
-
-    ctrl._commit = counted  # type: ignore[method-assign]
     decide, stepping, searched = [], [], []
     start = np.ones(n, dtype=bool)
     for _ in range(steps):
-        before = commits[0]
         t0 = time.perf_counter()
         action, _ = ctrl.predict(obs, episode_start=start)
         t1 = time.perf_counter()
@@ -130,7 +121,7 @@ def time_variant(variant: str, steps: int, n: int, sensors: bool = False) -> dic
         start[:] = False
         decide.append(t1 - t0)
         stepping.append(t2 - t1)
-        searched.append(commits[0] > before)  # lazy decisions (settled plants keeping their law) skip the search
+        searched.append(not ctrl.skips.any())  # a lazy decision (settled plants keeping their law) skips the search
     env.close()
     d = 1e3 * np.array(decide) / n
     s = d[np.array(searched)]
