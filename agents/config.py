@@ -72,7 +72,6 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
     "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
     "feature_reference_rate_scale": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
-    "feature_clock_period": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
     "env_id": (lambda v: isinstance(v, str) and bool(v.strip()), "a Gymnasium id"),
     "feature_error_scale": (lambda v: _real(v) and v > 0, "> 0"),
     "feature_leak_scale": (lambda v: _real(v) and v > 0, "> 0"),
@@ -225,8 +224,6 @@ class PPOConfig:
     0: off): the observation carries only this step's set value, so without it a ramp or a sine the policy trains on
     reads as a plant that lags (docs/HISTORY.md, "Moving set values and a drawn barrel torque"). Runs recorded
     before this field: 0."""
-    feature_clock_period: float = 0.0
-    """With ``features``: the period [steps] of a clock's sine and cosine (``FeatureSpec.clock_period``; 0: off)."""
     feature_error_scale: float = 3.0
     """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
     a few times the real drive's speed noise (1.2 rad/s, a 1.23 rad/s quantum); the 0.5 rad/s of the ideal-sensor
@@ -340,8 +337,6 @@ class SACConfig:
     feature_reference_rate_scale: float = 0.0
     """With ``features``: the zoom of the set value's change per step [rad/s] (``FeatureSpec.reference_rate_scale``;
     0: off)."""
-    feature_clock_period: float = 0.0
-    """With ``features``: the period [steps] of a clock's sine and cosine (``FeatureSpec.clock_period``; 0: off)."""
     feature_error_scale: float = 3.0
     """With ``features``: the zoom of the error feature ``tanh(e / scale)`` [rad/s] (``FeatureSpec.error_scale``):
     PPO's noisy-sensor zoom (the v1 sac: 0.5, the ideal sensors')."""

@@ -34,10 +34,6 @@ that keeps growing while a stuck swashplate leaves an offset:
   and so do the other features, a fixed point. ``S`` ramps instead, as a PI controller's integral does,
   until the plate moves (``settle_limit`` 0.02 rad: an offset of 0.05 rad/s saturates it in 0.4 s).
 
-Optionally (``clock_period = P > 0``; default 0, off) a clock, ``sin(2 pi k / P)`` and ``cos(2 pi k / P)`` with
-``k`` the steps since the episode started: constant observations then no longer map to one constant action, so a
-deterministic policy whose plate sticks inside its band can time a breakaway pulse (an experiment of issue 26).
-
 All are 0 where the episode has no such step yet (its first observation has no change), and the history
 is reset with the integral. ``history = 0`` appends nothing more: the observation is exactly the 11
 numbers it always was, and ``to_dict`` omits the history settings, so ``run.json`` is unchanged.
@@ -76,7 +72,6 @@ _FLOATS = ("error_scale", "leak_tau", "leak_scale", "dt")
 _HISTORY_FLOATS = ("speed_diff_scale", "pressure_diff_scale")
 _SETTLE_FLOATS = ("settle_band", "settle_limit")
 _RATE_FLOATS = ("reference_rate_scale",)
-_CLOCK_FLOATS = ("clock_period",)
 
 
 @dataclass(frozen=True)
@@ -94,13 +89,12 @@ class FeatureSpec:
     settle_band: float = 0.0  # rad/s, the settled-error integral integrates while |e| < this; 0: off
     settle_limit: float = 0.02  # rad, its clamp and scale
     reference_rate_scale: float = 0.0  # rad/s per step, the set value's change per step zoomed; 0: off
-    clock_period: float = 0.0  # steps, the period of the clock's sine and cosine; 0: off
 
     def __post_init__(self) -> None:
-        for name in _FLOATS + _HISTORY_FLOATS + _SETTLE_FLOATS + _RATE_FLOATS + _CLOCK_FLOATS:
+        for name in _FLOATS + _HISTORY_FLOATS + _SETTLE_FLOATS + _RATE_FLOATS:
             v = getattr(self, name)
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            zero_ok = name in ("settle_band", "reference_rate_scale", "clock_period")
+            zero_ok = name in ("settle_band", "reference_rate_scale")
             if not (ok and (v >= 0 if zero_ok else v > 0)):
                 kind = "a non-negative" if zero_ok else "a positive"
                 raise ValueError(f"features: {name} must be {kind} number, got {v!r}")
@@ -115,8 +109,7 @@ class FeatureSpec:
         """How many numbers the features append to the env's observation."""
         k = self.history
         history = 2 * k + (k - 1 if self.history_actions else 0) if k else 0
-        clock = 2 if self.clock_period > 0 else 0
-        return N_FEATURES + history + (self.settle_band > 0) + (self.reference_rate_scale > 0) + clock
+        return N_FEATURES + history + (self.settle_band > 0) + (self.reference_rate_scale > 0)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -128,23 +121,13 @@ class FeatureSpec:
                 del d[k]
         if not self.reference_rate_scale:  # ... and without the set value's rate
             del d["reference_rate_scale"]
-        if not self.clock_period:  # ... and without the clock
-            del d["clock_period"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> FeatureSpec:
         if not d:
             return cls()
-        unknown = set(d) - {
-            *_FLOATS,
-            *_HISTORY_FLOATS,
-            *_SETTLE_FLOATS,
-            *_RATE_FLOATS,
-            *_CLOCK_FLOATS,
-            "history",
-            "history_actions",
-        }
+        unknown = set(d) - {*_FLOATS, *_HISTORY_FLOATS, *_SETTLE_FLOATS, *_RATE_FLOATS, "history", "history_actions"}
         if unknown:
             raise ValueError(f"features: unknown setting(s) {sorted(unknown)}")
         kw: dict[str, Any] = {}
@@ -200,8 +183,6 @@ class _Transform:
         if self.spec.reference_rate_scale:
             state["ref"] = np.zeros(n)
             state["have_ref"] = np.zeros(n, dtype=bool)
-        if self.spec.clock_period:
-            state["tick"] = np.zeros(n)
         k = self.spec.history
         if k:
             state |= {
@@ -258,10 +239,6 @@ class _Transform:
             rate = np.where(state["have_ref"], ref - state["ref"], 0.0)
             new |= {"ref": ref, "have_ref": np.ones_like(state["have_ref"])}
             f.append(np.tanh(rate / sp.reference_rate_scale))
-        if sp.clock_period:
-            phase = (2.0 * math.pi / sp.clock_period) * state["tick"]
-            new["tick"] = state["tick"] + 1.0
-            f += [np.sin(phase), np.cos(phase)]
         feats = np.stack(f, axis=1)
         return np.concatenate([obs, feats.astype(np.float32)], axis=1), new
 

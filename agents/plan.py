@@ -333,7 +333,6 @@ def _features(cfg: PPOConfig | SACConfig, env_id: str, env_kwargs: dict[str, Any
             history_actions=cfg.feature_history_actions,
             settle_band=cfg.feature_settle_band,
             reference_rate_scale=cfg.feature_reference_rate_scale,
-            clock_period=cfg.feature_clock_period,
             error_scale=cfg.feature_error_scale,
             leak_scale=cfg.feature_leak_scale,
             speed_diff_scale=cfg.feature_speed_diff_scale,

@@ -242,8 +242,7 @@ def _feature_paths(spec, seed, amp, steps=200):
     spy = _Spy()
     ctrl = FeatureController(spy, FeatureSpec.from_dict(spec.to_dict()))
     oa, ob, orw = a.reset(), b.reset(), raw.reset()
-    memory = n - (2 if spec.clock_period else 0)  # the clock, if any, is last: (sin, cos) = (0, 1) at the start
-    assert not oa[:, 11:memory].any()  # nothing to remember at the first observation
+    assert not oa[:, 11:].any()  # nothing to remember at the first observation
     ctrl.reset()
     rng = np.random.default_rng(seed)
     prev_raw = orw.copy()
@@ -308,27 +307,6 @@ def test_history_features_native_equal_single_env_wrappers_and_the_controller(hi
                 np.testing.assert_allclose(oa[k, 11:13], d, rtol=1e-4, atol=1e-6)
         dones += int(da.sum())
     assert dones >= 6
-
-
-def test_the_clock_counts_steps_from_each_episode_start():
-    """clock_period = P > 0: two more features, sin and cos of 2 pi k / P, k the steps since the episode started,
-    by hand on 3 envs of 0.3 s across their restarts (60 steps each); the three feature paths agree on it; off leaves
-    the spec's dict without it (old run.json files read back the same)."""
-    from agents.features import FeatureSpec
-
-    spec = FeatureSpec(history=2, clock_period=16.0)
-    assert spec.n_features == FeatureSpec(history=2).n_features + 2
-    assert FeatureSpec.from_dict(spec.to_dict()) == spec
-    assert "clock_period" not in FeatureSpec(history=2).to_dict()
-    with pytest.raises(ValueError, match="clock_period must be a non-negative number"):
-        FeatureSpec(clock_period=-1.0)
-    seen = 0
-    for t, oa, _da, _, _, _ in _feature_paths(spec, 4, 0.3, steps=130):
-        k = (t + 1) % 60  # the observation after step t: an episode of 0.3 s is 60 steps, then it restarts at 0
-        want = [np.sin(2 * np.pi * k / 16.0), np.cos(2 * np.pi * k / 16.0)]
-        np.testing.assert_allclose(oa[:, -2:], np.tile(np.float32(want), (3, 1)), atol=1e-6, err_msg=str(t))
-        seen += 1
-    assert seen == 130
 
 
 def test_the_settled_error_integral_ramps_inside_its_band_and_restarts_outside_it():
