@@ -148,6 +148,7 @@ class SampledMPC(BatchController):
         self.peak_over = np.zeros(n)
         self.peak_free = np.zeros(n)
         self.pump_jump = np.zeros(n)
+        self.once_settled = np.zeros(n, dtype=bool)
         self.w_at_change = np.zeros(n)
         self.still = np.zeros(n, dtype=bool)
         # the last search held a settled plant (for lazy decisions): how many searches skipped since, and where
@@ -265,6 +266,7 @@ class SampledMPC(BatchController):
         self.last_ref[m] = np.nan
         self.n_decisions[m] = 0
         self.pump_jump[m] = 0.0
+        self.once_settled[m] = False
         self.held[m] = False
         self.skips[m] = 0
         self.frozen[m] = False
@@ -281,6 +283,10 @@ class SampledMPC(BatchController):
     def _decide(self, sig: Mapping[str, FloatArray]) -> FloatArray:
         """One decision: observe, choose the candidate set, assemble the plans, score them, commit to the best."""
         x, ref, v_prev = self._observe(sig)
+        # settled once in this episode (as _choose says it: within fine_band, the plate at rest)
+        self.once_settled |= (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (
+            x[:, State.SWASH_SPEED] == 0.0
+        )
         self.moving = None
         future = self._future(ref) if self.preview.any() else None
         if self.noise_hold:
@@ -732,7 +738,14 @@ class SampledMPC(BatchController):
             return None
         else:
             sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
-            spread = np.maximum(t.robust_z * sd, t.robust_jump_z * self.pump_jump)
+            jump = self.pump_jump
+            if t.robust_jump_until_settled and not self.estimator.filtering:
+                # with exact sensors, a jump once the plant has settled is the plant changing (a pump that sagged under
+                # a load recovers with it); planned robust to -+ that jump, the MPC slammed the plate across zero
+                # (docs/MPC.md, "A plant that changes after it settled"). Under declared noise the jumps are the
+                # noise's and the spread damps them (without it, twice the limit cycles on design real_drive plants)
+                jump = np.where(self.once_settled, 0.0, jump)
+            spread = np.maximum(t.robust_z * sd, t.robust_jump_z * jump)
         if t.robust_still_share > 0.0 and self.ident.free[0]:
             # before the motor moves, the pressure only shows bulk modulus x pump speed: the pump-speed
             # estimate is a guess along that ridge however small its sd, so the spread is half the box

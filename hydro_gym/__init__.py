@@ -12,7 +12,7 @@ from hydro_gym.envs import TaskConfig, make
 from hydro_gym.params import PlantParams
 from hydro_gym.simulate import simulate
 
-__version__ = "0.9.2"
+__version__ = "0.9.3"
 
 __all__ = [
     "PlantParams",

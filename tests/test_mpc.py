@@ -356,6 +356,45 @@ def test_a_confident_estimate_that_still_jumps_is_scored_robustly():
     assert off._hypotheses() is None
 
 
+def test_a_jump_after_settling_is_not_planned_robustly_on_exact_sensors_only():
+    """Once a plant settled, the spread of the pump-speed estimate's jump is dropped on exact sensors (the plant
+    changed) and kept under declared noise (the noise moved the estimate); before it settled it counts in both."""
+    from hydro_gym.envs.config import SENSORS
+
+    for cfg, kept in ((TaskConfig(), False), (TaskConfig(conditions=SENSORS), True)):
+        ctrl = mpc.mpc_adaptive(cfg)
+        ctrl.ident.cov[:, 0, 0] = (0.5 * ctrl.tuning.robust_sd) ** 2  # confident
+        ctrl.pump_jump[:] = 20.0
+        assert ctrl._hypotheses() is not None  # not settled yet: robust to the jump
+        ctrl.once_settled[:] = True
+        assert (ctrl._hypotheses() is not None) is kept
+        ctrl.reset()
+        assert not ctrl.once_settled.any()
+
+
+def test_a_pump_that_recovers_after_a_load_does_not_reverse_the_motor():
+    """A design ``drift`` episode (pump 10 % sagged under a 5 N m load, set value -58.5 rad/s): when the load goes,
+    the pump recovers by 20 rad/s, and the estimate with it. Planned robust to -+ that jump, the adaptive MPC gave
+    +24 V for five steps and swung the motor to +79 rad/s and back (0.9.2); now it stays on its side of zero."""
+    import dataclasses
+
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs.vector import HydroSpeedVectorEnv
+    from report.design_eval import design_suites
+
+    suite = design_suites({"drift": 8})["drift"]
+    low = {}
+    for flag in (True, False):
+        tuning = dataclasses.replace(mpc.default_tuning("adaptive"), robust_jump_until_settled=flag)
+        ctrl = mpc.SampledMPC(suite.controller_config, variant="adaptive", seed=0, tuning=tuning)
+        env = HydroSpeedVectorEnv(num_envs=1, **suite.env_kwargs)
+        s = rollout(env, ctrl, seed=[suite.seeds[7]], options=[suite.episodes[7]])[0]
+        y, r = np.asarray(s["motor_speed"]), np.asarray(s["reference"])
+        low[flag] = float((np.sign(r[0]) * y[100:]).min())  # after 0.5 s: the speed along the set value's sign
+    assert low[True] > 20.0, low  # the load's dip (37 rad/s), on the set value's side
+    assert low[False] < -50.0, low  # the old plan reversed the motor
+
+
 def test_a_settled_plant_trims_a_small_steady_error():
     """A plate at rest 8 mrad/s off its set value is trimmed by the settled set's pulses.
 
