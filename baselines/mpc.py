@@ -149,6 +149,7 @@ class SampledMPC(BatchController):
         self.peak_free = np.zeros(n)
         self.pump_jump = np.zeros(n)
         self.once_settled = np.zeros(n, dtype=bool)
+        self.approached = np.zeros(n, dtype=bool)
         self.w_at_change = np.zeros(n)
         self.still = np.zeros(n, dtype=bool)
         # the last search held a settled plant (for lazy decisions): how many searches skipped since, and where
@@ -267,6 +268,7 @@ class SampledMPC(BatchController):
         self.n_decisions[m] = 0
         self.pump_jump[m] = 0.0
         self.once_settled[m] = False
+        self.approached[m] = False
         self.held[m] = False
         self.skips[m] = 0
         self.frozen[m] = False
@@ -283,9 +285,12 @@ class SampledMPC(BatchController):
     def _decide(self, sig: Mapping[str, FloatArray]) -> FloatArray:
         """One decision: observe, choose the candidate set, assemble the plans, score them, commit to the best."""
         x, ref, v_prev = self._observe(sig)
-        # settled once in this episode (as _choose says it: within fine_band, the plate at rest)
-        self.once_settled |= (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (
-            x[:, State.SWASH_SPEED] == 0.0
+        # settled once in this episode after an approach that showed the flow gain (as _choose says it: within
+        # fine_band, the plate at rest; a ramp from rest starts "settled" before anything is identified)
+        self.once_settled |= (
+            self.approached
+            & (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band)
+            & (x[:, State.SWASH_SPEED] == 0.0)
         )
         self.moving = None
         future = self._future(ref) if self.preview.any() else None
@@ -451,6 +456,8 @@ class SampledMPC(BatchController):
         # the motor has not yet covered this share of the step: its flow gain is not observed yet
         step = np.abs(ref - self.w_at_change)
         self.still = np.abs(x[:, State.MOTOR_SPEED] - self.w_at_change) < self.tuning.robust_still_share * step
+        # the motor has covered that share of a step larger than fine_band in this episode (``once_settled``)
+        self.approached |= ~self.still & (step > self.tuning.fine_band)
         self.last_ref = ref.copy()
         # the overshoot peak since the last reference change, as observed
         over_now = np.maximum(-self.direction * (ref - x[:, State.MOTOR_SPEED]), 0.0)
@@ -723,9 +730,12 @@ class SampledMPC(BatchController):
         return np.clip(first[sel], -self.v_max, self.v_max)
 
     def _hypotheses(self) -> FloatArray | None:
-        """Kernel rows (n, 3, cols) of the estimate and the estimate -+ z sd of the pump speed, or None.
+        """Kernel rows (n, 3, cols) of the estimate and the estimate -+ a spread of the pump speed, or None.
 
-        None when no plant's pump-speed sd exceeds ``robust_sd`` (rad/s) or robust scoring is off.
+        The spread is ``robust_z`` sd, at least ``robust_jump_z`` times the estimate's recent jump (not once the plant
+        settled after an approach, without declared noise: ``robust_jump_until_settled``), and at least half the box
+        until the motor has covered ``robust_still_share`` of its step. None when no plant's spread or sd exceeds
+        ``robust_sd`` (rad/s) or robust scoring is off.
         """
         t = self.tuning
         if not self.ident.free[0]:
@@ -740,10 +750,10 @@ class SampledMPC(BatchController):
             sd = np.sqrt(np.maximum(self.ident.cov[:, 0, 0], 0.0))
             jump = self.pump_jump
             if t.robust_jump_until_settled and not self.estimator.filtering:
-                # with exact sensors, a jump once the plant has settled is the plant changing (a pump that sagged under
-                # a load recovers with it); planned robust to -+ that jump, the MPC slammed the plate across zero
-                # (docs/MPC.md, "A plant that changes after it settled"). Under declared noise the jumps are the
-                # noise's and the spread damps them (without it, twice the limit cycles on design real_drive plants)
+                # without declared noise, a jump once the plant has settled after an approach is the plant changing (a
+                # pump that sagged under a load recovers with it); planned robust to -+ that jump, the MPC slammed the
+                # plate across zero (docs/MPC.md, "A plant that changes after it settled"). Under declared noise the
+                # jumps are the noise's and the spread damps them (gated there: twice the real_drive limit cycles)
                 jump = np.where(self.once_settled, 0.0, jump)
             spread = np.maximum(t.robust_z * sd, t.robust_jump_z * jump)
         if t.robust_still_share > 0.0 and self.ident.free[0]:

@@ -47,8 +47,9 @@ class MPCConfig:
     robust_sd: float = 2.0  # rad/s: pump-speed sd above which a plant is scored robustly
     robust_jump_z: float = 1.0  # the spread is also at least this times the recent jump of the estimate (0: off)
     robust_jump_decay: float = 0.5  # per decision: the memory of the estimate's last jump
-    # on exact sensors, the jump's spread only until the plant first settles in the episode: a jump after that is the
-    # plant changing (a prime mover that sags under a load and recovers), not an identification finding its way
+    # without declared noise, the jump's spread only until the plant first settles after an approach in its episode: a
+    # jump after that is the plant changing (a prime mover that sags under a load and recovers), not an identification
+    # finding its way
     robust_jump_until_settled: bool = True
     robust_still_share: float = 0.1  # until the motor covers this share of the step, spread >= half the box
     robust_known_spread: float = 0.0  # rad/s: a known pump speed's first moves scored robust to -+ this (0: off)

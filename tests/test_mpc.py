@@ -372,6 +372,20 @@ def test_a_jump_after_settling_is_not_planned_robustly_on_exact_sensors_only():
         assert not ctrl.once_settled.any()
 
 
+def test_a_ramp_from_rest_is_not_settled_before_it_was_approached():
+    """A ramp starts at the plant's speed with the plate at rest: "settled" by the band, but nothing is identified yet,
+    so the jump's spread must stay until the motor has covered a step; a step from rest settles after its approach."""
+    from hydro_gym.controllers import rollout
+    from hydro_gym.envs.vector import HydroSpeedVectorEnv
+
+    for steps, ref, settled in ((1, lambda t: 40.0 * min(t / 0.5, 1.0), False), (1, 40.0, False), (160, 40.0, True)):
+        ctrl = mpc.mpc_adaptive(TaskConfig())
+        env = HydroSpeedVectorEnv(num_envs=1, domain_randomization=False)
+        rollout(env, ctrl, seed=[0], options=[{"reference": ref, "load_torque": 0.0}], max_steps=steps)
+        assert bool(ctrl.once_settled[0]) is settled, (steps, ref)
+        assert bool(ctrl.approached[0]) is (steps > 1)
+
+
 def test_a_pump_that_recovers_after_a_load_does_not_reverse_the_motor():
     """A design ``drift`` episode (pump 10 % sagged under a 5 N m load, set value -58.5 rad/s): when the load goes,
     the pump recovers by 20 rad/s, and the estimate with it. Planned robust to -+ that jump, the adaptive MPC gave
