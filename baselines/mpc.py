@@ -287,11 +287,7 @@ class SampledMPC(BatchController):
         x, ref, v_prev = self._observe(sig)
         # settled once in this episode after an approach that showed the flow gain (as _choose says it: within
         # fine_band, the plate at rest; a ramp from rest starts "settled" before anything is identified)
-        self.once_settled |= (
-            self.approached
-            & (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band)
-            & (x[:, State.SWASH_SPEED] == 0.0)
-        )
+        self.once_settled |= self.approached & self._at_rest_near(x, ref)
         self.moving = None
         future = self._future(ref) if self.preview.any() else None
         if self.noise_hold:
@@ -541,13 +537,17 @@ class SampledMPC(BatchController):
             out["preview_rows"] = future["rows"]
         return out
 
+    def _at_rest_near(self, x: FloatArray, ref: FloatArray) -> npt.NDArray[np.bool_]:
+        """Plants within ``fine_band`` of the reference with the plate at rest (settled, but for a moving reference)."""
+        return (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+
     def _choose(self, x: FloatArray, ref: FloatArray) -> tuple[npt.NDArray[np.bool_], tuple[Any, ...]]:
         """Which plants are settled, and the template arrays (kind, v, gain, flag, off, from) they search.
 
         Settled plants (within ``fine_band`` of the reference, the plate at rest) search the settled set; a batch
         of settled plants only (most decisions) rolls that smaller set out alone.
         """
-        settled = (np.abs(ref - x[:, State.MOTOR_SPEED]) < self.tuning.fine_band) & (x[:, State.SWASH_SPEED] == 0.0)
+        settled = self._at_rest_near(x, ref)
         if self.moving is not None:
             settled &= ~self.moving  # a moving reference is never settled
         if settled.all():
