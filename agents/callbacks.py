@@ -201,8 +201,7 @@ def training_callbacks(
     )
     callbacks += [checkpoint_cb, Heartbeat(record)]
     if isinstance(cfg, PPOConfig) and cfg.final_std > 0.0:
-        anneal = s["timesteps"] * (cfg.restart_fraction if cfg.anneal_lr and cfg.restart_fraction else 1.0)
-        callbacks.append(StdSchedule(math.exp(cfg.log_std_init), cfg.final_std, max(1, round(anneal))))
+        callbacks.append(StdSchedule(math.exp(cfg.log_std_init), cfg.final_std, s["timesteps"]))
     if state is not None:
         _restore(callbacks, eval_cb, state)
     if progress:

@@ -68,8 +68,6 @@ RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "max_grad_norm": (lambda v: _real(v) and v > 0, "> 0"),
     "log_std_init": (lambda v: _real(v), "a finite number"),
     "final_std": (lambda v: _real(v) and v >= 0, ">= 0 (0: a learned std)"),
-    "restart_fraction": (lambda v: _real(v) and 0 <= v < 1, "in [0, 1) (0: no restart)"),
-    "restart_learning_rate": (lambda v: _real(v) and v > 0, "> 0"),
     "net_arch": (lambda v: all(_count(n) and n >= 1 for n in v), "a list of integers >= 1"),
     "feature_history": (lambda v: _count(v) and v >= 0, "an integer >= 0"),
     "feature_settle_band": (lambda v: _real(v) and v >= 0, ">= 0 (0: off)"),
@@ -178,13 +176,6 @@ class PPOConfig:
     anneal_lr: bool = True
     """Decay the step linearly to 0 over the run (CleanRL's default): without it the final policy kept
     jumping between a fast, overshooting law and a slow one from one update to the next (README)."""
-    restart_fraction: float = 0.0
-    """With ``anneal_lr``: 0, one linear decay over the run; ``f`` in (0, 1), a warm restart (SGDR's, with one
-    restart): the step decays to 0 over the first ``f`` of the run, where the std schedule (``final_std``) also
-    ends, then restarts at ``restart_learning_rate`` and decays to 0 again over the rest, at the final std
-    (:class:`agents.schedules.RestartSchedule`)."""
-    restart_learning_rate: float = 1e-4
-    """With ``restart_fraction``: the step at the restart."""
     n_steps: int = 64
     """Rollout length per env (0.32 s of plant time): with 256 envs a rollout is 16 384 steps, and the
     envs' episodes are staggered, so each update sees every phase of the transient (v0's agents: 1024 x 4)."""
@@ -267,12 +258,7 @@ class PPOConfig:
         """Keyword arguments for :class:`stable_baselines3.PPO`."""
         from stable_baselines3.common.utils import LinearSchedule
 
-        from agents.schedules import RestartSchedule
-
-        lr: Any = self.learning_rate
-        if self.anneal_lr:
-            lr = (RestartSchedule(self.learning_rate, self.restart_learning_rate, self.restart_fraction)
-                  if self.restart_fraction else LinearSchedule(self.learning_rate, 0.0, 1.0))  # fmt: skip
+        lr = LinearSchedule(self.learning_rate, 0.0, 1.0) if self.anneal_lr else self.learning_rate
         return {
             "learning_rate": lr,
             "n_steps": self.n_steps,
@@ -467,7 +453,6 @@ def from_dict(algo: str, recorded: dict[str, Any], env_id: str | None = None) ->
         kept.setdefault(k, v)
     if cls is PPOConfig:
         kept.setdefault("final_std", 0.0)
-        kept.setdefault("restart_fraction", 0.0)  # before the field: one decay
     else:
         kept.setdefault("anneal_lr", False)
         kept.setdefault("target_entropy", "auto")

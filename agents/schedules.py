@@ -7,7 +7,7 @@ import math
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["StdSchedule", "RestartSchedule"]
+__all__ = ["StdSchedule"]
 
 
 class StdSchedule(BaseCallback):
@@ -49,24 +49,3 @@ class StdSchedule(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
-
-
-class RestartSchedule:
-    """A learning rate that decays linearly to 0 twice: from ``lr0`` over the first ``fraction`` of the run, then,
-    restarted at ``lr1``, over the rest (a warm restart, Loshchilov and Hutter's SGDR with one restart, linear).
-
-    SB3 calls it with the progress remaining ``p`` (1 at the start, 0 at the end of ``learn``), so it is the same
-    on a resumed run as on an uninterrupted one. A plain class, not a closure, so a checkpoint's ``model.zip``
-    saves it.
-    """
-
-    def __init__(self, lr0: float, lr1: float, fraction: float) -> None:
-        if not (lr0 > 0 and lr1 > 0 and 0 < fraction < 1):
-            raise ValueError(f"RestartSchedule needs lr0 > 0, lr1 > 0, 0 < fraction < 1; got {lr0}, {lr1}, {fraction}")
-        self.lr0, self.lr1, self.fraction = float(lr0), float(lr1), float(fraction)
-
-    def __call__(self, progress_remaining: float) -> float:
-        done = 1.0 - progress_remaining
-        if done < self.fraction:
-            return self.lr0 * (1.0 - done / self.fraction)
-        return self.lr1 * progress_remaining / (1.0 - self.fraction)

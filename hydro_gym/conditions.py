@@ -43,10 +43,6 @@ NOISE_CHANNELS = ("speed", "swash_speed", "angle", "pressure", "current")
 _WALK_CHANNEL = len(NOISE_CHANNELS)
 #: The channels of the randomised levels' draws (after the walk's): noise, quantum, sag, walk, two delays.
 _LEVEL_CHANNEL = _WALK_CHANNEL + 1
-#: The channel of the clean-sensor draw (after the six levels').
-_CLEAN_CHANNEL = _LEVEL_CHANNEL + 6
-#: The fields of :class:`Conditions` that set how levels are drawn, not levels: alone they turn nothing on.
-_SETTINGS = ("randomize", "clean_sensor_share")
 
 _M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -122,9 +118,6 @@ class Conditions:
         pump_walk_bound: bound of the random walk [rad/s].
         randomize: each episode draws its own levels: every noise, quantum and drift level times its own
             ``U(0, 1)``, and each delay uniform in ``0..level`` (for training over a range of drives).
-        clean_sensor_share: with ``randomize``, the share of episodes whose sensors are ideal (every noise and
-            the quantum 0; their delays and drift drawn as the others'). The uniform draws put few episodes near
-            an ideal sensor (an offset of 0.25 rad/s is below the speed noise in all but about 14 % of them).
     """
 
     speed_noise: float = 0.0
@@ -139,7 +132,6 @@ class Conditions:
     pump_walk: float = 0.0
     pump_walk_bound: float = 0.0
     randomize: bool = False
-    clean_sensor_share: float = 0.0
 
     def __post_init__(self) -> None:
         """Check every level (one-line errors naming the field and its allowed range)."""
@@ -158,8 +150,6 @@ class Conditions:
                 if not (math.isfinite(float(v)) and float(v) >= 0.0):
                     raise ValueError(f"conditions: {f.name} must be finite and >= 0, got {v!r}")
                 object.__setattr__(self, f.name, float(v))
-        if self.clean_sensor_share > 1.0:
-            raise ValueError(f"conditions: clean_sensor_share must be in [0, 1], got {self.clean_sensor_share}")
         if self.pump_sag >= 0.2:
             raise ValueError(
                 f"conditions: pump_sag must be < 0.2 per N m (5 N m would stop the pump), got {self.pump_sag}"
@@ -198,7 +188,7 @@ class Conditions:
     @property
     def active(self) -> bool:
         """Whether any condition is on."""
-        return any(getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in _SETTINGS)
+        return any(getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "randomize")
 
     @property
     def drifts(self) -> bool:
@@ -241,11 +231,8 @@ class ConditionState:
         self.keys[rows] = keys
         if c.randomize:
             scale = np.stack([uniform(keys, _LEVEL_CHANNEL + j) for j in range(4)], axis=1)
-            sensor = scale[:, :2]
-            if c.clean_sensor_share:
-                sensor = sensor * (uniform(keys, _CLEAN_CHANNEL) >= c.clean_sensor_share)[:, None]
-            self.noise[rows] = c.noise[None, :] * sensor[:, :1]
-            self.quantum[rows] = c.speed_quantum * sensor[:, 1]
+            self.noise[rows] = c.noise[None, :] * scale[:, :1]
+            self.quantum[rows] = c.speed_quantum * scale[:, 1]
             self.sag[rows] = c.pump_sag * scale[:, 2]
             self.walk_level[rows] = c.pump_walk * scale[:, 3]
             m_u, a_u = uniform(keys, _LEVEL_CHANNEL + 4), uniform(keys, _LEVEL_CHANNEL + 5)

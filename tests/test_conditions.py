@@ -93,21 +93,6 @@ def test_randomised_levels_lie_between_zero_and_the_level():
     assert set(st.m_delay.tolist()) == {0, 1, 2} and set(st.a_delay.tolist()) == {0, 1}
 
 
-def test_a_clean_sensor_share_zeroes_the_sensor_of_that_share_and_changes_nothing_else():
-    base = Conditions(speed_noise=1.0, speed_quantum=0.5, pump_sag=0.01, actuator_delay=1, randomize=True)
-    st0 = _state(base, n=2000)
-    st = _state(Conditions(**{**base.__dict__, "clean_sensor_share": 0.3}), n=2000)
-    clean = (st.noise[:, 0] == 0.0) & (st.quantum == 0.0)
-    assert 0.26 < clean.mean() < 0.34  # the share, not the uniforms' few near-zero draws (0 here)
-    assert not ((st0.noise[:, 0] == 0.0) & (st0.quantum == 0.0)).any()
-    # the other episodes keep their draws, and every episode its delays and drift
-    assert np.array_equal(st.noise[~clean], st0.noise[~clean]) and np.array_equal(st.quantum[~clean], st0.quantum[~clean])
-    assert np.array_equal(st.sag, st0.sag) and np.array_equal(st.a_delay, st0.a_delay)
-    assert not Conditions(clean_sensor_share=0.5).active  # a setting, not a condition
-    with pytest.raises(ValueError, match="clean_sensor_share"):
-        Conditions(clean_sensor_share=1.5)
-
-
 def test_episode_keys_hash_every_draw_and_uniforms_cover_the_unit_interval():
     u = np.random.default_rng(2).random((1000, 16))
     k = episode_keys(u)

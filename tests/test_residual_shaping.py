@@ -443,53 +443,6 @@ def test_std_schedule_anneals_log_linearly_and_freezes_the_std():
         StdSchedule(0.5, 0.0, 10)
 
 
-def test_the_warm_restart_decays_twice_and_the_std_ends_at_the_restart():
-    """agents.schedules.RestartSchedule: 3e-4 -> 0 over the first 3/4 of the run, 1e-4 -> 0 over the rest; the std
-    schedule train.py attaches ends where the first decay does; a run recorded before the field has no restart."""
-    from stable_baselines3.common.utils import LinearSchedule
-
-    from agents.config import PPOConfig, as_dict, from_dict
-    from agents.schedules import RestartSchedule
-
-    lr = RestartSchedule(3e-4, 1e-4, 0.75)
-    assert lr(1.0) == pytest.approx(3e-4) and lr(0.625) == pytest.approx(1.5e-4)  # half way down the first decay
-    assert lr(0.2501) == pytest.approx(3e-4 * 0.0001 / 0.75, abs=1e-12)  # just before the restart: about 0
-    assert lr(0.25) == pytest.approx(1e-4) and lr(0.125) == pytest.approx(5e-5) and lr(0.0) == 0.0
-    with pytest.raises(ValueError, match="RestartSchedule"):
-        RestartSchedule(3e-4, 1e-4, 1.0)
-    cfg = PPOConfig(restart_fraction=0.75, restart_learning_rate=1e-4)
-    kw = cfg.sb3_kwargs()["learning_rate"]
-    assert isinstance(kw, RestartSchedule) and kw(0.25) == pytest.approx(1e-4)
-    plain = PPOConfig(restart_fraction=0.0).sb3_kwargs()["learning_rate"]
-    assert isinstance(plain, LinearSchedule) and plain(0.25) == pytest.approx(7.5e-5)
-    with pytest.raises(ValueError, match="restart_fraction"):
-        PPOConfig(restart_fraction=1.0)
-    old = as_dict(cfg)
-    del old["restart_fraction"]  # a run recorded before the field: one decay, whatever today's default
-    assert from_dict("ppo", old).restart_fraction == 0.0
-
-
-def test_train_py_ends_the_std_schedule_at_the_restart(tmp_path):
-    """agents.callbacks.training_callbacks: with a restart the std reaches final_std at the restart, not the end."""
-    from types import SimpleNamespace
-
-    from agents.callbacks import training_callbacks
-    from agents.config import PPOConfig
-    from agents.schedules import StdSchedule
-
-    def std_schedule(cfg: PPOConfig) -> StdSchedule:
-        p = SimpleNamespace(settings={"timesteps": 1000, "checkpoint_freq": 100}, out=tmp_path)
-        record = SimpleNamespace(earlier_wall_time=lambda: 0.0, t0=0.0, write=lambda *a, **k: None)
-        cbs = training_callbacks(None, p, None, cfg, record, None, None, 2, False)  # type: ignore[arg-type]
-        try:
-            return next(cb for cb in cbs.items if isinstance(cb, StdSchedule))
-        finally:
-            cbs.close()
-
-    assert std_schedule(PPOConfig(restart_fraction=0.75)).total == 750
-    assert std_schedule(PPOConfig(restart_fraction=0.0)).total == 1000
-
-
 def test_a_recorded_config_resumes_as_it_was_trained():
     """agents.config.from_dict: run.json's config wins over today's defaults; older records get the old switches."""
     from agents.config import V0_CONFIGS, PPOConfig, SACConfig, as_dict, from_dict
