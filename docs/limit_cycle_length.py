@@ -25,6 +25,7 @@ from report.registry import load_controller
 
 
 def main() -> None:
+    """Print, for each episode length, the share of limit cycles and the final peak-to-peak speed over |r|."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("controller", help="a registered name, a shipped agent set or an agent folder")
     parser.add_argument("--plants", type=int, default=20, help="design plants (default 20)")

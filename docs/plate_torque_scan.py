@@ -23,6 +23,7 @@ from report.registry import load_controller
 
 
 def main() -> None:
+    """Print a table of each controller's nominal ITAE at each barrel torque S1, and on the listing's model."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("controllers", nargs="+", help="registered names, shipped agent sets or agent folders")
     parser.add_argument("--s1", type=float, nargs="+", default=[0.096, 0.5, 1.0, 2.6], help="barrel torques [N m]")
